@@ -1,0 +1,31 @@
+# Two commands from a machine with only python3:  make demo   and   make test
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# torch==2.13.0 is the CPU wheel on this machine's disk; an unpinned torch pulls a multi-GB CUDA build.
+TORCH ?= torch==2.13.0
+
+.PHONY: demo test install bench throughput clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip >/dev/null
+	$(BIN)/pip install -q "$(TORCH)"
+	$(BIN)/pip install -q -e ".[rl,plot,dev]"
+	touch $@
+
+install: $(BIN)/.installed
+
+demo: install
+	$(BIN)/python -m benchmarks.run --suite thesis --out results/thesis
+
+test: install
+	$(BIN)/python -m pytest -n 2 tests
+
+bench: demo
+
+throughput: install
+	$(BIN)/python -m benchmarks.throughput
+
+clean:
+	rm -rf $(VENV) results

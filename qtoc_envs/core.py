@@ -1,0 +1,402 @@
+"""The batched engine behind every environment: one object, N plants.
+
+:class:`DriveCore` holds a task's configuration (actuation, observation mode, reward,
+sampling period, loads) and advances a :class:`Batch` of N episodes with one set of
+array operations. The scalar env is the batch of one; the vector env the batch of N.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .physics import inverter as inv
+from .physics.params import H_CONTINUOUS, H_FINITE, u_max
+from .physics.plants import PLANTS
+from .tasks import Scenario, Task
+
+ACTUATIONS = ("finite", "continuous")
+OBSERVATIONS = ("full", "measured")
+REWARDS = ("tracking", "time")
+PWM_MODES = ("average", "switched")
+ENCODER_LINES = {"pmsm": 5000, "two_mass": 5000, "im": 1024}
+RESET_OPTION_KEYS = ("state", "reference", "load", "scenario")
+#: Friction acts on this state (the load-side speed for the two-mass drive).
+FRICTION_SPEED_STATE = {"pmsm": "omega", "im": "omega", "two_mass": "omega_l"}
+
+
+@dataclass
+class Batch:
+    """Per-episode arrays of a batch of N: the physical state and the episode's set-up."""
+
+    x: np.ndarray            # (N, n) plant state, SI
+    ref: np.ndarray          # (N, r) references, SI
+    load: np.ndarray         # (N,) base load torque [N m] (or abstract d)
+    step_time: np.ndarray    # (N,) time of the load step [s] (inf: none)
+    step_to: np.ndarray      # (N,) load after the step
+    band: np.ndarray         # (N, r) target band half-width per controlled quantity
+    t: np.ndarray            # (N,) time [s]
+    steps: np.ndarray        # (N,) steps taken
+    pending: np.ndarray      # (N, a) action waiting for the one-sample delay
+
+    def copy(self) -> "Batch":
+        return Batch(**{k: v.copy() for k, v in self.__dict__.items()})
+
+
+def _real(name: str, value, positive: bool = False, nonneg: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    if positive and not v > 0:
+        raise ValueError(f"{name}: expected a positive number, got {value!r}")
+    if nonneg and v < 0:
+        raise ValueError(f"{name}: expected a non-negative number, got {value!r}")
+    return v
+
+
+def _choice(name: str, value, allowed: tuple) -> str:
+    if value not in allowed:
+        raise ValueError(f"{name}: expected one of {allowed}, got {value!r}")
+    return value
+
+
+class DriveCore:
+    """Configuration and batched dynamics of one task.
+
+    Args (all keyword, the env's ``gym.make`` arguments):
+        actuation: ``"finite"`` (switching states, or {−û, 0, +û} for abstract systems) or
+            ``"continuous"`` (normalised αβ voltage reference, or u/û).
+        observation: ``"full"`` or ``"measured"`` (drives only).
+        reward: ``"tracking"`` or ``"time"``.
+        sampling_time: period h [s]; default 30.725 µs (finite) or 46.088 µs (continuous).
+        v_dc: dc-link voltage [V].
+        pwm: ``"average"`` (period-average voltage) or ``"switched"`` (centre-aligned PWM
+            segments) for continuous drive actuation.
+        delay: 0, or 1 for the one-sample computation delay (§3.2.2).
+        load_torque: constant load torque T_l [N m] (abstract: disturbance d) added to the
+            episode's sampled or scenario load.
+        load_step: ``(time [s], torque [N m])``: the load jumps to this value.
+        friction: Coulomb friction torque magnitude [N m] acting against the speed
+            (≈ 0.8 N m in the thesis experiments).
+        current_noise: std of Gaussian noise on observed currents [A] (measured mode).
+        substeps: RK4 sub-steps per period (per PWM segment when switched).
+        limit_penalty: weight of the limit-excess penalty in the reward.
+        max_episode_steps: steps after which the episode is truncated (used for the
+            trip penalty); default from the task's episode time at the default h.
+    """
+
+    def __init__(self, task: Task, *, actuation: str = "finite", observation: str = "full",
+                 reward: str = "tracking", sampling_time: float | None = None, v_dc: float = 565.0,
+                 pwm: str = "average", delay: int = 0, load_torque: float = 0.0,
+                 load_step: tuple[float, float] | None = None, friction: float = 0.0,
+                 current_noise: float = 0.0, substeps: int = 1, limit_penalty: float = 1.0,
+                 max_episode_steps: int | None = None) -> None:
+        self.task = task
+        self.actuation = _choice("actuation", actuation, ACTUATIONS)
+        self.observation = _choice("observation", observation, OBSERVATIONS)
+        if task.is_abstract and observation == "measured":
+            raise ValueError("observation: 'measured' is for the drive envs; abstract systems are 'full' only")
+        self.reward_kind = _choice("reward", reward, REWARDS)
+        self.pwm = _choice("pwm", pwm, PWM_MODES)
+        if self.pwm == "switched" and (actuation != "continuous" or task.is_abstract):
+            raise ValueError("pwm: 'switched' needs actuation='continuous' on a drive env")
+        if delay not in (0, 1) or isinstance(delay, bool):
+            raise ValueError(f"delay: expected 0 or 1, got {delay!r}")
+        self.delay = int(delay)
+        default_h = H_FINITE if actuation == "finite" else H_CONTINUOUS
+        self.h = default_h if sampling_time is None else _real("sampling_time", sampling_time, positive=True)
+        self.v_dc = _real("v_dc", v_dc, positive=True)
+        self.load_torque = _real("load_torque", load_torque)
+        if load_step is not None:
+            if not isinstance(load_step, (tuple, list)) or len(load_step) != 2:
+                raise ValueError(f"load_step: expected (time [s], torque [N m]), got {load_step!r}")
+            load_step = (_real("load_step time", load_step[0], nonneg=True), _real("load_step torque", load_step[1]))
+        self.load_step = load_step
+        self.friction = _real("friction", friction, nonneg=True)
+        self.current_noise = _real("current_noise", current_noise, nonneg=True)
+        if self.current_noise > 0 and observation != "measured":
+            raise ValueError("current_noise: only applies with observation='measured'")
+        if not task.has_load and (self.load_torque or load_step or self.friction):
+            raise ValueError(f"load_torque/load_step/friction: {task.id} holds its speed and takes no load")
+        if self.friction and task.is_abstract:
+            raise ValueError("friction: abstract systems take a constant disturbance (load_torque) only")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
+        self.substeps = int(substeps)
+        self.limit_penalty = _real("limit_penalty", limit_penalty, nonneg=True)
+        self.max_episode_steps = (int(round(task.episode_time / H_FINITE)) if max_episode_steps is None
+                                  else int(max_episode_steps))
+
+        self.params = task.make_params(self.actuation, self.v_dc)
+        self.kernel = self.params.kernel()
+        self.plant = PLANTS[task.plant]
+        self.state_names = self.plant.state_names
+        self.ref_names = tuple(task.controlled)
+        self.u_max = u_max(self.v_dc, self.actuation)
+        spec = task.observe_full if observation == "full" else task.observe_measured
+        self.obs_spec = spec
+        self.observation_names = tuple(o.name for o in spec)
+        self.obs_scale = np.array([o.scale for o in spec])
+        self.obs_bound = np.array([o.bound for o in spec], dtype=np.float32)
+        self._ref_index = {n: j for j, n in enumerate(self.ref_names)}
+        self._limit_soft = [(lim.signal, lim.soft) for lim in task.limits if lim.soft is not None]
+        self._limits = [(lim.signal, lim.trip) for lim in task.limits]
+        self.load_name = "d" if task.is_abstract else "T_l"
+        if task.is_abstract:
+            self.action_dim = 1
+            self.n_actions = 3
+        else:
+            self.action_dim = 2
+            self.n_actions = 8
+        self._friction_index = (self.state_names.index(FRICTION_SPEED_STATE[task.family])
+                                if self.friction else None)
+        if self.observation == "measured":
+            lines = ENCODER_LINES[task.family]
+            pole_pairs = self.params.motor.p if task.family == "two_mass" else self.params.p
+            self._encoder_step = 2 * math.pi / (4 * lines) * pole_pairs   # quadrature, electrical rad
+
+    # ------------------------------------------------------------------ batches and resets
+    def new_batch(self, n: int) -> Batch:
+        r = len(self.ref_names)
+        return Batch(x=np.zeros((n, self.plant.n_state)), ref=np.zeros((n, r)), load=np.zeros(n),
+                     step_time=np.full(n, np.inf), step_to=np.zeros(n), band=np.ones((n, r)),
+                     t=np.zeros(n), steps=np.zeros(n, dtype=np.int64),
+                     pending=self._zero_action(n))
+
+    def _zero_action(self, n: int) -> np.ndarray:
+        if self.actuation == "finite":
+            return np.full((n, 1), 0 if not self.task.is_abstract else 1, dtype=np.float64)
+        return np.zeros((n, self.action_dim))
+
+    def scenario_for(self, rng: np.random.Generator, options: dict | None) -> Scenario:
+        """The episode's starting case: a named scenario or a random sample, then overrides."""
+        options = {} if options is None else options
+        if not isinstance(options, dict):
+            raise ValueError(f"options: expected a dict, got {type(options).__name__}")
+        for key in options:
+            if key not in RESET_OPTION_KEYS:
+                raise ValueError(f"options: unknown key {key!r}; expected some of {RESET_OPTION_KEYS}")
+        name = options.get("scenario")
+        if name is not None:
+            if name not in self.task.scenarios:
+                raise ValueError(f"scenario: unknown {name!r}; {self.task.id} has {tuple(self.task.scenarios)}")
+            base = self.task.scenarios[name]
+        else:
+            base = self.task.sample(rng, self.params)
+        state = dict(base.state)
+        if "state" in options:
+            state = self._names("state", options["state"], self.state_names)
+        reference = dict(base.reference)
+        if "reference" in options:
+            reference.update(self._names("reference", options["reference"], self.ref_names))
+        load, load_step = base.load, base.load_step
+        if "load" in options:
+            lo = self._names("load", options["load"], (self.load_name, "step_time", "step_to"))
+            load = lo.get(self.load_name, load)
+            if "step_time" in lo or "step_to" in lo:
+                load_step = (lo.get("step_time", 0.0), lo.get("step_to", load))
+        return Scenario(state, reference, load, load_step)
+
+    @staticmethod
+    def _names(what: str, given, allowed: tuple[str, ...]) -> dict[str, float]:
+        if not isinstance(given, dict):
+            raise ValueError(f"{what}: expected a dict with keys from {allowed}, got {given!r}")
+        out = {}
+        for key, value in given.items():
+            if key not in allowed:
+                raise ValueError(f"{what}: unknown name {key!r}; expected some of {allowed}")
+            out[key] = _real(f"{what}[{key!r}]", value)
+        return out
+
+    def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario]) -> None:
+        """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row)."""
+        for row, sc in zip(rows, scenarios):
+            x = np.zeros(self.plant.n_state)
+            state = dict(sc.state)
+            complete = self.task.extras.get("complete_state")
+            if complete is not None:
+                state = complete(state, self.params)
+            for name, value in state.items():
+                x[self.state_names.index(name)] = value
+            ref = np.zeros(len(self.ref_names))
+            for name, value in sc.reference.items():
+                ref[self._ref_index[name]] = value
+            load = sc.load + self.load_torque
+            step = sc.load_step if sc.load_step is not None else self.load_step
+            batch.x[row] = x
+            batch.ref[row] = ref
+            batch.load[row] = load
+            batch.step_time[row] = np.inf if step is None else step[0]
+            batch.step_to[row] = load if step is None else step[1] + self.load_torque
+            batch.t[row] = 0.0
+            batch.steps[row] = 0
+            batch.pending[row] = self._zero_action(1)[0]
+            self._validate_start(batch, row)
+            sig = self.task.signals(batch.x[row:row + 1], self.params)
+            for name, j in self._ref_index.items():
+                c = self.task.controlled[name]
+                batch.band[row, j] = max(0.02 * abs(ref[j] - sig[c.signal][0]), c.band_floor)
+
+    def _validate_start(self, batch: Batch, row: int) -> None:
+        sig = self.task.signals(batch.x[row:row + 1], self.params)
+        for name, trip in self._limits:
+            if abs(sig[name][0]) > trip:
+                raise ValueError(f"state: {name} = {sig[name][0]:.6g} is beyond its trip limit ±{trip:.6g}")
+        for o in self.obs_spec:
+            if o.source.startswith("ref:"):
+                value = batch.ref[row, self._ref_index[o.source[4:]]]
+            elif o.source == "load":
+                worst = max(abs(batch.load[row]), abs(batch.step_to[row])) + self.friction
+                if worst > o.bound * o.scale:
+                    raise ValueError(f"load: |{self.load_name}| = {worst:.6g} exceeds ±{o.bound * o.scale:.6g}")
+                continue
+            else:
+                continue
+            if abs(value) > o.bound * o.scale:
+                raise ValueError(f"reference: {o.source[4:]} = {value:.6g} exceeds ±{o.bound * o.scale:.6g}")
+
+    # ------------------------------------------------------------------ actions
+    def check_actions(self, action, n: int) -> np.ndarray:
+        """Validate a batch of actions; returns (N, 1) state indices or (N, m) floats."""
+        if self.actuation == "finite":
+            a = np.asarray(action)
+            if a.dtype.kind not in "iu" and not (a.dtype.kind == "f" and np.all(np.isfinite(a))
+                                                 and np.all(a == np.round(a))):
+                raise ValueError(f"action: expected integer switching-state indices in [0, {self.n_actions}), "
+                                 f"got {action!r}")
+            if a.size != n:
+                raise ValueError(f"action: expected {n} integer(s) in [0, {self.n_actions}), got shape {a.shape}")
+            a = a.reshape(n, 1).astype(np.float64)
+            if np.any(a < 0) or np.any(a >= self.n_actions):
+                raise ValueError(f"action: expected integers in [0, {self.n_actions}), got {action!r}")
+            return a
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action: expected a float array of shape ({self.action_dim},), got {action!r}") from None
+        if a.size != n * self.action_dim:
+            raise ValueError(f"action: expected shape ({self.action_dim},) per env, got {np.shape(action)}")
+        a = a.reshape(n, self.action_dim)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action: expected finite values in [-1, 1], got {action!r}")
+        if np.any(np.abs(a) > 1.0 + 1e-6):
+            raise ValueError(f"action: expected values in [-1, 1] (the Box), got {action!r}")
+        return np.clip(a, -1.0, 1.0)
+
+    def inputs(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
+        """Plant inputs of validated actions.
+
+        Returns (u (N, m) or (N, S, m), fractions or None, duty (N, 3) or None,
+        period-average input (N, m)).
+        """
+        n = a.shape[0]
+        if self.task.is_abstract:
+            u = (a - 1.0) * self.u_max if self.actuation == "finite" else a * self.u_max
+            return u, None, None, u
+        if self.actuation == "finite":
+            u = self.v_dc * inv.VECTORS[a[:, 0].astype(np.int64)]
+            return u, None, None, u
+        v_ref = a * (2.0 * self.v_dc / 3.0)
+        duty = inv.svm_duty_cycles(v_ref, self.v_dc)
+        mean = inv.duty_voltage(duty, self.v_dc)
+        if self.pwm == "average":
+            return mean, None, duty, mean
+        frac, seg = inv.pwm_segments(duty, self.v_dc)
+        del n
+        return seg, frac, duty, mean
+
+    def load_now(self, batch: Batch) -> np.ndarray:
+        """Load torque over the coming period [N m]: base/step plus friction at the current speed."""
+        d = np.where(batch.t >= batch.step_time - 1e-12, batch.step_to, batch.load)
+        if self._friction_index is not None:
+            d = d + self.friction * np.sign(batch.x[:, self._friction_index])
+        return d
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, batch: Batch, a: np.ndarray, rng: np.random.Generator | None = None) -> dict:
+        """Advance every row by one period with validated actions ``a``; updates ``batch``.
+
+        Returns a dict of arrays: obs, reward, terminated, blowup, tripped (index of the
+        limit that tripped or −1), applied (the applied action), u (period-average input),
+        duty (or None), load (the load over the period).
+        """
+        if self.delay:
+            applied = batch.pending
+            batch.pending = a.copy()
+        else:
+            applied = a
+        u, frac, duty, mean = self.inputs(applied)
+        d = self.load_now(batch)
+        x_new = self.plant.integrate(batch.x, u, d, self.kernel, self.h, self.substeps, frac)
+        blowup = ~np.all(np.isfinite(x_new), axis=1)
+        if np.any(blowup):
+            x_new[blowup] = np.nan_to_num(x_new[blowup], nan=0.0, posinf=1e300, neginf=-1e300)
+        batch.x = x_new
+        batch.t = batch.t + self.h
+        batch.steps = batch.steps + 1
+        sig = self.task.signals(batch.x, self.params)
+        tripped = np.full(batch.x.shape[0], -1)
+        for k, (name, trip) in enumerate(self._limits):
+            tripped = np.where((tripped < 0) & (np.abs(sig[name]) > trip), k, tripped)
+        terminated = blowup | (tripped >= 0)
+        reward = self.reward(batch, sig, terminated)
+        obs = self.observe(batch, sig, rng)
+        return {"obs": obs, "reward": reward, "terminated": terminated, "blowup": blowup,
+                "tripped": tripped, "applied": applied, "u": mean, "duty": duty, "load": d}
+
+    def errors(self, batch: Batch, sig: dict) -> np.ndarray:
+        """(N, r) control errors signal − reference, SI."""
+        return np.stack([sig[self.task.controlled[n].signal] - batch.ref[:, j]
+                         for j, n in enumerate(self.ref_names)], axis=1)
+
+    def in_band(self, batch: Batch, sig: dict) -> np.ndarray:
+        return np.all(np.abs(self.errors(batch, sig)) <= batch.band, axis=1)
+
+    def reward(self, batch: Batch, sig: dict, terminated: np.ndarray) -> np.ndarray:
+        """Reward per row; see the env docstring's Rewards section."""
+        if self.reward_kind == "tracking":
+            scales = np.array([self.task.controlled[n].scale for n in self.ref_names])
+            r = -np.mean(np.abs(self.errors(batch, sig)) / scales, axis=1)
+        else:
+            r = -(~self.in_band(batch, sig)).astype(np.float64)
+        for name, soft in self._limit_soft:
+            r = r - self.limit_penalty * np.maximum(np.abs(sig[name]) / soft - 1.0, 0.0)
+        remaining = np.maximum(self.max_episode_steps - batch.steps, 0)
+        r = np.where(terminated, r - remaining, r)
+        return np.nan_to_num(r, nan=-1e6, posinf=-1e6, neginf=-1e6)
+
+    def observe(self, batch: Batch, sig: dict | None = None, rng: np.random.Generator | None = None) -> np.ndarray:
+        """(N, k) float32 normalised observation, inside the declared bounds."""
+        if sig is None:
+            sig = self.task.signals(batch.x, self.params)
+        if self.observation == "measured":
+            theta = sig["theta"]
+            q = np.floor(theta / self._encoder_step) * self._encoder_step
+            sig = dict(sig, cos_theta=np.cos(q), sin_theta=np.sin(q), theta_encoder=q)
+            if self.current_noise > 0 and rng is not None:
+                noise = rng.normal(0.0, self.current_noise, size=(batch.x.shape[0], 2))
+                sig = dict(sig, i_alpha=sig["i_alpha"] + noise[:, 0], i_beta=sig["i_beta"] + noise[:, 1])
+        cols = []
+        load = None
+        for o in self.obs_spec:
+            if o.source.startswith("ref:"):
+                cols.append(batch.ref[:, self._ref_index[o.source[4:]]])
+            elif o.source == "load":
+                if load is None:
+                    load = self.load_now(batch)
+                cols.append(load)
+            else:
+                cols.append(sig[o.source])
+        obs = np.stack(cols, axis=1) / self.obs_scale
+        obs = np.nan_to_num(obs, nan=0.0, posinf=1e3, neginf=-1e3)
+        return np.clip(obs, -self.obs_bound, self.obs_bound).astype(np.float32)
+
+    # ------------------------------------------------------------------ helpers for policies
+    def decode_observation(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Observation (k,) or (N, k) → dict of SI values keyed by observation name."""
+        o = np.asarray(obs, dtype=np.float64) * self.obs_scale
+        return {name: o[..., j] for j, name in enumerate(self.observation_names)}

@@ -1,0 +1,188 @@
+"""The Gymnasium environment: one class over the task table, a thin subclass per id.
+
+Each registered id (``qtoc/PMSMSpeed-v0`` …) is a subclass of :class:`DriveEnv` whose
+docstring is generated from its :class:`~qtoc_envs.tasks.Task` row (Gymnasium's Markdown
+sections). The physics is the batch-of-one case of :class:`~qtoc_envs.core.DriveCore`.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .core import DriveCore
+from .tasks import TASKS, Task
+
+
+class DriveEnv(gym.Env):
+    """Base class; see the per-id subclasses for their documentation."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    task: Task
+
+    def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.core = DriveCore(self.task, **kwargs)
+        core = self.core
+        self.observation_names = core.observation_names
+        self.state_names = core.state_names
+        self.reference_names = core.ref_names
+        self.params = core.params
+        self.sampling_time = core.h
+        self.u_max = core.u_max
+        self.observation_space = spaces.Box(-core.obs_bound, core.obs_bound, dtype=np.float32)
+        if core.actuation == "finite":
+            self.action_space = spaces.Discrete(core.n_actions)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(core.action_dim,), dtype=np.float32)
+        self._batch = core.new_batch(1)
+        self._history: list[dict] = []
+        self._last_obs = np.zeros(len(self.observation_names), dtype=np.float32)
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        scenario = self.core.scenario_for(self.np_random, options)
+        self.core.reset_rows(self._batch, np.array([0]), [scenario])
+        obs = self.core.observe(self._batch, rng=self.np_random)[0]
+        self._last_obs = obs
+        info = self._info(None)
+        self._history = [self._record(info)] if self.render_mode else []
+        return obs, info
+
+    def step(self, action):
+        a = self.core.check_actions(action, 1)
+        out = self.core.step(self._batch, a, self.np_random)
+        obs = out["obs"][0]
+        self._last_obs = obs
+        info = self._info(out)
+        if self.render_mode:
+            self._history.append(self._record(info))
+        return obs, float(out["reward"][0]), bool(out["terminated"][0]), False, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .render import render_history
+        return render_history(self, self._history)
+
+    # ------------------------------------------------------------------ info
+    def _info(self, out: dict | None) -> dict:
+        b, core = self._batch, self.core
+        sig = core.task.signals(b.x, core.params)
+        info: dict[str, Any] = {
+            "state": {n: float(v) for n, v in zip(core.state_names, b.x[0])},
+            "reference": {n: float(v) for n, v in zip(core.ref_names, b.ref[0])},
+            "load": {core.load_name: float(core.load_now(b)[0])},
+            "time": float(b.t[0]),
+            "in_band": bool(core.in_band(b, sig)[0]),
+        }
+        if out is not None:
+            if core.task.is_abstract:
+                info["u"] = float(out["u"][0, 0])
+            else:
+                info["v_alpha"], info["v_beta"] = float(out["u"][0, 0]), float(out["u"][0, 1])
+            if core.actuation == "finite":
+                info["switching_state" if not core.task.is_abstract else "action_index"] = int(out["applied"][0, 0])
+            elif out["duty"] is not None:
+                info["duty_cycles"] = out["duty"][0].copy()
+            k = int(out["tripped"][0])
+            info["tripped"] = core.task.limits[k].signal if k >= 0 else None
+            info["numerical_blowup"] = bool(out["blowup"][0])
+        return info
+
+    def _record(self, info: dict) -> dict:
+        sig = self.core.task.signals(self._batch.x, self.core.params)
+        return {"time": info["time"], "signals": {k: float(v[0]) for k, v in sig.items()},
+                "reference": dict(info["reference"])}
+
+    # ------------------------------------------------------------------ for policies
+    def decode_observation(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Observation → dict of SI values keyed by ``observation_names``."""
+        return self.core.decode_observation(obs)
+
+
+# ----------------------------------------------------------------------------- documentation
+_ARGUMENTS = """\
+* `actuation`: `"finite"` (default) or `"continuous"`.
+* `observation`: `"full"` (default) or `"measured"` (drive envs).
+* `reward`: `"tracking"` (default) or `"time"`.
+* `sampling_time`: period h [s]; default 30.725 µs (finite) or 46.088 µs (continuous).
+* `v_dc`: dc-link voltage [V], default 565 V (the thesis gives none, DIGEST §14).
+* `pwm`: `"average"` (default) or `"switched"` (centre-aligned PWM segments, continuous drives).
+* `delay`: 0 (default) or 1, the one-sample computation delay (§3.2.2).
+* `load_torque` [N m], `load_step` (time [s], torque [N m]), `friction` [N m] (drives with mechanics).
+* `current_noise`: std [A] of Gaussian noise on the observed currents (measured mode).
+* `substeps`: RK4 sub-steps per period (default 1), `limit_penalty` (default 1.0).
+* `render_mode`: `None` or `"rgb_array"`.
+"""
+
+
+def _doc(task: Task) -> str:
+    full = ", ".join(f"`{o.name}` (/{o.scale:.4g})" for o in task.observe_full)
+    meas = ", ".join(f"`{o.name}`" for o in task.observe_measured) or "not available"
+    if task.is_abstract:
+        action = ("`Discrete(3)`: u ∈ {−û, 0, +û} (index 0, 1, 2) for `actuation=\"finite\"`; "
+                  "`Box(-1, 1, (1,))`: u/û for `\"continuous\"`. û = (√3/3)·v_dc (finite) or 0.9 of it.")
+    else:
+        action = ("`Discrete(8)`: the inverter switching state k = s_c s_b s_a (v_0 … v_7, DIGEST §2.1) held "
+                  "for the period (`actuation=\"finite\"`); or `Box(-1, 1, (2,))`: the αβ voltage reference "
+                  "divided by the hexagon vertex 2·v_dc/3, projected along its ray into the hexagon and "
+                  "applied through SVM (`\"continuous\"`).")
+    controlled = ", ".join(f"`{n}` (band max(2 % of the step, {c.band_floor:.3g}))" for n, c in task.controlled.items())
+    scen = "\n".join(f"* `{k}`: {s.description}" for k, s in task.scenarios.items())
+    limits = ", ".join(f"|{lim.signal}| > {lim.trip:.4g}" for lim in task.limits)
+    soft = ", ".join(f"|{lim.signal}| ≤ {lim.soft:.4g}" for lim in task.limits if lim.soft is not None)
+    return f"""{task.id}: {task.description} (thesis chapter {task.chapter}).
+
+## Description
+{task.description} Plant `{task.plant}` (see `qtoc_envs.physics.plants`); SI units, electrical
+angles and speeds. Controlled: {controlled}.
+
+## Action Space
+{action}
+
+## Observation Space
+A flat float32 `Box`; each element is a signal divided by its scale (in brackets), bounded by
+the declared bounds (`env.unwrapped.observation_names`).
+`observation="full"`: {full}.
+`observation="measured"`: {meas} (angle from a quadrature encoder, 5000 lines PMSM, 1024 IM).
+
+## Rewards
+`reward="tracking"`: −mean |error|/scale over the controlled quantities. `reward="time"`: −1 per step
+while any controlled error is outside its band. Both subtract `limit_penalty`·Σ max(0, |s|/limit − 1)
+for the operating limits ({soft or "none"}) and, on termination, the number of steps left.
+
+## Starting State
+`reset(options=...)` takes `state`, `reference` and `load` dicts (names as in `info`) and a
+`scenario`:
+{scen}
+
+Without a scenario: {task.random_description}.
+
+## Episode End
+Terminated when a trip limit is broken ({limits}) or the state is not finite
+(`info["numerical_blowup"]`); truncated after the registered `max_episode_steps`
+({task.episode_time * 1e3:g} ms at 30.725 µs).
+
+## Arguments
+{_ARGUMENTS}
+## Version History
+* v0: initial release.
+"""
+
+
+def _class_name(task: Task) -> str:
+    return task.id.split("/")[1].split("-")[0] + "Env"
+
+
+ENV_CLASSES: dict[str, type[DriveEnv]] = {}
+for _task in TASKS.values():
+    _cls = type(_class_name(_task), (DriveEnv,), {"task": _task, "__doc__": _doc(_task),
+                                                   "__module__": __name__})
+    globals()[_cls.__name__] = _cls
+    ENV_CLASSES[_task.id] = _cls

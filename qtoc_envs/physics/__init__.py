@@ -1,0 +1,1 @@
+"""Pure, batched physics: parameters, inverter, plant models and the integrator."""
