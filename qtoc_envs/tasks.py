@@ -81,6 +81,8 @@ class Task:
     episode_time: float                           # [s]
     has_load: bool = True
     description: str = ""
+    #: Operating limits and references a controller may know: T_max [N m], omega_max [rad/s], …
+    constants: dict = field(default_factory=dict)
     extras: dict = field(default_factory=dict)
 
     @property
@@ -148,7 +150,7 @@ PMSM_TORQUE = Task(
                                     "theta": _u(rng, -math.pi, math.pi)},
                                    {"T_e": _u(rng, -T_PT, T_PT)}),
     random_description="i = 0; ω ~ U(±2π·100) rad/s (held); θ ~ U(±π); T_e* ~ U(±10.24) N m",
-    episode_time=3e-3, has_load=False,
+    episode_time=3e-3, has_load=False, constants={"T_max": T_PT, "i_max": I_MAX},
     description="PMSM torque control with MTPA; the speed is held by the load machine.",
 )
 
@@ -171,7 +173,7 @@ PMSM_SPEED = Task(
                                    {"omega": _u(rng, -TWO_PI * 150, TWO_PI * 150)},
                                    _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
     random_description="i = 0; ω, ω* ~ U(±2π·150) rad/s; θ ~ U(±π); T_l ~ U(±2.4) N m",
-    episode_time=0.4,
+    episode_time=0.4, constants={"T_max": T_PS, "i_max": I_MAX},
     description="PMSM speed control; T_e limited to 9.58 N m.",
 )
 
@@ -196,7 +198,7 @@ PMSM_POSITION = Task(
                                    {"theta": _u(rng, -math.pi, math.pi)},
                                    _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
     random_description="i = 0, ω = 0; θ, θ* ~ U(±π) rad; T_l ~ U(±2.4) N m",
-    episode_time=0.2,
+    episode_time=0.2, constants={"T_max": T_PS, "i_max": I_MAX, "omega_max": P.OMEGA_MAX_POSITION},
     description="PMSM position control with |ω_r| ≤ 2π·120 rad/s and T_e ≤ 9.58 N m.",
 )
 
@@ -215,7 +217,7 @@ IM_FLUX = Task(
     sample=lambda rng, p: Scenario({"omega": _u(rng, -TWO_PI * 25, TWO_PI * 25)},
                                    {"psi": _u(rng, 0.3, 0.9), "T_e": _u(rng, -0.5 * T_IM, 0.5 * T_IM)}),
     random_description="i = ψ = 0; ω ~ U(±2π·25) rad/s (held); |ψ|* ~ U(0.3, 0.9) Wb; T_e* ~ U(±3) N m",
-    episode_time=0.1, has_load=False,
+    episode_time=0.1, has_load=False, constants={"T_max": T_IM, "i_max": I_MAX},
     description="Induction-motor rotor-flux and torque control; the speed is held.",
 )
 
@@ -246,7 +248,7 @@ IM_SPEED = Task(
                                    {"omega": _u(rng, -TWO_PI * 50, TWO_PI * 50), "psi": PSI_REF},
                                    _u(rng, -0.25 * T_IM, 0.25 * T_IM)),
     random_description="magnetised to 0.6 Wb; ω, ω* ~ U(±2π·50) rad/s; T_l ~ U(±1.5) N m",
-    episode_time=0.6,
+    episode_time=0.6, constants={"T_max": T_IM, "i_max": I_MAX, "psi_ref": PSI_REF},
     description="Induction-motor speed control with the rotor flux held at |ψ|*; T_e ≤ 6 N m.",
 )
 
@@ -266,7 +268,7 @@ TWO_MASS = Task(
     sample=lambda rng, p: Scenario({"theta_m": _u(rng, -math.pi, math.pi)},
                                    {"T_s": _u(rng, -7.0, 7.0)}),
     random_description="at rest, θ_m ~ U(±π); T_s* ~ U(±7) N m; no load",
-    episode_time=0.02,
+    episode_time=0.02, constants={"T_max": T_TM, "i_max": I_MAX},
     description="Shaft-torque control of a PMSM two-mass drive (elastic shaft, f_c = 52.6 Hz).",
 )
 

@@ -1,0 +1,19 @@
+"""Reference policies: the thesis controllers, FOC+PI, observers and solvers.
+
+Every policy answers ``predict(obs, deterministic=True) -> (action, None)`` like an SB3
+model and has ``reset()``. It acts on the observation and on what :class:`EnvModel`
+exposes (the model parameters, the sampling period, the limits), never on hidden
+simulator state.
+
+    >>> import gymnasium as gym, qtoc_envs, baselines
+    >>> env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
+    >>> baselines.available(env)            # names that fit this env and actuation
+    >>> policy = baselines.make("sqtoc", env)
+"""
+from __future__ import annotations
+
+from .registry import EnvModel, Policy, available, make, register
+
+__all__ = ["EnvModel", "Policy", "available", "make", "register"]
+
+from . import simple  # noqa: E402,F401  (registers "zero" and "random")

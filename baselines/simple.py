@@ -1,0 +1,40 @@
+"""Trivial policies for every env: zero voltage and uniform random actions."""
+from __future__ import annotations
+
+import numpy as np
+
+from .registry import Policy, register
+
+
+class ZeroPolicy(Policy):
+    """Zero voltage: v_0 (finite drives), u = 0 (index 1, finite abstract), zeros (continuous)."""
+
+    name = "zero"
+
+    def act(self, obs):
+        if self.model.actuation == "finite":
+            return 1 if self.model.is_abstract else 0
+        return np.zeros(self.action_space.shape, dtype=np.float32)
+
+
+class RandomPolicy(Policy):
+    """Uniform random actions from the action space, seeded by ``seed``."""
+
+    name = "random"
+
+    def __init__(self, env, seed: int = 0) -> None:
+        super().__init__(env)
+        self._seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        self.action_space.seed(self._seed)
+
+    def act(self, obs):
+        return self.action_space.sample()
+
+
+register("zero", ZeroPolicy, description="zero voltage (v_0 or u = 0)")
+register("random", RandomPolicy, observations=("full", "measured"),
+         description="uniform random actions (seeded)")
+register("zero", ZeroPolicy, observations=("measured",), description="zero voltage (v_0 or u = 0)")
