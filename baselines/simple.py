@@ -34,7 +34,6 @@ class RandomPolicy(Policy):
         return self.action_space.sample()
 
 
-register("zero", ZeroPolicy, description="zero voltage (v_0 or u = 0)")
+register("zero", ZeroPolicy, observations=("full", "measured"), description="zero voltage (v_0 or u = 0)")
 register("random", RandomPolicy, observations=("full", "measured"),
          description="uniform random actions (seeded)")
-register("zero", ZeroPolicy, observations=("measured",), description="zero voltage (v_0 or u = 0)")
