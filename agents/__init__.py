@@ -1,0 +1,1 @@
+"""SB3 training and evaluation on the qtoc environments (``python -m agents.train``)."""
