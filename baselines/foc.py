@@ -11,7 +11,7 @@ The PI pieces are plant-agnostic (the IM controllers reuse them). The PMSM curre
 * decoupling feed-forward ``v_d += −ω L_q i_q``, ``v_q += ω(L_d i_d + ψ_m)`` (§3.1, the
   signs of the corrected (2.28));
 * the dq voltage limited to |v| ≤ û (circle of the SVM schemes, (6.5)), the PIs' integrators
-  tracking the limited output (anti-windup).
+  clamped while the limit is active (anti-windup).
 
 Angles and speeds are electrical (rad, rad/s).
 """
@@ -23,10 +23,10 @@ import numpy as np
 
 
 class PI:
-    """Discrete PI ``u = ff + K_p e + I`` with back-calculation anti-windup.
+    """Discrete PI ``u = ff + K_p e + I`` with conditional-integration anti-windup.
 
-    The integrator advances by ``K_i h e`` and, when the applied output differs from the
-    unlimited one (saturation), is moved by that difference so that it never winds up.
+    The integrator advances by ``K_i h e`` except while the output is limited and the
+    error would drive it further into the limit (clamping), so it never winds up.
 
     Args:
         kp: proportional gain. ki: integral gain [1/s × kp's units]. h: period [s].
@@ -53,7 +53,9 @@ class PI:
 
     def update(self, error: float, applied: float, ff: float = 0.0) -> None:
         """Advance the integrator, given the output actually applied (after any limit)."""
-        self.integral += self.ki * self.h * error + (applied - self.output(error, ff))
+        excess = self.output(error, ff) - applied
+        if excess == 0.0 or excess * error < 0.0:
+            self.integral += self.ki * self.h * error
 
     def step(self, error: float, ff: float = 0.0) -> float:
         """Output clipped to ±limit, integrator advanced with anti-windup."""
