@@ -1,0 +1,155 @@
+"""Induction-motor state observer for measured mode: the App. B current model and the
+encoder speed.
+
+The current-model rotor-flux observer (App. B, (B.1)–(B.5); DIGEST §12) integrates
+
+    τ_r dψ̂⃗_r/dt + ψ̂⃗_r = L_m i⃗_s + J ω_r τ_r ψ̂⃗_r            (B.1) = (2.44)
+
+from the measured stator currents and the rotor speed. The thesis discretises it with the
+Euler rule of §2.4 ((B.2) "implemented using the discrete version of (B.1)").
+
+Discretisation (a finding, tested in ``tests/test_flux_observer.py``): the literal
+forward-Euler step in the stationary frame,
+``ψ̂[n+1] = ψ̂[n] + (h/τ_r)((J ω τ_r − I) ψ̂[n] + L_m i⃗[n])``, integrates the rotation
+``J ω ψ̂`` with the growth factor √(1 + (ωh)²) per step. At h = 46.088 µs and ω = 2π·50 rad/s
+that growth ((ωh)²/2 ≈ 1.0e-4 per step) is half the decay h/τ_r ≈ 2.2e-4, and the steady-state
+estimate is 1.13 Wb for a true 0.6 Wb (1.46× at h = 30.725 µs). DIGEST §12 marks (B.1)–(B.5)
+[OK] as equations; the equations are right, the stationary-frame Euler is not usable at speed.
+The default (``rotation="exact"``) applies the same Euler step to the decay and the current
+input, i.e. in rotor coordinates where (B.1) has no rotation term, and turns the result by
+the measured rotor-angle increment Δθ = θ[n+1] − θ[n] (= ω h):
+
+    ψ̂[n+1] = T(Δθ) ((1 − h/τ_r) ψ̂[n] + (h/τ_r) L_m i⃗_s[n]).
+
+The speed therefore enters as the encoder angle difference, as in Fig 6.3's observer block.
+``rotation="euler"`` keeps the literal stationary-frame (B.2) for comparison.
+
+Then (B.3) θ̃_k = atan2(ψ̂_β, ψ̂_α) and (B.4)/(B.5) give dq quantities ([OCR] App. B's title
+says "stator flux"; it estimates the rotor flux).
+
+The speed for the controllers comes from the encoder angle differences (Fig 6.3:
+ω[k] ≈ (θ[k] − θ[k−1])/h). With the IM's 1024-line quadrature encoder one count is
+2π/4096 rad, i.e. 50 rad/s per count over one 30.725 µs period, so :class:`EncoderSpeed`
+differences over a window of M periods (a count is then 50/M rad/s) and adds the
+acceleration of the estimated torque over half the window, (p/J_m) T̂_e (M h/2), to
+remove the window's lag. The load torque is unknown in measured mode and taken as 0.
+Angles and speeds are electrical (rad, rad/s).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from qtoc_envs.physics.params import IMParams
+
+ROTATIONS = ("exact", "euler")
+
+
+class CurrentModelFluxObserver:
+    """App. B rotor-flux observer, one Euler period per :meth:`update`.
+
+    Args:
+        params: the IM parameters (Table 2.2 by default in the envs).
+        h: sampling period [s].
+        rotation: ``"exact"`` (rotor-frame Euler, rotation by Δθ; default) or ``"euler"``
+            (the literal stationary-frame (B.2); biased at speed, see the module docstring).
+    """
+
+    def __init__(self, params: IMParams, h: float, rotation: str = "exact") -> None:
+        if not isinstance(params, IMParams):
+            raise ValueError(f"params: expected IMParams, got {type(params).__name__}")
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
+        if rotation not in ROTATIONS:
+            raise ValueError(f"rotation: expected one of {ROTATIONS}, got {rotation!r}")
+        self.params = params
+        self.h = float(h)
+        self.rotation = rotation
+        self._a = self.h / params.tau_r
+        self.psi_alpha = 0.0
+        self.psi_beta = 0.0
+
+    def reset(self, psi_alpha: float = 0.0, psi_beta: float = 0.0) -> None:
+        """Set the estimate [Wb]."""
+        self.psi_alpha = float(psi_alpha)
+        self.psi_beta = float(psi_beta)
+
+    def reset_steady(self, i_alpha: float, i_beta: float) -> None:
+        """Start from the standstill steady state ψ̂ = L_m i⃗_s (exact for a machine at rest in
+        steady state, magnetised or not, and for a zero-slip start)."""
+        self.reset(self.params.L_m * i_alpha, self.params.L_m * i_beta)
+
+    def update(self, i_alpha: float, i_beta: float, dtheta: float) -> tuple[float, float]:
+        """Advance ψ̂ from sample n to n+1 with the current i⃗_s[n] [A] and the rotor-angle
+        increment Δθ = θ[n+1] − θ[n] = ω h [rad el.]; returns ψ̂[n+1] (α, β) [Wb]."""
+        a = self._a
+        fa, fb = self.psi_alpha, self.psi_beta
+        lm = self.params.L_m
+        if self.rotation == "exact":
+            qa = (1.0 - a) * fa + a * lm * i_alpha
+            qb = (1.0 - a) * fb + a * lm * i_beta
+            c, s = math.cos(dtheta), math.sin(dtheta)
+            self.psi_alpha, self.psi_beta = c * qa - s * qb, s * qa + c * qb
+        else:   # literal (B.2): ψ̂ += (h/τ_r)((Jωτ_r − I)ψ̂ + L_m i⃗), ω τ_r h/τ_r = Δθ
+            self.psi_alpha = fa + a * (lm * i_alpha - fa) - dtheta * fb
+            self.psi_beta = fb + a * (lm * i_beta - fb) + dtheta * fa
+        return self.psi_alpha, self.psi_beta
+
+    @property
+    def angle(self) -> float:
+        """θ̃_k = atan2(ψ̂_β, ψ̂_α) (B.3) [rad el.]."""
+        return math.atan2(self.psi_beta, self.psi_alpha)
+
+    @property
+    def magnitude(self) -> float:
+        """|ψ̂⃗_r| [Wb]."""
+        return math.hypot(self.psi_alpha, self.psi_beta)
+
+    def to_dq(self, x_alpha: float, x_beta: float) -> tuple[float, float]:
+        """(B.4)/(B.5): T(θ̃_k)ᵀ x⃗, for currents or voltages."""
+        th = self.angle
+        c, s = math.cos(th), math.sin(th)
+        return c * x_alpha + s * x_beta, -s * x_alpha + c * x_beta
+
+
+class EncoderSpeed:
+    """Rotor angle and speed from quantised encoder cos/sin θ (electrical).
+
+    ``omega`` is the angle difference over the last ``window`` periods divided by the
+    window's duration, plus ``accel · window·h/2`` (the lag of a difference quotient under
+    constant acceleration) when an acceleration estimate [rad/s²] is given.
+    """
+
+    def __init__(self, h: float, window: int = 32) -> None:
+        if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+            raise ValueError(f"window: expected a positive integer number of periods, got {window!r}")
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
+        self.h = float(h)
+        self.window = window
+        self.reset()
+
+    def reset(self) -> None:
+        self.theta = None              # unwrapped angle [rad]
+        self.dtheta = 0.0              # last increment [rad]
+        self._hist: deque[float] = deque(maxlen=self.window + 1)
+
+    def update(self, cos_theta: float, sin_theta: float) -> float:
+        """Take the new sample; returns the unwrapped angle [rad el.]."""
+        raw = math.atan2(sin_theta, cos_theta)
+        if self.theta is None:
+            self.theta = raw
+            self.dtheta = 0.0
+        else:
+            d = (raw - self.theta + math.pi) % (2.0 * math.pi) - math.pi
+            self.theta += d
+            self.dtheta = d
+        self._hist.append(self.theta)
+        return self.theta
+
+    def omega(self, accel: float = 0.0) -> float:
+        """Speed estimate [rad/s el.]; ``accel`` [rad/s²] compensates the window lag."""
+        n = len(self._hist) - 1
+        if n < 1:
+            return 0.0
+        return (self._hist[-1] - self._hist[0]) / (n * self.h) + accel * n * self.h / 2.0

@@ -1,0 +1,384 @@
+"""Induction-motor reference controllers: torque + flux (chapter 6) and speed + flux (chapter 8).
+
+Every controller works in the rotor-flux frame: θ_k = atan2(ψ_β, ψ_α) (B.3),
+``i̊ = T(θ_k)ᵀ i⃗`` (B.4). In that frame ψ_q = 0, ψ_d = |ψ⃗_r|, ``T_e = (3pk_r/2) ψ_d i_q``
+(2.55). The predictive model is the Euler discretisation of (2.56)
+(:mod:`baselines.predict_im`): a candidate voltage v⃗ moves the next current by
+(h/(σL_s)) v⃗; the predicted currents are rotated into the frame of the predicted flux
+ψ⃗[n+1]. Electrical angles and speeds (rad, rad/s) throughout; p = 1 for Table 2.2.
+
+State: ``observation="full"`` gives i⃗, ψ⃗_r and ω; ``"measured"`` gives i⃗ and the encoder
+cos/sin θ, and the controllers run the App. B current-model flux observer with the speed
+from encoder angle differences (:mod:`baselines.flux_observer`), started from the
+standstill steady state ψ̂ = L_m i⃗[0]. Delay (§3.2.2): with ``delay=1`` the state is first
+advanced by the Euler model with the already committed voltage.
+
+Controllers (DIGEST §6, §8; errata cited where used):
+
+* :class:`IMFluxFSMPC` — FS-MPC torque + flux, cost (6.16)–(6.22):
+  ``F_c = e_Te² + λ² |ẽ_ψ + sgn(e_id) τ e_id²|`` with e_Te (6.17), e_ψ (6.18), e_id (6.19);
+  ẽ_ψ = clip(e_ψ, ě, ê) as (5.16) with the corrected limits (erratum 13) for
+  x̂_0 = î_d = 10 A (6.20) and "d" = i_d* = |ψ|*/L_m: ``ê = τ(î_d + i_d*)²``,
+  ``ě = −τ(î_d − i_d*)²``; τ (6.21) = σL_s / (2(τ_r/L_m)(√3/3)v_dc);
+  **λ = (3pk_r/2)|ψ|*/√τ** (erratum 17: the printed /τ is dimensionally inconsistent).
+* :class:`IMFluxSQTOC` — SQTOC (§5.2) on the flux DI (6.14) (u = v_d, x_0 = i_d, τ_0 = σL_s,
+  x_1 = ψ_d, τ_1 = τ_r/L_m, target (6.6) (|ψ|*/L_m, |ψ|*)) gives i_d*; CS-MPC (4.12)–(4.15)
+  with (6.23) ``g = [(3pk_r/2)|ψ|* i_q − T_e*, i_d − i_d*]``. The thesis ran Figs 6.7/6.8 at
+  h = 61.5 µs; the env's continuous default is 46.088 µs (DIGEST §1.4), pass
+  ``sampling_time=61.5e-6`` to reproduce the thesis's period.
+* :class:`IMFOC` — FOC (§3.1, Fig 3.2): PI flux loop → i_d*, PI current loops in the flux
+  frame with decoupling feed-forward from (6.1)/(8.1), circular voltage limit û_CS, SVM.
+* :class:`IMSpeedFSMPC` — FS-MPC speed + flux, cost (8.10):
+  ``F_c = ((1/τ_ω)ẽ_ω + sgn(e_Te)e_Te²)² + λ²((1/τ_ψ)ẽ_ψ + sgn(e_id)e_id²)²`` with τ_ψ, τ_ω
+  (8.15), T̂_e = 6 N m and î_d = 10 A (8.16), **λ = ((3pk_r/2)|ψ|*)²** (8.17); ẽ_ω, ẽ_ψ clipped
+  with the corrected (5.13)/(5.14) (erratum 13), d = T_l for the speed. ω[n+1] is the N = 2
+  Taylor step (2.58) (``baselines.predict.speed_next``), the torque entering the speed
+  prediction is the physical (2.57) one.
+* :class:`IMSpeedSQTOC` — (8.18): SQTOC speed → T_e* (DI (8.8): u = v_q, x_0 = T_e,
+  τ_0 = 2σL_s/(3pk_r|ψ|*), x_1 = ω_r, τ_1 = J_m/p), SQTOC flux → i_d*, and the CS-MPC of
+  (6.23).
+* :class:`IMSpeedPI` — Fig 6.5: PI speed (pole placement for 1/((J_m/p) s), ω_n = 2π·10 rad/s,
+  ξ = 1/√2, anti-windup, output limited to ±T̂_e) over the torque/flux controller: the FS-MPC
+  (6.16) for finite actuation, SQTOC flux + CS-MPC (6.23) for continuous.
+
+Current limit: FS-MPC skips candidates whose predicted |i⃗[n+1]| exceeds î (if any candidate
+is feasible); the continuous controllers give the flux priority, ``|i_q*| ≤ √(î² − i_d*²)``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
+
+from .csmpc import cs_mpc_voltage, voltage_to_action
+from .flux_observer import CurrentModelFluxObserver, EncoderSpeed
+from .foc import PI, limit_vector, pi_current_gains, pi_pole_placement
+from .fsmpc import argmin_feasible
+from .predict import candidate_voltages, speed_next
+from .predict_im import IM_PLANTS, IMEulerModel
+from .registry import Policy, register
+from .sqtoc import sqtoc_di
+
+IM_FLUX = "qtoc/IMFlux-v0"
+IM_SPEED = "qtoc/IMSpeed-v0"
+
+
+def torque_constant(m, psi_ref: float) -> float:
+    """(3pk_r/2)|ψ|* [N m/A]: T_e per ampere of i_q at the reference flux ((6.17), (8.10))."""
+    return 1.5 * m.p * m.k_r * psi_ref
+
+
+def flux_dq(i_alpha, i_beta, psi_alpha: float, psi_beta: float):
+    """(B.3)–(B.4): (i_d, i_q) in the frame of ψ⃗ and ψ_d = |ψ⃗| (arrays or floats)."""
+    th = math.atan2(psi_beta, psi_alpha)
+    c, s = math.cos(th), math.sin(th)
+    return c * i_alpha + s * i_beta, -s * i_alpha + c * i_beta, math.hypot(psi_alpha, psi_beta)
+
+
+def clipped_switching_term(e1, e0, tau: float, x0_max: float, d: float):
+    """``ẽ_1 + sgn(e_0) τ e_0²`` of (5.15)–(5.16): the distance to the switching curve (5.8),
+    with ẽ_1 = clip(e_1, −τ(x̂_0 − d)², τ(x̂_0 + d)²) (corrected (5.13)/(5.14), erratum 13)."""
+    e1c = np.clip(e1, -tau * (x0_max - d) ** 2, tau * (x0_max + d) ** 2)
+    return e1c + np.sign(e0) * tau * e0 * e0
+
+
+class IMPolicy(Policy):
+    """Shared front end of the IM controllers: state (observed or observed), delay, actions.
+
+    Args:
+        env: an IMFlux/IMSpeed env (``gym.make``, wrappers allowed).
+        speed_window: encoder difference window M [periods] (measured mode).
+        observer_rotation: ``"exact"`` or ``"euler"`` (:class:`CurrentModelFluxObserver`).
+    """
+
+    def __init__(self, env, speed_window: int = 32, observer_rotation: str = "exact") -> None:
+        super().__init__(env)
+        md = self.model
+        if md.plant not in IM_PLANTS:
+            raise ValueError(f"env: {type(self).__name__} controls the induction-motor envs "
+                             f"({IM_FLUX}, {IM_SPEED}); got {md.env_id}")
+        self.m = md.params
+        self.pred = IMEulerModel(md.params, md.h, md.plant)
+        self.volts = candidate_voltages(md.v_dc)
+        self.i_max = float(md.constants["i_max"])
+        self.T_max = float(md.constants["T_max"])
+        self._col = {n: j for j, n in enumerate(md.observation_names)}
+        self._held = md.plant == "im_held"
+        self.observer = self.encoder = None
+        if md.observation == "measured":
+            self.observer = CurrentModelFluxObserver(md.params, md.h, observer_rotation)
+            self.encoder = EncoderSpeed(md.h, speed_window)
+        self.reset()
+
+    def reset(self) -> None:
+        self._v_pending = (0.0, 0.0)
+        self._i_prev = None
+        if self.observer is not None:
+            self.observer.reset()
+            self.encoder.reset()
+
+    # ------------------------------------------------------------------ state
+    def _get(self, o: np.ndarray, name: str, default: float = 0.0) -> float:
+        j = self._col.get(name)
+        return default if j is None else float(o[j])
+
+    def _state(self, o: np.ndarray) -> tuple[float, float, float, float, float]:
+        """(i_α, i_β, ψ_α, ψ_β, ω) at sample n: observed, or from the App. B observer."""
+        c = self._col
+        ia, ib = float(o[c["i_alpha"]]), float(o[c["i_beta"]])
+        if self.observer is None:
+            return ia, ib, float(o[c["psi_alpha"]]), float(o[c["psi_beta"]]), float(o[c["omega"]])
+        obs_, enc = self.observer, self.encoder
+        enc.update(float(o[c["cos_theta"]]), float(o[c["sin_theta"]]))
+        if self._i_prev is None:
+            obs_.reset_steady(ia, ib)
+        else:
+            obs_.update(self._i_prev[0], self._i_prev[1], enc.dtheta)
+        self._i_prev = (ia, ib)
+        fa, fb = obs_.psi_alpha, obs_.psi_beta
+        m = self.m
+        accel = 0.0 if self._held else m.p / m.J_m * 1.5 * m.p * m.k_r * (fa * ib - fb * ia)
+        return ia, ib, fa, fb, enc.omega(accel)
+
+    def act(self, obs: np.ndarray):
+        o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
+        x = self._state(o)
+        T_l = self._get(o, "T_l")
+        if self.model.delay:
+            x = self.pred.step(*x, *self._v_pending, T_l)
+        action, v = self._decide(x, o, T_l)
+        self._v_pending = v
+        return action
+
+    def _decide(self, x, o: np.ndarray, T_l: float):
+        """(action, the αβ voltage [V] it applies) for the state x."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ shared pieces
+    def _candidates(self, x, T_l: float):
+        """Euler predictions for v_0 … v_6: i_α, i_β (7,), i_d, i_q (7,) in the predicted flux
+        frame, ψ_d[n+1] and ω[n+1] (free, N = 1)."""
+        ia0, ib0, fa1, fb1, w1 = self.pred.free(*x, T_l)
+        b = self.pred.b
+        ia = ia0 + b * self.volts[:, 0]
+        ib = ib0 + b * self.volts[:, 1]
+        i_d, i_q, psi_d = flux_dq(ia, ib, fa1, fb1)
+        return ia, ib, i_d, i_q, psi_d, w1
+
+    def _fs_choice(self, cost: np.ndarray, ia: np.ndarray, ib: np.ndarray):
+        """Fig 3.4's arg-min over the candidates that keep |i⃗[n+1]| ≤ î."""
+        k = argmin_feasible(cost, ia * ia + ib * ib <= self.i_max * self.i_max)
+        return k, (float(self.volts[k, 0]), float(self.volts[k, 1]))
+
+
+class _TorqueFluxFS(IMPolicy):
+    """The FS-MPC torque + flux cost (6.16)–(6.22) for a torque reference ``_torque_ref``."""
+
+    def _torque_flux_fs(self, x, T_ref: float, psi_ref: float, T_l: float):
+        m = self.m
+        ia, ib, i_d, i_q, psi_d, _ = self._candidates(x, T_l)
+        fdi = DIParams.from_im_flux(m, "finite")       # (6.14), û = (√3/3)v_dc (6.4)
+        tau = fdi.tau                                   # (6.21)
+        id_ref = psi_ref / m.L_m
+        kt = torque_constant(m, psi_ref)
+        lam2 = kt * kt / tau                            # λ² with λ = (3pk_r/2)|ψ|*/√τ (erratum 17)
+        e_te = kt * i_q - T_ref                         # (6.17)
+        sw = clipped_switching_term(psi_d - psi_ref, i_d - id_ref, tau, self.i_max, id_ref)
+        cost = e_te * e_te + lam2 * np.abs(sw)          # (6.16)
+        return self._fs_choice(cost, ia, ib)
+
+
+class _TorqueFluxCS(IMPolicy):
+    """SQTOC flux → i_d*, then the CS-MPC of (6.23), for a torque reference."""
+
+    def __init__(self, env, **kwargs) -> None:
+        super().__init__(env, **kwargs)
+        self._flux_di = DIParams.from_im_flux(self.m, self.model.actuation)
+        self._u_cs = self.model.u_max if self.model.actuation == "continuous" else \
+            SVM_MARGIN * u_max_of(self.model.v_dc, "finite")
+
+    def _references(self, x, T_ref: float, psi_ref: float) -> tuple[float, float]:
+        """(i_d*, T_e*) for n+1: SQTOC (5.19)–(5.27) on the flux DI, flux priority on î."""
+        m, di = self.m, self._flux_di
+        i_d, _, psi_d = flux_dq(x[0], x[1], x[2], x[3])
+        id_ref = sqtoc_di(i_d, psi_d, psi_ref, psi_ref / m.L_m, di.tau0, di.tau1, di.u_max,
+                          self.i_max, self.model.h).x0_ref
+        kt = torque_constant(m, psi_ref)
+        iq_max = math.sqrt(max(self.i_max ** 2 - id_ref ** 2, 0.0))
+        T_ref = min(max(T_ref, -kt * iq_max), kt * iq_max)
+        return id_ref, T_ref
+
+    def _torque_flux_cs(self, x, T_ref: float, psi_ref: float, T_l: float):
+        id_ref, T_ref = self._references(x, T_ref, psi_ref)
+        _, _, i_d, i_q, _, _ = self._candidates(x, T_l)
+        kt = torque_constant(self.m, psi_ref)
+        e = np.empty((7, 2))
+        e[:, 0] = kt * i_q - T_ref                      # (6.23)
+        e[:, 1] = i_d - id_ref
+        v = cs_mpc_voltage(e, self.volts, self._u_cs)   # (4.12)–(4.15)
+        return voltage_to_action(v, self.model.v_dc), (float(v[0]), float(v[1]))
+
+
+# ----------------------------------------------------------------------------- IMFlux
+class IMFluxFSMPC(_TorqueFluxFS):
+    """FS-MPC torque + flux control (6.16)–(6.22), Fig 6.4 (see the module docstring)."""
+
+    name = "fs_mpc"
+
+    def _decide(self, x, o, T_l):
+        return self._torque_flux_fs(x, self._get(o, "T_e_ref"), self._get(o, "psi_ref"), T_l)
+
+
+class IMFluxSQTOC(_TorqueFluxCS):
+    """SQTOC flux + CS-MPC torque/flux control (6.23), Fig 6.7 (see the module docstring)."""
+
+    name = "sqtoc"
+
+    def _decide(self, x, o, T_l):
+        return self._torque_flux_cs(x, self._get(o, "T_e_ref"), self._get(o, "psi_ref"), T_l)
+
+
+class IMFOC(IMPolicy):
+    """Field-oriented control of flux and torque (§3.1, Fig 3.2).
+
+    Flux PI |ψ|* − ψ_d → i_d* (±î_d, anti-windup), tuned by pole–zero cancellation of
+    ψ_d/i_d = L_m/(τ_r s + 1) (3.5) to bandwidth ``flux_bandwidth``, with the magnetising
+    current |ψ|*/L_m as feed-forward (without it the integrator leaves the i_d limit empty
+    and charges through the cancelled τ_r = 207 ms mode); i_q* = T_e*/((3pk_r/2)|ψ|*),
+    limited to √(î² − i_d*²); current PIs for (1/r_σ)/(τ_σ s + 1) (3.3)–(3.4) at bandwidth
+    ``current_bandwidth`` with the decoupling feed-forward of (6.1)/(8.1):
+    ``v_d += −σL_s ω_k i_q − (k_r/τ_r) ψ_d``, ``v_q += σL_s ω_k i_d + k_r ω_r ψ_d``,
+    ω_k = ω_r + L_m i_q/(τ_r ψ_d) (2.54); |v| ≤ û_CS (6.5), then SVM.
+
+    Args:
+        current_bandwidth [rad/s] (default 2π·300), flux_bandwidth [rad/s] (default 2π·20).
+    """
+
+    name = "foc"
+
+    def __init__(self, env, current_bandwidth: float = 2 * math.pi * 300,
+                 flux_bandwidth: float = 2 * math.pi * 20, **kwargs) -> None:
+        super().__init__(env, **kwargs)
+        m, h = self.m, self.model.h
+        self.pi_flux = PI(*pi_current_gains(m.tau_r / m.L_m, 1.0 / m.L_m, flux_bandwidth), h, self.i_max)
+        self.pi_d = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, current_bandwidth), h)
+        self.pi_q = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, current_bandwidth), h)
+        self.v_max = SVM_MARGIN * u_max_of(self.model.v_dc, "finite")
+
+    def reset(self) -> None:
+        super().reset()
+        for name in ("pi_flux", "pi_d", "pi_q"):
+            if hasattr(self, name):
+                getattr(self, name).reset()
+
+    def _decide(self, x, o, T_l):
+        m = self.m
+        psi_ref, T_ref = self._get(o, "psi_ref"), self._get(o, "T_e_ref")
+        ia, ib, fa, fb, w = x
+        th = math.atan2(fb, fa)
+        c, s = math.cos(th), math.sin(th)
+        i_d, i_q = c * ia + s * ib, -s * ia + c * ib
+        psi_d = math.hypot(fa, fb)
+        id_ref = self.pi_flux.step(psi_ref - psi_d, psi_ref / m.L_m)
+        kt = torque_constant(m, psi_ref) if psi_ref > 0 else 1.0
+        iq_max = math.sqrt(max(self.i_max ** 2 - id_ref ** 2, 0.0))
+        iq_ref = min(max(T_ref / kt, -iq_max), iq_max)
+        w_k = w + m.L_m * i_q / (m.tau_r * max(psi_d, 0.05 * max(psi_ref, 1e-3)))
+        sls = m.sigma * m.L_s
+        ff_d = -sls * w_k * i_q - m.k_r / m.tau_r * psi_d
+        ff_q = sls * w_k * i_d + m.k_r * w * psi_d
+        e_d, e_q = id_ref - i_d, iq_ref - i_q
+        v_d, v_q = limit_vector(self.pi_d.output(e_d, ff_d), self.pi_q.output(e_q, ff_q), self.v_max)
+        self.pi_d.update(e_d, v_d, ff_d)
+        self.pi_q.update(e_q, v_q, ff_q)
+        va, vb = c * v_d - s * v_q, s * v_d + c * v_q
+        return voltage_to_action(np.array([va, vb]), self.model.v_dc), (va, vb)
+
+
+# ----------------------------------------------------------------------------- IMSpeed
+class IMSpeedFSMPC(IMPolicy):
+    """FS-MPC speed + flux control, cost (8.10) with (8.15)–(8.17), Fig 8.3 (module docstring)."""
+
+    name = "fs_mpc"
+
+    def _decide(self, x, o, T_l):
+        m = self.m
+        psi_ref, w_ref = self._get(o, "psi_ref"), self._get(o, "omega_ref")
+        ia, ib, i_d, i_q, psi_d, _ = self._candidates(x, T_l)
+        fdi = DIParams.from_im_flux(m, "finite")                       # τ_ψ (8.15)
+        sdi = DIParams.from_im_speed(m, psi_ref, self.T_max, "finite")  # τ_ω (8.15)
+        kt = torque_constant(m, psi_ref)
+        lam2 = kt ** 4                                                  # λ = (kt)² (8.17)
+        te_now = 1.5 * m.p * m.k_r * (x[2] * x[1] - x[3] * x[0])        # (2.57)
+        te_next = kt * i_q * (psi_d / psi_ref if psi_ref > 0 else 0.0)  # (2.55) on the prediction
+        w_next = speed_next(x[4], te_now, te_next, T_l, m.p, m.J_m, self.model.h)
+        e_te = kt * i_q - T_l
+        sw_w = clipped_switching_term(w_next - w_ref, e_te, sdi.tau, self.T_max, T_l) / sdi.tau
+        id_ref = psi_ref / m.L_m
+        sw_f = clipped_switching_term(psi_d - psi_ref, i_d - id_ref, fdi.tau, self.i_max, id_ref) / fdi.tau
+        cost = sw_w * sw_w + lam2 * sw_f * sw_f                        # (8.10)
+        return self._fs_choice(cost, ia, ib)
+
+
+class IMSpeedSQTOC(_TorqueFluxCS):
+    """Two SQTOCs (speed → T_e*, flux → i_d*) + CS-MPC (8.18), Fig 8.6 (module docstring)."""
+
+    name = "sqtoc"
+
+    def _decide(self, x, o, T_l):
+        m = self.m
+        psi_ref, w_ref = self._get(o, "psi_ref"), self._get(o, "omega_ref")
+        sdi = DIParams.from_im_speed(m, psi_ref, self.T_max, self.model.actuation)   # (8.8)
+        _, i_q, _ = flux_dq(x[0], x[1], x[2], x[3])
+        T_ref = sqtoc_di(torque_constant(m, psi_ref) * i_q, x[4], w_ref, T_l, sdi.tau0, sdi.tau1,
+                         sdi.u_max, self.T_max, self.model.h).x0_ref
+        return self._torque_flux_cs(x, T_ref, psi_ref, T_l)
+
+
+class IMSpeedPI(_TorqueFluxFS, _TorqueFluxCS):
+    """PI speed control over the torque/flux controller (Fig 6.5; module docstring).
+
+    Args:
+        omega_n [rad/s] (default 2π·10), zeta (default 1/√2): the speed loop's poles for
+        the plant 1/((J_m/p) s).
+    """
+
+    name = "pi_cs_mpc"
+
+    def __init__(self, env, omega_n: float = 2 * math.pi * 10, zeta: float = 1 / math.sqrt(2),
+                 **kwargs) -> None:
+        super().__init__(env, **kwargs)
+        m = self.m
+        self.name = "pi_fs_mpc" if self.model.actuation == "finite" else "pi_cs_mpc"
+        self.pi_speed = PI(*pi_pole_placement(m.J_m / m.p, omega_n, zeta), self.model.h, self.T_max)
+
+    def reset(self) -> None:
+        super().reset()
+        if hasattr(self, "pi_speed"):
+            self.pi_speed.reset()
+
+    def _decide(self, x, o, T_l):
+        psi_ref = self._get(o, "psi_ref")
+        T_ref = self.pi_speed.step(self._get(o, "omega_ref") - x[4])
+        if self.model.actuation == "finite":
+            return self._torque_flux_fs(x, T_ref, psi_ref, T_l)
+        return self._torque_flux_cs(x, T_ref, psi_ref, T_l)
+
+
+_OBS = ("full", "measured")
+register("fs_mpc", IMFluxFSMPC, envs=(IM_FLUX,), actuations=("finite",), observations=_OBS,
+         description="FS-MPC torque + flux, cost (6.16) (Fig 6.4)")
+register("sqtoc", IMFluxSQTOC, envs=(IM_FLUX,), actuations=("continuous",), observations=_OBS,
+         description="SQTOC flux + CS-MPC torque/flux (6.23) (Fig 6.7)")
+register("foc", IMFOC, envs=(IM_FLUX,), actuations=("continuous",), observations=_OBS,
+         description="FOC: PI flux and current loops with decoupling, flux observer in measured mode")
+register("fs_mpc", IMSpeedFSMPC, envs=(IM_SPEED,), actuations=("finite",), observations=_OBS,
+         description="FS-MPC speed + flux, cost (8.10) (Fig 8.3)")
+register("sqtoc", IMSpeedSQTOC, envs=(IM_SPEED,), actuations=("continuous",), observations=_OBS,
+         description="two SQTOCs (speed, flux) + CS-MPC (8.18) (Fig 8.6)")
+register("pi_fs_mpc", IMSpeedPI, envs=(IM_SPEED,), actuations=("finite",), observations=_OBS,
+         description="PI speed (ω_n = 2π·10, ξ = 1/√2) over the FS-MPC torque/flux controller (6.16) (Fig 6.5)")
+register("pi_cs_mpc", IMSpeedPI, envs=(IM_SPEED,), actuations=("continuous",), observations=_OBS,
+         description="PI speed (ω_n = 2π·10, ξ = 1/√2) over SQTOC flux + CS-MPC torque/flux (6.23)")
