@@ -17,3 +17,4 @@ from .registry import EnvModel, Policy, available, make, register
 __all__ = ["EnvModel", "Policy", "available", "make", "register"]
 
 from . import simple  # noqa: E402,F401  (registers "zero" and "random")
+from . import im  # noqa: E402,F401  (the induction-motor controllers)
