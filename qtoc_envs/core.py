@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .physics import inverter as inv
+from . import kernels
 from .physics.params import H_CONTINUOUS, H_FINITE, u_max
 from .physics.plants import PLANTS
 from .tasks import Scenario, Task
@@ -158,6 +159,7 @@ class DriveCore:
             lines = ENCODER_LINES[task.family]
             pole_pairs = self.params.motor.p if task.family == "two_mass" else self.params.p
             self._encoder_step = 2 * math.pi / (4 * lines) * pole_pairs   # quadrature, electrical rad
+        self._fused = kernels.StepKernel(self)
 
     # ------------------------------------------------------------------ batches and resets
     def new_batch(self, n: int) -> Batch:
@@ -322,8 +324,56 @@ class DriveCore:
 
         Returns a dict of arrays: obs, reward, terminated, blowup, tripped (index of the
         limit that tripped or −1), applied (the applied action), u (period-average input),
-        duty (or None), load (the load over the period).
+        duty (or None), load (the load over the period). Runs the compiled kernel
+        (:mod:`qtoc_envs.kernels`); :meth:`step_numpy` is the same step in NumPy.
         """
+        obs, out = self.step_raw(batch, a, rng)
+        f = self._fused
+        return {"obs": obs.copy(), "reward": out[:, kernels.REWARD].copy(),
+                "terminated": out[:, kernels.TERMINATED] > 0, "blowup": out[:, kernels.BLOWUP] > 0,
+                "tripped": out[:, kernels.TRIPPED].astype(np.int64),
+                "applied": out[:, f.applied0:].copy(), "u": out[:, kernels.U0:f.duty0].copy(),
+                "duty": out[:, f.duty0:f.applied0].copy() if f.mode in (kernels.SVM_AVERAGE, kernels.SVM_SWITCHED)
+                else None, "load": out[:, kernels.LOAD_PERIOD].copy()}
+
+    def step_raw(self, batch: Batch, action, rng=None) -> tuple[np.ndarray, np.ndarray]:
+        """The fast step: raw ``action`` (N actions, checked here) → (obs (N, k) float32,
+        out (N, width)), both work buffers overwritten by the next call of this batch size.
+
+        ``out`` columns: ``kernels.REWARD, TERMINATED, BLOWUP, TRIPPED, IN_BAND, LOAD_PERIOD,
+        LOAD_AFTER``, then the period-average input, duty cycles (drives) and the applied
+        action (see :class:`kernels.StepKernel`). ``rng``: a Generator, or one per row, for
+        the current noise of the measured mode.
+        """
+        f = self._fused
+        n = batch.x.shape[0]
+        a, noise, obs, out = f.work(n)
+        t = type(action)
+        if t is int or t is np.int64:
+            if n != 1 or self.actuation != "finite":
+                self.check_actions(action, n)
+            a[0, 0] = action
+        else:
+            arr = np.asarray(action)
+            if arr.dtype.kind not in ("iuf" if self.actuation == "finite" else "iufb") or \
+                    arr.size != a.size:
+                arr = self.check_actions(action, n)
+            a.reshape(-1)[:] = arr.reshape(-1)
+        if f.noisy and rng is not None:
+            if isinstance(rng, np.random.Generator):
+                noise[:] = rng.normal(0.0, self.current_noise, size=(n, 2))
+            else:
+                for k, g in enumerate(rng):
+                    noise[k] = g.normal(0.0, self.current_noise, size=(1, 2))[0]
+        elif f.noisy:
+            noise[:] = 0.0
+        if f.run(batch, a, noise, obs, out):
+            self.check_actions(action, n)
+            raise ValueError(f"action: invalid {action!r}")
+        return obs, out
+
+    def step_numpy(self, batch: Batch, a: np.ndarray, rng: np.random.Generator | None = None) -> dict:
+        """:meth:`step` in readable NumPy: the reference the compiled kernel is tested against."""
         if self.delay:
             applied = batch.pending
             batch.pending = a.copy()

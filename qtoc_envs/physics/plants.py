@@ -161,40 +161,44 @@ def _make_batch(rhs_row):
         return out
 
     @njit(cache=False)
+    def integrate_row(xr, u_seg, frac, dr, p, h, n_sub, k1, k2, k3, k4, tmp):
+        """Advance one state row ``xr`` in place by h: RK4, ``n_sub`` sub-steps per input
+        segment (``u_seg`` (S, m), ``frac`` (S,) shares of h); k1…tmp are (n,) scratch."""
+        n = xr.shape[0]
+        for s in range(u_seg.shape[0]):
+            dt = frac[s] * h / n_sub
+            if dt <= 0.0:
+                continue
+            ur = u_seg[s]
+            for _ in range(n_sub):
+                rhs_row(xr, ur, dr, p, k1)
+                for j in range(n):
+                    tmp[j] = xr[j] + 0.5 * dt * k1[j]
+                rhs_row(tmp, ur, dr, p, k2)
+                for j in range(n):
+                    tmp[j] = xr[j] + 0.5 * dt * k2[j]
+                rhs_row(tmp, ur, dr, p, k3)
+                for j in range(n):
+                    tmp[j] = xr[j] + dt * k3[j]
+                rhs_row(tmp, ur, dr, p, k4)
+                for j in range(n):
+                    xr[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+    @njit(cache=False)
     def integrate(x, u_seg, frac, d, p, h, n_sub):
         """Advance every row by h: RK4, ``n_sub`` sub-steps per input segment."""
-        n_rows, n = x.shape
-        n_seg = u_seg.shape[1]
+        n = x.shape[1]
         out = x.copy()
         k1 = np.empty(n)
         k2 = np.empty(n)
         k3 = np.empty(n)
         k4 = np.empty(n)
         tmp = np.empty(n)
-        for r in range(n_rows):
-            xr = out[r]
-            dr = d[r]
-            for s in range(n_seg):
-                dt = frac[r, s] * h / n_sub
-                if dt <= 0.0:
-                    continue
-                ur = u_seg[r, s]
-                for _ in range(n_sub):
-                    rhs_row(xr, ur, dr, p, k1)
-                    for j in range(n):
-                        tmp[j] = xr[j] + 0.5 * dt * k1[j]
-                    rhs_row(tmp, ur, dr, p, k2)
-                    for j in range(n):
-                        tmp[j] = xr[j] + 0.5 * dt * k2[j]
-                    rhs_row(tmp, ur, dr, p, k3)
-                    for j in range(n):
-                        tmp[j] = xr[j] + dt * k3[j]
-                    rhs_row(tmp, ur, dr, p, k4)
-                    for j in range(n):
-                        xr[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        for r in range(x.shape[0]):
+            integrate_row(out[r], u_seg[r], frac[r], d[r], p, h, n_sub, k1, k2, k3, k4, tmp)
         return out
 
-    return batch_rhs, integrate
+    return batch_rhs, integrate, integrate_row
 
 
 @dataclass(frozen=True)
@@ -207,6 +211,8 @@ class Plant:
     rhs_row: Callable
     batch_rhs: Callable
     integrate_kernel: Callable
+    #: compiled per-row RK4 step (the one integrator; the fused env kernels call it)
+    integrate_row: Callable
 
     @property
     def n_state(self) -> int:
@@ -237,8 +243,8 @@ class Plant:
 
 
 def _plant(name: str, states: tuple[str, ...], m: int, rhs_row) -> Plant:
-    batch, integ = _make_batch(rhs_row)
-    return Plant(name, states, m, rhs_row, batch, integ)
+    batch, integ, integ_row = _make_batch(rhs_row)
+    return Plant(name, states, m, rhs_row, batch, integ, integ_row)
 
 
 PMSM_STATES = ("i_alpha", "i_beta", "omega", "theta")

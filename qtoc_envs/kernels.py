@@ -1,0 +1,474 @@
+"""Compiled (numba) hot path of :class:`~qtoc_envs.core.DriveCore`: one fused step kernel.
+
+One call advances a whole batch by one sampling period: action check → inverter input
+(switching vector, SVM duty cycles or the seven centre-aligned PWM segments, DIGEST §2.1)
+→ load and friction → the plant's RK4 integrator (``Plant.integrate_row`` over the ONE
+right-hand side of ``qtoc_envs.physics.plants``) → signals → trips → reward → observation.
+It computes exactly what :meth:`DriveCore.step_numpy` (the readable NumPy path, the
+reference) computes, operation for operation; ``tests/test_vector.py`` checks the two
+agree to 1e-12. The task's configuration (observation sources, limits, scales) is data,
+packed into two arrays by :class:`StepKernel`, so one compiled kernel serves every task
+of a plant.
+
+Signals are the compiled per-row form of :mod:`qtoc_envs.signals` (same formulas, same
+operation order); :data:`SIGNAL_NAMES` lists each family's slots, the drives' last slot
+being the encoder angle of the measured mode.
+"""
+from __future__ import annotations
+
+import hashlib
+import inspect
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from .physics.inverter import CLARKE, HEXAGON_ORDER, SWITCH_STATES, VECTORS
+
+_PMSM_SIG = ("i_alpha", "i_beta", "i_mag", "i_d", "i_q", "cos_theta", "sin_theta", "T_e")
+SIGNAL_NAMES: dict[str, tuple[str, ...]] = {
+    "pmsm": _PMSM_SIG + ("omega", "theta", "theta_encoder"),
+    "two_mass": _PMSM_SIG + ("omega_m", "theta_m", "theta", "T_s", "omega_l", "theta_encoder"),
+    "im": ("i_alpha", "i_beta", "i_mag", "psi_alpha", "psi_beta", "psi", "omega", "theta",
+           "cos_theta", "sin_theta", "T_e", "theta_encoder"),
+}
+
+_HEX = np.array(HEXAGON_ORDER, dtype=np.int64)
+_SW = SWITCH_STATES.copy()
+_CL = CLARKE.copy()
+_VEC = VECTORS.copy()
+_PI3 = math.pi / 3
+_TWO_PI = 2 * math.pi
+_S60 = math.sqrt(3.0) / 2
+
+# action modes
+FINITE_DRIVE, FINITE_ABSTRACT, SVM_AVERAGE, SVM_SWITCHED, CONT_ABSTRACT = range(5)
+# columns of the per-row output array
+REWARD, TERMINATED, BLOWUP, TRIPPED, IN_BAND, LOAD_PERIOD, LOAD_AFTER, U0 = range(8)
+# header of the integer configuration
+(_MODE, _DELAY, _FRIC, _RWD, _MEAS, _SUB, _NACT, _K, _L, _S, _R, _IA, _IB, _COS, _SIN, _TH, _THE,
+ _NOISE) = range(18)
+_IHEAD = 18
+(_H, _VDC, _UMAX, _FRICTION, _LPEN, _MAXSTEPS, _ENC) = range(7)
+_FHEAD = 7
+
+
+# ----------------------------------------------------------------------------- signals per row
+@njit(cache=True, inline="always")
+def _pmsm_common(x, m, s):
+    """The shared PMSM signals of signals._pmsm: currents, dq currents, cos/sin θ, T_e (2.30)."""
+    c = np.cos(x[3])
+    sn = np.sin(x[3])
+    i_d = c * x[0] + sn * x[1]
+    i_q = -sn * x[0] + c * x[1]
+    s[0] = x[0]
+    s[1] = x[1]
+    s[2] = np.hypot(x[0], x[1])
+    s[3] = i_d
+    s[4] = i_q
+    s[5] = c
+    s[6] = sn
+    s[7] = 1.5 * m.p * (m.psi_m * i_q + (m.L_d - m.L_q) * i_d * i_q)
+
+
+@njit(cache=True)
+def pmsm_signals_row(x, m, s):
+    """signals.pmsm_signals for one row into ``s`` (slots of SIGNAL_NAMES['pmsm'])."""
+    _pmsm_common(x, m, s)
+    s[8] = x[2]
+    s[9] = x[3]
+
+
+@njit(cache=True)
+def two_mass_signals_row(x, m, s):
+    """signals.two_mass_signals for one row (``m``: the two-mass kernel, motor fields)."""
+    _pmsm_common(x, m, s)
+    s[8] = x[2]
+    s[9] = x[3]
+    s[10] = x[3]
+    s[11] = x[4]
+    s[12] = x[5]
+
+
+@njit(cache=True)
+def im_signals_row(x, m, s):
+    """signals.im_signals for one row; T_e (2.57) = (3/2) p k_r (ψ⃗_r × i⃗_s)."""
+    s[0] = x[0]
+    s[1] = x[1]
+    s[2] = np.hypot(x[0], x[1])
+    s[3] = x[2]
+    s[4] = x[3]
+    s[5] = np.hypot(x[2], x[3])
+    s[6] = x[4]
+    s[7] = x[5]
+    s[8] = np.cos(x[5])
+    s[9] = np.sin(x[5])
+    s[10] = 1.5 * m.p * m.k_r * (x[2] * x[1] - x[3] * x[0])
+
+
+@njit(cache=True)
+def abstract_signals_row(x, m, s):
+    """signals.abstract_signals: the states themselves."""
+    for j in range(x.shape[0]):
+        s[j] = x[j]
+
+
+SIGNAL_ROWS = {"pmsm": pmsm_signals_row, "two_mass": two_mass_signals_row, "im": im_signals_row,
+               "abstract": abstract_signals_row}
+
+
+def signal_names(family: str, n_state: int) -> tuple[str, ...]:
+    """Slot names of the compiled signal row of ``family``."""
+    if family == "abstract":
+        return tuple(f"x{j}" for j in range(n_state))
+    return SIGNAL_NAMES[family]
+
+
+# ----------------------------------------------------------------------------- inverter per row
+@njit(cache=True, inline="always")
+def _sector_times(v0, v1, v_dc):
+    """inverter._sector_times for one reference: sector, δ_a, δ_b (2.8)."""
+    phi = math.atan2(v1, v0) % _TWO_PI
+    sector = min(int(phi // _PI3), 5)
+    gamma = phi - sector * _PI3
+    mag = np.hypot(v0, v1) / (2.0 * v_dc / 3.0)
+    return sector, mag * np.sin(_PI3 - gamma) / _S60, mag * np.sin(gamma) / _S60
+
+
+@njit(cache=True)
+def svm_row(v0, v1, v_dc, duty):
+    """inverter.svm_duty_cycles for one reference [V] into ``duty`` (3,): projection onto the
+    hexagon, then d_x = δ_a s_x(v_a) + δ_b s_x(v_b) + δ_0/2 (DIGEST §2.1, erratum 5)."""
+    _, da, db = _sector_times(v0, v1, v_dc)
+    scale = max(da + db, 1.0)
+    v0 = v0 / scale
+    v1 = v1 / scale
+    sector, da, db = _sector_times(v0, v1, v_dc)
+    ka = _HEX[sector]
+    kb = _HEX[(sector + 1) % 6]
+    d0 = min(max(1.0 - da - db, 0.0), 1.0)
+    for j in range(3):
+        duty[j] = min(max(da * _SW[ka, j] + db * _SW[kb, j] + 0.5 * d0, 0.0), 1.0)
+
+
+@njit(cache=True, inline="always")
+def _clarke_volts(w0, w1, w2, v_dc, out):
+    """v_dc · (w @ CLARKE.T) for one phase vector w."""
+    for j in range(2):
+        out[j] = v_dc * (w0 * _CL[j, 0] + w1 * _CL[j, 1] + w2 * _CL[j, 2])
+
+
+@njit(cache=True)
+def pwm_row(duty, v_dc, frac, volts):
+    """inverter.pwm_segments for one period: ``frac`` (7,) shares, ``volts`` (7, 2) [V]."""
+    on = np.empty(3)
+    edges = np.empty(8)
+    edges[0] = 0.0
+    for j in range(3):
+        on[j] = 0.5 * (1.0 - duty[j])
+        edges[1 + j] = on[j]
+        edges[4 + j] = 1.0 - on[j]
+    edges[7] = 1.0
+    edges[1:7] = np.sort(edges[1:7])
+    st = np.empty(3)
+    for s in range(7):
+        frac[s] = edges[s + 1] - edges[s]
+        mid = 0.5 * (edges[s] + edges[s + 1])
+        for j in range(3):
+            st[j] = 1.0 if (mid >= on[j] and mid <= 1.0 - on[j]) else 0.0
+        _clarke_volts(st[0], st[1], st[2], v_dc, volts[s])
+
+
+# ----------------------------------------------------------------------------- the fused step
+def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, noise, p, ci, cf, obs, out):
+    """The fused batch step; a template compiled once per plant by :func:`compiled_step`, with
+    the globals ``_INTEGRATE_ROW`` (the plant's RK4 row step, ``Plant.integrate_row``) and
+    ``_SIGNALS_ROW`` (its family's signal row) bound.
+
+    Updates the batch arrays in place, writes observations (N, k) float32 and the per-row
+    outputs (columns REWARD … U0…) and returns 0, or 1 without touching anything when an
+    action is invalid (the caller then raises the descriptive error).
+    """
+    n_rows, n = x.shape
+    mode = ci[_MODE]
+    na = a.shape[1]
+    finite = mode == FINITE_DRIVE or mode == FINITE_ABSTRACT
+    for r in range(n_rows):                      # validate everything first
+        for j in range(na):
+            v = a[r, j]
+            if not np.isfinite(v):
+                return 1
+            if finite:
+                if v != np.floor(v) or v < 0 or v >= ci[_NACT]:
+                    return 1
+            elif abs(v) > 1.0 + 1e-6:
+                return 1
+    h = cf[_H]
+    v_dc = cf[_VDC]
+    u_max = cf[_UMAX]
+    friction = cf[_FRICTION]
+    fi = ci[_FRIC]
+    k_obs, n_lim, n_soft, n_ref = ci[_K], ci[_L], ci[_S], ci[_R]
+    o_src = _IHEAD
+    o_lim = o_src + k_obs
+    o_soft = o_lim + n_lim
+    o_ctrl = o_soft + n_soft
+    f_scale = _FHEAD
+    f_bound = f_scale + k_obs
+    f_trip = f_bound + k_obs
+    f_soft = f_trip + n_lim
+    f_ctrl = f_soft + n_soft
+    n_sig = 16
+    sg = np.empty(n_sig)
+    so = np.empty(n_sig)
+    m = 1 if (mode == FINITE_ABSTRACT or mode == CONT_ABSTRACT) else 2
+    u_seg = np.zeros((7, m))
+    frac = np.ones(7)
+    duty = np.zeros(3)
+    app = np.empty(na)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    tmp = np.empty(n)
+    duty0 = U0 + m
+    app0 = duty0 + (3 if m == 2 else 0)
+    c23 = 2.0 * v_dc / 3.0
+    for r in range(n_rows):
+        # ---- the applied action (one-sample delay) and the plant input
+        for j in range(na):
+            v = a[r, j]
+            if not finite:
+                v = min(max(v, -1.0), 1.0)
+            if ci[_DELAY]:
+                app[j] = pending[r, j]
+                pending[r, j] = v
+            else:
+                app[j] = v
+        n_seg = 1
+        frac[0] = 1.0
+        if mode == FINITE_DRIVE:
+            kk = int(app[0])
+            u_seg[0, 0] = v_dc * _VEC[kk, 0]
+            u_seg[0, 1] = v_dc * _VEC[kk, 1]
+        elif mode == FINITE_ABSTRACT:
+            u_seg[0, 0] = (app[0] - 1.0) * u_max
+        elif mode == CONT_ABSTRACT:
+            u_seg[0, 0] = app[0] * u_max
+        else:
+            svm_row(app[0] * c23, app[1] * c23, v_dc, duty)
+            for j in range(3):
+                out[r, duty0 + j] = duty[j]
+            if mode == SVM_SWITCHED:
+                pwm_row(duty, v_dc, frac, u_seg)
+                n_seg = 7
+            else:
+                _clarke_volts(duty[0], duty[1], duty[2], v_dc, u_seg[0])
+        if mode == SVM_SWITCHED:
+            _clarke_volts(duty[0], duty[1], duty[2], v_dc, out[r, U0:U0 + 2])
+        else:
+            for j in range(m):
+                out[r, U0 + j] = u_seg[0, j]
+        for j in range(na):
+            out[r, app0 + j] = app[j]
+        # ---- load over the period, then integrate
+        d = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
+        if fi >= 0:
+            d = d + friction * np.sign(x[r, fi])
+        out[r, LOAD_PERIOD] = d
+        xr = x[r]
+        _INTEGRATE_ROW(xr, u_seg[:n_seg], frac[:n_seg], d, p, h, ci[_SUB], k1, k2, k3, k4, tmp)
+        blow = False
+        for j in range(n):
+            if not np.isfinite(xr[j]):
+                blow = True
+        if blow:
+            for j in range(n):
+                v = xr[j]
+                if np.isnan(v):
+                    xr[j] = 0.0
+                elif v == np.inf:
+                    xr[j] = 1e300
+                elif v == -np.inf:
+                    xr[j] = -1e300
+        t[r] = t[r] + h
+        steps[r] = steps[r] + 1
+        # ---- signals, trips, reward
+        _SIGNALS_ROW(xr, p, sg)
+        tripped = -1
+        for k in range(n_lim):
+            if tripped < 0 and abs(sg[ci[o_lim + k]]) > cf[f_trip + k]:
+                tripped = k
+        term = blow or tripped >= 0
+        in_band = True
+        acc = 0.0
+        for j in range(n_ref):
+            e = abs(sg[ci[o_ctrl + j]] - ref[r, j])
+            if not e <= band[r, j]:
+                in_band = False
+            acc += e / cf[f_ctrl + j]
+        if ci[_RWD] == 0:
+            rw = -(acc / n_ref)
+        else:
+            rw = -(0.0 if in_band else 1.0)
+        for k in range(n_soft):
+            rw = rw - cf[_LPEN] * np.maximum(abs(sg[ci[o_soft + k]]) / cf[f_soft + k] - 1.0, 0.0)
+        if term:
+            rw = rw - max(cf[_MAXSTEPS] - steps[r], 0.0)
+        if np.isnan(rw) or np.isinf(rw):
+            rw = -1e6
+        out[r, REWARD] = rw
+        out[r, TERMINATED] = 1.0 if term else 0.0
+        out[r, BLOWUP] = 1.0 if blow else 0.0
+        out[r, TRIPPED] = tripped
+        out[r, IN_BAND] = 1.0 if in_band else 0.0
+        # ---- observation
+        d_after = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
+        if fi >= 0:
+            d_after = d_after + friction * np.sign(xr[fi])
+        out[r, LOAD_AFTER] = d_after
+        for j in range(n_sig):
+            so[j] = sg[j]
+        if ci[_MEAS]:
+            step = cf[_ENC]
+            q = np.floor(sg[ci[_TH]] / step) * step
+            so[ci[_COS]] = np.cos(q)
+            so[ci[_SIN]] = np.sin(q)
+            so[ci[_THE]] = q
+            if ci[_NOISE]:
+                so[ci[_IA]] = sg[ci[_IA]] + noise[r, 0]
+                so[ci[_IB]] = sg[ci[_IB]] + noise[r, 1]
+        for i in range(k_obs):
+            src = ci[o_src + i]
+            if src >= 0:
+                v = so[src]
+            elif src == -1:
+                v = d_after
+            else:
+                v = ref[r, -2 - src]
+            v = v / cf[f_scale + i]
+            if np.isnan(v):
+                v = 0.0
+            elif v == np.inf:
+                v = 1e3
+            elif v == -np.inf:
+                v = -1e3
+            b = cf[f_bound + i]
+            obs[r, i] = np.float32(min(max(v, -b), b))
+    return 0
+
+
+_TEMPLATE = inspect.getsource(_fused_step)
+_TEMPLATE_LINE = inspect.getsourcelines(_fused_step)[1]
+_KERNELS: dict = {}
+
+
+def _plant_key(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name)
+
+
+def compiled_step(plant, family: str):
+    """The compiled fused step of ``plant`` (a ``Plant``) and signal ``family``.
+
+    The template's source is compiled per plant under its own name and file position, so
+    numba's on-disk cache (``cache=True``) keeps one entry per plant across processes.
+    """
+    key = (plant.name, family)
+    if key not in _KERNELS:
+        _check_dependency_stamp()
+        name = f"_fused_step_{_plant_key(plant.name)}_{family}"
+        src = "\n" * (_TEMPLATE_LINE - 1) + _TEMPLATE.replace("def _fused_step(", f"def {name}(", 1)
+        scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=SIGNAL_ROWS[family])
+        exec(compile(src, __file__, "exec"), scope)
+        _KERNELS[key] = njit(cache=True)(scope[name])
+    return _KERNELS[key]
+
+
+#: Sources compiled into the cached kernels besides this file (numba only watches this one).
+_DEPENDENCIES = (Path(__file__).parent / "physics" / "plants.py", Path(__file__).parent / "physics" / "inverter.py")
+_stamp_checked = False
+
+
+def _check_dependency_stamp() -> None:
+    """Drop this module's numba cache when plants.py or inverter.py changed since it was built."""
+    global _stamp_checked
+    if _stamp_checked:
+        return
+    _stamp_checked = True
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in _DEPENDENCIES)).hexdigest()
+    cache_dir = Path(__file__).parent / "__pycache__"
+    stamp = cache_dir / "kernels.dependencies"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        for f in cache_dir.glob("kernels._fused_step_*"):
+            f.unlink(missing_ok=True)
+        cache_dir.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:
+        pass
+
+
+class StepKernel:
+    """A core's packed configuration, work buffers per batch size, and its compiled kernel."""
+
+    def __init__(self, core) -> None:
+        task = core.task
+        self.core = core
+        self.kernel = compiled_step(core.plant, task.family)
+        names = signal_names(task.family, core.plant.n_state)
+        slot = {nm: j for j, nm in enumerate(names)}
+        if core.task.is_abstract:
+            self.mode = FINITE_ABSTRACT if core.actuation == "finite" else CONT_ABSTRACT
+        elif core.actuation == "finite":
+            self.mode = FINITE_DRIVE
+        else:
+            self.mode = SVM_SWITCHED if core.pwm == "switched" else SVM_AVERAGE
+        self.m = 1 if task.is_abstract else 2
+        self.duty0 = U0 + self.m
+        self.applied0 = self.duty0 + (0 if task.is_abstract else 3)
+        self.width = self.applied0 + (1 if core.actuation == "finite" else core.action_dim)
+        src = []
+        for o in core.obs_spec:
+            if o.source.startswith("ref:"):
+                src.append(-2 - core._ref_index[o.source[4:]])
+            elif o.source == "load":
+                src.append(-1)
+            else:
+                src.append(slot[o.source])
+        lim_sig = [slot[nm] for nm, _ in core._limits]
+        soft_sig = [slot[nm] for nm, _ in core._limit_soft]
+        ctrl = [task.controlled[nm] for nm in core.ref_names]
+        fi = -1 if core._friction_index is None else core._friction_index
+        head = [self.mode, core.delay, fi, 0 if core.reward_kind == "tracking" else 1,
+                1 if core.observation == "measured" else 0, core.substeps, core.n_actions,
+                len(src), len(lim_sig), len(soft_sig), len(ctrl)]
+        head += [slot.get(nm, -1) for nm in ("i_alpha", "i_beta", "cos_theta", "sin_theta", "theta",
+                                             "theta_encoder")]
+        self.noisy = core.observation == "measured" and core.current_noise > 0
+        head.append(1 if self.noisy else 0)
+        assert len(head) == _IHEAD
+        self.ci = np.array(head + src + lim_sig + soft_sig + [slot[c.signal] for c in ctrl], dtype=np.int64)
+        fhead = [core.h, core.v_dc, core.u_max, core.friction, core.limit_penalty,
+                 float(core.max_episode_steps), getattr(core, "_encoder_step", 1.0)]
+        self.cf = np.array(fhead + list(core.obs_scale) + [float(b) for b in core.obs_bound]
+                           + [tr for _, tr in core._limits] + [s for _, s in core._limit_soft]
+                           + [c.scale for c in ctrl], dtype=np.float64)
+        self._work: dict[int, tuple] = {}
+
+    def work(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(action (N, a), noise (N, 2), obs (N, k) float32, out (N, width)) buffers for N rows."""
+        w = self._work.get(n)
+        if w is None:
+            a_dim = 1 if self.core.actuation == "finite" else self.core.action_dim
+            w = (np.zeros((n, a_dim)), np.zeros((n, 2)), np.zeros((n, len(self.core.obs_spec)), np.float32),
+                 np.zeros((n, self.width)))
+            self._work[n] = w
+        return w
+
+    def run(self, batch, a: np.ndarray, noise: np.ndarray, obs: np.ndarray, out: np.ndarray) -> int:
+        """One fused step of ``batch`` with actions ``a`` (N, a) float64; 0, or 1 if invalid."""
+        return self.kernel(batch.x, batch.ref, batch.load, batch.step_time, batch.step_to, batch.band,
+                           batch.t, batch.steps, batch.pending, a, noise, self.core.kernel, self.ci, self.cf,
+                           obs, out)
