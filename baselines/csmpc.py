@@ -79,5 +79,6 @@ def cs_mpc_voltage(e: np.ndarray, voltages: np.ndarray, v_max: float) -> np.ndar
 
 def voltage_to_action(v: np.ndarray, v_dc: float) -> np.ndarray:
     """The env's continuous action of an αβ voltage reference [V]: v*/(2v_dc/3), float32 in [-1, 1]."""
-    a = np.asarray(v, dtype=np.float64) / (2.0 * v_dc / 3.0)
-    return np.clip(a, -1.0, 1.0).astype(np.float32)
+    s = 1.5 / v_dc
+    return np.array([min(max(float(v[0]) * s, -1.0), 1.0), min(max(float(v[1]) * s, -1.0), 1.0)],
+                    dtype=np.float32)

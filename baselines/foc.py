@@ -11,7 +11,10 @@ The PI pieces are plant-agnostic (the IM controllers reuse them). The PMSM curre
 * decoupling feed-forward ``v_d += −ω L_q i_q``, ``v_q += ω(L_d i_d + ψ_m)`` (§3.1, the
   signs of the corrected (2.28));
 * the dq voltage limited to |v| ≤ û (circle of the SVM schemes, (6.5)), the PIs' integrators
-  clamped while the limit is active (anti-windup).
+  clamped while the limit is active (anti-windup). With the pole–zero cancelling tuning
+  the integrator, held during a voltage-limited step, then builds the resistive drop with
+  the plant time constant L/r_s (≈ 5 ms): the last percent of a large step comes slowly,
+  as in any such FOC.
 
 Angles and speeds are electrical (rad, rad/s).
 """

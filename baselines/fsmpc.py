@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 
 def fs_mpc_select(predict: Callable[[np.ndarray], np.ndarray], cost: Callable[[np.ndarray], np.ndarray],
@@ -40,6 +41,17 @@ def fs_mpc_select(predict: Callable[[np.ndarray], np.ndarray], cost: Callable[[n
 def argmin_feasible(cost: np.ndarray, feasible: np.ndarray | None = None) -> int:
     """The arg-min of ``cost`` over the feasible entries (all entries if none is feasible)."""
     c = np.asarray(cost, dtype=np.float64)
-    if feasible is not None and np.any(feasible):
-        c = np.where(feasible, c, np.inf)
-    return int(np.argmin(c))
+    if feasible is None:
+        return int(c.argmin())
+    return int(_argmin_masked(c, np.asarray(feasible, dtype=np.bool_)))
+
+
+@njit(cache=True)
+def _argmin_masked(cost: np.ndarray, ok: np.ndarray) -> int:
+    best, best_ok = 0, False
+    for j in range(cost.shape[0]):
+        if ok[j] and (not best_ok or cost[j] < cost[best]):
+            best, best_ok = j, True
+        elif not best_ok and cost[j] < cost[best]:
+            best = j
+    return best

@@ -110,6 +110,34 @@ def mtpa_residual(i_d, i_q, psi_m: float, L_d: float, L_q: float):
     return i_d + (L_d - L_q) / psi_m * (i_d * i_d - i_q * i_q)
 
 
+@njit(cache=True)
+def pmsm_torque_errors(pred: np.ndarray, T_ref: float, p: float, psi_m: float, L_d: float,
+                       L_q: float) -> np.ndarray:
+    """e = g(x⁺) of (4.4) for predictions (K, ≥4) with i_d, i_q in columns 2, 3 → (K, 2).
+
+    ``e_Te = (3/2)p(ψ_m i_q + (L_d − L_q) i_d i_q) − T_e*`` [N m] and the MTPA residual
+    ``e_d = i_d + ((L_d − L_q)/ψ_m)(i_d² − i_q²)`` [A].
+    """
+    k = pred.shape[0]
+    e = np.empty((k, 2))
+    for j in range(k):
+        i_d = pred[j, 2]
+        i_q = pred[j, 3]
+        e[j, 0] = 1.5 * p * (psi_m * i_q + (L_d - L_q) * i_d * i_q) - T_ref
+        e[j, 1] = i_d + (L_d - L_q) / psi_m * (i_d * i_d - i_q * i_q)
+    return e
+
+
+@njit(cache=True)
+def current_within(pred: np.ndarray, i_max: float) -> np.ndarray:
+    """(K,) bool: the predicted αβ current (columns 0, 1) keeps |i⃗| ≤ î."""
+    k = pred.shape[0]
+    ok = np.empty(k, dtype=np.bool_)
+    for j in range(k):
+        ok[j] = pred[j, 0] * pred[j, 0] + pred[j, 1] * pred[j, 1] <= i_max * i_max
+    return ok
+
+
 def speed_next(omega: float, T_e: float, T_e_next, T_l: float, p: int, J_m: float, h: float):
     """ω[n+1] [rad/s el.] by the N = 2 Taylor step (2.58): the trapezoid in T_e (module doc)."""
     return omega + h * p / J_m * (0.5 * (T_e + np.asarray(T_e_next)) - T_l)
