@@ -19,3 +19,4 @@ __all__ = ["EnvModel", "Policy", "available", "make", "register"]
 from . import simple  # noqa: E402,F401  (registers "zero" and "random")
 from . import im  # noqa: E402,F401  (the induction-motor controllers)
 from . import di, pmsm  # noqa: E402,F401  (the DI and PMSM controllers, ch. 3–5, 7)
+from . import ti  # noqa: E402,F401  (triple-integrator SQTOC, §9.3)
