@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from . import kernels
 from .core import DriveCore
 from .tasks import TASKS, Task
 
@@ -55,14 +56,14 @@ class DriveEnv(gym.Env):
         return obs, info
 
     def step(self, action):
-        a = self.core.check_actions(action, 1)
-        out = self.core.step(self._batch, a, self.np_random)
-        obs = out["obs"][0]
+        obs_buf, out = self.core.step_raw(self._batch, action, self.np_random)
+        obs = obs_buf[0].copy()
         self._last_obs = obs
-        info = self._info(out)
+        row = out[0].tolist()
+        info = self._step_info(row, out)
         if self.render_mode:
             self._history.append(self._record(info))
-        return obs, float(out["reward"][0]), bool(out["terminated"][0]), False, info
+        return obs, row[kernels.REWARD], row[kernels.TERMINATED] > 0, False, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -93,6 +94,30 @@ class DriveEnv(gym.Env):
             k = int(out["tripped"][0])
             info["tripped"] = core.task.limits[k].signal if k >= 0 else None
             info["numerical_blowup"] = bool(out["blowup"][0])
+        return info
+
+    def _step_info(self, row: list, out: np.ndarray) -> dict:
+        """:meth:`_info` after a step, from the kernel's output row (plain floats, no signals)."""
+        b, core = self._batch, self.core
+        f = core._fused
+        info: dict[str, Any] = {
+            "state": dict(zip(core.state_names, b.x[0].tolist())),
+            "reference": dict(zip(core.ref_names, b.ref[0].tolist())),
+            "load": {core.load_name: row[kernels.LOAD_AFTER]},
+            "time": b.t.item(),
+            "in_band": row[kernels.IN_BAND] > 0,
+        }
+        if core.task.is_abstract:
+            info["u"] = row[kernels.U0]
+        else:
+            info["v_alpha"], info["v_beta"] = row[kernels.U0], row[kernels.U0 + 1]
+        if core.actuation == "finite":
+            info["switching_state" if not core.task.is_abstract else "action_index"] = int(row[f.applied0])
+        elif f.mode != kernels.CONT_ABSTRACT:
+            info["duty_cycles"] = out[0, f.duty0:f.applied0].copy()
+        k = int(row[kernels.TRIPPED])
+        info["tripped"] = core.task.limits[k].signal if k >= 0 else None
+        info["numerical_blowup"] = row[kernels.BLOWUP] > 0
         return info
 
     def _record(self, info: dict) -> dict:
