@@ -27,12 +27,13 @@ The speed therefore enters as the encoder angle difference, as in Fig 6.3's obse
 Then (B.3) θ̃_k = atan2(ψ̂_β, ψ̂_α) and (B.4)/(B.5) give dq quantities ([OCR] App. B's title
 says "stator flux"; it estimates the rotor flux).
 
-The speed for the controllers comes from the encoder angle differences (Fig 6.3:
-ω[k] ≈ (θ[k] − θ[k−1])/h). With the IM's 1024-line quadrature encoder one count is
-2π/4096 rad, i.e. 50 rad/s per count over one 30.725 µs period, so :class:`EncoderSpeed`
-differences over a window of M periods (a count is then 50/M rad/s) and adds the
-acceleration of the estimated torque over half the window, (p/J_m) T̂_e (M h/2), to
-remove the window's lag. The load torque is unknown in measured mode and taken as 0.
+The speed for the controllers comes from the encoder angle (Fig 6.3 uses the difference
+quotient ω[k] ≈ (θ[k] − θ[k−1])/h). With the IM's 1024-line quadrature encoder one count is
+2π/4096 rad, i.e. 50 rad/s per count over one 30.725 µs period, far too coarse for the
+time-optimal costs, whose gain near the target is unbounded (e_Te = √(|e_ω|/τ_ω): 0.1 rad/s
+of speed noise asks for 5.7 N m). :class:`EncoderSpeed` therefore defaults to a tracking
+observer driven by the encoder angle error and the model torque (which also estimates the
+load, as the EKF's (A.1) does); the difference quotient over a window stays available.
 Angles and speeds are electrical (rad, rad/s).
 """
 from __future__ import annotations
@@ -113,43 +114,86 @@ class CurrentModelFluxObserver:
 
 
 class EncoderSpeed:
-    """Rotor angle and speed from quantised encoder cos/sin θ (electrical).
+    """Rotor angle, speed and load torque from quantised encoder cos/sin θ (electrical).
 
-    ``omega`` is the angle difference over the last ``window`` periods divided by the
-    window's duration, plus ``accel · window·h/2`` (the lag of a difference quotient under
-    constant acceleration) when an acceleration estimate [rad/s²] is given.
+    ``method="tracking"`` (default): a third-order observer on the encoder angle with the
+    mechanical model (2.50) and the constant-load model (A.1) dT_l/dt = 0,
+
+        θ̂' = ω̂ + l_1 e,   ω̂' = (p/J_m)(T̂_e − T̂_l) + l_2 e,   T̂_l' = −l_3 e,   e = θ_enc − θ̂,
+
+    with all three error poles at −ω_o (l_1 = 3ω_o, l_2 = 3ω_o², l_3 = ω_o³ J_m/p), stepped
+    once per period (predict with T̂_e of the last period, correct with the new angle). The
+    speed still comes from encoder angle differences (the innovation e), but the model
+    carries it between counts, so the count quantisation (≈ 0.4 mrad here) reaches ω̂ only
+    through the ω_o filter and the estimate has no lag under acceleration. With
+    ``held=True`` (speed held by a load machine) the model input is 0 and T̂_l absorbs any
+    drift.
+
+    ``method="difference"``: Fig 6.3's difference quotient over ``window`` periods,
+    ``(θ[n] − θ[n−M])/(M h)``, plus the model acceleration over half the window.
+
+    Args:
+        params: IM parameters (p, J_m). h: period [s]. method: see above.
+        bandwidth: ω_o [rad/s] (tracking). window: M [periods] (difference). held: see above.
     """
 
-    def __init__(self, h: float, window: int = 32) -> None:
+    METHODS = ("tracking", "difference")
+
+    def __init__(self, params: IMParams, h: float, method: str = "tracking",
+                 bandwidth: float = 2 * math.pi * 20, window: int = 32, held: bool = False) -> None:
+        if method not in self.METHODS:
+            raise ValueError(f"method: expected one of {self.METHODS}, got {method!r}")
         if isinstance(window, bool) or not isinstance(window, int) or window < 1:
             raise ValueError(f"window: expected a positive integer number of periods, got {window!r}")
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
             raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
+        if not (isinstance(bandwidth, (int, float)) and math.isfinite(bandwidth) and 0 < bandwidth * h < 0.5):
+            raise ValueError(f"bandwidth: expected ω_o [rad/s] with 0 < ω_o h < 0.5, got {bandwidth!r}")
         self.h = float(h)
+        self.method = method
         self.window = window
+        self.held = bool(held)
+        self._k = 0.0 if held else params.p / params.J_m          # (p/J_m) [rad/s² per N m]
+        w = float(bandwidth)
+        self._g = (3 * w * h, 3 * w * w * h, w ** 3 * h * params.J_m / params.p)
         self.reset()
 
     def reset(self) -> None:
-        self.theta = None              # unwrapped angle [rad]
-        self.dtheta = 0.0              # last increment [rad]
+        self.theta = None              # unwrapped encoder angle [rad]
+        self.dtheta = 0.0              # its last increment [rad]
         self._hist: deque[float] = deque(maxlen=self.window + 1)
+        self._th = self._w = self.load = 0.0
 
-    def update(self, cos_theta: float, sin_theta: float) -> float:
-        """Take the new sample; returns the unwrapped angle [rad el.]."""
+    def update(self, cos_theta: float, sin_theta: float, torque: float = 0.0) -> float:
+        """Take the new encoder sample; ``torque`` is T̂_e [N m] over the period just ended.
+
+        Returns the speed estimate ω̂ [rad/s el.].
+        """
         raw = math.atan2(sin_theta, cos_theta)
         if self.theta is None:
-            self.theta = raw
-            self.dtheta = 0.0
-        else:
-            d = (raw - self.theta + math.pi) % (2.0 * math.pi) - math.pi
-            self.theta += d
-            self.dtheta = d
-        self._hist.append(self.theta)
-        return self.theta
+            self.theta, self.dtheta = raw, 0.0
+            self._th = raw
+            self._hist.append(raw)
+            return self._w
+        d = (raw - self.theta + math.pi) % (2.0 * math.pi) - math.pi
+        self.theta += d
+        self.dtheta = d
+        accel = self._k * (torque - self.load)
+        if self.method == "difference":
+            self._hist.append(self.theta)
+            n = len(self._hist) - 1
+            self._w = (self._hist[-1] - self._hist[0]) / (n * self.h) + self._k * torque * n * self.h / 2.0
+            return self._w
+        h = self.h
+        th = self._th + h * self._w + 0.5 * h * h * accel
+        w = self._w + h * accel
+        e = self.theta - th
+        g1, g2, g3 = self._g
+        self._th, self._w = th + g1 * e, w + g2 * e
+        self.load -= g3 * e
+        return self._w
 
-    def omega(self, accel: float = 0.0) -> float:
-        """Speed estimate [rad/s el.]; ``accel`` [rad/s²] compensates the window lag."""
-        n = len(self._hist) - 1
-        if n < 1:
-            return 0.0
-        return (self._hist[-1] - self._hist[0]) / (n * self.h) + accel * n * self.h / 2.0
+    @property
+    def omega(self) -> float:
+        """The latest speed estimate [rad/s el.]."""
+        return self._w

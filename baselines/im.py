@@ -49,6 +49,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
 
@@ -57,7 +58,7 @@ from .flux_observer import CurrentModelFluxObserver, EncoderSpeed
 from .foc import PI, limit_vector, pi_current_gains, pi_pole_placement
 from .fsmpc import argmin_feasible
 from .predict import candidate_voltages, speed_next
-from .predict_im import IM_PLANTS, IMEulerModel
+from .predict_im import IM_PLANTS, IMEulerModel, im_candidate_currents
 from .registry import Policy, register
 from .sqtoc import sqtoc_di
 
@@ -70,18 +71,74 @@ def torque_constant(m, psi_ref: float) -> float:
     return 1.5 * m.p * m.k_r * psi_ref
 
 
-def flux_dq(i_alpha, i_beta, psi_alpha: float, psi_beta: float):
-    """(B.3)–(B.4): (i_d, i_q) in the frame of ψ⃗ and ψ_d = |ψ⃗| (arrays or floats)."""
+def flux_dq(i_alpha: float, i_beta: float, psi_alpha: float, psi_beta: float) -> tuple[float, float, float]:
+    """(B.3)–(B.4): (i_d, i_q) [A] in the frame of ψ⃗ and ψ_d = |ψ⃗| [Wb]."""
     th = math.atan2(psi_beta, psi_alpha)
     c, s = math.cos(th), math.sin(th)
     return c * i_alpha + s * i_beta, -s * i_alpha + c * i_beta, math.hypot(psi_alpha, psi_beta)
 
 
-def clipped_switching_term(e1, e0, tau: float, x0_max: float, d: float):
+@njit(cache=True)
+def clipped_switching_term(e1: float, e0: float, tau: float, x0_max: float, d: float) -> float:
     """``ẽ_1 + sgn(e_0) τ e_0²`` of (5.15)–(5.16): the distance to the switching curve (5.8),
     with ẽ_1 = clip(e_1, −τ(x̂_0 − d)², τ(x̂_0 + d)²) (corrected (5.13)/(5.14), erratum 13)."""
-    e1c = np.clip(e1, -tau * (x0_max - d) ** 2, tau * (x0_max + d) ** 2)
+    e1c = min(max(e1, -tau * (x0_max - d) ** 2), tau * (x0_max + d) ** 2)
     return e1c + np.sign(e0) * tau * e0 * e0
+
+
+@njit(cache=True)
+def torque_flux_cost(pred: np.ndarray, psi_d: float, T_ref: float, psi_ref: float, kt: float,
+                     tau: float, i_max: float, L_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(6.16)–(6.22) on predictions (K, 4) [i_α, i_β, i_d, i_q] with ψ_d[n+1]; and |i⃗| ≤ î.
+
+    ``F_c = e_Te² + λ²|ẽ_ψ + sgn(e_id) τ e_id²|``, e_Te = kt i_q − T_e* (6.17), e_ψ = ψ_d − |ψ|*
+    (6.18), e_id = i_d − |ψ|*/L_m (6.19), x̂_0 = î (6.20), λ² = kt²/τ (erratum 17).
+    Returns (costs (K,), feasible (K,)).
+    """
+    k = pred.shape[0]
+    cost = np.empty(k)
+    ok = np.empty(k, dtype=np.bool_)
+    id_ref = psi_ref / L_m
+    lam2 = kt * kt / tau
+    for j in range(k):
+        e_te = kt * pred[j, 3] - T_ref
+        sw = clipped_switching_term(psi_d - psi_ref, pred[j, 2] - id_ref, tau, i_max, id_ref)
+        cost[j] = e_te * e_te + lam2 * abs(sw)
+        ok[j] = pred[j, 0] ** 2 + pred[j, 1] ** 2 <= i_max * i_max
+    return cost, ok
+
+
+@njit(cache=True)
+def speed_flux_cost(pred: np.ndarray, omega_next: np.ndarray, psi_d: float, omega_ref: float,
+                    psi_ref: float, T_l: float, kt: float, tau_w: float, tau_psi: float,
+                    T_max: float, i_max: float, L_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(8.10) with (8.15)–(8.17) on predictions (K, 4) and ω[n+1] (K,); and |i⃗| ≤ î.
+
+    ``F_c = ((1/τ_ω)ẽ_ω + sgn(e_Te)e_Te²)² + λ²((1/τ_ψ)ẽ_ψ + sgn(e_id)e_id²)²``, e_Te = kt i_q − T_l,
+    λ = kt² (8.17). Returns (costs (K,), feasible (K,)).
+    """
+    k = pred.shape[0]
+    cost = np.empty(k)
+    ok = np.empty(k, dtype=np.bool_)
+    id_ref = psi_ref / L_m
+    lam2 = kt ** 4
+    for j in range(k):
+        sw_w = clipped_switching_term(omega_next[j] - omega_ref, kt * pred[j, 3] - T_l, tau_w, T_max, T_l) / tau_w
+        sw_f = clipped_switching_term(psi_d - psi_ref, pred[j, 2] - id_ref, tau_psi, i_max, id_ref) / tau_psi
+        cost[j] = sw_w * sw_w + lam2 * sw_f * sw_f
+        ok[j] = pred[j, 0] ** 2 + pred[j, 1] ** 2 <= i_max * i_max
+    return cost, ok
+
+
+@njit(cache=True)
+def torque_flux_errors(pred: np.ndarray, kt: float, T_ref: float, id_ref: float) -> np.ndarray:
+    """e = g(x⁺) of (6.23)/(8.18) for predictions (K, 4): [kt i_q − T_e*, i_d − i_d*] → (K, 2)."""
+    k = pred.shape[0]
+    e = np.empty((k, 2))
+    for j in range(k):
+        e[j, 0] = kt * pred[j, 3] - T_ref
+        e[j, 1] = pred[j, 2] - id_ref
+    return e
 
 
 class IMPolicy(Policy):
@@ -93,7 +150,8 @@ class IMPolicy(Policy):
         observer_rotation: ``"exact"`` or ``"euler"`` (:class:`CurrentModelFluxObserver`).
     """
 
-    def __init__(self, env, speed_window: int = 32, observer_rotation: str = "exact") -> None:
+    def __init__(self, env, speed_method: str = "tracking", speed_bandwidth: float = 2 * math.pi * 20,
+                 speed_window: int = 32, observer_rotation: str = "exact") -> None:
         super().__init__(env)
         md = self.model
         if md.plant not in IM_PLANTS:
@@ -107,9 +165,11 @@ class IMPolicy(Policy):
         self._col = {n: j for j, n in enumerate(md.observation_names)}
         self._held = md.plant == "im_held"
         self.observer = self.encoder = None
+        self._di_cache: dict = {}
         if md.observation == "measured":
             self.observer = CurrentModelFluxObserver(md.params, md.h, observer_rotation)
-            self.encoder = EncoderSpeed(md.h, speed_window)
+            self.encoder = EncoderSpeed(md.params, md.h, speed_method, speed_bandwidth, speed_window,
+                                        held=self._held)
         self.reset()
 
     def reset(self) -> None:
@@ -131,21 +191,28 @@ class IMPolicy(Policy):
         if self.observer is None:
             return ia, ib, float(o[c["psi_alpha"]]), float(o[c["psi_beta"]]), float(o[c["omega"]])
         obs_, enc = self.observer, self.encoder
-        enc.update(float(o[c["cos_theta"]]), float(o[c["sin_theta"]]))
+        m = self.m
+        # T̂_e (2.57) over the period just ended: ψ̂[n−1] × i⃗[n−1]
+        te = 0.0 if self._i_prev is None else 1.5 * m.p * m.k_r * (
+            obs_.psi_alpha * self._i_prev[1] - obs_.psi_beta * self._i_prev[0])
+        w = enc.update(float(o[c["cos_theta"]]), float(o[c["sin_theta"]]), te)
         if self._i_prev is None:
             obs_.reset_steady(ia, ib)
         else:
             obs_.update(self._i_prev[0], self._i_prev[1], enc.dtheta)
         self._i_prev = (ia, ib)
-        fa, fb = obs_.psi_alpha, obs_.psi_beta
-        m = self.m
-        accel = 0.0 if self._held else m.p / m.J_m * 1.5 * m.p * m.k_r * (fa * ib - fb * ia)
-        return ia, ib, fa, fb, enc.omega(accel)
+        return ia, ib, obs_.psi_alpha, obs_.psi_beta, w
+
+    def _load(self, o: np.ndarray) -> float:
+        """T_l [N m]: observed (full), the speed observer's estimate (measured), or 0 (held)."""
+        if self.encoder is not None:
+            return 0.0 if self._held else self.encoder.load
+        return self._get(o, "T_l")
 
     def act(self, obs: np.ndarray):
         o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
         x = self._state(o)
-        T_l = self._get(o, "T_l")
+        T_l = self._load(o)
         if self.model.delay:
             x = self.pred.step(*x, *self._v_pending, T_l)
         action, v = self._decide(x, o, T_l)
@@ -158,19 +225,25 @@ class IMPolicy(Policy):
 
     # ------------------------------------------------------------------ shared pieces
     def _candidates(self, x, T_l: float):
-        """Euler predictions for v_0 … v_6: i_α, i_β (7,), i_d, i_q (7,) in the predicted flux
-        frame, ψ_d[n+1] and ω[n+1] (free, N = 1)."""
+        """Euler predictions for v_0 … v_6: (7, 4) [i_α, i_β, i_d, i_q] in the predicted flux
+        frame, ψ_d[n+1] and ω[n+1] (the free N = 1 step)."""
         ia0, ib0, fa1, fb1, w1 = self.pred.free(*x, T_l)
-        b = self.pred.b
-        ia = ia0 + b * self.volts[:, 0]
-        ib = ib0 + b * self.volts[:, 1]
-        i_d, i_q, psi_d = flux_dq(ia, ib, fa1, fb1)
-        return ia, ib, i_d, i_q, psi_d, w1
+        return im_candidate_currents(ia0, ib0, fa1, fb1, self.volts, self.pred.b), math.hypot(fa1, fb1), w1
 
-    def _fs_choice(self, cost: np.ndarray, ia: np.ndarray, ib: np.ndarray):
+    def _fs_choice(self, cost: np.ndarray, feasible: np.ndarray):
         """Fig 3.4's arg-min over the candidates that keep |i⃗[n+1]| ≤ î."""
-        k = argmin_feasible(cost, ia * ia + ib * ib <= self.i_max * self.i_max)
+        k = argmin_feasible(cost, feasible)
         return k, (float(self.volts[k, 0]), float(self.volts[k, 1]))
+
+    def _di(self, kind: str, psi_ref: float, actuation: str) -> DIParams:
+        """The flux DI (6.14) or the speed DI (8.8) at |ψ|*, cached."""
+        key = (kind, psi_ref, actuation)
+        di = self._di_cache.get(key)
+        if di is None:
+            di = (DIParams.from_im_flux(self.m, actuation) if kind == "flux"
+                  else DIParams.from_im_speed(self.m, psi_ref, self.T_max, actuation))
+            self._di_cache[key] = di
+        return di
 
 
 class _TorqueFluxFS(IMPolicy):
@@ -178,16 +251,11 @@ class _TorqueFluxFS(IMPolicy):
 
     def _torque_flux_fs(self, x, T_ref: float, psi_ref: float, T_l: float):
         m = self.m
-        ia, ib, i_d, i_q, psi_d, _ = self._candidates(x, T_l)
-        fdi = DIParams.from_im_flux(m, "finite")       # (6.14), û = (√3/3)v_dc (6.4)
-        tau = fdi.tau                                   # (6.21)
-        id_ref = psi_ref / m.L_m
-        kt = torque_constant(m, psi_ref)
-        lam2 = kt * kt / tau                            # λ² with λ = (3pk_r/2)|ψ|*/√τ (erratum 17)
-        e_te = kt * i_q - T_ref                         # (6.17)
-        sw = clipped_switching_term(psi_d - psi_ref, i_d - id_ref, tau, self.i_max, id_ref)
-        cost = e_te * e_te + lam2 * np.abs(sw)          # (6.16)
-        return self._fs_choice(cost, ia, ib)
+        pred, psi_d, _ = self._candidates(x, T_l)
+        tau = self._di("flux", psi_ref, "finite").tau      # (6.21): (6.14) with û = (√3/3)v_dc (6.4)
+        cost, ok = torque_flux_cost(pred, psi_d, T_ref, psi_ref, torque_constant(m, psi_ref), tau,
+                                    self.i_max, m.L_m)
+        return self._fs_choice(cost, ok)
 
 
 class _TorqueFluxCS(IMPolicy):
@@ -195,13 +263,13 @@ class _TorqueFluxCS(IMPolicy):
 
     def __init__(self, env, **kwargs) -> None:
         super().__init__(env, **kwargs)
-        self._flux_di = DIParams.from_im_flux(self.m, self.model.actuation)
         self._u_cs = self.model.u_max if self.model.actuation == "continuous" else \
             SVM_MARGIN * u_max_of(self.model.v_dc, "finite")
 
     def _references(self, x, T_ref: float, psi_ref: float) -> tuple[float, float]:
         """(i_d*, T_e*) for n+1: SQTOC (5.19)–(5.27) on the flux DI, flux priority on î."""
-        m, di = self.m, self._flux_di
+        m = self.m
+        di = self._di("flux", psi_ref, self.model.actuation)
         i_d, _, psi_d = flux_dq(x[0], x[1], x[2], x[3])
         id_ref = sqtoc_di(i_d, psi_d, psi_ref, psi_ref / m.L_m, di.tau0, di.tau1, di.u_max,
                           self.i_max, self.model.h).x0_ref
@@ -212,12 +280,9 @@ class _TorqueFluxCS(IMPolicy):
 
     def _torque_flux_cs(self, x, T_ref: float, psi_ref: float, T_l: float):
         id_ref, T_ref = self._references(x, T_ref, psi_ref)
-        _, _, i_d, i_q, _, _ = self._candidates(x, T_l)
-        kt = torque_constant(self.m, psi_ref)
-        e = np.empty((7, 2))
-        e[:, 0] = kt * i_q - T_ref                      # (6.23)
-        e[:, 1] = i_d - id_ref
-        v = cs_mpc_voltage(e, self.volts, self._u_cs)   # (4.12)–(4.15)
+        pred, _, _ = self._candidates(x, T_l)
+        e = torque_flux_errors(pred, torque_constant(self.m, psi_ref), T_ref, id_ref)   # (6.23)
+        v = cs_mpc_voltage(e, self.volts, self._u_cs)                                  # (4.12)–(4.15)
         return voltage_to_action(v, self.model.v_dc), (float(v[0]), float(v[1]))
 
 
@@ -306,20 +371,16 @@ class IMSpeedFSMPC(IMPolicy):
     def _decide(self, x, o, T_l):
         m = self.m
         psi_ref, w_ref = self._get(o, "psi_ref"), self._get(o, "omega_ref")
-        ia, ib, i_d, i_q, psi_d, _ = self._candidates(x, T_l)
-        fdi = DIParams.from_im_flux(m, "finite")                       # τ_ψ (8.15)
-        sdi = DIParams.from_im_speed(m, psi_ref, self.T_max, "finite")  # τ_ω (8.15)
+        pred, psi_d, _ = self._candidates(x, T_l)
         kt = torque_constant(m, psi_ref)
-        lam2 = kt ** 4                                                  # λ = (kt)² (8.17)
-        te_now = 1.5 * m.p * m.k_r * (x[2] * x[1] - x[3] * x[0])        # (2.57)
-        te_next = kt * i_q * (psi_d / psi_ref if psi_ref > 0 else 0.0)  # (2.55) on the prediction
-        w_next = speed_next(x[4], te_now, te_next, T_l, m.p, m.J_m, self.model.h)
-        e_te = kt * i_q - T_l
-        sw_w = clipped_switching_term(w_next - w_ref, e_te, sdi.tau, self.T_max, T_l) / sdi.tau
-        id_ref = psi_ref / m.L_m
-        sw_f = clipped_switching_term(psi_d - psi_ref, i_d - id_ref, fdi.tau, self.i_max, id_ref) / fdi.tau
-        cost = sw_w * sw_w + lam2 * sw_f * sw_f                        # (8.10)
-        return self._fs_choice(cost, ia, ib)
+        te_now = 1.5 * m.p * m.k_r * (x[2] * x[1] - x[3] * x[0])                     # (2.57)
+        te_next = (1.5 * m.p * m.k_r * psi_d) * pred[:, 3]                           # (2.55) at n+1
+        w_next = speed_next(x[4], te_now, te_next, T_l, m.p, m.J_m, self.model.h)   # N = 2 (2.58)
+        cost, ok = speed_flux_cost(pred, w_next, psi_d, w_ref, psi_ref, T_l, kt,
+                                   self._di("speed", psi_ref, "finite").tau,          # τ_ω (8.15)
+                                   self._di("flux", psi_ref, "finite").tau,           # τ_ψ (8.15)
+                                   self.T_max, self.i_max, m.L_m)
+        return self._fs_choice(cost, ok)
 
 
 class IMSpeedSQTOC(_TorqueFluxCS):
@@ -330,7 +391,7 @@ class IMSpeedSQTOC(_TorqueFluxCS):
     def _decide(self, x, o, T_l):
         m = self.m
         psi_ref, w_ref = self._get(o, "psi_ref"), self._get(o, "omega_ref")
-        sdi = DIParams.from_im_speed(m, psi_ref, self.T_max, self.model.actuation)   # (8.8)
+        sdi = self._di("speed", psi_ref, self.model.actuation)                        # (8.8)
         _, i_q, _ = flux_dq(x[0], x[1], x[2], x[3])
         T_ref = sqtoc_di(torque_constant(m, psi_ref) * i_q, x[4], w_ref, T_l, sdi.tau0, sdi.tau1,
                          sdi.u_max, self.T_max, self.model.h).x0_ref

@@ -18,11 +18,36 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from qtoc_envs.physics.params import IMParams
 from qtoc_envs.physics.plants import PLANTS
 
 IM_PLANTS = ("im", "im_held")
+
+
+@njit(cache=True)
+def im_candidate_currents(ia0: float, ib0: float, psi_alpha: float, psi_beta: float,
+                          v: np.ndarray, b: float) -> np.ndarray:
+    """Predicted currents of candidate voltages v (K, 2) [V] from the free prediction (ia0, ib0)
+    and the gain b = h/(σL_s), rotated into the frame of the predicted flux ψ⃗[n+1] (B.3)–(B.4).
+
+    Returns:
+        (K, 4): i_α, i_β, i_d, i_q [A] at n + 1.
+    """
+    th = np.arctan2(psi_beta, psi_alpha)
+    c = np.cos(th)
+    s = np.sin(th)
+    k = v.shape[0]
+    out = np.empty((k, 4))
+    for j in range(k):
+        ia = ia0 + b * v[j, 0]
+        ib = ib0 + b * v[j, 1]
+        out[j, 0] = ia
+        out[j, 1] = ib
+        out[j, 2] = c * ia + s * ib
+        out[j, 3] = -s * ia + c * ib
+    return out
 
 
 class IMEulerModel:
