@@ -28,7 +28,8 @@ Definitions
   (d = 1 on one side). Abstract finite actuation: changes of the input level per second.
   NaN for continuous abstract input (no switches).
 * **Limit violations**: per soft limit |s| ≤ limit of the task, the number of samples
-  beyond it and the worst excess (SI units and % of the limit).
+  beyond it by more than ``LIMIT_TOLERANCE`` (1e-6) of the limit (a controller that rides
+  its limit is not flagged for rounding) and the worst excess (SI units, % of the limit).
 * **MTPA residual** (PMSM drives) [A]: RMS over the episode of
   ``i_d + ((L_d − L_q)/ψ_m)(i_d² − i_q²)`` (2.35).
 * **Copper losses** [W]: mean over the episode of ``(3/2) Σ r |i|²`` (amplitude-invariant
@@ -45,6 +46,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 _DUTY_EPS = 1e-9
+#: A sample counts as a violation when it exceeds its limit by more than this share (rounding).
+LIMIT_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -213,7 +216,7 @@ def compute(tr: Trajectory) -> dict:
     total, worst_pct = 0, 0.0
     for lim in tr.limits:
         excess = np.abs(np.asarray(lim.values, dtype=float)) - lim.soft
-        over_mask = excess > 0
+        over_mask = excess > LIMIT_TOLERANCE * lim.soft
         count = int(np.count_nonzero(over_mask))
         worst = float(np.max(excess)) if count else 0.0
         limits[lim.name] = {"limit": lim.soft, "count": count, "worst_excess": worst,

@@ -182,3 +182,102 @@ def test_bad_input_names_the_argument():
         compute(Trajectory(_t(3), H, (Channel("y", np.ones(2), 1.0, 0.1),)))
     with pytest.raises(ValueError, match="band"):
         compute(Trajectory(_t(3), H, (Channel("y", np.ones(4), 1.0, 0.0),)))
+
+
+# ----------------------------------------------------------------------------- time-optimal bounds
+from collections import deque  # noqa: E402
+
+from benchmarks.bounds import case_bound, di_band_time, di_time, di_viable, ratio  # noqa: E402
+from qtoc_envs.physics.params import DIParams, abstract_preset  # noqa: E402
+
+
+def _bfs_steps(p: int, q2: int, lo: int, hi: int, goal) -> int:
+    """Fewest steps of the exactly sampled DI (h = k = τ_1 = 1, u ∈ {−1, 0, 1}) to ``goal``.
+
+    x_0' = x_0 + u, x_1' = x_1 + x_0 + u/2; with X = 2x_1 every state stays on the integer
+    lattice, so the search is exact (breadth-first, no rounding).
+    """
+    start = (p, q2)
+    seen = {start: 0}
+    queue = deque([start])
+    while queue:
+        s = queue.popleft()
+        if goal(*s):
+            return seen[s]
+        x0, x2 = s
+        for u in (-1, 0, 1):
+            y0 = x0 + u
+            if lo <= y0 <= hi:
+                nxt = (y0, x2 + 2 * x0 + u)
+                if nxt not in seen and abs(nxt[1]) < 6000:
+                    seen[nxt] = seen[s] + 1
+                    queue.append(nxt)
+    raise AssertionError("target not reached")
+
+
+@pytest.mark.parametrize("lo,hi", [(-6, 6), (-3, 8)])
+def test_di_minimum_time_against_breadth_first_search(lo, hi):
+    # target: x_0 = 0 and |x_1| ≤ 1/2; the continuous optimum over that small set must lie
+    # within one sampling period below the sampled bang-bang optimum (never above it)
+    rng = np.random.default_rng(7)
+    targets_c = np.linspace(-0.5, 0.5, 201)
+    for _ in range(12):
+        p = int(rng.integers(lo, hi + 1))
+        q2 = int(rng.integers(-400, 400))
+        steps = _bfs_steps(p, q2, lo, hi, lambda a, b: a == 0 and abs(b) <= 1)
+        t = float(np.min(di_time(p, q2 / 2, np.zeros_like(targets_c), targets_c, k=1.0, tau1=1.0, lo=lo, hi=hi)))
+        assert -1e-9 <= steps - t <= 1.5, (p, q2, steps, t)
+
+
+def test_di_band_time_against_breadth_first_search():
+    rng = np.random.default_rng(3)
+    band = 3.0
+    for _ in range(12):
+        p = int(rng.integers(-6, 7))
+        q2 = int(rng.integers(-400, 400))
+        steps = _bfs_steps(p, q2, -6, 6, lambda a, b: bool(di_viable(a, b / 2, band, 0.5)))
+        t = di_band_time(p, q2 / 2, band, k=1.0, tau1=1.0, lo=-6, hi=6)
+        assert -1e-6 <= steps - t <= 1.5, (p, q2, steps, t)
+
+
+def test_di_minimum_time_closed_forms():
+    # from rest, no limit reached: 2 sqrt(Δ τ_1 / k); with the limit: ramp, coast, ramp
+    assert float(di_time(0.0, -4.0, 0.0, 0.0, k=1.0, tau1=1.0, lo=-10, hi=10)) == pytest.approx(4.0)
+    # Δ = 100, limit 2: ramps 2 + 2 s (moving 4), coast (100 − 4)/2 = 48 s
+    assert float(di_time(0.0, -100.0, 0.0, 0.0, k=1.0, tau1=1.0, lo=-2, hi=2)) == pytest.approx(52.0)
+    # already there
+    assert float(di_time(0.0, 0.0, 0.0, 0.0, k=1.0, tau1=1.0, lo=-2, hi=2)) == pytest.approx(0.0, abs=1e-12)
+    # on the switching curve: one arc of length |e_0|/k
+    assert float(di_time(2.0, -2.0, 0.0, 0.0, k=1.0, tau1=1.0, lo=-5, hi=5)) == pytest.approx(2.0)
+
+
+def test_pmsm_speed_step_bound_matches_digest():
+    # DIGEST §5.2: the PMSM speed DI (v_dc = 565 V, CS û) has a continuous-time minimum of 281.1 ms
+    di = abstract_preset("di", "continuous")
+    from benchmarks.bounds import _DI
+    t, tb = _DI(di.tau0, di.tau1, di.u_max, di.x0_max).times(0.0, 0.0, 2 * math.pi * 150, 0.0, 2 * math.pi * 3)
+    assert t == pytest.approx(0.2811, abs=1e-4)
+    assert tb < t
+    # direct closed form: ramp to x̂_0 and back (x̂_0 τ_0/û each), coast for the rest
+    ramp = di.x0_max * di.tau0 / di.u_max
+    coast = (2 * math.pi * 150 - di.x0_max * ramp / di.tau1) * di.tau1 / di.x0_max
+    assert t == pytest.approx(2 * ramp + coast, rel=1e-9)
+
+
+def test_case_bound_per_task_and_ratio():
+    from qtoc_envs.physics.params import PMSMParams
+    p = PMSMParams()
+    b = case_bound("qtoc/PMSMTorque-v0", p, "finite", {"T_e": 0.0}, {"T_e": 10.24}, 0.0, None, {"T_e": 0.2048})
+    tau0 = 2 * p.L_q / (3 * p.p * p.psi_m)
+    assert b.t_min == pytest.approx(10.24 * tau0 / (p.v_dc / math.sqrt(3)))
+    assert b.t_min_band == pytest.approx((10.24 - 0.2048) * tau0 / (p.v_dc / math.sqrt(3)))
+    di = DIParams(1.0, 1.0, 1.0, 2.0)
+    b = case_bound("qtoc/DoubleIntegrator-v0", di, "finite", {"x0": 0.0, "x1": 0.0}, {"x1": 100.0}, 0.0, None,
+                   {"x1": 1.0})
+    assert b.t_min == pytest.approx(52.0)
+    # a load step from the target: t_s + the recovery from e_0 = −d_new
+    b = case_bound("qtoc/DoubleIntegrator-v0", di, "finite", {"x0": 0.0, "x1": 0.0}, {"x1": 0.0}, 0.0, (5.0, 1.0),
+                   {"x1": 0.01})
+    assert b.t_min == pytest.approx(5.0 + float(di_time(-1.0, 0.0, 0.0, 0.0, k=1.0, tau1=1.0, lo=-3, hi=1)))
+    assert ratio(1.0, 0.5) == 2.0 and math.isnan(ratio(math.nan, 1.0)) and math.isnan(ratio(1.0, 0.0))
+    assert case_bound("qtoc/Nope-v0", di, "finite", {}, {}, 0.0, None, {}) is None

@@ -1,0 +1,283 @@
+"""Time-optimal bounds per task: the denominator of the time-optimality ratio.
+
+``ratio = t_target / t_min``, where ``t_min`` is the minimum time in which the task's
+*abstract model* (chapter 3.3) reaches the target state exactly from the case's start.
+Because ``t_target`` counts entry into the band while ``t_min`` is exact arrival, a
+near-optimal policy can show a ratio slightly below 1 (the thesis compares the same way:
+SQTOC 280.6 ms against a continuous-time minimum of 281.1 ms, DIGEST §5.2). Where the bound
+is analytic, :func:`case_bound` also gives ``t_min_band``: the minimum time after which
+the abstract model can stay inside the same band for ever (the exact lower bound of
+``t_target``), reported as ``ratio_band``.
+
+Which bound each task uses
+--------------------------
+=========================  ======================================================================
+``PMSMTorque-v0``          simple integrator (4.7), x = T_e, τ_0 = 2L_q/(3pψ_m), |u| ≤ û:
+                           t_min = |T* − T_0| τ_0/û (full slope û/τ_0 all the way; the
+                           deadbeat-limited rule (4.8)–(4.11) is time-optimal for it).
+``PMSMSpeed-v0``           double integrator (7.13): x_0 = T_e, x_1 = ω_r, τ_0 = 2L_q/(3pψ_m),
+                           τ_1 = J_m/p, x̂_0 = T̂_e = 9.58 N m, d = T_l (the load included).
+``IMFlux-v0``              flux DI (6.14): x_0 = i_d, x_1 = |ψ_r|, τ_0 = σL_s, τ_1 = τ_r/L_m,
+                           x̂_0 = î = 10 A, d = |ψ_r|*/L_m. The torque channel is not bounded
+                           (it needs the flux first), so this is the flux channel's bound.
+``IMSpeed-v0``             speed DI (8.8) at |ψ_r| = |ψ_r|*: τ_0 = 2σL_s/(3pk_r|ψ_r|*),
+                           τ_1 = J_m/p, x̂_0 = 6 N m, d = T_l.
+``DoubleIntegrator-v0``    the env's DI (5.11) itself.
+``PMSMPosition-v0``,       triple integrator (9.5)/(9.1) and abstract two-mass system
+``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): ``baselines.stpm.minimum_time`` (STPM,
+``TwoMassTorsion-v0``,     §3.3.2) when that module is importable, else no bound ("—").
+``AbstractTwoMass-v0``
+=========================  ======================================================================
+
+û follows the actuation: (√3/3)v_dc (finite) or 0.9 of it (continuous), (6.4)/(6.5). The
+drives are not their abstract models: back-emf, the i_d = 0 approximation and hexagon
+corners beyond û (finite switching states reach 2v_dc/3) mean a drive can come out a
+little under or over its bound.
+
+Load steps: when a case starts at its target and the load jumps at t_s, the bound is
+t_s + the minimum time from the state the load step leaves (x_0 − d_new, 0); zero for
+``t_min_band`` when that state can stay inside the band. The ratio then compares the
+recovery, (t_target − t_s)/(t_min − t_s), and is undefined ("—") when the optimum never
+leaves the band (``t_min_band`` = 0).
+
+Analytic DI minimum time (derived here, checked against breadth-first search of the
+exactly discretised DI in ``tests/test_metrics.py``): in error coordinates
+e_0 = x_0 − d, e_1 = x_1 − x_1*, ė_0 = u/τ_0, ė_1 = e_0/τ_1, |u| ≤ û, e_0 ∈ [lo, hi] =
+[−x̂_0 − d, x̂_0 − d]. With k = û/τ_0 and K = kτ_1, an arc at u = ±û from e_0 = v_1 to v_2
+moves e_1 by ±(v_2² − v_1²)/(2K) and takes |v_2 − v_1|/k; a coast at e_0 = V for T moves
+it by VT/τ_1. The optimum from (p, q) to (a, c) is "+û then −û" with peak
+v_m = √(K(c − q) + (p² + a²)/2) ≥ max(p, a), time (2v_m − p − a)/k, or its mirror
+"−û then +û" with v_m = −√(K(q − c) + (p² + a²)/2) ≤ min(p, a); if the peak is beyond
+hi (lo) the middle becomes a coast at the limit for τ_1(c − q − (2hi² − p² − a²)/(2K))/hi
+(and mirrored). The shortest valid candidate wins (Pontryagin: bang-bang with at most one
+switch, or bang-coast-bang on the state constraint). The stopping parabola from e_0 is
+Δe_1 = sgn(e_0) τ e_0² with τ = τ_0/(2τ_1û) — the switching curve (5.8).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from qtoc_envs.physics import params as P
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A case's time-optimal bound [s] and where it came from."""
+
+    t_min: float
+    t_min_band: float | None
+    source: str
+    #: Time before which the case sits at its target (the load-step time), else 0.
+    t_offset: float = 0.0
+
+
+# ----------------------------------------------------------------------------- analytic DI
+def di_time(p, q, a, c, *, k: float, tau1: float, lo: float, hi: float) -> np.ndarray:
+    """Minimum time [s] of the constrained DI from (e_0, e_1) = (p, q) to (a, c).
+
+    Vectorised over the target arrays ``a``, ``c`` (and scalars ``p``, ``q``). ``k = û/τ_0``
+    is the slope of e_0, ``tau1`` the integrator constant, ``[lo, hi]`` the e_0 limits
+    (lo < 0 < hi). Returns ``inf`` where no candidate is valid (a target outside the limits).
+    """
+    a = np.asarray(a, dtype=float)
+    c = np.asarray(c, dtype=float)
+    K = k * tau1
+    eps = 1e-12 * max(1.0, abs(hi), abs(lo))
+    best = np.full(np.broadcast(a, c).shape, np.inf)
+    for sign in (1.0, -1.0):
+        # sign = +1: "+û then −û" (peak above); sign = −1: its mirror
+        s2 = sign * K * (c - q) + 0.5 * (p * p + a * a)
+        ok_real = s2 >= -eps
+        root = np.sqrt(np.maximum(s2, 0.0))
+        limit = hi if sign > 0 else lo
+        for r in (root, -root):
+            peak = sign * r                       # the extreme e_0 of the move
+            ext = np.maximum(p, a) if sign > 0 else np.minimum(p, a)
+            valid = ok_real & (sign * (peak - ext) >= -eps)
+            within = sign * (peak - limit) <= eps
+            t_plain = sign * (2 * peak - p - a) / k
+            dist = (c - q) - sign * (2 * limit * limit - p * p - a * a) / (2 * K)
+            coast = tau1 * dist / limit
+            t_coast = sign * (2 * limit - p - a) / k + coast
+            t = np.where(within, t_plain, np.where(coast >= -eps, t_coast, np.inf))
+            best = np.where(valid & (t < best), t, best)
+    return np.maximum(best, 0.0)
+
+
+def di_viable(e0, e1, band: float, tau: float) -> np.ndarray:
+    """True where the DI can stay inside |e_1| ≤ band for ever from (e_0, e_1)."""
+    e0 = np.asarray(e0, dtype=float)
+    e1 = np.asarray(e1, dtype=float)
+    stop = e1 + np.sign(e0) * tau * e0 * e0
+    return (np.abs(e1) <= band) & (np.abs(stop) <= band)
+
+
+def di_band_time(p: float, q: float, band: float, *, k: float, tau1: float, lo: float, hi: float,
+                 points: int = 801) -> float:
+    """Minimum time [s] after which the DI can hold |e_1| ≤ band for ever (exact to the grid).
+
+    The viable set V = {|e_1| ≤ b, |e_1 + sgn(e_0) τ e_0²| ≤ b} (τ the stopping constant) is
+    bounded by the edges e_1 = −b (0 ≤ e_0 ≤ e*), e_1 = +b (−e* ≤ e_0 ≤ 0) and the
+    stopping parabolas e_1 = ±b ∓ τ e_0²; the minimum over V of :func:`di_time` lies on
+    that boundary, sampled at ``points`` points per piece.
+    """
+    tau = 1.0 / (2.0 * k * tau1)
+    if di_viable(p, q, band, tau):
+        return 0.0
+    reach = math.sqrt(2.0 * band / tau)
+    up = np.linspace(0.0, min(hi, reach), points)
+    dn = np.linspace(max(lo, -reach), 0.0, points)
+    a = np.concatenate([up, up, dn, dn])
+    c = np.concatenate([np.full(points, -band), band - tau * up * up,
+                        np.full(points, band), -band + tau * dn * dn])
+    return float(np.min(di_time(p, q, a, c, k=k, tau1=tau1, lo=lo, hi=hi)))
+
+
+@dataclass(frozen=True)
+class _DI:
+    tau0: float
+    tau1: float
+    u_max: float
+    x0_max: float
+
+    def times(self, x0: float, x1: float, x1_ref: float, d: float, band: float | None) -> tuple[float, float | None]:
+        k = self.u_max / self.tau0
+        lo, hi = -self.x0_max - d, self.x0_max - d
+        if not (lo - 1e-9 <= x0 - d <= hi + 1e-9):
+            return math.nan, None
+        p, q = x0 - d, x1 - x1_ref
+        t = float(di_time(p, q, 0.0, 0.0, k=k, tau1=self.tau1, lo=lo, hi=hi))
+        tb = None if band is None else di_band_time(p, q, band, k=k, tau1=self.tau1, lo=lo, hi=hi)
+        return t, tb
+
+
+def _di_of(pr) -> _DI:
+    return _DI(pr.tau0, pr.tau1, pr.u_max, pr.x0_max)
+
+
+# ----------------------------------------------------------------------------- per task
+def _stpm():
+    try:
+        from baselines import stpm
+    except Exception:           # noqa: BLE001 - the solver is another engineer's, not there yet
+        return None
+    return stpm if hasattr(stpm, "minimum_time") else None
+
+
+def _stpm_time(abstract, x: list[float], ref: float, d: float) -> float | None:
+    stpm = _stpm()
+    if stpm is None:
+        return None
+    try:
+        t = float(stpm.minimum_time(abstract, x, ref, d))
+    except Exception:           # noqa: BLE001 - a failed solve is "no bound", not a crash
+        return None
+    return t if math.isfinite(t) else None
+
+
+def _abstract_start(task_id: str, params, actuation: str, sig: dict, ref: dict):
+    """(kind, abstract params, start state, reference, reference name, source[, fixed load term])."""
+    name = task_id.split("/")[-1]
+    if name == "PMSMSpeed-v0":
+        di = P.DIParams.from_pmsm_speed(params, P.T_MAX_PMSM_SPEED, actuation)
+        return "di", di, [sig["T_e"], sig["omega"]], ref["omega"], "omega", "DI (7.13)"
+    if name == "IMSpeed-v0":
+        di = P.DIParams.from_im_speed(params, ref.get("psi", 0.6), P.T_MAX_IM, actuation)
+        return "di", di, [sig["T_e"], sig["omega"]], ref["omega"], "omega", "DI (8.8)"
+    if name == "IMFlux-v0":
+        di = P.DIParams.from_im_flux(params, actuation)
+        psi = sig["psi"]
+        i_d = (sig["i_alpha"] * sig["psi_alpha"] + sig["i_beta"] * sig["psi_beta"]) / psi if psi > 0 else 0.0
+        # the flux DI's "load" is the steady-state i_d* = |ψ_r|*/L_m (6.6)
+        return "di_flux", di, [i_d, psi], ref["psi"], "psi", "flux DI (6.14)", ref["psi"] / params.L_m
+    if name == "DoubleIntegrator-v0":
+        return "di", params, [sig["x0"], sig["x1"]], ref["x1"], "x1", "DI (5.11)"
+    if name == "PMSMTorque-v0":
+        tau0 = 2 * params.L_q / (3 * params.p * params.psi_m)
+        return "si", (tau0, P.u_max(params.v_dc, actuation)), [sig["T_e"]], ref["T_e"], "T_e", "SI (4.7)"
+    if name == "TripleIntegrator-v0":
+        return "stpm", params, [sig["x0"], sig["x1"], sig["x2"]], ref["x2"], "x2", "STPM TI (9.1)"
+    if name == "PMSMPosition-v0":
+        ti = P.TIParams.from_pmsm_position(params, P.T_MAX_PMSM_SPEED, P.OMEGA_MAX_POSITION, actuation)
+        return "stpm", ti, [sig["T_e"], sig["omega"], sig["theta"]], ref["theta"], "theta", "STPM TI (9.5)"
+    if name == "AbstractTwoMass-v0":
+        return ("stpm", params, [sig["x0"], sig["x1"], sig["x2"], sig["x3"]], ref["x3"], "x3",
+                "STPM TMS (10.11)")
+    if name == "TwoMassTorsion-v0":
+        tms = P.AbstractTwoMassParams.from_two_mass(params, P.T_MAX_TWO_MASS, actuation)
+        x = [sig["T_e"], tms.k1 * (sig["T_e"] - tms.sigma * sig["T_s"]), sig["omega_m"] - sig["omega_l"], sig["T_s"]]
+        return "stpm", tms, x, ref["T_s"], "T_s", "STPM TMS (10.12)"
+    return None
+
+
+def _times(kind: str, abstract, x: list[float], ref_value: float, d: float,
+           band: float | None) -> tuple[float | None, float | None]:
+    if kind == "si":
+        tau0, u_max = abstract
+        dist = abs(ref_value - x[0])
+        t = dist * tau0 / u_max
+        return t, (None if band is None else max(0.0, dist - band) * tau0 / u_max)
+    if kind in ("di", "di_flux"):
+        t, tb = _di_of(abstract).times(x[0], x[1], ref_value, d, band)
+        return (None if math.isnan(t) else t), tb
+    return _stpm_time(abstract, x, ref_value, d), None
+
+
+def case_bound(task_id: str, params, actuation: str, start: dict[str, float], reference: dict[str, float],
+               load: float, load_step: tuple[float, float] | None, bands: dict[str, float]) -> Bound | None:
+    """The time-optimal bound of one case, or None where the task has none (yet).
+
+    Args:
+        task_id: the env id. params: the env's plant parameters (``core.params``).
+        actuation: ``"finite"`` or ``"continuous"`` (sets û).
+        start: the plant signals at t = 0 (``Task.signals`` of the start state, SI floats).
+        reference: the references (SI). load: the load (or abstract d) over the first period.
+        load_step: (time [s], new load) or None. bands: band half-width per reference name.
+    """
+    spec = _abstract_start(task_id, params, actuation, start, reference)
+    if spec is None:
+        return None
+    kind, abstract, x, ref_value, ref_name, source = spec[:6]
+    band = bands.get(ref_name)
+    d0 = spec[6] if len(spec) > 6 else load
+    t0, tb0 = _times(kind, abstract, x, ref_value, d0, band)
+    if load_step is None or kind in ("si", "di_flux"):
+        return None if t0 is None else Bound(t0, tb0, source)
+    t_s, new_load = load_step
+    if t0 is None or t0 > 1e-9:
+        return None                     # the bound assumes the case is at its target until the step
+    if kind == "stpm":
+        x_after = _steady(abstract, ref_value, d0)
+    else:
+        x_after = [d0, ref_value]
+    t1, tb1 = _times(kind, abstract, x_after, ref_value, new_load, band)
+    if t1 is None:
+        return None
+    tb = None if tb1 is None else (0.0 if tb1 == 0.0 and (tb0 or 0.0) == 0.0 else t_s + tb1)
+    return Bound(t_s + t1, tb, source + " after the load step", t_s)
+
+
+def _steady(abstract, ref_value: float, d: float) -> list[float]:
+    if isinstance(abstract, P.TIParams):
+        return [d, 0.0, ref_value]
+    s = abstract.sigma
+    return [s * ref_value - (s - 1) * d, -abstract.k_d * d / abstract.omega_c, 0.0, ref_value]
+
+
+def ratio(t_target: float, bound: float | None, offset: float = 0.0,
+          band_bound: float | None = None) -> float:
+    """(t_target − offset) / (bound − offset): the time-optimality ratio of one case.
+
+    ``offset`` is the load-step time of a case that starts at its target (the recovery is
+    compared, not the idle time before the step). NaN when either time is missing, the
+    bound is not after the offset, or ``band_bound`` is 0 (the optimum never leaves the
+    band, so there is nothing to compare).
+    """
+    if bound is None or t_target is None or not math.isfinite(t_target) or not bound - offset > 0:
+        return math.nan
+    if band_bound is not None and band_bound == 0.0:
+        return math.nan
+    return max(t_target - offset, 0.0) / (bound - offset)

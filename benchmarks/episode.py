@@ -1,0 +1,185 @@
+"""Run one benchmark case with one policy, record the trajectory, compute its metrics.
+
+The trajectory comes from what the env returns: the observation goes to the policy, the
+state, references and the applied switching state / duty cycles / input level are read
+from ``info`` after each step; the decision is timed around ``predict`` alone. The band
+of each controlled quantity is the one the env set at reset (``DriveCore.reset_rows``).
+"""
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import time
+import traceback
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import qtoc_envs  # noqa: F401  (registers the ids)
+
+from . import bounds, policies
+from .metrics import Channel, LimitTrace, Trajectory, compute
+from .scenarios import Case
+
+#: SI units of the signals, for the tables.
+UNITS = {"T_e": "N m", "omega": "rad/s", "theta": "rad", "psi": "Wb", "T_s": "N m", "x0": "", "x1": "",
+         "x2": "", "x3": ""}
+
+
+def make_env(case: Case, observation: str = "full"):
+    return gym.make(case.env_id, actuation=case.actuation, observation=observation)
+
+
+def _start(env, case: Case) -> tuple[dict, dict, dict, float, tuple[float, float] | None]:
+    """Reset ``env`` to the case; return (start signals, references, bands, load, load step)."""
+    u = env.unwrapped
+    _, info = u.reset(**case.reset_kwargs())
+    core = u.core
+    b = u._batch              # the benchmark reads the band the env set (one definition)
+    sig = {k: float(v[0]) for k, v in core.task.signals(b.x, core.params).items()}
+    bands = {n: float(b.band[0, j]) for j, n in enumerate(core.ref_names)}
+    step = None if not np.isfinite(b.step_time[0]) else (float(b.step_time[0]), float(b.step_to[0]))
+    return sig, dict(info["reference"]), bands, float(b.load[0]), step
+
+
+def case_bound(case: Case) -> dict:
+    """The case's time-optimal bound (``benchmarks.bounds``) as a JSON-able dict."""
+    env = make_env(case)
+    core = env.unwrapped.core
+    sig, ref, bands, load, step = _start(env, case)
+    b = bounds.case_bound(case.env_id, core.params, case.actuation, sig, ref, load, step, bands)
+    env.close()
+    if b is None:
+        return {"t_min": None, "t_min_band": None, "bound": None, "t_offset": 0.0}
+    return {"t_min": b.t_min, "t_min_band": b.t_min_band, "bound": b.source, "t_offset": b.t_offset}
+
+
+def _applied_key(core) -> str | None:
+    if core.actuation == "finite":
+        return "action_index" if core.task.is_abstract else "switching_state"
+    return None if core.task.is_abstract else "duty_cycles"
+
+
+def _physics_terms(core, sig: dict) -> tuple:
+    fam = core.task.family
+    if fam in ("pmsm", "two_mass"):
+        m = core.params if fam == "pmsm" else core.params.motor
+        k = (m.L_d - m.L_q) / m.psi_m
+        return (sig["i_d"], sig["i_q"], k), ((m.r_s, sig["i_mag"] ** 2),)
+    if fam == "im":
+        m = core.params
+        i_ra = (sig["psi_alpha"] - m.L_m * sig["i_alpha"]) / m.L_r
+        i_rb = (sig["psi_beta"] - m.L_m * sig["i_beta"]) / m.L_r
+        return None, ((m.r_s, sig["i_mag"] ** 2), (m.r_r, i_ra ** 2 + i_rb ** 2))
+    return None, ()
+
+
+def _save_trace(path: Path, t: np.ndarray, sig: dict, meta: dict) -> None:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, t=t.astype(np.float32), meta=np.array(json.dumps(meta)),
+                        **{f"s_{k}": np.asarray(v, dtype=np.float32) for k, v in sig.items()})
+    tmp = path.with_suffix(".tmp")
+    tmp.write_bytes(buf.getvalue())
+    os.replace(tmp, path)
+
+
+def trace_name(case: Case, spec: str) -> str:
+    safe = lambda s: "".join(c if c.isalnum() or c in "-_." else "_" for c in s)   # noqa: E731
+    return f"{safe(case.env_id.split('/')[1])}__{case.actuation}__{case.name}__{safe(spec)}.npz"
+
+
+def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | None = None) -> dict:
+    """Run ``spec`` on ``case``; a result row (``status`` "ok", "n/a" or "error").
+
+    KeyboardInterrupt propagates (an interrupted run keeps the cases already written).
+    """
+    row = {"key": f"{case.key}|{spec}", "env": case.env_id, "actuation": case.actuation, "suite": case.suite,
+           "case": case.name, "seed": case.seed, "policy": spec, "duration": case.duration}
+    wall = time.perf_counter()
+    try:
+        env = make_env(case, observation)
+        policy = policies.build(spec, env)
+        if policy is None:
+            row["status"] = "n/a"
+            return row
+        row.update(_episode(env, case, policy, spec, trace_dir))
+        row["status"] = "ok"
+        env.close()
+    except Exception as exc:          # noqa: BLE001 - a failing policy is a result, not a crash
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["traceback"] = traceback.format_exc(limit=6)
+    row["wall_s"] = time.perf_counter() - wall
+    row["finished_at"] = time.time()
+    return row
+
+
+def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
+    u = env.unwrapped
+    core = u.core
+    task = core.task
+    obs, info = u.reset(**case.reset_kwargs())
+    policies.reset(policy)
+    band = u._batch.band[0].copy()
+    ref = dict(info["reference"])
+    step_time = float(u._batch.step_time[0])
+    n = max(1, int(math.floor(case.duration / core.h + 1e-9)))
+    n_state = len(core.state_names)
+    states = np.empty((n + 1, n_state))
+    states[0] = np.fromiter(info["state"].values(), float, n_state)
+    key = _applied_key(core)
+    applied = np.empty((n, 3)) if key == "duty_cycles" else np.empty(n)
+    decision = np.empty(n)
+    clock = time.perf_counter
+    m = n
+    terminated = False
+    tripped = None
+    step = u.step
+    for k in range(n):
+        t0 = clock()
+        action, _ = policy.predict(obs, deterministic=True)
+        decision[k] = clock() - t0
+        obs, _, term, _, info = step(action)
+        states[k + 1] = np.fromiter(info["state"].values(), float, n_state)
+        if key is not None:
+            applied[k] = info[key]
+        if term:
+            m = k + 1
+            terminated = True
+            tripped = info.get("tripped") or ("numerical_blowup" if info.get("numerical_blowup") else None)
+            break
+    states = states[:m + 1]
+    t = np.arange(m + 1) * core.h
+    sig = task.signals(states, core.params)
+    channels = tuple(Channel(name, sig[c.signal], ref[name], float(band[j]))
+                     for j, (name, c) in enumerate(task.controlled.items()))
+    limits = tuple(LimitTrace(lim.signal, sig[lim.signal], lim.soft) for lim in task.limits if lim.soft is not None)
+    mtpa, copper = _physics_terms(core, sig)
+    applied = applied[:m]
+    levels = (applied - 1.0) * core.u_max if key == "action_index" else None
+    tr = Trajectory(t, core.h, channels, limits,
+                    switching=applied.astype(np.int64) if key == "switching_state" else None,
+                    duty=applied if key == "duty_cycles" else None, levels=levels, mtpa=mtpa, copper=copper,
+                    decision_s=decision[:m], load_step_time=step_time if np.isfinite(step_time) else None,
+                    terminated=terminated)
+    met = compute(tr)
+    out = {"h": core.h, "steps": m, "tripped": tripped, "primary": next(iter(task.controlled))}
+    for k in ("t_target", "t_rise", "settled", "terminated", "overshoot_pct", "f_sw", "violations",
+              "worst_excess_pct", "mtpa_rms", "copper_w", "copper_j", "decision_us_median", "decision_us_p99",
+              "rtf"):
+        out[k] = met[k]
+    for name, c in met["channels"].items():
+        for field in ("band", "step", "overshoot_pct", "rms", "ripple", "load_dip"):
+            out[f"{name}.{field}"] = c[field]
+    for name, lim in met["limits"].items():
+        out[f"viol.{name}"] = lim["count"]
+        out[f"excess.{name}"] = lim["worst_excess"]
+    if trace_dir is not None and case.scenario == "step":
+        meta = {"env": case.env_id, "actuation": case.actuation, "policy": spec, "reference": ref,
+                "band": {n_: float(band[j]) for j, n_ in enumerate(core.ref_names)},
+                "load": float(u._batch.load[0]), "t_target": met["t_target"]}
+        _save_trace(Path(trace_dir) / trace_name(case, spec), t, sig, meta)
+    return out

@@ -1,0 +1,122 @@
+"""Plots of the thesis scenario (matplotlib PNG), from the traces the runner saved.
+
+Per env × actuation:
+
+* ``<Env>_<actuation>.png``: every policy's controlled quantities over time, with the
+  reference, the target band and the operating limits (the thesis's time views).
+* ``<Env>_<actuation>_<policy>.png``: one policy in the env's own view
+  (``qtoc_envs.render.render_history``): time signals with references and limits, and the
+  phase plane with the switching curve (5.8), the Γ_12 curve (9.15) or the MTPA curve.
+
+    python -m benchmarks.plots results/thesis        # (re)draw from saved traces
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import qtoc_envs  # noqa: F401  (registers the ids)
+from qtoc_envs.render import MAX_POINTS, render_history
+from qtoc_envs.tasks import TASKS
+
+from .episode import UNITS
+
+_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
+           "tab:cyan", "tab:gray", "tab:red")
+
+
+def load_trace(path: Path) -> dict:
+    """A saved trace: {"t", "signals": {name: array}, "meta": {...}}."""
+    with np.load(path) as z:
+        return {"t": z["t"].astype(float), "meta": json.loads(str(z["meta"])),
+                "signals": {k[2:]: z[k].astype(float) for k in z.files if k.startswith("s_")}}
+
+
+def _history(tr: dict) -> list[dict]:
+    t = tr["t"]
+    step = max(1, t.size // MAX_POINTS)
+    idx = np.unique(np.r_[np.arange(0, t.size, step), t.size - 1])
+    sig, meta = tr["signals"], tr["meta"]
+    return [{"time": float(t[i]), "signals": {k: float(v[i]) for k, v in sig.items()},
+             "reference": meta["reference"], "load": meta["load"]} for i in idx]
+
+
+def _decimate(x: np.ndarray, n: int) -> np.ndarray:
+    return x[::max(1, x.size // n)]
+
+
+def comparison(env_id: str, actuation: str, traces: list[dict], path: Path) -> None:
+    """The controlled quantities of every policy over time, with reference, band and limits."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    task = TASKS[env_id]
+    soft = [(lim.signal, lim.soft) for lim in task.limits if lim.soft is not None]
+    rows = [(name, c.signal) for name, c in task.controlled.items()] + [(None, s) for s, _ in soft
+                                                                        if s not in {c.signal for c in task.controlled.values()}]
+    fig = Figure(figsize=(10, 2.3 * len(rows) + 0.6), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(len(rows), 1, k + 1) for k in range(len(rows))]
+    for k, ((ref_name, signal), ax) in enumerate(zip(rows, axes)):
+        for j, tr in enumerate(traces):
+            t = _decimate(tr["t"] * 1e3, 6000)
+            y = _decimate(tr["signals"][signal], 6000)
+            tt = tr["meta"].get("t_target")
+            label = f"{tr['meta']['policy']}" + (f" (t_target {tt * 1e3:.3g} ms)" if tt is not None and k == 0
+                                                  and np.isfinite(tt) else "")
+            ax.plot(t, y, color=_COLORS[j % len(_COLORS)], lw=0.9, label=label)
+        if ref_name is not None and traces:
+            meta = traces[0]["meta"]
+            r, b = meta["reference"][ref_name], meta["band"][ref_name]
+            ax.axhline(r, color="k", ls="-.", lw=0.9, label="reference")
+            ax.axhspan(r - b, r + b, color="tab:green", alpha=0.15, label="band")
+        for s, lim in soft:
+            if s == signal:
+                for sgn in ((1,) if s in ("i_mag", "psi") else (-1, 1)):
+                    ax.axhline(sgn * lim, color="tab:red", ls="--", lw=0.8, label="limit" if sgn > 0 else None)
+        unit = UNITS.get(signal, "A" if signal.startswith("i") else "")
+        ax.set_ylabel(f"{signal} [{unit}]" if unit else signal, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+        ax.tick_params(labelsize=8)
+    axes[-1].set_xlabel("t [ms]", fontsize=9)
+    axes[0].set_title(f"{env_id} ({actuation}): {task.scenarios['step'].description}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def plot_all(out: str | Path) -> list[Path]:
+    """Draw every plot from ``out/traces`` into ``out/plots``; returns the files written."""
+    out = Path(out)
+    plot_dir = out / "plots"
+    plot_dir.mkdir(exist_ok=True)
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for f in sorted((out / "traces").glob("*.npz")):
+        tr = load_trace(f)
+        groups.setdefault((tr["meta"]["env"], tr["meta"]["actuation"]), []).append(tr)
+    written = []
+    import matplotlib.image as mpimg
+
+    for (env_id, act), traces in sorted(groups.items()):
+        traces.sort(key=lambda tr: tr["meta"]["policy"])
+        short = env_id.split("/")[1].split("-")[0]
+        path = plot_dir / f"{short}_{act}.png"
+        comparison(env_id, act, traces, path)
+        written.append(path)
+        env = gym.make(env_id, actuation=act).unwrapped
+        for tr in traces:
+            safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in tr["meta"]["policy"])
+            p = plot_dir / f"{short}_{act}_{safe}.png"
+            mpimg.imsave(p, render_history(env, _history(tr)))
+            written.append(p)
+        env.close()
+    return written
+
+
+if __name__ == "__main__":
+    files = plot_all(sys.argv[1] if len(sys.argv) > 1 else "results/thesis")
+    print("\n".join(str(f) for f in files))

@@ -1,0 +1,129 @@
+"""Policy specs of the benchmark: what ``--policy`` accepts, and how each becomes a policy.
+
+* ``NAME``: a reference controller registered in ``baselines`` (``baselines.available(env)``
+  lists the names that fit an env, its actuation and observation mode).
+* ``module:attr``: any importable object with ``predict(obs, deterministic=True) ->
+  (action, state)`` (used as is, ``reset()`` called before each case if it has one), or a
+  factory (class or function) called with the env that returns such an object.
+* ``path/to/model.zip`` or ``algo:path`` (algo one of ppo, a2c, dqn, sac, td3): a saved
+  stable-baselines3 model. Without ``algo:`` the loaders are tried in that order. A model
+  runs only on envs whose observation and action spaces match its own.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+from typing import Any
+
+import numpy as np
+
+import baselines
+
+SB3_ALGOS = ("ppo", "a2c", "dqn", "sac", "td3")
+_SB3_CACHE: dict[str, Any] = {}
+
+
+def kind(spec: str) -> str:
+    """``"registry"``, ``"module"`` or ``"sb3"``."""
+    if not isinstance(spec, str) or not spec:
+        raise ValueError(f"--policy: expected a name, module:attr or a model path, got {spec!r}")
+    head, _, tail = spec.partition(":")
+    if spec.endswith(".zip") or (tail and head.lower() in SB3_ALGOS) or os.path.isfile(spec):
+        return "sb3"
+    if tail:
+        return "module"
+    return "registry"
+
+
+def _import(spec: str):
+    module, _, attr = spec.partition(":")
+    try:
+        obj = importlib.import_module(module)
+    except ImportError as exc:
+        raise ValueError(f"--policy {spec!r}: cannot import module {module!r} ({exc})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"--policy {spec!r}: module {module!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def _sb3_model(spec: str):
+    if spec in _SB3_CACHE:
+        return _SB3_CACHE[spec]
+    head, _, tail = spec.partition(":")
+    algos = [head.lower()] if tail and head.lower() in SB3_ALGOS else list(SB3_ALGOS)
+    path = tail if tail and head.lower() in SB3_ALGOS else spec
+    if not os.path.isfile(path) and not os.path.isfile(path + ".zip"):
+        raise ValueError(f"--policy {spec!r}: no saved model at {path!r}")
+    import stable_baselines3 as sb3
+
+    errors = []
+    for algo in algos:
+        try:
+            model = getattr(sb3, algo.upper()).load(path, device="cpu")
+        except Exception as exc:      # noqa: BLE001 - try the next loader
+            errors.append(f"{algo}: {type(exc).__name__}: {exc}")
+            continue
+        _SB3_CACHE[spec] = model
+        return model
+    raise ValueError(f"--policy {spec!r}: no SB3 loader could read it ({'; '.join(errors)})")
+
+
+def spaces_match(model, env) -> bool:
+    """The model's observation and action spaces equal the env's (shape, type, size)."""
+    mo, eo = model.observation_space, env.observation_space
+    ma, ea = model.action_space, env.action_space
+    if type(mo) is not type(eo) or mo.shape != eo.shape:
+        return False
+    if type(ma) is not type(ea):
+        return False
+    return getattr(ma, "n", None) == getattr(ea, "n", None) and ma.shape == ea.shape
+
+
+def applicable(spec: str, env) -> bool:
+    """Whether the spec should run on ``env`` (registry names: ``baselines.available``)."""
+    if kind(spec) == "registry":
+        return spec in baselines.available(env)
+    return True
+
+
+def build(spec: str, env):
+    """The policy object for ``env`` (made with ``gym.make``), or None if the spec does not fit it.
+
+    Raises:
+        ValueError: the spec cannot be resolved (unknown module, attribute, file), or a
+            ``module:attr`` resolves to something without ``predict``.
+    """
+    k = kind(spec)
+    if k == "registry":
+        if spec not in baselines.available(env):
+            return None
+        return baselines.make(spec, env)
+    if k == "sb3":
+        model = _sb3_model(spec)
+        return model if spaces_match(model, env.unwrapped) else None
+    obj = _import(spec)
+    if hasattr(obj, "predict") and not isinstance(obj, type):
+        return obj
+    if callable(obj):
+        made = obj(env)
+        if not hasattr(made, "predict"):
+            raise ValueError(f"--policy {spec!r}: the factory returned {type(made).__name__}, "
+                             "expected an object with predict(obs, deterministic=True)")
+        return made
+    raise ValueError(f"--policy {spec!r}: expected an object with predict(obs) or a factory f(env), "
+                     f"got {type(obj).__name__}")
+
+
+def reset(policy) -> None:
+    """Call the policy's ``reset()`` if it has one (registered policies, stateful objects)."""
+    fn = getattr(policy, "reset", None)
+    if callable(fn):
+        fn()
+
+
+def decide(policy, obs: np.ndarray):
+    """One decision, SB3-style: the action of ``predict(obs, deterministic=True)``."""
+    action, _ = policy.predict(obs, deterministic=True)
+    return action

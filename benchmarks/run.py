@@ -1,0 +1,225 @@
+"""The benchmark runner: every applicable policy on every case of a suite.
+
+    python -m benchmarks.run --suite thesis [--env ID ...] [--policy SPEC ...]
+        [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
+        [--jobs J] [--max-time SECONDS] [--no-plots]
+
+``--policy`` (default: every reference controller that ``baselines.available(env)``
+lists for each env and actuation) takes registered names, ``module:attr`` objects or
+factories with ``predict``, and saved SB3 models (``path.zip`` or ``algo:path``); see
+``benchmarks.policies``. Each finished case is written at once to ``DIR/results.json``,
+``results.csv`` and ``results.md`` (temporary file + ``os.replace``); running again with
+the same ``--out`` skips the finished cases, so an interrupted run loses nothing (cases
+that raised are retried). The thesis suite also writes the per-env plots to ``DIR/plots``.
+Cases run in ``--jobs`` worker processes (default: up to 2), the longest first; each
+case's time-optimal bound (``benchmarks.bounds``) is computed once per case, not per policy.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Callable
+
+from . import policies
+from .episode import case_bound, make_env, run_case
+from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
+from .tables import joined, markdown, write_csv, write_json, atomic_write
+
+RESULTS = ("results.json", "results.csv", "results.md")
+
+
+class _Progress:
+    """tqdm when installed, else one line per finished task."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.done = total, 0
+        try:
+            from tqdm import tqdm
+            self._bar = tqdm(total=total, unit="case", dynamic_ncols=True, file=sys.stderr)
+        except ImportError:
+            self._bar = None
+
+    def update(self, label: str) -> None:
+        self.done += 1
+        if self._bar is not None:
+            self._bar.set_postfix_str(label[-60:], refresh=False)
+            self._bar.update(1)
+        else:
+            print(f"[{self.done}/{self.total}] {label}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _policy_specs(case: Case, requested: list[str] | None) -> list[str]:
+    env = make_env(case)
+    try:
+        if requested:
+            return [s for s in requested if policies.applicable(s, env)]
+        return list(policies.baselines.available(env))
+    finally:
+        env.close()
+
+
+def _work(task: tuple) -> tuple:
+    kind = task[0]
+    if kind == "bound":
+        case = task[1]
+        try:
+            return "bound", case.key, case_bound(case)
+        except Exception as exc:          # noqa: BLE001 - no bound is a result, not a crash
+            return "bound", case.key, {"t_min": None, "t_min_band": None, "bound": None,
+                                       "error": f"{type(exc).__name__}: {exc}"}
+    _, case, spec, observation, trace_dir = task
+    row = run_case(case, spec, observation, trace_dir)
+    return "row", row["key"], row
+
+
+class Store:
+    """The run's state on disk: rows and bounds, rewritten atomically after each case."""
+
+    def __init__(self, out: Path, meta: dict) -> None:
+        self.out = out
+        self.path = out / "results.json"
+        self.rows: dict = {}
+        self.bounds: dict = {}
+        self.meta = dict(meta)
+        if self.path.exists():
+            data = json.loads(self.path.read_text())
+            old = data.get("meta", {})
+            for key in ("suite", "max_time", "observation", "seed"):
+                if key in old and old[key] != meta[key]:
+                    raise SystemExit(f"--out {out}: holds results with {key}={old[key]!r}, this run has "
+                                     f"{meta[key]!r}; use another --out")
+            self.rows = data.get("rows", {})
+            self.bounds = data.get("bounds", {})
+            self.meta["wall_s"] = old.get("wall_s", 0.0)
+
+    def finished(self, key: str) -> bool:
+        r = self.rows.get(key)
+        return r is not None and r.get("status") in ("ok", "n/a")
+
+    def add(self, kind: str, key: str, value: dict) -> None:
+        (self.bounds if kind == "bound" else self.rows)[key] = value
+        self.save()
+
+    def save(self) -> None:
+        write_json(self.path, self.meta, self.rows, self.bounds)
+        rows = joined(self.rows, self.bounds)
+        write_csv(self.out / "results.csv", rows)
+        atomic_write(self.out / "results.md", markdown(rows, self.meta))
+
+    def markdown(self) -> str:
+        return markdown(joined(self.rows, self.bounds), self.meta)
+
+
+def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_specs: list[str] | None = None,
+              actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int = DEFAULT_CASES,
+              seed: int = 0, jobs: int = 1, max_time: float | None = None, observation: str = "full",
+              plots: bool = True, command: str = "", after_each: Callable[[str, dict], None] | None = None) -> Store:
+    """Run the suite and write the results to ``out``; returns the :class:`Store`.
+
+    ``after_each(key, row)`` is called after each case is written (a hook for tests).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    trace_dir = out / "traces"
+    trace_dir.mkdir(exist_ok=True)
+    meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
+    store = Store(out, meta)
+    todo_cases = cases(suite, envs, actuations, n_cases, seed, max_time)
+    tasks = []
+    for case in todo_cases:
+        if case.key not in store.bounds:
+            tasks.append(("bound", case))
+        for spec in _policy_specs(case, policy_specs):
+            if not store.finished(f"{case.key}|{spec}"):
+                tasks.append(("row", case, spec, observation, str(trace_dir)))
+    # the bounds and the longest episodes first: better use of the workers
+    tasks.sort(key=lambda t: (t[0] != "bound", -t[1].duration / (46e-6 if t[1].actuation == "continuous" else 30e-6)))
+    n_rows = sum(1 for t in tasks if t[0] == "row")
+    print(f"{suite}: {len(todo_cases)} cases, {n_rows} policy runs to do "
+          f"({sum(1 for r in store.rows.values() if r.get('status') in ('ok', 'n/a'))} done before), "
+          f"{jobs} worker(s) → {out}", file=sys.stderr)
+    start = time.perf_counter()
+    bar = _Progress(len(tasks))
+
+    def done(result: tuple) -> None:
+        kind, key, value = result
+        store.add(kind, key, value)
+        label = key if kind == "row" else f"bound {key}"
+        if kind == "row" and value.get("status") == "error":
+            label += f" ERROR {value.get('error')}"
+        bar.update(label)
+        if after_each is not None and kind == "row":
+            after_each(key, value)
+
+    try:
+        if jobs <= 1:
+            for t in tasks:
+                done(_work(t))
+        else:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                pending = {pool.submit(_work, t) for t in tasks}
+                try:
+                    while pending:
+                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for f in finished:
+                            done(f.result())
+                except BaseException:
+                    for f in pending:
+                        f.cancel()
+                    raise
+    finally:
+        bar.close()
+        store.meta["wall_s"] = store.meta.get("wall_s", 0.0) + time.perf_counter() - start
+        store.save()
+    if plots and suite == "thesis":
+        from .plots import plot_all
+
+        written = plot_all(out)
+        print(f"plots: {len(written)} files in {out / 'plots'}", file=sys.stderr)
+    return store
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.run", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--suite", choices=SUITES, default="thesis")
+    ap.add_argument("--env", nargs="+", help="env ids (PMSMSpeed, PMSMSpeed-v0 or qtoc/PMSMSpeed-v0); default all")
+    ap.add_argument("--policy", nargs="+", help="registered name, module:attr, or an SB3 model (path.zip, algo:path)")
+    ap.add_argument("--actuation", nargs="+", choices=ACTUATIONS, help="default both")
+    ap.add_argument("--out", default=None, help="output folder (default results/<suite>)")
+    ap.add_argument("--cases", type=int, default=DEFAULT_CASES, help="random suite: cases per env and actuation")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the first case")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
+    ap.add_argument("--observation", choices=("full", "measured"), default="full")
+    ap.add_argument("--no-plots", action="store_true", help="skip the plots of the thesis suite")
+    args = ap.parse_args(argv)
+    out = args.out or f"results/{args.suite}"
+    if args.policy and any(policies.kind(s) == "sb3" for s in args.policy) and not args.env:
+        print("note: SB3 models run on every env whose spaces match theirs; name the env with --env",
+              file=sys.stderr)
+    command = "python -m benchmarks.run " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    try:
+        store = run_suite(args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
+                          n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
+                          observation=args.observation, plots=not args.no_plots, command=command.strip())
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
+              file=sys.stderr)
+        return 130
+    print(store.markdown())
+    print(f"\nwall time: {store.meta['wall_s']:.1f} s in total for {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

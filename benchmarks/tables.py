@@ -1,0 +1,177 @@
+"""Result files: results.json (everything), results.csv (one row per case × policy) and
+results.md (the summary table per env × actuation × policy), each written atomically."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .bounds import ratio
+from .episode import UNITS
+
+SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
+                   "t_min [ms]", "ratio median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
+                   "violations", "worst excess [%]", "decision median / p99 [µs]", "RTF")
+
+
+def atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _clean(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, (np.floating, np.integer, np.bool_)):
+        return _clean(v.item())
+    return v
+
+
+def joined(rows: dict, bounds_: dict) -> list[dict]:
+    """Result rows with their case's bound and ratios, in a stable order."""
+    out = []
+    for key in sorted(rows):
+        r = dict(rows[key])
+        case_key = key.rsplit("|", 1)[0]
+        b = bounds_.get(case_key, {})
+        r["t_min"] = b.get("t_min")
+        r["t_min_band"] = b.get("t_min_band")
+        r["bound"] = b.get("bound")
+        t = r.get("t_target")
+        t = math.nan if t is None else t
+        off = b.get("t_offset", 0.0) or 0.0
+        r["ratio"] = ratio(t, r["t_min"], off, r["t_min_band"])
+        r["ratio_band"] = ratio(t, r["t_min_band"], off)
+        out.append(r)
+    return out
+
+
+def write_json(path: Path, meta: dict, rows: dict, bounds_: dict) -> None:
+    data = {"meta": meta, "bounds": bounds_, "rows": {k: {f: _clean(v) for f, v in r.items()} for k, r in rows.items()}}
+    atomic_write(path, json.dumps(data, indent=1, sort_keys=True, allow_nan=False))
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    skip = {"traceback"}
+    fields: list[str] = []
+    for r in rows:
+        for f in r:
+            if f not in fields and f not in skip:
+                fields.append(f)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({f: ("" if _clean(r.get(f)) is None else _clean(r.get(f))) for f in fields})
+    atomic_write(path, buf.getvalue())
+
+
+def _num(rows: list[dict], field: str) -> np.ndarray:
+    vals = [r.get(field) for r in rows]
+    return np.array([math.nan if v is None else float(v) for v in vals], dtype=float)
+
+
+def _fmt(x: float, spec: str = ".3g") -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if math.isinf(x):
+        return "never"
+    return format(x, spec)
+
+
+def _median_inf(x: np.ndarray) -> float:
+    """Median with NaN read as 'never' (+inf); NaN for no values."""
+    if x.size == 0:
+        return math.nan
+    return float(np.median(np.where(np.isnan(x), np.inf, x)))
+
+
+def _nanmedian(x: np.ndarray) -> float:
+    x = x[~np.isnan(x)]
+    return float(np.median(x)) if x.size else math.nan
+
+
+def _nanmax(x: np.ndarray) -> float:
+    x = x[~np.isnan(x)]
+    return float(np.max(x)) if x.size else math.nan
+
+
+def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
+    """env id → table rows (strings) per scenario × actuation × policy over the finished cases.
+
+    The thesis suite keeps its scenarios apart (a step and a load step do not share a
+    median); the random suite pools its cases.
+    """
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r.get("status") != "ok":
+            continue
+        scenario = r["case"] if r.get("suite") == "thesis" else r.get("suite", "")
+        groups.setdefault((r["env"], scenario, r["actuation"], r["policy"]), []).append(r)
+    tables: dict[str, list[list[str]]] = {}
+    for (env, scenario, act, pol), rs in sorted(groups.items()):
+        primary = rs[0]["primary"]
+        tt = _num(rs, "t_target")
+        with np.errstate(invalid="ignore"):
+            rt = np.where(np.isnan(tt) & ~np.isnan(_num(rs, "t_min")), np.inf, _num(rs, "ratio"))
+        rt_valid = rt[~np.isnan(rt)]
+        ripple = _num(rs, f"{primary}.ripple")
+        viol = _num(rs, "violations")
+        dec_med = _nanmedian(_num(rs, "decision_us_median"))
+        dec_p99 = _nanmax(_num(rs, "decision_us_p99"))
+        unit = UNITS.get(primary, "")
+        tables.setdefault(env, []).append([
+            scenario, act, f"`{pol}`", str(len(rs)), f"{int(np.sum(~np.isnan(tt)))}/{len(rs)}",
+            _fmt(_median_inf(tt) * 1e3, ".4g"),
+            _fmt(float(np.max(np.where(np.isnan(tt), np.inf, tt))) * 1e3, ".4g"),
+            _fmt(_nanmedian(_num(rs, "t_min")) * 1e3, ".4g"),
+            _fmt(_median_inf(rt_valid) if rt_valid.size else math.nan, ".3f"),
+            _fmt(_nanmax(_num(rs, "overshoot_pct")), ".2f"),
+            (_fmt(_nanmedian(ripple), ".3g") + (f" {unit}" if unit and not np.all(np.isnan(ripple)) else "")),
+            _fmt(_nanmedian(_num(rs, "f_sw")) / 1e3, ".3g"),
+            str(int(np.nansum(viol))),
+            _fmt(_nanmax(_num(rs, "worst_excess_pct")), ".2g"),
+            f"{_fmt(dec_med, '.3g')} / {_fmt(dec_p99, '.3g')}",
+            _fmt(_nanmedian(_num(rs, "rtf")), ".3g"),
+        ])
+    return tables
+
+
+def markdown(rows: list[dict], meta: dict) -> str:
+    """The results.md text: one summary table per env."""
+    lines = [f"# Benchmark results: suite `{meta.get('suite')}`", "",
+             f"Command: `{meta.get('command', '')}`", "",
+             "t_target: first time after which every controlled error stays inside its band "
+             "(max(2 % of the step, the task's floor)) to the end of the case; `never` if it does not. "
+             "ratio: t_target / t_min, the minimum time of the task's abstract model (benchmarks/bounds.py; "
+             "— where the task has no bound or it is 0). Ripple: peak-to-peak of the first controlled "
+             "quantity after settling. f_sw: commutations per leg per second (finite drives: switching "
+             "states; continuous: centre-aligned PWM duty cycles; abstract finite: input level changes). "
+             "Violations: samples beyond the soft limits. Decision: wall time of one `predict` call on "
+             "this machine; RTF = h / median decision time.", ""]
+    by_env = summary_rows(rows)
+    bound_src = {}
+    for r in rows:
+        if r.get("bound"):
+            bound_src.setdefault(r["env"], set()).add(r["bound"])
+    errors = [r for r in rows if r.get("status") == "error"]
+    for env, table in by_env.items():
+        lines += [f"## {env}", ""]
+        src = ", ".join(sorted(bound_src.get(env, ()))) or "none yet"
+        lines += [f"Bound: {src}.", ""]
+        lines.append("| " + " | ".join(SUMMARY_COLUMNS) + " |")
+        lines.append("|" + "|".join("---" for _ in SUMMARY_COLUMNS) + "|")
+        lines += ["| " + " | ".join(r) + " |" for r in table]
+        lines.append("")
+    if errors:
+        lines += ["## Errors", ""]
+        lines += [f"* `{r['key']}`: {r.get('error', '')}" for r in errors]
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,206 @@
+"""benchmarks.run: suites, policy specs, atomic case-by-case results and resuming."""
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from benchmarks import policies
+from benchmarks.episode import run_case
+from benchmarks.run import main, run_suite
+from benchmarks.scenarios import LOAD_STEP_WINDOW, cases, resolve_env
+
+ENVS = ["DoubleIntegrator", "AbstractTwoMass"]      # short episodes
+MAX_TIME = 2e-3                                    # ≈ 65 steps per case
+
+
+@pytest.fixture()
+def helper_module(tmp_path, monkeypatch):
+    """An importable module with a counting policy, a factory and an interrupting policy."""
+    (tmp_path / "bench_helpers.py").write_text(textwrap.dedent("""
+        import numpy as np
+
+        class Counting:
+            '''Always the middle action; counts the cases (resets) it was run on.'''
+            def __init__(self):
+                self.resets = 0
+            def reset(self):
+                self.resets += 1
+            def predict(self, obs, deterministic=True):
+                return 1, None
+
+        COUNTING = Counting()
+
+        def factory(env):
+            space = env.action_space
+            class Zero:
+                def predict(self, obs, deterministic=True):
+                    return (1 if hasattr(space, "n") else np.zeros(space.shape, dtype=np.float32)), None
+            return Zero()
+
+        class Interrupting(Counting):
+            '''Raises KeyboardInterrupt inside the episode of its LIMIT-th case.'''
+            LIMIT = 3
+            def predict(self, obs, deterministic=True):
+                if self.resets >= self.LIMIT:
+                    raise KeyboardInterrupt
+                return 1, None
+
+        INTERRUPTING = Interrupting()
+        NOT_A_POLICY = 42
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+    import sys
+    sys.modules.pop("bench_helpers", None)
+    return importlib.import_module("bench_helpers")
+
+
+def _rows(out):
+    return json.loads((out / "results.json").read_text())["rows"]
+
+
+def test_suites_cover_every_env_scenario_and_actuation():
+    from qtoc_envs.tasks import TASKS
+    thesis = cases("thesis")
+    expected = {(e, a, s) for e, t in TASKS.items() for a in ("finite", "continuous") for s in t.scenarios}
+    assert {(c.env_id, c.actuation, c.name) for c in thesis} == expected
+    ls = [c for c in thesis if c.name == "load_step"]
+    assert ls and all(math.isclose(c.duration, TASKS[c.env_id].scenarios["load_step"].load_step[0]
+                                   + LOAD_STEP_WINDOW) for c in ls)
+    rnd = cases("random", ["PMSMSpeed"], ["finite"], n_random=5, seed=10)
+    assert [c.seed for c in rnd] == [10, 11, 12, 13, 14] and all(c.scenario is None for c in rnd)
+    assert resolve_env("PMSMSpeed-v0") == resolve_env("qtoc/PMSMSpeed-v0") == "qtoc/PMSMSpeed-v0"
+    with pytest.raises(ValueError, match="--env"):
+        resolve_env("Nope")
+    with pytest.raises(ValueError, match="suite"):
+        cases("other")
+
+
+def test_random_cases_start_the_same_for_every_policy():
+    import gymnasium as gym
+    import qtoc_envs  # noqa: F401
+    c = cases("random", ["PMSMSpeed"], ["continuous"], n_random=2)[1]
+    starts = []
+    for _ in range(2):
+        env = gym.make(c.env_id, actuation=c.actuation)
+        obs, _ = env.unwrapped.reset(**c.reset_kwargs())
+        starts.append(obs)
+    np.testing.assert_array_equal(*starts)
+
+
+def test_policy_spec_kinds(helper_module):
+    assert policies.kind("zero") == "registry"
+    assert policies.kind("bench_helpers:COUNTING") == "module"
+    assert policies.kind("ppo:runs/x/model.zip") == "sb3" and policies.kind("model.zip") == "sb3"
+    import gymnasium as gym
+    env = gym.make("qtoc/DoubleIntegrator-v0")
+    assert policies.build("bench_helpers:COUNTING", env) is helper_module.COUNTING
+    assert hasattr(policies.build("bench_helpers:factory", env), "predict")
+    with pytest.raises(ValueError, match="predict"):
+        policies.build("bench_helpers:NOT_A_POLICY", env)
+    with pytest.raises(ValueError, match="no attribute"):
+        policies.build("bench_helpers:missing", env)
+    with pytest.raises(ValueError, match="cannot import"):
+        policies.build("no_such_module_xyz:thing", env)
+
+
+def test_module_attr_policy_runs_and_matches_the_registered_zero(helper_module, tmp_path):
+    c = cases("thesis", ["DoubleIntegrator"], ["continuous"], max_time=MAX_TIME)[0]
+    mine = run_case(c, "bench_helpers:factory")
+    ref = run_case(c, "zero")
+    assert mine["status"] == ref["status"] == "ok", (mine.get("error"), ref.get("traceback"))
+    for k in ("x1.step", "violations", "overshoot_pct", "steps"):
+        assert mine[k] == ref[k]
+    bad = run_case(c, "bench_helpers:NOT_A_POLICY")
+    assert bad["status"] == "error" and "predict" in bad["error"]
+
+
+def test_interrupted_run_resumes_without_repeating_or_losing_cases(helper_module, tmp_path):
+    out = tmp_path / "res"
+    specs = ["zero", "bench_helpers:COUNTING"]
+    all_keys = {f"{c.key}|{s}" for c in cases("thesis", ENVS, max_time=MAX_TIME) for s in specs}
+    seen = []
+
+    def stop_after_three(key, row):
+        seen.append(key)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_suite("thesis", envs=ENVS, policy_specs=specs, out=out, max_time=MAX_TIME, plots=False,
+                  after_each=stop_after_three)
+    first = _rows(out)
+    assert set(first) == set(seen) and len(first) == 3           # written case by case
+    stamps = {k: r["finished_at"] for k, r in first.items()}
+    again = []
+    run_suite("thesis", envs=ENVS, policy_specs=specs, out=out, max_time=MAX_TIME, plots=False,
+              after_each=lambda k, r: again.append(k))
+    final = _rows(out)
+    assert set(final) == all_keys                                 # nothing lost
+    assert set(again) == all_keys - set(seen)                     # nothing repeated
+    assert all(final[k]["finished_at"] == t for k, t in stamps.items())
+    assert all(r["status"] == "ok" for r in final.values())
+    md = (out / "results.md").read_text()
+    assert "qtoc/DoubleIntegrator-v0" in md and "`bench_helpers:COUNTING`" in md
+    csv_lines = (out / "results.csv").read_text().strip().splitlines()
+    assert len(csv_lines) == 1 + len(all_keys)
+    # a third run has nothing left to do
+    third = []
+    run_suite("thesis", envs=ENVS, policy_specs=specs, out=out, max_time=MAX_TIME, plots=False,
+              after_each=lambda k, r: third.append(k))
+    assert third == []
+
+
+def test_interrupt_inside_a_policy_keeps_finished_cases(helper_module, tmp_path):
+    out = tmp_path / "res2"
+    spec = "bench_helpers:INTERRUPTING"
+    keys = {f"{c.key}|{spec}" for c in cases("thesis", ENVS, max_time=MAX_TIME)}
+    with pytest.raises(KeyboardInterrupt):
+        run_suite("thesis", envs=ENVS, policy_specs=[spec], out=out, max_time=MAX_TIME, plots=False)
+    done = set(_rows(out))
+    assert len(done) == 2 and done < keys          # the third, interrupted, case is not written
+    helper_module.INTERRUPTING.LIMIT = 10 ** 9
+    run_suite("thesis", envs=ENVS, policy_specs=[spec], out=out, max_time=MAX_TIME, plots=False)
+    assert set(_rows(out)) == keys
+
+
+def test_cli_writes_the_three_files_and_prints_the_table(tmp_path, capsys):
+    out = tmp_path / "cli"
+    rc = main(["--suite", "thesis", "--env", "DoubleIntegrator", "--policy", "zero", "random",
+               "--out", str(out), "--max-time", str(MAX_TIME), "--jobs", "1", "--no-plots"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "| step | finite | `zero` |" in printed and "| step | continuous | `random` |" in printed
+    for name in ("results.json", "results.csv", "results.md"):
+        assert (out / name).exists()
+    data = json.loads((out / "results.json").read_text())
+    assert data["bounds"]["qtoc/DoubleIntegrator-v0|finite|step"]["bound"] == "DI (5.11)"
+    with pytest.raises(SystemExit, match="max_time"):
+        main(["--env", "DoubleIntegrator", "--out", str(out), "--max-time", "0.001", "--no-plots"])
+
+
+def test_plots_from_saved_traces(tmp_path):
+    out = tmp_path / "plots"
+    run_suite("thesis", envs=["DoubleIntegrator"], actuations=["finite"], policy_specs=["zero"], out=out,
+              max_time=MAX_TIME, plots=True)
+    files = sorted(p.name for p in (out / "plots").glob("*.png"))
+    assert files == ["DoubleIntegrator_finite.png", "DoubleIntegrator_finite_zero.png"]
+    assert all((out / "plots" / f).stat().st_size > 10_000 for f in files)
+
+
+def test_saved_sb3_model_path(tmp_path):
+    sb3 = pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+    env = gym.make("qtoc/DoubleIntegrator-v0", actuation="continuous")
+    path = tmp_path / "model.zip"
+    sb3.PPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=0, device="cpu").save(path)
+    c = cases("thesis", ["DoubleIntegrator"], ["continuous"], max_time=MAX_TIME)[0]
+    for spec in (str(path), f"ppo:{path}"):
+        row = run_case(c, spec)
+        assert row["status"] == "ok" and row["steps"] > 10
+    other = cases("thesis", ["AbstractTwoMass"], ["finite"], max_time=MAX_TIME)[0]
+    assert run_case(other, str(path))["status"] == "n/a"          # spaces do not match
