@@ -23,6 +23,10 @@ REWARDS = ("tracking", "time")
 PWM_MODES = ("average", "switched")
 ENCODER_LINES = {"pmsm": 5000, "two_mass": 5000, "im": 1024}
 RESET_OPTION_KEYS = ("state", "reference", "load", "scenario")
+#: Longest RK4 sub-step of the default ``substeps`` [s].
+MAX_SUBSTEP = 50e-6
+#: Cap of the default ``substeps`` (periods beyond 50 ms are integrated less finely).
+MAX_AUTO_SUBSTEPS = 1000
 #: Friction acts on this state (the load-side speed for the two-mass drive).
 FRICTION_SPEED_STATE = {"pmsm": "omega", "im": "omega", "two_mass": "omega_l"}
 
@@ -84,7 +88,9 @@ class DriveCore:
         friction: Coulomb friction torque magnitude [N m] acting against the speed
             (≈ 0.8 N m in the thesis experiments).
         current_noise: std of Gaussian noise on observed currents [A] (measured mode).
-        substeps: RK4 sub-steps per period (per PWM segment when switched).
+        substeps: RK4 sub-steps per period (per PWM segment when switched); default
+            ⌈h / 50 µs⌉ (at most 1000), i.e. 1 at the default periods, where one RK4 step already matches
+            solve_ivp to < 1e-8 over 1,000 random steps (tests/test_physics.py).
         limit_penalty: weight of the limit-excess penalty in the reward.
         max_episode_steps: steps after which the episode is truncated (used for the
             trip penalty); default from the task's episode time at the default h.
@@ -94,7 +100,7 @@ class DriveCore:
                  reward: str = "tracking", sampling_time: float | None = None, v_dc: float = 565.0,
                  pwm: str = "average", delay: int = 0, load_torque: float = 0.0,
                  load_step: tuple[float, float] | None = None, friction: float = 0.0,
-                 current_noise: float = 0.0, substeps: int = 1, limit_penalty: float = 1.0,
+                 current_noise: float = 0.0, substeps: int | None = None, limit_penalty: float = 1.0,
                  max_episode_steps: int | None = None) -> None:
         self.task = task
         self.actuation = _choice("actuation", actuation, ACTUATIONS)
@@ -125,6 +131,8 @@ class DriveCore:
             raise ValueError(f"load_torque/load_step/friction: {task.id} holds its speed and takes no load")
         if self.friction and task.is_abstract:
             raise ValueError("friction: abstract systems take a constant disturbance (load_torque) only")
+        if substeps is None:
+            substeps = int(min(max(1, math.ceil(self.h / MAX_SUBSTEP - 1e-9)), MAX_AUTO_SUBSTEPS))
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
             raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
         self.substeps = int(substeps)

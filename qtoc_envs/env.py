@@ -123,7 +123,7 @@ class DriveEnv(gym.Env):
     def _record(self, info: dict) -> dict:
         sig = self.core.task.signals(self._batch.x, self.core.params)
         return {"time": info["time"], "signals": {k: float(v[0]) for k, v in sig.items()},
-                "reference": dict(info["reference"])}
+                "reference": dict(info["reference"]), "load": info["load"][self.core.load_name]}
 
     # ------------------------------------------------------------------ for policies
     def decode_observation(self, obs: np.ndarray) -> dict[str, np.ndarray]:
@@ -142,7 +142,8 @@ _ARGUMENTS = """\
 * `delay`: 0 (default) or 1, the one-sample computation delay (§3.2.2).
 * `load_torque` [N m], `load_step` (time [s], torque [N m]), `friction` [N m] (drives with mechanics).
 * `current_noise`: std [A] of Gaussian noise on the observed currents (measured mode).
-* `substeps`: RK4 sub-steps per period (default 1), `limit_penalty` (default 1.0).
+* `substeps`: RK4 sub-steps per period (default ⌈h/50 µs⌉: 1 at the default periods),
+  `limit_penalty` (default 1.0).
 * `render_mode`: `None` or `"rgb_array"`.
 """
 

@@ -89,6 +89,10 @@ class Task:
     def is_abstract(self) -> bool:
         return self.family == "abstract"
 
+    def __reduce__(self):
+        """Pickle by id: a task row holds samplers (lambdas) that only its module can name."""
+        return _task_by_id, (self.id,)
+
     def signals(self, x: np.ndarray, params) -> dict[str, np.ndarray]:
         return SIGNALS[self.family](x, params)
 
@@ -349,6 +353,10 @@ ABSTRACT_TWO_MASS = Task(
     description="Abstract two-mass system (10.11) with the Table 10.1 parameters of (10.12)–(10.13).",
     extras={"complete_state": _tms_complete},
 )
+
+def _task_by_id(task_id: str) -> Task:
+    return TASKS[task_id]
+
 
 TASKS: dict[str, Task] = {t.id: t for t in (PMSM_TORQUE, PMSM_SPEED, PMSM_POSITION, IM_FLUX, IM_SPEED,
                                              TWO_MASS, DOUBLE_INTEGRATOR, TRIPLE_INTEGRATOR,
