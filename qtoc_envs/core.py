@@ -350,8 +350,8 @@ class DriveCore:
 
         ``out`` columns: ``kernels.REWARD, TERMINATED, BLOWUP, TRIPPED, IN_BAND, LOAD_PERIOD,
         LOAD_AFTER``, then the period-average input, duty cycles (drives) and the applied
-        action (see :class:`kernels.StepKernel`). ``rng``: a Generator, or one per row, for
-        the current noise of the measured mode.
+        action (see :class:`kernels.StepKernel`). ``rng``: a Generator, or one per row (None:
+        no noise on that row), for the current noise of the measured mode.
         """
         f = self._fused
         n = batch.x.shape[0]
@@ -372,7 +372,7 @@ class DriveCore:
                 noise[:] = rng.normal(0.0, self.current_noise, size=(n, 2))
             else:
                 for k, g in enumerate(rng):
-                    noise[k] = g.normal(0.0, self.current_noise, size=(1, 2))[0]
+                    noise[k] = 0.0 if g is None else g.normal(0.0, self.current_noise, size=(1, 2))[0]
         elif f.noisy:
             noise[:] = 0.0
         if f.run(batch, a, noise, obs, out):

@@ -1,0 +1,281 @@
+"""Native batched environments: N plants stepped by one compiled call (gymnasium 1.x ``VectorEnv``).
+
+Every registered id has a ``<Name>VectorEnv`` here (``PMSMSpeedVectorEnv`` …), registered as
+the id's ``vector_entry_point``, so ``gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=N, **kwargs)``
+builds it (``vectorization_mode`` default or ``"vector_entry_point"``) with the scalar env's
+keyword arguments. It is :class:`~qtoc_envs.core.DriveCore` on a :class:`~qtoc_envs.core.Batch`
+of N, stepped by the fused kernel of :mod:`qtoc_envs.kernels`.
+
+Semantics — each sub-env i behaves exactly like the scalar env (same numbers):
+
+* **Seeding** (as ``SyncVectorEnv``): ``reset(seed=s)`` seeds sub-env i with ``s + i``, a list
+  seeds each one, ``None`` keeps each generator (a fresh random one the first time). Sub-env i
+  then reproduces ``gym.make(id, **kwargs)`` reset with seed ``s + i`` and driven by the same
+  actions, through its resets (an autoreset is a ``reset()`` without seed).
+* **Autoreset**: ``autoreset_mode="next_step"`` (default, ``AutoresetMode.NEXT_STEP``): the step
+  that ends an episode returns its last observation; the next ``step`` resets that sub-env,
+  ignores its action and returns the reset observation with reward 0, terminated and
+  truncated False. ``"same_step"`` (``AutoresetMode.SAME_STEP``): the ending step already
+  returns the reset observation and puts the last one in ``infos["final_obs"]`` (object array)
+  and its info in ``infos["final_info"]``. ``metadata["autoreset_mode"]`` says which.
+* **Truncation** after ``max_episode_steps`` steps (``gym.make_vec`` passes the registered
+  value; the same number sets the trip penalty, as in the scalar env's default).
+* **Infos** follow the gymnasium vector convention: the scalar env's keys, each an array over
+  the sub-envs with a boolean ``"_key"`` mask (nested dicts such as ``"state"`` likewise);
+  ``"tripped"`` is an object array of limit names or None.
+* ``reset(options=...)`` takes the scalar env's options for every sub-env, and
+  ``options["reset_mask"]`` (bool (N,)) to reset only some.
+
+With ``observation="measured"`` and ``current_noise > 0`` each sub-env draws its noise from its
+own generator (a short Python loop per step) to stay equal to the scalar env.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import kernels
+from .core import DriveCore
+from .env import ENV_CLASSES
+from .tasks import TASKS, Task
+
+AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+
+
+def _mask(n: int, value: bool = True) -> np.ndarray:
+    return np.full(n, value, dtype=np.bool_)
+
+
+class DriveVectorEnv(VectorEnv):
+    """Base class; see the per-id subclasses (and this module's docstring)."""
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    task: Task
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
+                 autoreset_mode: str | AutoresetMode = "next_step", render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs: expected a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError(f"render_mode: the vector env does not render (expected None), got {render_mode!r}")
+        mode = AUTORESET_MODES.get(autoreset_mode, autoreset_mode)
+        if mode not in AUTORESET_MODES.values():
+            raise ValueError(f"autoreset_mode: expected one of {tuple(AUTORESET_MODES)}, got {autoreset_mode!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or
+                                              not isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps: expected a positive integer, got {max_episode_steps!r}")
+        self.num_envs = int(num_envs)
+        self.render_mode = None
+        self.autoreset_mode = mode
+        self.metadata = dict(self.metadata, autoreset_mode=mode)
+        self.core = core = DriveCore(self.task, max_episode_steps=max_episode_steps, **kwargs)
+        self.max_episode_steps = core.max_episode_steps
+        self.observation_names = core.observation_names
+        self.state_names = core.state_names
+        self.reference_names = core.ref_names
+        self.params = core.params
+        self.sampling_time = core.h
+        self.u_max = core.u_max
+        self.single_observation_space = spaces.Box(-core.obs_bound, core.obs_bound, dtype=np.float32)
+        if core.actuation == "finite":
+            self.single_action_space = spaces.Discrete(core.n_actions)
+        else:
+            self.single_action_space = spaces.Box(-1.0, 1.0, shape=(core.action_dim,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        n = self.num_envs
+        self._batch = core.new_batch(n)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._obs = np.zeros((n, len(core.observation_names)), dtype=np.float32)
+        self._autoreset = _mask(n, False)
+        self._needs_reset = True
+        self._noisy = core._fused.noisy
+        limits = [lim.signal for lim in self.task.limits]
+        self._trip_names = np.array([None] + limits, dtype=object)
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed: expected an int, None or a list of {n} seeds, got {seed!r}")
+        options = dict(options) if options else {}
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            rows = np.arange(n)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask']: expected a bool array of shape ({n},) with a True, "
+                                 f"got {options.get('reset_mask', mask)!r}")
+            if self._needs_reset and not mask.all():
+                raise ValueError("options['reset_mask']: the first reset must reset every sub-env")
+            rows = np.flatnonzero(mask)
+        for i in rows:
+            if seeds[i] is not None:
+                self._rngs[i] = seeding.np_random(int(seeds[i]))[0]
+            elif self._rngs[i] is None:
+                self._rngs[i] = seeding.np_random(None)[0]
+        self._reset_rows(rows, options)
+        self._autoreset[rows] = False
+        self._needs_reset = False
+        valid = np.zeros(n, dtype=np.bool_)
+        valid[rows] = True
+        infos = self._base_info(valid)
+        return self._obs.copy(), infos
+
+    def step(self, actions):
+        if self._needs_reset:
+            raise RuntimeError("step: call reset() before the first step")
+        core, n = self.core, self.num_envs
+        resetting = np.flatnonzero(self._autoreset) if self.autoreset_mode == AutoresetMode.NEXT_STEP else ()
+        if self._noisy:
+            rngs = list(self._rngs)
+            for i in resetting:
+                rngs[i] = None
+        else:
+            rngs = None
+        obs, out = core.step_raw(self._batch, actions, rngs)
+        self._obs[:] = obs
+        reward = out[:, kernels.REWARD].copy()
+        terminated = out[:, kernels.TERMINATED] > 0
+        truncated = self._batch.steps >= self.max_episode_steps
+        stepped = _mask(n)
+        if len(resetting):
+            self._reset_rows(resetting, {})
+            reward[resetting] = 0.0
+            terminated[resetting] = False
+            truncated[resetting] = False
+            stepped[resetting] = False
+        infos = self._base_info(_mask(n), out, stepped)
+        self._step_info(infos, out, stepped)
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            rows = np.flatnonzero(done)
+            final_obs = np.full(n, None, dtype=object)
+            for i in rows:
+                final_obs[i] = self._obs[i].copy()
+            final_info = self._select(infos, done)
+            self._reset_rows(rows, {})
+            stepped &= ~done
+            infos = self._base_info(_mask(n), out, stepped)
+            self._step_info(infos, out, stepped)
+            infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
+            infos["final_info"], infos["_final_info"] = final_info, done.copy()
+            self._autoreset[:] = False
+        else:
+            self._autoreset = done
+        return self._obs.copy(), reward, terminated, truncated, infos
+
+    # ------------------------------------------------------------------ internals
+    def _reset_rows(self, rows: np.ndarray, options: dict) -> None:
+        """Reset sub-envs ``rows`` from their generators, as the scalar env's ``reset``."""
+        core, b = self.core, self._batch
+        scenarios = [core.scenario_for(self._rngs[i], options) for i in rows]
+        core.reset_rows(b, rows, scenarios)
+        if self._noisy:
+            for i in rows:
+                view = type(b)(**{k: v[i:i + 1] for k, v in b.__dict__.items()})
+                self._obs[i] = core.observe(view, rng=self._rngs[i])[0]
+        else:
+            view = type(b)(**{k: v[rows] for k, v in b.__dict__.items()})
+            self._obs[rows] = core.observe(view)
+
+    def _base_info(self, valid: np.ndarray, out: np.ndarray | None = None,
+                   stepped: np.ndarray | None = None) -> dict:
+        """Infos every step and reset has (state, reference, load, time, in_band), masked by
+        ``valid``; load and in_band of the ``stepped`` rows come from the kernel's output."""
+        core, b, n = self.core, self._batch, self.num_envs
+        in_band = np.zeros(n, dtype=np.bool_)
+        load = np.zeros(n)
+        fresh = valid.copy()
+        if out is not None:
+            in_band[:] = out[:, kernels.IN_BAND] > 0
+            load[:] = out[:, kernels.LOAD_AFTER]
+            fresh &= ~stepped
+        if fresh.any():
+            idx = np.flatnonzero(fresh)
+            sub = type(b)(**{k: v[idx] for k, v in b.__dict__.items()})
+            in_band[idx] = core.in_band(sub, core.task.signals(sub.x, core.params))
+            load[idx] = core.load_now(sub)
+
+        def group(names, matrix) -> dict:
+            d = {}
+            for j, name in enumerate(names):
+                d[name], d["_" + name] = matrix[:, j].copy(), valid.copy()
+            return d
+
+        return {"state": group(core.state_names, b.x), "_state": valid.copy(),
+                "reference": group(core.ref_names, b.ref), "_reference": valid.copy(),
+                "load": {core.load_name: load, "_" + core.load_name: valid.copy()}, "_load": valid.copy(),
+                "time": b.t.copy(), "_time": valid.copy(), "in_band": in_band, "_in_band": valid.copy()}
+
+    def _step_info(self, infos: dict, out: np.ndarray, stepped: np.ndarray) -> None:
+        """Add the per-step keys (inputs, applied action, trips) for the ``stepped`` sub-envs."""
+        core, f = self.core, self.core._fused
+        if core.task.is_abstract:
+            infos["u"] = out[:, kernels.U0].copy()
+            keys = ["u"]
+        else:
+            infos["v_alpha"], infos["v_beta"] = out[:, kernels.U0].copy(), out[:, kernels.U0 + 1].copy()
+            keys = ["v_alpha", "v_beta"]
+        if core.actuation == "finite":
+            key = "switching_state" if not core.task.is_abstract else "action_index"
+            infos[key] = out[:, f.applied0].astype(np.int64)
+            keys.append(key)
+        elif f.mode != kernels.CONT_ABSTRACT:
+            infos["duty_cycles"] = out[:, f.duty0:f.applied0].copy()
+            keys.append("duty_cycles")
+        infos["tripped"] = self._trip_names[out[:, kernels.TRIPPED].astype(np.int64) + 1]
+        infos["numerical_blowup"] = out[:, kernels.BLOWUP] > 0
+        keys += ["tripped", "numerical_blowup"]
+        for key in keys:
+            infos["_" + key] = stepped.copy()
+
+    @staticmethod
+    def _select(infos: dict, rows: np.ndarray) -> dict:
+        """The infos of the sub-envs ``rows`` (bool mask) only: masks cleared elsewhere."""
+        out = {}
+        for key, value in infos.items():
+            if isinstance(value, dict):
+                out[key] = DriveVectorEnv._select(value, rows)
+            elif key.startswith("_"):
+                out[key] = value & rows
+            else:
+                out[key] = value.copy()
+        return out
+
+    # ------------------------------------------------------------------ for policies
+    def decode_observation(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Observations (N, k) → dict of SI arrays keyed by ``observation_names``."""
+        return self.core.decode_observation(obs)
+
+
+def _doc(task: Task) -> str:
+    scalar = ENV_CLASSES[task.id].__name__
+    return (f"{task.id} as a native vector env: N sub-envs of :class:`qtoc_envs.env.{scalar}` stepped "
+            f"together by one compiled kernel.\n\n``gym.make_vec('{task.id}', num_envs=N, **kwargs)`` with "
+            f"the scalar env's kwargs, plus ``autoreset_mode`` ('next_step' or 'same_step'). Seeding, "
+            f"autoreset, truncation and infos: see :mod:`qtoc_envs.vector`. The scalar env's docs:\n\n"
+            + (ENV_CLASSES[task.id].__doc__ or ""))
+
+
+VECTOR_ENV_CLASSES: dict[str, type[DriveVectorEnv]] = {}
+for _task in TASKS.values():
+    _name = ENV_CLASSES[_task.id].__name__[:-3] + "VectorEnv"
+    _cls = type(_name, (DriveVectorEnv,), {"task": _task, "__doc__": _doc(_task), "__module__": __name__})
+    globals()[_name] = _cls
+    VECTOR_ENV_CLASSES[_task.id] = _cls

@@ -1,0 +1,233 @@
+"""The native vector envs (qtoc_envs.vector), the compiled step kernel and the SB3 adapter.
+
+* The compiled kernel (DriveCore.step) against the NumPy reference (DriveCore.step_numpy).
+* Vector env at N = 1 and N = 8 against N scalar envs, same seeds and actions, through
+  autoresets (short episodes), every id × both actuations, both autoreset modes.
+* gym.make_vec uses the vector entry point and passes kwargs; bad arguments fail clearly.
+* The SB3 VecEnv adapter: reset/step semantics, terminal_observation, a short PPO run.
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import qtoc_envs
+from qtoc_envs.core import DriveCore
+from qtoc_envs.env import ENV_CLASSES
+from qtoc_envs.tasks import TASKS
+from qtoc_envs.vector import VECTOR_ENV_CLASSES
+
+IDS = tuple(TASKS)
+M = 12          # short episodes, so that every run goes through several autoresets
+
+
+def _actions(space, rng, n):
+    if isinstance(space, gym.spaces.Discrete):
+        return rng.integers(0, space.n, size=n)
+    return rng.uniform(-1.0, 1.0, size=(n,) + space.shape).astype(np.float32)
+
+
+def _scalar(env_id, **kwargs):
+    """The scalar env with the same episode length for truncation and trip penalty."""
+    return gym.wrappers.TimeLimit(ENV_CLASSES[env_id](max_episode_steps=M, **kwargs), M)
+
+
+def _close(a, b):
+    assert np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=1e-12, atol=1e-12), (a, b)
+
+
+def _check_info(vinfo, sinfo, i):
+    """Sub-env i's part of a vector info equals the scalar info (keys and values)."""
+    for key, value in sinfo.items():
+        assert vinfo["_" + key][i], key
+        if isinstance(value, dict):
+            _check_info(vinfo[key], value, i)
+        elif value is None or isinstance(value, str):
+            assert vinfo[key][i] == value, key
+        else:
+            _close(vinfo[key][i], value)
+    for key in vinfo:
+        if not key.startswith("_") and key not in ("final_obs", "final_info"):
+            assert vinfo["_" + key][i] == (key in sinfo), key
+
+
+def _run_equivalence(env_id, n, steps, mode="next_step", **kwargs):
+    venv = gym.make_vec(env_id, num_envs=n, max_episode_steps=M, autoreset_mode=mode, **kwargs)
+    envs = [_scalar(env_id, **kwargs) for _ in range(n)]
+    seed = 100
+    vobs, vinfo = venv.reset(seed=seed)
+    for i, env in enumerate(envs):
+        obs, info = env.reset(seed=seed + i)
+        np.testing.assert_array_equal(vobs[i], obs)
+        _check_info(vinfo, info, i)
+    rng = np.random.default_rng(7)
+    pending_reset = np.zeros(n, dtype=bool)
+    resets = 0
+    for _ in range(steps):
+        actions = _actions(venv.single_action_space, rng, n)
+        vobs, vrew, vterm, vtrunc, vinfo = venv.step(actions)
+        for i, env in enumerate(envs):
+            if pending_reset[i]:                      # NEXT_STEP: this step is sub-env i's reset
+                obs, info = env.reset()
+                rew, term, trunc = 0.0, False, False
+                pending_reset[i] = False
+                resets += 1
+            else:
+                obs, rew, term, trunc, info = env.step(actions[i])
+                if mode == "same_step" and (term or trunc):
+                    np.testing.assert_allclose(vinfo["final_obs"][i], obs, rtol=0, atol=1e-6)
+                    _check_info(vinfo["final_info"], info, i)
+                    obs, info = env.reset()
+                    resets += 1
+                elif term or trunc:
+                    pending_reset[i] = True
+            np.testing.assert_allclose(vobs[i], obs, rtol=0, atol=1e-6)
+            _close(vrew[i], rew)
+            assert vterm[i] == term and vtrunc[i] == trunc
+            _check_info(vinfo, info, i)
+    assert resets >= n, "the run should go through autoresets"
+    return venv
+
+
+@pytest.mark.parametrize("actuation", ["finite", "continuous"])
+@pytest.mark.parametrize("env_id", IDS)
+def test_vector_matches_scalar_envs(env_id, actuation):
+    venv = _run_equivalence(env_id, 8, 3 * M, actuation=actuation)
+    assert isinstance(venv, VECTOR_ENV_CLASSES[env_id])
+    _run_equivalence(env_id, 1, 2 * M, actuation=actuation)
+
+
+@pytest.mark.parametrize("env_id", ["qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/DoubleIntegrator-v0"])
+def test_vector_same_step_autoreset(env_id):
+    venv = _run_equivalence(env_id, 8, 3 * M, mode="same_step", actuation="continuous")
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(actuation="finite", observation="measured", current_noise=0.2, delay=1, friction=0.8),
+    dict(actuation="continuous", pwm="switched", reward="time", load_step=(1e-4, 2.0)),
+])
+def test_vector_options_match_scalar(kwargs):
+    _run_equivalence("qtoc/PMSMSpeed-v0", 8, 3 * M, **kwargs)
+
+
+# ----------------------------------------------------------------------------- the kernel
+CONFIGS = [dict(actuation="finite"), dict(actuation="continuous"),
+           dict(actuation="continuous", pwm="switched", delay=1),
+           dict(actuation="finite", observation="measured", current_noise=0.1, delay=1, friction=0.8),
+           dict(actuation="continuous", reward="time", substeps=2, load_step=(2e-4, 1.0))]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_kernel_matches_numpy_reference(env_id):
+    """DriveCore.step (compiled) = DriveCore.step_numpy to 1e-12, rows and outputs, 200 steps."""
+    task = TASKS[env_id]
+    for cfg in CONFIGS:
+        cfg = dict(cfg)
+        if task.is_abstract and ("observation" in cfg or "pwm" in cfg):
+            continue
+        if not task.has_load or task.is_abstract:
+            cfg.pop("friction", None)
+            cfg.pop("load_step", None)
+        core = DriveCore(task, **cfg)
+        n = 6
+        fast = core.new_batch(n)
+        rng = np.random.default_rng(1)
+        core.reset_rows(fast, np.arange(n), [core.scenario_for(rng, None) for _ in range(n)])
+        ref = fast.copy()
+        g1, g2, ar = np.random.default_rng(5), np.random.default_rng(5), np.random.default_rng(3)
+        for _ in range(200):
+            if core.actuation == "finite":
+                a = ar.integers(0, core.n_actions, size=(n, 1)).astype(float)
+            else:
+                a = ar.uniform(-1.0, 1.0, size=(n, core.action_dim))
+            o1, o2 = core.step(fast, a, g1), core.step_numpy(ref, a, g2)
+            assert o1.keys() == o2.keys()
+            for key in o1:
+                if o2[key] is None:
+                    assert o1[key] is None, key
+                    continue
+                v1 = np.asarray(o1[key], dtype=float)
+                v2 = np.asarray(o2[key], dtype=float).reshape(v1.shape)
+                assert np.allclose(v1, v2, rtol=1e-12, atol=1e-9 if key == "obs" else 1e-12), (cfg, key)
+            for field in ("x", "t", "steps", "pending"):
+                assert np.allclose(getattr(fast, field), getattr(ref, field), rtol=1e-12, atol=1e-12), field
+
+
+def test_kernel_signals_match_signals_module():
+    from qtoc_envs import kernels
+    from qtoc_envs.physics.plants import PLANTS
+    rng = np.random.default_rng(0)
+    for env_id in ("qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/TwoMassTorsion-v0", "qtoc/TripleIntegrator-v0"):
+        task = TASKS[env_id]
+        core = DriveCore(task)
+        n = PLANTS[task.plant].n_state
+        names = kernels.signal_names(task.family, n)
+        x = rng.normal(size=(20, n)) * 10
+        ref = task.signals(x, core.params)
+        s = np.empty(16)
+        for row in range(20):
+            kernels.SIGNAL_ROWS[task.family](x[row], core.kernel, s)
+            for j, name in enumerate(names):
+                if name != "theta_encoder":
+                    assert s[j] == pytest.approx(ref[name][row], rel=1e-14, abs=1e-14), name
+        assert set(ref) <= set(names)
+
+
+def test_scalar_step_rejects_bad_actions():
+    env = gym.make("qtoc/PMSMSpeed-v0")
+    env.reset(seed=0)
+    for bad in (8, -1, 2.5, True, "a", [1, 2]):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
+    env.reset(seed=0)
+    for bad in (np.array([1.5, 0.0]), np.array([np.nan, 0.0]), np.zeros(3), 0.5):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+
+
+# ----------------------------------------------------------------------------- construction
+def test_make_vec_uses_entry_point_and_kwargs():
+    venv = gym.make_vec("qtoc/IMSpeed-v0", num_envs=3, actuation="continuous", v_dc=400.0)
+    assert type(venv).__name__ == "IMSpeedVectorEnv"
+    assert venv.core.v_dc == 400.0 and venv.core.actuation == "continuous"
+    assert venv.max_episode_steps == gym.spec("qtoc/IMSpeed-v0").max_episode_steps
+    assert venv.action_space.shape == (3, 2)
+    assert venv.observation_space.shape == (3, len(gym.make("qtoc/IMSpeed-v0").unwrapped.observation_names))
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.action_space, gym.spaces.MultiDiscrete)
+
+
+def test_vector_bad_arguments():
+    cls = VECTOR_ENV_CLASSES["qtoc/PMSMSpeed-v0"]
+    with pytest.raises(ValueError, match="num_envs"):
+        cls(num_envs=0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        cls(num_envs=2, autoreset_mode="later")
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        cls(num_envs=2, max_episode_steps=0)
+    venv = cls(num_envs=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros(2, dtype=int))
+    venv.reset(seed=1)
+    with pytest.raises(ValueError, match="action"):
+        venv.step(np.array([0, 9]))
+    with pytest.raises(ValueError, match="seed"):
+        venv.reset(seed=[1, 2, 3])
+
+
+def test_vector_reset_mask_resets_only_those():
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=4)
+    venv.reset(seed=3)
+    for _ in range(5):
+        venv.step(np.full(4, 3))
+    before = venv.unwrapped._batch.x.copy()
+    mask = np.array([True, False, True, False])
+    _, info = venv.reset(options={"reset_mask": mask, "scenario": "step"})
+    after = venv.unwrapped._batch.x
+    np.testing.assert_array_equal(after[~mask], before[~mask])
+    np.testing.assert_array_equal(after[mask], 0.0)
+    np.testing.assert_array_equal(info["_state"], mask)
