@@ -122,7 +122,8 @@ class EncoderSpeed:
         θ̂' = ω̂ + l_1 e,   ω̂' = (p/J_m)(T̂_e − T̂_l) + l_2 e,   T̂_l' = −l_3 e,   e = θ_enc − θ̂,
 
     with all three error poles at −ω_o (l_1 = 3ω_o, l_2 = 3ω_o², l_3 = ω_o³ J_m/p), stepped
-    once per period (predict with T̂_e of the last period, correct with the new angle). The
+    once per period (predict with T̂_e of the last period, correct with the new angle). ω̂ is 0
+    at the first sample and starts from the one-period difference at the second. The
     speed still comes from encoder angle differences (the innovation e), but the model
     carries it between counts, so the count quantisation (≈ 0.4 mrad here) reaches ω̂ only
     through the ω_o filter and the estimate has no lag under acceleration. With
@@ -163,6 +164,7 @@ class EncoderSpeed:
         self.dtheta = 0.0              # its last increment [rad]
         self._hist: deque[float] = deque(maxlen=self.window + 1)
         self._th = self._w = self.load = 0.0
+        self._n = 0                    # samples taken (0, 1, then 2 = tracking)
 
     def update(self, cos_theta: float, sin_theta: float, torque: float = 0.0) -> float:
         """Take the new encoder sample; ``torque`` is T̂_e [N m] over the period just ended.
@@ -172,7 +174,7 @@ class EncoderSpeed:
         raw = math.atan2(sin_theta, cos_theta)
         if self.theta is None:
             self.theta, self.dtheta = raw, 0.0
-            self._th = raw
+            self._th, self._n = raw, 1
             self._hist.append(raw)
             return self._w
         d = (raw - self.theta + math.pi) % (2.0 * math.pi) - math.pi
@@ -185,6 +187,9 @@ class EncoderSpeed:
             self._w = (self._hist[-1] - self._hist[0]) / (n * self.h) + self._k * torque * n * self.h / 2.0
             return self._w
         h = self.h
+        if self._n == 1:       # second sample: start from the one-period difference (± one count/h)
+            self._n, self._th, self._w = 2, self.theta, d / h
+            return self._w
         th = self._th + h * self._w + 0.5 * h * h * accel
         w = self._w + h * accel
         e = self.theta - th

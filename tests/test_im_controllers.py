@@ -50,9 +50,11 @@ I_MAX = 10.0
 
 
 @lru_cache(maxsize=None)
-def episode(env_id: str, actuation: str, name: str, observation: str = "full", delay: int = 0):
+def episode(env_id: str, actuation: str, name: str, observation: str = "full", delay: int = 0,
+            sampling_time: float | None = None):
     """Run the step scenario to its end; arrays of t, i_d, i_q, ψ_d, ω, T_e, |i| after each step."""
-    env = gym.make(env_id, actuation=actuation, observation=observation, delay=delay)
+    env = gym.make(env_id, actuation=actuation, observation=observation, delay=delay,
+                   sampling_time=sampling_time)
     policy = make(name, env)
     obs, _ = env.reset(seed=0, options={"scenario": "step"})
     policy.reset()
@@ -173,10 +175,13 @@ def test_flux_step_id_on_its_limit_then_both_arrive_together(actuation, name, id
     assert abs(i_d[last].mean() - ID_REF) <= 0.05
 
 
-@pytest.mark.parametrize("actuation, name", [("finite", "fs_mpc"), ("continuous", "sqtoc")])
-def test_flux_step_with_one_sample_delay(actuation, name):
+@pytest.mark.parametrize("actuation, name, delay, h", [
+    ("finite", "fs_mpc", 1, None), ("continuous", "sqtoc", 1, None),
+    ("continuous", "sqtoc", 0, 61.5e-6),          # the period of the thesis's Figs 6.7/6.8
+])
+def test_flux_step_with_delay_or_the_thesis_period(actuation, name, delay, h):
     """§3.2.2: with delay=1 the controllers predict x̂[n+1] with the committed voltage first."""
-    r = episode(FLUX, actuation, name, "full", 1)
+    r = episode(FLUX, actuation, name, "full", delay, h)
     assert not r["terminated"]
     assert r["i_mag"].max() <= I_MAX * 1.01
     last = r["t"] > r["t"][-1] - 0.04
