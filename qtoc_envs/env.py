@@ -14,6 +14,8 @@ from gymnasium import spaces
 
 from . import kernels
 from .core import DriveCore
+from .physics.params import H_CONTINUOUS, H_FINITE
+from .physics.plants import PLANTS
 from .tasks import TASKS, Task
 
 
@@ -149,8 +151,16 @@ _ARGUMENTS = """\
 
 
 def _doc(task: Task) -> str:
-    full = ", ".join(f"`{o.name}` (/{o.scale:.4g})" for o in task.observe_full)
+    full = ", ".join(f"`{o.name}` (/{o.scale:.4g}" + (f", ±{o.bound:g}" if o.bound != 1.0 else "") + ")"
+                     for o in task.observe_full)
     meas = ", ".join(f"`{o.name}`" for o in task.observe_measured) or "not available"
+    lines = {"pmsm": 5000, "two_mass": 5000, "im": 1024}.get(task.family)
+    meas_note = ("." if lines is None else f" (cos/sin of the electrical angle of a quadrature encoder, {lines} "
+                 "lines × 4 counts per mechanical turn; optional Gaussian noise `current_noise` [A] on the currents).")
+    steps = int(round(task.episode_time / H_FINITE))
+    load_key = "d" if task.is_abstract else "T_l"
+    state_names = ", ".join(f"`{n}`" for n in PLANTS[task.plant].state_names)
+    applied = "`u`" if task.is_abstract else "`v_alpha`, `v_beta` [V] and `switching_state` or `duty_cycles`"
     if task.is_abstract:
         action = ("`Discrete(3)`: u ∈ {−û, 0, +û} (index 0, 1, 2) for `actuation=\"finite\"`; "
                   "`Box(-1, 1, (1,))`: u/û for `\"continuous\"`. û = (√3/3)·v_dc (finite) or 0.9 of it.")
@@ -159,7 +169,8 @@ def _doc(task: Task) -> str:
                   "for the period (`actuation=\"finite\"`); or `Box(-1, 1, (2,))`: the αβ voltage reference "
                   "divided by the hexagon vertex 2·v_dc/3, projected along its ray into the hexagon and "
                   "applied through SVM (`\"continuous\"`).")
-    controlled = ", ".join(f"`{n}` (band max(2 % of the step, {c.band_floor:.3g}))" for n, c in task.controlled.items())
+    controlled = ", ".join(f"`{n}` (error scale {c.scale:.4g}, band max(2 % of the initial error, {c.band_floor:.3g}))"
+                           for n, c in task.controlled.items())
     scen = "\n".join(f"* `{k}`: {s.description}" for k, s in task.scenarios.items())
     limits = ", ".join(f"|{lim.signal}| > {lim.trip:.4g}" for lim in task.limits)
     soft = ", ".join(f"|{lim.signal}| ≤ {lim.soft:.4g}" for lim in task.limits if lim.soft is not None)
@@ -173,10 +184,16 @@ angles and speeds. Controlled: {controlled}.
 {action}
 
 ## Observation Space
-A flat float32 `Box`; each element is a signal divided by its scale (in brackets), bounded by
-the declared bounds (`env.unwrapped.observation_names`).
+A flat float32 `Box`; each element is a signal divided by its scale (in brackets) and lies in
+[−1, 1] unless another bound is given (`env.unwrapped.observation_names`). A value beyond its
+bound only occurs on the terminating step of a trip, and is clipped to the Box there.
 `observation="full"`: {full}.
-`observation="measured"`: {meas} (angle from a quadrature encoder, 5000 lines PMSM, 1024 IM).
+`observation="measured"`: {meas}{meas_note}
+
+`info` holds `state` ({state_names}; SI units, electrical angle and speed), `reference`,
+`load` (`{load_key}` over the coming period), `time` [s], `in_band`, and after a step the applied
+input ({applied}), `tripped` (the signal whose trip limit ended the episode, or None) and
+`numerical_blowup`.
 
 ## Rewards
 `reward="tracking"`: −mean |error|/scale over the controlled quantities. `reward="time"`: −1 per step
@@ -184,16 +201,18 @@ while any controlled error is outside its band. Both subtract `limit_penalty`·�
 for the operating limits ({soft or "none"}) and, on termination, the number of steps left.
 
 ## Starting State
-`reset(options=...)` takes `state`, `reference` and `load` dicts (names as in `info`) and a
-`scenario`:
+`reset(options=...)` takes a `scenario` name and `state`, `reference` and `load` dicts (names as in
+`info`, SI units): `state` replaces the scenario's initial state (names not given start at 0),
+`reference` updates its references, `load` takes `{load_key}` and optionally `step_time` [s] and
+`step_to` (a load step). Scenarios:
 {scen}
 
 Without a scenario: {task.random_description}.
 
 ## Episode End
 Terminated when a trip limit is broken ({limits}) or the state is not finite
-(`info["numerical_blowup"]`); truncated after the registered `max_episode_steps`
-({task.episode_time * 1e3:g} ms at 30.725 µs).
+(`info["numerical_blowup"]`); truncated after the registered `max_episode_steps` = {steps}
+({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs).
 
 ## Arguments
 {_ARGUMENTS}
