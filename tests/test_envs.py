@@ -449,3 +449,35 @@ def test_render_rgb_array(eid):
     plain = gym.make(eid)
     plain.reset(seed=0)
     assert plain.render() is None                          # no render mode: nothing drawn
+
+
+# ----------------------------------------------------------------------------- env step = plant integrator
+@pytest.mark.parametrize("eid", ["qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/TwoMassTorsion-v0"])
+@pytest.mark.parametrize("mode", ["finite", "average", "switched"])
+def test_env_step_is_the_plant_integrator(eid, mode):
+    """One env step = the plant's RK4 over the period with the inputs of the action: the
+    switching-state voltage, the SVM period average, or the seven centre-aligned PWM segments
+    (the state, hence the observed current, is the value at the carrier peak, Fig 4.7)."""
+    from qtoc_envs.physics import inverter as inv
+    kw = {} if mode == "finite" else {"actuation": "continuous", "pwm": mode}
+    env = gym.make(eid, **kw)
+    core = env.unwrapped.core
+    _, info = env.reset(seed=2)
+    for a in _actions(env, 30, seed=4):
+        x0 = np.array([[info["state"][n] for n in core.state_names]])
+        d = np.array([info["load"]["T_l"]])
+        _, _, term, _, info = env.step(a)
+        if mode == "finite":
+            u, frac = 565.0 * inv.VECTORS[[int(a)]], None
+        else:
+            duty = inv.svm_duty_cycles(np.asarray(a, float)[None] * 2 * 565.0 / 3, 565.0)
+            np.testing.assert_allclose(info["duty_cycles"], duty[0], atol=1e-12)
+            if mode == "average":
+                u, frac = inv.duty_voltage(duty, 565.0), None
+            else:
+                frac, u = inv.pwm_segments(duty, 565.0)
+        want = PLANTS[core.task.plant].integrate(x0, u, d, core.kernel, core.h, 1, frac)[0]
+        got = np.array([info["state"][n] for n in core.state_names])
+        np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11)
+        if term:
+            break
