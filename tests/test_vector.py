@@ -231,3 +231,60 @@ def test_vector_reset_mask_resets_only_those():
     np.testing.assert_array_equal(after[~mask], before[~mask])
     np.testing.assert_array_equal(after[mask], 0.0)
     np.testing.assert_array_equal(info["_state"], mask)
+
+
+# ----------------------------------------------------------------------------- SB3 adapter
+def test_sb3_adapter_semantics():
+    from stable_baselines3.common.env_checker import check_env  # noqa: F401  (SB3 importable)
+    from qtoc_envs.sb3 import make_sb3_vec_env
+    n = 4
+    venv = make_sb3_vec_env("qtoc/PMSMSpeed-v0", n_envs=n, max_episode_steps=M, actuation="continuous",
+                            info_keys=("in_band", "tripped"))
+    envs = [_scalar("qtoc/PMSMSpeed-v0", actuation="continuous") for _ in range(n)]
+    venv.seed(11)
+    obs = venv.reset()
+    for i, env in enumerate(envs):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=11 + i)[0])
+    rng = np.random.default_rng(2)
+    ends = 0
+    for _ in range(2 * M + 3):
+        actions = _actions(envs[0].action_space, rng, n)
+        obs, rew, dones, infos = venv.step(actions)
+        assert rew.dtype == np.float32 and dones.dtype == np.bool_ and len(infos) == n
+        for i, env in enumerate(envs):
+            o, r, term, trunc, info = env.step(actions[i])
+            assert rew[i] == pytest.approx(r, rel=1e-6, abs=1e-6)
+            assert dones[i] == (term or trunc)
+            assert infos[i]["in_band"] == info["in_band"] and infos[i]["tripped"] == info["tripped"]
+            if term or trunc:
+                ends += 1
+                np.testing.assert_allclose(infos[i]["terminal_observation"], o, atol=1e-6)
+                assert infos[i]["TimeLimit.truncated"] == (trunc and not term)
+                o, _ = env.reset()
+            else:
+                assert "terminal_observation" not in infos[i]
+            np.testing.assert_allclose(obs[i], o, atol=1e-6)
+    assert ends >= n
+    assert venv.get_attr("sampling_time") == [venv.venv.sampling_time] * n
+    with pytest.raises(ValueError, match="same_step"):
+        from qtoc_envs.sb3 import QtocSB3VecEnv
+        QtocSB3VecEnv(gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2))
+
+
+def test_sb3_ppo_trains_on_the_native_vector_env():
+    """A few thousand PPO steps on 16 native sub-envs: runs, and the policy's return is finite."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecMonitor
+    from qtoc_envs.sb3 import make_sb3_vec_env
+    torch.set_num_threads(1)
+    venv = VecMonitor(make_sb3_vec_env("qtoc/DoubleIntegrator-v0", n_envs=16, max_episode_steps=200,
+                                       actuation="continuous"))
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=128, n_epochs=2, seed=0, device="cpu",
+                policy_kwargs=dict(net_arch=[16, 16]))
+    model.learn(total_timesteps=4096)
+    assert model.num_timesteps >= 4096
+    assert len(model.ep_info_buffer) > 0          # VecMonitor saw episodes end through the adapter
+    mean, _ = evaluate_policy(model, venv, n_eval_episodes=4)
+    assert np.isfinite(mean)
