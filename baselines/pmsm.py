@@ -68,10 +68,14 @@ class PMSMPolicy(Policy):
         self._scale = md.obs_scale
         self.i_max = md.constants["i_max"]
         self.T_max = md.constants["T_max"]
-        self.reset()
+        self._last = self._zero_action()
+
+    def _zero_action(self):
+        return 0 if self.model.actuation == "finite" else np.zeros(2, dtype=np.float32)
 
     def reset(self) -> None:
-        self._last = 0 if self.model.actuation == "finite" else np.zeros(2, dtype=np.float32)
+        """Forget the committed action (the env starts with the zero action pending)."""
+        self._last = self._zero_action()
 
     def _values(self, obs) -> list[float]:
         return (np.asarray(obs).reshape(-1) * self._scale).tolist()
@@ -183,8 +187,7 @@ class FOCTorque(PMSMPolicy):
 
     def reset(self) -> None:
         super().reset()
-        if hasattr(self, "loops"):
-            self.loops.reset()
+        self.loops.reset()
 
     def decide(self, o):
         i_a, i_b, w, th = self._state(o)
@@ -300,8 +303,7 @@ class PISpeed(PMSMPolicy):
 
     def reset(self) -> None:
         super().reset()
-        if hasattr(self, "pi"):
-            self.pi.reset()
+        self.pi.reset()
 
     def decide(self, o):
         state = self._state(o)

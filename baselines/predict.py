@@ -162,4 +162,6 @@ def committed_voltage(action, actuation: str, v_dc: float) -> np.ndarray:
     if actuation == "finite":
         return v_dc * VECTORS[int(action)]
     v = np.asarray(action, dtype=np.float64).reshape(1, 2) * (2.0 * v_dc / 3.0)
+    if v[0, 0] * v[0, 0] + v[0, 1] * v[0, 1] <= v_dc * v_dc / 3.0:   # inside the inscribed circle
+        return v[0]
     return project_to_hexagon(v, v_dc)[0]

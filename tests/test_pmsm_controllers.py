@@ -204,3 +204,14 @@ def test_registry_names_and_measured_mode():
     measured = gym.make(SPEED, actuation="continuous", observation="measured")
     with pytest.raises(ValueError, match="measured"):
         baselines.make("pi_cs_mpc", measured)
+
+
+@pytest.mark.parametrize("env_id,act,name", [(TORQUE, "continuous", "foc"), (SPEED, "continuous", "pi_cs_mpc"),
+                                             (TORQUE, "finite", "fs_mpc")])
+def test_reset_makes_episodes_repeat(env_id, act, name):
+    """reset() clears the integrators and the committed action: two episodes agree exactly."""
+    env = gym.make(env_id, actuation=act, delay=1)
+    policy = baselines.make(name, env)
+    a, _ = episode(env, policy, {"scenario": "step"}, 500)
+    b, _ = episode(env, policy, {"scenario": "step"}, 500)
+    np.testing.assert_array_equal(a["i_alpha"], b["i_alpha"])
