@@ -7,11 +7,13 @@ Every controller works in the rotor-flux frame: θ_k = atan2(ψ_β, ψ_α) (B.3)
 (h/(σL_s)) v⃗; the predicted currents are rotated into the frame of the predicted flux
 ψ⃗[n+1]. Electrical angles and speeds (rad, rad/s) throughout; p = 1 for Table 2.2.
 
-State: ``observation="full"`` gives i⃗, ψ⃗_r and ω; ``"measured"`` gives i⃗ and the encoder
-cos/sin θ, and the controllers run the App. B current-model flux observer with the speed
-from encoder angle differences (:mod:`baselines.flux_observer`), started from the
-standstill steady state ψ̂ = L_m i⃗[0]. Delay (§3.2.2): with ``delay=1`` the state is first
-advanced by the Euler model with the already committed voltage.
+State: ``observation="full"`` gives i⃗, ψ⃗_r, ω (and T_l on IMSpeed); ``"measured"`` gives i⃗
+and the encoder cos/sin θ, and the controllers run the App. B current-model flux observer
+(rotor-frame Euler, started from the standstill steady state ψ̂ = L_m i⃗[0]) and the encoder
+speed/load observer (:mod:`baselines.flux_observer`; its docstring says why the plain
+difference quotient of Fig 6.3 is too coarse for these costs). Delay (§3.2.2): with
+``delay=1`` the state is first advanced by the Euler model with the already committed
+voltage. The flux reference |ψ|* must be positive (it scales τ_0 of (8.8) and the costs).
 
 Controllers (DIGEST §6, §8; errata cited where used):
 
@@ -43,6 +45,10 @@ Controllers (DIGEST §6, §8; errata cited where used):
 
 Current limit: FS-MPC skips candidates whose predicted |i⃗[n+1]| exceeds î (if any candidate
 is feasible); the continuous controllers give the flux priority, ``|i_q*| ≤ √(î² − i_d*²)``.
+
+Voltage: at the default v_dc = 565 V the IM's T̂_e = 6 N m at 2π·50 rad/s is a configured limit,
+not the voltage limit (DIGEST §14: the steady state needs 221.7 V of û_CS = 293.6 V); the
+thesis's bench behaved as if v_dc ≈ 384–427 V. The CS-MPC keeps |v⃗*| ≤ û_CS (6.5).
 """
 from __future__ import annotations
 
@@ -142,11 +148,14 @@ def torque_flux_errors(pred: np.ndarray, kt: float, T_ref: float, id_ref: float)
 
 
 class IMPolicy(Policy):
-    """Shared front end of the IM controllers: state (observed or observed), delay, actions.
+    """Shared front end of the IM controllers: the state (observed, or from the observers in
+    measured mode), delay compensation, the candidate predictions.
 
     Args:
         env: an IMFlux/IMSpeed env (``gym.make``, wrappers allowed).
-        speed_window: encoder difference window M [periods] (measured mode).
+        speed_method, speed_bandwidth, speed_window: the encoder speed estimate of measured
+            mode (:class:`EncoderSpeed`: ``"tracking"`` at ω_o = 2π·20 rad/s by default, or
+            ``"difference"`` over M periods).
         observer_rotation: ``"exact"`` or ``"euler"`` (:class:`CurrentModelFluxObserver`).
     """
 
@@ -211,6 +220,9 @@ class IMPolicy(Policy):
 
     def act(self, obs: np.ndarray):
         o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
+        if "psi_ref" in self._col and not o[self._col["psi_ref"]] > 0:
+            raise ValueError(f"reference: psi = {float(o[self._col['psi_ref']]):g} Wb; the IM controllers need a "
+                             "positive flux reference |ψ|*")
         x = self._state(o)
         T_l = self._load(o)
         if self.model.delay:
@@ -247,7 +259,7 @@ class IMPolicy(Policy):
 
 
 class _TorqueFluxFS(IMPolicy):
-    """The FS-MPC torque + flux cost (6.16)–(6.22) for a torque reference ``_torque_ref``."""
+    """The FS-MPC torque + flux controller (6.16)–(6.22) for a given torque reference."""
 
     def _torque_flux_fs(self, x, T_ref: float, psi_ref: float, T_l: float):
         m = self.m

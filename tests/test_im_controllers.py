@@ -100,6 +100,10 @@ def test_wrong_env_or_name_is_a_clear_error():
         IMFluxFSMPC(gym.make("qtoc/PMSMTorque-v0", actuation="finite"))
     with pytest.raises(TypeError, match="gain"):
         make("fs_mpc", env, gain=2.0)
+    policy = make("fs_mpc", env)
+    obs, _ = env.reset(options={"scenario": "step", "reference": {"psi": 0.0}})
+    with pytest.raises(ValueError, match="positive flux reference"):
+        policy.predict(obs)
 
 
 # ----------------------------------------------------------------------------- model pieces
