@@ -40,6 +40,15 @@ def fs_cost(e0: float, e1: float, tau: float, x0_max: float, d: float) -> float:
     return abs(e1c + np.sign(e0) * tau * e0 * e0)
 
 
+@njit(cache=True)
+def fs_costs(e0: np.ndarray, e1: np.ndarray, tau: float, x0_max: float, d: float) -> np.ndarray:
+    """:func:`fs_cost` over arrays of predicted errors (the candidates)."""
+    out = np.empty(e0.shape[0])
+    for j in range(e0.shape[0]):
+        out[j] = fs_cost(e0[j], e1[j], tau, x0_max, d)
+    return out
+
+
 # ----------------------------------------------------------------------------- backward induction
 @njit(cache=True)
 def _bfs(j_lo: int, j_hi: int, k_max: int):
@@ -196,7 +205,7 @@ class FSCostDI(DIPolicy):
             return di_next(x0, x1, u, d, self.tau0, self.tau1, self.h)
 
         def cost(pred):
-            return [fs_cost(a - d, b - x1_ref, tau, x0_max, d) for a, b in zip(*pred)]
+            return fs_costs(pred[0] - d, pred[1] - x1_ref, tau, x0_max, d)
 
         return fs_mpc_select(predict, cost, self.candidates, lambda pred: np.abs(pred[0]) <= x0_max * (1 + 1e-12))
 
