@@ -179,7 +179,7 @@ class IMPolicy(Policy):
             self.observer = CurrentModelFluxObserver(md.params, md.h, observer_rotation)
             self.encoder = EncoderSpeed(md.params, md.h, speed_method, speed_bandwidth, speed_window,
                                         held=self._held)
-        self.reset()
+        IMPolicy.reset(self)          # subclasses build their loops fresh after this
 
     def reset(self) -> None:
         self._v_pending = (0.0, 0.0)
@@ -346,9 +346,8 @@ class IMFOC(IMPolicy):
 
     def reset(self) -> None:
         super().reset()
-        for name in ("pi_flux", "pi_d", "pi_q"):
-            if hasattr(self, name):
-                getattr(self, name).reset()
+        for pi in (self.pi_flux, self.pi_d, self.pi_q):
+            pi.reset()
 
     def _decide(self, x, o, T_l):
         m = self.m
@@ -429,8 +428,7 @@ class IMSpeedPI(_TorqueFluxFS, _TorqueFluxCS):
 
     def reset(self) -> None:
         super().reset()
-        if hasattr(self, "pi_speed"):
-            self.pi_speed.reset()
+        self.pi_speed.reset()
 
     def _decide(self, x, o, T_l):
         psi_ref = self._get(o, "psi_ref")
