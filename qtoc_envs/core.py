@@ -84,7 +84,8 @@ class DriveCore:
         delay: 0, or 1 for the one-sample computation delay (§3.2.2).
         load_torque: constant load torque T_l [N m] (abstract: disturbance d) added to the
             episode's sampled or scenario load.
-        load_step: ``(time [s], torque [N m])``: the load jumps to this value.
+        load_step: ``(time [s], torque [N m])``: the load jumps to this value (plus
+            ``load_torque``, which offsets every load of the episode).
         friction: Coulomb friction torque magnitude [N m] acting against the speed
             (≈ 0.8 N m in the thesis experiments).
         current_noise: std of Gaussian noise on observed currents [A] (measured mode).

@@ -288,6 +288,10 @@ def test_load_step_happens_at_its_time():
     _, info = env.reset(options={"scenario": "step", "load": {"T_l": 0.5, "step_time": 0.0, "step_to": 2.0}})
     _, _, _, _, info = env.step(0)
     assert info["load"]["T_l"] == 2.0
+    # a constant load_torque offsets both sides of the step
+    env = gym.make("qtoc/PMSMSpeed-v0", load_torque=1.0, load_step=(0.0, 3.0))
+    _, info = env.reset(options={"scenario": "step"})
+    assert info["load"]["T_l"] == 4.0
 
 
 @pytest.mark.parametrize("eid,speed", [("qtoc/PMSMSpeed-v0", "omega"), ("qtoc/IMSpeed-v0", "omega"),
