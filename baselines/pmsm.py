@@ -242,15 +242,11 @@ def fs_speed_cost(pred: np.ndarray, te_now: float, w: float, w_ref: float, T_l: 
     ω⁺ by the N = 2 Taylor (trapezoid) step; the DI part is :func:`baselines.di.fs_cost`
     with x̂_0 = T̂_e and d = T_l.
     """
-    k = pred.shape[0]
-    cost = np.empty(k)
-    for j in range(k):
-        i_d = pred[j, 2]
-        i_q = pred[j, 3]
-        te = 1.5 * p * (psi_m * i_q + (L_d - L_q) * i_d * i_q)
-        w_next = w + h * p / J_m * (0.5 * (te_now + te) - T_l)
-        e_d = i_d + (L_d - L_q) / psi_m * (i_d * i_d - i_q * i_q)
-        cost[j] = fs_cost(te - T_l, w_next - w_ref, tau, T_max, T_l) + lam2 * e_d * e_d
+    e = pmsm_torque_errors(pred, T_l, p, psi_m, L_d, L_q)       # [T_e⁺ − T_l, e_d] (4.4)
+    cost = np.empty(pred.shape[0])
+    for j in range(pred.shape[0]):
+        w_next = w + h * p / J_m * 0.5 * (te_now - T_l + e[j, 0])   # trapezoid: ((T_e + T_e⁺)/2 − T_l)
+        cost[j] = fs_cost(e[j, 0], w_next - w_ref, tau, T_max, T_l) + lam2 * e[j, 1] ** 2
     return cost
 
 

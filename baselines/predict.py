@@ -99,12 +99,6 @@ def pmsm_currents_next(i_ab, omega: float, theta: float, v: np.ndarray, m, h: fl
 
 
 @njit(cache=True)
-def pmsm_torque_dq(i_d, i_q, p: float, psi_m: float, L_d: float, L_q: float):
-    """T_e (2.30) [N m] of dq currents [A] (scalars or arrays)."""
-    return 1.5 * p * (psi_m * i_q + (L_d - L_q) * i_d * i_q)
-
-
-@njit(cache=True)
 def mtpa_residual(i_d, i_q, psi_m: float, L_d: float, L_q: float):
     """e_d of (4.4): i_d + ((L_d − L_q)/ψ_m)(i_d² − i_q²) [A]; zero on the MTPA curve (2.35)."""
     return i_d + (L_d - L_q) / psi_m * (i_d * i_d - i_q * i_q)
