@@ -201,9 +201,16 @@ def test_registry_names_and_measured_mode():
     with pytest.raises(ValueError, match="available") as err:
         baselines.make("cs_mpc", fin)
     assert "fs_mpc_current" in str(err.value)
+    # measured mode: declined with a clear error until the EKF adapter (baselines.measured)
+    # registers these names; once it does, the policy must act on the measured stream
     measured = gym.make(SPEED, actuation="continuous", observation="measured")
-    with pytest.raises(ValueError, match="measured"):
-        baselines.make("pi_cs_mpc", measured)
+    try:
+        policy = baselines.make("pi_cs_mpc", measured)
+    except ValueError as err:
+        assert "measured" in str(err)
+    else:
+        obs, _ = measured.reset(seed=0, options={"scenario": "step"})
+        assert measured.action_space.contains(policy.predict(obs)[0])
 
 
 @pytest.mark.parametrize("env_id,act,name", [(TORQUE, "continuous", "foc"), (SPEED, "continuous", "pi_cs_mpc"),
