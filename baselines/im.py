@@ -29,7 +29,8 @@ Controllers (DIGEST §6, §8; errata cited where used):
   h = 61.5 µs; the env's continuous default is 46.088 µs (DIGEST §1.4), pass
   ``sampling_time=61.5e-6`` to reproduce the thesis's period.
 * :class:`IMFOC` — FOC (§3.1, Fig 3.2): PI flux loop → i_d*, PI current loops in the flux
-  frame with decoupling feed-forward from (6.1)/(8.1), circular voltage limit û_CS, SVM.
+  frame with decoupling feed-forward from (6.1)/(8.1), circular voltage limit û_CS, SVM; the
+  flux from the App. B observer in both observation modes (as Fig 3.2).
 * :class:`IMSpeedFSMPC` — FS-MPC speed + flux, cost (8.10):
   ``F_c = ((1/τ_ω)ẽ_ω + sgn(e_Te)e_Te²)² + λ²((1/τ_ψ)ẽ_ψ + sgn(e_id)e_id²)²`` with τ_ψ, τ_ω
   (8.15), T̂_e = 6 N m and î_d = 10 A (8.16), **λ = ((3pk_r/2)|ψ|*)²** (8.17); ẽ_ω, ẽ_ψ clipped
@@ -157,10 +158,17 @@ class IMPolicy(Policy):
             mode (:class:`EncoderSpeed`: ``"tracking"`` at ω_o = 2π·20 rad/s by default, or
             ``"difference"`` over M periods).
         observer_rotation: ``"exact"`` or ``"euler"`` (:class:`CurrentModelFluxObserver`).
+        flux_observer: run the App. B flux observer with ``observation="full"`` too (the speed
+            is then the observed ω, Δθ = h(ω[n−1] + ω[n])/2); ``None``: the class default
+            (``FLUX_OBSERVER_DEFAULT``; the FOC of Fig 3.2 always uses it). Measured mode
+            always runs it.
     """
 
+    FLUX_OBSERVER_DEFAULT = False
+
     def __init__(self, env, speed_method: str = "tracking", speed_bandwidth: float = 2 * math.pi * 20,
-                 speed_window: int = 32, observer_rotation: str = "exact") -> None:
+                 speed_window: int = 32, observer_rotation: str = "exact",
+                 flux_observer: bool | None = None) -> None:
         super().__init__(env)
         md = self.model
         if md.plant not in IM_PLANTS:
@@ -175,8 +183,13 @@ class IMPolicy(Policy):
         self._held = md.plant == "im_held"
         self.observer = self.encoder = None
         self._di_cache: dict = {}
-        if md.observation == "measured":
+        if md.observation == "measured" and flux_observer is False:
+            raise ValueError("flux_observer: observation='measured' has no flux; the observer must run")
+        if flux_observer is None:
+            flux_observer = self.FLUX_OBSERVER_DEFAULT
+        if md.observation == "measured" or flux_observer:
             self.observer = CurrentModelFluxObserver(md.params, md.h, observer_rotation)
+        if md.observation == "measured":
             self.encoder = EncoderSpeed(md.params, md.h, speed_method, speed_bandwidth, speed_window,
                                         held=self._held)
         IMPolicy.reset(self)          # subclasses build their loops fresh after this
@@ -184,8 +197,10 @@ class IMPolicy(Policy):
     def reset(self) -> None:
         self._v_pending = (0.0, 0.0)
         self._i_prev = None
+        self._w_prev = 0.0
         if self.observer is not None:
             self.observer.reset()
+        if self.encoder is not None:
             self.encoder.reset()
 
     # ------------------------------------------------------------------ state
@@ -197,18 +212,24 @@ class IMPolicy(Policy):
         """(i_α, i_β, ψ_α, ψ_β, ω) at sample n: observed, or from the App. B observer."""
         c = self._col
         ia, ib = float(o[c["i_alpha"]]), float(o[c["i_beta"]])
-        if self.observer is None:
-            return ia, ib, float(o[c["psi_alpha"]]), float(o[c["psi_beta"]]), float(o[c["omega"]])
         obs_, enc = self.observer, self.encoder
-        m = self.m
-        # T̂_e (2.57) over the period just ended: ψ̂[n−1] × i⃗[n−1]
-        te = 0.0 if self._i_prev is None else 1.5 * m.p * m.k_r * (
-            obs_.psi_alpha * self._i_prev[1] - obs_.psi_beta * self._i_prev[0])
-        w = enc.update(float(o[c["cos_theta"]]), float(o[c["sin_theta"]]), te)
+        if obs_ is None:
+            return ia, ib, float(o[c["psi_alpha"]]), float(o[c["psi_beta"]]), float(o[c["omega"]])
+        if enc is None:                 # full observation: the speed is observed
+            w = float(o[c["omega"]])
+            dtheta = 0.5 * (self._w_prev + w) * self.model.h
+            self._w_prev = w
+        else:
+            m = self.m
+            # T̂_e (2.57) over the period just ended: ψ̂[n−1] × i⃗[n−1]
+            te = 0.0 if self._i_prev is None else 1.5 * m.p * m.k_r * (
+                obs_.psi_alpha * self._i_prev[1] - obs_.psi_beta * self._i_prev[0])
+            w = enc.update(float(o[c["cos_theta"]]), float(o[c["sin_theta"]]), te)
+            dtheta = enc.dtheta
         if self._i_prev is None:
             obs_.reset_steady(ia, ib)
         else:
-            obs_.update(self._i_prev[0], self._i_prev[1], enc.dtheta)
+            obs_.update(self._i_prev[0], self._i_prev[1], dtheta)
         self._i_prev = (ia, ib)
         return ia, ib, obs_.psi_alpha, obs_.psi_beta, w
 
@@ -334,6 +355,7 @@ class IMFOC(IMPolicy):
     """
 
     name = "foc"
+    FLUX_OBSERVER_DEFAULT = True
 
     def __init__(self, env, current_bandwidth: float = 2 * math.pi * 300,
                  flux_bandwidth: float = 2 * math.pi * 20, **kwargs) -> None:

@@ -100,6 +100,10 @@ def test_wrong_env_or_name_is_a_clear_error():
         IMFluxFSMPC(gym.make("qtoc/PMSMTorque-v0", actuation="finite"))
     with pytest.raises(TypeError, match="gain"):
         make("fs_mpc", env, gain=2.0)
+    with pytest.raises(ValueError, match="flux_observer"):
+        make("fs_mpc", gym.make(FLUX, actuation="finite", observation="measured"), flux_observer=False)
+    assert make("foc", gym.make(FLUX, actuation="continuous")).observer is not None   # Fig 3.2's CM
+    assert make("fs_mpc", env).observer is None and make("fs_mpc", env, flux_observer=True).observer
     policy = make("fs_mpc", env)
     obs, _ = env.reset(options={"scenario": "step", "reference": {"psi": 0.0}})
     with pytest.raises(ValueError, match="positive flux reference"):
