@@ -1,0 +1,404 @@
+"""Reduced-order extended Kalman filter of Appendix A (DIGEST §11, (A.1)–(A.22)).
+
+The drive's state is split into the measured stator currents y_2 = i⃗_s (treated as
+noise-free, (A.8)) and the reduced state p of everything else, which is filtered:
+
+==========  ===========================================  ======================
+drive       p (A.6)/(A.7)                                units
+==========  ===========================================  ======================
+``pmsm``    ω, θ, T_l                                    rad/s, rad, N m
+``im``      ψ_rα, ψ_rβ, ω, θ, T_l                        Wb, Wb, rad/s, rad, N m
+``two_mass``ω_m, θ_m, T_s, ω_l, T_l                      rad/s, rad, N m, rad/s, N m
+==========  ===========================================  ======================
+
+Speeds and angles are **electrical** (rad/s, rad). T_l is a constant in the model
+(A.1). The noisy measurement is y_1 = θ (the encoder angle, (A.5)).
+
+Model (A.11)–(A.13). ``g`` is the Taylor discretisation (2.58) of the non-current states
+with the measured current i⃗[n] and the applied voltage v⃗[n] held over the period; each
+state's order N_i is the lowest derivative in which v⃗ appears: ω, ψ⃗ and ω_m: N = 2;
+θ (A.4) and T_s: N = 3; ω_l: N = 4; T_l: N = 0 (A.1). The output is
+``z[n] = c(p[n], u[n], y_2[n]) = [θ[n], i⃗[n+1]]`` (A.13), with i⃗[n+1] the forward-Euler
+(N = 1) current prediction. The first derivatives come from the plant right-hand sides
+(``qtoc_envs.physics.plants``, the one source of truth for the physics); the higher
+derivatives are written out here. This is a different code path from the plant's RK4.
+
+Filter per sample n (the thesis's costate form, which puts all the work that does not
+need i⃗[n] before it is measured):
+
+* correction (A.14): ``p̂[n|n] = q[n] + H_2[n−1] y_2[n]``;
+* Jacobians (A.15)/(A.16) ``A = ∂g/∂p``, ``C = ∂c/∂p`` at p̂[n|n] by the **complex step**
+  ``∂f/∂p_j = Im f(p + iε e_j)/ε`` (ε = 1e-20): exact to rounding, no step-size tuning;
+* gain (A.17) ``H = A P Cᵀ (R + C P Cᵀ)⁻¹`` (predictor form), split H = [H_1 | H_2] (A.9);
+* prediction (A.19) ``p̂[n+1|n] = g(p̂[n|n], u[n], y_2[n])`` — also the delay-compensation
+  prediction of §3.2.2;
+* costate (A.20) ``q[n+1] = p̂[n+1|n] + H_1 y_1[n] − H ẑ[n]``, ``ẑ[n] = c(p̂[n|n], …)``;
+* covariance (A.21) ``P[n+1] = A P Aᵀ + Q − H C P Aᵀ`` (then symmetrised);
+* state (A.22) ``x̂[n] = [y_2[n], p̂[n|n]]``.
+
+Together these are the predictor-form EKF ``p̂[n+1|n+1] = g(p̂[n|n]) + H (z[n] − ẑ[n])``;
+:func:`tests.test_ekf` checks the equivalence. The encoder angle of sample n therefore
+enters the estimate of sample n+1, as in the thesis.
+
+Tuning (Q, R and P_0 are not given in the thesis, which tuned them by trial; DIGEST §11).
+They are chosen here per drive as standard deviations per sample (:data:`TUNINGS`):
+
+* R: θ — the encoder's quantisation, step/√12 (the half-step bias of the floor
+  quantiser is removed from the measurement by the caller, :class:`EncoderAngle`);
+  i⃗[n+1] — √2·σ_i for the current noise σ_i (it appears in i⃗[n] and i⃗[n+1]) plus
+  0.02 A of Euler/model error (the frozen-angle Euler step misses about
+  ½ωh·Δi ≈ 0.01 A at 2π·150 rad/s).
+* Q: a random walk of the load (σ_Tl per sample) sets how fast T̂_l follows a load step;
+  σ_ω absorbs unmodelled torque (friction, model error) of the order of 0.1–1 N m·h·p/J;
+  the other states get small values that keep P positive definite. The values in
+  :data:`TUNINGS` were tuned by simulation against the env (``tests/test_ekf.py``):
+  load steps of 5 N m are followed within ~20 ms and the speed error stays below
+  about 1 rad/s once converged.
+* P_0: the squared expected initial errors (speed unknown up to the trip speed, θ to
+  one encoder step, load up to the torque limit, flux up to 0.6 Wb).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from qtoc_envs.physics.plants import im_rhs_row, pmsm_rhs_row, two_mass_rhs_row
+
+DRIVES = ("pmsm", "im", "two_mass")
+#: Reduced-state names per drive (A.6)/(A.7).
+P_NAMES = {
+    "pmsm": ("omega", "theta", "T_l"),
+    "im": ("psi_alpha", "psi_beta", "omega", "theta", "T_l"),
+    "two_mass": ("omega_m", "theta_m", "T_s", "omega_l", "T_l"),
+}
+#: Index of θ in each reduced state.
+THETA_INDEX = {"pmsm": 1, "im": 3, "two_mass": 1}
+_EPS = 1e-20          # complex-step size
+
+
+# ----------------------------------------------------------------------------- models g, c (A.11)–(A.13)
+@njit(cache=True)
+def _plant_state(y2, pr):
+    """The plant's state row [i⃗, p without T_l] and an empty derivative row of its dtype."""
+    n = pr.shape[0] + 1
+    x = np.empty(n, dtype=pr.dtype)
+    x[0] = y2[0]
+    x[1] = y2[1]
+    x[2:] = pr[:-1]
+    return x, np.empty(n, dtype=pr.dtype)
+
+
+@njit(cache=True)
+def _output(z, theta, y2, f, h):
+    """c(·) of (A.13): [θ[n], i⃗[n+1]] with the forward-Euler current step i⃗ + h di⃗/dt."""
+    z[0] = theta
+    z[1] = y2[0] + h * f[0]
+    z[2] = y2[1] + h * f[1]
+
+
+@njit(cache=True)
+def _pmsm_torque_rate(i_a, i_b, w, th, dia, dib, k):
+    """dT_e/dt [N m/s] of (2.30) along the current derivative (dia, dib) [A/s]."""
+    c = np.cos(th)
+    s = np.sin(th)
+    i_d = c * i_a + s * i_b
+    i_q = -s * i_a + c * i_b
+    did = c * dia + s * dib + w * i_q          # d/dt of T(θ)ᵀ i⃗
+    diq = -s * dia + c * dib - w * i_d
+    return 1.5 * k.p * (k.psi_m * diq + (k.L_d - k.L_q) * (did * i_q + i_d * diq))
+
+
+@njit(cache=True)
+def pmsm_model(X, y2, v, k, h, G, Z):
+    """PMSM: p = [ω, θ, T_l]; writes g(p) (A.19) and c(p) = [θ, i⃗[n+1]] (A.13).
+
+    Every model takes rows p = X[r] (complex: the complex-step points), the measured
+    current y2 = i⃗[n] [A], the voltage v = v⃗[n] [V], the plant kernel k and h [s], and
+    writes g into G[r] and c into Z[r].
+    ω: N = 2, θ: N = 3 (A.4), T_l constant (A.1).
+    """
+    for r in range(X.shape[0]):
+        pr, g, z = X[r], G[r], Z[r]
+        x, f = _plant_state(y2, pr)
+        pmsm_rhs_row(x, v, pr[2], k, f)
+        wdd = k.p / k.J_m * _pmsm_torque_rate(y2[0], y2[1], pr[0], pr[1], f[0], f[1], k)
+        g[0] = pr[0] + h * f[2] + 0.5 * h * h * wdd
+        g[1] = pr[1] + h * pr[0] + 0.5 * h * h * f[2] + h * h * h / 6.0 * wdd
+        g[2] = pr[2]
+        _output(z, pr[1], y2, f, h)
+
+
+@njit(cache=True)
+def im_model(X, y2, v, k, h, G, Z):
+    """IM: p = [ψ_α, ψ_β, ω, θ, T_l]; ψ⃗ and ω: N = 2, θ: N = 3, T_l constant.
+
+    ψ̈ = ω̇Jψ⃗ + ωJψ̇ − ψ̇/τ_r + (L_m/τ_r) di⃗/dt (from (2.56)); ω̈ = (p/J_m) dT_e/dt with
+    dT_e/dt = (3/2) p k_r (ψ̇ × i⃗ + ψ⃗ × di⃗/dt) (2.57).
+    """
+    for r in range(X.shape[0]):
+        pr, g, z = X[r], G[r], Z[r]
+        x, f = _plant_state(y2, pr)
+        im_rhs_row(x, v, pr[4], k, f)
+        w = pr[2]
+        wd = f[4]
+        fa_dd = -wd * pr[1] - w * f[3] - f[2] / k.tau_r + k.L_m / k.tau_r * f[0]
+        fb_dd = wd * pr[0] + w * f[2] - f[3] / k.tau_r + k.L_m / k.tau_r * f[1]
+        te_d = 1.5 * k.p * k.k_r * (f[2] * y2[1] - f[3] * y2[0] + pr[0] * f[1] - pr[1] * f[0])
+        wdd = k.p / k.J_m * te_d
+        hh = 0.5 * h * h
+        g[0] = pr[0] + h * f[2] + hh * fa_dd
+        g[1] = pr[1] + h * f[3] + hh * fb_dd
+        g[2] = w + h * wd + hh * wdd
+        g[3] = pr[3] + h * w + hh * wd + h * h * h / 6.0 * wdd
+        g[4] = pr[4]
+        _output(z, pr[3], y2, f, h)
+
+
+@njit(cache=True)
+def two_mass_model(X, y2, v, k, h, G, Z):
+    """Two-mass drive: p = [ω_m, θ_m, T_s, ω_l, T_l] (10.2) with the corrected (10.3).
+
+    Orders (2.58): ω_m N = 2, θ_m N = 3, T_s N = 3, ω_l N = 4, T_l constant.
+    """
+    for r in range(X.shape[0]):
+        pr, g, z = X[r], G[r], Z[r]
+        x, f = _plant_state(y2, pr)
+        two_mass_rhs_row(x, v, pr[4], k, f)
+        am = k.p / k.J_m
+        al = k.p / k.J_l
+        cs = k.c / k.p
+        te_d = _pmsm_torque_rate(y2[0], y2[1], pr[0], pr[1], f[0], f[1], k)
+        wm_dd = am * (te_d - f[4])
+        ts_dd = cs * (f[2] - f[5])
+        wl_dd = al * f[4]
+        ts_ddd = cs * (wm_dd - wl_dd)
+        wl_ddd = al * ts_dd
+        wl_dddd = al * ts_ddd
+        h2 = h * h / 2.0
+        h3 = h * h * h / 6.0
+        g[0] = pr[0] + h * f[2] + h2 * wm_dd
+        g[1] = pr[1] + h * pr[0] + h2 * f[2] + h3 * wm_dd
+        g[2] = pr[2] + h * f[4] + h2 * ts_dd + h3 * ts_ddd
+        g[3] = pr[3] + h * f[5] + h2 * wl_dd + h3 * wl_ddd + h * h * h * h / 24.0 * wl_dddd
+        g[4] = pr[4]
+        _output(z, pr[1], y2, f, h)
+
+
+MODELS = {"pmsm": pmsm_model, "im": im_model, "two_mass": two_mass_model}
+
+
+@njit(cache=True)
+def _complex_step_points(p):
+    """Row 0: p; row j+1: p + iε e_j (the complex-step points of (A.15)/(A.16))."""
+    n = p.shape[0]
+    X = np.empty((n + 1, n), dtype=np.complex128)
+    for r in range(n + 1):
+        for j in range(n):
+            X[r, j] = p[j]
+    for j in range(n):
+        X[j + 1, j] += 1j * _EPS
+    return X, np.empty((n + 1, n), dtype=np.complex128), np.empty((n + 1, 3), dtype=np.complex128)
+
+
+@njit(cache=True)
+def _gain_update(G, Z, y1, P, Q, R):
+    """From the model at the complex-step points: A (A.15), C (A.16), then (A.17), (A.20), (A.21).
+
+    Returns p̂[n+1|n] (A.19), q[n+1], H_2[n], P[n+1].
+    """
+    n = G.shape[1]
+    g0 = G[0].real.copy()
+    z0 = Z[0].real.copy()
+    A = np.ascontiguousarray(G[1:].imag.T) / _EPS
+    C = np.ascontiguousarray(Z[1:].imag.T) / _EPS
+    PCt = P @ C.T
+    S = R + C @ PCt
+    H = A @ PCt @ np.linalg.inv(S)                      # (A.17)
+    q = g0 + H[:, 0] * y1 - H @ z0                      # (A.20)
+    Pn = A @ P @ A.T + Q - H @ C @ P @ A.T              # (A.21)
+    Pn = 0.5 * (Pn + Pn.T)
+    H2 = np.empty((n, 2))
+    H2[:, 0] = H[:, 1]
+    H2[:, 1] = H[:, 2]
+    return g0, q, H2, Pn
+
+
+# One compiled step per drive: passing the model as a function argument would cost ~8 µs
+# of dispatch per call and defeat numba's cache.
+@njit(cache=True)
+def _predict_pmsm(p, y1, y2, v, P, Q, R, k, h):
+    X, G, Z = _complex_step_points(p)
+    pmsm_model(X, y2, v, k, h, G, Z)
+    return _gain_update(G, Z, y1, P, Q, R)
+
+
+@njit(cache=True)
+def _predict_im(p, y1, y2, v, P, Q, R, k, h):
+    X, G, Z = _complex_step_points(p)
+    im_model(X, y2, v, k, h, G, Z)
+    return _gain_update(G, Z, y1, P, Q, R)
+
+
+@njit(cache=True)
+def _predict_two_mass(p, y1, y2, v, P, Q, R, k, h):
+    X, G, Z = _complex_step_points(p)
+    two_mass_model(X, y2, v, k, h, G, Z)
+    return _gain_update(G, Z, y1, P, Q, R)
+
+
+_PREDICT = {"pmsm": _predict_pmsm, "im": _predict_im, "two_mass": _predict_two_mass}
+
+
+def linearise(drive: str, p: np.ndarray, y2, v, kernel, h: float):
+    """g(p), c(p) and the Jacobians A = ∂g/∂p (A.15), C = ∂c/∂p (A.16) by the complex step.
+
+    For tests and analysis; the filter computes the same inside its compiled step.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    X, G, Z = _complex_step_points(p)
+    MODELS[drive](X, np.asarray(y2, dtype=np.float64), np.asarray(v, dtype=np.float64), kernel, h, G, Z)
+    return G[0].real.copy(), Z[0].real.copy(), G[1:].imag.T / _EPS, Z[1:].imag.T / _EPS
+
+
+# ----------------------------------------------------------------------------- tuning
+@dataclass(frozen=True)
+class Tuning:
+    """Q, R and P_0 as standard deviations (per sample for Q), in the units of p.
+
+    Attributes:
+        q: process-noise std per sample of each element of p.
+        current_error: model/Euler error of the predicted i⃗[n+1] [A] (added to √2·σ_i in R).
+        p0: expected initial error of each element of p (P_0 = diag(p0²)).
+    """
+
+    q: tuple[float, ...]
+    current_error: float
+    p0: tuple[float, ...]
+
+
+#: Per-drive tuning, chosen by simulation (see the module docstring and tests/test_ekf.py).
+TUNINGS = {
+    "pmsm": Tuning(q=(0.05, 1e-6, 0.05), current_error=0.02,
+                   p0=(2 * math.pi * 250, 1e-3, 10.0)),
+    "im": Tuning(q=(2e-5, 2e-5, 0.05, 1e-6, 0.05), current_error=0.02,
+                 p0=(0.6, 0.6, 2 * math.pi * 100, 2e-3, 6.0)),
+    "two_mass": Tuning(q=(0.05, 1e-6, 0.05, 0.05, 0.05), current_error=0.02,
+                       p0=(2 * math.pi * 250, 1e-3, 10.0, 2 * math.pi * 250, 10.0)),
+}
+
+
+# ----------------------------------------------------------------------------- angle from the encoder
+class EncoderAngle:
+    """Unwrapped electrical angle [rad] from successive cos/sin of the quantised angle.
+
+    The env's encoder floors θ to multiples of ``step`` (quadrature, electrical rad), so
+    the measurement lies in (θ − step, θ]: half a step is added to remove that bias.
+    Successive samples are unwrapped (the angle moves far less than π per sample).
+    """
+
+    def __init__(self, step: float) -> None:
+        if not step > 0:
+            raise ValueError(f"step: expected a positive encoder step [rad], got {step!r}")
+        self.step = float(step)
+        self._last: float | None = None
+
+    def reset(self) -> None:
+        self._last = None
+
+    def __call__(self, cos_theta: float, sin_theta: float, absolute: float | None = None) -> float:
+        """The unwrapped angle; ``absolute`` (the encoder count as an angle) overrides unwrapping."""
+        if absolute is not None:
+            q = float(absolute)
+        else:
+            a = math.atan2(sin_theta, cos_theta)
+            if self._last is None:
+                q = a
+            else:
+                q = self._last + math.remainder(a - self._last, 2.0 * math.pi)
+        self._last = q
+        return q + 0.5 * self.step
+
+
+# ----------------------------------------------------------------------------- the filter
+class ReducedOrderEKF:
+    """The reduced-order EKF of Appendix A for one drive.
+
+    Usage per sample n: ``p_hat = ekf.correct(theta, i_ab)`` (A.14) gives p̂[n|n]; decide
+    u[n]; then ``ekf.predict(v_ab)`` ((A.15)–(A.21)) with the voltage [V] applied over
+    the period [n, n+1]. :attr:`p_pred` is (A.19)'s p̂[n+1|n] after :meth:`predict`.
+
+    Args:
+        drive: ``"pmsm"``, ``"im"`` or ``"two_mass"``.
+        kernel: the plant kernel (``params.kernel()``; for the two-mass drive
+            ``TwoMassParams.kernel()``).
+        h: sampling period [s].
+        encoder_step: encoder resolution [electrical rad] (R of θ = step²/12).
+        current_noise: std σ_i [A] of the current measurement noise assumed in R.
+        tuning: Q/R/P_0 (default :data:`TUNINGS` [drive]).
+    """
+
+    def __init__(self, drive: str, kernel, h: float, *, encoder_step: float, current_noise: float = 0.05,
+                 tuning: Tuning | None = None) -> None:
+        if drive not in DRIVES:
+            raise ValueError(f"drive: expected one of {DRIVES}, got {drive!r}")
+        if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
+            raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
+        if not (encoder_step > 0):
+            raise ValueError(f"encoder_step: expected a positive angle [rad], got {encoder_step!r}")
+        if not (current_noise >= 0):
+            raise ValueError(f"current_noise: expected a non-negative std [A], got {current_noise!r}")
+        self.drive = drive
+        self.names = P_NAMES[drive]
+        self.kernel = kernel
+        self.h = float(h)
+        self.tuning = TUNINGS[drive] if tuning is None else tuning
+        n = len(self.names)
+        if len(self.tuning.q) != n or len(self.tuning.p0) != n:
+            raise ValueError(f"tuning: expected q and p0 of length {n} for {drive} ({self.names})")
+        self._predict = _PREDICT[drive]
+        self.Q = np.diag(np.square(np.asarray(self.tuning.q, dtype=np.float64)))
+        r_i = 2.0 * current_noise**2 + self.tuning.current_error**2
+        self.R = np.diag([encoder_step**2 / 12.0, r_i, r_i])
+        self.P0 = np.diag(np.square(np.asarray(self.tuning.p0, dtype=np.float64)))
+        self._theta = THETA_INDEX[drive]
+        self.reset(np.zeros(n))
+
+    def reset(self, p0: np.ndarray) -> None:
+        """Start from the prior p̂[0|0] = ``p0`` with P = P_0 and H_2[−1] = 0."""
+        p0 = np.asarray(p0, dtype=np.float64).reshape(-1)
+        if p0.shape != (len(self.names),) or not np.all(np.isfinite(p0)):
+            raise ValueError(f"p0: expected {len(self.names)} finite values {self.names}, got {p0!r}")
+        self.q = p0.copy()
+        self.H2 = np.zeros((len(self.names), 2))
+        self.P = self.P0.copy()
+        self.p_hat = p0.copy()
+        self.p_pred = p0.copy()
+        self._y1 = float(p0[self._theta])
+        self._y2 = np.zeros(2)
+
+    def correct(self, theta: float, i_ab) -> np.ndarray:
+        """(A.14): p̂[n|n] = q[n] + H_2[n−1] y_2[n] from the measured currents [A].
+
+        ``theta`` (the unwrapped, de-biased encoder angle [rad]) is kept for (A.20).
+        """
+        y2 = np.asarray(i_ab, dtype=np.float64).reshape(2)
+        self._y1 = float(theta)
+        self._y2 = y2
+        self.p_hat = self.q + self.H2 @ y2
+        return self.p_hat
+
+    def predict(self, v_ab) -> np.ndarray:
+        """(A.15)–(A.21) with the voltage v⃗[n] [V] applied over the coming period; returns p̂[n+1|n]."""
+        v = np.asarray(v_ab, dtype=np.float64).reshape(2)
+        self.p_pred, self.q, self.H2, self.P = self._predict(self.p_hat, self._y1, self._y2, v,
+                                                            self.P, self.Q, self.R, self.kernel, self.h)
+        return self.p_pred
+
+    def estimate(self) -> dict[str, float]:
+        """(A.22): x̂[n] = [y_2[n], p̂[n|n]] as a dict (i_alpha, i_beta and :attr:`names`)."""
+        out = {"i_alpha": float(self._y2[0]), "i_beta": float(self._y2[1])}
+        out.update({n: float(v) for n, v in zip(self.names, self.p_hat)})
+        return out

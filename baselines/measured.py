@@ -1,0 +1,181 @@
+"""Measured-mode policies: the reduced-order EKF (App. A) in front of a full-state policy.
+
+With ``observation="measured"`` a drive env shows only the stator currents, the
+quantised encoder angle (cos/sin θ_enc, and θ_enc itself on PMSMPosition) and the
+references. :class:`MeasuredAdapter` turns that stream back into the observation the
+same env gives with ``observation="full"``, by running :class:`baselines.ekf.ReducedOrderEKF`
+— as the thesis does, where every controller acts on x̂ of (A.22) — and hands it to the
+full-state policy:
+
+    >>> env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", observation="measured",
+    ...                current_noise=0.05)
+    >>> policy = baselines.make("sqtoc", env)        # SQTOC + CS-MPC on the EKF estimate
+
+Per sample n: decode the measurement; unwrap the angle; correction (A.14) → p̂[n|n];
+assemble x̂[n] = [i⃗[n], p̂[n|n]] (A.22) and T̂_l as the full observation; the inner
+policy decides; the EKF prediction (A.15)–(A.21) runs with the voltage applied over
+[n, n+1] — the action just chosen, or with ``delay=1`` the one chosen at n−1 (the
+inner policy does its own delay compensation from x̂[n], as in full mode).
+
+The adapter knows what a drive engineer knows: the model parameters, the inverter
+(:func:`baselines.predict.committed_voltage`), the encoder's line count
+(``qtoc_envs.core.ENCODER_LINES``) and an assumed current-sensor noise level. It never
+reads the simulator's state.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from qtoc_envs.core import ENCODER_LINES
+
+from .ekf import EncoderAngle, ReducedOrderEKF, Tuning
+from .predict import committed_voltage
+from .registry import EnvModel, Policy, make, register
+
+#: Plant of each measured-capable family → its EKF model (held-speed plants use the free one).
+_DRIVE = {"pmsm": "pmsm", "pmsm_held": "pmsm", "im": "im", "im_held": "im", "two_mass": "two_mass"}
+
+
+def encoder_step(model: EnvModel) -> float:
+    """Encoder resolution [electrical rad]: 2π/(4·lines)·p (quadrature decoding)."""
+    family = "two_mass" if model.plant == "two_mass" else ("im" if model.plant.startswith("im") else "pmsm")
+    p = model.params.motor.p if family == "two_mass" else model.params.p
+    return 2.0 * math.pi / (4 * ENCODER_LINES[family]) * p
+
+
+def _full_twin(env):
+    """The same env configuration with ``observation="full"``: what the inner policy is built for."""
+    base = env.unwrapped
+    core = base.core
+    return type(base)(actuation=core.actuation, observation="full", reward=core.reward_kind,
+                      sampling_time=core.h, v_dc=core.v_dc, pwm=core.pwm, delay=core.delay)
+
+
+class MeasuredAdapter(Policy):
+    """A full-state policy run on the EKF estimate of a measured-mode env.
+
+    Args:
+        env: a drive env made with ``observation="measured"``.
+        inner: the full-mode policy: a registered name or a factory ``f(env, **kwargs)``.
+        current_noise: current-sensor noise std [A] the EKF's R assumes (default 0.05 A).
+        tuning: EKF Q/R/P_0 (default :data:`baselines.ekf.TUNINGS`).
+        **inner_kwargs: passed to the inner policy.
+    """
+
+    name = "measured"
+
+    def __init__(self, env, inner: str | Callable[..., Policy], *, current_noise: float = 0.05,
+                 tuning: Tuning | None = None, **inner_kwargs: Any) -> None:
+        super().__init__(env)
+        md = self.model
+        if md.observation != "measured":
+            raise ValueError(f"env: MeasuredAdapter needs observation='measured', got {md.observation!r}")
+        if md.plant not in _DRIVE:
+            raise ValueError(f"env: no EKF model for plant {md.plant!r}; expected one of {tuple(_DRIVE)}")
+        self.drive = _DRIVE[md.plant]
+        self.twin = _full_twin(env)
+        self.inner = make(inner, self.twin, **inner_kwargs) if isinstance(inner, str) \
+            else inner(self.twin, **inner_kwargs)
+        step = encoder_step(md)
+        self.ekf = ReducedOrderEKF(self.drive, md.params.kernel(), md.h, encoder_step=step,
+                                   current_noise=current_noise, tuning=tuning)
+        self.angle = EncoderAngle(step)
+        self._ix = {n: j for j, n in enumerate(md.observation_names)}
+        self._absolute = "theta" in self._ix          # PMSMPosition shows θ_enc itself
+        tcore = self.twin.unwrapped.core
+        self._tcore = tcore
+        # How to fill each element of the full observation from x̂ = [i⃗, p̂]: a plant-state
+        # index, cos/sin of θ̂, T̂_l ("load") or a reference copied from the measured obs.
+        states = tcore.state_names
+        meas = {o.source: j for j, o in enumerate(env.unwrapped.core.obs_spec)}
+        self._theta_x = states.index("theta_m" if "theta_m" in states else "theta")
+        self._fill = []
+        for o in tcore.obs_spec:
+            if o.source.startswith("ref:"):
+                self._fill.append(("ref", meas[o.source]))
+            elif o.source == "load":
+                self._fill.append(("load", 0))
+            elif o.source in ("cos_theta", "sin_theta"):
+                self._fill.append((o.source, 0))
+            elif o.source in states:
+                self._fill.append(("x", states.index(o.source)))
+            else:
+                raise ValueError(f"env: the full observation's {o.source!r} is not an EKF state")
+        self._scale = tcore.obs_scale
+        self._bound = tcore.obs_bound.astype(np.float64)
+        self._x = np.zeros(len(states))
+        self._L_m = getattr(md.params, "L_m", None)
+        self.reset()
+
+    def reset(self) -> None:
+        self.angle.reset()
+        self._started = False
+        self._pending = self._tcore._zero_action(1)[0, 0] if self.model.actuation == "finite" \
+            else np.zeros(2, dtype=np.float32)
+        if hasattr(self, "inner"):
+            self.inner.reset()
+
+    def _prior(self, theta: float, i_a: float, i_b: float) -> np.ndarray:
+        """p̂[0|0]: at rest, no load, θ from the encoder; IM flux ψ⃗ = L_m i⃗ (standstill steady state)."""
+        if self.drive == "im":
+            return np.array([self._L_m * i_a, self._L_m * i_b, 0.0, theta, 0.0])
+        if self.drive == "pmsm":
+            return np.array([0.0, theta, 0.0])
+        return np.array([0.0, theta, 0.0, 0.0, 0.0])
+
+    def full_observation(self, obs) -> np.ndarray:
+        """Correction step (A.14) on a measured observation → the full observation of x̂ (A.22)."""
+        o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
+        ix = self._ix
+        i_a, i_b = o[ix["i_alpha"]], o[ix["i_beta"]]
+        theta = self.angle(o[ix["cos_theta"]], o[ix["sin_theta"]], o[ix["theta"]] if self._absolute else None)
+        if not self._started:
+            self.ekf.reset(self._prior(theta, i_a, i_b))
+            self._started = True
+        p = self.ekf.correct(theta, (i_a, i_b))
+        x = self._x
+        x[0] = i_a
+        x[1] = i_b
+        x[2:] = p[:-1]                                # the plant layout is [i⃗, p without T_l]
+        th = x[self._theta_x]
+        vals = {"cos_theta": math.cos(th), "sin_theta": math.sin(th)}
+        full = np.empty(len(self._fill))
+        for k, (kind, j) in enumerate(self._fill):
+            full[k] = x[j] if kind == "x" else o[j] if kind == "ref" else p[-1] if kind == "load" else vals[kind]
+        full /= self._scale
+        return np.clip(full, -self._bound, self._bound).astype(np.float32)
+
+    @property
+    def estimate(self) -> dict[str, float]:
+        """x̂[n] (A.22) of the last observation: currents and the reduced state, SI units."""
+        return self.ekf.estimate()
+
+    def act(self, obs):
+        a = self.inner.act(self.full_observation(obs))
+        applied = a if self.model.delay == 0 else self._pending
+        self.ekf.predict(committed_voltage(applied, self.model.actuation, self.model.v_dc))
+        self._pending = a
+        return a
+
+
+def with_ekf(name: str, *, envs: tuple[str, ...], actuations: tuple[str, ...] = ("finite", "continuous"),
+             description: str = "") -> None:
+    """Register ``name`` for ``observation="measured"`` on ``envs``: the full-mode ``name`` on the EKF."""
+    def factory(env, **kwargs):
+        return MeasuredAdapter(env, name, **kwargs)
+
+    register(name, factory, envs=envs, actuations=actuations, observations=("measured",),
+             description=description or f"{name} on the reduced-order EKF (App. A)")
+
+
+# The PMSM controllers (baselines/pmsm.py) in measured mode, each tested in tests/test_ekf.py.
+_PMSM_TORQUE = ("qtoc/PMSMTorque-v0",)
+_PMSM_SPEED = ("qtoc/PMSMSpeed-v0",)
+for _name, _envs, _act in (("fs_mpc_current", _PMSM_TORQUE, "finite"), ("fs_mpc", _PMSM_TORQUE, "finite"),
+                           ("cs_mpc", _PMSM_TORQUE, "continuous"), ("foc", _PMSM_TORQUE, "continuous"),
+                           ("fs_mpc", _PMSM_SPEED, "finite"), ("sqtoc", _PMSM_SPEED, "continuous"),
+                           ("pi_cs_mpc", _PMSM_SPEED, "continuous")):
+    with_ekf(_name, envs=_envs, actuations=(_act,))

@@ -1,0 +1,325 @@
+"""The reduced-order EKF of Appendix A (baselines/ekf.py) and the measured-mode adapter.
+
+Checks, each against something the filter does not compute itself:
+
+* the Taylor/Euler model g, c (A.11)–(A.13) against the plant's RK4 over one period;
+* the complex-step Jacobians (A.15)/(A.16) against central finite differences;
+* the costate form (A.14)–(A.21) against the textbook predictor-form EKF
+  ``p̂⁺ = g(p̂) + H (z − ẑ)`` written out here with numpy;
+* convergence on the real env with measured observations and current noise σ = 0.05 A
+  (the truth is read from ``info`` in the test only), for the PMSM, the IM and the
+  two-mass drive, with load steps;
+* the PMSM speed and torque controllers in measured mode (through the EKF) against their
+  own full-state runs.
+"""
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import baselines
+import qtoc_envs  # noqa: F401
+from baselines.ekf import P_NAMES, THETA_INDEX, TUNINGS, EncoderAngle, ReducedOrderEKF, linearise
+from baselines.measured import MeasuredAdapter, encoder_step
+from baselines.predict import committed_voltage
+from baselines.registry import EnvModel
+from qtoc_envs.physics.params import H_CONTINUOUS, IMParams, PMSMParams, TwoMassParams
+from qtoc_envs.physics.plants import PLANTS
+
+NOISE = 0.05
+KERNELS = {"pmsm": PMSMParams().kernel(), "im": IMParams().kernel(), "two_mass": TwoMassParams().kernel()}
+# operating points [i⃗, p] at speed, with a voltage near the steady state
+POINTS = {
+    "pmsm": (np.array([-3.0, 5.0]), np.array([600.0, 0.7, 2.0]), np.array([-80.0, 150.0])),
+    "im": (np.array([2.0, 4.0]), np.array([0.45, 0.35, 250.0, 0.3, 1.5]), np.array([-60.0, 90.0])),
+    "two_mass": (np.array([-3.0, 5.0]), np.array([500.0, 0.7, 4.0, 480.0, 1.0]), np.array([-70.0, 140.0])),
+}
+
+
+#: Taylor orders N_i of the non-current states of p (2.58), T_l excluded.
+ORDERS = {"pmsm": (2, 3), "im": (2, 2, 2, 3), "two_mass": (2, 3, 3, 4)}
+
+
+def _exact_step(drive, x0, v, load, k, h):
+    """The plant's right-hand side integrated by scipy at tight tolerance over one period."""
+    row = PLANTS[drive].rhs_row
+
+    def f(_t, x):
+        out = np.empty_like(x)
+        row(x, v, load, k, out)
+        return out
+
+    sol = solve_ivp(f, (0.0, h), x0, method="DOP853", rtol=1e-13, atol=1e-13)
+    return sol.y[:, -1]
+
+
+@pytest.mark.parametrize("drive", ["pmsm", "im", "two_mass"])
+def test_model_matches_the_plant_to_its_taylor_order(drive):
+    """g (Taylor (2.58)) and c's Euler current against solve_ivp (DOP853, tol 1e-13) over h and h/2.
+
+    The one-step error of an order-N Taylor step is O(h^(N+1)): halving h must divide it by
+    about 2^(N+1); the Euler current error (N = 1) by about 4.
+    """
+    i, p, v = POINTS[drive]
+    k = KERNELS[drive]
+    x0 = np.concatenate([i, p[:-1]])
+    errors = []
+    for h in (H_CONTINUOUS, H_CONTINUOUS / 2):
+        g, z, _, _ = linearise(drive, p, i, v, k, h)
+        x1 = _exact_step(drive, x0, v, p[-1], k, h)
+        assert g[-1] == p[-1]                                   # (A.1)
+        assert z[0] == p[THETA_INDEX[drive]]                    # (A.13): θ[n]
+        errors.append(np.abs(np.concatenate([g[:-1] - x1[2:], z[1:] - x1[:2]])))
+    ratio = errors[0] / errors[1]
+    orders = np.array(ORDERS[drive] + (1, 1))
+    assert np.all(ratio > 0.6 * 2.0 ** (orders + 1)), (ratio, orders)
+    # at h = 46 µs: θ to 2e-9 rad, the Euler current within the 0.02 A of model error R assumes
+    assert errors[0][THETA_INDEX[drive]] < 2e-9
+    assert np.max(errors[0][-2:]) < TUNINGS[drive].current_error
+
+
+@pytest.mark.parametrize("drive", ["pmsm", "im", "two_mass"])
+def test_complex_step_jacobians_match_finite_differences(drive):
+    i, p, v = POINTS[drive]
+    k = KERNELS[drive]
+    h = H_CONTINUOUS
+    _, _, A, C = linearise(drive, p, i, v, k, h)
+    for j in range(p.size):
+        d = 1e-6 * max(1.0, abs(p[j]))
+        up, dn = p.copy(), p.copy()
+        up[j] += d
+        dn[j] -= d
+        gu, zu, _, _ = linearise(drive, up, i, v, k, h)
+        gd, zd, _, _ = linearise(drive, dn, i, v, k, h)
+        # tolerance: truncation (rtol) plus the rounding of g, c (≈ 1e-16·|g|/d)
+        assert np.all(np.abs(A[:, j] - (gu - gd) / (2 * d)) <= 1e-6 * np.abs(A[:, j]) + 1e-14 * (np.abs(gu) + 1) / d)
+        assert np.all(np.abs(C[:, j] - (zu - zd) / (2 * d)) <= 1e-6 * np.abs(C[:, j]) + 1e-14 * (np.abs(zu) + 1) / d)
+
+
+@pytest.mark.parametrize("drive", ["pmsm", "im", "two_mass"])
+def test_costate_form_equals_the_predictor_form_ekf(drive):
+    """(A.14)–(A.21) ≡ p̂[n+1|n+1] = g(p̂) + H (z[n] − ẑ[n]), z[n] = [θ[n], i⃗[n+1]]."""
+    rng = np.random.default_rng(3)
+    i, p, v = POINTS[drive]
+    ekf = ReducedOrderEKF(drive, KERNELS[drive], H_CONTINUOUS, encoder_step=1e-3)
+    ekf.reset(p)
+    th = THETA_INDEX[drive]
+    ref_p, ref_P = p.copy(), ekf.P0.copy()
+    y2 = i.copy()
+    for _ in range(25):
+        y1 = ref_p[th] + rng.normal(0, 1e-3)
+        got = ekf.correct(y1, y2)
+        np.testing.assert_allclose(got, ref_p, rtol=1e-9, atol=1e-9)
+        u = v + rng.normal(0, 20, 2)
+        ekf.predict(u)
+        g, zhat, A, C = linearise(drive, ref_p, y2, u, KERNELS[drive], H_CONTINUOUS)
+        H = A @ ref_P @ C.T @ np.linalg.inv(ekf.R + C @ ref_P @ C.T)
+        y2_next = zhat[1:] + rng.normal(0, 0.05, 2)
+        z = np.concatenate([[y1], y2_next])
+        ref_p = g + H @ (z - zhat)
+        ref_P = A @ ref_P @ A.T + ekf.Q - H @ C @ ref_P @ A.T
+        np.testing.assert_allclose(ekf.P, ref_P, rtol=1e-9, atol=1e-12)
+        y2 = y2_next
+
+
+def test_encoder_angle_unwraps_and_removes_the_floor_bias():
+    step = 2 * math.pi / 20000 * 3
+    enc = EncoderAngle(step)
+    theta = np.arange(0.0, 20.0, 0.03) + 0.4
+    est = []
+    for t in theta:
+        q = math.floor(t / step) * step
+        est.append(enc(math.cos(q), math.sin(q)))
+    err = np.array(est) - theta
+    assert np.all(np.abs(err) <= step / 2 + 1e-9)
+    assert abs(np.mean(err)) < 0.1 * step                      # the half-step bias is gone
+    assert enc(1.0, 0.0, absolute=-3.0) == pytest.approx(-3.0 + step / 2)
+
+
+def test_bad_arguments_name_themselves():
+    with pytest.raises(ValueError, match="drive"):
+        ReducedOrderEKF("dc", KERNELS["pmsm"], 1e-4, encoder_step=1e-3)
+    with pytest.raises(ValueError, match="encoder_step"):
+        ReducedOrderEKF("pmsm", KERNELS["pmsm"], 1e-4, encoder_step=0.0)
+    with pytest.raises(ValueError, match="p0"):
+        ReducedOrderEKF("pmsm", KERNELS["pmsm"], 1e-4, encoder_step=1e-3).reset(np.zeros(4))
+    with pytest.raises(ValueError, match="observation='measured'"):
+        MeasuredAdapter(gym.make("qtoc/PMSMSpeed-v0", actuation="continuous"), "sqtoc")
+
+
+# ----------------------------------------------------------------------------- convergence on the env
+def _run_filter(env_id, scenario, excitation, prior, seconds, **make_kw):
+    """Drive the measured env with ``excitation(decoded obs, t) -> v⃗ [V]`` (continuous actuation)
+    and filter; returns times and the estimate errors p̂[n|n] − p[n] (truth from ``info``)."""
+    env = gym.make(env_id, actuation="continuous", observation="measured", current_noise=NOISE,
+                   max_episode_steps=10**7, **make_kw)
+    md = EnvModel.of(env)
+    step = encoder_step(md)
+    ekf = ReducedOrderEKF(md.plant, md.params.kernel(), md.h, encoder_step=step, current_noise=NOISE)
+    enc = EncoderAngle(step)
+    obs, info = env.reset(seed=7, options={"scenario": scenario})
+    t, err = [], []
+    for n in range(int(seconds / md.h)):
+        o = md.decode(obs)
+        theta = enc(o["cos_theta"], o["sin_theta"])
+        if n == 0:
+            ekf.reset(prior(o, theta, md.params))
+        p = ekf.correct(theta, (o["i_alpha"], o["i_beta"]))
+        truth = dict(info["state"], **info["load"])
+        t.append(info["time"])
+        err.append([p[j] - truth[name] for j, name in enumerate(ekf.names)])
+        a = np.clip(excitation(o, info["time"]) / (2 * md.v_dc / 3), -1, 1).astype(np.float32)
+        ekf.predict(committed_voltage(a, "continuous", md.v_dc))
+        obs, _, terminated, _, info = env.step(a)
+        assert not terminated, info
+    return np.array(t), np.array(err), ekf.names
+
+
+def _rotor_voltage(v_q_of_t):
+    """v⃗ = T(θ_enc)[0, v_q]: a q-axis voltage on the measured angle (a plain excitation)."""
+    def excite(o, t):
+        v_q = v_q_of_t(t)
+        return np.array([-o["sin_theta"] * v_q, o["cos_theta"] * v_q])
+    return excite
+
+
+def _worst(t, err, names, name, t0, t1=np.inf):
+    """max |error| of ``name`` over t0 ≤ t ≤ t1."""
+    sel = (t >= t0) & (t <= t1)
+    return float(np.max(np.abs(err[sel, names.index(name)])))
+
+
+def test_pmsm_speed_angle_and_load_converge():
+    """PMSM at ω = 2π·50 rad/s, prior ω̂ = 0 (314 rad/s off); load 0 → 5 N m at 5 ms.
+
+    Excitation: v_q = ψ_m·2π·50 + 5 V on the encoder angle. Bounds: |ω̂ − ω| ≤ 2 rad/s from
+    2 ms on; |θ̂ − θ| ≤ 2e-3 rad el.; |T̂_l − T_l| ≤ 0.5 N m from 20 ms after the step.
+    """
+    v_q = PMSMParams().psi_m * 2 * math.pi * 50 + 5.0
+    t, err, names = _run_filter("qtoc/PMSMSpeed-v0", "load_step", _rotor_voltage(lambda t: v_q),
+                                lambda o, th, m: np.array([0.0, th, 0.0]), 0.04)
+    assert abs(err[0, names.index("omega")]) > 300
+    assert _worst(t, err, names, "omega", 2e-3) < 2.0
+    assert _worst(t, err, names, "theta", 2e-3) < 2e-3
+    assert _worst(t, err, names, "T_l", 0.005, 0.006) > 3.0     # the step is not known in advance…
+    assert _worst(t, err, names, "T_l", 0.025) < 0.5             # …and is found within 20 ms
+
+
+def test_im_flux_speed_and_load_converge():
+    """IM magnetised to 0.6 Wb at rest, prior ψ̂ = 0, ω̂ = 0; V/f excitation (ramp to 2π·10 Hz in
+    0.15 s); load 0 → 2 N m at 0.2 s. Flux is weakly observable at standstill, so it converges
+    over tens of ms. Bounds (per component): |ψ̂ − ψ| ≤ 0.025 Wb from 50 ms, ≤ 0.005 Wb from
+    150 ms; |ω̂ − ω| ≤ 1 rad/s from 30 ms; |T̂_l − T_l| ≤ 0.8 N m over 50–200 ms (the ramp) and
+    ≤ 0.3 N m from 30 ms after the step.
+    """
+    m = IMParams()
+    state = {"phase": 0.0}
+
+    def v_f(o, t):
+        w = min(2 * math.pi * 10, 2 * math.pi * 10 * t / 0.15)
+        state["phase"] += w * H_CONTINUOUS
+        mag = m.r_s * 1.9 + w * m.L_s * 1.9
+        return mag * np.array([-math.sin(state["phase"]), math.cos(state["phase"])])
+
+    t, err, names = _run_filter("qtoc/IMSpeed-v0", "step", v_f,
+                                lambda o, th, m: np.array([0.0, 0.0, 0.0, th, 0.0]), 0.26,
+                                load_step=(0.2, 2.0))
+    assert abs(err[0, names.index("psi_alpha")]) > 0.5
+    for name in ("psi_alpha", "psi_beta"):
+        assert _worst(t, err, names, name, 0.05) < 0.025
+        assert _worst(t, err, names, name, 0.15) < 0.005
+    assert _worst(t, err, names, "omega", 0.03) < 1.0
+    assert _worst(t, err, names, "T_l", 0.05, 0.2) < 0.8
+    assert _worst(t, err, names, "T_l", 0.23) < 0.3
+
+
+def test_two_mass_shaft_load_speed_and_load_converge():
+    """Two-mass drive from rest, v_q 30 V then 60 V at 20 ms; load 0 → 3 N m at 30 ms; the prior
+    is off by 20 rad/s (ω_m), 5 N m (T_s), 50 rad/s (ω_l) and 2 N m (T_l).
+
+    Bounds from 15 ms on: |ω̂_m − ω_m| ≤ 1.5 rad/s, |T̂_s − T_s| ≤ 1.2 N m,
+    |ω̂_l − ω_l| ≤ 6 rad/s; |T̂_l − T_l| ≤ 1.2 N m before the step and ≤ 1 N m from 15 ms after it.
+    """
+    t, err, names = _run_filter("qtoc/TwoMassTorsion-v0", "step",
+                                _rotor_voltage(lambda t: 30.0 if t < 0.02 else 60.0),
+                                lambda o, th, m: np.array([20.0, th, 5.0, 50.0, 2.0]), 0.06,
+                                load_step=(0.03, 3.0))
+    np.testing.assert_allclose(err[0, [0, 2, 3, 4]], [20.0, 5.0, 50.0, 2.0])   # a wrong prior
+    assert _worst(t, err, names, "omega_m", 0.015) < 1.5
+    assert _worst(t, err, names, "T_s", 0.015) < 1.2
+    assert _worst(t, err, names, "omega_l", 0.015) < 6.0
+    assert _worst(t, err, names, "T_l", 0.015, 0.03) < 1.2
+    assert _worst(t, err, names, "T_l", 0.045) < 1.0
+
+
+# ----------------------------------------------------------------------------- controllers in measured mode
+def _episode(env_id, name, actuation, observation, scenario, seconds, **kw):
+    """Run policy ``name``; returns (time-to-target [s] — entering the band for good — or None,
+    the control errors per step, the policy)."""
+    if observation == "measured":
+        kw = dict(kw, current_noise=NOISE)
+    env = gym.make(env_id, actuation=actuation, observation=observation, max_episode_steps=10**7, **kw)
+    core = env.unwrapped.core
+    policy = baselines.make(name, env)
+    obs, info = env.reset(seed=11, options={"scenario": scenario})
+    policy.reset()
+    ref_name = core.ref_names[0]
+    signal = core.task.controlled[ref_name].signal
+    in_band, errors = [], []
+    for _ in range(int(seconds / core.h)):
+        action, _ = policy.predict(obs)
+        obs, _, terminated, _, info = env.step(action)
+        assert not terminated, info
+        in_band.append(info["in_band"])
+        x = np.array([[info["state"][n] for n in core.state_names]])
+        errors.append(core.task.signals(x, core.params)[signal][0] - info["reference"][ref_name])
+    out = np.flatnonzero(~np.array(in_band))
+    ttt = 0.0 if out.size == 0 else None if out[-1] == len(in_band) - 1 else (out[-1] + 1) * core.h
+    return ttt, np.array(errors), policy
+
+
+@pytest.mark.parametrize("name, actuation", [("sqtoc", "continuous"), ("fs_mpc", "finite")])
+def test_pmsm_speed_step_in_measured_mode(name, actuation):
+    """ω 0 → 2π·150 rad/s (Figs 7.3, 7.6) on the EKF with σ_i = 0.05 A: the same band
+    (max(2 % of the step, 2π·1 rad/s)) is reached and held, within 1 ms of the full-state run."""
+    env_id = "qtoc/PMSMSpeed-v0"
+    t_full, _, _ = _episode(env_id, name, actuation, "full", "step", 0.32)
+    t_meas, err, policy = _episode(env_id, name, actuation, "measured", "step", 0.32)
+    assert isinstance(policy, MeasuredAdapter)
+    assert t_full is not None and t_meas is not None
+    assert abs(t_meas - t_full) < 1e-3, (t_meas, t_full)
+
+
+def test_pmsm_speed_load_step_in_measured_mode():
+    """T_l 0 → 5 N m at 5 ms at ω* = 2π·50: with the EKF's load estimate the speed never leaves
+    its band (2π·1 rad/s); the dip stays below 3 rad/s."""
+    t, err, _ = _episode("qtoc/PMSMSpeed-v0", "sqtoc", "continuous", "measured", "load_step", 0.04)
+    assert t == 0.0
+    assert np.max(np.abs(err)) < 3.0
+
+
+@pytest.mark.parametrize("name, actuation", [("cs_mpc", "continuous"), ("fs_mpc_current", "finite")])
+def test_pmsm_torque_step_in_measured_mode(name, actuation):
+    """T_e 0 → 10.24 N m at ω = 2π·30 (held), the EKF starting from ω̂ = 0: the same
+    time-to-target (± 0.1 ms) where the full-state run has one, and the same mean error over
+    the last millisecond (± 0.05 N m)."""
+    env_id = "qtoc/PMSMTorque-v0"
+    t_full, e_full, _ = _episode(env_id, name, actuation, "full", "step", 0.003)
+    t_meas, e_meas, _ = _episode(env_id, name, actuation, "measured", "step", 0.003)
+    if t_full is not None:
+        assert t_meas is not None and abs(t_meas - t_full) < 1e-4, (t_meas, t_full)
+    last = int(1e-3 / (H_CONTINUOUS if actuation == "continuous" else 30.725e-6))
+    assert abs(np.mean(e_meas[-last:]) - np.mean(e_full[-last:])) < 0.05
+
+
+def test_measured_variants_are_registered():
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", observation="measured")
+    assert {"sqtoc", "pi_cs_mpc"} <= set(baselines.available(env))
+    est = baselines.make("sqtoc", env)
+    obs, _ = env.reset(seed=0, options={"scenario": "step"})
+    est.predict(obs)
+    assert set(est.estimate) == {"i_alpha", "i_beta", "omega", "theta", "T_l"}
