@@ -65,7 +65,7 @@ from .flux_observer import CurrentModelFluxObserver, EncoderSpeed
 from .foc import PI, limit_vector, pi_current_gains, pi_pole_placement
 from .fsmpc import argmin_feasible
 from .predict import candidate_voltages, speed_next
-from .predict_im import IM_PLANTS, IMEulerModel, im_candidate_currents
+from .predict_im import IM_PLANTS, IMEulerModel
 from .registry import Policy, register
 from .sqtoc import sqtoc_di
 
@@ -260,8 +260,7 @@ class IMPolicy(Policy):
     def _candidates(self, x, T_l: float):
         """Euler predictions for v_0 … v_6: (7, 4) [i_α, i_β, i_d, i_q] in the predicted flux
         frame, ψ_d[n+1] and ω[n+1] (the free N = 1 step)."""
-        ia0, ib0, fa1, fb1, w1 = self.pred.free(*x, T_l)
-        return im_candidate_currents(ia0, ib0, fa1, fb1, self.volts, self.pred.b), math.hypot(fa1, fb1), w1
+        return self.pred.candidates(x, T_l, self.volts)
 
     def _fs_choice(self, cost: np.ndarray, feasible: np.ndarray):
         """Fig 3.4's arg-min over the candidates that keep |i⃗[n+1]| ≤ î."""

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from qtoc_envs.physics.params import IMParams
-from qtoc_envs.physics.plants import PLANTS
+from qtoc_envs.physics.plants import PLANTS, im_held_rhs_row, im_rhs_row
 
 IM_PLANTS = ("im", "im_held")
 
@@ -50,6 +50,38 @@ def im_candidate_currents(ia0: float, ib0: float, psi_alpha: float, psi_beta: fl
     return out
 
 
+@njit(cache=True)
+def _state_row(ia: float, ib: float, fa: float, fb: float, w: float) -> np.ndarray:
+    x = np.zeros(6)
+    x[0], x[1], x[2], x[3], x[4] = ia, ib, fa, fb, w
+    return x
+
+
+@njit(cache=True)
+def _from_free(x: np.ndarray, f: np.ndarray, h: float, v: np.ndarray, b: float):
+    fa1 = x[2] + h * f[2]
+    fb1 = x[3] + h * f[3]
+    return (im_candidate_currents(x[0] + h * f[0], x[1] + h * f[1], fa1, fb1, v, b),
+            np.hypot(fa1, fb1), x[4] + h * f[4])
+
+
+@njit(cache=True)
+def _candidates_im(ia, ib, fa, fb, w, T_l, p, h, v, b):
+    x, f = _state_row(ia, ib, fa, fb, w), np.empty(6)
+    im_rhs_row(x, np.zeros(2), T_l, p, f)
+    return _from_free(x, f, h, v, b)
+
+
+@njit(cache=True)
+def _candidates_im_held(ia, ib, fa, fb, w, T_l, p, h, v, b):
+    x, f = _state_row(ia, ib, fa, fb, w), np.empty(6)
+    im_held_rhs_row(x, np.zeros(2), T_l, p, f)
+    return _from_free(x, f, h, v, b)
+
+
+_CANDIDATES = {"im": _candidates_im, "im_held": _candidates_im_held}
+
+
 class IMEulerModel:
     """One-step Euler predictor of (2.56) for the plant ``plant`` (``"im"`` or ``"im_held"``).
 
@@ -68,6 +100,7 @@ class IMEulerModel:
         self.h = float(h)
         self.plant = plant
         self._rhs_row = PLANTS[plant].rhs_row
+        self._candidates = _CANDIDATES[plant]
         self._kernel = params.kernel()
         #: ∂i⃗[n+1]/∂v⃗ = h/(σL_s) [A/V]
         self.b = self.h / (params.sigma * params.L_s)
@@ -85,6 +118,12 @@ class IMEulerModel:
         h = self.h
         return (i_alpha + h * f[0], i_beta + h * f[1], psi_alpha + h * f[2], psi_beta + h * f[3],
                 omega + h * f[4])
+
+    def candidates(self, x, T_l: float, v: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """For candidate voltages v (K, 2) [V] at the state x = (i_α, i_β, ψ_α, ψ_β, ω):
+        (:func:`im_candidate_currents` (K, 4), ψ_d[n+1] = |ψ⃗[n+1]| [Wb], ω[n+1] (N = 1) [rad/s]),
+        one compiled call (the same Euler step as :meth:`free`)."""
+        return self._candidates(x[0], x[1], x[2], x[3], x[4], float(T_l), self._kernel, self.h, v, self.b)
 
     def step(self, i_alpha: float, i_beta: float, psi_alpha: float, psi_beta: float, omega: float,
              v_alpha: float, v_beta: float, T_l: float = 0.0) -> tuple[float, float, float, float, float]:
