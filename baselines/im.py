@@ -295,8 +295,7 @@ class _TorqueFluxCS(IMPolicy):
 
     def __init__(self, env, **kwargs) -> None:
         super().__init__(env, **kwargs)
-        self._u_cs = self.model.u_max if self.model.actuation == "continuous" else \
-            SVM_MARGIN * u_max_of(self.model.v_dc, "finite")
+        self._u_cs = SVM_MARGIN * u_max_of(self.model.v_dc, "finite")      # û_CS (6.5)
 
     def _references(self, x, T_ref: float, psi_ref: float) -> tuple[float, float]:
         """(i_d*, T_e*) for n+1: SQTOC (5.19)–(5.27) on the flux DI, flux priority on î."""
@@ -363,7 +362,7 @@ class IMFOC(IMPolicy):
         self.pi_flux = PI(*pi_current_gains(m.tau_r / m.L_m, 1.0 / m.L_m, flux_bandwidth), h, self.i_max)
         self.pi_d = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, current_bandwidth), h)
         self.pi_q = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, current_bandwidth), h)
-        self.v_max = SVM_MARGIN * u_max_of(self.model.v_dc, "finite")
+        self.v_max = SVM_MARGIN * u_max_of(self.model.v_dc, "finite")      # û_CS (6.5)
 
     def reset(self) -> None:
         super().reset()
@@ -379,10 +378,10 @@ class IMFOC(IMPolicy):
         i_d, i_q = c * ia + s * ib, -s * ia + c * ib
         psi_d = math.hypot(fa, fb)
         id_ref = self.pi_flux.step(psi_ref - psi_d, psi_ref / m.L_m)
-        kt = torque_constant(m, psi_ref) if psi_ref > 0 else 1.0
+        kt = torque_constant(m, psi_ref)
         iq_max = math.sqrt(max(self.i_max ** 2 - id_ref ** 2, 0.0))
         iq_ref = min(max(T_ref / kt, -iq_max), iq_max)
-        w_k = w + m.L_m * i_q / (m.tau_r * max(psi_d, 0.05 * max(psi_ref, 1e-3)))
+        w_k = w + m.L_m * i_q / (m.tau_r * max(psi_d, 0.05 * psi_ref))
         sls = m.sigma * m.L_s
         ff_d = -sls * w_k * i_q - m.k_r / m.tau_r * psi_d
         ff_q = sls * w_k * i_d + m.k_r * w * psi_d
