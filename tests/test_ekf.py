@@ -27,7 +27,8 @@ from baselines.ekf import P_NAMES, THETA_INDEX, TUNINGS, EncoderAngle, ReducedOr
 from baselines.measured import MeasuredAdapter, encoder_step
 from baselines.predict import committed_voltage
 from baselines.registry import EnvModel
-from qtoc_envs.physics.params import H_CONTINUOUS, IMParams, PMSMParams, TwoMassParams
+from baselines.sqtoc import di_minimum_time
+from qtoc_envs.physics.params import H_CONTINUOUS, DIParams, IMParams, PMSMParams, TwoMassParams
 from qtoc_envs.physics.plants import PLANTS
 
 NOISE = 0.05
@@ -282,24 +283,44 @@ def _episode(env_id, name, actuation, observation, scenario, seconds, **kw):
     return ttt, np.array(errors), policy
 
 
+def _settled(err, tol, h):
+    """Time [s] after which |err| ≤ tol to the end (None: not settled)."""
+    out = np.flatnonzero(np.abs(err) > tol)
+    return 0.0 if out.size == 0 else None if out[-1] == err.size - 1 else (out[-1] + 1) * h
+
+
 @pytest.mark.parametrize("name, actuation", [("sqtoc", "continuous"), ("fs_mpc", "finite")])
 def test_pmsm_speed_step_in_measured_mode(name, actuation):
-    """ω 0 → 2π·150 rad/s (Figs 7.3, 7.6) on the EKF with σ_i = 0.05 A: the same band
-    (max(2 % of the step, 2π·1 rad/s)) is reached and held, within 1 ms of the full-state run."""
+    """ω 0 → 2π·150 rad/s (Figs 7.3, 7.6) on the EKF with σ_i = 0.05 A, judged as the full-state
+    test does (tests/test_pmsm_controllers.py): settled to |ω − ω*| ≤ 2π·0.1 rad/s within
+    0.98–1.10 × the DI minimum time, and within 1 ms of the full-state run."""
     env_id = "qtoc/PMSMSpeed-v0"
-    t_full, _, _ = _episode(env_id, name, actuation, "full", "step", 0.32)
-    t_meas, err, policy = _episode(env_id, name, actuation, "measured", "step", 0.32)
+    _, e_full, _ = _episode(env_id, name, actuation, "full", "step", 0.32)
+    _, e_meas, policy = _episode(env_id, name, actuation, "measured", "step", 0.32)
     assert isinstance(policy, MeasuredAdapter)
-    assert t_full is not None and t_meas is not None
+    md = policy.model
+    m = md.params
+    di = DIParams(2 * m.L_q / (3 * m.p * m.psi_m), m.J_m / m.p, md.u_max, md.constants["T_max"])
+    t_min = di_minimum_time(di, (0.0, 0.0), 2 * math.pi * 150)
+    t_full = _settled(e_full, 2 * math.pi * 0.1, md.h)
+    t_meas = _settled(e_meas, 2 * math.pi * 0.1, md.h)
+    assert t_meas is not None and 0.98 <= t_meas / t_min <= 1.10, (t_meas, t_min)
     assert abs(t_meas - t_full) < 1e-3, (t_meas, t_full)
 
 
-def test_pmsm_speed_load_step_in_measured_mode():
-    """T_l 0 → 5 N m at 5 ms at ω* = 2π·50: with the EKF's load estimate the speed never leaves
-    its band (2π·1 rad/s); the dip stays below 3 rad/s."""
-    t, err, _ = _episode("qtoc/PMSMSpeed-v0", "sqtoc", "continuous", "measured", "load_step", 0.04)
-    assert t == 0.0
-    assert np.max(np.abs(err)) < 3.0
+@pytest.mark.parametrize("name, actuation", [("sqtoc", "continuous"), ("fs_mpc", "finite")])
+def test_pmsm_speed_load_step_in_measured_mode(name, actuation):
+    """T_l 0 → 5 N m at 5 ms at ω* = 2π·50. The full-state test sees T_l and keeps the speed
+    within 2π·0.1 rad/s; here the EKF has to find the load first (≈ 5 ms), so the documented
+    bounds are looser: the dip stays below 2π·0.5 rad/s, the speed is back within 2π·0.1 rad/s
+    within 10 ms of the step, and T̂_l ends within 0.3 N m of the load."""
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation=actuation)
+    h = env.unwrapped.core.h
+    _, err, policy = _episode("qtoc/PMSMSpeed-v0", name, actuation, "measured", "load_step", 0.04)
+    assert np.max(np.abs(err)) < 2 * math.pi * 0.5
+    back = _settled(err, 2 * math.pi * 0.1, h)
+    assert back is not None and back < 0.015, back
+    assert abs(policy.estimate["T_l"] - 5.0) < 0.3
 
 
 @pytest.mark.parametrize("name, actuation", [("cs_mpc", "continuous"), ("fs_mpc_current", "finite")])
