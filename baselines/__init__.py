@@ -19,5 +19,5 @@ __all__ = ["EnvModel", "Policy", "available", "make", "register"]
 from . import simple  # noqa: E402,F401  (registers "zero" and "random")
 from . import im  # noqa: E402,F401  (the induction-motor controllers)
 from . import di, pmsm  # noqa: E402,F401  (the DI and PMSM controllers, ch. 3–5, 7)
-from . import ti  # noqa: E402,F401  (triple-integrator SQTOC, §9.3)
+from . import ti, two_mass  # noqa: E402,F401  (TI and abstract two-mass SQTOC, §9.3, §10.3)
 from . import measured  # noqa: E402,F401  (measured-mode variants on the reduced-order EKF, App. A)

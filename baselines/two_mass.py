@@ -1,0 +1,306 @@
+"""Abstract two-mass SQTOC (§10.3) with every DIGEST §10.5 correction.
+
+System (10.11): ẋ_0 = u/τ_0, ẋ_1 = −ω_c x_2 + k_u u, ẋ_2 = ω_c x_1 + k_d d, ẋ_3 = x_2/τ_3,
+x = [T_e, k_1(T_e − σT_s), ω_m − ω_l, T_s] (N m, —, rad/s el., N m), |x_0| ≤ x̂_0.
+Steady state (10.14): x^ss = [σx_3* − (σ−1)d, −k_d d/ω_c, 0, x_3*].
+
+Per sample (§10.3.2, as for the TI):
+
+1. u_e = −sgn(x_3 − Γ_23(x_2)) û — (10.22) corrected (erratum 28) — with Γ_23 of (10.27)
+   corrected (erratum 31: r_b = r⁺ for x_2 < 0, r⁻ for x_2 > 0; x_2 > x_2⁻; sqrt clamped),
+   θ^± of (10.24) corrected (erratum 29: ω_c, x_0^ss), r^± of (10.26) corrected (erratum 30).
+2. Expansion predictions x_e = S(h, x, u) (exact (10.18)) for u ∈ {u_e, 0, −u_e}, each
+   clipped so that x_0 lands on its limit rather than beyond.
+3. Rollback sign u_r from (10.29)–(10.31) corrected (erratum 32: centres −k_d d/ω_c, labels
+   swapped); if u_r = u_e, expand.  Otherwise roll back with u_r on the circle centred at
+   C = (−k_d d/ω_c, k_u u_r/ω_c) until it meets the contraction circle centred at
+   (−k_d d/ω_c, −k_u u_r/ω_c) through x^ss (10.32)–(10.34); t_r = θ_r/ω_c, clipped by the
+   time t_c at which x_0 reaches its opposite limit (10.35 corrected, erratum 33);
+   x_r = S(t_r, x_e, u_r).
+4. Compare x_r with Γ_23 in the x_2x_3 plane: same side as the state → expand; crossing
+   with u_e but not with 0 (or 0 / −u_e) → the linear combination landing on Γ_23; all cross
+   → roll back (u = u_r at the state, clipped).
+5. Near steady state an LQR takes over: discrete LQR of the exact ZOH model of the
+   controllable part z = (x_0 − x_0^ss, x_2, x_3 − x_3*) (x_1 follows from the invariant
+   x_1 = k_1(x_0 − σx_3)), Q = diag(1/x̂_0², (T_f/(τ_3x̂_0))², 1/x̂_0²)·(1, 1, 25), R = 1/û²,
+   T_f = 24 h; it acts inside the invariant ellipsoid zᵀPz ≤ c on which |Kz| ≤ 0.9û and x_0
+   stays within its limits (our design; the thesis gives no values).
+
+Finite actuation (u ∈ {−û, 0, +û}): the candidate nearest the continuous value (ties to 0)
+outside the LQR ellipsoid; inside it, the candidate that minimises the one-step LQR cost.
+x_0^ss is in general not on the lattice x_0(0) + j hû/τ_0 that finite steps reach, so the
+settled state dithers between neighbouring lattice levels (a bounded switching rate, not a
+rest); the tests count it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import expm, solve_discrete_are
+
+from qtoc_envs.physics.params import AbstractTwoMassParams
+
+from .registry import Policy, register
+from .stpm import two_mass_response
+
+
+class TwoMassModel:
+    """Γ_23, the rollback geometry and the SQTOC decision for (10.11) at sampling period h."""
+
+    def __init__(self, p: AbstractTwoMassParams, u_max: float, h: float, q_scale: float = 400.0) -> None:
+        self.p, self.u_max, self.h = p, u_max, h
+        self.x0_max = p.x0_max
+        #: the x_0 limits in use: [−x̂_0, x̂_0], or the lattice levels finite steps reach.
+        self.lo, self.hi = -p.x0_max, p.x0_max
+        self.r = p.k_u * u_max / p.omega_c                        # (10.23)
+        self.q_scale = q_scale
+        #: |x_3 − Γ_23(x_2)| below this share of one period's x_3 motion counts as "on Γ":
+        #: the contraction law (:meth:`contract`) then follows Γ instead of the sign logic.
+        self.on_gamma = 0.05
+        #: the LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û.
+        self.lqr_scale = 4.0
+        self._lqr()
+
+    # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
+    def targets(self, x3_ref: float, d: float) -> dict:
+        """Steady state (10.14) and the Γ corner points (10.24)–(10.26), corrected."""
+        p, um, r = self.p, self.u_max, self.r
+        s, w = p.sigma, p.omega_c
+        x0ss = s * x3_ref - (s - 1) * d
+        x1ss = -p.k_d * d / w
+        th_p = w * p.tau0 * (self.hi - x0ss) / um
+        th_m = w * p.tau0 * (x0ss - self.lo) / um
+        x2p = r * (math.cos(th_p) - 1)
+        x2m = -r * (math.cos(th_m) - 1)
+        x1p = x1ss + r * math.sin(th_p)
+        x1m = x1ss - r * math.sin(th_m)
+        rp = math.hypot(x1p - x1ss, x2p)
+        rm = math.hypot(x1m - x1ss, x2m)
+        return {"x0ss": x0ss, "x1ss": x1ss, "x3": x3_ref, "d": d, "x2p": x2p, "x2m": x2m,
+                "rp": rp, "rm": rm}
+
+    def gamma23(self, x2: float, g: dict) -> float:
+        """Γ_23(x_2) of (10.27) corrected."""
+        p, r = self.p, self.r
+        k = r / (p.tau3 * p.omega_c)
+        if x2 == 0.0:
+            return g["x3"]
+        if g["x2p"] <= x2 <= g["x2m"]:
+            th = math.acos(max(-1.0, min(1.0, 1 - abs(x2) / r)))      # (10.28)
+            return -math.copysign(k * (th - math.sin(th)), x2) + g["x3"]
+        rb = g["rp"] if x2 < 0 else g["rm"]
+        root = math.sqrt(max(rb * rb - x2 * x2, 0.0))
+        # outer branch: x_0 held at its limit (x̂_0 for x_2 < 0, x̌_0 for x_2 > 0) on the u = 0 circle;
+        # for symmetric limits this is −sgn(x_2)(x̂_0/σ − sqrt(r_b² − x_2²)/(τ_3ω_c)) + (σ−1)d/σ
+        x0l, sgn = (self.lo, 1.0) if x2 > 0 else (self.hi, -1.0)
+        return x0l / p.sigma + sgn * root / (p.tau3 * p.omega_c) + (p.sigma - 1) * g["d"] / p.sigma
+
+    def side(self, x: np.ndarray, g: dict) -> float:
+        return x[3] - self.gamma23(x[2], g)
+
+    # ------------------------------------------------------------------ predictions
+    def step(self, x: np.ndarray, u: float, d: float) -> np.ndarray:
+        return two_mass_response(x, u, self.h, d, self.p)
+
+    def clip_u(self, x0: float, u: float) -> float:
+        u = min(max(u, -self.u_max), self.u_max)
+        nxt = x0 + self.h * u / self.p.tau0
+        if nxt > self.hi:
+            u = (self.hi - x0) * self.p.tau0 / self.h
+        elif nxt < self.lo:
+            u = (self.lo - x0) * self.p.tau0 / self.h
+        return min(max(u, -self.u_max), self.u_max)
+
+    def rollback_sign(self, x: np.ndarray, g: dict) -> float:
+        """(10.29)–(10.31) corrected (erratum 32)."""
+        r, c1 = self.r, g["x1ss"]
+        a = x[1] - c1
+        in_p = a * a + (x[2] + r) ** 2 <= r * r
+        in_m = a * a + (x[2] - r) ** 2 <= r * r
+        if in_p and not in_m:
+            return self.u_max
+        if in_m and not in_p:
+            return -self.u_max
+        if a == 0.0 and x[2] == 0.0:
+            return 0.0
+        return self.u_max if a < 0 else -self.u_max
+
+    def rollback(self, xe: np.ndarray, ur: float, g: dict) -> np.ndarray:
+        """x_r: rotate with u_r around C until the contraction circle (10.32)–(10.34), clip (10.35)."""
+        p, w = self.p, self.p.omega_c
+        c1 = g["x1ss"]
+        cy = p.k_u * ur / w                      # rollback centre (c1, cy)
+        qy = -cy                                 # contraction centre (c1, qy), radius r
+        px, py = xe[1] - c1, xe[2] - cy
+        rr = math.hypot(px, py)
+        phi0 = math.atan2(py, px)
+        # points at angle φ on the rollback circle: (rr cos φ, rr sin φ + cy); contraction circle:
+        # (rr cos φ)² + (rr sin φ + cy − qy)² = r²  →  rr² + D² + 2 rr D sin φ = r², D = cy − qy
+        D = cy - qy
+        tc = (p.tau0 / self.u_max) * ((self.hi - xe[0]) if ur > 0 else (xe[0] - self.lo))    # (10.35)
+        tc = max(tc, 0.0)
+        tr = tc
+        if rr > 0 and D != 0:
+            sphi = (self.r ** 2 - rr * rr - D * D) / (2 * rr * D)
+            if -1.0 <= sphi <= 1.0:
+                a1 = math.asin(sphi)
+                best = math.inf
+                for phi in (a1, math.pi - a1):
+                    dth = (phi - phi0) % (2 * math.pi)      # counter-clockwise from x_e
+                    if dth > 1e-4:      # not the point of departure (x_e on both circles)
+                        best = min(best, dth)
+                tr = min(best / w, tc) if math.isfinite(best) else tc
+        return two_mass_response(xe, ur, tr, g["d"], p)
+
+    # ------------------------------------------------------------------ LQR on z = (x0−x0ss, x2, x3−x3*)
+    def _lqr(self) -> None:
+        p, h = self.p, self.h
+        Ac = np.array([[0, 0, 0], [p.omega_c * p.k1, 0, -p.omega_c * p.k1 * p.sigma], [0, 1 / p.tau3, 0]])
+        Bc = np.array([1 / p.tau0, 0, 0])
+        M = np.zeros((4, 4))
+        M[:3, :3] = Ac
+        M[:3, 3] = Bc
+        Md = expm(M * h)
+        A, B = Md[:3, :3], Md[:3, 3]
+        Tf = 24 * h
+        Q = self.q_scale * np.diag([1 / self.x0_max ** 2, (Tf / (p.tau3 * self.x0_max)) ** 2, 25 / self.x0_max ** 2])
+        R = np.array([[1 / self.u_max ** 2]])
+        P = solve_discrete_are(A, B[:, None], Q, R)
+        self.K = np.linalg.solve(R + B[None, :] @ P @ B[:, None], B[None, :] @ P @ A)[0]
+        self.P, self.A, self.B, self.R = P, A, B, R[0, 0]
+        Pi = np.linalg.inv(P)
+        self._c_u = (0.9 * self.u_max) ** 2 / float(self.K @ Pi @ self.K)
+        self._pi00 = Pi[0, 0]
+
+    def z(self, x: np.ndarray, g: dict) -> np.ndarray:
+        return np.array([x[0] - g["x0ss"], x[2], x[3] - g["x3"]])
+
+    def lqr_region(self, z: np.ndarray, g: dict) -> bool:
+        margin = min(self.hi - g["x0ss"], g["x0ss"] - self.lo)
+        c = min(self.lqr_scale * self._c_u, 0.81 * margin * margin / self._pi00)
+        return margin > 0 and float(z @ self.P @ z) <= c
+
+    # ------------------------------------------------------------------ the decision
+    def control(self, x: np.ndarray, g: dict, lqr: bool = True) -> tuple[float, str]:
+        z = self.z(x, g)
+        if lqr and self.lqr_region(z, g):
+            return self.clip_u(x[0], -float(self.K @ z)), "lqr"
+        F = self.side(x, g)
+        if abs(F) <= self.on_gamma * abs(x[2]) * self.h / self.p.tau3:
+            return self.contract(x, g), "contract"          # on Γ: follow it
+        ue = -math.copysign(self.u_max, F)
+        d = g["d"]
+        cands = [self.clip_u(x[0], ue), self.clip_u(x[0], 0.0), self.clip_u(x[0], -ue)]
+        xe = self.step(x, cands[0], d)
+        ur = self.rollback_sign(xe, g)
+        if ur == ue or ur == 0.0:
+            return cands[0], "expand"
+        gs = [self.side(self.rollback(xe, ur, g), g)]
+        if np.sign(gs[0]) == np.sign(F):
+            return cands[0], "expand"
+        for k in (1, 2):
+            xe_k = self.step(x, cands[k], d)
+            gs.append(self.side(self.rollback(xe_k, -ue, g), g))
+            if np.sign(gs[k]) == np.sign(F) or gs[k] == 0.0:
+                lam = gs[k] / (gs[k] - gs[k - 1])
+                return cands[k] + lam * (cands[k - 1] - cands[k]), "switch"
+        return self.contract(x, g, -ue), "contract"
+
+    def contract(self, x: np.ndarray, g: dict, ur: float | None = None) -> float:
+        """Rollback/contraction in the x_1x_2 plane (the TMS analogue of the TI's Γ_01 law).
+
+        u_r (given: −u_e after an expansion decision; else (10.29)–(10.31) at the state); the u in [u_r, −u_r] (clipped to the x_0
+        limit) whose one-step prediction lands on the contraction circle through x^ss
+        (centre (−k_d d/ω_c, −k_u u_r/ω_c), radius r), found by bisection; u_r if none does.
+        On that circle within one period of x^ss, the fraction of −u_r that ends there.
+        """
+        p, w, um, d = self.p, self.p.omega_c, self.u_max, g["d"]
+        if ur is None:
+            ur = self.rollback_sign(x, g)
+        if ur == 0.0:
+            return 0.0
+        s = -math.copysign(1.0, ur)
+        c1, c2 = g["x1ss"], p.k_u * s * um / w
+
+        def phi(u):
+            xe = self.step(x, u, d)
+            return (xe[1] - c1) ** 2 + (xe[2] - c2) ** 2 - self.r ** 2
+
+        u_a, u_b = self.clip_u(x[0], ur), self.clip_u(x[0], -ur)
+        f_a, f_b = phi(u_a), phi(u_b)
+        a, b = x[1] - c1, x[2] - c2
+        if abs(a * a + b * b - self.r ** 2) <= 0.5 * abs(f_a - f_b):
+            # on the contraction circle (to within what one period can correct), and on its
+            # last arc: the turn still to go to x^ss = (c1, 0) (counter-clockwise) is the time
+            # x_0 needs to reach x_0^ss with s·û.  Follow it, stopping at x^ss.
+            t_go = ((math.atan2(-c2, 0.0) - math.atan2(b, a)) % (2 * math.pi)) / w
+            t_x0 = s * (g["x0ss"] - x[0]) * p.tau0 / um
+            if abs(t_go - t_x0) <= 2 * self.h:
+                return self.clip_u(x[0], s * um * min(t_go / self.h, 1.0))
+        if f_a == 0.0 or f_a * f_b > 0:
+            return u_a
+        for _ in range(30):
+            u_m = 0.5 * (u_a + u_b)
+            f_m = phi(u_m)
+            if f_m * f_a > 0:
+                u_a, f_a = u_m, f_m
+            else:
+                u_b = u_m
+        return 0.5 * (u_a + u_b)
+
+    def lattice_limits(self, x0: float) -> tuple[float, float]:
+        """Finite steps move x_0 by δ = hû/τ_0: the lattice levels x_0 + jδ nearest inside ±x̂_0."""
+        dl = self.h * self.u_max / self.p.tau0
+        up = math.floor((self.x0_max - x0) / dl + 1e-9)
+        down = math.floor((self.x0_max + x0) / dl + 1e-9)
+        return x0 - (down - 1e-7) * dl, x0 + (up + 1e-7) * dl
+
+    def finite(self, x: np.ndarray, g: dict) -> tuple[int, str]:
+        um, dl = self.u_max, self.h * self.u_max / self.p.tau0
+        self.lo, self.hi = self.lattice_limits(x[0])
+        g = self.targets(g["x3"], g["d"])
+        allowed = [k for k, u in enumerate((-um, 0.0, um))
+                   if self.lo <= x[0] + self.h * u / self.p.tau0 <= self.hi] or [1]
+        z = self.z(x, g)
+        if self.lqr_region(z, g):
+            costs = []
+            for k in allowed:
+                u = (k - 1) * um
+                nz = self.A @ z + self.B * u
+                costs.append(float(nz @ self.P @ nz) + self.R * u * u)
+            return allowed[int(np.argmin(costs))], "lqr"
+        u, stage = self.control(x, g, lqr=False)
+        k = 1 if abs(u) <= 0.5 * um else (2 if u > 0 else 0)
+        return (k if k in allowed else 1), stage
+
+
+class TwoMassSQTOC(Policy):
+    """SQTOC for ``qtoc/AbstractTwoMass-v0`` (§10.3), continuous or finite actuation.
+
+    Observes x_0 … x_3, x_3*, d; acts with u/û (continuous) or the index of {−û, 0, +û}.
+    """
+
+    name = "sqtoc"
+
+    def __init__(self, env) -> None:
+        super().__init__(env)
+        self.tm = TwoMassModel(self.model.params, self.model.u_max, self.model.h)
+        self.last_stage = ""
+
+    def state(self, obs) -> tuple[np.ndarray, dict]:
+        o = self.model.decode(obs)
+        x = np.array([o["x0"], o["x1"], o["x2"], o["x3"]])
+        return x, self.tm.targets(o["x3_ref"], o["d"])
+
+    def act(self, obs):
+        x, g = self.state(obs)
+        if self.model.actuation == "finite":
+            k, self.last_stage = self.tm.finite(x, g)
+            return k
+        u, self.last_stage = self.tm.control(x, g)
+        return np.array([u / self.tm.u_max], dtype=np.float32)
+
+
+register("sqtoc", TwoMassSQTOC, envs=("qtoc/AbstractTwoMass-v0",),
+         description="abstract two-mass SQTOC (§10.3, corrected Γ_23 and rollback) with LQR hand-over")
