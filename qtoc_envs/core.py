@@ -224,11 +224,17 @@ class DriveCore:
         return out
 
     def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario]) -> None:
-        """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row)."""
+        """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row).
+
+        Rows are filled one by one, then checked and given their target bands together
+        (one signal evaluation for all of them).
+        """
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        complete = self.task.extras.get("complete_state")
+        zero = self._zero_action(1)[0]
         for row, sc in zip(rows, scenarios):
             x = np.zeros(self.plant.n_state)
             state = dict(sc.state)
-            complete = self.task.extras.get("complete_state")
             if complete is not None:
                 state = complete(state, self.params)
             for name, value in state.items():
@@ -245,30 +251,31 @@ class DriveCore:
             batch.step_to[row] = load if step is None else step[1] + self.load_torque
             batch.t[row] = 0.0
             batch.steps[row] = 0
-            batch.pending[row] = self._zero_action(1)[0]
-            self._validate_start(batch, row)
-            sig = self.task.signals(batch.x[row:row + 1], self.params)
-            for name, j in self._ref_index.items():
-                c = self.task.controlled[name]
-                batch.band[row, j] = max(0.02 * abs(ref[j] - sig[c.signal][0]), c.band_floor)
+            batch.pending[row] = zero
+        sig = self.task.signals(batch.x[rows], self.params)
+        self._validate_rows(batch, rows, sig)
+        for name, j in self._ref_index.items():
+            c = self.task.controlled[name]
+            batch.band[rows, j] = np.maximum(0.02 * np.abs(batch.ref[rows, j] - sig[c.signal]), c.band_floor)
 
-    def _validate_start(self, batch: Batch, row: int) -> None:
-        sig = self.task.signals(batch.x[row:row + 1], self.params)
+    def _validate_rows(self, batch: Batch, rows: np.ndarray, sig: dict) -> None:
+        """Starting states within the trip limits, references and loads within the obs bounds."""
         for name, trip in self._limits:
-            if abs(sig[name][0]) > trip:
-                raise ValueError(f"state: {name} = {sig[name][0]:.6g} is beyond its trip limit ±{trip:.6g}")
+            bad = np.flatnonzero(np.abs(sig[name]) > trip)
+            if len(bad):
+                raise ValueError(f"state: {name} = {sig[name][bad[0]]:.6g} is beyond its trip limit ±{trip:.6g}")
         for o in self.obs_spec:
+            limit = o.bound * o.scale
             if o.source.startswith("ref:"):
-                value = batch.ref[row, self._ref_index[o.source[4:]]]
+                value = batch.ref[rows, self._ref_index[o.source[4:]]]
+                bad = np.flatnonzero(np.abs(value) > limit)
+                if len(bad):
+                    raise ValueError(f"reference: {o.source[4:]} = {value[bad[0]]:.6g} exceeds ±{limit:.6g}")
             elif o.source == "load":
-                worst = max(abs(batch.load[row]), abs(batch.step_to[row])) + self.friction
-                if worst > o.bound * o.scale:
-                    raise ValueError(f"load: |{self.load_name}| = {worst:.6g} exceeds ±{o.bound * o.scale:.6g}")
-                continue
-            else:
-                continue
-            if abs(value) > o.bound * o.scale:
-                raise ValueError(f"reference: {o.source[4:]} = {value:.6g} exceeds ±{o.bound * o.scale:.6g}")
+                worst = np.maximum(np.abs(batch.load[rows]), np.abs(batch.step_to[rows])) + self.friction
+                bad = np.flatnonzero(worst > limit)
+                if len(bad):
+                    raise ValueError(f"load: |{self.load_name}| = {worst[bad[0]]:.6g} exceeds ±{limit:.6g}")
 
     # ------------------------------------------------------------------ actions
     def check_actions(self, action, n: int) -> np.ndarray:

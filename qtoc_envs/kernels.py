@@ -22,7 +22,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit, prange
 
 from .physics.inverter import CLARKE, HEXAGON_ORDER, SWITCH_STATES, VECTORS
 
@@ -40,7 +40,6 @@ _CL = CLARKE.copy()
 _VEC = VECTORS.copy()
 _PI3 = math.pi / 3
 _TWO_PI = 2 * math.pi
-_S60 = math.sqrt(3.0) / 2
 
 # action modes
 FINITE_DRIVE, FINITE_ABSTRACT, SVM_AVERAGE, SVM_SWITCHED, CONT_ABSTRACT = range(5)
@@ -72,7 +71,7 @@ def _pmsm_common(x, m, s):
     s[7] = 1.5 * m.p * (m.psi_m * i_q + (m.L_d - m.L_q) * i_d * i_q)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pmsm_signals_row(x, m, s):
     """signals.pmsm_signals for one row into ``s`` (slots of SIGNAL_NAMES['pmsm'])."""
     _pmsm_common(x, m, s)
@@ -80,7 +79,7 @@ def pmsm_signals_row(x, m, s):
     s[9] = x[3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def two_mass_signals_row(x, m, s):
     """signals.two_mass_signals for one row (``m``: the two-mass kernel, motor fields)."""
     _pmsm_common(x, m, s)
@@ -91,7 +90,7 @@ def two_mass_signals_row(x, m, s):
     s[12] = x[5]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def im_signals_row(x, m, s):
     """signals.im_signals for one row; T_e (2.57) = (3/2) p k_r (ψ⃗_r × i⃗_s)."""
     s[0] = x[0]
@@ -107,7 +106,7 @@ def im_signals_row(x, m, s):
     s[10] = 1.5 * m.p * m.k_r * (x[2] * x[1] - x[3] * x[0])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def abstract_signals_row(x, m, s):
     """signals.abstract_signals: the states themselves."""
     for j in range(x.shape[0]):
@@ -127,26 +126,25 @@ def signal_names(family: str, n_state: int) -> tuple[str, ...]:
 
 # ----------------------------------------------------------------------------- inverter per row
 @njit(cache=True, inline="always")
-def _sector_times(v0, v1, v_dc):
-    """inverter._sector_times for one reference: sector, δ_a, δ_b (2.8)."""
-    phi = math.atan2(v1, v0) % _TWO_PI
-    sector = min(int(phi // _PI3), 5)
-    gamma = phi - sector * _PI3
-    mag = np.hypot(v0, v1) / (2.0 * v_dc / 3.0)
-    return sector, mag * np.sin(_PI3 - gamma) / _S60, mag * np.sin(gamma) / _S60
-
-
-@njit(cache=True)
 def svm_row(v0, v1, v_dc, duty):
     """inverter.svm_duty_cycles for one reference [V] into ``duty`` (3,): projection onto the
-    hexagon, then d_x = δ_a s_x(v_a) + δ_b s_x(v_b) + δ_0/2 (DIGEST §2.1, erratum 5)."""
-    _, da, db = _sector_times(v0, v1, v_dc)
-    scale = max(da + db, 1.0)
-    v0 = v0 / scale
-    v1 = v1 / scale
-    sector, da, db = _sector_times(v0, v1, v_dc)
+    hexagon, then d_x = δ_a s_x(v_a) + δ_b s_x(v_b) + δ_0/2 (DIGEST §2.1, erratum 5).
+
+    The sector comes from the angle as in (2.8); δ_a, δ_b solve v = δ_a v_a + δ_b v_b, which
+    is (2.8)'s law-of-sines form without its four sines (equal to rounding, < 1e-15).
+    """
+    phi = math.atan2(v1, v0) % _TWO_PI
+    sector = min(int(phi // _PI3), 5)
     ka = _HEX[sector]
     kb = _HEX[(sector + 1) % 6]
+    a0, a1 = v_dc * _VEC[ka, 0], v_dc * _VEC[ka, 1]
+    b0, b1 = v_dc * _VEC[kb, 0], v_dc * _VEC[kb, 1]
+    det = a0 * b1 - a1 * b0
+    da = (v0 * b1 - v1 * b0) / det
+    db = (a0 * v1 - a1 * v0) / det
+    scale = max(da + db, 1.0)
+    da = da / scale
+    db = db / scale
     d0 = min(max(1.0 - da - db, 0.0), 1.0)
     for j in range(3):
         duty[j] = min(max(da * _SW[ka, j] + db * _SW[kb, j] + 0.5 * d0, 0.0), 1.0)
@@ -159,7 +157,7 @@ def _clarke_volts(w0, w1, w2, v_dc, out):
         out[j] = v_dc * (w0 * _CL[j, 0] + w1 * _CL[j, 1] + w2 * _CL[j, 2])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pwm_row(duty, v_dc, frac, volts):
     """inverter.pwm_segments for one period: ``frac`` (7,) shares, ``volts`` (7, 2) [V]."""
     on = np.empty(3)
@@ -181,14 +179,16 @@ def pwm_row(duty, v_dc, frac, volts):
 
 
 # ----------------------------------------------------------------------------- the fused step
-def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, noise, p, ci, cf, obs, out):
+def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, noise, p, ci, cf, obs, out,
+                n_chunks):
     """The fused batch step; a template compiled once per plant by :func:`compiled_step`, with
     the globals ``_INTEGRATE_ROW`` (the plant's RK4 row step, ``Plant.integrate_row``) and
     ``_SIGNALS_ROW`` (its family's signal row) bound.
 
     Updates the batch arrays in place, writes observations (N, k) float32 and the per-row
     outputs (columns REWARD … U0…) and returns 0, or 1 without touching anything when an
-    action is invalid (the caller then raises the descriptive error).
+    action is invalid (the caller then raises the descriptive error). Rows are split into
+    ``n_chunks`` blocks (``prange``: threads in the parallel build, a plain loop otherwise).
     """
     n_rows, n = x.shape
     mode = ci[_MODE]
@@ -220,142 +220,145 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, no
     f_soft = f_trip + n_lim
     f_ctrl = f_soft + n_soft
     n_sig = 16
-    sg = np.empty(n_sig)
-    so = np.empty(n_sig)
     m = 1 if (mode == FINITE_ABSTRACT or mode == CONT_ABSTRACT) else 2
-    u_seg = np.zeros((7, m))
-    frac = np.ones(7)
-    duty = np.zeros(3)
-    app = np.empty(na)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    tmp = np.empty(n)
     duty0 = U0 + m
     app0 = duty0 + (3 if m == 2 else 0)
     c23 = 2.0 * v_dc / 3.0
-    for r in range(n_rows):
-        # ---- the applied action (one-sample delay) and the plant input
-        for j in range(na):
-            v = a[r, j]
-            if not finite:
-                v = min(max(v, -1.0), 1.0)
-            if ci[_DELAY]:
-                app[j] = pending[r, j]
-                pending[r, j] = v
+    for c in prange(n_chunks):
+        lo = c * n_rows // n_chunks
+        hi = (c + 1) * n_rows // n_chunks
+        sg = np.empty(n_sig)
+        so = np.empty(n_sig)
+        u_seg = np.zeros((7, m))
+        frac = np.ones(7)
+        duty = np.zeros(3)
+        app = np.empty(na)
+        k1 = np.empty(n)
+        k2 = np.empty(n)
+        k3 = np.empty(n)
+        k4 = np.empty(n)
+        tmp = np.empty(n)
+        for r in range(lo, hi):
+            # ---- the applied action (one-sample delay) and the plant input
+            for j in range(na):
+                v = a[r, j]
+                if not finite:
+                    v = min(max(v, -1.0), 1.0)
+                if ci[_DELAY]:
+                    app[j] = pending[r, j]
+                    pending[r, j] = v
+                else:
+                    app[j] = v
+            n_seg = 1
+            frac[0] = 1.0
+            if mode == FINITE_DRIVE:
+                kk = int(app[0])
+                u_seg[0, 0] = v_dc * _VEC[kk, 0]
+                u_seg[0, 1] = v_dc * _VEC[kk, 1]
+            elif mode == FINITE_ABSTRACT:
+                u_seg[0, 0] = (app[0] - 1.0) * u_max
+            elif mode == CONT_ABSTRACT:
+                u_seg[0, 0] = app[0] * u_max
             else:
-                app[j] = v
-        n_seg = 1
-        frac[0] = 1.0
-        if mode == FINITE_DRIVE:
-            kk = int(app[0])
-            u_seg[0, 0] = v_dc * _VEC[kk, 0]
-            u_seg[0, 1] = v_dc * _VEC[kk, 1]
-        elif mode == FINITE_ABSTRACT:
-            u_seg[0, 0] = (app[0] - 1.0) * u_max
-        elif mode == CONT_ABSTRACT:
-            u_seg[0, 0] = app[0] * u_max
-        else:
-            svm_row(app[0] * c23, app[1] * c23, v_dc, duty)
-            for j in range(3):
-                out[r, duty0 + j] = duty[j]
+                svm_row(app[0] * c23, app[1] * c23, v_dc, duty)
+                for j in range(3):
+                    out[r, duty0 + j] = duty[j]
+                if mode == SVM_SWITCHED:
+                    pwm_row(duty, v_dc, frac, u_seg)
+                    n_seg = 7
+                else:
+                    _clarke_volts(duty[0], duty[1], duty[2], v_dc, u_seg[0])
             if mode == SVM_SWITCHED:
-                pwm_row(duty, v_dc, frac, u_seg)
-                n_seg = 7
+                _clarke_volts(duty[0], duty[1], duty[2], v_dc, out[r, U0:U0 + 2])
             else:
-                _clarke_volts(duty[0], duty[1], duty[2], v_dc, u_seg[0])
-        if mode == SVM_SWITCHED:
-            _clarke_volts(duty[0], duty[1], duty[2], v_dc, out[r, U0:U0 + 2])
-        else:
-            for j in range(m):
-                out[r, U0 + j] = u_seg[0, j]
-        for j in range(na):
-            out[r, app0 + j] = app[j]
-        # ---- load over the period, then integrate
-        d = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
-        if fi >= 0:
-            d = d + friction * np.sign(x[r, fi])
-        out[r, LOAD_PERIOD] = d
-        xr = x[r]
-        _INTEGRATE_ROW(xr, u_seg[:n_seg], frac[:n_seg], d, p, h, ci[_SUB], k1, k2, k3, k4, tmp)
-        blow = False
-        for j in range(n):
-            if not np.isfinite(xr[j]):
-                blow = True
-        if blow:
+                for j in range(m):
+                    out[r, U0 + j] = u_seg[0, j]
+            for j in range(na):
+                out[r, app0 + j] = app[j]
+            # ---- load over the period, then integrate
+            d = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
+            if fi >= 0:
+                d = d + friction * np.sign(x[r, fi])
+            out[r, LOAD_PERIOD] = d
+            xr = x[r]
+            _INTEGRATE_ROW(xr, u_seg[:n_seg], frac[:n_seg], d, p, h, ci[_SUB], k1, k2, k3, k4, tmp)
+            blow = False
             for j in range(n):
-                v = xr[j]
-                if np.isnan(v):
-                    xr[j] = 0.0
-                elif v == np.inf:
-                    xr[j] = 1e300
-                elif v == -np.inf:
-                    xr[j] = -1e300
-        t[r] = t[r] + h
-        steps[r] = steps[r] + 1
-        # ---- signals, trips, reward
-        _SIGNALS_ROW(xr, p, sg)
-        tripped = -1
-        for k in range(n_lim):
-            if tripped < 0 and abs(sg[ci[o_lim + k]]) > cf[f_trip + k]:
-                tripped = k
-        term = blow or tripped >= 0
-        in_band = True
-        acc = 0.0
-        for j in range(n_ref):
-            e = abs(sg[ci[o_ctrl + j]] - ref[r, j])
-            if not e <= band[r, j]:
-                in_band = False
-            acc += e / cf[f_ctrl + j]
-        if ci[_RWD] == 0:
-            rw = -(acc / n_ref)
-        else:
-            rw = -(0.0 if in_band else 1.0)
-        for k in range(n_soft):
-            rw = rw - cf[_LPEN] * np.maximum(abs(sg[ci[o_soft + k]]) / cf[f_soft + k] - 1.0, 0.0)
-        if term:
-            rw = rw - max(cf[_MAXSTEPS] - steps[r], 0.0)
-        if np.isnan(rw) or np.isinf(rw):
-            rw = -1e6
-        out[r, REWARD] = rw
-        out[r, TERMINATED] = 1.0 if term else 0.0
-        out[r, BLOWUP] = 1.0 if blow else 0.0
-        out[r, TRIPPED] = tripped
-        out[r, IN_BAND] = 1.0 if in_band else 0.0
-        # ---- observation
-        d_after = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
-        if fi >= 0:
-            d_after = d_after + friction * np.sign(xr[fi])
-        out[r, LOAD_AFTER] = d_after
-        for j in range(n_sig):
-            so[j] = sg[j]
-        if ci[_MEAS]:
-            step = cf[_ENC]
-            q = np.floor(sg[ci[_TH]] / step) * step
-            so[ci[_COS]] = np.cos(q)
-            so[ci[_SIN]] = np.sin(q)
-            so[ci[_THE]] = q
-            if ci[_NOISE]:
-                so[ci[_IA]] = sg[ci[_IA]] + noise[r, 0]
-                so[ci[_IB]] = sg[ci[_IB]] + noise[r, 1]
-        for i in range(k_obs):
-            src = ci[o_src + i]
-            if src >= 0:
-                v = so[src]
-            elif src == -1:
-                v = d_after
+                if not np.isfinite(xr[j]):
+                    blow = True
+            if blow:
+                for j in range(n):
+                    v = xr[j]
+                    if np.isnan(v):
+                        xr[j] = 0.0
+                    elif v == np.inf:
+                        xr[j] = 1e300
+                    elif v == -np.inf:
+                        xr[j] = -1e300
+            t[r] = t[r] + h
+            steps[r] = steps[r] + 1
+            # ---- signals, trips, reward
+            _SIGNALS_ROW(xr, p, sg)
+            tripped = -1
+            for k in range(n_lim):
+                if tripped < 0 and abs(sg[ci[o_lim + k]]) > cf[f_trip + k]:
+                    tripped = k
+            term = blow or tripped >= 0
+            in_band = True
+            acc = 0.0
+            for j in range(n_ref):
+                e = abs(sg[ci[o_ctrl + j]] - ref[r, j])
+                if not e <= band[r, j]:
+                    in_band = False
+                acc += e / cf[f_ctrl + j]
+            if ci[_RWD] == 0:
+                rw = -(acc / n_ref)
             else:
-                v = ref[r, -2 - src]
-            v = v / cf[f_scale + i]
-            if np.isnan(v):
-                v = 0.0
-            elif v == np.inf:
-                v = 1e3
-            elif v == -np.inf:
-                v = -1e3
-            b = cf[f_bound + i]
-            obs[r, i] = np.float32(min(max(v, -b), b))
+                rw = -(0.0 if in_band else 1.0)
+            for k in range(n_soft):
+                rw = rw - cf[_LPEN] * np.maximum(abs(sg[ci[o_soft + k]]) / cf[f_soft + k] - 1.0, 0.0)
+            if term:
+                rw = rw - max(cf[_MAXSTEPS] - steps[r], 0.0)
+            if np.isnan(rw) or np.isinf(rw):
+                rw = -1e6
+            out[r, REWARD] = rw
+            out[r, TERMINATED] = 1.0 if term else 0.0
+            out[r, BLOWUP] = 1.0 if blow else 0.0
+            out[r, TRIPPED] = tripped
+            out[r, IN_BAND] = 1.0 if in_band else 0.0
+            # ---- observation
+            d_after = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
+            if fi >= 0:
+                d_after = d_after + friction * np.sign(xr[fi])
+            out[r, LOAD_AFTER] = d_after
+            for j in range(n_sig):
+                so[j] = sg[j]
+            if ci[_MEAS]:
+                step = cf[_ENC]
+                q = np.floor(sg[ci[_TH]] / step) * step
+                so[ci[_COS]] = np.cos(q)
+                so[ci[_SIN]] = np.sin(q)
+                so[ci[_THE]] = q
+                if ci[_NOISE]:
+                    so[ci[_IA]] = sg[ci[_IA]] + noise[r, 0]
+                    so[ci[_IB]] = sg[ci[_IB]] + noise[r, 1]
+            for i in range(k_obs):
+                src = ci[o_src + i]
+                if src >= 0:
+                    v = so[src]
+                elif src == -1:
+                    v = d_after
+                else:
+                    v = ref[r, -2 - src]
+                v = v / cf[f_scale + i]
+                if np.isnan(v):
+                    v = 0.0
+                elif v == np.inf:
+                    v = 1e3
+                elif v == -np.inf:
+                    v = -1e3
+                b = cf[f_bound + i]
+                obs[r, i] = np.float32(min(max(v, -b), b))
     return 0
 
 
@@ -368,21 +371,28 @@ def _plant_key(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name)
 
 
-def compiled_step(plant, family: str):
-    """The compiled fused step of ``plant`` (a ``Plant``) and signal ``family``.
+def compiled_step(plant, family: str, parallel: bool = False):
+    """The compiled fused step of ``plant`` (a ``Plant``) and signal ``family``; ``parallel``:
+    the multi-threaded build (``prange`` over row blocks), compiled on first use.
 
     The template's source is compiled per plant under its own name and file position, so
     numba's on-disk cache (``cache=True``) keeps one entry per plant across processes.
     """
-    key = (plant.name, family)
+    key = (plant.name, family, parallel)
     if key not in _KERNELS:
         _check_dependency_stamp()
-        name = f"_fused_step_{_plant_key(plant.name)}_{family}"
+        name = f"_fused_step_{_plant_key(plant.name)}_{family}" + ("_parallel" if parallel else "")
         src = "\n" * (_TEMPLATE_LINE - 1) + _TEMPLATE.replace("def _fused_step(", f"def {name}(", 1)
         scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=SIGNAL_ROWS[family])
         exec(compile(src, __file__, "exec"), scope)
-        _KERNELS[key] = njit(cache=True)(scope[name])
+        _KERNELS[key] = njit(cache=True, parallel=parallel)(scope[name])
     return _KERNELS[key]
+
+
+#: Batches of at least this many rows run the multi-threaded kernel on numba's threads
+#: (``numba.set_num_threads``); None (default): always one thread. Opt in on a machine with
+#: idle cores: on a shared or busy one the threads contend and a step gets slower.
+PARALLEL_MIN_ROWS: int | None = None
 
 
 #: Sources compiled into the cached kernels besides this file (numba only watches this one).
@@ -417,6 +427,7 @@ class StepKernel:
         task = core.task
         self.core = core
         self.kernel = compiled_step(core.plant, task.family)
+        self._parallel_kernel = None
         names = signal_names(task.family, core.plant.n_state)
         slot = {nm: j for j, nm in enumerate(names)}
         if core.task.is_abstract:
@@ -469,6 +480,13 @@ class StepKernel:
 
     def run(self, batch, a: np.ndarray, noise: np.ndarray, obs: np.ndarray, out: np.ndarray) -> int:
         """One fused step of ``batch`` with actions ``a`` (N, a) float64; 0, or 1 if invalid."""
-        return self.kernel(batch.x, batch.ref, batch.load, batch.step_time, batch.step_to, batch.band,
-                           batch.t, batch.steps, batch.pending, a, noise, self.core.kernel, self.ci, self.cf,
-                           obs, out)
+        n = batch.x.shape[0]
+        threads = get_num_threads() if PARALLEL_MIN_ROWS is not None and n >= PARALLEL_MIN_ROWS else 1
+        kernel = self.kernel
+        if threads > 1:
+            if self._parallel_kernel is None:
+                self._parallel_kernel = compiled_step(self.core.plant, self.core.task.family, parallel=True)
+            kernel = self._parallel_kernel
+        return kernel(batch.x, batch.ref, batch.load, batch.step_time, batch.step_to, batch.band,
+                      batch.t, batch.steps, batch.pending, a, noise, self.core.kernel, self.ci, self.cf,
+                      obs, out, threads)

@@ -54,7 +54,7 @@ def _pmsm_current_derivative(i_a, i_b, w, th, v_a, v_b, r_s, psi_m, L_d, L_q):
     return c * did - s * diq - w * i_b, s * did + c * diq + w * i_a, psi_m * i_q + (L_d - L_q) * i_d * i_q
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pmsm_rhs_row(x, u, d, p, out):
     """(2.36): PMSM in αβ with saliency; T_e (2.30), dω/dt = (p/J_m)(T_e − T_l) (2.31)."""
     dia, dib, te = _pmsm_current_derivative(x[0], x[1], x[2], x[3], u[0], u[1],
@@ -65,7 +65,7 @@ def pmsm_rhs_row(x, u, d, p, out):
     out[3] = x[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pmsm_held_rhs_row(x, u, d, p, out):
     """(2.36) with the speed held constant by the load machine (the torque-control tests)."""
     dia, dib, _ = _pmsm_current_derivative(x[0], x[1], x[2], x[3], u[0], u[1],
@@ -94,7 +94,7 @@ def _im_electrical(x, u, p, out):
     return 1.5 * p.p * p.k_r * (f_a * i_b - f_b * i_a)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def im_rhs_row(x, u, d, p, out):
     """(2.56) with dω/dt = (p/J_m)(T_e − T_l) (2.50) and dθ/dt = ω (A.4)."""
     te = _im_electrical(x, u, p, out)
@@ -102,7 +102,7 @@ def im_rhs_row(x, u, d, p, out):
     out[5] = x[4]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def im_held_rhs_row(x, u, d, p, out):
     """(2.56) with the speed held constant by the load machine (the flux/torque tests)."""
     _im_electrical(x, u, p, out)
@@ -111,7 +111,7 @@ def im_held_rhs_row(x, u, d, p, out):
 
 
 # ----------------------------------------------------------------------------- two-mass drive
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def two_mass_rhs_row(x, u, d, p, out):
     """(10.2) with the corrected T_s = +(c/p)(θ_r − θ_l) (10.3, erratum 26):
     dω_m/dt = (p/J_m)(T_e − T_s), dθ_m/dt = ω_m, dT_s/dt = (c/p)(ω_m − ω_l),
@@ -127,14 +127,14 @@ def two_mass_rhs_row(x, u, d, p, out):
 
 
 # ----------------------------------------------------------------------------- abstract systems
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def di_rhs_row(x, u, d, p, out):
     """(5.11): ẋ_0 = u/τ_0, ẋ_1 = (x_0 − d)/τ_1."""
     out[0] = u[0] / p.tau0
     out[1] = (x[0] - d) / p.tau1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ti_rhs_row(x, u, d, p, out):
     """(9.1)/(9.6): ẋ_0 = u/τ_0, ẋ_1 = (x_0 − d)/τ_1, ẋ_2 = x_1/τ_2."""
     out[0] = u[0] / p.tau0
@@ -142,7 +142,7 @@ def ti_rhs_row(x, u, d, p, out):
     out[2] = x[1] / p.tau2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def abstract_two_mass_rhs_row(x, u, d, p, out):
     """(10.11): ẋ_0 = u/τ_0, ẋ_1 = −ω_c x_2 + k_u u, ẋ_2 = ω_c x_1 + k_d d, ẋ_3 = x_2/τ_3."""
     out[0] = u[0] / p.tau0
@@ -160,7 +160,7 @@ def _make_batch(rhs_row):
             rhs_row(x[k], u[k], d[k], p, out[k])
         return out
 
-    @njit(cache=False)
+    @njit(cache=False, inline="always")
     def integrate_row(xr, u_seg, frac, dr, p, h, n_sub, k1, k2, k3, k4, tmp):
         """Advance one state row ``xr`` in place by h: RK4, ``n_sub`` sub-steps per input
         segment (``u_seg`` (S, m), ``frac`` (S,) shares of h); k1…tmp are (n,) scratch."""
