@@ -77,7 +77,9 @@ class CurrentModelFluxObserver:
 
     def reset_steady(self, i_alpha: float, i_beta: float) -> None:
         """Start from the standstill steady state ψ̂ = L_m i⃗_s (exact for a machine at rest in
-        steady state, magnetised or not, and for a zero-slip start)."""
+        steady state, magnetised or not, and for a zero-slip start). With noisy current
+        samples (the env's ``current_noise`` σ) the start carries an error of about L_m σ
+        (16 mWb at σ = 0.05 A), which decays with τ_r = 207 ms like any other."""
         self.reset(self.params.L_m * i_alpha, self.params.L_m * i_beta)
 
     def update(self, i_alpha: float, i_beta: float, dtheta: float) -> tuple[float, float]:
