@@ -41,21 +41,28 @@ Together these are the predictor-form EKF ``p̂[n+1|n+1] = g(p̂[n|n]) + H (z[n]
 enters the estimate of sample n+1, as in the thesis.
 
 Tuning (Q, R and P_0 are not given in the thesis, which tuned them by trial; DIGEST §11).
-They are chosen here per drive as standard deviations per sample (:data:`TUNINGS`):
+They are chosen here per drive as standard deviations (:data:`TUNINGS`):
 
-* R: θ — the encoder's quantisation, step/√12 (the half-step bias of the floor
-  quantiser is removed from the measurement by the caller, :class:`EncoderAngle`);
-  i⃗[n+1] — √2·σ_i for the current noise σ_i (it appears in i⃗[n] and i⃗[n+1]) plus
-  0.02 A of Euler/model error (the frozen-angle Euler step misses about
-  ½ωh·Δi ≈ 0.01 A at 2π·150 rad/s).
-* Q: a random walk of the load (σ_Tl per sample) sets how fast T̂_l follows a load step;
-  σ_ω absorbs unmodelled torque (friction, model error) of the order of 0.1–1 N m·h·p/J;
-  the other states get small values that keep P positive definite. The values in
-  :data:`TUNINGS` were tuned by simulation against the env (``tests/test_ekf.py``):
-  load steps of 5 N m are followed within ~20 ms and the speed error stays below
-  about 1 rad/s once converged.
-* P_0: the squared expected initial errors (speed unknown up to the trip speed, θ to
-  one encoder step, load up to the torque limit, flux up to 0.6 Wb).
+* R: θ — the encoder's quantisation, step/√12 (the half-step bias of the floor quantiser
+  is removed from the measurement by :class:`EncoderAngle`); i⃗[n+1] — √2·σ_i for the
+  current noise σ_i (it enters through i⃗[n] and i⃗[n+1]; default σ_i = 0.05 A) plus
+  0.02 A of Euler model error (the one-step Euler error at 2π·100 rad/s is ≈ 0.008 A,
+  checked in tests/test_ekf.py).
+* Q per sample: T_l a random walk of 0.05 N m (sets how fast T̂_l follows a load step:
+  5 N m is found to 0.3 N m within ≈ 15–20 ms); ω (and ω_m, ω_l) 0.05 rad/s, the effect
+  of a white unmodelled torque of ≈ 3 N m per sample (0.05/(h p/J_m), PMSM at 46 µs);
+  T_s 0.05 N m; ψ⃗ 2e-5 Wb; θ 1e-6 rad (it follows ω exactly in the model). Larger speed noise (0.5) made T̂_l
+  three times slower and the speed estimate noisier (0.5 rad/s rms against 0.1); these
+  values were picked by simulation of the envs with σ_i = 0.05 A (the tests' scenarios).
+* P_0: the squared expected initial errors — speed up to the trip speed (2π·250,
+  2π·100 rad/s IM), θ one encoder step, load and shaft torque up to the torque limit,
+  flux 0.6 Wb.
+
+Figures (σ_i = 0.05 A, tests/test_ekf.py scenarios): PMSM from ω̂ = 0 at 2π·50 rad/s,
+|ω̂ − ω| < 1.2 rad/s after 1 ms and < 0.4 rad/s in steady state; IM from ψ̂ = 0,
+|ψ̂ − ψ| < 0.035 Wb after 30 ms and < 0.003 Wb after 100 ms. One update
+(:meth:`ReducedOrderEKF.correct` + :meth:`~ReducedOrderEKF.predict`) takes ≈ 10 µs
+(median, ``python -c "from baselines.ekf import time_updates; print(time_updates())"``).
 """
 from __future__ import annotations
 
@@ -402,3 +409,25 @@ class ReducedOrderEKF:
         out = {"i_alpha": float(self._y2[0]), "i_beta": float(self._y2[1])}
         out.update({n: float(v) for n, v in zip(self.names, self.p_hat)})
         return out
+
+
+def time_updates(n: int = 20000) -> dict[str, float]:
+    """Median wall time [µs] of one update (correct + predict) per drive, Table 2.1/2.2/10.1."""
+    import time
+
+    from qtoc_envs.physics.params import H_CONTINUOUS, IMParams, PMSMParams, TwoMassParams
+
+    out = {}
+    for drive, par in (("pmsm", PMSMParams()), ("im", IMParams()), ("two_mass", TwoMassParams())):
+        ekf = ReducedOrderEKF(drive, par.kernel(), H_CONTINUOUS, encoder_step=1e-3)
+        p0 = np.zeros(len(ekf.names))
+        ekf.reset(p0)
+        times = np.empty(n)
+        for k in range(n):
+            t0 = time.perf_counter()
+            ekf.correct(1e-3 * k, (1.0, 0.5))
+            ekf.predict((10.0, 3.0))
+            times[k] = time.perf_counter() - t0
+        out[drive] = 1e6 * float(np.median(times[100:]))
+    return out
+

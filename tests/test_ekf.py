@@ -323,14 +323,16 @@ def test_pmsm_speed_load_step_in_measured_mode(name, actuation):
     assert abs(policy.estimate["T_l"] - 5.0) < 0.3
 
 
-@pytest.mark.parametrize("name, actuation", [("cs_mpc", "continuous"), ("fs_mpc_current", "finite")])
-def test_pmsm_torque_step_in_measured_mode(name, actuation):
-    """T_e 0 → 10.24 N m at ω = 2π·30 (held), the EKF starting from ω̂ = 0: the same
+@pytest.mark.parametrize("name, actuation, delay", [("cs_mpc", "continuous", 0), ("cs_mpc", "continuous", 1),
+                                                   ("fs_mpc_current", "finite", 0)])
+def test_pmsm_torque_step_in_measured_mode(name, actuation, delay):
+    """T_e 0 → 10.24 N m at ω = 2π·30 (held), the EKF starting from ω̂ = 0 (with delay = 1 the
+    adapter predicts with the previous action and the controller compensates from x̂): the same
     time-to-target (± 0.1 ms) where the full-state run has one, and the same mean error over
     the last millisecond (± 0.05 N m)."""
     env_id = "qtoc/PMSMTorque-v0"
-    t_full, e_full, _ = _episode(env_id, name, actuation, "full", "step", 0.003)
-    t_meas, e_meas, _ = _episode(env_id, name, actuation, "measured", "step", 0.003)
+    t_full, e_full, _ = _episode(env_id, name, actuation, "full", "step", 0.003, delay=delay)
+    t_meas, e_meas, _ = _episode(env_id, name, actuation, "measured", "step", 0.003, delay=delay)
     if t_full is not None:
         assert t_meas is not None and abs(t_meas - t_full) < 1e-4, (t_meas, t_full)
     last = int(1e-3 / (H_CONTINUOUS if actuation == "continuous" else 30.725e-6))
