@@ -162,12 +162,13 @@ class MeasuredAdapter(Policy):
 
 
 def with_ekf(name: str, *, envs: tuple[str, ...], actuations: tuple[str, ...] = ("finite", "continuous"),
-             description: str = "") -> None:
-    """Register ``name`` for ``observation="measured"`` on ``envs``: the full-mode ``name`` on the EKF."""
+             as_name: str | None = None, description: str = "") -> None:
+    """Register ``as_name`` (default ``name``) for ``observation="measured"`` on ``envs``:
+    the full-mode policy ``name`` run on the EKF estimate."""
     def factory(env, **kwargs):
         return MeasuredAdapter(env, name, **kwargs)
 
-    register(name, factory, envs=envs, actuations=actuations, observations=("measured",),
+    register(as_name or name, factory, envs=envs, actuations=actuations, observations=("measured",),
              description=description or f"{name} on the reduced-order EKF (App. A)")
 
 
@@ -179,3 +180,9 @@ for _name, _envs, _act in (("fs_mpc_current", _PMSM_TORQUE, "finite"), ("fs_mpc"
                            ("fs_mpc", _PMSM_SPEED, "finite"), ("sqtoc", _PMSM_SPEED, "continuous"),
                            ("pi_cs_mpc", _PMSM_SPEED, "continuous")):
     with_ekf(_name, envs=_envs, actuations=(_act,))
+
+# The induction-motor controllers (baselines/im.py) run their own App. B flux observer and
+# encoder speed in measured mode; these "_ekf" variants run them on the EKF's ψ̂, ω̂, T̂_l.
+_IM_SPEED = ("qtoc/IMSpeed-v0",)
+for _name, _act in (("fs_mpc", "finite"), ("sqtoc", "continuous")):
+    with_ekf(_name, envs=_IM_SPEED, actuations=(_act,), as_name=f"{_name}_ekf")

@@ -346,3 +346,29 @@ def test_measured_variants_are_registered():
     obs, _ = env.reset(seed=0, options={"scenario": "step"})
     est.predict(obs)
     assert set(est.estimate) == {"i_alpha", "i_beta", "omega", "theta", "T_l"}
+
+
+@pytest.mark.parametrize("name, actuation", [("fs_mpc_ekf", "finite"), ("sqtoc_ekf", "continuous")])
+def test_im_speed_step_on_the_ekf(name, actuation):
+    """IM ω 0 → 2π·50 rad/s (Figs 8.3, 8.6) on the EKF's ψ̂, ω̂, T̂_l with σ_i = 0.05 A, judged
+    as tests/test_im_controllers.py does: settled (|ω − ω*| ≤ 0.3 rad/s to the end) within
+    10 % of the DI minimum time of (8.8), and within 3 % of the full-state run (the estimate
+    noise slows the last approach into the 0.3 rad/s band by a few ms)."""
+    env_id = "qtoc/IMSpeed-v0"
+    _, e_full, _ = _episode(env_id, name[:-4], actuation, "full", "step", 0.6)
+    _, e_meas, policy = _episode(env_id, name, actuation, "measured", "step", 0.6)
+    assert isinstance(policy, MeasuredAdapter)
+    md = policy.model
+    t_min = di_minimum_time(DIParams.from_im_speed(md.params, 0.6, md.constants["T_max"], actuation),
+                            (0.0, 0.0), 2 * math.pi * 50)
+    t_full, t_meas = _settled(e_full, 0.3, md.h), _settled(e_meas, 0.3, md.h)
+    assert t_meas is not None and abs(t_meas / t_min - 1.0) <= 0.10, (t_meas, t_min)
+    assert abs(t_meas - t_full) <= 0.03 * t_full, (t_meas, t_full)
+
+
+def test_im_speed_load_step_on_the_ekf():
+    """At ω* = 2π·25, T_l 0 → 3 N m at 10 ms: the speed stays within 1 rad/s and T̂_l ends
+    within 0.2 N m of the load."""
+    _, err, policy = _episode("qtoc/IMSpeed-v0", "sqtoc_ekf", "continuous", "measured", "load_step", 0.05)
+    assert np.max(np.abs(err)) < 1.0
+    assert abs(policy.estimate["T_l"] - 3.0) < 0.2
