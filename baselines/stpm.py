@@ -188,6 +188,22 @@ class STPMResult:
     def switching_times(self) -> np.ndarray:
         return np.cumsum(self.durations)
 
+    def band_time(self, index: int, reference: float, band: float) -> float:
+        """Time-to-target of the optimal trajectory for a band: :func:`settle_time` of state
+        ``index`` about ``reference`` (the trajectory rests at the target afterwards)."""
+        return settle_time(self.t, self.x[:, index] - reference, band)
+
+
+def settle_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
+    """First time after which |err| stays within ``band``: t at the sample after the last
+    one outside (0 if none is; ``inf`` if the last sample is outside)."""
+    out = np.nonzero(np.abs(np.asarray(err)) > band)[0]
+    if len(out) == 0:
+        return 0.0
+    if out[-1] + 1 >= len(t):
+        return math.inf
+    return float(t[out[-1] + 1])
+
 
 # ----------------------------------------------------------------------------- scaling and guesses
 def _scales(pr: Problem, T: float) -> np.ndarray:
