@@ -115,22 +115,30 @@ def torque_flux_cost(pred: np.ndarray, psi_d: float, T_ref: float, psi_ref: floa
     return cost, ok
 
 
+_speed_next = njit(cache=True)(speed_next)       # the N = 2 step of baselines.predict, compiled
+
+
 @njit(cache=True)
-def speed_flux_cost(pred: np.ndarray, omega_next: np.ndarray, psi_d: float, omega_ref: float,
+def speed_flux_cost(pred: np.ndarray, psi_d: float, omega: float, T_e: float, omega_ref: float,
                     psi_ref: float, T_l: float, kt: float, tau_w: float, tau_psi: float,
-                    T_max: float, i_max: float, L_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(8.10) with (8.15)–(8.17) on predictions (K, 4) and ω[n+1] (K,); and |i⃗| ≤ î.
+                    T_max: float, i_max: float, L_m: float, k_r: float, p: int, J_m: float,
+                    h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(8.10) with (8.15)–(8.17) on predictions (K, 4) [i_α, i_β, i_d, i_q]; and |i⃗| ≤ î.
 
     ``F_c = ((1/τ_ω)ẽ_ω + sgn(e_Te)e_Te²)² + λ²((1/τ_ψ)ẽ_ψ + sgn(e_id)e_id²)²``, e_Te = kt i_q − T_l,
-    λ = kt² (8.17). Returns (costs (K,), feasible (K,)).
+    λ = kt² (8.17). ω[n+1] is the N = 2 step (2.58) (``baselines.predict.speed_next``) from ω,
+    T_e[n] and the physical T_e[n+1] = (3pk_r/2) ψ_d[n+1] i_q[n+1] (2.55).
+    Returns (costs (K,), feasible (K,)).
     """
     k = pred.shape[0]
     cost = np.empty(k)
     ok = np.empty(k, dtype=np.bool_)
     id_ref = psi_ref / L_m
     lam2 = kt ** 4
+    kt_next = 1.5 * p * k_r * psi_d
     for j in range(k):
-        sw_w = clipped_switching_term(omega_next[j] - omega_ref, kt * pred[j, 3] - T_l, tau_w, T_max, T_l) / tau_w
+        w_next = _speed_next(omega, T_e, kt_next * pred[j, 3], T_l, p, J_m, h)
+        sw_w = clipped_switching_term(w_next - omega_ref, kt * pred[j, 3] - T_l, tau_w, T_max, T_l) / tau_w
         sw_f = clipped_switching_term(psi_d - psi_ref, pred[j, 2] - id_ref, tau_psi, i_max, id_ref) / tau_psi
         cost[j] = sw_w * sw_w + lam2 * sw_f * sw_f
         ok[j] = pred[j, 0] ** 2 + pred[j, 1] ** 2 <= i_max * i_max
@@ -405,12 +413,10 @@ class IMSpeedFSMPC(IMPolicy):
         pred, psi_d, _ = self._candidates(x, T_l)
         kt = torque_constant(m, psi_ref)
         te_now = 1.5 * m.p * m.k_r * (x[2] * x[1] - x[3] * x[0])                     # (2.57)
-        te_next = (1.5 * m.p * m.k_r * psi_d) * pred[:, 3]                           # (2.55) at n+1
-        w_next = speed_next(x[4], te_now, te_next, T_l, m.p, m.J_m, self.model.h)   # N = 2 (2.58)
-        cost, ok = speed_flux_cost(pred, w_next, psi_d, w_ref, psi_ref, T_l, kt,
+        cost, ok = speed_flux_cost(pred, psi_d, x[4], te_now, w_ref, psi_ref, T_l, kt,
                                    self._di("speed", psi_ref, "finite").tau,          # τ_ω (8.15)
                                    self._di("flux", psi_ref, "finite").tau,           # τ_ψ (8.15)
-                                   self.T_max, self.i_max, m.L_m)
+                                   self.T_max, self.i_max, m.L_m, m.k_r, m.p, m.J_m, self.model.h)
         return self._fs_choice(cost, ok)
 
 
