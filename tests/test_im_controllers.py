@@ -12,7 +12,7 @@ Tolerances (documented here, measured values in brackets for the default v_dc = 
   its first rise above 9.5 A and its last sample above it, for at least 90 % of the flux
   rise — then ψ_d and i_d arrive together: the first sample with ψ_d ≥ |ψ|* − 1 mWb and the
   first sample after the limit arc with i_d ≤ i_d* + 0.6 A (FS ripple ±1 A) or + 0.05 A
-  (CS) are at most 0.5 ms apart (≈ 1 % of the ≈ 44 ms rise) [FS 0.30 ms, CS 0.20 ms].
+  (CS) are at most 0.5 ms apart (≈ 1 % of the ≈ 44 ms rise) [FS 0.22 ms, CS 0.28 ms].
   Steady state (last 40 ms): mean ψ_d within 1 mWb of 0.6 Wb and mean i_d within 0.05 A
   of 1.8868 A; no flux overshoot above 2 mWb.
 * IM speed step (Figs 8.3, 8.6): T_e at its limit (6 N m) while accelerating — mean within
@@ -20,7 +20,7 @@ Tolerances (documented here, measured values in brackets for the default v_dc = 
   (|ω − ω*| ≤ 0.3 rad/s, 0.1 % of the step, until the end) within 10 % of the DI minimum
   time from τ_0, τ_1 of (8.8) (:func:`baselines.sqtoc.di_minimum_time`, 394.55 ms)
   [FS 393.99 ms, CS 394.10 ms]; T_e leaves its limit at most 1 ms from that settling
-  ("together"); final 100 ms: |mean ω − ω*| ≤ 0.05 rad/s, |mean T_e| ≤ 0.1 N m; |ψ| within
+  ("together") [0.18 ms]; final 100 ms: |mean ω − ω*| ≤ 0.05 rad/s, |mean T_e| ≤ 0.1 N m; |ψ| within
   1 % of 0.6 Wb throughout.
 """
 from __future__ import annotations
