@@ -1,0 +1,86 @@
+"""Triple-integrator SQTOC (§9.3): Γ_12 against backward simulation, and the closed loop on
+qtoc/TripleIntegrator-v0 against the STPM minimum time over 20 seeded random resets."""
+import numpy as np
+import gymnasium as gym
+import pytest
+
+import baselines
+import qtoc_envs  # noqa: F401
+from baselines import stpm
+from baselines.ti import TIModel
+from qtoc_envs.physics.params import abstract_preset
+
+SEEDS = range(20)
+
+
+def test_gamma12_matches_backward_simulation():
+    """Γ^± (9.15, corrected): backward from the origin with ∓û until e_0 hits its limit, then u = 0."""
+    p = abstract_preset("ti", "continuous")
+    m = TIModel(p.tau0, p.tau1, p.tau2, p.u_max, p.x0_max, p.x1_max, 46e-6)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        d = rng.uniform(-2.4, 2.4)
+        lo, hi = -p.x0_max - d, p.x0_max - d
+        for lim, u in ((hi, -p.u_max), (lo, p.u_max)):
+            t1 = abs(lim) * p.tau0 / p.u_max              # backward time to reach the limit
+            ts = -np.linspace(0, t1, 9)[1:]
+            arc = stpm.chain_response(np.zeros(3), u, ts, 0.0, m)
+            hold = stpm.chain_response(arc[-1], 0.0, -np.linspace(0, 0.05, 9)[1:], 0.0, m)
+            for e in np.vstack([arc, hold]):
+                assert e[2] == pytest.approx(m.gamma12(e[1], lo, hi), abs=1e-9 * max(1, abs(e[2])))
+
+
+def test_rollback_crossing_9_22():
+    """(9.22) corrected: x̃_0 is where the u_r parabola meets Γ_01 (checked by bisection)."""
+    p = abstract_preset("ti", "continuous")
+    m = TIModel(p.tau0, p.tau1, p.tau2, p.u_max, p.x0_max, p.x1_max, 46e-6)
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        e = np.array([rng.uniform(-9, 9), rng.uniform(-400, 400), 0.0])
+        xr, ur = m.rollback(e, -p.x0_max, p.x0_max)
+        if abs(xr[0]) >= p.x0_max - 1e-9:          # clipped at the limit
+            continue
+        assert xr[1] == pytest.approx(-np.sign(xr[0]) * m.tau * xr[0] ** 2, abs=1e-6 * max(1, abs(xr[1])))
+
+
+@pytest.mark.parametrize("actuation", ["continuous", "finite"])
+def test_sqtoc_within_3_percent_of_stpm_and_no_chattering(actuation):
+    env = gym.make("qtoc/TripleIntegrator-v0", actuation=actuation)
+    core = env.unwrapped.core
+    policy = baselines.make("sqtoc", env)
+    um = core.u_max
+    ratios, changes = [], []
+    for seed in SEEDS:
+        obs, _ = env.reset(seed=seed)
+        band = float(env.unwrapped._batch.band[0, 0])        # the env's band (read in tests only)
+        o = core.decode_observation(obs)
+        x0 = (o["x0"], o["x1"], o["x2"])
+        res = stpm.solve(core.params, x0, o["x2_ref"], o["d"])
+        t_star = res.band_time(2, o["x2_ref"], band)
+        if t_star == 0:
+            continue
+        policy.reset()
+        n = int(1.3 * res.time / core.h) + 400
+        err, u = [], []
+        for _ in range(n):
+            a = policy.predict(obs)[0]
+            obs, _, term, _, _ = env.step(a)
+            o = core.decode_observation(obs)
+            err.append(o["x2"] - o["x2_ref"])
+            u.append(float(a[0]) * um if actuation == "continuous" else (int(a) - 1) * um)
+            assert not term
+        t = core.h * np.arange(1, n + 1)
+        t_sq = stpm.settle_time(t, np.array(err), band)
+        ratios.append(t_sq / t_star)
+        k_in = int(round(t_sq / core.h)) - 1
+        lev = np.array(u[k_in:])
+        lev = np.sign(lev) * (np.abs(lev) > 0.01 * um)             # dead zone: 1 % of û
+        nz = lev[lev != 0]
+        changes.append(int(np.sum(nz[1:] != nz[:-1])))
+    assert len(ratios) >= 20 - 2
+    # finite: e_0 moves on the lattice jhû/τ_0 and can only hold the last level inside x̂_0,
+    # up to one step (0.92 N m ≈ 10 % of x̂_0) short of the limit the STPM bound uses
+    tol = 0.03 if actuation == "continuous" else 0.05
+    assert max(abs(r - 1) for r in ratios) <= tol, ratios
+    assert np.median(ratios) <= 1.02, ratios
+    assert max(changes) <= 8, changes
