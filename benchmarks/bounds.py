@@ -19,7 +19,10 @@ Which bound each task uses
                            τ_1 = J_m/p, x̂_0 = T̂_e = 9.58 N m, d = T_l (the load included).
 ``IMFlux-v0``              flux DI (6.14): x_0 = i_d, x_1 = |ψ_r|, τ_0 = σL_s, τ_1 = τ_r/L_m,
                            x̂_0 = î = 10 A, d = |ψ_r|*/L_m. The torque channel is not bounded
-                           (it needs the flux first), so this is the flux channel's bound.
+                           (it needs the flux first), so this is the flux channel's bound. The
+                           DI fixes the flux-decay term at its target value (d = |ψ_r|*/L_m);
+                           below the target the real flux decays less, so the drive can beat
+                           this bound (SQTOC: ratio ≈ 0.9).
 ``IMSpeed-v0``             speed DI (8.8) at |ψ_r| = |ψ_r|*: τ_0 = 2σL_s/(3pk_r|ψ_r|*),
                            τ_1 = J_m/p, x̂_0 = 6 N m, d = T_l.
 ``DoubleIntegrator-v0``    the env's DI (5.11) itself.
@@ -28,6 +31,9 @@ Which bound each task uses
 ``TwoMassTorsion-v0``,     §3.3.2) when that module is importable, else no bound ("—").
 ``AbstractTwoMass-v0``
 =========================  ======================================================================
+
+The STPM solves take from a fraction of a second (rest-to-rest) to minutes (other starts),
+so the runner uses them for the thesis suite and, with ``--bounds all``, for the random one.
 
 û follows the actuation: (√3/3)v_dc (finite) or 0.9 of it (continuous), (6.4)/(6.5). The
 drives are not their abstract models: back-emf, the i_d = 0 approximation and hexagon
@@ -214,7 +220,7 @@ def _abstract_start(task_id: str, params, actuation: str, sig: dict, ref: dict):
 
 
 def _times(kind: str, abstract, x: list[float], ref_value: float, d: float,
-           band: float | None) -> tuple[float | None, float | None]:
+           band: float | None, solver: bool = True) -> tuple[float | None, float | None]:
     if kind == "si":
         tau0, u_max = abstract
         dist = abs(ref_value - x[0])
@@ -223,11 +229,12 @@ def _times(kind: str, abstract, x: list[float], ref_value: float, d: float,
     if kind in ("di", "di_flux"):
         t, tb = _di_of(abstract).times(x[0], x[1], ref_value, d, band)
         return (None if math.isnan(t) else t), tb
-    return _stpm_time(abstract, x, ref_value, d), None
+    return (_stpm_time(abstract, x, ref_value, d) if solver else None), None
 
 
 def case_bound(task_id: str, params, actuation: str, start: dict[str, float], reference: dict[str, float],
-               load: float, load_step: tuple[float, float] | None, bands: dict[str, float]) -> Bound | None:
+               load: float, load_step: tuple[float, float] | None, bands: dict[str, float],
+               solver: bool = True) -> Bound | None:
     """The time-optimal bound of one case, or None where the task has none (yet).
 
     Args:
@@ -236,6 +243,8 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
         start: the plant signals at t = 0 (``Task.signals`` of the start state, SI floats).
         reference: the references (SI). load: the load (or abstract d) over the first period.
         load_step: (time [s], new load) or None. bands: band half-width per reference name.
+        solver: use the STPM solver for the tasks without an analytic bound (seconds to
+            minutes per case); False gives None for them.
     """
     spec = _abstract_start(task_id, params, actuation, start, reference)
     if spec is None:
@@ -243,7 +252,7 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
     kind, abstract, x, ref_value, ref_name, source = spec[:6]
     band = bands.get(ref_name)
     d0 = spec[6] if len(spec) > 6 else load
-    t0, tb0 = _times(kind, abstract, x, ref_value, d0, band)
+    t0, tb0 = _times(kind, abstract, x, ref_value, d0, band, solver)
     if load_step is None or kind in ("si", "di_flux"):
         return None if t0 is None else Bound(t0, tb0, source)
     t_s, new_load = load_step
@@ -253,7 +262,7 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
         x_after = _steady(abstract, ref_value, d0)
     else:
         x_after = [d0, ref_value]
-    t1, tb1 = _times(kind, abstract, x_after, ref_value, new_load, band)
+    t1, tb1 = _times(kind, abstract, x_after, ref_value, new_load, band, solver)
     if t1 is None:
         return None
     tb = None if tb1 is None else (0.0 if tb1 == 0.0 and (tb0 or 0.0) == 0.0 else t_s + tb1)

@@ -45,16 +45,21 @@ def _start(env, case: Case) -> tuple[dict, dict, dict, float, tuple[float, float
     return sig, dict(info["reference"]), bands, float(b.load[0]), step
 
 
-def case_bound(case: Case) -> dict:
-    """The case's time-optimal bound (``benchmarks.bounds``) as a JSON-able dict."""
+def case_bound(case: Case, mode: str = "all") -> dict:
+    """The case's time-optimal bound (``benchmarks.bounds``) as a JSON-able dict.
+
+    ``mode``: ``"all"`` (analytic bounds and the STPM solver) or ``"analytic"``.
+    """
     env = make_env(case)
     core = env.unwrapped.core
     sig, ref, bands, load, step = _start(env, case)
-    b = bounds.case_bound(case.env_id, core.params, case.actuation, sig, ref, load, step, bands)
+    b = bounds.case_bound(case.env_id, core.params, case.actuation, sig, ref, load, step, bands,
+                          solver=mode == "all")
     env.close()
     if b is None:
-        return {"t_min": None, "t_min_band": None, "bound": None, "t_offset": 0.0}
-    return {"t_min": b.t_min, "t_min_band": b.t_min_band, "bound": b.source, "t_offset": b.t_offset}
+        return {"t_min": None, "t_min_band": None, "bound": None, "t_offset": 0.0, "mode": mode}
+    return {"t_min": b.t_min, "t_min_band": b.t_min_band, "bound": b.source, "t_offset": b.t_offset,
+            "mode": mode}
 
 
 def _applied_key(core) -> str | None:

@@ -89,34 +89,43 @@ def comparison(env_id: str, actuation: str, traces: list[dict], path: Path) -> N
     fig.savefig(path)
 
 
-def plot_all(out: str | Path) -> list[Path]:
-    """Draw every plot from ``out/traces`` into ``out/plots``; returns the files written."""
-    out = Path(out)
-    plot_dir = out / "plots"
-    plot_dir.mkdir(exist_ok=True)
-    groups: dict[tuple[str, str], list[dict]] = {}
-    for f in sorted((out / "traces").glob("*.npz")):
-        tr = load_trace(f)
-        groups.setdefault((tr["meta"]["env"], tr["meta"]["actuation"]), []).append(tr)
-    written = []
+def _plot_group(out: Path, env_id: str, act: str, files: list[str]) -> list[Path]:
     import matplotlib.image as mpimg
 
-    for (env_id, act), traces in sorted(groups.items()):
-        traces.sort(key=lambda tr: tr["meta"]["policy"])
-        short = env_id.split("/")[1].split("-")[0]
-        path = plot_dir / f"{short}_{act}.png"
-        comparison(env_id, act, traces, path)
-        written.append(path)
-        env = gym.make(env_id, actuation=act).unwrapped
-        for tr in traces:
-            safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in tr["meta"]["policy"])
-            p = plot_dir / f"{short}_{act}_{safe}.png"
-            mpimg.imsave(p, render_history(env, _history(tr)))
-            written.append(p)
-        env.close()
+    plot_dir = out / "plots"
+    traces = sorted((load_trace(Path(f)) for f in files), key=lambda tr: tr["meta"]["policy"])
+    short = env_id.split("/")[1].split("-")[0]
+    path = plot_dir / f"{short}_{act}.png"
+    comparison(env_id, act, traces, path)
+    written = [path]
+    env = gym.make(env_id, actuation=act).unwrapped
+    for tr in traces:
+        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in tr["meta"]["policy"])
+        p = plot_dir / f"{short}_{act}_{safe}.png"
+        mpimg.imsave(p, render_history(env, _history(tr)))
+        written.append(p)
+    env.close()
     return written
 
 
+def plot_all(out: str | Path, jobs: int = 1) -> list[Path]:
+    """Draw every plot from ``out/traces`` into ``out/plots`` (``jobs`` processes); returns the files."""
+    out = Path(out)
+    (out / "plots").mkdir(exist_ok=True)
+    groups: dict[tuple[str, str], list[str]] = {}
+    for f in sorted((out / "traces").glob("*.npz")):
+        meta = load_trace(f)["meta"]
+        groups.setdefault((meta["env"], meta["actuation"]), []).append(str(f))
+    items = sorted(groups.items())
+    if jobs <= 1 or len(items) <= 1:
+        return [p for (env_id, act), files in items for p in _plot_group(out, env_id, act, files)]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_plot_group, out, env_id, act, files) for (env_id, act), files in items]
+        return [p for f in futures for p in f.result()]
+
+
 if __name__ == "__main__":
-    files = plot_all(sys.argv[1] if len(sys.argv) > 1 else "results/thesis")
+    files = plot_all(sys.argv[1] if len(sys.argv) > 1 else "results/thesis", jobs=2)
     print("\n".join(str(f) for f in files))

@@ -2,7 +2,7 @@
 
     python -m benchmarks.run --suite thesis [--env ID ...] [--policy SPEC ...]
         [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
-        [--jobs J] [--max-time SECONDS] [--no-plots]
+        [--jobs J] [--max-time SECONDS] [--bounds all|analytic] [--no-plots]
 
 ``--policy`` (default: every reference controller that ``baselines.available(env)``
 lists for each env and actuation) takes registered names, ``module:attr`` objects or
@@ -71,9 +71,9 @@ def _policy_specs(case: Case, requested: list[str] | None) -> list[str]:
 def _work(task: tuple) -> tuple:
     kind = task[0]
     if kind == "bound":
-        case = task[1]
+        case, mode = task[1], task[2]
         try:
-            return "bound", case.key, case_bound(case)
+            return "bound", case.key, case_bound(case, mode)
         except Exception as exc:          # noqa: BLE001 - no bound is a result, not a crash
             return "bound", case.key, {"t_min": None, "t_min_band": None, "bound": None,
                                        "error": f"{type(exc).__name__}: {exc}"}
@@ -123,8 +123,13 @@ class Store:
 def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_specs: list[str] | None = None,
               actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int = DEFAULT_CASES,
               seed: int = 0, jobs: int = 1, max_time: float | None = None, observation: str = "full",
-              plots: bool = True, command: str = "", after_each: Callable[[str, dict], None] | None = None) -> Store:
+              plots: bool = True, command: str = "", after_each: Callable[[str, dict], None] | None = None,
+              bounds: str | None = None) -> Store:
     """Run the suite and write the results to ``out``; returns the :class:`Store`.
+
+    ``bounds``: ``"all"`` (analytic and STPM) or ``"analytic"``; default "all" for the
+    thesis suite and "analytic" for the random one (STPM solves from arbitrary starts take
+    up to minutes each).
 
     ``after_each(key, row)`` is called after each case is written (a hook for tests).
     """
@@ -135,10 +140,14 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
     store = Store(out, meta)
     todo_cases = cases(suite, envs, actuations, n_cases, seed, max_time)
+    mode = bounds or ("all" if suite == "thesis" else "analytic")
+    if mode not in ("all", "analytic"):
+        raise ValueError(f"bounds: expected 'all' or 'analytic', got {mode!r}")
     tasks = []
     for case in todo_cases:
-        if case.key not in store.bounds:
-            tasks.append(("bound", case))
+        old = store.bounds.get(case.key)
+        if old is None or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic"):
+            tasks.append(("bound", case, mode))
         for spec in _policy_specs(case, policy_specs):
             if not store.finished(f"{case.key}|{spec}"):
                 tasks.append(("row", case, spec, observation, str(trace_dir)))
@@ -184,7 +193,7 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     if plots and suite == "thesis":
         from .plots import plot_all
 
-        written = plot_all(out)
+        written = plot_all(out, jobs)
         print(f"plots: {len(written)} files in {out / 'plots'}", file=sys.stderr)
     return store
 
@@ -202,6 +211,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
     ap.add_argument("--observation", choices=("full", "measured"), default="full")
     ap.add_argument("--no-plots", action="store_true", help="skip the plots of the thesis suite")
+    ap.add_argument("--bounds", choices=("all", "analytic"), default=None,
+                    help="time-optimal bounds: analytic only, or also the STPM solver (default: all for "
+                         "the thesis suite, analytic for random)")
     args = ap.parse_args(argv)
     out = args.out or f"results/{args.suite}"
     if args.policy and any(policies.kind(s) == "sb3" for s in args.policy) and not args.env:
@@ -211,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         store = run_suite(args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
                           n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
-                          observation=args.observation, plots=not args.no_plots, command=command.strip())
+                          observation=args.observation, plots=not args.no_plots, command=command.strip(),
+                          bounds=args.bounds)
     except KeyboardInterrupt:
         print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
               file=sys.stderr)

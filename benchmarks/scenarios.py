@@ -6,13 +6,17 @@
   (``Task.sample``) with seeds ``seed, seed + 1, …``; the same seeds for every policy
   and actuation.
 
-Case duration. A case runs for the task's episode time (``Task.episode_time``, seconds,
-the same for both actuations: more steps at the finite-set h = 30.725 µs than at the
-continuous h = 46.088 µs), except the load-step scenarios, which end
+Case duration. A thesis case runs for the task's episode time (``Task.episode_time``,
+seconds, the same for both actuations: more steps at the finite-set h = 30.725 µs than at
+the continuous h = 46.088 µs), except the load-step scenarios, which end
 ``LOAD_STEP_WINDOW`` after the load step: the drive starts at its target and the
 interest is the dip and the recovery (the time-optimal recovery takes < 1 ms for the
-PMSM, ≈ 5 ms for the IM speed DI). ``max_time`` caps every case (used by the tests and
-for quick looks; it changes the results, so the runner records it).
+PMSM, ≈ 5 ms for the IM speed DI). A random case runs ``RANDOM_DURATION_FACTOR`` times
+the episode time: the random starts include moves the episode is too short for even at
+the optimum (a PMSM speed reversal −2π·150 → 2π·150 rad/s needs 0.56 s at 9.58 N m, the
+episode is 0.4 s; an IM reversal ±2π·50 needs 0.79 s of its 0.6 s). ``max_time`` caps
+every case (used by the tests and for quick looks; it changes the results, so the runner
+records it).
 """
 from __future__ import annotations
 
@@ -25,6 +29,8 @@ SUITES = ("thesis", "random")
 ACTUATIONS = ("finite", "continuous")
 #: Time a load-step case runs after the load step [s].
 LOAD_STEP_WINDOW = 0.1
+#: Random cases run this many episode times (see the module docstring).
+RANDOM_DURATION_FACTOR = 2.0
 DEFAULT_CASES = 50
 
 
@@ -61,7 +67,7 @@ def resolve_env(name: str) -> str:
 
 
 def _duration(task, scenario_name: str | None, max_time: float | None) -> float:
-    d = task.episode_time
+    d = task.episode_time if scenario_name is not None else RANDOM_DURATION_FACTOR * task.episode_time
     if scenario_name is not None:
         sc = task.scenarios[scenario_name]
         if sc.load_step is not None:

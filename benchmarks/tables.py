@@ -144,18 +144,51 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
     return tables
 
 
+#: Trivial policies left out of the headline table (they are in the full tables).
+TRIVIAL = ("zero", "random")
+
+
+def headline(rows: list[dict]) -> list[str]:
+    """A compact table of the ``step`` scenario: one line per env × actuation × policy
+    (the trivial zero/random policies left out), with the time-optimal bound and ratio."""
+    out = ["| env | actuation | policy | t_target [ms] | t_min [ms] | ratio | t_min band [ms] | ratio band | "
+           "overshoot [%] | f_sw [kHz] | decision median [µs] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r["env"], r["actuation"], r["policy"])):
+        if r.get("status") != "ok" or r.get("case") != "step" or r["policy"] in TRIVIAL:
+            continue
+        tt = r.get("t_target")
+        tt = math.inf if tt is None or (isinstance(tt, float) and math.isnan(tt)) else tt
+        tmin = r.get("t_min")
+        rt, rb, tb = r.get("ratio"), r.get("ratio_band"), r.get("t_min_band")
+        if math.isinf(tt):
+            rt = math.inf if tmin else rt
+            rb = math.inf if tb else rb
+        out.append(f"| {r['env'].split('/')[1]} | {r['actuation']} | `{r['policy']}` | {_fmt(tt * 1e3, '.4g')} | "
+                   f"{_fmt(None if tmin is None else tmin * 1e3, '.4g')} | {_fmt(rt, '.3f')} | "
+                   f"{_fmt(None if tb is None else tb * 1e3, '.4g')} | {_fmt(rb, '.3f')} | "
+                   f"{_fmt(r.get('overshoot_pct'), '.2f')} | "
+                   f"{_fmt(None if r.get('f_sw') is None else r['f_sw'] / 1e3, '.3g')} | "
+                   f"{_fmt(r.get('decision_us_median'), '.3g')} |")
+    return out
+
+
 def markdown(rows: list[dict], meta: dict) -> str:
     """The results.md text: one summary table per env."""
     lines = [f"# Benchmark results: suite `{meta.get('suite')}`", "",
              f"Command: `{meta.get('command', '')}`", "",
              "t_target: first time after which every controlled error stays inside its band "
              "(max(2 % of the step, the task's floor)) to the end of the case; `never` if it does not. "
-             "ratio: t_target / t_min, the minimum time of the task's abstract model (benchmarks/bounds.py; "
-             "— where the task has no bound or it is 0). Ripple: peak-to-peak of the first controlled "
+             "ratio: t_target / t_min, the minimum time in which the task's abstract model reaches the target "
+             "exactly (benchmarks/bounds.py; — where the task has no bound); ratio band: t_target / t_min band, "
+             "the minimum time after which the abstract model can stay inside the same band (analytic bounds "
+             "only). A ratio below 1 means the drive beat its abstract model or, for `ratio`, entered the "
+             "band before the exact arrival. Ripple: peak-to-peak of the first controlled "
              "quantity after settling. f_sw: commutations per leg per second (finite drives: switching "
              "states; continuous: centre-aligned PWM duty cycles; abstract finite: input level changes). "
              "Violations: samples beyond the soft limits. Decision: wall time of one `predict` call on "
              "this machine; RTF = h / median decision time.", ""]
+    if meta.get("suite") == "thesis":
+        lines += ["## The step scenarios (reference controllers)", ""] + headline(rows) + [""]
     by_env = summary_rows(rows)
     bound_src = {}
     for r in rows:
@@ -175,3 +208,10 @@ def markdown(rows: list[dict], meta: dict) -> str:
         lines += [f"* `{r['key']}`: {r.get('error', '')}" for r in errors]
         lines.append("")
     return "\n".join(lines)
+
+
+if __name__ == "__main__":      # python -m benchmarks.tables results/thesis: the headline table again
+    import sys
+
+    _data = json.loads((Path(sys.argv[1] if len(sys.argv) > 1 else "results/thesis") / "results.json").read_text())
+    print("\n".join(headline(joined(_data["rows"], _data["bounds"]))))
