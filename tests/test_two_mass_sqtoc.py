@@ -1,0 +1,76 @@
+"""Abstract two-mass SQTOC (§10.3): Γ_23 against backward simulation, and the closed loop on
+qtoc/AbstractTwoMass-v0 (continuous actuation) against the STPM over seeded random resets."""
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import baselines
+import qtoc_envs  # noqa: F401
+from baselines import stpm
+from baselines.two_mass import TwoMassModel
+from qtoc_envs.physics.params import abstract_preset
+
+
+@pytest.mark.parametrize("x3_ref,d", [(-3.685, 0.0), (5.0, 1.0), (2.0, -2.0)])
+def test_gamma23_matches_backward_simulation(x3_ref, d):
+    """Γ^± (10.24)–(10.28) corrected: backward from x^ss with ∓û until x_0 = ±x̂_0, then u = 0."""
+    p = abstract_preset("two_mass", "continuous")
+    m = TwoMassModel(p, p.u_max, 46e-6)
+    g = m.targets(x3_ref, d)
+    xss = stpm.steady_state("two_mass", p, x3_ref, d)
+    for lim in (p.x0_max, -p.x0_max):
+        u = -np.sign(lim) * p.u_max
+        t1 = abs(lim - xss[0]) * p.tau0 / p.u_max
+        arc = stpm.two_mass_response(xss, u, -np.linspace(0, t1, 9)[1:], d, p)
+        assert arc[-1, 0] == pytest.approx(lim)
+        hold = stpm.two_mass_response(arc[-1], 0.0, -np.linspace(0, 4e-3, 9)[1:], d, p)
+        for x in np.vstack([arc, hold]):
+            assert x[3] == pytest.approx(m.gamma23(x[2], g), abs=1e-9)
+
+
+def test_expansion_sign_10_22():
+    """(10.22) corrected: at rest below the reference the expansion raises T_s (u_e = +û)."""
+    p = abstract_preset("two_mass", "continuous")
+    m = TwoMassModel(p, p.u_max, 46e-6)
+    g = m.targets(7.0, 0.0)
+    x = stpm.steady_state("two_mass", p, 0.0)
+    assert -np.sign(m.side(x, g)) > 0
+    u, stage = m.control(x, g)
+    assert stage == "expand" and u == pytest.approx(p.u_max)
+
+
+def test_sqtoc_within_3_percent_of_stpm_continuous():
+    env = gym.make("qtoc/AbstractTwoMass-v0", actuation="continuous")
+    core = env.unwrapped.core
+    policy = baselines.make("sqtoc", env)
+    um = core.u_max
+    ratios, changes = [], []
+    for seed in range(26):
+        obs, _ = env.reset(seed=seed)
+        band = float(env.unwrapped._batch.band[0, 0])        # the env's band (read in tests only)
+        o = core.decode_observation(obs)
+        x0 = (o["x0"], o["x1"], o["x2"], o["x3"])
+        if abs(o["x3"] - o["x3_ref"]) <= band:
+            continue                                        # starts inside its band
+        res = stpm.solve(core.params, x0, o["x3_ref"], o["d"])
+        t_star = res.band_time(3, o["x3_ref"], band)
+        policy.reset()
+        n = int(1.3 * res.time / core.h) + 200
+        err, u = [], []
+        for _ in range(n):
+            a = policy.predict(obs)[0]
+            obs, _, term, _, _ = env.step(a)
+            o = core.decode_observation(obs)
+            err.append(o["x3"] - o["x3_ref"])
+            u.append(float(a[0]) * um)
+            assert not term and abs(o["x0"]) <= core.params.x0_max + 1e-6
+        t = core.h * np.arange(1, n + 1)
+        t_sq = stpm.settle_time(t, np.array(err), band)
+        ratios.append(t_sq / t_star)
+        lev = np.array(u[int(round(t_sq / core.h)) - 1:])
+        lev = np.sign(lev) * (np.abs(lev) > 0.01 * um)             # dead zone: 1 % of û
+        nz = lev[lev != 0]
+        changes.append(int(np.sum(nz[1:] != nz[:-1])))
+    assert len(ratios) >= 20
+    assert max(abs(r - 1) for r in ratios) <= 0.03, ratios
+    assert max(changes) <= 12, changes
