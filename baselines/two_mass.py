@@ -26,11 +26,12 @@ Per sample (§10.3.2, as for the TI):
    T_f = 24 h; it acts inside the invariant ellipsoid zᵀPz ≤ c on which |Kz| ≤ 0.9û and x_0
    stays within its limits (our design; the thesis gives no values).
 
-Finite actuation (u ∈ {−û, 0, +û}): the candidate nearest the continuous value (ties to 0)
-outside the LQR ellipsoid; inside it, the candidate that minimises the one-step LQR cost.
-x_0^ss is in general not on the lattice x_0(0) + j hû/τ_0 that finite steps reach, so the
-settled state dithers between neighbouring lattice levels (a bounded switching rate, not a
-rest); the tests count it.
+Finite actuation (u ∈ {−û, 0, +û}): the same logic with the x_0 limits replaced by the lattice
+levels x_0 + j hû/τ_0 that finite steps reach inside ±x̂_0 (otherwise Γ assumes a hold at a
+level the actuation cannot hold), and the candidate nearest the continuous value (ties to 0).
+Inside the LQR ellipsoid the continuous LQR value is sigma-delta modulated onto {−û, 0, +û}:
+x_0^ss is in general not on the lattice, so the settled state dithers between the two lattice
+levels around it (a switching rate, not a rest); the tests measure it.
 """
 from __future__ import annotations
 
@@ -53,6 +54,8 @@ class TwoMassModel:
         self.x0_max = p.x0_max
         #: the x_0 limits in use: [−x̂_0, x̂_0], or the lattice levels finite steps reach.
         self.lo, self.hi = -p.x0_max, p.x0_max
+        #: finite actuation: the sigma-delta modulator's carried quantisation error [V].
+        self.sd_error = 0.0
         self.r = p.k_u * u_max / p.omega_c                        # (10.23)
         self.q_scale = q_scale
         #: |x_3 − Γ_23(x_2)| below this share of one period's x_3 motion counts as "on Γ":
@@ -264,12 +267,15 @@ class TwoMassModel:
                    if self.lo <= x[0] + self.h * u / self.p.tau0 <= self.hi] or [1]
         z = self.z(x, g)
         if self.lqr_region(z, g):
-            costs = []
-            for k in allowed:
-                u = (k - 1) * um
-                nz = self.A @ z + self.B * u
-                costs.append(float(nz @ self.P @ nz) + self.R * u * u)
-            return allowed[int(np.argmin(costs))], "lqr"
+            # first-order sigma-delta modulation of the continuous LQR value: the applied
+            # levels average to it, so the mean x_0 reaches x_0^ss between two lattice levels
+            want = -float(self.K @ z) + self.sd_error
+            k = 1 if abs(want) <= 0.5 * um else (2 if want > 0 else 0)
+            if k not in allowed:
+                k = 1
+            self.sd_error = float(np.clip(want - (k - 1) * um, -um, um))
+            return k, "lqr"
+        self.sd_error = 0.0
         u, stage = self.control(x, g, lqr=False)
         k = 1 if abs(u) <= 0.5 * um else (2 if u > 0 else 0)
         return (k if k in allowed else 1), stage
@@ -287,6 +293,9 @@ class TwoMassSQTOC(Policy):
         super().__init__(env)
         self.tm = TwoMassModel(self.model.params, self.model.u_max, self.model.h)
         self.last_stage = ""
+
+    def reset(self) -> None:
+        self.tm.sd_error = 0.0
 
     def state(self, obs) -> tuple[np.ndarray, dict]:
         o = self.model.decode(obs)
