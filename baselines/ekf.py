@@ -54,9 +54,14 @@ They are chosen here per drive as standard deviations (:data:`TUNINGS`):
   T_s 0.05 N m; ψ⃗ 2e-5 Wb; θ 1e-6 rad (it follows ω exactly in the model). Larger speed noise (0.5) made T̂_l
   three times slower and the speed estimate noisier (0.5 rad/s rms against 0.1); these
   values were picked by simulation of the envs with σ_i = 0.05 A (the tests' scenarios).
-* P_0: the squared expected initial errors — speed up to the trip speed (2π·250,
-  2π·100 rad/s IM), θ one encoder step, load and shaft torque up to the torque limit,
-  flux 0.6 Wb.
+* Two-mass drive: the load sits four integrators from the encoder and the shaft is
+  undamped, so a fast T̂_l picks up shaft transients (closed loop with the T_s SQTOC,
+  σ_Tl = 0.05 gave T̂_l errors of 2.8 N m during the 0 → 7 N m step); there σ_Tl = 0.01,
+  σ_ωm = σ_ωl = 0.005 rad/s and T_s 0.05 N m. A 3 N m load step is then found to 1.5 N m
+  in 25 ms.
+* P_0: the squared expected initial errors — PMSM/IM: speed up to the trip speed (2π·250,
+  2π·100 rad/s), load up to the torque limit, flux 0.6 Wb; two-mass (its scenarios start
+  at rest): 2π·10 rad/s, T_s 1 N m, T_l 3 N m; θ one encoder step.
 
 Figures (σ_i = 0.05 A, tests/test_ekf.py scenarios): PMSM from ω̂ = 0 at 2π·50 rad/s,
 |ω̂ − ω| < 1.2 rad/s after 1 ms and < 0.4 rad/s in steady state; IM from ψ̂ = 0,
@@ -292,8 +297,8 @@ TUNINGS = {
                    p0=(2 * math.pi * 250, 1e-3, 10.0)),
     "im": Tuning(q=(2e-5, 2e-5, 0.05, 1e-6, 0.05), current_error=0.02,
                  p0=(0.6, 0.6, 2 * math.pi * 100, 2e-3, 6.0)),
-    "two_mass": Tuning(q=(0.05, 1e-6, 0.05, 0.05, 0.05), current_error=0.02,
-                       p0=(2 * math.pi * 250, 1e-3, 10.0, 2 * math.pi * 250, 10.0)),
+    "two_mass": Tuning(q=(0.005, 1e-6, 0.05, 0.005, 0.01), current_error=0.02,
+                       p0=(2 * math.pi * 10, 1e-3, 1.0, 2 * math.pi * 10, 3.0)),
 }
 
 
