@@ -185,6 +185,8 @@ class DriveCore:
 
     def scenario_for(self, rng: np.random.Generator, options: dict | None) -> Scenario:
         """The episode's starting case: a named scenario or a random sample, then overrides."""
+        if not options and isinstance(options, (dict, type(None))):
+            return self.task.sample(rng, self.params)       # the common (autoreset) case
         options = {} if options is None else options
         if not isinstance(options, dict):
             raise ValueError(f"options: expected a dict, got {type(options).__name__}")
@@ -226,32 +228,38 @@ class DriveCore:
     def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario]) -> None:
         """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row).
 
-        Rows are filled one by one, then checked and given their target bands together
-        (one signal evaluation for all of them).
+        The rows are filled together, then checked and given their target bands (one signal
+        evaluation for all of them).
         """
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         complete = self.task.extras.get("complete_state")
-        zero = self._zero_action(1)[0]
-        for row, sc in zip(rows, scenarios):
-            x = np.zeros(self.plant.n_state)
-            state = dict(sc.state)
-            if complete is not None:
-                state = complete(state, self.params)
+        state_index = {name: j for j, name in enumerate(self.state_names)}
+        xs, refs, loads, step_times, step_tos = [], [], [], [], []
+        for sc in scenarios:
+            state = sc.state if complete is None else complete(dict(sc.state), self.params)
+            x = [0.0] * self.plant.n_state
             for name, value in state.items():
-                x[self.state_names.index(name)] = value
-            ref = np.zeros(len(self.ref_names))
+                x[state_index[name]] = value
+            ref = [0.0] * len(self.ref_names)
             for name, value in sc.reference.items():
                 ref[self._ref_index[name]] = value
             load = sc.load + self.load_torque
             step = sc.load_step if sc.load_step is not None else self.load_step
-            batch.x[row] = x
-            batch.ref[row] = ref
-            batch.load[row] = load
-            batch.step_time[row] = np.inf if step is None else step[0]
-            batch.step_to[row] = load if step is None else step[1] + self.load_torque
-            batch.t[row] = 0.0
-            batch.steps[row] = 0
-            batch.pending[row] = zero
+            xs.append(x)
+            refs.append(ref)
+            loads.append(load)
+            step_times.append(np.inf if step is None else step[0])
+            step_tos.append(load if step is None else step[1] + self.load_torque)
+        if len(xs) != len(rows):
+            raise ValueError(f"scenarios: expected one per row ({len(rows)}), got {len(xs)}")
+        batch.x[rows] = xs
+        batch.ref[rows] = refs
+        batch.load[rows] = loads
+        batch.step_time[rows] = step_times
+        batch.step_to[rows] = step_tos
+        batch.t[rows] = 0.0
+        batch.steps[rows] = 0
+        batch.pending[rows] = self._zero_action(1)[0]
         sig = self.task.signals(batch.x[rows], self.params)
         self._validate_rows(batch, rows, sig)
         for name, j in self._ref_index.items():

@@ -38,8 +38,7 @@ _HEX = np.array(HEXAGON_ORDER, dtype=np.int64)
 _SW = SWITCH_STATES.copy()
 _CL = CLARKE.copy()
 _VEC = VECTORS.copy()
-_PI3 = math.pi / 3
-_TWO_PI = 2 * math.pi
+_SQRT3 = math.sqrt(3.0)
 
 # action modes
 FINITE_DRIVE, FINITE_ABSTRACT, SVM_AVERAGE, SVM_SWITCHED, CONT_ABSTRACT = range(5)
@@ -130,11 +129,15 @@ def svm_row(v0, v1, v_dc, duty):
     """inverter.svm_duty_cycles for one reference [V] into ``duty`` (3,): projection onto the
     hexagon, then d_x = δ_a s_x(v_a) + δ_b s_x(v_b) + δ_0/2 (DIGEST §2.1, erratum 5).
 
-    The sector comes from the angle as in (2.8); δ_a, δ_b solve v = δ_a v_a + δ_b v_b, which
-    is (2.8)'s law-of-sines form without its four sines (equal to rounding, < 1e-15).
+    The sector (60° wide, from 0°) by comparisons with the sector edges instead of the angle,
+    and δ_a, δ_b solving v = δ_a v_a + δ_b v_b: (2.8)'s law-of-sines form without its atan2 and
+    sines (equal to rounding, < 1e-15; on an edge either sector gives the same duty cycles).
     """
-    phi = math.atan2(v1, v0) % _TWO_PI
-    sector = min(int(phi // _PI3), 5)
+    r = _SQRT3 * v0
+    if v1 >= 0.0:
+        sector = 0 if v1 < r else (1 if v1 > -r else 2)
+    else:
+        sector = 3 if v1 > r else (4 if v1 < -r else 5)
     ka = _HEX[sector]
     kb = _HEX[(sector + 1) % 6]
     a0, a1 = v_dc * _VEC[ka, 0], v_dc * _VEC[ka, 1]
