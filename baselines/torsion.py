@@ -27,11 +27,13 @@ Composition (Fig 10.1, DIGEST §10.5 decision notes):
   forbid every step up and T_e would sag far below T_e* (T_s drifted out of its band); with
   the margin the current stays within 5 % of î.
 
-The T_e* of the SQTOC neglects the back-emf and the resistive drop (10.5); the inner loop
+The T_e* of the SQTOC neglects the back-emf (10.5) (and the resistive drop): the inner loop
 cannot always realise the slope û/τ_0 the outer loop assumes (|v⃗| ≤ û must also cover
-r_s i_q + ω_mψ_m, ≈ 22 V + a few V of 294 V at full current), which the thesis blames for
-the small overshoot of Fig 10.5. The SQTOC re-decides every period from the measured state,
-so the discrepancy shows up as a small overshoot, not a drift.
+r_s i_q + ω_mψ_m, ≈ 22 V + ω_m · 0.226 V of 294 V at full current). The thesis blames the
+back-emf for the small overshoot of Fig 10.5. The SQTOC re-decides every period from the
+measured state, so the discrepancy shows up as a small overshoot, not a drift. Measured on
+the env's step (tests/test_torsion.py): overshoot 0.11 % (continuous) and 0.15 % (finite);
+ω_m is only ≈ 11 rad/s el. when T_s enters its band (ω_mψ_m ≈ 2.5 V).
 
 Controllers
 -----------
