@@ -19,6 +19,24 @@ from .physics.plants import PLANTS
 from .tasks import TASKS, Task
 
 
+def single_spaces(core: DriveCore) -> tuple[spaces.Box, spaces.Space]:
+    """Observation and action space of one episode of ``core`` (the scalar env's spaces)."""
+    obs = spaces.Box(-core.obs_bound, core.obs_bound, dtype=np.float32)
+    if core.actuation == "finite":
+        return obs, spaces.Discrete(core.n_actions)
+    return obs, spaces.Box(-1.0, 1.0, shape=(core.action_dim,), dtype=np.float32)
+
+
+def expose_model(env: Any, core: DriveCore) -> None:
+    """The attributes users and policies read on an env: names, params, h [s], û [V]."""
+    env.observation_names = core.observation_names
+    env.state_names = core.state_names
+    env.reference_names = core.ref_names
+    env.params = core.params
+    env.sampling_time = core.h
+    env.u_max = core.u_max
+
+
 class DriveEnv(gym.Env):
     """Base class; see the per-id subclasses for their documentation."""
 
@@ -29,19 +47,9 @@ class DriveEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.core = DriveCore(self.task, **kwargs)
-        core = self.core
-        self.observation_names = core.observation_names
-        self.state_names = core.state_names
-        self.reference_names = core.ref_names
-        self.params = core.params
-        self.sampling_time = core.h
-        self.u_max = core.u_max
-        self.observation_space = spaces.Box(-core.obs_bound, core.obs_bound, dtype=np.float32)
-        if core.actuation == "finite":
-            self.action_space = spaces.Discrete(core.n_actions)
-        else:
-            self.action_space = spaces.Box(-1.0, 1.0, shape=(core.action_dim,), dtype=np.float32)
+        self.core = core = DriveCore(self.task, **kwargs)
+        expose_model(self, core)
+        self.observation_space, self.action_space = single_spaces(core)
         self._batch = core.new_batch(1)
         self._history: list[dict] = []
         self._last_obs = np.zeros(len(self.observation_names), dtype=np.float32)

@@ -34,14 +34,13 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import kernels
 from .core import DriveCore
-from .env import ENV_CLASSES
+from .env import ENV_CLASSES, expose_model, single_spaces
 from .tasks import TASKS, Task
 
 AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
@@ -77,17 +76,8 @@ class DriveVectorEnv(VectorEnv):
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.core = core = DriveCore(self.task, max_episode_steps=max_episode_steps, **kwargs)
         self.max_episode_steps = core.max_episode_steps
-        self.observation_names = core.observation_names
-        self.state_names = core.state_names
-        self.reference_names = core.ref_names
-        self.params = core.params
-        self.sampling_time = core.h
-        self.u_max = core.u_max
-        self.single_observation_space = spaces.Box(-core.obs_bound, core.obs_bound, dtype=np.float32)
-        if core.actuation == "finite":
-            self.single_action_space = spaces.Discrete(core.n_actions)
-        else:
-            self.single_action_space = spaces.Box(-1.0, 1.0, shape=(core.action_dim,), dtype=np.float32)
+        expose_model(self, core)
+        self.single_observation_space, self.single_action_space = single_spaces(core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         n = self.num_envs
