@@ -17,6 +17,7 @@ case's time-optimal bound (``benchmarks.bounds``) is computed once per case, not
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
 import shlex
@@ -87,16 +88,30 @@ class Store:
 
     def __init__(self, out: Path, meta: dict) -> None:
         self.out = out
+        self._lock = open(out / ".lock", "w")
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._lock.close()
+            raise SystemExit(f"--out {out}: another benchmark run is writing there; wait for it or use "
+                             "another --out") from None
         self.path = out / "results.json"
         self.rows: dict = {}
         self.bounds: dict = {}
         self.meta = dict(meta)
+        try:
+            self._load(meta)
+        except BaseException:
+            self.close()
+            raise
+
+    def _load(self, meta: dict) -> None:
         if self.path.exists():
             data = json.loads(self.path.read_text())
             old = data.get("meta", {})
             for key in ("suite", "max_time", "observation", "seed"):
                 if key in old and old[key] != meta[key]:
-                    raise SystemExit(f"--out {out}: holds results with {key}={old[key]!r}, this run has "
+                    raise SystemExit(f"--out {self.out}: holds results with {key}={old[key]!r}, this run has "
                                      f"{meta[key]!r}; use another --out")
             self.rows = data.get("rows", {})
             self.bounds = data.get("bounds", {})
@@ -119,6 +134,60 @@ class Store:
     def markdown(self) -> str:
         return markdown(joined(self.rows, self.bounds), self.meta)
 
+    def close(self) -> None:
+        """Release the folder's lock (also released when the process ends)."""
+        if not self._lock.closed:
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            self._lock.close()
+
+
+def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, observation: str, trace_dir: str,
+             jobs: int, after_each, suite: str) -> None:
+    tasks = []
+    for case in todo_cases:
+        old = store.bounds.get(case.key)
+        if old is None or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic"):
+            tasks.append(("bound", case, mode))
+        for spec in _policy_specs(case, policy_specs):
+            if not store.finished(f"{case.key}|{spec}"):
+                tasks.append(("row", case, spec, observation, trace_dir))
+    # the bounds and the longest episodes first: better use of the workers
+    tasks.sort(key=lambda t: (t[0] != "bound", -t[1].duration / (46e-6 if t[1].actuation == "continuous" else 30e-6)))
+    n_rows = sum(1 for t in tasks if t[0] == "row")
+    print(f"{suite}: {len(todo_cases)} cases, {n_rows} policy runs to do "
+          f"({sum(1 for r in store.rows.values() if r.get('status') in ('ok', 'n/a'))} done before), "
+          f"{jobs} worker(s) → {store.out}", file=sys.stderr)
+    bar = _Progress(len(tasks))
+
+    def done(result: tuple) -> None:
+        kind, key, value = result
+        store.add(kind, key, value)
+        label = key if kind == "row" else f"bound {key}"
+        if kind == "row" and value.get("status") == "error":
+            label += f" ERROR {value.get('error')}"
+        bar.update(label)
+        if after_each is not None and kind == "row":
+            after_each(key, value)
+
+    try:
+        if jobs <= 1:
+            for t in tasks:
+                done(_work(t))
+            return
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            pending = {pool.submit(_work, t) for t in tasks}
+            try:
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        done(f.result())
+            except BaseException:
+                for f in pending:
+                    f.cancel()
+                raise
+    finally:
+        bar.close()
+
 
 def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_specs: list[str] | None = None,
               actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int = DEFAULT_CASES,
@@ -138,58 +207,18 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     trace_dir = out / "traces"
     trace_dir.mkdir(exist_ok=True)
     meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
-    store = Store(out, meta)
     todo_cases = cases(suite, envs, actuations, n_cases, seed, max_time)
     mode = bounds or ("all" if suite == "thesis" else "analytic")
     if mode not in ("all", "analytic"):
         raise ValueError(f"bounds: expected 'all' or 'analytic', got {mode!r}")
-    tasks = []
-    for case in todo_cases:
-        old = store.bounds.get(case.key)
-        if old is None or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic"):
-            tasks.append(("bound", case, mode))
-        for spec in _policy_specs(case, policy_specs):
-            if not store.finished(f"{case.key}|{spec}"):
-                tasks.append(("row", case, spec, observation, str(trace_dir)))
-    # the bounds and the longest episodes first: better use of the workers
-    tasks.sort(key=lambda t: (t[0] != "bound", -t[1].duration / (46e-6 if t[1].actuation == "continuous" else 30e-6)))
-    n_rows = sum(1 for t in tasks if t[0] == "row")
-    print(f"{suite}: {len(todo_cases)} cases, {n_rows} policy runs to do "
-          f"({sum(1 for r in store.rows.values() if r.get('status') in ('ok', 'n/a'))} done before), "
-          f"{jobs} worker(s) → {out}", file=sys.stderr)
+    store = Store(out, meta)
     start = time.perf_counter()
-    bar = _Progress(len(tasks))
-
-    def done(result: tuple) -> None:
-        kind, key, value = result
-        store.add(kind, key, value)
-        label = key if kind == "row" else f"bound {key}"
-        if kind == "row" and value.get("status") == "error":
-            label += f" ERROR {value.get('error')}"
-        bar.update(label)
-        if after_each is not None and kind == "row":
-            after_each(key, value)
-
     try:
-        if jobs <= 1:
-            for t in tasks:
-                done(_work(t))
-        else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                pending = {pool.submit(_work, t) for t in tasks}
-                try:
-                    while pending:
-                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                        for f in finished:
-                            done(f.result())
-                except BaseException:
-                    for f in pending:
-                        f.cancel()
-                    raise
+        _execute(store, todo_cases, mode, policy_specs, observation, str(trace_dir), jobs, after_each, suite)
     finally:
-        bar.close()
         store.meta["wall_s"] = store.meta.get("wall_s", 0.0) + time.perf_counter() - start
         store.save()
+        store.close()
     if plots and suite == "thesis":
         from .plots import plot_all
 

@@ -204,3 +204,13 @@ def test_saved_sb3_model_path(tmp_path):
         assert row["status"] == "ok" and row["steps"] > 10
     other = cases("thesis", ["AbstractTwoMass"], ["finite"], max_time=MAX_TIME)[0]
     assert run_case(other, str(path))["status"] == "n/a"          # spaces do not match
+
+
+def test_one_run_per_output_folder(tmp_path):
+    from benchmarks.run import Store
+    meta = {"suite": "thesis", "max_time": None, "observation": "full", "seed": 0, "command": ""}
+    first = Store(tmp_path, meta)
+    with pytest.raises(SystemExit, match="another benchmark run"):
+        Store(tmp_path, meta)
+    first.close()
+    Store(tmp_path, meta).close()
