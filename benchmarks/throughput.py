@@ -16,7 +16,8 @@ Prints, as medians of several repeats (the machine is shared and noisy):
 Every env is driven by the same seeded uniform random actions (sampled before the clock
 starts) and reset when an episode ends, so resets are part of the figure. Rates are given
 per wall-clock second and per CPU second of this process (``time.process_time``): on a
-busy machine the CPU figure is what one idle core would give. Single-threaded throughout.
+busy machine the CPU figure is close to what one idle core would give (the wall figure counts
+the time other processes hold the core). Single-threaded throughout.
 """
 from __future__ import annotations
 
@@ -176,18 +177,21 @@ def _time_policy(env, policy, decisions: int, time_cap: float) -> dict:
     for _ in range(3):                               # first calls may compile or build caches
         action, _ = policy.predict(obs)
         obs, _, term, trunc, _ = env.step(action)
-    times = []
+    times, cpu = [], []
     start = time.perf_counter()
     while len(times) < decisions and time.perf_counter() - start < time_cap:
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         action, _ = policy.predict(obs)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         obs, _, term, trunc, _ = env.step(action)
         if term or trunc:
             obs, _ = env.reset(options={"scenario": "step"})
             policy.reset()
     t = np.array(times) * 1e6
-    return {"n": len(t), "median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99))}
+    return {"n": len(t), "median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99)),
+            "cpu_median_us": float(np.median(cpu) * 1e6)}
 
 
 # ----------------------------------------------------------------------------- report
@@ -263,15 +267,17 @@ def main(argv: list[str] | None = None) -> None:
     if not args.no_controllers:
         rows = bench_controllers(200 if args.quick else 2000, 2.0 if args.quick else 8.0)
         print("\n## Reference controllers: decision time per predict() against the sampling period h")
+        print("(median and p99 of the wall-clock time per call; CPU: median CPU time of the call)")
         print(f"{'env':28s} {'act':5s} {'obs':8s} {'controller':14s} {'n':>5s} {'median µs':>10s} "
-              f"{'p99 µs':>9s} {'h µs':>7s} {'h/median':>9s}")
+              f"{'p99 µs':>9s} {'CPU µs':>7s} {'h µs':>7s} {'h/median':>9s}")
         for r in rows:
             head = f"{r['env']:28s} {r['actuation'][:4]:5s} {r['observation']:8s} {r['name']:14s}"
             if "error" in r:
                 print(f"{head} error: {r['error']}")
                 continue
             rtf = r["h_us"] / r["median_us"]
-            print(f"{head} {r['n']:5d} {r['median_us']:10.1f} {r['p99_us']:9.1f} {r['h_us']:7.2f} "
+            print(f"{head} {r['n']:5d} {r['median_us']:10.1f} {r['p99_us']:9.1f} {r['cpu_median_us']:7.1f} "
+                  f"{r['h_us']:7.2f} "
                   f"{rtf:8.2f}{'' if rtf >= 1 else ' <1'}")
     print(f"\n# load average {os.getloadavg()[0]:.1f} at the end; qtoc_envs {qtoc_envs.__file__}")
 
