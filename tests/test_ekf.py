@@ -375,3 +375,39 @@ def test_im_speed_load_step_on_the_ekf():
     _, err, policy = _episode("qtoc/IMSpeed-v0", "sqtoc_ekf", "continuous", "measured", "load_step", 0.05)
     assert np.max(np.abs(err)) < 1.0
     assert abs(policy.estimate["T_l"] - 3.0) < 0.2
+
+
+class _QVoltage(baselines.Policy):
+    """A test-only full-state policy: v⃗ = T(θ)[0, −20 V] from the full observation's cos/sin θ."""
+
+    def act(self, obs):
+        o = self.model.decode(obs)
+        v = -20.0 * np.array([-o["sin_theta"], o["cos_theta"]]) / (2 * self.model.v_dc / 3)
+        return v.astype(np.float32)
+
+
+@pytest.mark.parametrize("env_id, state", [("qtoc/PMSMPosition-v0", "theta"), ("qtoc/TwoMassTorsion-v0", "theta_m")])
+def test_adapter_builds_the_full_observation_from_the_estimate(env_id, state):
+    """MeasuredAdapter on any full-state policy: the full observation it hands over is the env's
+    full observation of x̂ (A.22); on PMSMPosition the absolute angle θ_enc is used (no 2π
+    ambiguity across ±π), and the inner policy sees the same layout as in full mode."""
+    env = gym.make(env_id, actuation="continuous", observation="measured", current_noise=NOISE,
+                   max_episode_steps=10**7)
+    full_env = gym.make(env_id, actuation="continuous")
+    adapter = MeasuredAdapter(env, _QVoltage)
+    assert adapter.inner.model.observation_names == EnvModel.of(full_env).observation_names
+    obs, info = env.reset(seed=5, options={"scenario": "step", "state": {state: -3.0}})
+    adapter.reset()
+    for _ in range(int(0.06 / EnvModel.of(env).h)):
+        full = adapter.full_observation(obs)
+        truth = EnvModel.of(full_env).decode(full)
+        est = adapter.estimate
+        assert abs(est[state] - info["state"][state]) < 5e-3
+        assert full_env.observation_space.contains(full)
+        if "theta" in truth:                               # the position env shows θ itself
+            assert truth["theta"] == pytest.approx(est["theta"], abs=1e-5)
+        action = adapter.inner.act(full)
+        adapter.ekf.predict(committed_voltage(action, "continuous", adapter.model.v_dc))
+        obs, _, terminated, _, info = env.step(action)
+        assert not terminated
+    assert info["state"][state] < -math.pi - 1.0                 # it turned through −π
