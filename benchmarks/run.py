@@ -59,12 +59,15 @@ class _Progress:
             self._bar.close()
 
 
-def _policy_specs(case: Case, requested: list[str] | None) -> list[str]:
+def _policy_specs(case: Case, requested: list[str] | None, seen: set[str]) -> list[str]:
+    """The specs to run on ``case``; adds the registered names that fit it to ``seen``."""
     env = make_env(case)
     try:
+        names = policies.baselines.available(env)
+        seen.update(names)
         if requested:
             return [s for s in requested if policies.applicable(s, env)]
-        return list(policies.baselines.available(env))
+        return list(names)
     finally:
         env.close()
 
@@ -144,13 +147,18 @@ class Store:
 def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, observation: str, trace_dir: str,
              jobs: int, after_each, suite: str) -> None:
     tasks = []
+    fitting: set[str] = set()
     for case in todo_cases:
         old = store.bounds.get(case.key)
         if old is None or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic"):
             tasks.append(("bound", case, mode))
-        for spec in _policy_specs(case, policy_specs):
+        for spec in _policy_specs(case, policy_specs, fitting):
             if not store.finished(f"{case.key}|{spec}"):
                 tasks.append(("row", case, spec, observation, trace_dir))
+    unknown = [s for s in policy_specs or () if policies.kind(s) == "registry" and s not in fitting]
+    if unknown:
+        raise ValueError(f"--policy: {unknown} fit none of the selected envs/actuations; registered names that "
+                         f"do: {sorted(fitting)}")
     # the bounds and the longest episodes first: better use of the workers
     tasks.sort(key=lambda t: (t[0] != "bound", -t[1].duration / (46e-6 if t[1].actuation == "continuous" else 30e-6)))
     n_rows = sum(1 for t in tasks if t[0] == "row")
@@ -254,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
                           n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
                           observation=args.observation, plots=not args.no_plots, command=command.strip(),
                           bounds=args.bounds)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
               file=sys.stderr)

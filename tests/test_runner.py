@@ -214,3 +214,9 @@ def test_one_run_per_output_folder(tmp_path):
         Store(tmp_path, meta)
     first.close()
     Store(tmp_path, meta).close()
+
+
+def test_unknown_policy_name_is_an_error(tmp_path):
+    with pytest.raises(ValueError, match="fit none"):
+        run_suite("thesis", envs=["DoubleIntegrator"], policy_specs=["no_such_controller"], out=tmp_path,
+                  max_time=MAX_TIME, plots=False)
