@@ -113,8 +113,8 @@ class MeasuredAdapter(Policy):
     def reset(self) -> None:
         self.angle.reset()
         self._started = False
-        self._pending = self._tcore._zero_action(1)[0, 0] if self.model.actuation == "finite" \
-            else np.zeros(2, dtype=np.float32)
+        # the action the env holds before the first decision (delay = 1): v_0, or a zero reference
+        self._pending = 0 if self.model.actuation == "finite" else np.zeros(2, dtype=np.float32)
         if hasattr(self, "inner"):
             self.inner.reset()
 
