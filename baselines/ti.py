@@ -27,10 +27,11 @@ inside the ellipsoid eᵀPe ≤ c, with c chosen so that |Ke| ≤ 0.9 û and e_0
 limits over the whole ellipsoid; the ellipsoid is invariant under the unconstrained LQR
 (V = eᵀPe decreases), so once inside, the LQR never saturates and never hands back.
 
-Finite actuation (u ∈ {−û, 0, +û}): the candidate nearest the continuous SQTOC/LQR value u_c
-(ties to 0), i.e. ±û when |u_c| > û/2.  Inside the LQR ellipsoid the choice minimises the
-one-step LQR cost V(f(e, u)) + R u², so the state settles onto the exact lattice
-e_0 = e_1 = 0 (reachable because e_0 starts at 0 in steps of hû/τ_0) and stays with u = 0.
+Finite actuation (u ∈ {−û, 0, +û}): e_0 moves on the lattice j·hû/τ_0 from e_0 = 0, so Γ_12
+uses the last lattice levels inside the limits; the candidate nearest the continuous SQTOC
+value u_c (ties to 0), i.e. ±û when |u_c| > û/2 (no LQR: rounding its small outputs would
+limit-cycle).  Once |e_2| ≤ 1 mrad (2 % of the env's 0.05 rad band floor) the DI FS cost (5.15)
+toward e_1 = 0 drives (e_0, e_1) deadbeat onto the lattice origin, where u = 0 holds the rest.
 """
 from __future__ import annotations
 
@@ -180,6 +181,14 @@ class TIModel:
             return 1, "rest"
         allowed = [k for k, u in enumerate((-um, 0.0, um))
                    if lo - 1e-6 * dl <= e[0] + self.h * u / self.tau0 <= hi + 1e-6 * dl] or [1]
+        if abs(e[2]) <= e2_dead:
+            # position settled: the DI FS cost (5.15) toward e_1 = 0 on the lattice (deadbeat
+            # to e_0 = e_1 = 0, where the rest rule holds u = 0); ties go to u = 0
+            costs = []
+            for k in allowed:
+                n0, n1, _ = self.step(e, (k - 1) * um)
+                costs.append(abs(n1 + math.copysign(self.tau * n0 * n0, n0)) + (0.0 if k == 1 else 1e-12))
+            return allowed[int(np.argmin(costs))], "settle"
         u, stage = self.control(e, lo, hi, lqr=False)
         k = 1 if abs(u) <= 0.5 * um else (2 if u > 0 else 0)
         if k not in allowed:

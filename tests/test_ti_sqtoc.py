@@ -83,4 +83,4 @@ def test_sqtoc_within_3_percent_of_stpm_and_no_chattering(actuation):
     tol = 0.03 if actuation == "continuous" else 0.05
     assert max(abs(r - 1) for r in ratios) <= tol, ratios
     assert np.median(ratios) <= 1.02, ratios
-    assert max(changes) <= 8, changes
+    assert max(changes) <= 6, changes
