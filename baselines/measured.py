@@ -17,6 +17,15 @@ policy decides; the EKF prediction (A.15)–(A.21) runs with the voltage applied
 [n, n+1] — the action just chosen, or with ``delay=1`` the one chosen at n−1 (the
 inner policy does its own delay compensation from x̂[n], as in full mode).
 
+Registered measured-mode variants (each tested in tests/test_ekf.py against its full-state
+run): PMSMTorque ``fs_mpc_current``, ``fs_mpc`` (finite), ``cs_mpc``, ``foc`` (continuous);
+PMSMSpeed ``fs_mpc`` (finite), ``sqtoc``, ``pi_cs_mpc`` (continuous); IMSpeed
+``fs_mpc_ekf``, ``sqtoc_ekf`` (the IM controllers' own measured mode, App. B flux observer,
+keeps their names). Not registered: the TwoMassTorsion controllers — on the EKF's T̂_s
+(encoder-limited to ≈ 0.1–0.3 N m during shaft transients) the T_s step enters its 0.14 N m
+band after ≈ 14–19 ms instead of 5.2 ms, and the load-speed PI excites f_c sporadically
+(0.003–0.16 N m against ≤ 0.01 N m); ``MeasuredAdapter(env, "sqtoc")`` still runs them.
+
 The adapter knows what a drive engineer knows: the model parameters, the inverter
 (:func:`baselines.predict.committed_voltage`), the encoder's line count
 (``qtoc_envs.core.ENCODER_LINES``) and an assumed current-sensor noise level. It never
