@@ -326,7 +326,29 @@ def test_pmsm_speed_load_step_in_measured_mode(name, actuation):
     assert abs(policy.estimate["T_l"] - 5.0) < 0.3
 
 
+def test_pmsm_pi_speed_in_measured_mode():
+    """PI speed over CS-MPC (Fig 4.8) on the EKF: at the end of the 0.4 s step episode
+    |ω − ω*| ≤ 2π·1 rad/s, as in the full-state test. T_e stays below T̂_e + 0.25 N m instead of
+    + 0.01 N m: the deadbeat CS-MPC copies the current noise into the true current (torque
+    noise (3/2)pψ_m·σ_i ≈ 0.05 N m rms, ≈ 3.8σ over the episode's 8,700 samples)."""
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", observation="measured", current_noise=NOISE)
+    policy = baselines.make("pi_cs_mpc", env)
+    assert isinstance(policy, MeasuredAdapter)
+    obs, info = env.reset(seed=11, options={"scenario": "step"})
+    policy.reset()
+    core = env.unwrapped.core
+    t_e = []
+    for _ in range(int(0.4 / core.h)):
+        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        assert not terminated
+        x = np.array([[info["state"][n] for n in core.state_names]])
+        t_e.append(core.task.signals(x, core.params)["T_e"][0])
+    assert abs(info["state"]["omega"] - 2 * math.pi * 150) <= 2 * math.pi * 1.0
+    assert max(t_e) <= core.task.constants["T_max"] + 0.25
+
+
 @pytest.mark.parametrize("name, actuation, delay", [("cs_mpc", "continuous", 0), ("cs_mpc", "continuous", 1),
+                                                   ("foc", "continuous", 0), ("fs_mpc", "finite", 0),
                                                    ("fs_mpc_current", "finite", 0)])
 def test_pmsm_torque_step_in_measured_mode(name, actuation, delay):
     """T_e 0 → 10.24 N m at ω = 2π·30 (held), the EKF starting from ω̂ = 0 (with delay = 1 the
