@@ -41,6 +41,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from .registry import Policy, register
+from .sqtoc import switching_curve_intersection
 from .stpm import chain_response
 
 
@@ -109,13 +110,11 @@ class TIModel:
         """F(e) = e_2 − Γ_12(e_1): the signed position relative to Γ_12."""
         return e[2] - self.gamma12(e[1], lo, hi)
 
-    def di_contract(self, e0: float, e1: float, lo: float, hi: float) -> float:
-        """DI SQTOC toward e_1 = 0 ((5.19)–(5.21)): the u that puts the prediction on Γ_01."""
-        h, t0, t1, um = self.h, self.tau0, self.tau1, self.u_max
-        c = e1 + h / (2 * t1) * e0
-        q = 8 * t0 * t1 * c / (h * h * um)
-        k = h * um / (2 * t0)
-        x0s = k * (1 - math.sqrt(1 + q)) if c >= 0 else k * (-1 + math.sqrt(1 - q))
+    def di_contract(self, e0: float, e1: float, lo: float, hi: float, e1_ref: float = 0.0) -> float:
+        """DI SQTOC toward e_1 = e1_ref ((5.19)–(5.21), :func:`baselines.sqtoc.switching_curve_intersection`):
+        the u that puts the prediction on Γ_01 (the speed controller of §7.3 inside the TI law)."""
+        h, t0, um = self.h, self.tau0, self.u_max
+        x0s = switching_curve_intersection(e0, e1 - e1_ref, t0, self.tau1, h, um)
         step = h * um / t0
         x0s = min(max(x0s, e0 - step, lo), e0 + step, hi)
         return (t0 / h) * (x0s - e0)
@@ -157,7 +156,10 @@ class TIModel:
             return cands[0], "expand"
         g = [self.side(xr0, lo, hi)]
         if np.sign(g[0]) == np.sign(F):
-            return cands[0], "expand"
+            # expansion: x_1 reference sgn(u_e)·x̂_1 — the DI law caps u where x_1 nears its limit
+            s = 1.0 if ue > 0 else -1.0
+            cap = self.di_contract(e[0], e[1], lo, hi, s * self.x1_max)
+            return (min(cands[0], cap) if s > 0 else max(cands[0], cap)), "expand"
         for k in (1, 2):
             xr, _ = self.rollback(self.step(e, cands[k]), lo, hi)
             g.append(self.side(xr, lo, hi))

@@ -8,7 +8,7 @@ import baselines
 import qtoc_envs  # noqa: F401
 from baselines import stpm
 from baselines.ti import TIModel
-from qtoc_envs.physics.params import abstract_preset
+from qtoc_envs.physics.params import TIParams, abstract_preset
 
 SEEDS = range(20)
 
@@ -84,3 +84,21 @@ def test_sqtoc_within_3_percent_of_stpm_and_no_chattering(actuation):
     assert max(abs(r - 1) for r in ratios) <= tol, ratios
     assert np.median(ratios) <= 1.02, ratios
     assert max(changes) <= 6, changes
+
+
+def test_speed_limit_digest_case():
+    """τ = 1, |x_0| ≤ 1, |x_1| ≤ 2, x(0) = (0, 0, −20): the SQTOC keeps |x_1| ≤ 2 and settles
+    close to the STPM's T = 13.0 (the plant here is the exact chain response)."""
+    h = 0.005
+    m = TIModel(1.0, 1.0, 1.0, 1.0, 1.0, 2.0, h)
+    e = np.array([0.0, 0.0, -20.0])
+    err = []
+    for _ in range(int(16 / h)):
+        u, _ = m.control(e, -1.0, 1.0)
+        e = stpm.chain_response(e, u, h, 0.0, m)
+        assert abs(e[1]) <= 2.0 * (1 + 1e-4) and abs(e[0]) <= 1.0 + 1e-9
+        err.append(e[2])
+    t = h * np.arange(1, len(err) + 1)
+    assert stpm.settle_time(t, np.array(err), 0.4) == pytest.approx(
+        stpm.solve(TIParams(1, 1, 1, 1, 1, 2), (0, 0, -20), 0.0).band_time(2, 0.0, 0.4), rel=0.02)
+
