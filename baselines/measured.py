@@ -141,10 +141,12 @@ class MeasuredAdapter(Policy):
         ix = self._ix
         i_a, i_b = o[ix["i_alpha"]], o[ix["i_beta"]]
         theta = self.angle(o[ix["cos_theta"]], o[ix["sin_theta"]], o[ix["theta"]] if self._absolute else None)
-        if not self._started:
+        p = self.ekf.correct(theta, (i_a, i_b)) if self._started else None
+        if p is None or not (np.all(np.isfinite(p)) and np.all(np.isfinite(self.ekf.P))):
+            # first sample, or a diverged filter: restart from the prior (never hand on a NaN)
             self.ekf.reset(self._prior(theta, i_a, i_b))
             self._started = True
-        p = self.ekf.correct(theta, (i_a, i_b))
+            p = self.ekf.correct(theta, (i_a, i_b))
         x = self._x
         x[0] = i_a
         x[1] = i_b

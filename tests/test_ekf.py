@@ -433,3 +433,14 @@ def test_adapter_builds_the_full_observation_from_the_estimate(env_id, state):
         obs, _, terminated, _, info = env.step(action)
         assert not terminated
     assert info["state"][state] < -math.pi - 1.0                 # it turned through −π
+
+
+def test_a_diverged_filter_restarts_instead_of_passing_nan():
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", observation="measured")
+    policy = baselines.make("sqtoc", env)
+    obs, _ = env.reset(seed=0, options={"scenario": "step"})
+    policy.reset()
+    obs, *_ = env.step(policy.predict(obs)[0])
+    policy.ekf.q[:] = np.nan                                  # as if the filter had blown up
+    full = policy.full_observation(obs)
+    assert np.all(np.isfinite(full)) and np.all(np.isfinite(policy.ekf.P))
