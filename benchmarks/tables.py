@@ -15,7 +15,7 @@ from .bounds import ratio
 from .episode import UNITS
 
 SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
-                   "t_min [ms]", "ratio median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
+                   "t_min [ms]", "ratio median", "ratio band median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
                    "violations", "worst excess [%]", "decision median / p99 [µs]", "RTF")
 
 
@@ -122,6 +122,9 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
         with np.errstate(invalid="ignore"):
             rt = np.where(np.isnan(tt) & ~np.isnan(_num(rs, "t_min")), np.inf, _num(rs, "ratio"))
         rt_valid = rt[~np.isnan(rt)]
+        with np.errstate(invalid="ignore"):
+            rb = np.where(np.isnan(tt) & (_num(rs, "t_min_band") > 0), np.inf, _num(rs, "ratio_band"))
+        rb_valid = rb[~np.isnan(rb)]
         ripple = _num(rs, f"{primary}.ripple")
         viol = _num(rs, "violations")
         dec_med = _nanmedian(_num(rs, "decision_us_median"))
@@ -133,6 +136,7 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
             _fmt(float(np.max(np.where(np.isnan(tt), np.inf, tt))) * 1e3, ".4g"),
             _fmt(_nanmedian(_num(rs, "t_min")) * 1e3, ".4g"),
             _fmt(_median_inf(rt_valid) if rt_valid.size else math.nan, ".3f"),
+            _fmt(_median_inf(rb_valid) if rb_valid.size else math.nan, ".3f"),
             _fmt(_nanmax(_num(rs, "overshoot_pct")), ".2f"),
             (_fmt(_nanmedian(ripple), ".3g") + (f" {unit}" if unit and not np.all(np.isnan(ripple)) else "")),
             _fmt(_nanmedian(_num(rs, "f_sw")) / 1e3, ".3g"),
