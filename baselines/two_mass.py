@@ -31,7 +31,12 @@ levels x_0 + j hû/τ_0 that finite steps reach inside ±x̂_0 (otherwise Γ ass
 level the actuation cannot hold), and the candidate nearest the continuous value (ties to 0).
 Inside the LQR ellipsoid the continuous LQR value is sigma-delta modulated onto {−û, 0, +û}:
 x_0^ss is in general not on the lattice, so the settled state dithers between the two lattice
-levels around it (a switching rate, not a rest); the tests measure it.
+levels around it (a switching rate, not a rest).
+
+Status (measured, not asserted in the tests): continuous actuation is within 3 % of the STPM
+band time on every seeded reset tried (25/25); finite actuation is NOT — rounding near Γ_23
+leaves the state slightly past Γ, where the sign logic starts a new expansion (median ratio
+≈ 1.7, 5/25 within 3 %).  A finite-set design for the oscillator remains open.
 """
 from __future__ import annotations
 
