@@ -118,7 +118,8 @@ def _encoder() -> tuple[Obs, ...]:
 
 
 def _u(rng, lo, hi):
-    return float(rng.uniform(lo, hi))
+    """U(lo, hi): the same number as ``rng.uniform(lo, hi)`` (lo + (hi − lo)·u), 3× cheaper."""
+    return float(lo + (hi - lo) * rng.random())
 
 
 # ----------------------------------------------------------------------------- drive tasks
