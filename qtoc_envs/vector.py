@@ -204,14 +204,14 @@ class DriveVectorEnv(VectorEnv):
 
         def group(names, matrix) -> dict:
             d = {}
-            for j, name in enumerate(names):
-                d[name], d["_" + name] = matrix[:, j].copy(), valid.copy()
+            for j, name in enumerate(names):      # columns of one copy; one shared mask
+                d[name], d["_" + name] = matrix[:, j], valid
             return d
 
-        return {"state": group(core.state_names, b.x), "_state": valid.copy(),
-                "reference": group(core.ref_names, b.ref), "_reference": valid.copy(),
-                "load": {core.load_name: load, "_" + core.load_name: valid.copy()}, "_load": valid.copy(),
-                "time": b.t.copy(), "_time": valid.copy(), "in_band": in_band, "_in_band": valid.copy()}
+        return {"state": group(core.state_names, b.x.T.copy().T), "_state": valid,
+                "reference": group(core.ref_names, b.ref.T.copy().T), "_reference": valid,
+                "load": {core.load_name: load, "_" + core.load_name: valid}, "_load": valid,
+                "time": b.t.copy(), "_time": valid, "in_band": in_band, "_in_band": valid}
 
     def _step_info(self, infos: dict, out: np.ndarray, stepped: np.ndarray) -> None:
         """Add the per-step keys (inputs, applied action, trips) for the ``stepped`` sub-envs."""
@@ -232,8 +232,9 @@ class DriveVectorEnv(VectorEnv):
         infos["tripped"] = self._trip_names[out[:, kernels.TRIPPED].astype(np.int64) + 1]
         infos["numerical_blowup"] = out[:, kernels.BLOWUP] > 0
         keys += ["tripped", "numerical_blowup"]
+        mask = stepped.copy()
         for key in keys:
-            infos["_" + key] = stepped.copy()
+            infos["_" + key] = mask
 
     @staticmethod
     def _select(infos: dict, rows: np.ndarray) -> dict:
