@@ -42,7 +42,6 @@ from scipy.linalg import solve_discrete_are
 
 from .registry import Policy, register
 from .sqtoc import switching_curve_intersection
-from .stpm import chain_response
 
 
 class TIModel:
@@ -75,9 +74,18 @@ class TIModel:
         return -self.kappa * e1 * math.sqrt(abs(e1))
 
     # ------------------------------------------------------------------ predictions
-    def step(self, e: np.ndarray, u: float) -> np.ndarray:
+    def response(self, e, u: float, t: float) -> tuple[float, float, float]:
+        """S(t, e, u) of (9.14) corrected (erratum 23) for one scalar t: the same polynomial as
+        :func:`baselines.stpm.chain_response`, on plain floats (the decision's hot path)."""
+        t0, t1, t2 = self.tau0, self.tau1, self.tau2
+        e0, e1, e2 = float(e[0]), float(e[1]), float(e[2])
+        return (e0 + u * t / t0,
+                e1 + e0 * t / t1 + u * t * t / (2 * t0 * t1),
+                e2 + e1 * t / t2 + e0 * t * t / (2 * t1 * t2) + u * t ** 3 / (6 * t0 * t1 * t2))
+
+    def step(self, e, u: float) -> tuple[float, float, float]:
         """(9.18): one exact ZOH step in error coordinates."""
-        return chain_response(e, u, self.h, 0.0, self)
+        return self.response(e, u, self.h)
 
     def clip_u(self, e0: float, u: float, lo: float, hi: float) -> float:
         """Largest |u| in the direction of u keeping e_0[n+1] within [lo, hi] (and |u| ≤ û)."""
@@ -89,7 +97,7 @@ class TIModel:
             u = (lo - e0) * self.tau0 / self.h
         return min(max(u, -self.u_max), self.u_max)
 
-    def rollback(self, e: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, float]:
+    def rollback(self, e, lo: float, hi: float) -> tuple[tuple[float, float, float], float]:
         """x_r and u_r from x_e = e: (9.19), (9.21)–(9.23) with the corrected (9.22)."""
         e0, e1 = e[0], e[1]
         um, tau = self.u_max, self.tau
@@ -99,12 +107,12 @@ class TIModel:
             arg = e1 + math.copysign(tau * e0 * e0, e0)
             ur = -math.copysign(um, arg) if arg != 0 else -math.copysign(um, e0) if e0 != 0 else 0.0
         if ur == 0.0:
-            return e.copy(), 0.0
+            return (float(e[0]), float(e[1]), float(e[2])), 0.0
         s = 1.0 if ur > 0 else -1.0
         x1t = e1 - s * tau * e0 * e0                                   # (9.23)
         x0t = min(max(s * math.sqrt(abs(x1t) / (2 * tau)), lo), hi)      # (9.22) corrected
         tr = max(s * (self.tau0 / um) * (x0t - e0), 0.0)                 # (9.21)
-        return chain_response(e, ur, tr, 0.0, self), ur
+        return self.response(e, ur, tr), ur
 
     def side(self, e: np.ndarray, lo: float, hi: float) -> float:
         """F(e) = e_2 − Γ_12(e_1): the signed position relative to Γ_12."""
@@ -130,6 +138,8 @@ class TIModel:
         R = np.array([[1 / self.u_max ** 2]])
         P = solve_discrete_are(A, B, Q, R)
         self.K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)[0]
+        self._k = tuple(float(v) for v in self.K)
+        self._p = tuple(float(v) for v in P.reshape(-1))
         self.P, self.A, self.B, self.R = P, A, B[:, 0], R[0, 0]
         Pi = np.linalg.inv(P)
         self._c_u = (0.9 * self.u_max) ** 2 / float(self.K @ Pi @ self.K)
@@ -138,13 +148,17 @@ class TIModel:
     def lqr_region(self, e: np.ndarray, lo: float, hi: float) -> bool:
         """eᵀPe ≤ c: |Ke| ≤ 0.9û and e_0 within [lo, hi] on the whole (invariant) ellipsoid."""
         c = min(self._c_u, min(hi, -lo) ** 2 * 0.81 / self._pi00)
-        return float(e @ self.P @ e) <= c
+        p, a, b, d = self._p, e[0], e[1], e[2]
+        v = (p[0] * a * a + p[4] * b * b + p[8] * d * d
+             + 2 * (p[1] * a * b + p[2] * a * d + p[5] * b * d))
+        return v <= c
 
     # ------------------------------------------------------------------ the decision
     def control(self, e: np.ndarray, lo: float, hi: float, lqr: bool = True) -> tuple[float, str]:
         """Continuous SQTOC actuation u ∈ [−û, û] and the stage that chose it."""
         if lqr and self.lqr_region(e, lo, hi):
-            return self.clip_u(e[0], -float(self.K @ e), lo, hi), "lqr"
+            k0, k1, k2 = self._k
+            return self.clip_u(e[0], -(k0 * e[0] + k1 * e[1] + k2 * e[2]), lo, hi), "lqr"
         F = self.side(e, lo, hi)
         if F == 0.0:
             return self.di_contract(e[0], e[1], lo, hi), "contract"
@@ -155,7 +169,7 @@ class TIModel:
         if ur == ue or ur == 0.0:                 # step 6: x_1 grows the x_2 error
             return cands[0], "expand"
         g = [self.side(xr0, lo, hi)]
-        if np.sign(g[0]) == np.sign(F):
+        if (g[0] > 0) == (F > 0) and g[0] != 0.0:
             # expansion: x_1 reference sgn(u_e)·x̂_1 — the DI law caps u where x_1 nears its limit
             s = 1.0 if ue > 0 else -1.0
             cap = self.di_contract(e[0], e[1], lo, hi, s * self.x1_max)
@@ -163,7 +177,7 @@ class TIModel:
         for k in (1, 2):
             xr, _ = self.rollback(self.step(e, cands[k]), lo, hi)
             g.append(self.side(xr, lo, hi))
-            if np.sign(g[k]) == np.sign(F) or g[k] == 0.0:
+            if (g[k] > 0) == (F > 0) or g[k] == 0.0:
                 lam = g[k] / (g[k] - g[k - 1])     # linear combination that lands on Γ_12
                 return cands[k] + lam * (cands[k - 1] - cands[k]), "switch"
         return self.di_contract(e[0], e[1], lo, hi), "contract"
