@@ -334,9 +334,9 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, no
             if fi >= 0:
                 d_after = d_after + friction * np.sign(xr[fi])
             out[r, LOAD_AFTER] = d_after
-            for j in range(n_sig):
-                so[j] = sg[j]
-            if ci[_MEAS]:
+            if ci[_MEAS]:                               # encoder angle, noisy currents
+                for j in range(n_sig):
+                    so[j] = sg[j]
                 step = cf[_ENC]
                 q = np.floor(sg[ci[_TH]] / step) * step
                 so[ci[_COS]] = np.cos(q)
@@ -348,7 +348,7 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, no
             for i in range(k_obs):
                 src = ci[o_src + i]
                 if src >= 0:
-                    v = so[src]
+                    v = so[src] if ci[_MEAS] else sg[src]
                 elif src == -1:
                     v = d_after
                 else:
