@@ -26,6 +26,30 @@ Composition (Fig 10.1, DIGEST §10.5 decision notes):
   (hû/τ_0 ≈ 0.92 N m) is about 0.9 A, so at T̂_e = 10.24 N m (10 A on MTPA) a strict î would
   forbid every step up and T_e would sag far below T_e* (T_s drifted out of its band); with
   the margin the current stays within 5 % of î.
+  While the LQR acts, the FS torque quantisation is fed back (first-order sigma-delta): the
+  FS-MPC tracks ``T_e* + c`` and the carry ``c ← clip(T_e*+c − T_e⁺(chosen), ±hû/τ_0)``
+  (T_e⁺ the Euler prediction of the chosen vector) makes the applied torque average to
+  T_e*. Without it, at low torque and speed the zero vector holds T_e still and the FS
+  loop has a dead zone of half an increment (≈ ±0.46 N m); the LQR then drifts and the
+  state leaves the LQR region into full-torque limit cycles (the env's random seed 4,
+  T_s* = 0.16 N m: never settled in 40 ms without it, 0.58 ms with it). Outside the LQR
+  region the carry is 0 (the feedback there upsets the bang-bang stages).
+
+LQR hand-over hysteresis (both actuations; the thesis's remark after Fig 10.8 asks for a way
+to keep the LQR from chattering across its region's frontier): once the SQTOC has handed
+over to its LQR (:meth:`TwoMassModel.control`, region zᵀPz ≤ c), the LQR keeps acting while
+zᵀPz ≤ ``LQR_EXIT``·c = 4c (twice the radius); only beyond that does the SQTOC decide again.
+With FS actuation the torque ripple otherwise kicks z across the frontier (55 LQR exits
+after settling on the 7 N m step, T_s peak-to-peak 0.01 N m; with the hysteresis: 0 exits,
+0.001 N m, over the step and 20 random cases). With continuous actuation nothing changes
+on those cases (the LQR is never left).
+
+LQR region: the drive uses an ellipsoid twice the abstract SQTOC's (``lqr_scale`` 8 instead
+of 4, u still clipped to ±û and x_0 to its limits). The drive's mismatch with (10.11)
+(resistive drop, back-emf, Euler prediction) lets the SQTOC's terminal arc end a little off
+x^ss; with the abstract scale it sometimes just misses the ellipsoid and runs a second
+full-torque cycle (random seed 9, T_s* = −2.98 N m: 7.05 ms against 3.41 ms with 8, the
+STPM trajectory's band time being 3.43 ms). 16 would catch more but slows small steps.
 
 The T_e* of the SQTOC neglects the back-emf (10.5) (and the resistive drop): the inner loop
 cannot always realise the slope û/τ_0 the outer loop assumes (|v⃗| ≤ û must also cover
@@ -78,6 +102,11 @@ from .two_mass import TwoMassModel
 TWO_MASS_TORSION = ("qtoc/TwoMassTorsion-v0",)
 #: FS-MPC skips candidates predicted beyond this multiple of î (module docstring).
 FS_CURRENT_MARGIN = 1.05
+#: LQR hand-over hysteresis: the LQR, once acting, keeps the state until zᵀPz exceeds this
+#: multiple of the entry level of :meth:`TwoMassModel.lqr_region` (module docstring).
+LQR_EXIT = 4.0
+#: The drive's LQR ellipsoid scale (TwoMassModel.lqr_scale; the abstract SQTOC uses 4).
+LQR_SCALE = 8.0
 #: Outer PI natural frequency of Fig 10.8 [rad/s] (8.67 Hz, "6 times slower" than f_c).
 OMEGA_N_LOAD_SPEED = 2 * math.pi * 8.67
 #: ω_l reference of the Fig 10.8 start-up [rad/s el.] (1000 rpm mechanical at p = 3).
@@ -90,10 +119,17 @@ class TwoMassDrivePolicy(PMSMPolicy):
     Args:
         env: a ``qtoc/TwoMassTorsion-v0`` env. advance_angle: rotate the current
             predictions to dq at θ + ω_mh (default) or θ (see :mod:`baselines.pmsm`).
+        sigma_delta: finite actuation: error feedback of the FS torque quantisation while
+            the LQR acts (module docstring); False gives the plain FS-MPC torque loop.
+        lqr_scale: the SQTOC's LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û
+            (:class:`TwoMassModel`; 8 here, module docstring).
     """
 
-    def __init__(self, env, advance_angle: bool = True) -> None:
+    def __init__(self, env, advance_angle: bool = True, sigma_delta: bool = True,
+                 lqr_scale: float = LQR_SCALE) -> None:
         super().__init__(env, advance_angle)
+        if not (isinstance(lqr_scale, (int, float)) and math.isfinite(lqr_scale) and lqr_scale > 0):
+            raise ValueError(f"lqr_scale: expected a positive finite number, got {lqr_scale!r}")
         md = self.model
         if not isinstance(md.params, TwoMassParams):
             raise ValueError(f"env: expected a two-mass drive (TwoMassParams), got {type(md.params).__name__}")
@@ -101,11 +137,16 @@ class TwoMassDrivePolicy(PMSMPolicy):
         self.m = self.tms.motor                           # the PMSM electrics for the inner loop
         self.abstract = AbstractTwoMassParams.from_two_mass(self.tms, self.T_max, md.actuation)
         self.sqtoc = TwoMassModel(self.abstract, self.abstract.u_max, self.h)
+        self.sqtoc.lqr_scale = float(lqr_scale)
         self.lam2 = (1.5 * self.m.p * self.m.psi_m) ** 2  # FS-MPC MTPA weight λ² (4.6)
         self.last_stage = ""
         self.last_T_ref = 0.0
         self.last_u = 0.0
         self.i_fs_max = FS_CURRENT_MARGIN * self.i_max
+        self.fs_sigma_delta = bool(sigma_delta)
+        self.lqr_exit = LQR_EXIT
+        self.fs_step = self.h * self.abstract.u_max / self.abstract.tau0
+        self.fs_carry = 0.0
 
     # ------------------------------------------------------------------ state
     def drive_state(self, o: list[float]) -> tuple[float, float, float, float, float, float]:
@@ -140,7 +181,11 @@ class TwoMassDrivePolicy(PMSMPolicy):
     def torque_reference(self, x: np.ndarray, T_s_ref: float, T_l: float) -> float:
         """The SQTOC's T_e* = x_0 + h u/τ_0 (its x_0 prediction), clipped to ±T̂_e."""
         g = self.sqtoc.targets(T_s_ref, T_l)
-        u, self.last_stage = self.sqtoc.control(x, g)
+        z = self.sqtoc.z(x, g)
+        if self.last_stage == "lqr" and self.sqtoc.lqr_region(z / math.sqrt(self.lqr_exit), g):
+            u = self.sqtoc.clip_u(x[0], -float(self.sqtoc.K @ z))        # LQR hysteresis
+        else:
+            u, self.last_stage = self.sqtoc.control(x, g)
         self.last_u = u
         T_ref = x[0] + self.h * u / self.abstract.tau0
         return min(max(T_ref, -self.T_max), self.T_max)
@@ -150,9 +195,18 @@ class TwoMassDrivePolicy(PMSMPolicy):
         elec = state[:4]
         if self.model.actuation == "continuous":
             return self.cs_mpc_action(elec, T_ref)
+        lqr = self.last_stage == "lqr" and self.fs_sigma_delta
+        T_cmd = T_ref + (self.fs_carry if lqr else 0.0)
         pred = self.predictions(*elec)
-        e = self.torque_errors(pred, T_ref)
-        return argmin_feasible(e[:, 0] ** 2 + self.lam2 * e[:, 1] ** 2, current_within(pred, self.i_fs_max))
+        e = self.torque_errors(pred, T_cmd)
+        k = argmin_feasible(e[:, 0] ** 2 + self.lam2 * e[:, 1] ** 2, current_within(pred, self.i_fs_max))
+        self.fs_carry = min(max(-e[k, 0], -self.fs_step), self.fs_step) if lqr else 0.0
+        return k
+
+    def reset(self) -> None:
+        super().reset()
+        self.last_stage = ""
+        self.fs_carry = 0.0
 
     def control_shaft(self, o: list[float], T_s_ref: float):
         """One decision for the shaft-torque reference ``T_s_ref`` [N m] → env action."""
@@ -178,7 +232,8 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
     """Load-speed control (Fig 10.8): PI on ω_l → T_s* → two-mass SQTOC → inner torque loop.
 
     Args:
-        env: a ``qtoc/TwoMassTorsion-v0`` env. advance_angle: see :class:`TwoMassDrivePolicy`.
+        env: a ``qtoc/TwoMassTorsion-v0`` env. advance_angle, sigma_delta, lqr_scale: see
+            :class:`TwoMassDrivePolicy`.
         omega_l_ref: the load-speed reference [rad/s el.] (default 2π·50 = 1000 rpm).
         omega_n: PI closed-loop natural frequency [rad/s] (2π·8.67). zeta: damping (1/√2).
         pi_margin: share of T̂_e the accelerating steady state may use (0.95), see the
@@ -187,10 +242,11 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
 
     name = "pi_sqtoc"
 
-    def __init__(self, env, advance_angle: bool = True, omega_l_ref: float = OMEGA_L_REF,
+    def __init__(self, env, advance_angle: bool = True, sigma_delta: bool = True,
+                 lqr_scale: float = LQR_SCALE, omega_l_ref: float = OMEGA_L_REF,
                  omega_n: float = OMEGA_N_LOAD_SPEED, zeta: float = 1 / math.sqrt(2),
                  pi_margin: float = 0.95) -> None:
-        super().__init__(env, advance_angle)
+        super().__init__(env, advance_angle, sigma_delta, lqr_scale)
         if not (isinstance(pi_margin, (int, float)) and 0 < pi_margin <= 1):
             raise ValueError(f"pi_margin: expected a share of T̂_e in (0, 1], got {pi_margin!r}")
         self.set_reference(omega_l_ref)

@@ -10,19 +10,23 @@ Figures and tolerances (and why):
   test asks t_target ≤ 1.1 t_min and |t_target / t_band(STPM) − 1| ≤ 0.1.
   Measured: continuous 5.21 ms (0.883 t_min, 1.006 t_band), finite 5.13 ms (0.878, 0.996).
 * Overshoot of T_s: measured 0.11 % (continuous) and 0.15 % (finite); asserted < 1 %. (Fig 10.5
-  shows a larger one; the simulated drive has less back-emf error than the test bench.)
+  shows a larger one, which the thesis puts down to the neglected back-emf; here ω_m is only
+  ≈ 11 rad/s el. when T_s enters its band.)
 * Current limit: continuous (CS-MPC, MTPA, T̂_e = 10.24 N m ⇔ 10 A) within 0.5 %; finite:
   FS-MPC skips candidates predicted beyond 1.05 î, so within 5 % (measured 10.48 A).
-* Chattering: sign changes of the SQTOC's u after T_s has entered its band for good.
-  Continuous: |u| > 5 % û counted, ≤ 12 (measured 9, all in the terminal cycle before the LQR
-  takes over at ≈ 9.5 ms) and none after 12 ms. Finite: the FS torque ripple (±0.46 N m)
-  moves the measured T_e around T_e*, so small u flip with it; reversals with |u| > 0.5 û
-  are counted, ≤ 10 (measured 6). T_s peak-to-peak over the last 5 ms ≤ 0.01 N m.
+* Chattering, after T_s has entered its band for good: sign changes of the SQTOC's u until
+  its LQR takes over (|u| > 5 % û counted for continuous, > 50 % û for finite, where the FS
+  torque ripple moves the measured T_e around T_e*), ≤ 12 (measured 9 and 6, in the
+  terminal cycle before the LQR takes over ≈ 4.3 / 4.6 ms after settling); after that no
+  return to the bang-bang stages (measured: none), and for continuous no sign change of
+  the LQR's u. T_s peak-to-peak over the last 5 ms ≤ 0.005 N m (measured ≤ 0.0005 N m).
+* Random cases (the env's seeds 4, 9 continuous; 4, 6 finite): time-to-target within 5 % of
+  the STPM trajectory's band time (measured within 3 %).
 * Load-speed PI (Fig 10.8): ω_l 0 → 2π·50 rad/s el., load 0 → 5 N m at 0.2 s, 0.35 s. The
   ω_l overshoot ≤ 5 % (measured 2.0 %); ω_l back within 1 % of its reference at the end;
   the T_s amplitude in 0.8–1.2 f_c (Hann-windowed FFT over 50 ms) in the last 50 ms ≤ 0.01 N m
-  and ≤ 0.1 × the one during the start-up's end (0.10–0.15 s): measured 0.0007 vs 0.146 N m
-  (continuous), 0.0021 vs 0.128 N m (finite).
+  and ≤ 0.1 × the one during the start-up's end (0.10–0.15 s): measured 0.0007 vs 0.147 N m
+  (continuous), 0.0007 vs 0.137 N m (finite).
 """
 import math
 
@@ -42,15 +46,17 @@ T_S_REF, I_MAX, F_C = 7.0, 10.0, 52.642
 
 
 def run(env, policy, n: int, seed: int = 0, options=None):
-    """Signals after each step (and at t = 0), and the policy's per-step decisions."""
+    """Signals after each step (and at t = 0), the policy's per-step decisions and the references."""
     obs, info = env.reset(seed=seed, options=options if options is not None else {"scenario": "step"})
     policy.reset()
+    reference = dict(info["reference"])
     names = env.unwrapped.state_names
     xs = [[info["state"][k] for k in names]]
-    rec = {"u": [], "T_ref": [], "T_s_ref": []}
+    rec = {"u": [], "T_ref": [], "T_s_ref": [], "stage": []}
     for _ in range(n):
         obs, _, term, trunc, info = env.step(policy.act(obs))
         xs.append([info["state"][k] for k in names])
+        rec["stage"].append(policy.last_stage)
         rec["u"].append(policy.last_u)
         rec["T_ref"].append(policy.last_T_ref)
         rec["T_s_ref"].append(getattr(policy, "last_T_s_ref", math.nan))
@@ -59,7 +65,9 @@ def run(env, policy, n: int, seed: int = 0, options=None):
             break
     core = env.unwrapped.core
     sig = core.task.signals(np.array(xs), core.params)
-    return sig, {k: np.array(v) for k, v in rec.items()}
+    out = {k: np.array(v) for k, v in rec.items()}
+    out["reference"] = reference
+    return sig, out
 
 
 def stpm_band_time(abstract: AbstractTwoMassParams, band: float) -> tuple[float, float]:
@@ -117,18 +125,20 @@ def test_shaft_torque_step(actuation):
     assert overshoot < 1.0
     tol = 0.005 if actuation == "continuous" else 0.05
     assert sig["i_mag"].max() <= I_MAX * (1 + tol)
-    # chattering: sign changes of the SQTOC's u after T_s entered its band for good
+    # chattering after T_s entered its band for good: sign changes of the SQTOC's u until
+    # the LQR takes over, and no return from the LQR to the bang-bang stages afterwards
     u = rec["u"][k:] / pol.abstract.u_max
-    if actuation == "continuous":
-        big = u[np.abs(u) > 0.05]
-        assert np.count_nonzero(np.diff(np.sign(big))) <= 12
-        late = rec["u"][int(0.012 / h):] / pol.abstract.u_max
-        late = late[np.abs(late) > 0.05]
+    stage = rec["stage"][k:]
+    lqr = np.flatnonzero(stage == "lqr")
+    assert lqr.size, "the LQR never took over"
+    first = lqr[0]
+    big = u[:first][np.abs(u[:first]) > (0.05 if actuation == "continuous" else 0.5)]
+    assert np.count_nonzero(np.diff(np.sign(big))) <= 12
+    assert np.all(stage[first:] == "lqr")
+    if actuation == "continuous":          # and the LQR's own u does not flip either
+        late = u[first:][np.abs(u[first:]) > 0.05]
         assert np.count_nonzero(np.diff(np.sign(late))) == 0
-    else:
-        big = u[np.abs(u) > 0.5]
-        assert np.count_nonzero(np.diff(np.sign(big))) <= 10
-    assert np.ptp(T_s[-int(0.005 / h):]) <= 0.01
+    assert np.ptp(T_s[-int(0.005 / h):]) <= 0.005
     # T_e* stays inside ±T̂_e; T_e settles at the steady state (10.14) σT_s* (no load), and so
     # does T_e* (finite: within the FS ripple's bias, 0.15 N m)
     assert np.abs(rec["T_ref"]).max() <= pol.T_max + 1e-12
@@ -136,6 +146,25 @@ def test_shaft_torque_step(actuation):
     assert np.mean(sig["T_e"][-last:]) == pytest.approx(pol.abstract.sigma * T_S_REF, abs=0.05)
     assert np.mean(rec["T_ref"][-last:]) == pytest.approx(pol.abstract.sigma * T_S_REF,
                                                           abs=0.05 if actuation == "continuous" else 0.15)
+
+
+@pytest.mark.parametrize("actuation, seed", [("continuous", 4), ("continuous", 9), ("finite", 4), ("finite", 6)])
+def test_random_steps(actuation, seed):
+    """The env's random cases the drive-specific measures address (module docstring of
+    baselines/torsion.py): a 0.16 N m step (seed 4: FS dead zone → sigma-delta), −2.98 N m
+    (seed 9: LQR ellipsoid scale) and −2.19 N m (finite seed 6: LQR hysteresis): the band
+    time of the STPM trajectory within 5 %."""
+    env = gym.make(ENV, actuation=actuation, max_episode_steps=10**5)
+    pol = baselines.make("sqtoc", env)
+    h = env.unwrapped.core.h
+    sig, rec = run(env, pol, int(round(0.015 / h)), seed=seed, options={})
+    ref = rec["reference"]["T_s"]
+    band = float(env.unwrapped._batch.band[0, 0])
+    k = settling_index(np.abs(sig["T_s"] - ref) <= band)
+    res = stpm.solve(pol.abstract, [0.0, 0.0, 0.0, 0.0], ref)
+    t_band = res.t[settling_index(np.abs(res.x[:, 3] - ref) <= band)]
+    assert k is not None and abs(k * h / t_band - 1) <= 0.05, (k * h if k else None, t_band)
+    assert np.all(rec["stage"][np.flatnonzero(rec["stage"] == "lqr")[0]:] == "lqr")
 
 
 def test_delay_compensation_step():
@@ -200,6 +229,8 @@ def test_bad_arguments():
         baselines.make("pi_sqtoc", env, omega_l_ref=math.nan)
     with pytest.raises(ValueError, match="pi_margin"):
         baselines.make("pi_sqtoc", env, pi_margin=1.5)
+    with pytest.raises(ValueError, match="lqr_scale"):
+        baselines.make("sqtoc", env, lqr_scale=0.0)
     with pytest.raises(TypeError, match="omega_l_ref"):
         baselines.make("sqtoc", env, omega_l_ref=1.0)
     pmsm = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
