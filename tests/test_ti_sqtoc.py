@@ -43,40 +43,48 @@ def test_rollback_crossing_9_22():
         assert xr[1] == pytest.approx(-np.sign(xr[0]) * m.tau * xr[0] ** 2, abs=1e-6 * max(1, abs(xr[1])))
 
 
-@pytest.mark.parametrize("actuation", ["continuous", "finite"])
-def test_sqtoc_within_3_percent_of_stpm_and_no_chattering(actuation):
-    env = gym.make("qtoc/TripleIntegrator-v0", actuation=actuation)
+def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int):
+    """Closed loop of the registered "sqtoc" over seeded random resets of an abstract env.
+
+    Returns (ratios, changes): the time-to-target (the env's band) over the STPM optimum's
+    band time per reset that starts outside its band, and the sign changes of the actuation
+    after band entry (dead zone 1 % of û).
+    """
+    env = gym.make(env_id, actuation=actuation)
     core = env.unwrapped.core
     policy = baselines.make("sqtoc", env)
-    um = core.u_max
+    um, name = core.u_max, f"x{index}"
     ratios, changes = [], []
-    for seed in SEEDS:
+    for seed in seeds:
         obs, _ = env.reset(seed=seed)
         band = float(env.unwrapped._batch.band[0, 0])        # the env's band (read in tests only)
         o = core.decode_observation(obs)
-        x0 = (o["x0"], o["x1"], o["x2"])
-        res = stpm.solve(core.params, x0, o["x2_ref"], o["d"])
-        t_star = res.band_time(2, o["x2_ref"], band)
-        if t_star == 0:
-            continue
+        if abs(o[name] - o[name + "_ref"]) <= band:
+            continue                                        # starts inside its band
+        res = stpm.solve(core.params, [o[f"x{i}"] for i in range(index + 1)], o[name + "_ref"], o["d"])
+        t_star = res.band_time(index, o[name + "_ref"], band)
         policy.reset()
-        n = int(1.3 * res.time / core.h) + 400
+        n = int(1.3 * res.time / core.h) + 300
         err, u = [], []
         for _ in range(n):
             a = policy.predict(obs)[0]
             obs, _, term, _, _ = env.step(a)
             o = core.decode_observation(obs)
-            err.append(o["x2"] - o["x2_ref"])
+            err.append(o[name] - o[name + "_ref"])
             u.append(float(a[0]) * um if actuation == "continuous" else (int(a) - 1) * um)
-            assert not term
-        t = core.h * np.arange(1, n + 1)
-        t_sq = stpm.settle_time(t, np.array(err), band)
+            assert not term and abs(o["x0"]) <= core.params.x0_max + 1e-6
+        t_sq = stpm.settle_time(core.h * np.arange(1, n + 1), np.array(err), band)
         ratios.append(t_sq / t_star)
-        k_in = int(round(t_sq / core.h)) - 1
-        lev = np.array(u[k_in:])
-        lev = np.sign(lev) * (np.abs(lev) > 0.01 * um)             # dead zone: 1 % of û
+        lev = np.array(u[int(round(t_sq / core.h)) - 1:])
+        lev = np.sign(lev) * (np.abs(lev) > 0.01 * um)
         nz = lev[lev != 0]
         changes.append(int(np.sum(nz[1:] != nz[:-1])))
+    return ratios, changes
+
+
+@pytest.mark.parametrize("actuation", ["continuous", "finite"])
+def test_sqtoc_within_3_percent_of_stpm_and_no_chattering(actuation):
+    ratios, changes = sqtoc_vs_stpm("qtoc/TripleIntegrator-v0", actuation, SEEDS, 2)
     assert len(ratios) >= 20 - 2
     # finite: e_0 moves on the lattice jhû/τ_0 and can only hold the last level inside x̂_0,
     # up to one step (0.92 N m ≈ 10 % of x̂_0) short of the limit the STPM bound uses

@@ -1,14 +1,13 @@
 """Abstract two-mass SQTOC (§10.3): Γ_23 against backward simulation, and the closed loop on
 qtoc/AbstractTwoMass-v0 (continuous actuation) against the STPM over seeded random resets."""
-import gymnasium as gym
 import numpy as np
 import pytest
 
-import baselines
 import qtoc_envs  # noqa: F401
 from baselines import stpm
 from baselines.two_mass import TwoMassModel
 from qtoc_envs.physics.params import abstract_preset
+from test_ti_sqtoc import sqtoc_vs_stpm
 
 
 @pytest.mark.parametrize("x3_ref,d", [(-3.685, 0.0), (5.0, 1.0), (2.0, -2.0)])
@@ -40,37 +39,7 @@ def test_expansion_sign_10_22():
 
 
 def test_sqtoc_within_3_percent_of_stpm_continuous():
-    env = gym.make("qtoc/AbstractTwoMass-v0", actuation="continuous")
-    core = env.unwrapped.core
-    policy = baselines.make("sqtoc", env)
-    um = core.u_max
-    ratios, changes = [], []
-    for seed in range(26):
-        obs, _ = env.reset(seed=seed)
-        band = float(env.unwrapped._batch.band[0, 0])        # the env's band (read in tests only)
-        o = core.decode_observation(obs)
-        x0 = (o["x0"], o["x1"], o["x2"], o["x3"])
-        if abs(o["x3"] - o["x3_ref"]) <= band:
-            continue                                        # starts inside its band
-        res = stpm.solve(core.params, x0, o["x3_ref"], o["d"])
-        t_star = res.band_time(3, o["x3_ref"], band)
-        policy.reset()
-        n = int(1.3 * res.time / core.h) + 200
-        err, u = [], []
-        for _ in range(n):
-            a = policy.predict(obs)[0]
-            obs, _, term, _, _ = env.step(a)
-            o = core.decode_observation(obs)
-            err.append(o["x3"] - o["x3_ref"])
-            u.append(float(a[0]) * um)
-            assert not term and abs(o["x0"]) <= core.params.x0_max + 1e-6
-        t = core.h * np.arange(1, n + 1)
-        t_sq = stpm.settle_time(t, np.array(err), band)
-        ratios.append(t_sq / t_star)
-        lev = np.array(u[int(round(t_sq / core.h)) - 1:])
-        lev = np.sign(lev) * (np.abs(lev) > 0.01 * um)             # dead zone: 1 % of û
-        nz = lev[lev != 0]
-        changes.append(int(np.sum(nz[1:] != nz[:-1])))
+    ratios, changes = sqtoc_vs_stpm("qtoc/AbstractTwoMass-v0", "continuous", range(26), 3)
     assert len(ratios) >= 20
     assert max(abs(r - 1) for r in ratios) <= 0.03, ratios
     assert max(changes) <= 12, changes
