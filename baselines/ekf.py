@@ -59,9 +59,12 @@ They are chosen here per drive as standard deviations (:data:`TUNINGS`):
   σ_Tl = 0.05 gave T̂_l errors of 2.8 N m during the 0 → 7 N m step); there σ_Tl = 0.01,
   σ_ωm = σ_ωl = 0.005 rad/s and T_s 0.05 N m. A 3 N m load step is then found to 1.5 N m
   in 25 ms.
-* P_0: the squared expected initial errors — PMSM/IM: speed up to the trip speed (2π·250,
-  2π·100 rad/s), load up to the torque limit, flux 0.6 Wb; two-mass (its scenarios start
-  at rest): 2π·10 rad/s, T_s 1 N m, T_l 3 N m; θ one encoder step.
+* P_0: the squared expected initial errors, kept moderate — a P_0 at the trip speed
+  (2π·250 rad/s) made the first current innovations swing ω̂ by ≈ 16 rad/s and T̂_l up to
+  ≈ 10 N m within 20 samples on the position drive at rest. PMSM: 2π·10 rad/s, 2 N m (a
+  true 314 rad/s error is still gone within 1 ms: the θ innovation grows by ωh per sample);
+  IM: 2π·100 rad/s, 6 N m, flux 0.6 Wb; two-mass (its scenarios start at rest): 2π·10
+  rad/s, T_s 1 N m, T_l 3 N m; θ one encoder step.
 
 Figures (σ_i = 0.05 A, tests/test_ekf.py scenarios): PMSM from ω̂ = 0 at 2π·50 rad/s,
 |ω̂ − ω| < 1.2 rad/s after 1 ms and < 0.4 rad/s in steady state; IM from ψ̂ = 0,
@@ -294,7 +297,7 @@ class Tuning:
 #: Per-drive tuning, chosen by simulation (see the module docstring and tests/test_ekf.py).
 TUNINGS = {
     "pmsm": Tuning(q=(0.05, 1e-6, 0.05), current_error=0.02,
-                   p0=(2 * math.pi * 250, 1e-3, 10.0)),
+                   p0=(2 * math.pi * 10, 1e-3, 2.0)),
     "im": Tuning(q=(2e-5, 2e-5, 0.05, 1e-6, 0.05), current_error=0.02,
                  p0=(0.6, 0.6, 2 * math.pi * 100, 2e-3, 6.0)),
     "two_mass": Tuning(q=(0.005, 1e-6, 0.05, 0.005, 0.01), current_error=0.02,

@@ -19,7 +19,8 @@ inner policy does its own delay compensation from x̂[n], as in full mode).
 
 Registered measured-mode variants (each tested in tests/test_ekf.py against its full-state
 run): PMSMTorque ``fs_mpc_current``, ``fs_mpc`` (finite), ``cs_mpc``, ``foc`` (continuous);
-PMSMSpeed ``fs_mpc`` (finite), ``sqtoc``, ``pi_cs_mpc`` (continuous); IMSpeed
+PMSMSpeed ``fs_mpc`` (finite), ``sqtoc``, ``pi_cs_mpc`` (continuous); PMSMPosition
+``sqtoc`` (both actuations, with the absolute encoder angle θ_enc); IMSpeed
 ``fs_mpc_ekf``, ``sqtoc_ekf`` (the IM controllers' own measured mode, App. B flux observer,
 keeps their names). Not registered: the TwoMassTorsion controllers — on the EKF's T̂_s
 (encoder-limited to ≈ 0.1–0.3 N m during shaft transients) the T_s step enters its 0.14 N m
@@ -191,6 +192,7 @@ for _name, _envs, _act in (("fs_mpc_current", _PMSM_TORQUE, "finite"), ("fs_mpc"
                            ("fs_mpc", _PMSM_SPEED, "finite"), ("sqtoc", _PMSM_SPEED, "continuous"),
                            ("pi_cs_mpc", _PMSM_SPEED, "continuous")):
     with_ekf(_name, envs=_envs, actuations=(_act,))
+with_ekf("sqtoc", envs=("qtoc/PMSMPosition-v0",), actuations=("finite", "continuous"))
 
 # The induction-motor controllers (baselines/im.py) run their own App. B flux observer and
 # encoder speed in measured mode; these "_ekf" variants run them on the EKF's ψ̂, ω̂, T̂_l.

@@ -27,8 +27,10 @@ from baselines.ekf import P_NAMES, THETA_INDEX, TUNINGS, EncoderAngle, ReducedOr
 from baselines.measured import MeasuredAdapter, encoder_step
 from baselines.predict import committed_voltage
 from baselines.registry import EnvModel
+from baselines import stpm
 from baselines.sqtoc import di_minimum_time
-from qtoc_envs.physics.params import H_CONTINUOUS, DIParams, IMParams, PMSMParams, TwoMassParams
+from qtoc_envs.physics.params import (H_CONTINUOUS, OMEGA_MAX_POSITION, T_MAX_PMSM_SPEED, DIParams, IMParams,
+                                      PMSMParams, TIParams, TwoMassParams)
 from qtoc_envs.physics.plants import PLANTS
 
 NOISE = 0.05
@@ -444,3 +446,55 @@ def test_a_diverged_filter_restarts_instead_of_passing_nan():
     policy.ekf.q[:] = np.nan                                  # as if the filter had blown up
     full = policy.full_observation(obs)
     assert np.all(np.isfinite(full)) and np.all(np.isfinite(policy.ekf.P))
+
+
+def _position_run(actuation, scenario, seconds):
+    """PMSMPosition sqtoc on the EKF; rows of θ − θ*, ω, T_e, |i⃗|, T_e* − T_l (as tests/test_position.py)."""
+    env = gym.make("qtoc/PMSMPosition-v0", actuation=actuation, observation="measured", current_noise=NOISE)
+    u = env.unwrapped
+    core = u.core
+    policy = baselines.make("sqtoc", env)
+    assert isinstance(policy, MeasuredAdapter)
+    obs, info = env.reset(seed=0, options={"scenario": scenario})
+    policy.reset()
+    band = float(u._batch.band[0, 0])                     # the env's band (read in tests only)
+    rows = []
+    for _ in range(int(seconds / core.h)):
+        obs, _, terminated, _, info = env.step(policy.predict(obs)[0])
+        assert not terminated
+        x = np.array([[info["state"][n] for n in core.state_names]])
+        sig = core.task.signals(x, core.params)
+        rows.append((sig["theta"][0] - info["reference"]["theta"], sig["omega"][0], sig["T_e"][0],
+                     sig["i_mag"][0], policy.inner.last_torque_ref - info["load"]["T_l"]))
+    return core, band, np.array(rows)
+
+
+@pytest.mark.parametrize("actuation", ["continuous", "finite"])
+def test_position_step_in_measured_mode(actuation):
+    """θ −3 → 3 rad (Fig 9.4) on the EKF (θ from the absolute encoder angle), judged as
+    tests/test_position.py does: band time within 10 % of the STPM optimum of the TI (9.5),
+    |ω| ≤ ω̂, |i⃗| ≤ î. Documented looser: |T_e| ≤ T̂_e + 0.25 N m (the current noise passes
+    into the true current, see the PI test) and ≤ 20 sign changes of T_e* − T_l after band
+    entry (full state: ≤ 6; the measured runs give 14 continuous, 11 finite)."""
+    core, band, r = _position_run(actuation, "step", 0.11)
+    t = core.h * np.arange(1, len(r) + 1)
+    t_sq = stpm.settle_time(t, r[:, 0], band)
+    ti = TIParams.from_pmsm_position(core.params, T_MAX_PMSM_SPEED, OMEGA_MAX_POSITION, actuation)
+    t_star = stpm.solve(ti, (0.0, 0.0, -3.0), 3.0).band_time(2, 3.0, band)
+    assert t_sq is not None and abs(t_sq / t_star - 1) <= 0.10, (t_sq, t_star)
+    assert np.max(np.abs(r[:, 1])) <= OMEGA_MAX_POSITION
+    assert np.max(np.abs(r[:, 2])) <= T_MAX_PMSM_SPEED + 0.25
+    assert np.max(r[:, 3]) <= 10.0
+    k = int(round(t_sq / core.h))
+    lev = np.sign(r[k:, 4]) * (np.abs(r[k:, 4]) > 0.02 * T_MAX_PMSM_SPEED)
+    nz = lev[lev != 0]
+    assert int(np.sum(nz[1:] != nz[:-1])) <= 20
+
+
+@pytest.mark.parametrize("actuation", ["continuous", "finite"])
+def test_position_load_step_in_measured_mode(actuation):
+    """Held at θ* = 3 rad, T_l 0 → 5 N m at 5 ms (Fig 9.6), the load found by the EKF: θ stays
+    within its band (0.05 rad) and ends within 0.1 of it, as with the observed load."""
+    _, band, r = _position_run(actuation, "load_step", 0.03)
+    assert np.max(np.abs(r[:, 0])) <= band
+    assert abs(r[-1, 0]) <= 0.1 * band
