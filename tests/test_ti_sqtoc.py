@@ -75,7 +75,7 @@ def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int):
             assert not term and abs(o["x0"]) <= core.params.x0_max + 1e-6
         t_sq = stpm.settle_time(core.h * np.arange(1, n + 1), np.array(err), band)
         ratios.append(t_sq / t_star)
-        lev = np.array(u[int(round(t_sq / core.h)) - 1:])
+        lev = np.array(u[int(round(t_sq / core.h)) - 1:] if np.isfinite(t_sq) else [])   # inf: never settled
         lev = np.sign(lev) * (np.abs(lev) > 0.01 * um)
         nz = lev[lev != 0]
         changes.append(int(np.sum(nz[1:] != nz[:-1])))
