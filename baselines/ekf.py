@@ -408,8 +408,14 @@ class ReducedOrderEKF:
     def predict(self, v_ab) -> np.ndarray:
         """(A.15)–(A.21) with the voltage v⃗[n] [V] applied over the coming period; returns p̂[n+1|n]."""
         v = np.asarray(v_ab, dtype=np.float64).reshape(2)
-        self.p_pred, self.q, self.H2, self.P = self._predict(self.p_hat, self._y1, self._y2, v,
-                                                            self.P, self.Q, self.R, self.kernel, self.h)
+        try:
+            self.p_pred, self.q, self.H2, self.P = self._predict(self.p_hat, self._y1, self._y2, v, self.P,
+                                                                self.Q, self.R, self.kernel, self.h)
+        except np.linalg.LinAlgError:
+            # R + C P Cᵀ not invertible (a non-finite P): mark the filter diverged; the next
+            # correction returns NaN, which the caller answers with reset()
+            self.p_pred = np.full_like(self.p_hat, np.nan)
+            self.q = self.p_pred.copy()
         return self.p_pred
 
     def estimate(self) -> dict[str, float]:

@@ -97,26 +97,26 @@ class MeasuredAdapter(Policy):
         self._absolute = "theta" in self._ix          # PMSMPosition shows θ_enc itself
         tcore = self.twin.unwrapped.core
         self._tcore = tcore
-        # How to fill each element of the full observation from x̂ = [i⃗, p̂]: a plant-state
-        # index, cos/sin of θ̂, T̂_l ("load") or a reference copied from the measured obs.
+        # Each element of the full observation is taken from the pool
+        # [x̂ (the plant layout [i⃗, p without T_l]), cos θ̂, sin θ̂, T̂_l, the measured obs (refs)].
         states = tcore.state_names
+        n = len(states)
         meas = {o.source: j for j, o in enumerate(env.unwrapped.core.obs_spec)}
         self._theta_x = states.index("theta_m" if "theta_m" in states else "theta")
-        self._fill = []
+        take = []
         for o in tcore.obs_spec:
             if o.source.startswith("ref:"):
-                self._fill.append(("ref", meas[o.source]))
-            elif o.source == "load":
-                self._fill.append(("load", 0))
-            elif o.source in ("cos_theta", "sin_theta"):
-                self._fill.append((o.source, 0))
+                take.append(n + 3 + meas[o.source])
+            elif o.source in ("cos_theta", "sin_theta", "load"):
+                take.append(n + ("cos_theta", "sin_theta", "load").index(o.source))
             elif o.source in states:
-                self._fill.append(("x", states.index(o.source)))
+                take.append(states.index(o.source))
             else:
                 raise ValueError(f"env: the full observation's {o.source!r} is not an EKF state")
+        self._take = np.array(take)
+        self._pool = np.zeros(n + 3 + len(meas))
         self._scale = tcore.obs_scale
         self._bound = tcore.obs_bound.astype(np.float64)
-        self._x = np.zeros(len(states))
         self._L_m = getattr(md.params, "L_m", None)
         self.reset()
 
@@ -140,24 +140,26 @@ class MeasuredAdapter(Policy):
         """Correction step (A.14) on a measured observation → the full observation of x̂ (A.22)."""
         o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
         ix = self._ix
-        i_a, i_b = o[ix["i_alpha"]], o[ix["i_beta"]]
+        i_a, i_b = float(o[ix["i_alpha"]]), float(o[ix["i_beta"]])
         theta = self.angle(o[ix["cos_theta"]], o[ix["sin_theta"]], o[ix["theta"]] if self._absolute else None)
         p = self.ekf.correct(theta, (i_a, i_b)) if self._started else None
-        if p is None or not (np.all(np.isfinite(p)) and np.all(np.isfinite(self.ekf.P))):
-            # first sample, or a diverged filter: restart from the prior (never hand on a NaN)
+        if p is None or not all(map(math.isfinite, p.tolist())):
+            # first sample, or a diverged filter (a NaN in P reaches p̂ through H one sample
+            # later): restart from the prior, never hand on a NaN
             self.ekf.reset(self._prior(theta, i_a, i_b))
             self._started = True
             p = self.ekf.correct(theta, (i_a, i_b))
-        x = self._x
-        x[0] = i_a
-        x[1] = i_b
-        x[2:] = p[:-1]                                # the plant layout is [i⃗, p without T_l]
-        th = x[self._theta_x]
-        vals = {"cos_theta": math.cos(th), "sin_theta": math.sin(th)}
-        full = np.empty(len(self._fill))
-        for k, (kind, j) in enumerate(self._fill):
-            full[k] = x[j] if kind == "x" else o[j] if kind == "ref" else p[-1] if kind == "load" else vals[kind]
-        full /= self._scale
+        pool = self._pool
+        n = p.shape[0] + 1                            # plant states: i⃗ and p without T_l
+        pool[0] = i_a
+        pool[1] = i_b
+        pool[2:n] = p[:-1]
+        th = pool[self._theta_x]
+        pool[n] = math.cos(th)
+        pool[n + 1] = math.sin(th)
+        pool[n + 2] = p[-1]
+        pool[n + 3:] = o
+        full = pool[self._take] / self._scale
         return np.clip(full, -self._bound, self._bound).astype(np.float32)
 
     @property

@@ -443,9 +443,13 @@ def test_a_diverged_filter_restarts_instead_of_passing_nan():
     obs, _ = env.reset(seed=0, options={"scenario": "step"})
     policy.reset()
     obs, *_ = env.step(policy.predict(obs)[0])
-    policy.ekf.q[:] = np.nan                                  # as if the filter had blown up
-    full = policy.full_observation(obs)
-    assert np.all(np.isfinite(full)) and np.all(np.isfinite(policy.ekf.P))
+    policy.ekf.P[:] = np.nan                                  # as if the filter had blown up
+    for _ in range(3):
+        full = policy.full_observation(obs)
+        assert np.all(np.isfinite(full))
+        obs, *_ = env.step(policy.inner.act(full))
+        policy.ekf.predict(np.zeros(2))
+    assert np.all(np.isfinite(policy.ekf.P))
 
 
 def _position_run(actuation, scenario, seconds):
