@@ -17,7 +17,8 @@ Every env is driven by the same seeded uniform random actions (sampled before th
 starts) and reset when an episode ends, so resets are part of the figure. Rates are given
 per wall-clock second and per CPU second of this process (``time.process_time``): on a
 busy machine the CPU figure is close to what one idle core would give (the wall figure counts
-the time other processes hold the core). Single-threaded throughout.
+the time other processes hold the core). Single-threaded, except the one table of the vector
+env on numba's threads (wall-clock only).
 """
 from __future__ import annotations
 
@@ -245,6 +246,20 @@ def main(argv: list[str] | None = None) -> None:
                 vector[env_id, act, n] = w, c = bench_vector(env_id, act, n, env_steps, repeats)
                 cells.append(f"{_fmt(w):>10s} |{_fmt(c):>10s}")
             print(f"{env_id:28s} {act:11s} " + " ".join(cells))
+
+    from qtoc_envs import kernels
+    import numba
+    threads = numba.get_num_threads()
+    print(f"\n## Native vector env, N=4096, kernel on {threads} numba threads (kernels.PARALLEL_MIN_ROWS=1024), "
+          f"wall-clock env-steps/s")
+    kernels.PARALLEL_MIN_ROWS = 1024
+    try:
+        for env_id in drive_ids if args.quick else tuple(t for t in TASKS if not TASKS[t].is_abstract):
+            cells = [f"{act} {_fmt(bench_vector(env_id, act, 4096, env_steps, repeats)[0]):>10s}"
+                     for act in ("finite", "continuous")]
+            print(f"{env_id:28s} " + "   ".join(cells))
+    finally:
+        kernels.PARALLEL_MIN_ROWS = None
 
     print("\n## SB3 adapter (qtoc_envs.sb3), qtoc/PMSMSpeed-v0 continuous (env-steps/s)")
     for n in (64, 4096):

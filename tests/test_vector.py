@@ -288,3 +288,18 @@ def test_sb3_ppo_trains_on_the_native_vector_env():
     assert len(model.ep_info_buffer) > 0          # VecMonitor saw episodes end through the adapter
     mean, _ = evaluate_policy(model, venv, n_eval_episodes=4)
     assert np.isfinite(mean)
+
+
+def test_parallel_kernel_matches_serial(monkeypatch):
+    """kernels.PARALLEL_MIN_ROWS opts into the threaded kernel: same numbers as one thread."""
+    from qtoc_envs import kernels
+    runs = []
+    for threshold in (None, 1):
+        monkeypatch.setattr(kernels, "PARALLEL_MIN_ROWS", threshold)
+        venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=64, max_episode_steps=M, actuation="continuous")
+        venv.reset(seed=5)
+        rng = np.random.default_rng(0)
+        runs.append([venv.step(_actions(venv.single_action_space, rng, 64))[:4] for _ in range(2 * M)])
+    for serial, threaded in zip(*runs):
+        for a, b in zip(serial, threaded):
+            np.testing.assert_array_equal(a, b)
