@@ -80,6 +80,7 @@ class _Entry:
     actuations: tuple[str, ...]
     observations: tuple[str, ...]
     description: str
+    benchmark: bool = True                 # in the default benchmark set
 
 
 _REGISTRY: dict[str, list[_Entry]] = {}
@@ -87,13 +88,17 @@ _REGISTRY: dict[str, list[_Entry]] = {}
 
 def register(name: str, factory: Callable[..., Policy], *, envs: tuple[str, ...] | None = None,
              actuations: tuple[str, ...] = ("finite", "continuous"),
-             observations: tuple[str, ...] = ("full",), description: str = "") -> None:
+             observations: tuple[str, ...] = ("full",), description: str = "",
+             benchmark: bool = True) -> None:
     """Register ``factory(env, **kwargs)`` under ``name`` for these envs/actuations/observations.
 
-    One name may have several entries (e.g. "sqtoc" on different envs).
+    One name may have several entries (e.g. "sqtoc" on different envs). ``benchmark=False``
+    keeps the entry out of the default benchmark set (``available(env, benchmark=True)``):
+    for a policy that does not control the env's own task (e.g. one that tracks a
+    reference of its constructor instead of the env's); it still runs when named.
     """
     _REGISTRY.setdefault(name, []).append(_Entry(factory, envs, tuple(actuations), tuple(observations),
-                                                 description))
+                                                 description, bool(benchmark)))
 
 
 def _fits(entry: _Entry, env_id: str, actuation: str, observation: str) -> bool:
@@ -106,10 +111,15 @@ def _key(env) -> tuple[str, str, str]:
     return core.task.id, core.actuation, core.observation
 
 
-def available(env) -> list[str]:
-    """Names of the policies that fit this env, its actuation and observation mode."""
+def available(env, *, benchmark: bool = False) -> list[str]:
+    """Names of the policies that fit this env, its actuation and observation mode.
+
+    ``benchmark=True``: only those in the default benchmark set (registered with
+    ``benchmark=True``, i.e. controlling the env's own task and reference).
+    """
     key = _key(env)
-    return sorted(n for n, entries in _REGISTRY.items() if any(_fits(e, *key) for e in entries))
+    return sorted(n for n, entries in _REGISTRY.items()
+                  if any(_fits(e, *key) and (e.benchmark or not benchmark) for e in entries))
 
 
 def describe(env) -> dict[str, str]:

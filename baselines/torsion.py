@@ -283,5 +283,7 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
 
 register("sqtoc", TwoMassSQTOC, envs=TWO_MASS_TORSION,
          description="two-mass SQTOC (§10.3, corrected) → CS-MPC / FS-MPC torque + MTPA (Fig 10.1)")
-register("pi_sqtoc", TwoMassPISpeed, envs=TWO_MASS_TORSION,
+# benchmark=False: it tracks its own ω_l reference (omega_l_ref), not the env's T_s reference,
+# so its T_s figures on the env's step say nothing; `--policy pi_sqtoc` still runs it.
+register("pi_sqtoc", TwoMassPISpeed, envs=TWO_MASS_TORSION, benchmark=False,
          description="PI load speed ω_l (Fig 10.8, 8.67 Hz, omega_l_ref argument) over the two-mass SQTOC")

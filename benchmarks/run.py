@@ -4,8 +4,10 @@
         [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
         [--jobs J] [--max-time SECONDS] [--bounds all|analytic] [--no-plots]
 
-``--policy`` (default: every reference controller that ``baselines.available(env)``
-lists for each env and actuation) takes registered names, ``module:attr`` objects or
+``--policy`` (default: every reference controller that ``baselines.available(env,
+benchmark=True)`` lists for each env and actuation: the registered policies that control
+the env's own task; e.g. ``pi_sqtoc``, which tracks its own load-speed reference, runs only
+when named) takes registered names, ``module:attr`` objects or
 factories with ``predict``, and saved SB3 models (``path.zip`` or ``algo:path``); see
 ``benchmarks.policies``. Each finished case is written at once to ``DIR/results.json``,
 ``results.csv`` and ``results.md`` (temporary file + ``os.replace``); running again with
@@ -63,11 +65,12 @@ def _policy_specs(case: Case, requested: list[str] | None, seen: set[str]) -> li
     """The specs to run on ``case``; adds the registered names that fit it to ``seen``."""
     env = make_env(case)
     try:
-        names = policies.baselines.available(env)
-        seen.update(names)
+        seen.update(policies.baselines.available(env))
         if requested:
             return [s for s in requested if policies.applicable(s, env)]
-        return list(names)
+        # the default set: the policies registered with benchmark=True (those that control
+        # the env's own task); the others run only when named with --policy
+        return policies.baselines.available(env, benchmark=True)
     finally:
         env.close()
 

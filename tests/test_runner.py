@@ -220,3 +220,23 @@ def test_unknown_policy_name_is_an_error(tmp_path):
     with pytest.raises(ValueError, match="fit none"):
         run_suite("thesis", envs=["DoubleIntegrator"], policy_specs=["no_such_controller"], out=tmp_path,
                   max_time=MAX_TIME, plots=False)
+
+
+def test_default_set_leaves_out_policies_that_track_their_own_reference(tmp_path):
+    """pi_sqtoc controls ω_l from its constructor's reference, not the env's T_s: registered
+    benchmark=False, it is not in the default set, but runs when named."""
+    import gymnasium as gym
+
+    import baselines
+    from benchmarks.run import _policy_specs
+    env = gym.make("qtoc/TwoMassTorsion-v0", actuation="continuous")
+    assert "pi_sqtoc" in baselines.available(env)
+    assert "pi_sqtoc" not in baselines.available(env, benchmark=True)
+    assert "sqtoc" in baselines.available(env, benchmark=True)
+    case = cases("thesis", ["TwoMassTorsion"], ["continuous"], max_time=MAX_TIME)[0]
+    seen: set[str] = set()
+    default = _policy_specs(case, None, seen)
+    assert "sqtoc" in default and "pi_sqtoc" not in default and "pi_sqtoc" in seen
+    assert _policy_specs(case, ["pi_sqtoc"], set()) == ["pi_sqtoc"]
+    row = run_case(case, "pi_sqtoc")
+    assert row["status"] == "ok", row.get("traceback")
