@@ -1,20 +1,29 @@
 """Time-optimal bounds per task: the denominator of the time-optimality ratio.
 
-``ratio = t_target / t_min``, where ``t_min`` is the minimum time in which the task's
-*abstract model* (chapter 3.3) reaches the target state exactly from the case's start.
-Because ``t_target`` counts entry into the band while ``t_min`` is exact arrival, a
-near-optimal policy can show a ratio slightly below 1 (the thesis compares the same way:
-SQTOC 280.6 ms against a continuous-time minimum of 281.1 ms, DIGEST §5.2). Where the bound
-is analytic, :func:`case_bound` also gives ``t_min_band``: the minimum time after which
-the abstract model can stay inside the same band for ever (the exact lower bound of
-``t_target``), reported as ``ratio_band``.
+Two bounds per case, both from the task's *abstract model* (chapter 3.3):
+
+* ``t_min_band``: the time after which the abstract model stays inside the same band as
+  the policy's ``t_target`` (band to band). The headline ``ratio = t_target / t_min_band``.
+* ``t_min``: the minimum time in which the abstract model reaches the target state
+  *exactly*; ``ratio_exact = t_target / t_min``. Because ``t_target`` counts entry into
+  the band while ``t_min`` is exact arrival, a time-optimal policy scores ratio_exact < 1
+  (the thesis compares this way: SQTOC 280.6 ms against a continuous-time minimum of
+  281.1 ms, DIGEST §5.2), which is why it is the secondary column.
+
+How ``t_min_band`` is obtained depends on the bound (see the table): analytic bounds give
+the exact minimum time after which the model can hold the band for ever (the exact lower
+bound of ``t_target``); the STPM bounds give the band time of the exact-arrival optimal
+trajectory (``STPMResult.band_time``, refined by bisection between its samples), an upper
+estimate of that minimum (a trajectory aimed at the band edge can settle a little sooner),
+so a time-optimal policy can score a ratio slightly below 1 there.
 
 Which bound each task uses
 --------------------------
 =========================  ======================================================================
 ``PMSMTorque-v0``          simple integrator (4.7), x = T_e, τ_0 = 2L_q/(3pψ_m), |u| ≤ û:
                            t_min = |T* − T_0| τ_0/û (full slope û/τ_0 all the way; the
-                           deadbeat-limited rule (4.8)–(4.11) is time-optimal for it).
+                           deadbeat-limited rule (4.8)–(4.11) is time-optimal for it);
+                           t_min_band = (|T* − T_0| − band) τ_0/û (analytic, exact).
 ``PMSMSpeed-v0``           double integrator (7.13): x_0 = T_e, x_1 = ω_r, τ_0 = 2L_q/(3pψ_m),
                            τ_1 = J_m/p, x̂_0 = T̂_e = 9.58 N m, d = T_l (the load included).
 ``IMFlux-v0``              flux DI (6.14): x_0 = i_d, x_1 = |ψ_r|, τ_0 = σL_s, τ_1 = τ_r/L_m,
@@ -25,11 +34,15 @@ Which bound each task uses
                            this bound (SQTOC: ratio ≈ 0.9).
 ``IMSpeed-v0``             speed DI (8.8) at |ψ_r| = |ψ_r|*: τ_0 = 2σL_s/(3pk_r|ψ_r|*),
                            τ_1 = J_m/p, x̂_0 = 6 N m, d = T_l.
-``DoubleIntegrator-v0``    the env's DI (5.11) itself.
+``DoubleIntegrator-v0``    the env's DI (5.11) itself. For every DI-type task t_min is
+                           :func:`di_time`, t_min_band :func:`di_band_time` (analytic,
+                           exact to the boundary sampling).
 ``PMSMPosition-v0``,       triple integrator (9.5)/(9.1) and abstract two-mass system
-``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): ``baselines.stpm.minimum_time`` (STPM,
-``TwoMassTorsion-v0``,     §3.3.2) when that module is importable, else no bound ("—").
-``AbstractTwoMass-v0``
+``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): ``baselines.stpm.solve`` (STPM, §3.3.2):
+``TwoMassTorsion-v0``,     t_min its time, t_min_band its trajectory's band time of the
+``AbstractTwoMass-v0``     controlled state (x_2 = θ, x_3 = T_s); no bound ("—") where the
+                           module is missing or the solve finds no feasible solution
+                           (e.g. the TI load step). Solves are cached per process.
 =========================  ======================================================================
 
 The STPM solves take from a fraction of a second (rest-to-rest) to minutes (other starts),
@@ -63,10 +76,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from qtoc_envs.physics import params as P
+
+
+#: Stored with each case's bound: a results folder whose bounds carry another version has
+#: them recomputed (the finished policy rows are kept).
+VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -168,20 +187,62 @@ def _di_of(pr) -> _DI:
 def _stpm():
     try:
         from baselines import stpm
-    except Exception:           # noqa: BLE001 - the solver is another engineer's, not there yet
+    except Exception:           # noqa: BLE001 - the solver is another engineer's, optional here
         return None
-    return stpm if hasattr(stpm, "minimum_time") else None
+    return stpm if hasattr(stpm, "solve") and hasattr(stpm.STPMResult, "band_time") else None
 
 
-def _stpm_time(abstract, x: list[float], ref: float, d: float) -> float | None:
+@lru_cache(maxsize=256)
+def _stpm_solve(abstract, x: tuple, ref: float, d: float):
+    """``stpm.solve`` once per process per (model, start, reference, load); None if infeasible."""
     stpm = _stpm()
     if stpm is None:
         return None
     try:
-        t = float(stpm.minimum_time(abstract, x, ref, d))
+        res = stpm.solve(abstract, list(x), ref, d)
     except Exception:           # noqa: BLE001 - a failed solve is "no bound", not a crash
         return None
-    return t if math.isfinite(t) else None
+    return res if res.feasible and math.isfinite(res.time) else None
+
+
+def _state_at(res, t: float) -> np.ndarray:
+    """The optimal trajectory's state at time ``t`` [s] (exact propagation, segment by segment)."""
+    pr = res.problem
+    x = np.asarray(pr.x0, dtype=float)
+    start = 0.0
+    for u, dt in zip(res.sequence, res.durations):
+        dt = max(float(dt), 0.0)
+        if t <= start + dt:
+            return pr.response(x, u * pr.u_max, np.array([t - start]))[-1]
+        x = pr.response(x, u * pr.u_max, np.array([dt]))[-1]
+        start += dt
+    return x
+
+
+def stpm_band_time(res, index: int, reference: float, band: float) -> float:
+    """Band time [s] of an STPM optimal trajectory: ``res.band_time`` (the sample after the last
+    one outside ``|x_index − reference| ≤ band``), refined by bisection between that sample
+    and the one before (exact propagation) to ~1e-12 of the trajectory's length."""
+    coarse = float(res.band_time(index, reference, band))
+    if not 0.0 < coarse < math.inf:
+        return coarse
+    i = int(np.searchsorted(res.t, coarse))
+    lo, hi = float(res.t[i - 1]), coarse
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        if abs(_state_at(res, mid)[index] - reference) > band:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def _stpm_times(abstract, x: list[float], ref: float, d: float, band: float | None) -> tuple[float | None, float | None]:
+    res = _stpm_solve(abstract, tuple(float(v) for v in x), float(ref), float(d))
+    if res is None:
+        return None, None
+    # the controlled state is the chain's last one: x_2 (TI), x_3 (two-mass)
+    return float(res.time), (None if band is None else stpm_band_time(res, len(x) - 1, ref, band))
 
 
 def _abstract_start(task_id: str, params, actuation: str, sig: dict, ref: dict):
@@ -229,7 +290,7 @@ def _times(kind: str, abstract, x: list[float], ref_value: float, d: float,
     if kind in ("di", "di_flux"):
         t, tb = _di_of(abstract).times(x[0], x[1], ref_value, d, band)
         return (None if math.isnan(t) else t), tb
-    return (_stpm_time(abstract, x, ref_value, d) if solver else None), None
+    return _stpm_times(abstract, x, ref_value, d, band) if solver else (None, None)
 
 
 def case_bound(task_id: str, params, actuation: str, start: dict[str, float], reference: dict[str, float],

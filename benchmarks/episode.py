@@ -57,9 +57,10 @@ def case_bound(case: Case, mode: str = "all") -> dict:
                           solver=mode == "all")
     env.close()
     if b is None:
-        return {"t_min": None, "t_min_band": None, "bound": None, "t_offset": 0.0, "mode": mode}
+        return {"t_min": None, "t_min_band": None, "bound": None, "t_offset": 0.0, "mode": mode,
+                "version": bounds.VERSION}
     return {"t_min": b.t_min, "t_min_band": b.t_min_band, "bound": b.source, "t_offset": b.t_offset,
-            "mode": mode}
+            "mode": mode, "version": bounds.VERSION}
 
 
 def _applied_key(core) -> str | None:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Callable
 
 from . import policies
+from .bounds import VERSION as BOUNDS_VERSION
 from .episode import case_bound, make_env, run_case
 from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
 from .tables import joined, markdown, write_csv, write_json, atomic_write
@@ -153,7 +154,8 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
     fitting: set[str] = set()
     for case in todo_cases:
         old = store.bounds.get(case.key)
-        if old is None or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic"):
+        if (old is None or old.get("version") != BOUNDS_VERSION
+                or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic")):
             tasks.append(("bound", case, mode))
         for spec in _policy_specs(case, policy_specs, fitting):
             if not store.finished(f"{case.key}|{spec}"):

@@ -15,7 +15,7 @@ from .bounds import ratio
 from .episode import UNITS
 
 SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
-                   "t_min [ms]", "ratio median", "ratio band median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
+                   "t_min band [ms]", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
                    "violations", "worst excess [%]", "decision median / p99 [µs]", "RTF")
 
 
@@ -47,8 +47,9 @@ def joined(rows: dict, bounds_: dict) -> list[dict]:
         t = r.get("t_target")
         t = math.nan if t is None else t
         off = b.get("t_offset", 0.0) or 0.0
-        r["ratio"] = ratio(t, r["t_min"], off, r["t_min_band"])
-        r["ratio_band"] = ratio(t, r["t_min_band"], off)
+        # the headline ratio is band to band; the exact-arrival one is secondary (bounds.py)
+        r["ratio"] = ratio(t, r["t_min_band"], off)
+        r["ratio_exact"] = ratio(t, r["t_min"], off, r["t_min_band"])
         out.append(r)
     return out
 
@@ -120,11 +121,11 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
         primary = rs[0]["primary"]
         tt = _num(rs, "t_target")
         with np.errstate(invalid="ignore"):
-            rt = np.where(np.isnan(tt) & ~np.isnan(_num(rs, "t_min")), np.inf, _num(rs, "ratio"))
-        rt_valid = rt[~np.isnan(rt)]
-        with np.errstate(invalid="ignore"):
-            rb = np.where(np.isnan(tt) & (_num(rs, "t_min_band") > 0), np.inf, _num(rs, "ratio_band"))
+            rb = np.where(np.isnan(tt) & (_num(rs, "t_min_band") > 0), np.inf, _num(rs, "ratio"))
+            rt = np.where(np.isnan(tt) & ~np.isnan(_num(rs, "t_min")) & ~(_num(rs, "t_min_band") == 0), np.inf,
+                          _num(rs, "ratio_exact"))
         rb_valid = rb[~np.isnan(rb)]
+        rt_valid = rt[~np.isnan(rt)]
         ripple = _num(rs, f"{primary}.ripple")
         viol = _num(rs, "violations")
         dec_med = _nanmedian(_num(rs, "decision_us_median"))
@@ -134,9 +135,9 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
             scenario, act, f"`{pol}`", str(len(rs)), f"{int(np.sum(~np.isnan(tt)))}/{len(rs)}",
             _fmt(_median_inf(tt) * 1e3, ".4g"),
             _fmt(float(np.max(np.where(np.isnan(tt), np.inf, tt))) * 1e3, ".4g"),
-            _fmt(_nanmedian(_num(rs, "t_min")) * 1e3, ".4g"),
-            _fmt(_median_inf(rt_valid) if rt_valid.size else math.nan, ".3f"),
+            _fmt(_nanmedian(_num(rs, "t_min_band")) * 1e3, ".4g"),
             _fmt(_median_inf(rb_valid) if rb_valid.size else math.nan, ".3f"),
+            _fmt(_median_inf(rt_valid) if rt_valid.size else math.nan, ".3f"),
             _fmt(_nanmax(_num(rs, "overshoot_pct")), ".2f"),
             (_fmt(_nanmedian(ripple), ".3g") + (f" {unit}" if unit and not np.all(np.isnan(ripple)) else "")),
             _fmt(_nanmedian(_num(rs, "f_sw")) / 1e3, ".3g"),
@@ -154,8 +155,9 @@ TRIVIAL = ("zero", "random")
 
 def headline(rows: list[dict]) -> list[str]:
     """A compact table of the ``step`` scenario: one line per env × actuation × policy
-    (the trivial zero/random policies left out), with the time-optimal bound and ratio."""
-    out = ["| env | actuation | policy | t_target [ms] | t_min [ms] | ratio | t_min band [ms] | ratio band | "
+    (the trivial zero/random policies left out), with the time-optimal bounds and ratios:
+    ``ratio`` band to band (the headline), ``ratio exact`` against exact arrival."""
+    out = ["| env | actuation | policy | t_target [ms] | t_min band [ms] | ratio | t_min exact [ms] | ratio exact | "
            "overshoot [%] | f_sw [kHz] | decision median [µs] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r["env"], r["actuation"], r["policy"])):
         if r.get("status") != "ok" or r.get("case") != "step" or r["policy"] in TRIVIAL:
@@ -163,13 +165,13 @@ def headline(rows: list[dict]) -> list[str]:
         tt = r.get("t_target")
         tt = math.inf if tt is None or (isinstance(tt, float) and math.isnan(tt)) else tt
         tmin = r.get("t_min")
-        rt, rb, tb = r.get("ratio"), r.get("ratio_band"), r.get("t_min_band")
+        rb, rt, tb = r.get("ratio"), r.get("ratio_exact"), r.get("t_min_band")
         if math.isinf(tt):
             rt = math.inf if tmin else rt
             rb = math.inf if tb else rb
         out.append(f"| {r['env'].split('/')[1]} | {r['actuation']} | `{r['policy']}` | {_fmt(tt * 1e3, '.4g')} | "
-                   f"{_fmt(None if tmin is None else tmin * 1e3, '.4g')} | {_fmt(rt, '.3f')} | "
                    f"{_fmt(None if tb is None else tb * 1e3, '.4g')} | {_fmt(rb, '.3f')} | "
+                   f"{_fmt(None if tmin is None else tmin * 1e3, '.4g')} | {_fmt(rt, '.3f')} | "
                    f"{_fmt(r.get('overshoot_pct'), '.2f')} | "
                    f"{_fmt(None if r.get('f_sw') is None else r['f_sw'] / 1e3, '.3g')} | "
                    f"{_fmt(r.get('decision_us_median'), '.3g')} |")
@@ -182,11 +184,12 @@ def markdown(rows: list[dict], meta: dict) -> str:
              f"Command: `{meta.get('command', '')}`", "",
              "t_target: first time after which every controlled error stays inside its band "
              "(max(2 % of the step, the task's floor)) to the end of the case; `never` if it does not. "
-             "ratio: t_target / t_min, the minimum time in which the task's abstract model reaches the target "
-             "exactly (benchmarks/bounds.py; — where the task has no bound); ratio band: t_target / t_min band, "
-             "the minimum time after which the abstract model can stay inside the same band (analytic bounds "
-             "only). A ratio below 1 means the drive beat its abstract model or, for `ratio`, entered the "
-             "band before the exact arrival. Ripple: peak-to-peak of the first controlled "
+             "ratio (the headline): t_target / t_min band, the time after which the task's abstract model stays "
+             "inside the same band (benchmarks/bounds.py: exact minimum for the analytic bounds, the band time "
+             "of the exact-arrival optimal trajectory for the STPM ones; — where the case has no bound). "
+             "ratio exact: t_target / t_min, the minimum time in which the abstract model reaches the target "
+             "exactly; below 1 for a time-optimal policy, which enters the band before the exact arrival. "
+             "A ratio below 1 otherwise means the drive beat its abstract model. Ripple: peak-to-peak of the first controlled "
              "quantity after settling. f_sw: commutations per leg per second (finite drives: switching "
              "states; continuous: centre-aligned PWM duty cycles; abstract finite: input level changes). "
              "Violations: samples beyond the soft limits. Decision: wall time of one `predict` call on "

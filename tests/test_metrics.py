@@ -281,3 +281,56 @@ def test_case_bound_per_task_and_ratio():
     assert b.t_min == pytest.approx(5.0 + float(di_time(-1.0, 0.0, 0.0, 0.0, k=1.0, tau1=1.0, lo=-3, hi=1)))
     assert ratio(1.0, 0.5) == 2.0 and math.isnan(ratio(math.nan, 1.0)) and math.isnan(ratio(1.0, 0.0))
     assert case_bound("qtoc/Nope-v0", di, "finite", {}, {}, 0.0, None, {}) is None
+
+
+# ----------------------------------------------------------------------------- STPM band bound
+@pytest.mark.parametrize("env_id,x,ref,band,plant", [
+    ("qtoc/TripleIntegrator-v0", [0.0, 0.0, -3.0], 3.0, 0.12, "ti"),
+    ("qtoc/AbstractTwoMass-v0", [0.0, 0.0, 0.0, 0.0], 7.0, 0.14, "abstract_two_mass"),
+])
+def test_stpm_band_time_against_an_independent_integration(env_id, x, ref, band, plant):
+    """The band time of the STPM optimum (bisection on the exact responses) equals the last
+    band crossing of the same bang-bang input integrated by solve_ivp on the plant's RHS."""
+    import gymnasium as gym
+    from scipy.integrate import solve_ivp
+
+    import qtoc_envs  # noqa: F401
+    from baselines import stpm
+    from benchmarks.bounds import stpm_band_time
+    from qtoc_envs.physics.plants import PLANTS
+    params = gym.make(env_id, actuation="continuous").unwrapped.core.params
+    res = stpm.solve(params, x, ref, 0.0)
+    assert res.feasible
+    tb = stpm_band_time(res, len(x) - 1, ref, band)
+    assert 0.0 < tb < res.time
+    rhs, kern = PLANTS[plant].rhs, params.kernel()
+    y, start, ts, err = np.asarray(res.problem.x0, float), 0.0, [], []
+    for u, dt in zip(res.sequence, res.durations):
+        if dt <= 0:
+            continue
+        uu = np.array([[u * params.u_max]])
+        sol = solve_ivp(lambda _t, z: rhs(z[None, :], uu, np.zeros(1), kern)[0], (0.0, dt), y,
+                        rtol=1e-11, atol=1e-12, dense_output=True)
+        tt = np.linspace(0.0, dt, 4001)
+        ts.append(start + tt)
+        err.append(sol.sol(tt)[-1] - ref)
+        y, start = sol.y[:, -1], start + dt
+    ts, err = np.concatenate(ts), np.concatenate(err)
+    last_out = np.nonzero(np.abs(err) > band)[0][-1]
+    assert ts[last_out] <= tb + 1e-9 <= ts[last_out + 1] + 2e-9
+    assert np.all(np.abs(err[ts > tb + 1e-9]) <= band + 1e-9)
+
+
+def test_every_stpm_task_gets_a_band_bound_and_the_headline_ratio_is_band_to_band():
+    from benchmarks.episode import case_bound as episode_bound
+    from benchmarks.scenarios import cases
+    from benchmarks.tables import headline, joined
+    c = cases("thesis", ["TripleIntegrator"], ["continuous"])[0]
+    b = episode_bound(c)
+    assert b["bound"].startswith("STPM") and 0.0 < b["t_min_band"] < b["t_min"]
+    rows = {f"{c.key}|p": {"env": c.env_id, "actuation": c.actuation, "case": "step", "policy": "p",
+                           "status": "ok", "t_target": 1.1 * b["t_min_band"], "primary": "x2"}}
+    r = joined(rows, {c.key: b})[0]
+    assert r["ratio"] == pytest.approx(1.1) and r["ratio_exact"] == pytest.approx(1.1 * b["t_min_band"] / b["t_min"])
+    head = headline([r])
+    assert "| ratio | t_min exact [ms] | ratio exact |" in head[0] and "| 1.100 |" in head[2]

@@ -240,3 +240,21 @@ def test_default_set_leaves_out_policies_that_track_their_own_reference(tmp_path
     assert _policy_specs(case, ["pi_sqtoc"], set()) == ["pi_sqtoc"]
     row = run_case(case, "pi_sqtoc")
     assert row["status"] == "ok", row.get("traceback")
+
+
+def test_bounds_of_another_version_are_recomputed_rows_kept(tmp_path):
+    from benchmarks.bounds import VERSION
+    out = tmp_path / "res"
+    kw = dict(envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"], out=out,
+              max_time=MAX_TIME, plots=False)
+    run_suite("thesis", **kw)
+    data = json.loads((out / "results.json").read_text())
+    key = next(iter(data["bounds"]))
+    good = dict(data["bounds"][key])
+    assert good["version"] == VERSION
+    data["bounds"][key].update(version=VERSION - 1, t_min_band=123.0)
+    (out / "results.json").write_text(json.dumps(data))
+    again = []
+    run_suite("thesis", after_each=lambda k, r: again.append(k), **kw)
+    assert again == []                                       # the policy rows are not repeated
+    assert json.loads((out / "results.json").read_text())["bounds"][key] == good
