@@ -140,11 +140,19 @@ T_PS = P.T_MAX_PMSM_SPEED
 T_IM = P.T_MAX_IM
 T_TM = P.T_MAX_TWO_MASS
 _pmsm_current_limit = Limit("i_mag", I_MAX, I_TRIP)
+_PMSM = P.PMSMParams()
+#: [N m] The PMSMTorque band floor: the torque one finite-set sample can move, hû_FS/τ_0 with
+#: τ_0 = 2L_q/(3pψ_m) (DIGEST §14: 0.919 N m at 565.7 V). FS-MPC's inherent ripple is about
+#: that peak-to-peak (1.1–1.2 N m measured, |error| up to ≈ 0.6–0.65 N m with EKF noise), so
+#: a tighter floor (0.2, or 0.6 N m) makes the FS time-to-target the time of the last ripple
+#: excursion, not of the step. It is 9 % of T̂_e = 10.24 N m.
+FS_TORQUE_STEP = P.H_FINITE * P.u_max(_PMSM.v_dc, "finite") * 3 * _PMSM.p * _PMSM.psi_m / (2 * _PMSM.L_q)
 
 PMSM_TORQUE = Task(
     id="qtoc/PMSMTorque-v0", chapter="4", plant="pmsm_held", family="pmsm",
     make_params=_pmsm_params,
-    controlled={"T_e": Controlled("T_e", T_PT, 0.2)},
+    # band floor = FS_TORQUE_STEP (0.918 N m), not 0.2 N m: see FS_TORQUE_STEP.
+    controlled={"T_e": Controlled("T_e", T_PT, FS_TORQUE_STEP)},
     observe_full=_currents() + _encoder() + (Obs("omega", "omega", OMEGA_TRIP_PMSM),
                                              Obs("T_e_ref", "ref:T_e", T_PT)),
     observe_measured=_currents() + _encoder() + (Obs("T_e_ref", "ref:T_e", T_PT),),

@@ -258,3 +258,20 @@ def test_bounds_of_another_version_are_recomputed_rows_kept(tmp_path):
     run_suite("thesis", after_each=lambda k, r: again.append(k), **kw)
     assert again == []                                       # the policy rows are not repeated
     assert json.loads((out / "results.json").read_text())["bounds"][key] == good
+
+
+def test_pmsm_torque_band_holds_the_finite_set_ripple():
+    """The PMSMTorque band floor (tasks.FS_TORQUE_STEP = hû_FS/τ_0, DIGEST §14: 0.919 N m) holds
+    FS-MPC's inherent ripple: its time-to-target is the step's, not the last ripple excursion's
+    (with the old 0.2 N m floor: 2.95 ms for fs_mpc, never for fs_mpc_current)."""
+    from qtoc_envs.tasks import FS_TORQUE_STEP
+    assert FS_TORQUE_STEP == pytest.approx(0.919, abs=2e-3)
+    picked = (cases("thesis", ["PMSMTorque"], ["finite"])
+              + cases("random", ["PMSMTorque"], ["finite"], n_random=3, seed=1))
+    for c in picked:
+        for spec in ("fs_mpc", "fs_mpc_current"):
+            row = run_case(c, spec)
+            assert row["status"] == "ok", row.get("traceback")
+            assert row["T_e.band"] >= FS_TORQUE_STEP
+            assert row["t_target"] is not None and row["t_target"] < 0.6e-3, (c.key, spec, row["t_target"])
+            assert 0.0 < row["T_e.ripple"] <= 2.0 * row["T_e.band"]
