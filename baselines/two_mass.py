@@ -33,10 +33,18 @@ Inside the LQR ellipsoid the continuous LQR value is sigma-delta modulated onto 
 x_0^ss is in general not on the lattice, so the settled state dithers between the two lattice
 levels around it (a switching rate, not a rest).
 
-Status (measured, not asserted in the tests): continuous actuation is within 3 % of the STPM
-band time on every seeded reset tried (25/25); finite actuation is NOT — rounding near Γ_23
-leaves the state slightly past Γ, where the sign logic starts a new expansion (median ratio
-≈ 1.7, 5/25 within 3 %).  A finite-set design for the oscillator remains open.
+Status (measured, not asserted in the tests; `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py, the
+env's seeds 0–24, 24 starting outside their band): continuous actuation is within 3 % of the
+STPM band time on all of them; finite actuation is NOT: median ratio 1.04, worst 3.9, 11/24
+within 3 % (was median 1.70, 5/24, while the lower lattice limit sat one level inside the last reachable one, so
+Γ_23 assumed a hold at a lower level than the one the actuation held).  Remaining failures: the
+contraction arc, rounded onto ±û, passes Γ_23 by ~0.01 N m; the sign logic then holds x_0 at
+its limit too long and a second full cycle follows.  The lattice itself bounds what finite
+actuation can reach: the STPM with the x_0 limits replaced by the extreme lattice levels is
+1.019 × the STPM band time (median), worst 1.075, 23/29 within 3 % (seeds 0–29), so "within
+3 % of the STPM" cannot hold on every seed with |x_0| ≤ x̂_0 kept strictly.  The settled state
+dithers between the two lattice levels around x_0^ss (±û sign changes every few periods,
+|x_3 − x_3*| ≲ 0.03 N m measured on seed 24): a switching rate, not a rest.
 """
 from __future__ import annotations
 
@@ -262,7 +270,7 @@ class TwoMassModel:
         dl = self.h * self.u_max / self.p.tau0
         up = math.floor((self.x0_max - x0) / dl + 1e-9)
         down = math.floor((self.x0_max + x0) / dl + 1e-9)
-        return x0 - (down - 1e-7) * dl, x0 + (up + 1e-7) * dl
+        return x0 - (down + 1e-7) * dl, x0 + (up + 1e-7) * dl
 
     def finite(self, x: np.ndarray, g: dict) -> tuple[int, str]:
         um, dl = self.u_max, self.h * self.u_max / self.p.tau0

@@ -43,3 +43,20 @@ def test_sqtoc_within_3_percent_of_stpm_continuous():
     assert len(ratios) >= 20
     assert max(abs(r - 1) for r in ratios) <= 0.03, ratios
     assert max(changes) <= 12, changes
+
+
+def test_lattice_limits_reach_the_last_levels_inside_x0_max():
+    """Finite steps move x_0 by δ = hû/τ_0: the limits are the extreme lattice levels x_0 + jδ
+    inside ±x̂_0, and both are reachable (a step onto either is allowed, one beyond is not)."""
+    p = abstract_preset("two_mass", "finite")
+    h = 30.725e-6
+    m = TwoMassModel(p, p.u_max, h)
+    dl = h * p.u_max / p.tau0
+    for x0 in np.random.default_rng(3).uniform(-p.x0_max, p.x0_max, 200):
+        lo, hi = m.lattice_limits(x0)
+        j_lo, j_hi = (lo - x0) / dl, (hi - x0) / dl
+        assert j_lo == pytest.approx(round(j_lo), abs=1e-6) and j_hi == pytest.approx(round(j_hi), abs=1e-6)
+        assert -p.x0_max - 1e-6 <= lo and hi <= p.x0_max + 1e-6
+        assert lo - dl < -p.x0_max and hi + dl > p.x0_max
+        lvl_lo, lvl_hi = x0 + round(j_lo) * dl, x0 + round(j_hi) * dl
+        assert lo <= lvl_lo and lvl_hi <= hi            # the extreme levels count as inside
