@@ -225,8 +225,9 @@ class DriveCore:
             out[key] = _real(f"{what}[{key!r}]", value)
         return out
 
-    def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario]) -> None:
-        """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row).
+    def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario]) -> dict[str, np.ndarray]:
+        """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row); returns
+        the signals of those rows' starting states.
 
         The rows are filled together, then checked and given their target bands (one signal
         evaluation for all of them).
@@ -265,6 +266,7 @@ class DriveCore:
         for name, j in self._ref_index.items():
             c = self.task.controlled[name]
             batch.band[rows, j] = np.maximum(0.02 * np.abs(batch.ref[rows, j] - sig[c.signal]), c.band_floor)
+        return sig
 
     def _validate_rows(self, batch: Batch, rows: np.ndarray, sig: dict) -> None:
         """Starting states within the trip limits, references and loads within the obs bounds."""

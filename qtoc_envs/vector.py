@@ -119,12 +119,12 @@ class DriveVectorEnv(VectorEnv):
                 self._rngs[i] = seeding.np_random(int(seeds[i]))[0]
             elif self._rngs[i] is None:
                 self._rngs[i] = seeding.np_random(None)[0]
-        self._reset_rows(rows, options)
+        fresh = self._reset_rows(rows, options)
         self._autoreset[rows] = False
         self._needs_reset = False
         valid = np.zeros(n, dtype=np.bool_)
         valid[rows] = True
-        infos = self._base_info(valid)
+        infos = self._base_info(valid, fresh=fresh)
         return self._obs.copy(), infos
 
     def step(self, actions):
@@ -144,13 +144,14 @@ class DriveVectorEnv(VectorEnv):
         terminated = out[:, kernels.TERMINATED] > 0
         truncated = self._batch.steps >= self.max_episode_steps
         stepped = _mask(n)
+        fresh = None
         if len(resetting):
-            self._reset_rows(resetting, {})
+            fresh = self._reset_rows(resetting, {})
             reward[resetting] = 0.0
             terminated[resetting] = False
             truncated[resetting] = False
             stepped[resetting] = False
-        infos = self._base_info(_mask(n), out, stepped)
+        infos = self._base_info(_mask(n), out, fresh)
         self._step_info(infos, out, stepped)
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
@@ -159,9 +160,9 @@ class DriveVectorEnv(VectorEnv):
             for i in rows:
                 final_obs[i] = self._obs[i].copy()
             final_info = self._select(infos, done)
-            self._reset_rows(rows, {})
+            fresh = self._reset_rows(rows, {})
             stepped &= ~done
-            infos = self._base_info(_mask(n), out, stepped)
+            infos = self._base_info(_mask(n), out, fresh)
             self._step_info(infos, out, stepped)
             infos["final_obs"], infos["_final_obs"] = final_obs, done.copy()
             infos["final_info"], infos["_final_info"] = final_info, done.copy()
@@ -171,36 +172,36 @@ class DriveVectorEnv(VectorEnv):
         return self._obs.copy(), reward, terminated, truncated, infos
 
     # ------------------------------------------------------------------ internals
-    def _reset_rows(self, rows: np.ndarray, options: dict) -> None:
-        """Reset sub-envs ``rows`` from their generators, as the scalar env's ``reset``."""
+    def _reset_rows(self, rows: np.ndarray, options: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reset sub-envs ``rows`` from their generators, as the scalar env's ``reset``;
+        returns (rows, in_band, load) of the new episodes for the infos."""
         core, b = self.core, self._batch
+        rows = np.asarray(rows, dtype=np.int64)
         scenarios = [core.scenario_for(self._rngs[i], options) for i in rows]
-        core.reset_rows(b, rows, scenarios)
+        sig = core.reset_rows(b, rows, scenarios)
+        view = type(b)(**{k: v[rows] for k, v in b.__dict__.items()})
         if self._noisy:
-            for i in rows:
-                view = type(b)(**{k: v[i:i + 1] for k, v in b.__dict__.items()})
-                self._obs[i] = core.observe(view, rng=self._rngs[i])[0]
+            for j, i in enumerate(rows):
+                row = type(b)(**{k: v[j:j + 1] for k, v in view.__dict__.items()})
+                self._obs[i] = core.observe(row, {k: v[j:j + 1] for k, v in sig.items()}, rng=self._rngs[i])[0]
         else:
-            view = type(b)(**{k: v[rows] for k, v in b.__dict__.items()})
-            self._obs[rows] = core.observe(view)
+            self._obs[rows] = core.observe(view, sig)
+        return rows, core.in_band(view, sig), core.load_now(view)
 
-    def _base_info(self, valid: np.ndarray, out: np.ndarray | None = None,
-                   stepped: np.ndarray | None = None) -> dict:
+    def _base_info(self, valid: np.ndarray, out: np.ndarray | None = None, fresh: tuple | None = None) -> dict:
         """Infos every step and reset has (state, reference, load, time, in_band), masked by
-        ``valid``; load and in_band of the ``stepped`` rows come from the kernel's output."""
+        ``valid``: load and in_band from the kernel's output, and for the ``fresh`` rows (just
+        reset: (rows, in_band, load) of :meth:`_reset_rows`) from their reset."""
         core, b, n = self.core, self._batch, self.num_envs
         in_band = np.zeros(n, dtype=np.bool_)
         load = np.zeros(n)
-        fresh = valid.copy()
         if out is not None:
             in_band[:] = out[:, kernels.IN_BAND] > 0
             load[:] = out[:, kernels.LOAD_AFTER]
-            fresh &= ~stepped
-        if fresh.any():
-            idx = np.flatnonzero(fresh)
-            sub = type(b)(**{k: v[idx] for k, v in b.__dict__.items()})
-            in_band[idx] = core.in_band(sub, core.task.signals(sub.x, core.params))
-            load[idx] = core.load_now(sub)
+        if fresh is not None:
+            rows, fresh_in_band, fresh_load = fresh
+            in_band[rows] = fresh_in_band
+            load[rows] = fresh_load
 
         def group(names, matrix) -> dict:
             d = {}
@@ -229,7 +230,10 @@ class DriveVectorEnv(VectorEnv):
         elif f.mode != kernels.CONT_ABSTRACT:
             infos["duty_cycles"] = out[:, f.duty0:f.applied0].copy()
             keys.append("duty_cycles")
-        infos["tripped"] = self._trip_names[out[:, kernels.TRIPPED].astype(np.int64) + 1]
+        tripped = np.full(self.num_envs, None, dtype=object)
+        k = np.flatnonzero(out[:, kernels.TRIPPED] >= 0)
+        tripped[k] = self._trip_names[out[k, kernels.TRIPPED].astype(np.int64) + 1]
+        infos["tripped"] = tripped
         infos["numerical_blowup"] = out[:, kernels.BLOWUP] > 0
         keys += ["tripped", "numerical_blowup"]
         mask = stepped.copy()
