@@ -56,7 +56,10 @@ from scipy.linalg import expm, solve_discrete_are
 from qtoc_envs.physics.params import AbstractTwoMassParams
 
 from .registry import Policy, register
-from .stpm import two_mass_response
+
+
+def _sgn(v: float) -> float:
+    return (v > 0) - (v < 0)
 
 
 class TwoMassModel:
@@ -65,6 +68,9 @@ class TwoMassModel:
     def __init__(self, p: AbstractTwoMassParams, u_max: float, h: float, q_scale: float = 400.0) -> None:
         self.p, self.u_max, self.h = p, u_max, h
         self.x0_max = p.x0_max
+        # plain floats for the decision's hot path (scalar math; tiny NumPy arrays cost µs each)
+        self._w, self._ku, self._kd = float(p.omega_c), float(p.k_u), float(p.k_d)
+        self._t0, self._t3, self._sig = float(p.tau0), float(p.tau3), float(p.sigma)
         #: the x_0 limits in use: [−x̂_0, x̂_0], or the lattice levels finite steps reach.
         self.lo, self.hi = -p.x0_max, p.x0_max
         #: finite actuation: the sigma-delta modulator's carried quantisation error [V].
@@ -81,12 +87,12 @@ class TwoMassModel:
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
     def targets(self, x3_ref: float, d: float) -> dict:
         """Steady state (10.14) and the Γ corner points (10.24)–(10.26), corrected."""
-        p, um, r = self.p, self.u_max, self.r
-        s, w = p.sigma, p.omega_c
+        um, r = self.u_max, self.r
+        s, w = self._sig, self._w
         x0ss = s * x3_ref - (s - 1) * d
-        x1ss = -p.k_d * d / w
-        th_p = w * p.tau0 * (self.hi - x0ss) / um
-        th_m = w * p.tau0 * (x0ss - self.lo) / um
+        x1ss = -self._kd * d / w
+        th_p = w * self._t0 * (self.hi - x0ss) / um
+        th_m = w * self._t0 * (x0ss - self.lo) / um
         x2p = r * (math.cos(th_p) - 1)
         x2m = -r * (math.cos(th_m) - 1)
         x1p = x1ss + r * math.sin(th_p)
@@ -98,8 +104,8 @@ class TwoMassModel:
 
     def gamma23(self, x2: float, g: dict) -> float:
         """Γ_23(x_2) of (10.27) corrected."""
-        p, r = self.p, self.r
-        k = r / (p.tau3 * p.omega_c)
+        r, s, wt = self.r, self._sig, self._t3 * self._w
+        k = r / wt
         if x2 == 0.0:
             return g["x3"]
         if g["x2p"] <= x2 <= g["x2m"]:
@@ -110,22 +116,33 @@ class TwoMassModel:
         # outer branch: x_0 held at its limit (x̂_0 for x_2 < 0, x̌_0 for x_2 > 0) on the u = 0 circle;
         # for symmetric limits this is −sgn(x_2)(x̂_0/σ − sqrt(r_b² − x_2²)/(τ_3ω_c)) + (σ−1)d/σ
         x0l, sgn = (self.lo, 1.0) if x2 > 0 else (self.hi, -1.0)
-        return x0l / p.sigma + sgn * root / (p.tau3 * p.omega_c) + (p.sigma - 1) * g["d"] / p.sigma
+        return x0l / s + sgn * root / wt + (s - 1) * g["d"] / s
 
-    def side(self, x: np.ndarray, g: dict) -> float:
+    def side(self, x, g: dict) -> float:
         return x[3] - self.gamma23(x[2], g)
 
     # ------------------------------------------------------------------ predictions
-    def step(self, x: np.ndarray, u: float, d: float) -> np.ndarray:
-        return two_mass_response(x, u, self.h, d, self.p)
+    def response(self, x, u: float, t: float, d: float) -> tuple[float, float, float, float]:
+        """S(t, x, u): the exact response (10.16)–(10.20) for one scalar t, on plain floats —
+        the same formulas as :func:`baselines.stpm.two_mass_response` (checked against it in
+        tests/test_two_mass_sqtoc.py), without its array overhead."""
+        w, ku, kd = self._w, self._ku, self._kd
+        a = kd * d / w + x[1]
+        b = ku * u / w - x[2]
+        c, s = math.cos(w * t), math.sin(w * t)
+        return (x[0] + u * t / self._t0, a * c + b * s - kd * d / w, a * s - b * c + ku * u / w,
+                x[3] + (a * (1 - c) / w - b * s / w + ku * u * t / w) / self._t3)
+
+    def step(self, x, u: float, d: float) -> tuple[float, float, float, float]:
+        return self.response(x, u, self.h, d)
 
     def clip_u(self, x0: float, u: float) -> float:
         u = min(max(u, -self.u_max), self.u_max)
-        nxt = x0 + self.h * u / self.p.tau0
+        nxt = x0 + self.h * u / self._t0
         if nxt > self.hi:
-            u = (self.hi - x0) * self.p.tau0 / self.h
+            u = (self.hi - x0) * self._t0 / self.h
         elif nxt < self.lo:
-            u = (self.lo - x0) * self.p.tau0 / self.h
+            u = (self.lo - x0) * self._t0 / self.h
         return min(max(u, -self.u_max), self.u_max)
 
     def rollback_sign(self, x: np.ndarray, g: dict) -> float:
@@ -144,9 +161,9 @@ class TwoMassModel:
 
     def rollback(self, xe: np.ndarray, ur: float, g: dict) -> np.ndarray:
         """x_r: rotate with u_r around C until the contraction circle (10.32)–(10.34), clip (10.35)."""
-        p, w = self.p, self.p.omega_c
+        w = self._w
         c1 = g["x1ss"]
-        cy = p.k_u * ur / w                      # rollback centre (c1, cy)
+        cy = self._ku * ur / w                      # rollback centre (c1, cy)
         qy = -cy                                 # contraction centre (c1, qy), radius r
         px, py = xe[1] - c1, xe[2] - cy
         rr = math.hypot(px, py)
@@ -154,7 +171,7 @@ class TwoMassModel:
         # points at angle φ on the rollback circle: (rr cos φ, rr sin φ + cy); contraction circle:
         # (rr cos φ)² + (rr sin φ + cy − qy)² = r²  →  rr² + D² + 2 rr D sin φ = r², D = cy − qy
         D = cy - qy
-        tc = (p.tau0 / self.u_max) * ((self.hi - xe[0]) if ur > 0 else (xe[0] - self.lo))    # (10.35)
+        tc = (self._t0 / self.u_max) * ((self.hi - xe[0]) if ur > 0 else (xe[0] - self.lo))    # (10.35)
         tc = max(tc, 0.0)
         tr = tc
         if rr > 0 and D != 0:
@@ -167,7 +184,7 @@ class TwoMassModel:
                     if dth > 1e-4:      # not the point of departure (x_e on both circles)
                         best = min(best, dth)
                 tr = min(best / w, tc) if math.isfinite(best) else tc
-        return two_mass_response(xe, ur, tr, g["d"], p)
+        return self.response(xe, ur, tr, g["d"])
 
     # ------------------------------------------------------------------ LQR on z = (x0−x0ss, x2, x3−x3*)
     def _lqr(self) -> None:
@@ -188,6 +205,21 @@ class TwoMassModel:
         Pi = np.linalg.inv(P)
         self._c_u = (0.9 * self.u_max) ** 2 / float(self.K @ Pi @ self.K)
         self._pi00 = Pi[0, 0]
+        self._Kt = tuple(float(v) for v in self.K)
+        self._Pt = tuple(tuple(float(v) for v in row) for row in P)
+
+    def _lqr_scalar(self, x, g: dict) -> float | None:
+        """−Kz where zᵀPz is inside :meth:`lqr_region`, else None (plain floats)."""
+        z0, z1, z2 = x[0] - g["x0ss"], x[2], x[3] - g["x3"]
+        margin = min(self.hi - g["x0ss"], g["x0ss"] - self.lo)
+        if margin <= 0:
+            return None
+        (p00, p01, p02), (_, p11, p12), (_, _, p22) = self._Pt
+        v = p00 * z0 * z0 + p11 * z1 * z1 + p22 * z2 * z2 + 2 * (p01 * z0 * z1 + p02 * z0 * z2 + p12 * z1 * z2)
+        if v > min(self.lqr_scale * self._c_u, 0.81 * margin * margin / self._pi00):
+            return None
+        k0, k1, k2 = self._Kt
+        return -(k0 * z0 + k1 * z1 + k2 * z2)
 
     def z(self, x: np.ndarray, g: dict) -> np.ndarray:
         return np.array([x[0] - g["x0ss"], x[2], x[3] - g["x3"]])
@@ -198,12 +230,14 @@ class TwoMassModel:
         return margin > 0 and float(z @ self.P @ z) <= c
 
     # ------------------------------------------------------------------ the decision
-    def control(self, x: np.ndarray, g: dict, lqr: bool = True) -> tuple[float, str]:
-        z = self.z(x, g)
-        if lqr and self.lqr_region(z, g):
-            return self.clip_u(x[0], -float(self.K @ z)), "lqr"
+    def control(self, x, g: dict, lqr: bool = True) -> tuple[float, str]:
+        x = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
+        if lqr:
+            u = self._lqr_scalar(x, g)
+            if u is not None:
+                return self.clip_u(x[0], u), "lqr"
         F = self.side(x, g)
-        if abs(F) <= self.on_gamma * abs(x[2]) * self.h / self.p.tau3:
+        if abs(F) <= self.on_gamma * abs(x[2]) * self.h / self._t3:
             return self.contract(x, g), "contract"          # on Γ: follow it
         ue = -math.copysign(self.u_max, F)
         d = g["d"]
@@ -213,12 +247,12 @@ class TwoMassModel:
         if ur == ue or ur == 0.0:
             return cands[0], "expand"
         gs = [self.side(self.rollback(xe, ur, g), g)]
-        if np.sign(gs[0]) == np.sign(F):
+        if _sgn(gs[0]) == _sgn(F):
             return cands[0], "expand"
         for k in (1, 2):
             xe_k = self.step(x, cands[k], d)
             gs.append(self.side(self.rollback(xe_k, -ue, g), g))
-            if np.sign(gs[k]) == np.sign(F) or gs[k] == 0.0:
+            if _sgn(gs[k]) == _sgn(F) or gs[k] == 0.0:
                 lam = gs[k] / (gs[k] - gs[k - 1])
                 return cands[k] + lam * (cands[k - 1] - cands[k]), "switch"
         return self.contract(x, g, -ue), "contract"
@@ -231,13 +265,13 @@ class TwoMassModel:
         (centre (−k_d d/ω_c, −k_u u_r/ω_c), radius r), found by bisection; u_r if none does.
         On that circle within one period of x^ss, the fraction of −u_r that ends there.
         """
-        p, w, um, d = self.p, self.p.omega_c, self.u_max, g["d"]
+        w, um, d = self._w, self.u_max, g["d"]
         if ur is None:
             ur = self.rollback_sign(x, g)
         if ur == 0.0:
             return 0.0
         s = -math.copysign(1.0, ur)
-        c1, c2 = g["x1ss"], p.k_u * s * um / w
+        c1, c2 = g["x1ss"], self._ku * s * um / w
 
         def phi(u):
             xe = self.step(x, u, d)
@@ -251,7 +285,7 @@ class TwoMassModel:
             # last arc: the turn still to go to x^ss = (c1, 0) (counter-clockwise) is the time
             # x_0 needs to reach x_0^ss with s·û.  Follow it, stopping at x^ss.
             t_go = ((math.atan2(-c2, 0.0) - math.atan2(b, a)) % (2 * math.pi)) / w
-            t_x0 = s * (g["x0ss"] - x[0]) * p.tau0 / um
+            t_x0 = s * (g["x0ss"] - x[0]) * self._t0 / um
             if abs(t_go - t_x0) <= 2 * self.h:
                 return self.clip_u(x[0], s * um * min(t_go / self.h, 1.0))
         if f_a == 0.0 or f_a * f_b > 0:
@@ -267,26 +301,27 @@ class TwoMassModel:
 
     def lattice_limits(self, x0: float) -> tuple[float, float]:
         """Finite steps move x_0 by δ = hû/τ_0: the lattice levels x_0 + jδ nearest inside ±x̂_0."""
-        dl = self.h * self.u_max / self.p.tau0
+        dl = self.h * self.u_max / self._t0
         up = math.floor((self.x0_max - x0) / dl + 1e-9)
         down = math.floor((self.x0_max + x0) / dl + 1e-9)
         return x0 - (down + 1e-7) * dl, x0 + (up + 1e-7) * dl
 
-    def finite(self, x: np.ndarray, g: dict) -> tuple[int, str]:
-        um, dl = self.u_max, self.h * self.u_max / self.p.tau0
+    def finite(self, x, g: dict) -> tuple[int, str]:
+        x = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
+        um, dl = self.u_max, self.h * self.u_max / self._t0
         self.lo, self.hi = self.lattice_limits(x[0])
         g = self.targets(g["x3"], g["d"])
         allowed = [k for k, u in enumerate((-um, 0.0, um))
-                   if self.lo <= x[0] + self.h * u / self.p.tau0 <= self.hi] or [1]
-        z = self.z(x, g)
-        if self.lqr_region(z, g):
+                   if self.lo <= x[0] + self.h * u / self._t0 <= self.hi] or [1]
+        u_lqr = self._lqr_scalar(x, g)
+        if u_lqr is not None:
             # first-order sigma-delta modulation of the continuous LQR value: the applied
             # levels average to it, so the mean x_0 reaches x_0^ss between two lattice levels
-            want = -float(self.K @ z) + self.sd_error
+            want = u_lqr + self.sd_error
             k = 1 if abs(want) <= 0.5 * um else (2 if want > 0 else 0)
             if k not in allowed:
                 k = 1
-            self.sd_error = float(np.clip(want - (k - 1) * um, -um, um))
+            self.sd_error = min(max(want - (k - 1) * um, -um), um)
             return k, "lqr"
         self.sd_error = 0.0
         u, stage = self.control(x, g, lqr=False)

@@ -60,3 +60,15 @@ def test_lattice_limits_reach_the_last_levels_inside_x0_max():
         assert lo - dl < -p.x0_max and hi + dl > p.x0_max
         lvl_lo, lvl_hi = x0 + round(j_lo) * dl, x0 + round(j_hi) * dl
         assert lo <= lvl_lo and lvl_hi <= hi            # the extreme levels count as inside
+
+
+def test_scalar_response_matches_stpm():
+    """The decision's scalar S(t, x, u) is the exact response of baselines.stpm (10.16)–(10.20)."""
+    p = abstract_preset("two_mass", "finite")
+    m = TwoMassModel(p, p.u_max, 30.725e-6)
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x = rng.uniform(-1, 1, 4) * np.array([10, 50, 30, 7])
+        u, t, d = rng.uniform(-p.u_max, p.u_max), rng.uniform(0, 5e-3), rng.uniform(-3, 3)
+        np.testing.assert_allclose(m.response(x, u, t, d), stpm.two_mass_response(x, u, t, d, p),
+                                   rtol=1e-12, atol=1e-10)
