@@ -82,6 +82,11 @@ class TwoMassModel:
         self.on_gamma = 0.05
         #: the LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û.
         self.lqr_scale = 4.0
+        #: finite actuation: the sigma-delta LQR's ellipsoid scale. Larger than the continuous
+        #: one: the rounded bang-bang arcs end up to ~0.02 N m off x^ss, and a near miss of the
+        #: ellipsoid costs a second full-torque cycle (seeds 6, 14 of the env: 2.6 / 3.1 × the
+        #: STPM band time with 4, 1.01 / 1.00 with 16; 32 gains nothing more on seeds 0–24).
+        self.finite_lqr_scale = 16.0
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
@@ -208,15 +213,16 @@ class TwoMassModel:
         self._Kt = tuple(float(v) for v in self.K)
         self._Pt = tuple(tuple(float(v) for v in row) for row in P)
 
-    def _lqr_scalar(self, x, g: dict) -> float | None:
-        """−Kz where zᵀPz is inside :meth:`lqr_region`, else None (plain floats)."""
+    def _lqr_scalar(self, x, g: dict, scale: float | None = None) -> float | None:
+        """−Kz where zᵀPz is inside :meth:`lqr_region` (with ``scale`` instead of
+        :attr:`lqr_scale` if given), else None (plain floats)."""
         z0, z1, z2 = x[0] - g["x0ss"], x[2], x[3] - g["x3"]
         margin = min(self.hi - g["x0ss"], g["x0ss"] - self.lo)
         if margin <= 0:
             return None
         (p00, p01, p02), (_, p11, p12), (_, _, p22) = self._Pt
         v = p00 * z0 * z0 + p11 * z1 * z1 + p22 * z2 * z2 + 2 * (p01 * z0 * z1 + p02 * z0 * z2 + p12 * z1 * z2)
-        if v > min(self.lqr_scale * self._c_u, 0.81 * margin * margin / self._pi00):
+        if v > min((self.lqr_scale if scale is None else scale) * self._c_u, 0.81 * margin * margin / self._pi00):
             return None
         k0, k1, k2 = self._Kt
         return -(k0 * z0 + k1 * z1 + k2 * z2)
@@ -313,7 +319,7 @@ class TwoMassModel:
         g = self.targets(g["x3"], g["d"])
         allowed = [k for k, u in enumerate((-um, 0.0, um))
                    if self.lo <= x[0] + self.h * u / self._t0 <= self.hi] or [1]
-        u_lqr = self._lqr_scalar(x, g)
+        u_lqr = self._lqr_scalar(x, g, self.finite_lqr_scale)
         if u_lqr is not None:
             # first-order sigma-delta modulation of the continuous LQR value: the applied
             # levels average to it, so the mean x_0 reaches x_0^ss between two lattice levels
