@@ -33,18 +33,21 @@ Inside the LQR ellipsoid the continuous LQR value is sigma-delta modulated onto 
 x_0^ss is in general not on the lattice, so the settled state dithers between the two lattice
 levels around it (a switching rate, not a rest).
 
-Status (measured, not asserted in the tests; `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py, the
-env's seeds 0–24, 24 starting outside their band): continuous actuation is within 3 % of the
-STPM band time on all of them; finite actuation is NOT: median ratio 1.04, worst 3.9, 11/24
-within 3 % (was median 1.70, 5/24, while the lower lattice limit sat one level inside the last reachable one, so
-Γ_23 assumed a hold at a lower level than the one the actuation held).  Remaining failures: the
-contraction arc, rounded onto ±û, passes Γ_23 by ~0.01 N m; the sign logic then holds x_0 at
-its limit too long and a second full cycle follows.  The lattice itself bounds what finite
-actuation can reach: the STPM with the x_0 limits replaced by the extreme lattice levels is
-1.019 × the STPM band time (median), worst 1.075, 23/29 within 3 % (seeds 0–29), so "within
-3 % of the STPM" cannot hold on every seed with |x_0| ≤ x̂_0 kept strictly.  The settled state
-dithers between the two lattice levels around x_0^ss (±û sign changes every few periods,
-|x_3 − x_3*| ≲ 0.03 N m measured on seed 24): a switching rate, not a rest.
+Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds and keeps the
+open targets as strict xfails). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
+0–24 (24 start outside their band): continuous actuation is within 3 % of the STPM band time on
+all of them; finite actuation is NOT: median ratio 1.021, worst 3.9, 13/24 within 3 % (was
+median 1.70, 5/24, while the lower lattice limit sat one level inside the last reachable one,
+so Γ_23 assumed a hold at a lower level than the one the actuation held).  Remaining failures:
+the descent arc after a rounded switch is saturated (±û throughout) and ends ~0.01–0.02 N m past
+Γ_23; the sign logic then holds x_0 at its limit too long and a second full cycle follows.
+The lattice itself bounds what finite actuation can reach: the STPM with the x_0 limits
+replaced by the extreme lattice levels is 1.019 × the STPM band time (median), worst 1.075,
+23/29 within 3 % (seeds 0–29), so "within 3 % of the STPM" cannot hold on every seed while
+|x_0| ≤ x̂_0 is kept strictly.  Settled state (last 6.1 ms of the 20 ms episode): on 20/24
+seeds x_0 dithers on the two lattice levels around x_0^ss (a switching rate of 0.7–30 sign
+changes per ms, x_3 ripple ≤ 0.0023 N m); seeds 4 and 11 limit-cycle at full x_0 amplitude
+(x_3 within ±0.08 N m of x_3*, so "in band"), 8 and 12 wander over 3–4 levels.
 """
 from __future__ import annotations
 

@@ -1,7 +1,17 @@
 """Abstract two-mass SQTOC (§10.3): Γ_23 against backward simulation, and the closed loop on
-qtoc/AbstractTwoMass-v0 (continuous actuation) against the STPM over seeded random resets."""
+qtoc/AbstractTwoMass-v0 against the STPM over seeded random resets (both actuations).
+
+Finite actuation (u ∈ {−û, 0, +û}) does NOT yet meet the issue's "within 3 % on every seed":
+the tests below assert the measured status as regression bounds and record the open target
+as strict xfails (they turn into failures the day the target is met, so they get promoted).
+"""
+from functools import lru_cache
+
+import gymnasium as gym
 import numpy as np
 import pytest
+
+import baselines
 
 import qtoc_envs  # noqa: F401
 from baselines import stpm
@@ -72,3 +82,103 @@ def test_scalar_response_matches_stpm():
         u, t, d = rng.uniform(-p.u_max, p.u_max), rng.uniform(0, 5e-3), rng.uniform(-3, 3)
         np.testing.assert_allclose(m.response(x, u, t, d), stpm.two_mass_response(x, u, t, d, p),
                                    rtol=1e-12, atol=1e-10)
+
+
+FINITE_SEEDS = range(25)
+
+
+@lru_cache(maxsize=None)
+def _finite_vs_stpm() -> tuple[list[float], list[int]]:
+    return sqtoc_vs_stpm("qtoc/AbstractTwoMass-v0", "finite", FINITE_SEEDS, 3)
+
+
+def test_finite_sqtoc_vs_stpm_measured_status():
+    """Finite: band time over the STPM's (continuous switching times, |x_0| ≤ x̂_0).
+    Measured on seeds 0–24 (24 start outside their band): median 1.021, 13/24 within 3 %,
+    worst 3.9 (second full-torque cycles). Regression bounds: every run settles, median ≤ 1.03,
+    at least 12 within 3 %."""
+    ratios, _ = _finite_vs_stpm()
+    assert len(ratios) >= 20
+    assert all(np.isfinite(ratios)), ratios
+    assert np.median(ratios) <= 1.03, ratios
+    assert sum(abs(r - 1) <= 0.03 for r in ratios) >= 12, ratios
+
+
+@pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC within 3 % of the STPM "
+                   "on every seed. Not met: 11/24 need more, up to 3.9×; the x_0 lattice alone costs "
+                   "1.019× median, 1.075× worst (STPM with the lattice's x_0 limits), see baselines/two_mass.py")
+def test_finite_sqtoc_within_3_percent_of_stpm_every_seed():
+    ratios, _ = _finite_vs_stpm()
+    assert max(abs(r - 1) for r in ratios) <= 0.03, ratios
+
+
+def finite_settled_dither(seeds, steps: int = 650, tail: int = 200):
+    """Finite closed loop over the env's whole episode (650 periods = 20 ms); per reset that
+    starts outside its band, the settled behaviour over the last ``tail`` periods (6.1 ms):
+
+    * ``levels``: max |x_0 − x_0^ss| / δ (δ = hû/τ_0 the lattice step): ≤ 1 means x_0 only
+      visits the two lattice levels that bracket x_0^ss (adjacent-level dither);
+    * ``ripple``: peak-to-peak of x_3 − x_3* over the last 100 periods [N m];
+    * ``flips``: sign changes of u (±û) per millisecond — the dither rate;
+    """
+    env = gym.make("qtoc/AbstractTwoMass-v0", actuation="finite")
+    core = env.unwrapped.core
+    policy = baselines.make("sqtoc", env)
+    p, h = core.params, core.h
+    dl = h * p.u_max / p.tau0
+    out = {}
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        band = float(env.unwrapped._batch.band[0, 0])        # the env's band (read in tests only)
+        o = core.decode_observation(obs)
+        if abs(o["x3"] - o["x3_ref"]) <= band:
+            continue
+        x0ss = stpm.steady_state("two_mass", p, o["x3_ref"], o["d"])[0]
+        policy.reset()
+        x0, e3, u = [], [], []
+        for _ in range(steps):
+            a = int(policy.predict(obs)[0])
+            obs, _, term, _, _ = env.step(a)
+            o = core.decode_observation(obs)
+            assert not term
+            x0.append(o["x0"])
+            e3.append(o["x3"] - o["x3_ref"])
+            u.append(a - 1)
+        lev = np.array(u[-tail:])
+        nz = lev[lev != 0]
+        out[seed] = {"levels": float(np.max(np.abs(np.array(x0[-tail:]) - x0ss)) / dl),
+                     "ripple": float(np.ptp(e3[-100:])),
+                     "flips": float(np.sum(nz[1:] != nz[:-1])) / (tail * h * 1e3)}
+    return out
+
+
+@lru_cache(maxsize=None)
+def _finite_dither():
+    return finite_settled_dither(FINITE_SEEDS)
+
+
+def test_finite_settled_state_is_adjacent_level_dither():
+    """No chattering after settling, made precise for finite actuation: x_0^ss is in general
+    not a lattice level, so the settled actuation must keep switching. "Settled without
+    chattering" here means: over the last 200 periods (6.1 ms) x_0 only visits the two lattice
+    levels that bracket x_0^ss (levels ≤ 1.05 δ, so every sign change of u is a one-level
+    ±û step, none at full x_0 amplitude) and the x_3 ripple is below 0.005 N m (5 % of the
+    env's 0.1 N m band floor). The ±û dither rate is inherent and only measured (0.7–30 sign
+    changes per ms on seeds 0–24; the LQR's sigma-delta sets it). A reset that fails is a
+    limit cycle of the bang-bang stages. Measured on seeds 0–24: 20/24 dither (levels ≤ 1.02 δ,
+    ripple ≤ 0.0023 N m); seeds 4 and 11 limit-cycle at full amplitude (x_0 swinging between
+    its lattice limits ≈ ±9.6 N m, x_3 ripple 0.15 N m), 8 and 12 wander over 3–4 levels
+    outside the LQR. Regression bound: at most 4 such resets (the target is none)."""
+    res = _finite_dither()
+    assert len(res) >= 20
+    bad = {s: r for s, r in res.items() if r["levels"] > 1.05 or r["ripple"] > 0.005}
+    assert len(bad) <= 4, bad
+    for r in res.values():
+        assert r["ripple"] <= 0.2                # even the limit cycles stay near the band
+
+
+@pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC limit-cycles at full "
+                   "x_0 amplitude on seeds 4 and 11 (and wanders on 8, 12); see the test above")
+def test_finite_settled_state_never_limit_cycles():
+    res = _finite_dither()
+    assert all(r["levels"] <= 1.05 and r["ripple"] <= 0.005 for r in res.values()), res
