@@ -78,7 +78,10 @@ class Task:
     scenarios: dict[str, Scenario]
     sample: Callable[[np.random.Generator, object], Scenario]
     random_description: str
-    episode_time: float                           # [s]
+    #: Episode length [s]: covers the slowest transient of the random start distribution at the
+    #: time-optimal bound (e.g. a PMSM speed reversal ±2π·150 rad/s against a 2.4 N m load: 0.75 s;
+    #: an IM reversal ±2π·50 rad/s against 1.5 N m: 1.05 s).
+    episode_time: float
     has_load: bool = True
     description: str = ""
     #: Operating limits and references a controller may know: T_max [N m], omega_max [rad/s], …
@@ -186,7 +189,7 @@ PMSM_SPEED = Task(
                                    {"omega": _u(rng, -TWO_PI * 150, TWO_PI * 150)},
                                    _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
     random_description="i = 0; ω, ω* ~ U(±2π·150) rad/s; θ ~ U(±π); T_l ~ U(±2.4) N m",
-    episode_time=0.4, constants={"T_max": T_PS, "i_max": I_MAX},
+    episode_time=0.8, constants={"T_max": T_PS, "i_max": I_MAX},
     description="PMSM speed control; T_e limited to 9.58 N m.",
 )
 
@@ -261,7 +264,7 @@ IM_SPEED = Task(
                                    {"omega": _u(rng, -TWO_PI * 50, TWO_PI * 50), "psi": PSI_REF},
                                    _u(rng, -0.25 * T_IM, 0.25 * T_IM)),
     random_description="magnetised to 0.6 Wb; ω, ω* ~ U(±2π·50) rad/s; T_l ~ U(±1.5) N m",
-    episode_time=0.6, constants={"T_max": T_IM, "i_max": I_MAX, "psi_ref": PSI_REF},
+    episode_time=1.1, constants={"T_max": T_IM, "i_max": I_MAX, "psi_ref": PSI_REF},
     description="Induction-motor speed control with the rotor flux held at |ψ|*; T_e ≤ 6 N m.",
 )
 
@@ -306,7 +309,7 @@ DOUBLE_INTEGRATOR = Task(
                                               {"x1": _u(rng, -TWO_PI * 150, TWO_PI * 150)}, d))(
         _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
     random_description="x_0 = d ~ U(±2.4); x_1, x_1* ~ U(±2π·150)",
-    episode_time=0.4,
+    episode_time=0.8,
     description="Abstract double integrator (5.1) with the PMSM-speed τ's of (7.13): x_0 = T_e, x_1 = ω_r.",
 )
 

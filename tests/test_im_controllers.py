@@ -1,7 +1,7 @@
 """Induction-motor controllers (baselines.im) on the thesis "step" scenarios.
 
 Every registered (env, actuation, observation) controller runs a full episode of the
-env's ``step`` scenario (IMFlux: 3255 steps; IMSpeed: 19528 steps). The plant state used to
+env's ``step`` scenario (IMFlux: 3255 steps; IMSpeed: 35801 steps). The plant state used to
 judge the run is ``info["state"]`` (the controllers never see it).
 
 Tolerances (documented here, measured values in brackets for the default v_dc = 565 V):
