@@ -12,9 +12,9 @@ the continuous h = 46.088 µs), except the load-step scenarios, which end
 ``LOAD_STEP_WINDOW`` after the load step: the drive starts at its target and the
 interest is the dip and the recovery (the time-optimal recovery takes < 1 ms for the
 PMSM, ≈ 5 ms for the IM speed DI). A random case runs ``RANDOM_DURATION_FACTOR`` times
-the episode time: the random starts include moves the episode is too short for even at
-the optimum (a PMSM speed reversal −2π·150 → 2π·150 rad/s needs 0.56 s at 9.58 N m, the
-episode is 0.4 s; an IM reversal ±2π·50 needs 0.79 s of its 0.6 s). ``max_time`` caps
+the episode time; the episode times cover the slowest random start at the optimum (a PMSM
+speed reversal ±2π·150 rad/s against a 2.4 N m load needs 0.75 s of its 0.8 s; an IM
+reversal ±2π·50 against 1.5 N m 1.05 s of its 1.1 s). ``max_time`` caps
 every case (used by the tests and for quick looks; it changes the results, so the runner
 records it).
 """
@@ -30,7 +30,7 @@ ACTUATIONS = ("finite", "continuous")
 #: Time a load-step case runs after the load step [s].
 LOAD_STEP_WINDOW = 0.1
 #: Random cases run this many episode times (see the module docstring).
-RANDOM_DURATION_FACTOR = 2.0
+RANDOM_DURATION_FACTOR = 1.0
 DEFAULT_CASES = 50
 
 
