@@ -29,14 +29,15 @@ Per sample (§10.3.2, as for the TI):
 Finite actuation (u ∈ {−û, 0, +û}): the same logic with the x_0 limits replaced by the lattice
 levels x_0 + j hû/τ_0 that finite steps reach inside ±x̂_0 (otherwise Γ assumes a hold at a
 level the actuation cannot hold), and the candidate nearest the continuous value (ties to 0).
-Inside the LQR ellipsoid the continuous LQR value is sigma-delta modulated onto {−û, 0, +û}:
+Inside the LQR ellipsoid (a larger one than for continuous actuation, :attr:`TwoMassModel.finite_lqr_scale`)
+the continuous LQR value is sigma-delta modulated onto {−û, 0, +û}:
 x_0^ss is in general not on the lattice, so the settled state dithers between the two lattice
 levels around it (a switching rate, not a rest).
 
 Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds and keeps the
-open targets as strict xfails). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
+open 3 % target as a strict xfail). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
 0–24 (24 start outside their band): continuous actuation is within 3 % of the STPM band time on
-all of them; finite actuation is NOT: median ratio 1.021, worst 3.9, 13/24 within 3 % (was
+all of them; finite actuation is NOT: median ratio 1.021, worst 2.45, 13/24 within 3 % (was
 median 1.70, 5/24, while the lower lattice limit sat one level inside the last reachable one,
 so Γ_23 assumed a hold at a lower level than the one the actuation held).  Remaining failures:
 the descent arc after a rounded switch is saturated (±û throughout) and ends ~0.01–0.02 N m past
@@ -44,10 +45,10 @@ the descent arc after a rounded switch is saturated (±û throughout) and ends ~
 The lattice itself bounds what finite actuation can reach: the STPM with the x_0 limits
 replaced by the extreme lattice levels is 1.019 × the STPM band time (median), worst 1.075,
 23/29 within 3 % (seeds 0–29), so "within 3 % of the STPM" cannot hold on every seed while
-|x_0| ≤ x̂_0 is kept strictly.  Settled state (last 6.1 ms of the 20 ms episode): on 20/24
-seeds x_0 dithers on the two lattice levels around x_0^ss (a switching rate of 0.7–30 sign
-changes per ms, x_3 ripple ≤ 0.0023 N m); seeds 4 and 11 limit-cycle at full x_0 amplitude
-(x_3 within ±0.08 N m of x_3*, so "in band"), 8 and 12 wander over 3–4 levels.
+|x_0| ≤ x̂_0 is kept strictly.  Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44):
+x_0 dithers on the two lattice levels around x_0^ss (≤ 1.02 δ from it), x_3 ripple ≤ 0.0025
+N m, 0.8–31 sign changes of u per ms (the sigma-delta's switching rate, not a rest); no
+full-amplitude limit cycle since the finite LQR ellipsoid was enlarged (see finite_lqr_scale).
 """
 from __future__ import annotations
 
@@ -85,11 +86,19 @@ class TwoMassModel:
         self.on_gamma = 0.05
         #: the LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û.
         self.lqr_scale = 4.0
-        #: finite actuation: the sigma-delta LQR's ellipsoid scale. Larger than the continuous
-        #: one: the rounded bang-bang arcs end up to ~0.02 N m off x^ss, and a near miss of the
-        #: ellipsoid costs a second full-torque cycle (seeds 6, 14 of the env: 2.6 / 3.1 × the
-        #: STPM band time with 4, 1.01 / 1.00 with 16; 32 gains nothing more on seeds 0–24).
-        self.finite_lqr_scale = 16.0
+        #: finite actuation: the sigma-delta LQR's ellipsoid, zᵀPz ≤ min(scale·c_u, cap·margin²/(P⁻¹)_00)
+        #: (continuous: 4 and 0.81, so that |Kz| ≤ 1.8û and x_0 stays inside its limits on it).
+        #: Much larger for finite: (i) the rounded bang-bang arcs end up to ~0.02 N m off x^ss,
+        #: and a near miss of the ellipsoid costs a second full-torque cycle; (ii) near x^ss the
+        #: bang-bang stages can lock into a full-amplitude limit cycle (x_0 swinging between its
+        #: lattice limits, x_3 within ±0.08 N m; env seeds 4, 11) that only the LQR breaks.  On
+        #: this ellipsoid −Kz saturates and x_0 could cross its limits: the sigma-delta output is
+        #: a level in {−û, 0, +û} anyway, and a step beyond the lattice limits is not allowed.
+        #: Measured (seeds 0–24 | 25–44): 16/0.81: 13/24 within 3 % of the STPM, 4 limit cycles |
+        #: 10/20, 2; 128/4: 13/24, 0 | 12/20, 0; 1000/4: 10/24, 0 (the slow LQR then acts on
+        #: large errors).
+        self.finite_lqr_scale = 128.0
+        self.finite_lqr_cap = 4.0
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
@@ -225,7 +234,7 @@ class TwoMassModel:
             return None
         (p00, p01, p02), (_, p11, p12), (_, _, p22) = self._Pt
         v = p00 * z0 * z0 + p11 * z1 * z1 + p22 * z2 * z2 + 2 * (p01 * z0 * z1 + p02 * z0 * z2 + p12 * z1 * z2)
-        if v > min((self.lqr_scale if scale is None else scale) * self._c_u, 0.81 * margin * margin / self._pi00):
+        if v > min((self.lqr_scale if scale is None else scale) * self._c_u, (0.81 if scale is None else self.finite_lqr_cap) * margin * margin / self._pi00):
             return None
         k0, k1, k2 = self._Kt
         return -(k0 * z0 + k1 * z1 + k2 * z2)

@@ -2,8 +2,8 @@
 qtoc/AbstractTwoMass-v0 against the STPM over seeded random resets (both actuations).
 
 Finite actuation (u ∈ {−û, 0, +û}) does NOT yet meet the issue's "within 3 % on every seed":
-the tests below assert the measured status as regression bounds and record the open target
-as strict xfails (they turn into failures the day the target is met, so they get promoted).
+the tests below assert its measured status as regression bounds and record the open target as
+a strict xfail (it turns into a failure the day the target is met, so that it gets promoted).
 """
 from functools import lru_cache
 
@@ -95,7 +95,7 @@ def _finite_vs_stpm() -> tuple[list[float], list[int]]:
 def test_finite_sqtoc_vs_stpm_measured_status():
     """Finite: band time over the STPM's (continuous switching times, |x_0| ≤ x̂_0).
     Measured on seeds 0–24 (24 start outside their band): median 1.021, 13/24 within 3 %,
-    worst 3.9 (second full-torque cycles). Regression bounds: every run settles, median ≤ 1.03,
+    worst 2.45 (second full-torque cycles). Regression bounds: every run settles, median ≤ 1.03,
     at least 12 within 3 %."""
     ratios, _ = _finite_vs_stpm()
     assert len(ratios) >= 20
@@ -105,7 +105,7 @@ def test_finite_sqtoc_vs_stpm_measured_status():
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC within 3 % of the STPM "
-                   "on every seed. Not met: 11/24 need more, up to 3.9×; the x_0 lattice alone costs "
+                   "on every seed. Not met: 11/24 need more, up to 2.45×; the x_0 lattice alone costs "
                    "1.019× median, 1.075× worst (STPM with the lattice's x_0 limits), see baselines/two_mass.py")
 def test_finite_sqtoc_within_3_percent_of_stpm_every_seed():
     ratios, _ = _finite_vs_stpm()
@@ -160,25 +160,15 @@ def _finite_dither():
 def test_finite_settled_state_is_adjacent_level_dither():
     """No chattering after settling, made precise for finite actuation: x_0^ss is in general
     not a lattice level, so the settled actuation must keep switching. "Settled without
-    chattering" here means: over the last 200 periods (6.1 ms) x_0 only visits the two lattice
-    levels that bracket x_0^ss (levels ≤ 1.05 δ, so every sign change of u is a one-level
-    ±û step, none at full x_0 amplitude) and the x_3 ripple is below 0.005 N m (5 % of the
-    env's 0.1 N m band floor). The ±û dither rate is inherent and only measured (0.7–30 sign
-    changes per ms on seeds 0–24; the LQR's sigma-delta sets it). A reset that fails is a
-    limit cycle of the bang-bang stages. Measured on seeds 0–24: 20/24 dither (levels ≤ 1.02 δ,
-    ripple ≤ 0.0023 N m); seeds 4 and 11 limit-cycle at full amplitude (x_0 swinging between
-    its lattice limits ≈ ±9.6 N m, x_3 ripple 0.15 N m), 8 and 12 wander over 3–4 levels
-    outside the LQR. Regression bound: at most 4 such resets (the target is none)."""
+    chattering" here means: over the last 200 periods (6.1 ms) of the 20 ms episode x_0 only
+    visits the two lattice levels that bracket x_0^ss (levels ≤ 1.05 δ, so every sign change
+    of u is a one-level ±û step, none at full x_0 amplitude) and the x_3 ripple is below
+    0.005 N m (5 % of the env's 0.1 N m band floor). The ±û dither rate is inherent (the LQR's
+    sigma-delta sets it) and only measured: 0.8–31 sign changes per ms. Measured on seeds
+    0–24: levels ≤ 1.02 δ, ripple ≤ 0.0024 N m on all 24 (also on seeds 25–44, not run here).
+    Before the finite LQR ellipsoid was enlarged, seeds 4 and 11 limit-cycled at full
+    amplitude (x_0 swinging between its lattice limits, x_3 ripple 0.15 N m)."""
     res = _finite_dither()
     assert len(res) >= 20
     bad = {s: r for s, r in res.items() if r["levels"] > 1.05 or r["ripple"] > 0.005}
-    assert len(bad) <= 4, bad
-    for r in res.values():
-        assert r["ripple"] <= 0.2                # even the limit cycles stay near the band
-
-
-@pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC limit-cycles at full "
-                   "x_0 amplitude on seeds 4 and 11 (and wanders on 8, 12); see the test above")
-def test_finite_settled_state_never_limit_cycles():
-    res = _finite_dither()
-    assert all(r["levels"] <= 1.05 and r["ripple"] <= 0.005 for r in res.values()), res
+    assert not bad, bad
