@@ -219,49 +219,107 @@ def _complex_step_points(p):
 
 
 @njit(cache=True)
-def _gain_update(G, Z, y1, P, Q, R):
+def _inverse3(S, out) -> bool:
+    """out = S⁻¹ of a 3×3 matrix by its adjugate; False (out untouched) if det S is 0 or not finite."""
+    c00 = S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1]
+    c01 = S[0, 2] * S[2, 1] - S[0, 1] * S[2, 2]
+    c02 = S[0, 1] * S[1, 2] - S[0, 2] * S[1, 1]
+    det = S[0, 0] * c00 + S[1, 0] * c01 + S[2, 0] * c02
+    if det == 0.0 or not math.isfinite(det):
+        return False
+    out[0, 0], out[0, 1], out[0, 2] = c00 / det, c01 / det, c02 / det
+    out[1, 0] = (S[1, 2] * S[2, 0] - S[1, 0] * S[2, 2]) / det
+    out[1, 1] = (S[0, 0] * S[2, 2] - S[0, 2] * S[2, 0]) / det
+    out[1, 2] = (S[0, 2] * S[1, 0] - S[0, 0] * S[1, 2]) / det
+    out[2, 0] = (S[1, 0] * S[2, 1] - S[1, 1] * S[2, 0]) / det
+    out[2, 1] = (S[0, 1] * S[2, 0] - S[0, 0] * S[2, 1]) / det
+    out[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) / det
+    return True
+
+
+@njit(cache=True)
+def _matmul(X, Y):
+    """X @ Y by loops: for the filter's n × 3 and n × n (n ≤ 5) products a BLAS call costs
+    more than the arithmetic."""
+    out = np.empty((X.shape[0], Y.shape[1]))
+    for i in range(X.shape[0]):
+        for k in range(Y.shape[1]):
+            s = 0.0
+            for j in range(X.shape[1]):
+                s += X[i, j] * Y[j, k]
+            out[i, k] = s
+    return out
+
+
+@njit(cache=True)
+def _gain_update(G, Z, y1, P, Q, R, p_pred, q, H2) -> bool:
     """From the model at the complex-step points: A (A.15), C (A.16), then (A.17), (A.20), (A.21).
 
-    Returns p̂[n+1|n] (A.19), q[n+1], H_2[n], P[n+1].
+    Writes p̂[n+1|n] (A.19) into ``p_pred``, q[n+1] into ``q``, H_2[n] into ``H2`` and
+    P[n+1] into ``P``, in place. Returns False, writing nothing, when R + C P Cᵀ is not
+    invertible (a non-finite P). P is symmetric (P_0 is, and every update is
+    symmetrised), so C P Aᵀ = (A P Cᵀ)ᵀ.
     """
     n = G.shape[1]
-    g0 = G[0].real.copy()
-    z0 = Z[0].real.copy()
-    A = np.ascontiguousarray(G[1:].imag.T) / _EPS
-    C = np.ascontiguousarray(Z[1:].imag.T) / _EPS
-    PCt = P @ C.T
-    S = R + C @ PCt
-    H = A @ PCt @ np.linalg.inv(S)                      # (A.17)
-    q = g0 + H[:, 0] * y1 - H @ z0                      # (A.20)
-    Pn = A @ P @ A.T + Q - H @ C @ P @ A.T              # (A.21)
-    Pn = 0.5 * (Pn + Pn.T)
-    H2 = np.empty((n, 2))
-    H2[:, 0] = H[:, 1]
-    H2[:, 1] = H[:, 2]
-    return g0, q, H2, Pn
+    A = np.empty((n, n))
+    C = np.empty((3, n))
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = G[j + 1, i].imag / _EPS
+    for i in range(3):
+        for j in range(n):
+            C[i, j] = Z[j + 1, i].imag / _EPS
+    PCt = _matmul(P, C.T)                               # P Cᵀ
+    Si = np.empty((3, 3))
+    if not _inverse3(R + _matmul(C, PCt), Si):          # (R + C P Cᵀ)⁻¹
+        return False
+    APCt = _matmul(A, PCt)                              # A P Cᵀ
+    H = _matmul(APCt, Si)                               # (A.17)
+    Pn = _matmul(_matmul(A, P), A.T) + Q - _matmul(H, APCt.T)   # (A.21), C P Aᵀ = (A P Cᵀ)ᵀ
+    for i in range(n):
+        g0 = G[0, i].real
+        p_pred[i] = g0                                  # (A.19)
+        q[i] = g0 + H[i, 0] * y1 - (H[i, 0] * Z[0, 0].real + H[i, 1] * Z[0, 1].real
+                                    + H[i, 2] * Z[0, 2].real)        # (A.20)
+        H2[i, 0] = H[i, 1]
+        H2[i, 1] = H[i, 2]
+        for k in range(n):
+            P[i, k] = 0.5 * (Pn[i, k] + Pn[k, i])
+    return True
+
+
+@njit(cache=True)
+def _correct(q, H2, i_a, i_b, out) -> bool:
+    """(A.14) into ``out``: q + H_2 [i_α, i_β]; returns whether every element is finite."""
+    ok = True
+    for j in range(q.shape[0]):
+        out[j] = q[j] + (H2[j, 0] * i_a + H2[j, 1] * i_b)
+        ok = ok and math.isfinite(out[j])
+    return ok
 
 
 # One compiled step per drive: passing the model as a function argument would cost ~8 µs
-# of dispatch per call and defeat numba's cache.
+# of dispatch per call and defeat numba's cache. Each writes its results in place
+# (returning arrays would cost a boxing each) and returns _gain_update's flag.
 @njit(cache=True)
-def _predict_pmsm(p, y1, y2, v, P, Q, R, k, h):
+def _predict_pmsm(p, y1, y2, v, P, Q, R, k, h, p_pred, q, H2):
     X, G, Z = _complex_step_points(p)
     pmsm_model(X, y2, v, k, h, G, Z)
-    return _gain_update(G, Z, y1, P, Q, R)
+    return _gain_update(G, Z, y1, P, Q, R, p_pred, q, H2)
 
 
 @njit(cache=True)
-def _predict_im(p, y1, y2, v, P, Q, R, k, h):
+def _predict_im(p, y1, y2, v, P, Q, R, k, h, p_pred, q, H2):
     X, G, Z = _complex_step_points(p)
     im_model(X, y2, v, k, h, G, Z)
-    return _gain_update(G, Z, y1, P, Q, R)
+    return _gain_update(G, Z, y1, P, Q, R, p_pred, q, H2)
 
 
 @njit(cache=True)
-def _predict_two_mass(p, y1, y2, v, P, Q, R, k, h):
+def _predict_two_mass(p, y1, y2, v, P, Q, R, k, h, p_pred, q, H2):
     X, G, Z = _complex_step_points(p)
     two_mass_model(X, y2, v, k, h, G, Z)
-    return _gain_update(G, Z, y1, P, Q, R)
+    return _gain_update(G, Z, y1, P, Q, R, p_pred, q, H2)
 
 
 _PREDICT = {"pmsm": _predict_pmsm, "im": _predict_im, "two_mass": _predict_two_mass}
@@ -391,6 +449,8 @@ class ReducedOrderEKF:
         self.P = self.P0.copy()
         self.p_hat = p0.copy()
         self.p_pred = p0.copy()
+        #: whether the last :meth:`correct` gave a finite p̂[n|n] (False: the filter diverged)
+        self.finite = True
         self._y1 = float(p0[self._theta])
         self._y2 = np.zeros(2)
 
@@ -398,23 +458,27 @@ class ReducedOrderEKF:
         """(A.14): p̂[n|n] = q[n] + H_2[n−1] y_2[n] from the measured currents [A].
 
         ``theta`` (the unwrapped, de-biased encoder angle [rad]) is kept for (A.20).
+        Returns a new array; :attr:`finite` says whether all of it is finite.
         """
-        y2 = np.asarray(i_ab, dtype=np.float64).reshape(2)
+        i_a, i_b = i_ab
         self._y1 = float(theta)
-        self._y2 = y2
-        self.p_hat = self.q + self.H2 @ y2
+        self._y2 = y2 = np.array((float(i_a), float(i_b)))
+        self.p_hat = np.empty(self.q.shape[0])
+        self.finite = _correct(self.q, self.H2, y2[0], y2[1], self.p_hat)
         return self.p_hat
 
     def predict(self, v_ab) -> np.ndarray:
-        """(A.15)–(A.21) with the voltage v⃗[n] [V] applied over the coming period; returns p̂[n+1|n]."""
+        """(A.15)–(A.21) with the voltage v⃗[n] [V] applied over the coming period; returns p̂[n+1|n].
+
+        q, H_2 and P are updated in place; p̂[n+1|n] is a new array.
+        """
         v = np.asarray(v_ab, dtype=np.float64).reshape(2)
-        try:
-            self.p_pred, self.q, self.H2, self.P = self._predict(self.p_hat, self._y1, self._y2, v, self.P,
-                                                                self.Q, self.R, self.kernel, self.h)
-        except np.linalg.LinAlgError:
+        self.p_pred = np.empty(self.q.shape[0])
+        if not self._predict(self.p_hat, self._y1, self._y2, v, self.P, self.Q, self.R, self.kernel, self.h,
+                             self.p_pred, self.q, self.H2):
             # R + C P Cᵀ not invertible (a non-finite P): mark the filter diverged; the next
             # correction returns NaN, which the caller answers with reset()
-            self.p_pred = np.full_like(self.p_hat, np.nan)
+            self.p_pred[:] = np.nan
             self.q = self.p_pred.copy()
         return self.p_pred
 

@@ -38,6 +38,7 @@ import math
 from typing import Any, Callable
 
 import numpy as np
+from numba import njit
 
 from qtoc_envs.core import ENCODER_LINES
 
@@ -118,6 +119,11 @@ class MeasuredAdapter(Policy):
         self._scale = tcore.obs_scale
         self._bound = tcore.obs_bound.astype(np.float64)
         self._L_m = getattr(md.params, "L_m", None)
+        # the hot path's look-ups, resolved once: measured scales, element indices, env settings
+        self._meas_scale = np.asarray(md.obs_scale, dtype=np.float64)
+        ix = self._ix
+        self._meas_ix = (ix["i_alpha"], ix["i_beta"], ix["cos_theta"], ix["sin_theta"], ix.get("theta", 0))
+        self._delay, self._actuation, self._v_dc = md.delay, md.actuation, md.v_dc
         self.reset()
 
     def reset(self) -> None:
@@ -138,29 +144,21 @@ class MeasuredAdapter(Policy):
 
     def full_observation(self, obs) -> np.ndarray:
         """Correction step (A.14) on a measured observation → the full observation of x̂ (A.22)."""
-        o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
-        ix = self._ix
-        i_a, i_b = float(o[ix["i_alpha"]]), float(o[ix["i_beta"]])
-        theta = self.angle(o[ix["cos_theta"]], o[ix["sin_theta"]], o[ix["theta"]] if self._absolute else None)
+        o = np.asarray(obs).reshape(-1)
+        sc, (j_a, j_b, j_c, j_s, j_t) = self._meas_scale, self._meas_ix
+        i_a, i_b = float(o[j_a]) * sc[j_a], float(o[j_b]) * sc[j_b]
+        theta = self.angle(float(o[j_c]) * sc[j_c], float(o[j_s]) * sc[j_s],
+                           float(o[j_t]) * sc[j_t] if self._absolute else None)
         p = self.ekf.correct(theta, (i_a, i_b)) if self._started else None
-        if p is None or not all(map(math.isfinite, p.tolist())):
+        if p is None or not self.ekf.finite:
             # first sample, or a diverged filter (a NaN in P reaches p̂ through H one sample
             # later): restart from the prior, never hand on a NaN
             self.ekf.reset(self._prior(theta, i_a, i_b))
             self._started = True
             p = self.ekf.correct(theta, (i_a, i_b))
-        pool = self._pool
-        n = p.shape[0] + 1                            # plant states: i⃗ and p without T_l
-        pool[0] = i_a
-        pool[1] = i_b
-        pool[2:n] = p[:-1]
-        th = pool[self._theta_x]
-        pool[n] = math.cos(th)
-        pool[n + 1] = math.sin(th)
-        pool[n + 2] = p[-1]
-        pool[n + 3:] = o
-        full = pool[self._take] / self._scale
-        return np.clip(full, -self._bound, self._bound).astype(np.float32)
+        full = np.empty(self._take.shape[0], dtype=np.float32)
+        _assemble(o, sc, i_a, i_b, p, self._theta_x, self._pool, self._take, self._scale, self._bound, full)
+        return full
 
     @property
     def estimate(self) -> dict[str, float]:
@@ -169,10 +167,33 @@ class MeasuredAdapter(Policy):
 
     def act(self, obs):
         a = self.inner.act(self.full_observation(obs))
-        applied = a if self.model.delay == 0 else self._pending
-        self.ekf.predict(committed_voltage(applied, self.model.actuation, self.model.v_dc))
+        applied = a if self._delay == 0 else self._pending
+        self.ekf.predict(committed_voltage(applied, self._actuation, self._v_dc))
         self._pending = a
         return a
+
+
+@njit(cache=True)
+def _assemble(o, meas_scale, i_a, i_b, p, theta_x, pool, take, scale, bound, out) -> None:
+    """The full observation into ``out`` (float32) from x̂[n] (A.22) and the measured refs.
+
+    ``pool`` = [i⃗, p̂ without T_l (the plant layout), cos θ̂, sin θ̂, T̂_l, the measured
+    observation in SI]; element j of the full observation is pool[take[j]] / scale[j],
+    clipped to ±bound[j].
+    """
+    n = p.shape[0] + 1                            # plant states: i⃗ and p without T_l
+    pool[0] = i_a
+    pool[1] = i_b
+    for j in range(n - 2):
+        pool[2 + j] = p[j]
+    th = pool[theta_x]
+    pool[n] = math.cos(th)
+    pool[n + 1] = math.sin(th)
+    pool[n + 2] = p[n - 2]                         # T̂_l, the last element of p
+    for j in range(o.shape[0]):
+        pool[n + 3 + j] = np.float64(o[j]) * meas_scale[j]
+    for j in range(take.shape[0]):
+        out[j] = min(max(pool[take[j]] / scale[j], -bound[j]), bound[j])
 
 
 def with_ekf(name: str, *, envs: tuple[str, ...], actuations: tuple[str, ...] = ("finite", "continuous"),

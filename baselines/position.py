@@ -23,10 +23,12 @@ absorbs it.  Angles are electrical; θ is the observed (unwrapped) rotor angle.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from qtoc_envs.physics.params import OMEGA_MAX_POSITION, TIParams
 
-from .fsmpc import argmin_feasible
+from .fsmpc import _argmin_masked
+from .predict import current_within
 from .pmsm import PMSMPolicy
 from .registry import register
 from .ti import TIModel
@@ -63,7 +65,7 @@ class PositionSQTOC(PMSMPolicy):
         te = self.m.torque(*self._dq(i_a, i_b, th_wrapped))
         theta = o[ix["theta"]] + (w * self.h if self.model.delay else 0.0)
         d = o[ix["T_l"]]
-        e = np.array([te - d, w, theta - o[ix["theta_ref"]]])
+        e = (te - d, w, theta - o[ix["theta_ref"]])
         lo, hi = -self.ti.x0_max - d, self.ti.x0_max - d
         u, self.last_stage = self.ti.control(e, lo, hi)
         ref = te + self.h * u / self.ti.tau0
@@ -76,10 +78,30 @@ class PositionSQTOC(PMSMPolicy):
         if self.model.actuation == "continuous":
             return self.cs_mpc_action(state, t_ref)
         pred = self.predictions(*state)
-        e = self.torque_errors(pred, t_ref)
-        cost = e[:, 0] ** 2 + self.lam2 * e[:, 1] ** 2
-        ok = self.current_ok(pred) & (np.abs(e[:, 0] + t_ref) <= self.T_max)   # |T_e| ≤ T̂_e too
-        return argmin_feasible(cost, ok if ok.any() else self.current_ok(pred))
+        return fs_torque_choice(pred, self.torque_errors(pred, t_ref), t_ref, self.lam2, self.i_max, self.T_max)
+
+
+@njit(cache=True)
+def fs_torque_choice(pred: np.ndarray, e: np.ndarray, t_ref: float, lam2: float, i_max: float,
+                     T_max: float) -> int:
+    """FS-MPC torque + MTPA choice (4.5) among the switching states that keep |i⃗| ≤ î and
+    |T_e| ≤ T̂_e at n + 1 (only |i⃗| ≤ î if none does; any state if none of those does).
+
+    Args:
+        pred: (K, 4) predicted currents (:meth:`PMSMPolicy.predictions`). e: (K, 2) the errors
+            (4.4) [T_e − T_e*, MTPA residual] on them. t_ref: T_e* [N m]. lam2: λ² of (4.6).
+        i_max: î [A]. T_max: T̂_e [N m].
+    """
+    k = pred.shape[0]
+    cost = np.empty(k)
+    ok_i = current_within(pred, i_max)
+    ok = np.empty(k, dtype=np.bool_)
+    any_ok = False
+    for j in range(k):
+        cost[j] = e[j, 0] * e[j, 0] + lam2 * (e[j, 1] * e[j, 1])
+        ok[j] = ok_i[j] and abs(e[j, 0] + t_ref) <= T_max
+        any_ok = any_ok or ok[j]
+    return _argmin_masked(cost, ok if any_ok else ok_i)
 
 
 register("sqtoc", PositionSQTOC, envs=PMSM_POSITION, actuations=("continuous", "finite"),

@@ -155,7 +155,11 @@ class TIModel:
 
     # ------------------------------------------------------------------ the decision
     def control(self, e: np.ndarray, lo: float, hi: float, lqr: bool = True) -> tuple[float, str]:
-        """Continuous SQTOC actuation u ∈ [−û, û] and the stage that chose it."""
+        """Continuous SQTOC actuation u ∈ [−û, û] and the stage that chose it.
+
+        ``e`` is any 3-sequence; it is taken as plain floats (the decision is scalar math).
+        """
+        e = (float(e[0]), float(e[1]), float(e[2]))
         if lqr and self.lqr_region(e, lo, hi):
             k0, k1, k2 = self._k
             return self.clip_u(e[0], -(k0 * e[0] + k1 * e[1] + k2 * e[2]), lo, hi), "lqr"
@@ -189,6 +193,7 @@ class TIModel:
 
     def finite(self, e: np.ndarray, lo: float, hi: float, e2_dead: float) -> tuple[int, str]:
         """Finite actuation: index 0, 1, 2 for −û, 0, +û (see the module docstring)."""
+        e = (float(e[0]), float(e[1]), float(e[2]))
         um = self.u_max
         lo, hi = self.lattice_limits(lo, hi)
         dl = self.h * um / self.tau0

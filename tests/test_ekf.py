@@ -430,6 +430,8 @@ def test_adapter_builds_the_full_observation_from_the_estimate(env_id, state):
         assert full_env.observation_space.contains(full)
         if "theta" in truth:                               # the position env shows θ itself
             assert truth["theta"] == pytest.approx(est["theta"], abs=1e-5)
+        for name in set(truth) & set(est) - {"theta"}:     # every estimated element, T̂_l too
+            assert truth[name] == pytest.approx(est[name], rel=1e-6, abs=1e-6), name
         action = adapter.inner.act(full)
         adapter.ekf.predict(committed_voltage(action, "continuous", adapter.model.v_dc))
         obs, _, terminated, _, info = env.step(action)
