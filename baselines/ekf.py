@@ -69,8 +69,11 @@ They are chosen here per drive as standard deviations (:data:`TUNINGS`):
 Figures (σ_i = 0.05 A, tests/test_ekf.py scenarios): PMSM from ω̂ = 0 at 2π·50 rad/s,
 |ω̂ − ω| < 1.2 rad/s after 1 ms and < 0.4 rad/s in steady state; IM from ψ̂ = 0,
 |ψ̂ − ψ| < 0.035 Wb after 30 ms and < 0.003 Wb after 100 ms. One update
-(:meth:`ReducedOrderEKF.correct` + :meth:`~ReducedOrderEKF.predict`) takes ≈ 10 µs
-(median, ``python -c "from baselines.ekf import time_updates; print(time_updates())"``).
+(:meth:`ReducedOrderEKF.correct` + :meth:`~ReducedOrderEKF.predict`) takes ≈ 6 µs
+(median on the 2-core dev machine, PMSM 5.5, IM 6.1, two-mass 6.4 µs;
+``python -c "from baselines.ekf import time_updates; print(time_updates())"``), most of it
+the Python → numba call overhead: each update is one compiled call per step, writing its
+results in place.
 """
 from __future__ import annotations
 

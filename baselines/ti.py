@@ -167,9 +167,8 @@ class TIModel:
         if F == 0.0:
             return self.di_contract(e[0], e[1], lo, hi), "contract"
         ue = -math.copysign(self.u_max, F)
-        cands = [self.clip_u(e[0], ue, lo, hi), self.clip_u(e[0], 0.0, lo, hi), self.clip_u(e[0], -ue, lo, hi)]
-        xe0 = self.step(e, cands[0])
-        xr0, ur = self.rollback(xe0, lo, hi)
+        cands = [self.clip_u(e[0], ue, lo, hi)]   # u_e, then 0 and −u_e only when needed
+        xr0, ur = self.rollback(self.step(e, cands[0]), lo, hi)
         if ur == ue or ur == 0.0:                 # step 6: x_1 grows the x_2 error
             return cands[0], "expand"
         g = [self.side(xr0, lo, hi)]
@@ -178,7 +177,8 @@ class TIModel:
             s = 1.0 if ue > 0 else -1.0
             cap = self.di_contract(e[0], e[1], lo, hi, s * self.x1_max)
             return (min(cands[0], cap) if s > 0 else max(cands[0], cap)), "expand"
-        for k in (1, 2):
+        for k, u in ((1, 0.0), (2, -ue)):
+            cands.append(self.clip_u(e[0], u, lo, hi))
             xr, _ = self.rollback(self.step(e, cands[k]), lo, hi)
             g.append(self.side(xr, lo, hi))
             if (g[k] > 0) == (F > 0) or g[k] == 0.0:
