@@ -37,11 +37,12 @@ levels around it (a switching rate, not a rest).
 Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds and keeps the
 open 3 % target as a strict xfail). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
 0–24 (24 start outside their band): continuous actuation is within 3 % of the STPM band time on
-all of them; finite actuation is NOT: median ratio 1.021, worst 2.45, 13/24 within 3 % (was
+all of them; finite actuation is NOT: median ratio 1.017, worst 2.18, 14/24 within 3 % (was
 median 1.70, 5/24, while the lower lattice limit sat one level inside the last reachable one,
 so Γ_23 assumed a hold at a lower level than the one the actuation held).  Remaining failures:
 the descent arc after a rounded switch is saturated (±û throughout) and ends ~0.01–0.02 N m past
-Γ_23; the sign logic then holds x_0 at its limit too long and a second full cycle follows.
+Γ_23; the sign logic then holds x_0 at its limit too long and a second full cycle follows
+(finite_held_on_gamma saves some of these, not all).
 The lattice itself bounds what finite actuation can reach: the STPM with the x_0 limits
 replaced by the extreme lattice levels is 1.019 × the STPM band time (median), worst 1.075,
 23/29 within 3 % (seeds 0–29), so "within 3 % of the STPM" cannot hold on every seed while
@@ -99,6 +100,12 @@ class TwoMassModel:
         #: large errors).
         self.finite_lqr_scale = 128.0
         self.finite_lqr_cap = 4.0
+        #: finite actuation: while x_0 holds at a lattice limit, |x_3 − Γ_23| ≤ this [N m] (30 %
+        #: of the env's 0.1 N m band floor) counts as on Γ, so the contraction law times the
+        #: leave of the hold instead of the sign logic; the rounded descent before the hold
+        #: ends 0.01–0.02 N m past Γ (the sign logic then held too long).  Measured (seeds
+        #: 0–24 | 25–44): 13 → 14/24 | 12 → 13/20 within 3 % of the STPM, worst 2.45 → 2.18 | 3.34.
+        self.finite_held_on_gamma = 0.03
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
@@ -248,14 +255,22 @@ class TwoMassModel:
         return margin > 0 and float(z @ self.P @ z) <= c
 
     # ------------------------------------------------------------------ the decision
-    def control(self, x, g: dict, lqr: bool = True) -> tuple[float, str]:
+    def control(self, x, g: dict, lqr: bool = True, held_on_gamma: float = 0.0) -> tuple[float, str]:
+        """The SQTOC decision u [V] and its stage for state x and targets g (:meth:`targets`).
+
+        lqr: allow the LQR hand-over. held_on_gamma [N m]: while x_0 holds at a limit (the
+        expansion's u_e clips to 0), |x_3 − Γ_23| up to this counts as on Γ (finite actuation).
+        """
         x = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
         if lqr:
             u = self._lqr_scalar(x, g)
             if u is not None:
                 return self.clip_u(x[0], u), "lqr"
         F = self.side(x, g)
-        if abs(F) <= self.on_gamma * abs(x[2]) * self.h / self._t3:
+        tol = self.on_gamma * abs(x[2]) * self.h / self._t3
+        if held_on_gamma > tol and abs(self.clip_u(x[0], -math.copysign(self.u_max, F))) < 0.01 * self.u_max:
+            tol = held_on_gamma
+        if abs(F) <= tol:
             return self.contract(x, g), "contract"          # on Γ: follow it
         ue = -math.copysign(self.u_max, F)
         d = g["d"]
@@ -342,7 +357,7 @@ class TwoMassModel:
             self.sd_error = min(max(want - (k - 1) * um, -um), um)
             return k, "lqr"
         self.sd_error = 0.0
-        u, stage = self.control(x, g, lqr=False)
+        u, stage = self.control(x, g, lqr=False, held_on_gamma=self.finite_held_on_gamma)
         k = 1 if abs(u) <= 0.5 * um else (2 if u > 0 else 0)
         return (k if k in allowed else 1), stage
 

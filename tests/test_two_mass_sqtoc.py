@@ -94,8 +94,8 @@ def _finite_vs_stpm() -> tuple[list[float], list[int]]:
 
 def test_finite_sqtoc_vs_stpm_measured_status():
     """Finite: band time over the STPM's (continuous switching times, |x_0| ≤ x̂_0).
-    Measured on seeds 0–24 (24 start outside their band): median 1.021, 13/24 within 3 %,
-    worst 2.45 (second full-torque cycles). Regression bounds: every run settles, median ≤ 1.03,
+    Measured on seeds 0–24 (24 start outside their band): median 1.017, 14/24 within 3 %,
+    worst 2.18 (second full-torque cycles). Regression bounds: every run settles, median ≤ 1.03,
     at least 12 within 3 %."""
     ratios, _ = _finite_vs_stpm()
     assert len(ratios) >= 20
@@ -105,7 +105,7 @@ def test_finite_sqtoc_vs_stpm_measured_status():
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC within 3 % of the STPM "
-                   "on every seed. Not met: 11/24 need more, up to 2.45×; the x_0 lattice alone costs "
+                   "on every seed. Not met: 10/24 need more, up to 2.18×; the x_0 lattice alone costs "
                    "1.019× median, 1.075× worst (STPM with the lattice's x_0 limits), see baselines/two_mass.py")
 def test_finite_sqtoc_within_3_percent_of_stpm_every_seed():
     ratios, _ = _finite_vs_stpm()
