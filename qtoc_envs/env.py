@@ -51,6 +51,7 @@ class DriveEnv(gym.Env):
         expose_model(self, core)
         self.observation_space, self.action_space = single_spaces(core)
         self._batch = core.new_batch(1)
+        self._band: dict[str, float] = {}        # info["band"]: computed at reset, a copy in each info
         self._history: list[dict] = []
         self._last_obs = np.zeros(len(self.observation_names), dtype=np.float32)
 
@@ -59,6 +60,7 @@ class DriveEnv(gym.Env):
         super().reset(seed=seed)
         scenario = self.core.scenario_for(self.np_random, options)
         self.core.reset_rows(self._batch, np.array([0]), [scenario])
+        self._band = dict(zip(self.core.ref_names, self._batch.band[0].tolist()))
         obs = self.core.observe(self._batch, rng=self.np_random)[0]
         self._last_obs = obs
         info = self._info(None)
@@ -91,6 +93,7 @@ class DriveEnv(gym.Env):
             "load": {core.load_name: float(core.load_now(b)[0])},
             "time": float(b.t[0]),
             "in_band": bool(core.in_band(b, sig)[0]),
+            "band": self._band.copy(),
         }
         if out is not None:
             if core.task.is_abstract:
@@ -116,6 +119,7 @@ class DriveEnv(gym.Env):
             "load": {core.load_name: row[kernels.LOAD_AFTER]},
             "time": b.t.item(),
             "in_band": row[kernels.IN_BAND] > 0,
+            "band": self._band.copy(),          # 45 ns: fresh info data per call (Gymnasium)
         }
         if core.task.is_abstract:
             info["u"] = row[kernels.U0]
@@ -199,7 +203,9 @@ bound only occurs on the terminating step of a trip, and is clipped to the Box t
 `observation="measured"`: {meas}{meas_note}
 
 `info` holds `state` ({state_names}; SI units, electrical angle and speed), `reference`,
-`load` (`{load_key}` over the coming period), `time` [s], `in_band`, and after a step the applied
+`load` (`{load_key}` over the coming period), `time` [s], `in_band`, `band` (the target band's
+half-width per reference name, SI units: max(2 % of the initial error, the floor), set at reset
+by `DriveCore.reset_rows`, fixed for the episode), and after a step the applied
 input ({applied}), `tripped` (the signal whose trip limit ended the episode, or None) and
 `numerical_blowup`.
 

@@ -189,7 +189,7 @@ class DriveVectorEnv(VectorEnv):
         return rows, core.in_band(view, sig), core.load_now(view)
 
     def _base_info(self, valid: np.ndarray, out: np.ndarray | None = None, fresh: tuple | None = None) -> dict:
-        """Infos every step and reset has (state, reference, load, time, in_band), masked by
+        """Infos every step and reset has (state, reference, load, time, in_band, band), masked by
         ``valid``: load and in_band from the kernel's output, and for the ``fresh`` rows (just
         reset: (rows, in_band, load) of :meth:`_reset_rows`) from their reset."""
         core, b, n = self.core, self._batch, self.num_envs
@@ -212,7 +212,8 @@ class DriveVectorEnv(VectorEnv):
         return {"state": group(core.state_names, b.x.T.copy().T), "_state": valid,
                 "reference": group(core.ref_names, b.ref.T.copy().T), "_reference": valid,
                 "load": {core.load_name: load, "_" + core.load_name: valid}, "_load": valid,
-                "time": b.t.copy(), "_time": valid, "in_band": in_band, "_in_band": valid}
+                "time": b.t.copy(), "_time": valid, "in_band": in_band, "_in_band": valid,
+                "band": group(core.ref_names, b.band.T.copy().T), "_band": valid}
 
     def _step_info(self, infos: dict, out: np.ndarray, stepped: np.ndarray) -> None:
         """Add the per-step keys (inputs, applied action, trips) for the ``stepped`` sub-envs."""

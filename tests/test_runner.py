@@ -275,3 +275,31 @@ def test_pmsm_torque_band_holds_the_finite_set_ripple():
             assert row["T_e.band"] >= FS_TORQUE_STEP
             assert row["t_target"] is not None and row["t_target"] < 0.6e-3, (c.key, spec, row["t_target"])
             assert 0.0 < row["T_e.ripple"] <= 2.0 * row["T_e.band"]
+
+
+def test_env_info_band_is_public_per_reference_and_shared_by_the_episode():
+    """info["band"] (scalar and vector env): per reference name, SI, max(2 % of the initial
+    error, the task's floor), from reset on, the same values in every info of the episode (a
+    fresh dict each time: Gymnasium's checker warns about infos sharing objects)."""
+    import gymnasium as gym
+
+    from qtoc_envs.tasks import TASKS
+    for env_id, task in TASKS.items():
+        env = gym.make(env_id, actuation="finite")
+        core = env.unwrapped.core
+        obs, info = env.reset(seed=3)
+        x = np.array([[info["state"][n] for n in core.state_names]])
+        sig = core.task.signals(x, core.params)
+        expected = {n: max(0.02 * abs(info["reference"][n] - sig[c.signal][0]), c.band_floor)
+                    for n, c in task.controlled.items()}
+        assert set(info["band"]) == set(core.ref_names) == set(expected)
+        for n in expected:
+            assert info["band"][n] == pytest.approx(expected[n], rel=1e-12)
+        _, _, _, _, info2 = env.step(env.action_space.sample())
+        assert info2["band"] == info["band"] and info2["band"] is not info["band"]
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=3)
+    _, vinfo = venv.reset(seed=5)
+    for i in range(3):
+        env = gym.make("qtoc/PMSMSpeed-v0")
+        _, info = env.reset(seed=5 + i)
+        assert vinfo["_band"][i] and vinfo["band"]["omega"][i] == pytest.approx(info["band"]["omega"], rel=1e-12)
