@@ -3,7 +3,9 @@
 The trajectory comes from what the env returns: the observation goes to the policy, the
 state, references and the applied switching state / duty cycles / input level are read
 from ``info`` after each step; the decision is timed around ``predict`` alone. The band
-of each controlled quantity is the one the env set at reset (``DriveCore.reset_rows``).
+of each controlled quantity is the one the env set at reset (``info["band"]``, from
+``DriveCore.reset_rows``); the start state and load come from the reset's ``info`` too.
+The one private read is the scheduled load step (:func:`load_step`).
 """
 from __future__ import annotations
 
@@ -33,16 +35,26 @@ def make_env(case: Case, observation: str = "full"):
     return gym.make(case.env_id, actuation=case.actuation, observation=observation)
 
 
+def load_step(env) -> tuple[float, float] | None:
+    """The episode's scheduled load step (time [s], load after it) or None, after a reset.
+
+    The benchmark's only read of the env's private state: ``info["load"]`` gives the load
+    over the coming period, not a step scheduled for later (a scenario's ``load_step``, the
+    ``load_step`` constructor argument or ``reset(options={"load": {"step_time", "step_to"}})``),
+    so it is read here from the batch ``DriveCore.reset_rows`` filled.
+    """
+    b = env.unwrapped._batch
+    return None if not np.isfinite(b.step_time[0]) else (float(b.step_time[0]), float(b.step_to[0]))
+
+
 def _start(env, case: Case) -> tuple[dict, dict, dict, float, tuple[float, float] | None]:
     """Reset ``env`` to the case; return (start signals, references, bands, load, load step)."""
     u = env.unwrapped
     _, info = u.reset(**case.reset_kwargs())
     core = u.core
-    b = u._batch              # the benchmark reads the band the env set (one definition)
-    sig = {k: float(v[0]) for k, v in core.task.signals(b.x, core.params).items()}
-    bands = {n: float(b.band[0, j]) for j, n in enumerate(core.ref_names)}
-    step = None if not np.isfinite(b.step_time[0]) else (float(b.step_time[0]), float(b.step_to[0]))
-    return sig, dict(info["reference"]), bands, float(b.load[0]), step
+    x = np.array([[info["state"][n] for n in core.state_names]])
+    sig = {k: float(v[0]) for k, v in core.task.signals(x, core.params).items()}
+    return sig, dict(info["reference"]), dict(info["band"]), float(info["load"][core.load_name]), load_step(env)
 
 
 def case_bound(case: Case, mode: str = "all") -> dict:
@@ -129,9 +141,10 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     task = core.task
     obs, info = u.reset(**case.reset_kwargs())
     policies.reset(policy)
-    band = u._batch.band[0].copy()
+    band = dict(info["band"])
     ref = dict(info["reference"])
-    step_time = float(u._batch.step_time[0])
+    load0 = float(info["load"][core.load_name])
+    scheduled = load_step(env)
     n = max(1, int(math.floor(case.duration / core.h + 1e-9)))
     n_state = len(core.state_names)
     states = np.empty((n + 1, n_state))
@@ -160,8 +173,7 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     states = states[:m + 1]
     t = np.arange(m + 1) * core.h
     sig = task.signals(states, core.params)
-    channels = tuple(Channel(name, sig[c.signal], ref[name], float(band[j]))
-                     for j, (name, c) in enumerate(task.controlled.items()))
+    channels = tuple(Channel(name, sig[c.signal], ref[name], band[name]) for name, c in task.controlled.items())
     limits = tuple(LimitTrace(lim.signal, sig[lim.signal], lim.soft) for lim in task.limits if lim.soft is not None)
     mtpa, copper = _physics_terms(core, sig)
     applied = applied[:m]
@@ -169,7 +181,7 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     tr = Trajectory(t, core.h, channels, limits,
                     switching=applied.astype(np.int64) if key == "switching_state" else None,
                     duty=applied if key == "duty_cycles" else None, levels=levels, mtpa=mtpa, copper=copper,
-                    decision_s=decision[:m], load_step_time=step_time if np.isfinite(step_time) else None,
+                    decision_s=decision[:m], load_step_time=None if scheduled is None else scheduled[0],
                     terminated=terminated)
     met = compute(tr)
     out = {"h": core.h, "steps": m, "tripped": tripped, "primary": next(iter(task.controlled))}
@@ -185,7 +197,6 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
         out[f"excess.{name}"] = lim["worst_excess"]
     if trace_dir is not None and case.scenario == "step":
         meta = {"env": case.env_id, "actuation": case.actuation, "policy": spec, "reference": ref,
-                "band": {n_: float(band[j]) for j, n_ in enumerate(core.ref_names)},
-                "load": float(u._batch.load[0]), "t_target": met["t_target"]}
+                "band": band, "load": load0, "t_target": met["t_target"]}
         _save_trace(Path(trace_dir) / trace_name(case, spec), t, sig, meta)
     return out

@@ -8,7 +8,7 @@ Definitions
 -----------
 * **Band** of a controlled quantity: ``max(2 % of the step |ref − y(0)|, band_floor)``,
   the task's ``Controlled.band_floor`` (``qtoc_envs.tasks``). The env computes it at reset
-  (``DriveCore.reset_rows`` → ``batch.band``); the runner passes that value in, so there is
+  (``DriveCore.reset_rows``) and reports it as ``info["band"]``; the runner passes that value in, so there is
   one definition.
 * **Time-to-target** ``t_target`` [s]: the first sample time after which *every*
   controlled error |y − ref| stays inside its band until the end of the episode. NaN
