@@ -463,7 +463,7 @@ def _position_run(actuation, scenario, seconds):
     assert isinstance(policy, MeasuredAdapter)
     obs, info = env.reset(seed=0, options={"scenario": scenario})
     policy.reset()
-    band = float(u._batch.band[0, 0])                     # the env's band (read in tests only)
+    band = info["band"]["theta"]                          # the env's band
     rows = []
     for _ in range(int(seconds / core.h)):
         obs, _, terminated, _, info = env.step(policy.predict(obs)[0])

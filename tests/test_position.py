@@ -15,8 +15,8 @@ def _run(actuation, scenario, seconds):
     u = env.unwrapped
     core = u.core
     policy = baselines.make("sqtoc", env)
-    obs, _ = env.reset(seed=0, options={"scenario": scenario})
-    band = float(u._batch.band[0, 0])                     # the env's band (read in tests only)
+    obs, info = env.reset(seed=0, options={"scenario": scenario})
+    band = info["band"]["theta"]                          # the env's band
     rows = []
     for _ in range(int(seconds / core.h)):
         obs, _, term, _, _ = env.step(policy.predict(obs)[0])

@@ -56,8 +56,8 @@ def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int):
     um, name = core.u_max, f"x{index}"
     ratios, changes = [], []
     for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        band = float(env.unwrapped._batch.band[0, 0])        # the env's band (read in tests only)
+        obs, info = env.reset(seed=seed)
+        band = info["band"][name]                            # the env's band
         o = core.decode_observation(obs)
         if abs(o[name] - o[name + "_ref"]) <= band:
             continue                                        # starts inside its band

@@ -50,6 +50,7 @@ def run(env, policy, n: int, seed: int = 0, options=None):
     obs, info = env.reset(seed=seed, options=options if options is not None else {"scenario": "step"})
     policy.reset()
     reference = dict(info["reference"])
+    band = info["band"]["T_s"]
     names = env.unwrapped.state_names
     xs = [[info["state"][k] for k in names]]
     rec = {"u": [], "T_ref": [], "T_s_ref": [], "stage": []}
@@ -67,6 +68,7 @@ def run(env, policy, n: int, seed: int = 0, options=None):
     sig = core.task.signals(np.array(xs), core.params)
     out = {k: np.array(v) for k, v in rec.items()}
     out["reference"] = reference
+    out["band"] = band
     return sig, out
 
 
@@ -112,7 +114,7 @@ def test_shaft_torque_step(actuation):
     assert isinstance(pol, TwoMassSQTOC)
     h = env.unwrapped.core.h
     sig, rec = run(env, pol, int(round(0.02 / h)))
-    band = float(env.unwrapped._batch.band[0, 0])
+    band = rec["band"]
     assert band == pytest.approx(max(0.02 * T_S_REF, 0.1))
     T_s = sig["T_s"]
     k = settling_index(np.abs(T_s - T_S_REF) <= band)
@@ -159,7 +161,7 @@ def test_random_steps(actuation, seed):
     h = env.unwrapped.core.h
     sig, rec = run(env, pol, int(round(0.015 / h)), seed=seed, options={})
     ref = rec["reference"]["T_s"]
-    band = float(env.unwrapped._batch.band[0, 0])
+    band = rec["band"]
     k = settling_index(np.abs(sig["T_s"] - ref) <= band)
     res = stpm.solve(pol.abstract, [0.0, 0.0, 0.0, 0.0], ref)
     t_band = res.t[settling_index(np.abs(res.x[:, 3] - ref) <= band)]

@@ -128,8 +128,8 @@ def finite_settled_dither(seeds, steps: int = 650, tail: int = 200):
     dl = h * p.u_max / p.tau0
     out = {}
     for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        band = float(env.unwrapped._batch.band[0, 0])        # the env's band (read in tests only)
+        obs, info = env.reset(seed=seed)
+        band = info["band"]["x3"]                            # the env's band
         o = core.decode_observation(obs)
         if abs(o["x3"] - o["x3_ref"]) <= band:
             continue
