@@ -57,6 +57,15 @@ def _start(env, case: Case) -> tuple[dict, dict, dict, float, tuple[float, float
     return sig, dict(info["reference"]), dict(info["band"]), float(info["load"][core.load_name]), load_step(env)
 
 
+def case_bands(case: Case) -> dict[str, float]:
+    """The band per reference name the env sets for ``case`` (``info["band"]`` at reset)."""
+    env = make_env(case)
+    try:
+        return dict(env.unwrapped.reset(**case.reset_kwargs())[1]["band"])
+    finally:
+        env.close()
+
+
 def case_bound(case: Case, mode: str = "all") -> dict:
     """The case's time-optimal bound (``benchmarks.bounds``) as a JSON-able dict.
 

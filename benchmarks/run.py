@@ -31,7 +31,7 @@ from typing import Callable
 
 from . import policies
 from .bounds import VERSION as BOUNDS_VERSION
-from .episode import case_bound, make_env, run_case
+from .episode import case_bands, case_bound, make_env, run_case
 from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
 from .tables import joined, markdown, write_csv, write_json, atomic_write
 
@@ -124,9 +124,15 @@ class Store:
             self.bounds = data.get("bounds", {})
             self.meta["wall_s"] = old.get("wall_s", 0.0)
 
-    def finished(self, key: str) -> bool:
+    def finished(self, key: str, bands: dict[str, float] | None = None) -> bool:
+        """A row is finished if it ran (or does not apply) and, given the case's current
+        ``bands``, was measured with the same bands (a changed band floor reruns it)."""
         r = self.rows.get(key)
-        return r is not None and r.get("status") in ("ok", "n/a")
+        if r is None or r.get("status") not in ("ok", "n/a"):
+            return False
+        return r["status"] == "n/a" or bands is None or all(
+            r.get(f"{n}.band") is not None and abs(r[f"{n}.band"] - b) <= 1e-12 * max(1.0, abs(b))
+            for n, b in bands.items())
 
     def add(self, kind: str, key: str, value: dict) -> None:
         (self.bounds if kind == "bound" else self.rows)[key] = value
@@ -157,8 +163,9 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
         if (old is None or old.get("version") != BOUNDS_VERSION
                 or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic")):
             tasks.append(("bound", case, mode))
+        bands = case_bands(case)
         for spec in _policy_specs(case, policy_specs, fitting):
-            if not store.finished(f"{case.key}|{spec}"):
+            if not store.finished(f"{case.key}|{spec}", bands):
                 tasks.append(("row", case, spec, observation, trace_dir))
     unknown = [s for s in policy_specs or () if policies.kind(s) == "registry" and s not in fitting]
     if unknown:

@@ -303,3 +303,21 @@ def test_env_info_band_is_public_per_reference_and_shared_by_the_episode():
         env = gym.make("qtoc/PMSMSpeed-v0")
         _, info = env.reset(seed=5 + i)
         assert vinfo["_band"][i] and vinfo["band"]["omega"][i] == pytest.approx(info["band"]["omega"], rel=1e-12)
+
+
+def test_rows_measured_with_another_band_are_rerun(tmp_path):
+    """A changed band floor (task table) invalidates the finished rows of the cases it changes."""
+    out = tmp_path / "res"
+    kw = dict(envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"], out=out,
+              max_time=MAX_TIME, plots=False)
+    run_suite("thesis", **kw)
+    data = json.loads((out / "results.json").read_text())
+    key = next(iter(data["rows"]))
+    data["rows"][key]["x1.band"] *= 0.5
+    (out / "results.json").write_text(json.dumps(data))
+    again = []
+    run_suite("thesis", after_each=lambda k, r: again.append(k), **kw)
+    assert again == [key]
+    third = []
+    run_suite("thesis", after_each=lambda k, r: third.append(k), **kw)
+    assert third == []
