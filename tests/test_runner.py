@@ -242,22 +242,34 @@ def test_default_set_leaves_out_policies_that_track_their_own_reference(tmp_path
     assert row["status"] == "ok", row.get("traceback")
 
 
-def test_bounds_of_another_version_are_recomputed_rows_kept(tmp_path):
-    from benchmarks.bounds import VERSION
+def _run_edit_rerun(tmp_path, edit) -> tuple[dict, list[str], dict]:
+    """Run one short case, apply ``edit(data)`` to its results.json, run again: (data before
+    the rerun, keys the rerun ran, data after)."""
     out = tmp_path / "res"
     kw = dict(envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"], out=out,
               max_time=MAX_TIME, plots=False)
     run_suite("thesis", **kw)
     data = json.loads((out / "results.json").read_text())
-    key = next(iter(data["bounds"]))
-    good = dict(data["bounds"][key])
-    assert good["version"] == VERSION
-    data["bounds"][key].update(version=VERSION - 1, t_min_band=123.0)
+    edit(data)
     (out / "results.json").write_text(json.dumps(data))
-    again = []
+    again: list[str] = []
     run_suite("thesis", after_each=lambda k, r: again.append(k), **kw)
+    return data, again, json.loads((out / "results.json").read_text())
+
+
+def test_bounds_of_another_version_are_recomputed_rows_kept(tmp_path):
+    from benchmarks.bounds import VERSION
+    good = {}
+
+    def stale(data):
+        key, b = next(iter(data["bounds"].items()))
+        good[key] = dict(b)
+        b.update(version=VERSION - 1, t_min_band=123.0)
+    _, again, after = _run_edit_rerun(tmp_path, stale)
+    (key, b), = good.items()
+    assert b["version"] == VERSION
     assert again == []                                       # the policy rows are not repeated
-    assert json.loads((out / "results.json").read_text())["bounds"][key] == good
+    assert after["bounds"][key] == b
 
 
 def test_pmsm_torque_band_holds_the_finite_set_ripple():
@@ -307,17 +319,8 @@ def test_env_info_band_is_public_per_reference_and_shared_by_the_episode():
 
 def test_rows_measured_with_another_band_are_rerun(tmp_path):
     """A changed band floor (task table) invalidates the finished rows of the cases it changes."""
-    out = tmp_path / "res"
-    kw = dict(envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"], out=out,
-              max_time=MAX_TIME, plots=False)
-    run_suite("thesis", **kw)
-    data = json.loads((out / "results.json").read_text())
+    def halve(data):
+        next(iter(data["rows"].values()))["x1.band"] *= 0.5
+    data, again, after = _run_edit_rerun(tmp_path, halve)
     key = next(iter(data["rows"]))
-    data["rows"][key]["x1.band"] *= 0.5
-    (out / "results.json").write_text(json.dumps(data))
-    again = []
-    run_suite("thesis", after_each=lambda k, r: again.append(k), **kw)
-    assert again == [key]
-    third = []
-    run_suite("thesis", after_each=lambda k, r: third.append(k), **kw)
-    assert third == []
+    assert again == [key] and after["rows"][key]["x1.band"] == 2 * data["rows"][key]["x1.band"]
