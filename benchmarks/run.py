@@ -12,7 +12,8 @@ factories with ``predict``, and saved SB3 models (``path.zip`` or ``algo:path``)
 ``benchmarks.policies``. Each finished case is written at once to ``DIR/results.json``,
 ``results.csv`` and ``results.md`` (temporary file + ``os.replace``); running again with
 the same ``--out`` skips the finished cases, so an interrupted run loses nothing (cases
-that raised are retried). The thesis suite also writes the per-env plots to ``DIR/plots``.
+that raised, and rows measured with another band than the env now sets, are rerun; bounds
+of another ``bounds.VERSION`` are recomputed). The thesis suite also writes the per-env plots to ``DIR/plots``.
 Cases run in ``--jobs`` worker processes (default: up to 2), the longest first; each
 case's time-optimal bound (``benchmarks.bounds``) is computed once per case, not per policy.
 """
