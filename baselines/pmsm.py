@@ -26,7 +26,8 @@ PMSMSpeed
     * ``pi_cs_mpc`` (continuous): PI speed (pole placement for 1/(J s), ω_n = 2π·10 rad/s,
       ξ = 1/√2, anti-windup) over the CS-MPC torque controller (Fig 4.8).
 
-Measured mode needs the EKF (App. A); these are registered for ``observation="full"``.
+These are registered for ``observation="full"``; ``baselines.measured`` registers each of them for
+``observation="measured"`` on the reduced-order EKF of App. A (``baselines.ekf``).
 """
 from __future__ import annotations
 
