@@ -227,6 +227,10 @@ def main(argv: list[str] | None = None) -> None:
           f"load average {os.getloadavg()[0]:.1f} at start; medians of {repeats} repeats)")
     print("# rates: wall-clock steps/s | steps per CPU-second of this process; single thread\n")
 
+    # Controllers first, in a fresh interpreter state: after the threaded vector section (and
+    # GEM's imports) the same predict() calls measured ~1.7x slower in one process.
+    rows = None if args.no_controllers else bench_controllers(200 if args.quick else 2000,
+                                                              2.0 if args.quick else 8.0)
     gem, gem_src = gem_results(steps, repeats, args.gem_python)
     scalar = {}
     print("## Scalar env through gym.make (random actions, resets included)")
@@ -279,8 +283,7 @@ def main(argv: list[str] | None = None) -> None:
         print("(ratios of wall-clock rates measured in this run; GEM per CPU-s: "
               + ", ".join(f"{GEM_IDS[k]} {_fmt(v[1])}" for k, v in gem.items()) + ")")
 
-    if not args.no_controllers:
-        rows = bench_controllers(200 if args.quick else 2000, 2.0 if args.quick else 8.0)
+    if rows is not None:
         print("\n## Reference controllers: decision time per predict() against the sampling period h")
         print("(median and p99 of the wall-clock time per call; CPU: median CPU time of the call)")
         print(f"{'env':28s} {'act':5s} {'obs':8s} {'controller':14s} {'n':>5s} {'median µs':>10s} "
