@@ -26,6 +26,17 @@ keeps their names). Not registered: the TwoMassTorsion controllers — on the EK
 (encoder-limited to ≈ 0.1–0.3 N m during shaft transients) the T_s step enters its 0.14 N m
 band after ≈ 14–19 ms instead of 5.2 ms, and the load-speed PI excites f_c sporadically
 (0.003–0.16 N m against ≤ 0.01 N m); ``MeasuredAdapter(env, "sqtoc")`` still runs them.
+Diagnosis (2026-12-15, step and random resets, seeds 11, 1, 2 and 0–5, 40 ms, σ_i = 0.05 A):
+with the default tuning the estimate rarely enters the SQTOC's LQR region, so the bang-bang
+stages keep correcting estimate noise: over the last 10 ms |T_s − T_s*| peaks at 0.4–1.0 N m in
+8 of 9 cases (continuous; finite alike). The region is capped by the x_0 margin (:meth:`baselines.two_mass.TwoMassModel._lqr_scalar`): at
+T_s* = 7 N m, x_0^ss = σT_s* = 9.6 N m lies 0.64 N m from T̂_e, so the ellipsoid is small,
+while T̂_l errs by up to 1.6 N m during the transient (moving x_0^ss by (σ−1)T̂_l) and T̂_s by
+0.05–0.2 N m. A slower T_s random walk (σ_Ts 0.005 instead of 0.05) settles 6 of 9 cases in
+13–30 ms (continuous; the thesis's own experiment, Fig 10.5, hands over to the LQR ≈ 16 ms
+after the step), but 3 still swing by 0.2–0.24 N m at 40 ms; a larger ``lqr_scale`` changes
+nothing (the margin cap binds). What it needs: an LQR region (or an estimate-aware hand-over)
+that does not collapse near the torque limit, and a T̂_l that shaft transients do not move.
 
 The adapter knows what a drive engineer knows: the model parameters, the inverter
 (:func:`baselines.predict.committed_voltage`), the encoder's line count
