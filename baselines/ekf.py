@@ -57,8 +57,10 @@ They are chosen here per drive as standard deviations (:data:`TUNINGS`):
 * Two-mass drive: the load sits four integrators from the encoder and the shaft is
   undamped, so a fast T̂_l picks up shaft transients (closed loop with the T_s SQTOC,
   σ_Tl = 0.05 gave T̂_l errors of 2.8 N m during the 0 → 7 N m step); there σ_Tl = 0.01,
-  σ_ωm = σ_ωl = 0.005 rad/s and T_s 0.05 N m. A 3 N m load step is then found to 1.5 N m
-  in 25 ms.
+  σ_ωm = σ_ωl = 0.005 rad/s and T_s 0.005 N m. With T_s at 0.05 N m (as the PMSM's speed
+  noise) T̂_s followed the encoder's quantisation and the T_s SQTOC on the EKF kept swinging
+  by 0.4–1.0 N m (baselines/measured.py); at 0.005 it settles, and in the open-loop test of
+  tests/test_ekf.py a 3 N m load step is found to 0.25 N m within 15 ms (was 2 N m).
 * P_0: the squared expected initial errors, kept moderate — a P_0 at the trip speed
   (2π·250 rad/s) made the first current innovations swing ω̂ by ≈ 16 rad/s and T̂_l up to
   ≈ 10 N m within 20 samples on the position drive at rest. PMSM: 2π·10 rad/s, 2 N m (a
@@ -361,7 +363,7 @@ TUNINGS = {
                    p0=(2 * math.pi * 10, 1e-3, 2.0)),
     "im": Tuning(q=(2e-5, 2e-5, 0.05, 1e-6, 0.05), current_error=0.02,
                  p0=(0.6, 0.6, 2 * math.pi * 100, 2e-3, 6.0)),
-    "two_mass": Tuning(q=(0.005, 1e-6, 0.05, 0.005, 0.01), current_error=0.02,
+    "two_mass": Tuning(q=(0.005, 1e-6, 0.005, 0.005, 0.01), current_error=0.02,
                        p0=(2 * math.pi * 10, 1e-3, 1.0, 2 * math.pi * 10, 3.0)),
 }
 

@@ -16,6 +16,8 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
+from .predict import current_within
+
 
 def fs_mpc_select(predict: Callable[[np.ndarray], np.ndarray], cost: Callable[[np.ndarray], np.ndarray],
                   candidates: np.ndarray,
@@ -55,3 +57,26 @@ def _argmin_masked(cost: np.ndarray, ok: np.ndarray) -> int:
         elif not best_ok and cost[j] < cost[best]:
             best = j
     return best
+
+
+@njit(cache=True)
+def fs_torque_choice(pred: np.ndarray, e: np.ndarray, t_ref: float, lam2: float, i_max: float,
+                     T_max: float) -> int:
+    """FS-MPC torque + MTPA choice (4.5) among the switching states that keep |i⃗| ≤ î and
+    |T_e| ≤ T̂_e at n + 1 (only |i⃗| ≤ î if none does; any state if none of those does).
+
+    Args:
+        pred: (K, 4) predicted currents (:meth:`PMSMPolicy.predictions`). e: (K, 2) the errors
+            (4.4) [T_e − T_e*, MTPA residual] on them. t_ref: T_e* [N m]. lam2: λ² of (4.6).
+        i_max: î [A]. T_max: T̂_e [N m].
+    """
+    k = pred.shape[0]
+    cost = np.empty(k)
+    ok_i = current_within(pred, i_max)
+    ok = np.empty(k, dtype=np.bool_)
+    any_ok = False
+    for j in range(k):
+        cost[j] = e[j, 0] * e[j, 0] + lam2 * (e[j, 1] * e[j, 1])
+        ok[j] = ok_i[j] and abs(e[j, 0] + t_ref) <= T_max
+        any_ok = any_ok or ok[j]
+    return _argmin_masked(cost, ok if any_ok else ok_i)

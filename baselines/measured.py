@@ -22,21 +22,28 @@ run): PMSMTorque ``fs_mpc_current``, ``fs_mpc`` (finite), ``cs_mpc``, ``foc`` (c
 PMSMSpeed ``fs_mpc`` (finite), ``sqtoc``, ``pi_cs_mpc`` (continuous); PMSMPosition
 ``sqtoc`` (both actuations, with the absolute encoder angle θ_enc); IMSpeed
 ``fs_mpc_ekf``, ``sqtoc_ekf`` (the IM controllers' own measured mode, App. B flux observer,
-keeps their names). Not registered: the TwoMassTorsion controllers — on the EKF's T̂_s
-(encoder-limited to ≈ 0.1–0.3 N m during shaft transients) the T_s step enters its 0.14 N m
-band after ≈ 14–19 ms instead of 5.2 ms, and the load-speed PI excites f_c sporadically
-(0.003–0.16 N m against ≤ 0.01 N m); ``MeasuredAdapter(env, "sqtoc")`` still runs them.
-Diagnosis (2026-12-15, step and random resets, seeds 11, 1, 2 and 0–5, 40 ms, σ_i = 0.05 A):
-with the default tuning the estimate rarely enters the SQTOC's LQR region, so the bang-bang
-stages keep correcting estimate noise: over the last 10 ms |T_s − T_s*| peaks at 0.4–1.0 N m in
-8 of 9 cases (continuous; finite alike). The region is capped by the x_0 margin (:meth:`baselines.two_mass.TwoMassModel._lqr_scalar`): at
-T_s* = 7 N m, x_0^ss = σT_s* = 9.6 N m lies 0.64 N m from T̂_e, so the ellipsoid is small,
-while T̂_l errs by up to 1.6 N m during the transient (moving x_0^ss by (σ−1)T̂_l) and T̂_s by
-0.05–0.2 N m. A slower T_s random walk (σ_Ts 0.005 instead of 0.05) settles 6 of 9 cases in
-13–30 ms (continuous; the thesis's own experiment, Fig 10.5, hands over to the LQR ≈ 16 ms
-after the step), but 3 still swing by 0.2–0.24 N m at 40 ms; a larger ``lqr_scale`` changes
-nothing (the margin cap binds). What it needs: an LQR region (or an estimate-aware hand-over)
-that does not collapse near the torque limit, and a T̂_l that shaft transients do not move.
+keeps their names); TwoMassTorsion ``sqtoc`` and ``pi_sqtoc`` (both actuations).
+
+TwoMassTorsion: T_s, ω_l and T_l are four integrators from the motor's encoder. Two choices
+make its controllers settle on the estimate (tests/test_ekf.py, σ_i = 0.05 A):
+
+* the EKF's T_s random walk is 0.005 N m per sample (:data:`baselines.ekf.TUNINGS`; with
+  0.05, T̂_s followed the encoder's quantisation);
+* the SQTOC's LQR region is large and saturating (:data:`baselines.torsion.MEASURED_LQR`:
+  scale 64, cap 16 instead of 8 and 0.81). With the full-state region the estimate rarely
+  entered it: the region is capped by the x_0 margin, and at T_s* = 7 N m x_0^ss = σT_s* =
+  9.6 N m lies 0.64 N m from T̂_e, while T̂_l errs by up to 1.6 N m during the transient
+  (moving x_0^ss by (σ−1)T̂_l); the bang-bang stages then kept correcting estimate noise.
+
+Over the last 10 ms of 40 ms runs (the nine cases below), |T_s − T_s*| peaked at 0.4–1.0 N m
+in 8 of 9 cases with neither change; the slower walk alone settled 6 of 9, the region alone
+3 of 9 (continuous; finite alike).
+
+With both, over the env's step under three noise seeds and six random resets, the T_s step
+enters its band in 11.4–19.0 ms (continuous) / 14.6–26.8 ms (finite) — 5.2 ms with the full
+state; the thesis's experiment, Fig 10.5, hands over to its LQR ≈ 16 ms after the step —
+and stays within 0.043 / 0.067 N m; the load-speed PI (Fig 10.8) shows no sustained f_c
+oscillation (0.004–0.005 N m against 0.16–0.21 N m during the start-up).
 
 The adapter knows what a drive engineer knows: the model parameters, the inverter
 (:func:`baselines.predict.committed_voltage`), the encoder's line count
@@ -56,6 +63,7 @@ from qtoc_envs.core import ENCODER_LINES
 from .ekf import EncoderAngle, ReducedOrderEKF, Tuning
 from .predict import committed_voltage
 from .registry import EnvModel, Policy, make, register
+from .torsion import MEASURED_LQR, TWO_MASS_TORSION
 
 #: Plant of each measured-capable family → its EKF model (held-speed plants use the free one).
 _DRIVE = {"pmsm": "pmsm", "pmsm_held": "pmsm", "im": "im", "im_held": "im", "two_mass": "two_mass"}
@@ -135,6 +143,7 @@ class MeasuredAdapter(Policy):
         ix = self._ix
         self._meas_ix = (ix["i_alpha"], ix["i_beta"], ix["cos_theta"], ix["sin_theta"], ix.get("theta", 0))
         self._delay, self._actuation, self._v_dc = md.delay, md.actuation, md.v_dc
+        self._vectors = np.array([committed_voltage(k, "finite", md.v_dc) for k in range(8)])
         self.reset()
 
     def reset(self) -> None:
@@ -179,7 +188,10 @@ class MeasuredAdapter(Policy):
     def act(self, obs):
         a = self.inner.act(self.full_observation(obs))
         applied = a if self._delay == 0 else self._pending
-        self.ekf.predict(committed_voltage(applied, self._actuation, self._v_dc))
+        if self._actuation == "finite":          # the eight v⃗_k [V] of committed_voltage, tabulated
+            self.ekf.predict(self._vectors[int(applied)])
+        else:
+            self.ekf.predict(committed_voltage(applied, self._actuation, self._v_dc))
         self._pending = a
         return a
 
@@ -208,14 +220,18 @@ def _assemble(o, meas_scale, i_a, i_b, p, theta_x, pool, take, scale, bound, out
 
 
 def with_ekf(name: str, *, envs: tuple[str, ...], actuations: tuple[str, ...] = ("finite", "continuous"),
-             as_name: str | None = None, description: str = "") -> None:
+             as_name: str | None = None, description: str = "", inner_defaults: dict | None = None,
+             benchmark: bool = True) -> None:
     """Register ``as_name`` (default ``name``) for ``observation="measured"`` on ``envs``:
-    the full-mode policy ``name`` run on the EKF estimate."""
+    the full-mode policy ``name`` run on the EKF estimate, built with ``inner_defaults``
+    (overridable by the caller's keyword arguments)."""
+    defaults = dict(inner_defaults or {})
+
     def factory(env, **kwargs):
-        return MeasuredAdapter(env, name, **kwargs)
+        return MeasuredAdapter(env, name, **{**defaults, **kwargs})
 
     register(as_name or name, factory, envs=envs, actuations=actuations, observations=("measured",),
-             description=description or f"{name} on the reduced-order EKF (App. A)")
+             description=description or f"{name} on the reduced-order EKF (App. A)", benchmark=benchmark)
 
 
 # The PMSM controllers (baselines/pmsm.py) in measured mode, each tested in tests/test_ekf.py.
@@ -227,6 +243,12 @@ for _name, _envs, _act in (("fs_mpc_current", _PMSM_TORQUE, "finite"), ("fs_mpc"
                            ("pi_cs_mpc", _PMSM_SPEED, "continuous")):
     with_ekf(_name, envs=_envs, actuations=(_act,))
 with_ekf("sqtoc", envs=("qtoc/PMSMPosition-v0",), actuations=("finite", "continuous"))
+# The TwoMassTorsion controllers (baselines/torsion.py) on the EKF, with the large saturating
+# LQR region of torsion.MEASURED_LQR (see this module's docstring).
+for _name in ("sqtoc", "pi_sqtoc"):
+    with_ekf(_name, envs=TWO_MASS_TORSION, inner_defaults=MEASURED_LQR, benchmark=_name == "sqtoc",
+             description=f"{_name} (TwoMassTorsion) on the reduced-order EKF (App. A), "
+                         f"LQR region {MEASURED_LQR}")
 
 # The induction-motor controllers (baselines/im.py) run their own App. B flux observer and
 # encoder speed in measured mode; these "_ekf" variants run them on the EKF's ψ̂, ω̂, T̂_l.

@@ -22,13 +22,9 @@ absorbs it.  Angles are electrical; θ is the observed (unwrapped) rotor angle.
 """
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
-
 from qtoc_envs.physics.params import OMEGA_MAX_POSITION, TIParams
 
-from .fsmpc import _argmin_masked
-from .predict import current_within
+from .fsmpc import fs_torque_choice
 from .pmsm import PMSMPolicy
 from .registry import register
 from .ti import TIModel
@@ -79,29 +75,6 @@ class PositionSQTOC(PMSMPolicy):
             return self.cs_mpc_action(state, t_ref)
         pred = self.predictions(*state)
         return fs_torque_choice(pred, self.torque_errors(pred, t_ref), t_ref, self.lam2, self.i_max, self.T_max)
-
-
-@njit(cache=True)
-def fs_torque_choice(pred: np.ndarray, e: np.ndarray, t_ref: float, lam2: float, i_max: float,
-                     T_max: float) -> int:
-    """FS-MPC torque + MTPA choice (4.5) among the switching states that keep |i⃗| ≤ î and
-    |T_e| ≤ T̂_e at n + 1 (only |i⃗| ≤ î if none does; any state if none of those does).
-
-    Args:
-        pred: (K, 4) predicted currents (:meth:`PMSMPolicy.predictions`). e: (K, 2) the errors
-            (4.4) [T_e − T_e*, MTPA residual] on them. t_ref: T_e* [N m]. lam2: λ² of (4.6).
-        i_max: î [A]. T_max: T̂_e [N m].
-    """
-    k = pred.shape[0]
-    cost = np.empty(k)
-    ok_i = current_within(pred, i_max)
-    ok = np.empty(k, dtype=np.bool_)
-    any_ok = False
-    for j in range(k):
-        cost[j] = e[j, 0] * e[j, 0] + lam2 * (e[j, 1] * e[j, 1])
-        ok[j] = ok_i[j] and abs(e[j, 0] + t_ref) <= T_max
-        any_ok = any_ok or ok[j]
-    return _argmin_masked(cost, ok if any_ok else ok_i)
 
 
 register("sqtoc", PositionSQTOC, envs=PMSM_POSITION, actuations=("continuous", "finite"),

@@ -82,20 +82,20 @@ Delay compensation (§3.2.2): with the env's ``delay=1`` the state one period ah
 predicted with the committed action: the currents by the Euler step (3.12)–(3.13), θ by
 ω_mh, and the mechanics (10.2) by one Euler step.
 
-Only ``observation="full"`` is registered.
+``observation="measured"``: both run on the reduced-order EKF (:mod:`baselines.measured`)
+with the large saturating LQR region :data:`MEASURED_LQR`; see there for why and the figures.
 """
 from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
 
-from .fsmpc import argmin_feasible
+from .fsmpc import fs_torque_choice
 from .foc import PI, pi_pole_placement
 from .pmsm import PMSMPolicy
-from .predict import committed_voltage, current_within, pmsm_euler
+from .predict import committed_voltage, pmsm_euler
 from .registry import register
 from .two_mass import TwoMassModel
 
@@ -103,10 +103,14 @@ TWO_MASS_TORSION = ("qtoc/TwoMassTorsion-v0",)
 #: FS-MPC skips candidates predicted beyond this multiple of î (module docstring).
 FS_CURRENT_MARGIN = 1.05
 #: LQR hand-over hysteresis: the LQR, once acting, keeps the state until zᵀPz exceeds this
-#: multiple of the entry level of :meth:`TwoMassModel.lqr_region` (module docstring).
+#: multiple of the entry level of :meth:`TwoMassModel._lqr_scalar` (module docstring).
 LQR_EXIT = 4.0
 #: The drive's LQR ellipsoid scale (TwoMassModel.lqr_scale; the abstract SQTOC uses 4).
 LQR_SCALE = 8.0
+#: Its cap by the x_0 margin (TwoMassModel.lqr_cap), full observation.
+LQR_CAP = 0.81
+#: Measured mode (on the EKF): a large, saturating LQR region (module docstring).
+MEASURED_LQR = {"lqr_scale": 64.0, "lqr_cap": 16.0}
 #: Outer PI natural frequency of Fig 10.8 [rad/s] (8.67 Hz, "6 times slower" than f_c).
 OMEGA_N_LOAD_SPEED = 2 * math.pi * 8.67
 #: ω_l reference of the Fig 10.8 start-up [rad/s el.] (1000 rpm mechanical at p = 3).
@@ -123,13 +127,16 @@ class TwoMassDrivePolicy(PMSMPolicy):
             the LQR acts (module docstring); False gives the plain FS-MPC torque loop.
         lqr_scale: the SQTOC's LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û
             (:class:`TwoMassModel`; 8 here, module docstring).
+        lqr_cap: the ellipsoid's cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`, 0.81);
+            the measured-mode variant uses :data:`MEASURED_LQR`.
     """
 
     def __init__(self, env, advance_angle: bool = True, sigma_delta: bool = True,
-                 lqr_scale: float = LQR_SCALE) -> None:
+                 lqr_scale: float = LQR_SCALE, lqr_cap: float = LQR_CAP) -> None:
         super().__init__(env, advance_angle)
-        if not (isinstance(lqr_scale, (int, float)) and math.isfinite(lqr_scale) and lqr_scale > 0):
-            raise ValueError(f"lqr_scale: expected a positive finite number, got {lqr_scale!r}")
+        for name, value in (("lqr_scale", lqr_scale), ("lqr_cap", lqr_cap)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
         md = self.model
         if not isinstance(md.params, TwoMassParams):
             raise ValueError(f"env: expected a two-mass drive (TwoMassParams), got {type(md.params).__name__}")
@@ -138,6 +145,7 @@ class TwoMassDrivePolicy(PMSMPolicy):
         self.abstract = AbstractTwoMassParams.from_two_mass(self.tms, self.T_max, md.actuation)
         self.sqtoc = TwoMassModel(self.abstract, self.abstract.u_max, self.h)
         self.sqtoc.lqr_scale = float(lqr_scale)
+        self.sqtoc.lqr_cap = float(lqr_cap)
         self.lam2 = (1.5 * self.m.p * self.m.psi_m) ** 2  # FS-MPC MTPA weight λ² (4.6)
         self.last_stage = ""
         self.last_T_ref = 0.0
@@ -170,22 +178,25 @@ class TwoMassDrivePolicy(PMSMPolicy):
         """The electrical part (i_α, i_β, ω_m, θ_m) of :meth:`drive_state` (the inner loop's state)."""
         return self.drive_state(o)[:4]
 
-    def abstract_state(self, state: tuple[float, ...]) -> np.ndarray:
-        """(10.9)–(10.10): x = [T_e, k_1(T_e − σT_s), ω_m − ω_l, T_s] from the drive state."""
+    def abstract_state(self, state: tuple[float, ...]) -> tuple[float, float, float, float]:
+        """(10.9)–(10.10): x = (T_e, k_1(T_e − σT_s), ω_m − ω_l, T_s) from the drive state."""
         i_a, i_b, w_m, th, T_s, w_l = state
         te = self.m.torque(*self._dq(i_a, i_b, th))
         a = self.abstract
-        return np.array([te, a.k1 * (te - a.sigma * T_s), w_m - w_l, T_s])
+        return (te, a.k1 * (te - a.sigma * T_s), w_m - w_l, T_s)
 
     # ------------------------------------------------------------------ loops
-    def torque_reference(self, x: np.ndarray, T_s_ref: float, T_l: float) -> float:
+    def torque_reference(self, x: tuple[float, ...], T_s_ref: float, T_l: float) -> float:
         """The SQTOC's T_e* = x_0 + h u/τ_0 (its x_0 prediction), clipped to ±T̂_e."""
-        g = self.sqtoc.targets(T_s_ref, T_l)
-        z = self.sqtoc.z(x, g)
-        if self.last_stage == "lqr" and self.sqtoc.lqr_region(z / math.sqrt(self.lqr_exit), g):
-            u = self.sqtoc.clip_u(x[0], -float(self.sqtoc.K @ z))        # LQR hysteresis
+        sq = self.sqtoc
+        g = sq.targets(T_s_ref, T_l)
+        u = None
+        if self.last_stage == "lqr":          # LQR hysteresis: the region scaled by lqr_exit
+            u = sq._lqr_scalar(x, g, sq.lqr_scale * self.lqr_exit, sq.lqr_cap * self.lqr_exit)
+        if u is not None:
+            u = sq.clip_u(x[0], u)
         else:
-            u, self.last_stage = self.sqtoc.control(x, g)
+            u, self.last_stage = sq.control(x, g)
         self.last_u = u
         T_ref = x[0] + self.h * u / self.abstract.tau0
         return min(max(T_ref, -self.T_max), self.T_max)
@@ -199,7 +210,7 @@ class TwoMassDrivePolicy(PMSMPolicy):
         T_cmd = T_ref + (self.fs_carry if lqr else 0.0)
         pred = self.predictions(*elec)
         e = self.torque_errors(pred, T_cmd)
-        k = argmin_feasible(e[:, 0] ** 2 + self.lam2 * e[:, 1] ** 2, current_within(pred, self.i_fs_max))
+        k = fs_torque_choice(pred, e, T_cmd, self.lam2, self.i_fs_max, math.inf)   # no T_e cap here
         self.fs_carry = min(max(-e[k, 0], -self.fs_step), self.fs_step) if lqr else 0.0
         return k
 
@@ -245,8 +256,8 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
     def __init__(self, env, advance_angle: bool = True, sigma_delta: bool = True,
                  lqr_scale: float = LQR_SCALE, omega_l_ref: float = OMEGA_L_REF,
                  omega_n: float = OMEGA_N_LOAD_SPEED, zeta: float = 1 / math.sqrt(2),
-                 pi_margin: float = 0.95) -> None:
-        super().__init__(env, advance_angle, sigma_delta, lqr_scale)
+                 pi_margin: float = 0.95, lqr_cap: float = LQR_CAP) -> None:
+        super().__init__(env, advance_angle, sigma_delta, lqr_scale, lqr_cap)
         if not (isinstance(pi_margin, (int, float)) and 0 < pi_margin <= 1):
             raise ValueError(f"pi_margin: expected a share of T̂_e in (0, 1], got {pi_margin!r}")
         self.set_reference(omega_l_ref)

@@ -87,6 +87,11 @@ class TwoMassModel:
         self.on_gamma = 0.05
         #: the LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û.
         self.lqr_scale = 4.0
+        #: the cap of that ellipsoid, zᵀPz ≤ lqr_cap·margin²/(P⁻¹)_00 (margin: x_0^ss to its nearer
+        #: limit): 0.81 keeps x_0 within 0.9·margin of x_0^ss on it.  Larger caps give a
+        #: saturating LQR (u and x_0 still clipped), which the measured-mode drive needs
+        #: (baselines.torsion.MEASURED_LQR).
+        self.lqr_cap = 0.81
         #: finite actuation: the sigma-delta LQR's ellipsoid, zᵀPz ≤ min(scale·c_u, cap·margin²/(P⁻¹)_00)
         #: (continuous: 4 and 0.81, so that |Kz| ≤ 1.8û and x_0 stays inside its limits on it).
         #: Much larger for finite: (i) the rounded bang-bang arcs end up to ~0.02 N m off x^ss,
@@ -232,16 +237,17 @@ class TwoMassModel:
         self._Kt = tuple(float(v) for v in self.K)
         self._Pt = tuple(tuple(float(v) for v in row) for row in P)
 
-    def _lqr_scalar(self, x, g: dict, scale: float | None = None) -> float | None:
-        """−Kz where zᵀPz is inside :meth:`lqr_region` (with ``scale`` instead of
-        :attr:`lqr_scale` if given), else None (plain floats)."""
+    def _lqr_scalar(self, x, g: dict, scale: float | None = None, cap: float | None = None) -> float | None:
+        """−Kz where zᵀPz ≤ min(scale·c_u, cap·margin²/(P⁻¹)_00) (defaults :attr:`lqr_scale`,
+        :attr:`lqr_cap`; margin: x_0^ss to its nearer limit), else None (plain floats)."""
         z0, z1, z2 = x[0] - g["x0ss"], x[2], x[3] - g["x3"]
         margin = min(self.hi - g["x0ss"], g["x0ss"] - self.lo)
         if margin <= 0:
             return None
         (p00, p01, p02), (_, p11, p12), (_, _, p22) = self._Pt
         v = p00 * z0 * z0 + p11 * z1 * z1 + p22 * z2 * z2 + 2 * (p01 * z0 * z1 + p02 * z0 * z2 + p12 * z1 * z2)
-        if v > min((self.lqr_scale if scale is None else scale) * self._c_u, (0.81 if scale is None else self.finite_lqr_cap) * margin * margin / self._pi00):
+        if v > min((self.lqr_scale if scale is None else scale) * self._c_u,
+                   (self.lqr_cap if cap is None else cap) * margin * margin / self._pi00):
             return None
         k0, k1, k2 = self._Kt
         return -(k0 * z0 + k1 * z1 + k2 * z2)
@@ -250,8 +256,9 @@ class TwoMassModel:
         return np.array([x[0] - g["x0ss"], x[2], x[3] - g["x3"]])
 
     def lqr_region(self, z: np.ndarray, g: dict) -> bool:
+        """Whether z = :meth:`z` lies in the LQR ellipsoid (the test of :meth:`_lqr_scalar`)."""
         margin = min(self.hi - g["x0ss"], g["x0ss"] - self.lo)
-        c = min(self.lqr_scale * self._c_u, 0.81 * margin * margin / self._pi00)
+        c = min(self.lqr_scale * self._c_u, self.lqr_cap * margin * margin / self._pi00)
         return margin > 0 and float(z @ self.P @ z) <= c
 
     # ------------------------------------------------------------------ the decision
@@ -274,7 +281,7 @@ class TwoMassModel:
             return self.contract(x, g), "contract"          # on Γ: follow it
         ue = -math.copysign(self.u_max, F)
         d = g["d"]
-        cands = [self.clip_u(x[0], ue), self.clip_u(x[0], 0.0), self.clip_u(x[0], -ue)]
+        cands = [self.clip_u(x[0], ue)]          # u_e now; 0 and −u_e only if the test needs them
         xe = self.step(x, cands[0], d)
         ur = self.rollback_sign(xe, g)
         if ur == ue or ur == 0.0:
@@ -282,6 +289,7 @@ class TwoMassModel:
         gs = [self.side(self.rollback(xe, ur, g), g)]
         if _sgn(gs[0]) == _sgn(F):
             return cands[0], "expand"
+        cands += [self.clip_u(x[0], 0.0), self.clip_u(x[0], -ue)]
         for k in (1, 2):
             xe_k = self.step(x, cands[k], d)
             gs.append(self.side(self.rollback(xe_k, -ue, g), g))
@@ -346,7 +354,7 @@ class TwoMassModel:
         g = self.targets(g["x3"], g["d"])
         allowed = [k for k, u in enumerate((-um, 0.0, um))
                    if self.lo <= x[0] + self.h * u / self._t0 <= self.hi] or [1]
-        u_lqr = self._lqr_scalar(x, g, self.finite_lqr_scale)
+        u_lqr = self._lqr_scalar(x, g, self.finite_lqr_scale, self.finite_lqr_cap)
         if u_lqr is not None:
             # first-order sigma-delta modulation of the continuous LQR value: the applied
             # levels average to it, so the mean x_0 reaches x_0^ss between two lattice levels

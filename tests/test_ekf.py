@@ -15,6 +15,7 @@ Checks, each against something the filter does not compute itself:
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import gymnasium as gym
 import numpy as np
@@ -244,10 +245,12 @@ def test_two_mass_shaft_load_speed_and_load_converge():
     """Two-mass drive from rest, v_q 30 V then 60 V at 20 ms; load 0 → 3 N m at 30 ms; the prior
     is off by 5 rad/s (ω_m), 1 N m (T_s), 10 rad/s (ω_l) and 1 N m (T_l) (within P_0).
 
-    Bounds from 15 ms on: |ω̂_m − ω_m| ≤ 1.5 rad/s, |T̂_s − T_s| ≤ 1.2 N m,
-    |ω̂_l − ω_l| ≤ 8 rad/s; |T̂_l − T_l| ≤ 1 N m before the step and ≤ 2 N m from 15 ms after
-    it (the load is four integrators from the encoder, and its Q is kept small so that shaft
-    transients do not leak into T̂_l; see baselines.ekf).
+    Bounds from 15 ms on: |ω̂_m − ω_m| ≤ 1.5 rad/s, |T̂_s − T_s| ≤ 0.9 N m,
+    |ω̂_l − ω_l| ≤ 5 rad/s; |T̂_l − T_l| ≤ 0.5 N m before the step and from 15 ms after it,
+    ≤ 0.4 N m from 25 ms after it (the load is four integrators from the encoder, and its Q
+    is kept small so that shaft transients do not leak into T̂_l; see baselines.ekf).
+    Measured: 0.85 rad/s, 0.72 N m, 3.9 rad/s; 0.29, 0.25, 0.20 N m (with the earlier
+    σ_Ts = 0.05 N m: 0.92, 1.01, 6.6; 0.45, 1.96, 1.08).
     """
     t, err, names = _run_filter("qtoc/TwoMassTorsion-v0", "step",
                                 _rotor_voltage(lambda t: 30.0 if t < 0.02 else 60.0),
@@ -255,11 +258,11 @@ def test_two_mass_shaft_load_speed_and_load_converge():
                                 load_step=(0.03, 3.0))
     np.testing.assert_allclose(err[0, [0, 2, 3, 4]], [5.0, 1.0, 10.0, 1.0])   # a wrong prior
     assert _worst(t, err, names, "omega_m", 0.015) < 1.5
-    assert _worst(t, err, names, "T_s", 0.015) < 1.2
-    assert _worst(t, err, names, "omega_l", 0.015) < 8.0
-    assert _worst(t, err, names, "T_l", 0.015, 0.03) < 1.0
-    assert _worst(t, err, names, "T_l", 0.045) < 2.0
-    assert _worst(t, err, names, "T_l", 0.055) < 1.6
+    assert _worst(t, err, names, "T_s", 0.015) < 0.9
+    assert _worst(t, err, names, "omega_l", 0.015) < 5.0
+    assert _worst(t, err, names, "T_l", 0.015, 0.03) < 0.5
+    assert _worst(t, err, names, "T_l", 0.045) < 0.5
+    assert _worst(t, err, names, "T_l", 0.055) < 0.4
 
 
 # ----------------------------------------------------------------------------- controllers in measured mode
@@ -504,3 +507,85 @@ def test_position_load_step_in_measured_mode(actuation):
     _, band, r = _position_run(actuation, "load_step", 0.03)
     assert np.max(np.abs(r[:, 0])) <= band
     assert abs(r[-1, 0]) <= 0.1 * band
+
+
+# ----------------------------------------------------------------------------- two-mass drive in measured mode
+#: (scenario, seed) of the measured-mode shaft-torque runs: the env's step (Fig 10.5) under three
+#: noise seeds and six random resets (T_s* ~ U(±), random starting shaft state).
+SHAFT_CASES = [("step", 11), ("step", 1), ("step", 2)] + [(None, s) for s in range(6)]
+
+
+@lru_cache(maxsize=None)
+def _shaft_runs(actuation: str, seconds: float = 0.04) -> list[dict]:
+    """``sqtoc`` on the EKF (σ_i = 0.05 A) per case: time-to-target [s] (None: not settled),
+    max |T_s − T_s*| over the last 10 ms [N m], the env's band [N m] and max |i_s| [A]."""
+    env = gym.make("qtoc/TwoMassTorsion-v0", actuation=actuation, observation="measured",
+                   current_noise=NOISE, max_episode_steps=10**7)
+    policy = baselines.make("sqtoc", env)
+    assert isinstance(policy, MeasuredAdapter)
+    h = env.unwrapped.core.h
+    out = []
+    for scenario, seed in SHAFT_CASES:
+        obs, info = env.reset(seed=seed, options={"scenario": scenario} if scenario else None)
+        policy.reset()
+        in_band, err, i_mag = [], [], []
+        for _ in range(int(seconds / h)):
+            obs, _, terminated, _, info = env.step(policy.predict(obs)[0])
+            assert not terminated, info["tripped"]
+            in_band.append(info["in_band"])
+            err.append(info["state"]["T_s"] - info["reference"]["T_s"])
+            i_mag.append(math.hypot(info["state"]["i_alpha"], info["state"]["i_beta"]))
+        outside = np.flatnonzero(~np.array(in_band))
+        ttt = 0.0 if outside.size == 0 else None if outside[-1] == len(in_band) - 1 else (outside[-1] + 1) * h
+        out.append({"ttt": ttt, "late": float(np.max(np.abs(err[-int(0.01 / h):]))),
+                    "band": info["band"]["T_s"], "i_max": max(i_mag)})
+    return out
+
+
+@pytest.mark.parametrize("actuation", ["continuous", "finite"])
+def test_two_mass_shaft_torque_in_measured_mode(actuation):
+    """TwoMassTorsion ``sqtoc`` on the EKF (only currents and the 5000-line encoder of the
+    motor; T_s, ω_l, T_l estimated), over :data:`SHAFT_CASES`, 40 ms each. The full-state step
+    enters its band at 5.2 ms; through the EKF the shaft-torque estimate has to settle first
+    (the thesis's own experiment, Fig 10.5, hands over to its LQR ≈ 16 ms after the step).
+
+    Bounds: every case settles in its band, within 25 ms (continuous; measured 11.4–19.0 ms)
+    or 32 ms (finite; 14.6–26.8 ms), and stays within 0.1 N m over the last 10 ms (measured
+    ≤ 0.043 / 0.067 N m); |i_s| ≤ 1.03 î continuous (measured 1.016), 1.08 î finite (measured
+    1.061: the FS candidates are checked against 1.05 î on the noisy measured current). Before the measured-mode LQR region (baselines.torsion.MEASURED_LQR)
+    and the slower T_s random walk of the EKF, 8 of 9 cases still swung by 0.4–1.0 N m.
+    """
+    runs = _shaft_runs(actuation)
+    limit = 0.025 if actuation == "continuous" else 0.032
+    assert all(r["ttt"] is not None and r["ttt"] <= limit for r in runs), [r["ttt"] for r in runs]
+    assert all(r["late"] <= min(0.1, r["band"]) for r in runs), [(r["late"], r["band"]) for r in runs]
+    tol = 1.03 if actuation == "continuous" else 1.08
+    assert max(r["i_max"] for r in runs) <= 10.0 * tol
+
+
+@pytest.mark.parametrize("actuation", ["continuous", "finite"])
+def test_two_mass_load_speed_pi_in_measured_mode(actuation):
+    """Fig 10.8 on the EKF: ``pi_sqtoc`` takes ω_l 0 → 2π·50 rad/s el., load 0 → 5 N m at
+    0.2 s. Same bounds as the full-state test (tests/test_torsion.py) on speed and f_c:
+    ω_l overshoot ≤ 5 % (measured 2.2 %), within 1 % at 0.35 s (0.007 %), T_s amplitude in
+    0.8–1.2 f_c over the last 50 ms ≤ 0.01 N m and ≤ 0.1 × the start-up's (measured 0.0049 vs
+    0.21 N m continuous, 0.0039 vs 0.155 N m finite)."""
+    from test_torsion import OMEGA_L_REF, _fc_amplitude
+    T_end, t_load = 0.35, 0.2
+    env = gym.make("qtoc/TwoMassTorsion-v0", actuation=actuation, observation="measured",
+                   current_noise=NOISE, load_step=(t_load, 5.0), max_episode_steps=10**6)
+    policy = baselines.make("pi_sqtoc", env)
+    obs, _ = env.reset(seed=0, options={"scenario": "step"})
+    policy.reset()
+    h = env.unwrapped.core.h
+    w_l, T_s = [], []
+    for _ in range(int(round(T_end / h))):
+        obs, _, terminated, _, info = env.step(policy.predict(obs)[0])
+        assert not terminated, info["tripped"]
+        w_l.append(info["state"]["omega_l"])
+        T_s.append(info["state"]["T_s"])
+    w_l, T_s = np.array(w_l), np.array(T_s)
+    assert w_l[:int(t_load / h)].max() <= 1.05 * OMEGA_L_REF
+    assert abs(w_l[-1] - OMEGA_L_REF) <= 0.01 * OMEGA_L_REF
+    transient, last = _fc_amplitude(T_s, h, 0.10, 0.15), _fc_amplitude(T_s, h, T_end - 0.05, T_end)
+    assert last <= 0.01 and last <= 0.1 * transient, (last, transient)
