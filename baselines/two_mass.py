@@ -43,12 +43,13 @@ so Γ_23 assumed a hold at a lower level than the one the actuation held).  Rema
 the descent arc after a rounded switch is saturated (±û throughout) and ends ~0.01–0.02 N m past
 Γ_23; the sign logic then holds x_0 at its limit too long and a second full cycle follows
 (finite_held_on_gamma saves some of these, not all).
-The lattice itself bounds what finite actuation can reach: the STPM with the x_0 limits
-replaced by the extreme lattice levels is 1.019 × the STPM band time (median), worst 1.075,
-23/29 within 3 % (seeds 0–29), so "within 3 % of the STPM" cannot hold on every seed while
-|x_0| ≤ x̂_0 is kept strictly.  Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44):
-x_0 dithers on the two lattice levels around x_0^ss (≤ 1.02 δ from it), x_3 ripple ≤ 0.0025
-N m, 0.8–31 sign changes of u per ms (the sigma-delta's switching rate, not a rest); no
+The lattice itself bounds what finite actuation can reach: even the optimistic relaxation
+that grants both directions the nearer of the two lattice levels to ±x̂_0 (x̂_0' = max(hi, −lo))
+puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0–24), 22/24 within
+3 %, 1.038 on seed 5 and 1.046 on seed 13 (tests/test_two_mass_sqtoc.py asserts these two), so
+"within 3 % of the STPM" cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
+Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44): x_0 dithers on the two lattice
+levels around x_0^ss (≤ 1.02 δ from it), x_3 ripple ≤ 0.0025 N m, 0.8–31 sign changes of u per ms (the sigma-delta's switching rate, not a rest); no
 full-amplitude limit cycle since the finite LQR ellipsoid was enlarged (see finite_lqr_scale).
 """
 from __future__ import annotations
