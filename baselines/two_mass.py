@@ -50,7 +50,8 @@ puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0�
 "within 3 % of the STPM" cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
 Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44): x_0 dithers on the two lattice
 levels around x_0^ss (≤ 1.02 δ from it), x_3 ripple ≤ 0.0025 N m, 0.8–31 sign changes of u
-per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the finite LQR ellipsoid was enlarged (see finite_lqr_scale).
+per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the
+finite LQR ellipsoid was enlarged (see finite_lqr_scale).
 """
 from __future__ import annotations
 
