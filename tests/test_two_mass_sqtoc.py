@@ -5,7 +5,6 @@ Finite actuation (u ∈ {−û, 0, +û}) does NOT yet meet the issue's "within 3
 the tests below assert its measured status as regression bounds and record the open target as
 a strict xfail (it turns into a failure the day the target is met, so that it gets promoted).
 """
-import dataclasses
 from functools import lru_cache
 
 import gymnasium as gym
@@ -18,7 +17,7 @@ import qtoc_envs  # noqa: F401
 from baselines import stpm
 from baselines.two_mass import TwoMassModel
 from qtoc_envs.physics.params import abstract_preset
-from test_ti_sqtoc import sqtoc_vs_stpm
+from test_ti_sqtoc import relaxed_lattice_ratio, sqtoc_vs_stpm
 
 
 @pytest.mark.parametrize("x3_ref,d", [(-3.685, 0.0), (5.0, 1.0), (2.0, -2.0)])
@@ -110,24 +109,11 @@ def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, ratio):
     """Why "within 3 % of the STPM on every seed" cannot hold for finite actuation while
     |x_0| ≤ x̂_0 is kept: finite steps move x_0 by δ = hû/τ_0 (≈ 0.9 N m, 9 % of x̂_0), so x_0
     can only hold the lattice levels inside ±x̂_0 (:meth:`TwoMassModel.lattice_limits`).  Even
-    the relaxation that grants both directions the nearer of the two levels to ±x̂_0 (an
-    optimistic bound: x̂_0' = max(hi, −lo) ≤ x̂_0) gives, on these seeds, an STPM band time
-    more than 3 % above the STPM's with x̂_0.  Measured on seeds 0–24 (24 start outside their
-    band): median 1.014, 22/24 within 3 %, 1.038 (seed 5) and 1.046 (seed 13); with the other
-    limit, min(hi, −lo): median 1.023, 18/24, worst 1.057."""
-    env = gym.make("qtoc/AbstractTwoMass-v0", actuation="finite")
-    core = env.unwrapped.core
-    p = core.params
-    obs, info = env.reset(seed=seed)
-    o = core.decode_observation(obs)
-    band = info["band"]["x3"]
-    x = [o[f"x{i}"] for i in range(4)]
-    lo, hi = TwoMassModel(p, p.u_max, core.h).lattice_limits(o["x0"])
-    assert hi < p.x0_max and -lo < p.x0_max
-    t_free = stpm.solve(p, x, o["x3_ref"], o["d"]).band_time(3, o["x3_ref"], band)
-    relaxed = stpm.solve(dataclasses.replace(p, x0_max=max(hi, -lo)), x, o["x3_ref"], o["d"])
-    assert relaxed.feasible
-    r = relaxed.band_time(3, o["x3_ref"], band) / t_free
+    the optimistic relaxation of :func:`relaxed_lattice_ratio` gives, on these seeds, an STPM
+    band time more than 3 % above the STPM's with x̂_0.  Measured on seeds 0–24 (24 start
+    outside their band): median 1.014, 22/24 within 3 %, 1.038 (seed 5) and 1.046 (seed 13);
+    with the other limit, min(hi, −lo): median 1.023, 18/24, worst 1.057."""
+    r = relaxed_lattice_ratio("qtoc/AbstractTwoMass-v0", seed, 3)
     assert r > 1.03 and r == pytest.approx(ratio, abs=2e-3), r
 
 
