@@ -233,6 +233,8 @@ def test_bad_arguments():
         baselines.make("pi_sqtoc", env, pi_margin=1.5)
     with pytest.raises(ValueError, match="lqr_scale"):
         baselines.make("sqtoc", env, lqr_scale=0.0)
+    with pytest.raises(ValueError, match="lqr_cap"):
+        baselines.make("sqtoc", env, lqr_cap=math.inf)
     with pytest.raises(TypeError, match="omega_l_ref"):
         baselines.make("sqtoc", env, omega_l_ref=1.0)
     pmsm = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
