@@ -89,7 +89,6 @@ from __future__ import annotations
 
 import math
 
-
 from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
 
 from .fsmpc import fs_torque_choice
@@ -103,13 +102,13 @@ TWO_MASS_TORSION = ("qtoc/TwoMassTorsion-v0",)
 #: FS-MPC skips candidates predicted beyond this multiple of î (module docstring).
 FS_CURRENT_MARGIN = 1.05
 #: LQR hand-over hysteresis: the LQR, once acting, keeps the state until zᵀPz exceeds this
-#: multiple of the entry level of :meth:`TwoMassModel._lqr_scalar` (module docstring).
+#: multiple of the entry level of :meth:`TwoMassModel.lqr_action` (module docstring).
 LQR_EXIT = 4.0
 #: The drive's LQR ellipsoid scale (TwoMassModel.lqr_scale; the abstract SQTOC uses 4).
 LQR_SCALE = 8.0
 #: Its cap by the x_0 margin (TwoMassModel.lqr_cap), full observation.
 LQR_CAP = 0.81
-#: Measured mode (on the EKF): a large, saturating LQR region (module docstring).
+#: Measured mode (on the EKF): a large, saturating LQR region (why: baselines.measured docstring).
 MEASURED_LQR = {"lqr_scale": 64.0, "lqr_cap": 16.0}
 #: Outer PI natural frequency of Fig 10.8 [rad/s] (8.67 Hz, "6 times slower" than f_c).
 OMEGA_N_LOAD_SPEED = 2 * math.pi * 8.67
@@ -192,7 +191,7 @@ class TwoMassDrivePolicy(PMSMPolicy):
         g = sq.targets(T_s_ref, T_l)
         u = None
         if self.last_stage == "lqr":          # LQR hysteresis: the region scaled by lqr_exit
-            u = sq._lqr_scalar(x, g, sq.lqr_scale * self.lqr_exit, sq.lqr_cap * self.lqr_exit)
+            u = sq.lqr_action(x, g, sq.lqr_scale * self.lqr_exit, sq.lqr_cap * self.lqr_exit)
         if u is not None:
             u = sq.clip_u(x[0], u)
         else:

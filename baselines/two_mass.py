@@ -239,7 +239,8 @@ class TwoMassModel:
         self._Kt = tuple(float(v) for v in self.K)
         self._Pt = tuple(tuple(float(v) for v in row) for row in P)
 
-    def _lqr_scalar(self, x, g: dict, scale: float | None = None, cap: float | None = None) -> float | None:
+    def lqr_action(self, x: tuple[float, ...], g: dict, scale: float | None = None,
+                   cap: float | None = None) -> float | None:
         """−Kz where zᵀPz ≤ min(scale·c_u, cap·margin²/(P⁻¹)_00) (defaults :attr:`lqr_scale`,
         :attr:`lqr_cap`; margin: x_0^ss to its nearer limit), else None (plain floats)."""
         z0, z1, z2 = x[0] - g["x0ss"], x[2], x[3] - g["x3"]
@@ -254,15 +255,6 @@ class TwoMassModel:
         k0, k1, k2 = self._Kt
         return -(k0 * z0 + k1 * z1 + k2 * z2)
 
-    def z(self, x: np.ndarray, g: dict) -> np.ndarray:
-        return np.array([x[0] - g["x0ss"], x[2], x[3] - g["x3"]])
-
-    def lqr_region(self, z: np.ndarray, g: dict) -> bool:
-        """Whether z = :meth:`z` lies in the LQR ellipsoid (the test of :meth:`_lqr_scalar`)."""
-        margin = min(self.hi - g["x0ss"], g["x0ss"] - self.lo)
-        c = min(self.lqr_scale * self._c_u, self.lqr_cap * margin * margin / self._pi00)
-        return margin > 0 and float(z @ self.P @ z) <= c
-
     # ------------------------------------------------------------------ the decision
     def control(self, x, g: dict, lqr: bool = True, held_on_gamma: float = 0.0) -> tuple[float, str]:
         """The SQTOC decision u [V] and its stage for state x and targets g (:meth:`targets`).
@@ -272,7 +264,7 @@ class TwoMassModel:
         """
         x = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
         if lqr:
-            u = self._lqr_scalar(x, g)
+            u = self.lqr_action(x, g)
             if u is not None:
                 return self.clip_u(x[0], u), "lqr"
         F = self.side(x, g)
@@ -356,7 +348,7 @@ class TwoMassModel:
         g = self.targets(g["x3"], g["d"])
         allowed = [k for k, u in enumerate((-um, 0.0, um))
                    if self.lo <= x[0] + self.h * u / self._t0 <= self.hi] or [1]
-        u_lqr = self._lqr_scalar(x, g, self.finite_lqr_scale, self.finite_lqr_cap)
+        u_lqr = self.lqr_action(x, g, self.finite_lqr_scale, self.finite_lqr_cap)
         if u_lqr is not None:
             # first-order sigma-delta modulation of the continuous LQR value: the applied
             # levels average to it, so the mean x_0 reaches x_0^ss between two lattice levels
