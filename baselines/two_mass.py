@@ -37,19 +37,21 @@ levels around it (a switching rate, not a rest).
 Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds and keeps the
 open 3 % target as a strict xfail). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
 0–24 (24 start outside their band): continuous actuation is within 3 % of the STPM band time on
-all of them; finite actuation is NOT: median ratio 1.017, worst 2.18, 14/24 within 3 % (was
-median 1.70, 5/24, while the lower lattice limit sat one level inside the last reachable one,
-so Γ_23 assumed a hold at a lower level than the one the actuation held).  Remaining failures:
-the descent arc after a rounded switch is saturated (±û throughout) and ends ~0.01–0.02 N m past
-Γ_23; the sign logic then holds x_0 at its limit too long and a second full cycle follows
-(finite_held_on_gamma saves some of these, not all).
+all of them; finite actuation is NOT: median ratio 1.0095, worst 1.50, 19/24 within 3 % (seeds
+25–49: median 1.012, 19/25).  History: median 1.70, 5/24 while the lower lattice limit sat one
+level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did not
+hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
+left just off Γ_23 by the rounded terminal descent expanded to the opposite x_0 limit and ran a
+second full cycle.  Remaining misses (seeds 0–24): 5 and 13, where the lattice bound itself is
+more than 3 % slower (below); 1 and 3 at 1.035 and 1.050; seed 10 still runs a second cycle
+(1.50; seeds 37 and 44 of 25–49 too, 2.9 and 3.3).
 The lattice itself bounds what finite actuation can reach: even the optimistic relaxation
 that grants both directions the nearer of the two lattice levels to ±x̂_0 (x̂_0' = max(hi, −lo))
 puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0–24), 22/24 within
 3 %, 1.038 on seed 5 and 1.046 on seed 13 (tests/test_two_mass_sqtoc.py asserts these two), so
 "within 3 % of the STPM" cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
 Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44): x_0 dithers on the two lattice
-levels around x_0^ss (≤ 1.02 δ from it), x_3 ripple ≤ 0.0025 N m, 0.8–31 sign changes of u
+levels around x_0^ss (≤ 0.98 δ from it), x_3 ripple ≤ 0.0027 N m, 1.1–31 sign changes of u
 per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the
 finite LQR ellipsoid was enlarged (see finite_lqr_scale).
 """
@@ -113,6 +115,23 @@ class TwoMassModel:
         #: ends 0.01–0.02 N m past Γ (the sign logic then held too long).  Measured (seeds
         #: 0–24 | 25–44): 13 → 14/24 | 12 → 13/20 within 3 % of the STPM, worst 2.45 → 2.18 | 3.34.
         self.finite_held_on_gamma = 0.03
+        #: finite actuation: near x^ss — inside :attr:`finite_near_scale` times the finite LQR
+        #: ellipsoid — |x_3 − Γ_23| ≤ this [N m] counts as on Γ, so the contraction law
+        #: finishes the terminal arc.  Without it a state left 0.001–0.005 N m off Γ by the
+        #: rounded descent expanded to the opposite x_0 limit and a second cycle followed (env
+        #: seeds 0, 6, 9, 14, 18: 1.75–2.18 × the STPM time).  Measured (seeds 0–24 | 25–49,
+        #: sqtoc_vs_stpm of tests/test_ti_sqtoc.py): 14 → 19/24 | 17 → 19/25 within 3 % of the
+        #: STPM, second cycles 6 → 1 | 4 → 2, median 1.017 → 1.0095 | 1.013 → 1.012.  Tried
+        #: (before the |x_2| gate below): 0.03 fixed fewer (17/24); a scale of 2 or 5 instead of
+        #: 3, 18 and 19/24 with seed 10 worse; applied everywhere instead of near x^ss, 18/24
+        #: with new second cycles.
+        self.finite_near_on_gamma = 0.06
+        self.finite_near_scale = 3.0
+        #: …and only while the terminal arc still moves, |x_2| > this share of r (10.23): at rest
+        #: off x^ss (x_0 on the lattice level next to x_0^ss) the contraction law's u rounds to 0
+        #: and the state stalled there (seed 1: x_3 0.04 N m off for 9 ms) instead of reaching
+        #: the sigma-delta LQR.
+        self.near_moving = 0.001
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
@@ -256,11 +275,13 @@ class TwoMassModel:
         return -(k0 * z0 + k1 * z1 + k2 * z2)
 
     # ------------------------------------------------------------------ the decision
-    def control(self, x, g: dict, lqr: bool = True, held_on_gamma: float = 0.0) -> tuple[float, str]:
+    def control(self, x, g: dict, lqr: bool = True, held_on_gamma: float = 0.0,
+                near_on_gamma: float = 0.0) -> tuple[float, str]:
         """The SQTOC decision u [V] and its stage for state x and targets g (:meth:`targets`).
 
         lqr: allow the LQR hand-over. held_on_gamma [N m]: while x_0 holds at a limit (the
         expansion's u_e clips to 0), |x_3 − Γ_23| up to this counts as on Γ (finite actuation).
+        near_on_gamma [N m]: the same near x^ss (:attr:`finite_near_scale`).
         """
         x = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
         if lqr:
@@ -271,6 +292,11 @@ class TwoMassModel:
         tol = self.on_gamma * abs(x[2]) * self.h / self._t3
         if held_on_gamma > tol and abs(self.clip_u(x[0], -math.copysign(self.u_max, F))) < 0.01 * self.u_max:
             tol = held_on_gamma
+        if near_on_gamma > tol and abs(F) <= near_on_gamma and abs(x[2]) > self.near_moving * self.r \
+                and self.lqr_action(
+                x, g, self.finite_near_scale * self.finite_lqr_scale,
+                self.finite_near_scale * self.finite_lqr_cap) is not None:
+            tol = near_on_gamma
         if abs(F) <= tol:
             return self.contract(x, g), "contract"          # on Γ: follow it
         ue = -math.copysign(self.u_max, F)
@@ -359,7 +385,8 @@ class TwoMassModel:
             self.sd_error = min(max(want - (k - 1) * um, -um), um)
             return k, "lqr"
         self.sd_error = 0.0
-        u, stage = self.control(x, g, lqr=False, held_on_gamma=self.finite_held_on_gamma)
+        u, stage = self.control(x, g, lqr=False, held_on_gamma=self.finite_held_on_gamma,
+                                near_on_gamma=self.finite_near_on_gamma)
         k = 1 if abs(u) <= 0.5 * um else (2 if u > 0 else 0)
         return (k if k in allowed else 1), stage
 

@@ -94,14 +94,16 @@ def _finite_vs_stpm() -> tuple[list[float], list[int]]:
 
 def test_finite_sqtoc_vs_stpm_measured_status():
     """Finite: band time over the STPM's (continuous switching times, |x_0| ≤ x̂_0).
-    Measured on seeds 0–24 (24 start outside their band): median 1.017, 14/24 within 3 %,
-    worst 2.18 (second full-torque cycles). Regression bounds: every run settles, median ≤ 1.03,
-    at least 12 within 3 %."""
+    Measured on seeds 0–24 (24 start outside their band): median 1.0095, 19/24 within 3 %,
+    worst 1.50 (seed 10: a second full-torque cycle); before the near-x^ss on-Γ tolerance
+    (TwoMassModel.finite_near_on_gamma) 1.017, 14/24, worst 2.18. Regression bounds: every run
+    settles, median ≤ 1.015, at least 18 within 3 %, worst ≤ 1.6."""
     ratios, _ = _finite_vs_stpm()
     assert len(ratios) >= 20
     assert all(np.isfinite(ratios)), ratios
-    assert np.median(ratios) <= 1.03, ratios
-    assert sum(abs(r - 1) <= 0.03 for r in ratios) >= 12, ratios
+    assert np.median(ratios) <= 1.015, ratios
+    assert sum(abs(r - 1) <= 0.03 for r in ratios) >= 18, ratios
+    assert max(ratios) <= 1.6, ratios
 
 
 @pytest.mark.parametrize("seed, ratio", [(5, 1.038), (13, 1.046)])
@@ -118,7 +120,7 @@ def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, ratio):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC within 3 % of the STPM "
-                   "on every seed. Not met: 10/24 need more, up to 2.18×; the x_0 lattice alone rules it out "
+                   "on every seed. Not met: 5/24 need more, up to 1.50×; the x_0 lattice alone rules it out "
                    "on seeds 5 and 13 (test_lattice_bound_exceeds_3_percent_on_some_seeds)")
 def test_finite_sqtoc_within_3_percent_of_stpm_every_seed():
     ratios, _ = _finite_vs_stpm()
@@ -177,8 +179,8 @@ def test_finite_settled_state_is_adjacent_level_dither():
     visits the two lattice levels that bracket x_0^ss (levels ≤ 1.05 δ, so every sign change
     of u is a one-level ±û step, none at full x_0 amplitude) and the x_3 ripple is below
     0.005 N m (5 % of the env's 0.1 N m band floor). The ±û dither rate is inherent (the LQR's
-    sigma-delta sets it) and only measured: 0.8–31 sign changes per ms. Measured on seeds
-    0–24: levels ≤ 1.02 δ, ripple ≤ 0.0024 N m on all 24 (also on seeds 25–44, not run here).
+    sigma-delta sets it) and only measured: 1.1–31 sign changes per ms. Measured on seeds
+    0–24: levels ≤ 0.98 δ, ripple ≤ 0.0023 N m on all 24 (seeds 0–44: ≤ 0.0027 N m).
     Before the finite LQR ellipsoid was enlarged, seeds 4 and 11 limit-cycled at full
     amplitude (x_0 swinging between its lattice limits, x_3 ripple 0.15 N m)."""
     res = _finite_dither()
