@@ -38,20 +38,21 @@ Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds a
 open 3 % target as a strict xfail). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
 0–24 (24 start outside their band): continuous actuation is within 3 % of the STPM band time on
 all of them; finite actuation is NOT: median ratio 1.0095, worst 1.50, 19/24 within 3 % (seeds
-25–49: median 1.012, 19/25).  History: median 1.70, 5/24 while the lower lattice limit sat one
+25–49: median 1.012, 20/25).  History: median 1.70, 5/24 while the lower lattice limit sat one
 level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did not
 hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
 left just off Γ_23 by the rounded terminal descent expanded to the opposite x_0 limit and ran a
 second full cycle.  Remaining misses (seeds 0–24): 5 and 13, where the lattice bound itself is
 more than 3 % slower (below); 1 and 3 at 1.035 and 1.050; seed 10 still runs a second cycle
-(1.50; seeds 37 and 44 of 25–49 too, 2.9 and 3.3).
+(1.50; seed 37 of 25–49 too, 2.9; seed 44 did, 3.3, before
+:attr:`TwoMassModel.finite_lqr_moving`).
 The lattice itself bounds what finite actuation can reach: even the optimistic relaxation
 that grants both directions the nearer of the two lattice levels to ±x̂_0 (x̂_0' = max(hi, −lo))
 puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0–24), 22/24 within
 3 %, 1.038 on seed 5 and 1.046 on seed 13 (tests/test_two_mass_sqtoc.py asserts these two), so
 "within 3 % of the STPM" cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
 Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44): x_0 dithers on the two lattice
-levels around x_0^ss (≤ 0.98 δ from it), x_3 ripple ≤ 0.0027 N m, 1.1–31 sign changes of u
+levels around x_0^ss (≤ 0.98 δ from it), x_3 ripple ≤ 0.0027 N m, 0.8–31 sign changes of u
 per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the
 finite LQR ellipsoid was enlarged (see finite_lqr_scale).
 """
@@ -132,6 +133,17 @@ class TwoMassModel:
         #: and the state stalled there (seed 1: x_3 0.04 N m off for 9 ms) instead of reaching
         #: the sigma-delta LQR.
         self.near_moving = 0.001
+        #: finite actuation: a state that enters the finite LQR ellipsoid while the terminal arc
+        #: still moves fast (|x_2| > this share of r) is left to the SQTOC's contraction until
+        #: it is inside 1/:attr:`finite_lqr_inner` of the ellipsoid; once the LQR acts it keeps
+        #: the state.  The large ellipsoid otherwise caught arcs with their kinetic energy
+        #: (x_2 ≈ 1.9 rad/s el.) and the slow LQR let x_3 overshoot (seed 44: 3.3 × the STPM
+        #: time).  Measured: seeds 0–24 unchanged (19/24), 25–49 19 → 20/25; 0.002–0.004 give
+        #: the same, 0.001 breaks seed 13 (2.1 ×), 0.008 misses seed 44 again.
+        self.finite_lqr_moving = 0.003
+        self.finite_lqr_inner = 16.0
+        #: finite actuation: whether the sigma-delta LQR acted at the last decision.
+        self.in_lqr = False
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
@@ -375,6 +387,11 @@ class TwoMassModel:
         allowed = [k for k, u in enumerate((-um, 0.0, um))
                    if self.lo <= x[0] + self.h * u / self._t0 <= self.hi] or [1]
         u_lqr = self.lqr_action(x, g, self.finite_lqr_scale, self.finite_lqr_cap)
+        if u_lqr is not None and not self.in_lqr and abs(x[2]) > self.finite_lqr_moving * self.r \
+                and self.lqr_action(x, g, self.finite_lqr_scale / self.finite_lqr_inner,
+                                    self.finite_lqr_cap / self.finite_lqr_inner) is None:
+            u_lqr = None                    # a fast terminal arc: the contraction finishes it
+        self.in_lqr = u_lqr is not None
         if u_lqr is not None:
             # first-order sigma-delta modulation of the continuous LQR value: the applied
             # levels average to it, so the mean x_0 reaches x_0^ss between two lattice levels
@@ -406,6 +423,7 @@ class TwoMassSQTOC(Policy):
 
     def reset(self) -> None:
         self.tm.sd_error = 0.0
+        self.tm.in_lqr = False
 
     def state(self, obs) -> tuple[np.ndarray, dict]:
         o = self.model.decode(obs)

@@ -179,7 +179,7 @@ def test_finite_settled_state_is_adjacent_level_dither():
     visits the two lattice levels that bracket x_0^ss (levels ≤ 1.05 δ, so every sign change
     of u is a one-level ±û step, none at full x_0 amplitude) and the x_3 ripple is below
     0.005 N m (5 % of the env's 0.1 N m band floor). The ±û dither rate is inherent (the LQR's
-    sigma-delta sets it) and only measured: 1.1–31 sign changes per ms. Measured on seeds
+    sigma-delta sets it) and only measured: 0.8–31 sign changes per ms. Measured on seeds
     0–24: levels ≤ 0.98 δ, ripple ≤ 0.0023 N m on all 24 (seeds 0–44: ≤ 0.0027 N m).
     Before the finite LQR ellipsoid was enlarged, seeds 4 and 11 limit-cycled at full
     amplitude (x_0 swinging between its lattice limits, x_3 ripple 0.15 N m)."""
