@@ -86,6 +86,9 @@ class Problem:
     d: float
     x0: tuple
     target: tuple
+    #: (lo, hi) of x_0 when not the parameters' symmetric ±x̂_0 (e.g. the lattice levels a
+    #: finite actuation can hold).
+    limits: tuple | None = None
 
     @property
     def n(self) -> int:
@@ -102,6 +105,8 @@ class Problem:
 
     @property
     def x0_limits(self) -> tuple[float, float]:
+        if self.limits is not None:
+            return self.limits
         return -self.params.x0_max, self.params.x0_max
 
     @property
@@ -140,8 +145,9 @@ def steady_state(system: str, params, reference: float, d: float = 0.0) -> np.nd
     return np.array([s * reference - (s - 1) * d, -params.k_d * d / params.omega_c, 0.0, reference])
 
 
-def make_problem(system, x0, target, d: float = 0.0) -> Problem:
-    """Build a :class:`Problem`; ``target`` is the controlled state's reference (float) or a full state."""
+def make_problem(system, x0, target, d: float = 0.0, x0_limits: tuple[float, float] | None = None) -> Problem:
+    """Build a :class:`Problem`; ``target`` is the controlled state's reference (float) or a full
+    state; ``x0_limits`` (lo, hi) replaces ±x̂_0 (within it, lo < hi)."""
     name, p = _system_of(system)
     n = {"di": 2, "ti": 3, "two_mass": 4}[name]
     x = np.asarray(x0, dtype=np.float64).reshape(-1)
@@ -157,7 +163,13 @@ def make_problem(system, x0, target, d: float = 0.0) -> Problem:
     if name == "two_mass":      # complete x_1 from the invariant x_1 = k_1(x_0 − σx_3)
         x = x.copy()
         x[1] = p.k1 * (x[0] - p.sigma * x[3])
-    return Problem(name, p, float(d), tuple(x), tuple(tgt))
+    if x0_limits is not None:
+        lo, hi = (float(v) for v in x0_limits)
+        if not (math.isfinite(lo) and math.isfinite(hi) and -p.x0_max <= lo < hi <= p.x0_max):
+            raise ValueError(f"x0_limits: expected finite (lo, hi) with -{p.x0_max} <= lo < hi <= {p.x0_max}, "
+                             f"got {x0_limits!r}")
+        x0_limits = (lo, hi)
+    return Problem(name, p, float(d), tuple(x), tuple(tgt), x0_limits)
 
 
 # ----------------------------------------------------------------------------- results
@@ -423,7 +435,7 @@ def _run(pr: Problem, seq, guess, tol, maxiter, rhobeg: float = 0.05):
 
 
 def solve(system, x0, target, d: float = 0.0, *, tol: float = 1e-5, maxiter: int = 4000,
-          max_runs: int | None = None) -> STPMResult:
+          max_runs: int | None = None, x0_limits: tuple[float, float] | None = None) -> STPMResult:
     """Minimum-time bang-bang solution from ``x0`` to ``target`` (STPM + COBYLA, §3.3.2).
 
     Args:
@@ -434,8 +446,10 @@ def solve(system, x0, target, d: float = 0.0, *, tol: float = 1e-5, maxiter: int
         d: constant load/disturbance. tol: half-width of the target ball per state, in the
             solver's state scales (x̂_0 for x_0; the state change a trajectory of the
             solution's length makes at x̂_0 for the others).
+        x0_limits: (lo, hi) of x_0 instead of ±x̂_0, e.g. the lattice levels a finite actuation
+            can hold (the solver's guesses and scales still use x̂_0).
     """
-    pr = make_problem(system, x0, target, d)
+    pr = make_problem(system, x0, target, d, x0_limits)
     if np.allclose(pr.x0, pr.target, rtol=0, atol=1e-12):
         t = np.array([0.0])
         return STPMResult(0.0, (), np.zeros(0), t, np.asarray(pr.x0)[None, :], True, 0.0, 0, pr)

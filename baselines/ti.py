@@ -34,7 +34,8 @@ limit-cycle).  Once |e_2| ≤ 1 mrad (2 % of the env's 0.05 rad band floor) the 
 toward e_1 = 0 drives (e_0, e_1) deadbeat onto the lattice origin, where u = 0 holds the rest.
 Measured against the STPM band time on the env's seeds 0–24: median 1.016, 23/25 within 3 %;
 the other two (seeds 18: 1.045, 21: 1.047) are those where even the STPM with the lattice's
-reachable x_0 limit exceeds 3 % (1.047, 1.051; tests/test_ti_sqtoc.py).
+reachable x_0 limits exceeds 3 % (1.048, 1.054; with the optimistic relaxation 1.047, 1.051;
+tests/test_ti_sqtoc.py).
 """
 from __future__ import annotations
 

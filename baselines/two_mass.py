@@ -42,15 +42,18 @@ all of them; finite actuation is NOT: median ratio 1.0095, worst 1.50, 19/24 wit
 level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did not
 hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
 left just off Γ_23 by the rounded terminal descent expanded to the opposite x_0 limit and ran a
-second full cycle.  Remaining misses (seeds 0–24): 5 and 13, where the lattice bound itself is
-more than 3 % slower (below); 1 and 3 at 1.035 and 1.050; seed 10 still runs a second cycle
+second full cycle.  Remaining misses (seeds 0–24): 1, 3, 5 and 13 (1.035, 1.050, 1.044,
+1.059), where the STPM restricted to the lattice (below) is itself more than 3 % slower
+(1.038, 1.051, 1.038, 1.054); seed 10 still runs a second cycle
 (1.50; seed 37 of 25–49 too, 2.9; seed 44 did, 3.3, before
 :attr:`TwoMassModel.finite_lqr_moving`).
 The lattice itself bounds what finite actuation can reach: even the optimistic relaxation
 that grants both directions the nearer of the two lattice levels to ±x̂_0 (x̂_0' = max(hi, −lo))
 puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0–24), 22/24 within
-3 %, 1.038 on seed 5 and 1.046 on seed 13 (tests/test_two_mass_sqtoc.py asserts these two), so
-"within 3 % of the STPM" cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
+3 %, 1.038 on seed 5 and 1.046 on seed 13; the STPM on the lattice's own limits (lo, hi)
+(``stpm.solve(..., x0_limits=(lo, hi))``): median 1.019, 19/24, above 3 % on seeds 1, 3, 5, 13
+and 21 (tests/test_two_mass_sqtoc.py asserts 1, 3, 5, 13).  So "within 3 % of the STPM"
+cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
 Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44): x_0 dithers on the two lattice
 levels around x_0^ss (≤ 0.98 δ from it), x_3 ripple ≤ 0.0027 N m, 0.8–31 sign changes of u
 per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the

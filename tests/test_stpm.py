@@ -52,3 +52,19 @@ def test_minimum_time_cached_and_errors():
         stpm.minimum_time("quad", (0, 0), 1.0)
     with pytest.raises(ValueError, match="x0"):
         stpm.solve("ti", (0.0, 0.0), 1.0)
+
+
+def test_asymmetric_x0_limits_are_honoured_and_validated():
+    """``x0_limits`` (lo, hi) replaces ±x̂_0: the dense trajectory stays inside, a tighter
+    upper limit costs time, and limits outside ±x̂_0 or reversed are refused by name."""
+    p = abstract_preset("two_mass", "continuous")
+    x0 = stpm.steady_state("two_mass", p, 0.0)
+    free = stpm.solve(p, x0, 5.0)
+    tight = stpm.solve(p, x0, 5.0, x0_limits=(-p.x0_max, 0.8 * p.x0_max))
+    assert free.feasible and tight.feasible
+    assert tight.x[:, 0].max() <= 0.8 * p.x0_max + 1e-9
+    assert free.x[:, 0].max() > 0.8 * p.x0_max
+    assert tight.time > free.time
+    for bad in ((-p.x0_max, 1.1 * p.x0_max), (1.0, -1.0), (math.nan, 1.0)):
+        with pytest.raises(ValueError, match="x0_limits"):
+            stpm.solve(p, x0, 5.0, x0_limits=bad)

@@ -85,36 +85,40 @@ def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int):
     return ratios, changes
 
 
-def relaxed_lattice_ratio(env_id: str, seed: int, index: int) -> float:
+def lattice_ratios(env_id: str, seed: int, index: int) -> tuple[float, float]:
     """Finite actuation moves x_0 by δ = hû/τ_0 per step, so from a reset x_0 can only hold the
-    lattice levels x_0 + jδ inside ±x̂_0. Returns the STPM band time with the optimistic
-    relaxation x̂_0' = max(hi, −lo) (the lattice level nearer to ±x̂_0, granted to both
-    directions) over the STPM band time with x̂_0, for the env's reset ``seed``."""
+    lattice levels x_0 + jδ inside ±x̂_0: lo and hi. Returns two STPM band times over the STPM
+    band time with ±x̂_0, for the env's reset ``seed``:
+
+    * relaxed: the optimistic x̂_0' = max(hi, −lo) on both sides;
+    * lattice: the reachable limits (lo, hi) themselves.
+    """
     env = gym.make(env_id, actuation="finite")
     core = env.unwrapped.core
     p = core.params
     obs, info = env.reset(seed=seed)
     o = core.decode_observation(obs)
     name = f"x{index}"
-    band = info["band"][name]
+    ref, band = o[name + "_ref"], info["band"][name]
     x = [o[f"x{i}"] for i in range(index + 1)]
     dl = core.h * p.u_max / p.tau0
     hi = o["x0"] + math.floor((p.x0_max - o["x0"]) / dl + 1e-9) * dl
     lo = o["x0"] - math.floor((p.x0_max + o["x0"]) / dl + 1e-9) * dl
-    t_free = stpm.solve(p, x, o[name + "_ref"], o["d"]).band_time(index, o[name + "_ref"], band)
-    relaxed = stpm.solve(dataclasses.replace(p, x0_max=max(hi, -lo)), x, o[name + "_ref"], o["d"])
-    assert relaxed.feasible
-    return relaxed.band_time(index, o[name + "_ref"], band) / t_free
+    t_free = stpm.solve(p, x, ref, o["d"]).band_time(index, ref, band)
+    relaxed = stpm.solve(dataclasses.replace(p, x0_max=max(hi, -lo)), x, ref, o["d"])
+    lattice = stpm.solve(p, x, ref, o["d"], x0_limits=(lo, hi))
+    assert relaxed.feasible and lattice.feasible
+    return relaxed.band_time(index, ref, band) / t_free, lattice.band_time(index, ref, band) / t_free
 
 
-@pytest.mark.parametrize("seed, ratio", [(18, 1.047), (21, 1.051)])
-def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, ratio):
+@pytest.mark.parametrize("seed, relaxed, lattice", [(18, 1.047, 1.048), (21, 1.051, 1.054)])
+def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, relaxed, lattice):
     """Why the finite TI SQTOC is not within 3 % of the STPM on every seed: over seeds 0–24
     it is within 3 % on 23/25 (median 1.016); the two others, seeds 18 (1.045) and 21 (1.047),
-    are exactly those where even the relaxed lattice bound (:func:`relaxed_lattice_ratio`:
-    median 1.010) exceeds 3 %: 1.047 and 1.051."""
-    r = relaxed_lattice_ratio("qtoc/TripleIntegrator-v0", seed, 2)
-    assert r > 1.03 and r == pytest.approx(ratio, abs=2e-3), r
+    are exactly those where even the relaxed lattice bound (:func:`lattice_ratios`: median
+    1.010) exceeds 3 %, and the STPM on the lattice's own limits too (median 1.022)."""
+    r = lattice_ratios("qtoc/TripleIntegrator-v0", seed, 2)
+    assert min(r) > 1.03 and r == pytest.approx((relaxed, lattice), abs=2e-3), r
 
 
 @pytest.mark.parametrize("actuation", ["continuous", "finite"])

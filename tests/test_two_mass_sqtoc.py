@@ -17,7 +17,7 @@ import qtoc_envs  # noqa: F401
 from baselines import stpm
 from baselines.two_mass import TwoMassModel
 from qtoc_envs.physics.params import abstract_preset
-from test_ti_sqtoc import relaxed_lattice_ratio, sqtoc_vs_stpm
+from test_ti_sqtoc import lattice_ratios, sqtoc_vs_stpm
 
 
 @pytest.mark.parametrize("x3_ref,d", [(-3.685, 0.0), (5.0, 1.0), (2.0, -2.0)])
@@ -106,22 +106,26 @@ def test_finite_sqtoc_vs_stpm_measured_status():
     assert max(ratios) <= 1.6, ratios
 
 
-@pytest.mark.parametrize("seed, ratio", [(5, 1.038), (13, 1.046)])
-def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, ratio):
+@pytest.mark.parametrize("seed, relaxed, lattice", [(5, 1.038, 1.038), (13, 1.046, 1.054),
+                                                    (1, 1.015, 1.0375), (3, 1.0145, 1.0505)])
+def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, relaxed, lattice):
     """Why "within 3 % of the STPM on every seed" cannot hold for finite actuation while
     |x_0| ≤ x̂_0 is kept: finite steps move x_0 by δ = hû/τ_0 (≈ 0.9 N m, 9 % of x̂_0), so x_0
-    can only hold the lattice levels inside ±x̂_0 (:meth:`TwoMassModel.lattice_limits`).  Even
-    the optimistic relaxation of :func:`relaxed_lattice_ratio` gives, on these seeds, an STPM
-    band time more than 3 % above the STPM's with x̂_0.  Measured on seeds 0–24 (24 start
-    outside their band): median 1.014, 22/24 within 3 %, 1.038 (seed 5) and 1.046 (seed 13);
-    with the other limit, min(hi, −lo): median 1.023, 18/24, worst 1.057."""
-    r = relaxed_lattice_ratio("qtoc/AbstractTwoMass-v0", seed, 3)
-    assert r > 1.03 and r == pytest.approx(ratio, abs=2e-3), r
+    can only hold the lattice levels inside ±x̂_0 (:meth:`TwoMassModel.lattice_limits`).  On
+    seeds 5 and 13 even the optimistic relaxation of :func:`lattice_ratios` gives an STPM band
+    time more than 3 % above the STPM's with x̂_0; on seeds 1 and 3 the STPM on the lattice's
+    own limits does.  These are four of the five seeds (0–24) where the finite SQTOC misses 3 %
+    (1.035, 1.050, 1.044, 1.059); the fifth, seed 10 (1.50), is a controller miss.  Measured on
+    seeds 0–24 (24 start outside their band): relaxed median 1.014, 22/24 within 3 %; lattice
+    median 1.019, 19/24 (also 21 at 1.036, where the SQTOC's band entry beats the exact-arrival
+    trajectory's: 1.003)."""
+    r = lattice_ratios("qtoc/AbstractTwoMass-v0", seed, 3)
+    assert max(r) > 1.03 and r == pytest.approx((relaxed, lattice), abs=2e-3), r
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC within 3 % of the STPM "
                    "on every seed. Not met: 5/24 need more, up to 1.50×; the x_0 lattice alone rules it out "
-                   "on seeds 5 and 13 (test_lattice_bound_exceeds_3_percent_on_some_seeds)")
+                   "on seeds 1, 3, 5, 13 (test_lattice_bound_exceeds_3_percent_on_some_seeds)")
 def test_finite_sqtoc_within_3_percent_of_stpm_every_seed():
     ratios, _ = _finite_vs_stpm()
     assert max(abs(r - 1) for r in ratios) <= 0.03, ratios
