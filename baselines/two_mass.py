@@ -37,16 +37,16 @@ levels around it (a switching rate, not a rest).
 Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds and keeps the
 open 3 % target as a strict xfail). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
 0–24 (24 start outside their band): continuous actuation is within 3 % of the STPM band time on
-all of them; finite actuation is NOT: median ratio 1.0095, worst 1.50, 19/24 within 3 % (seeds
+all of them; finite actuation is NOT: median ratio 1.0085, worst 1.059, 20/24 within 3 % (seeds
 25–49: median 1.012, 20/25).  History: median 1.70, 5/24 while the lower lattice limit sat one
 level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did not
 hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
 left just off Γ_23 by the rounded terminal descent expanded to the opposite x_0 limit and ran a
-second full cycle.  Remaining misses (seeds 0–24): 1, 3, 5 and 13 (1.035, 1.050, 1.044,
-1.059), where the STPM restricted to the lattice (below) is itself more than 3 % slower
-(1.038, 1.051, 1.038, 1.054); seed 10 still runs a second cycle
-(1.50; seed 37 of 25–49 too, 2.9; seed 44 did, 3.3, before
-:attr:`TwoMassModel.finite_lqr_moving`).
+second full cycle; then :attr:`TwoMassModel.finite_lqr_moving` (seed 44: 3.3 × → 1.00) and
+:meth:`TwoMassModel.hold_exit` (seed 10: 1.50 × → 1.00).  Remaining misses (seeds 0–24): 1, 3,
+5 and 13 (1.035, 1.050, 1.044, 1.059), where the STPM restricted to the lattice (below) is
+itself more than 3 % slower (1.038, 1.051, 1.038, 1.054).  Seeds 25–49: 28 (1.079), 38, 40,
+47 (1.03–1.035) and 37, which still runs a second cycle (2.9 ×).
 The lattice itself bounds what finite actuation can reach: even the optimistic relaxation
 that grants both directions the nearer of the two lattice levels to ±x̂_0 (x̂_0' = max(hi, −lo))
 puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0–24), 22/24 within
@@ -55,7 +55,7 @@ puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0�
 and 21 (tests/test_two_mass_sqtoc.py asserts 1, 3, 5, 13).  So "within 3 % of the STPM"
 cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
 Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44): x_0 dithers on the two lattice
-levels around x_0^ss (≤ 0.98 δ from it), x_3 ripple ≤ 0.0027 N m, 0.8–31 sign changes of u
+levels around x_0^ss (≤ 0.98 δ from it), x_3 ripple ≤ 0.0007 N m, 0.8–31 sign changes of u
 per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the
 finite LQR ellipsoid was enlarged (see finite_lqr_scale).
 """
@@ -147,6 +147,17 @@ class TwoMassModel:
         self.finite_lqr_inner = 16.0
         #: finite actuation: whether the sigma-delta LQR acted at the last decision.
         self.in_lqr = False
+        #: finite actuation, the exit from the final hold (:meth:`hold_exit`): while x_0 holds at
+        #: a lattice limit, descend toward x_0^ss at the sample where the (x_1, x_2) state passes
+        #: closest to the point P* from which the descent ends at x^ss, if it passes within this
+        #: share of r (10.23).  A rounded switch into the hold leaves the state off Γ_23 (≈ 0.045
+        #: N m on seed 10), and the sign logic then left the hold late (x_3 already past x_3*)
+        #: and ran a second cycle (1.50 × the STPM time).  Measured (seeds 0–24 | 25–49): 19 →
+        #: 20/24 | 20 → 20/25 within 3 %, worst 1.50 → 1.059 | 2.9 unchanged (seed 37); the
+        #: same for 0.003–0.007, 0.01 breaks seeds 2 and 40 (1.12, 1.13), 0.02 more.
+        self.finite_exit_window = 0.005
+        #: finite actuation: the sign of the descent under way (0: none).
+        self.descending = 0.0
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
@@ -382,6 +393,38 @@ class TwoMassModel:
         down = math.floor((self.x0_max + x0) / dl + 1e-9)
         return x0 - (down + 1e-7) * dl, x0 + (up + 1e-7) * dl
 
+    def hold_exit(self, x: tuple[float, ...], g: dict) -> int | None:
+        """Finite actuation: the level index (0: −û, 2: +û) of the descent from a held lattice
+        limit toward x_0^ss, or None (see :attr:`finite_exit_window`).
+
+        The descent with u_s = sgn(x_0^ss − x_0)û rotates (x_1, x_2) counter-clockwise about
+        C_s = (x_1^ss, k_u u_s/ω_c) for φ = ω_c τ_0|x_0^ss − x_0|/û; it ends at x^ss = C_0 =
+        (x_1^ss, 0) when it starts at P* = C_s + R(−φ)(C_0 − C_s).  The hold (u = 0) rotates
+        about C_0; the descent starts at its closest pass to P*, and once started runs until
+        x_0 is within half a lattice step of x_0^ss.
+        """
+        um, dl = self.u_max, self.h * self.u_max / self._t0
+        gap = g["x0ss"] - x[0]
+        if self.descending:
+            if self.descending * gap > 0.5 * dl:
+                return 2 if self.descending > 0 else 0
+            self.descending = 0.0
+        held = min(abs(x[0] - self.hi), abs(x[0] - self.lo)) < 1e-6 * self.x0_max
+        if not held or abs(gap) <= 0.5 * dl or self.in_lqr:
+            return None
+        s, w = math.copysign(1.0, gap), self._w
+        cy = self._ku * s * um / w
+        phi = w * abs(gap) * self._t0 / um
+        px, py = g["x1ss"] - math.sin(phi) * cy, cy - math.cos(phi) * cy      # P*
+        d_now = math.hypot(x[1] - px, x[2] - py)
+        if d_now > self.finite_exit_window * self.r:
+            return None
+        nxt = self.response(x, 0.0, self.h, g["d"])
+        if math.hypot(nxt[1] - px, nxt[2] - py) < d_now:
+            return None                                  # closer still after one more hold step
+        self.descending = s
+        return 2 if s > 0 else 0
+
     def finite(self, x, g: dict) -> tuple[int, str]:
         x = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
         um, dl = self.u_max, self.h * self.u_max / self._t0
@@ -389,6 +432,9 @@ class TwoMassModel:
         g = self.targets(g["x3"], g["d"])
         allowed = [k for k, u in enumerate((-um, 0.0, um))
                    if self.lo <= x[0] + self.h * u / self._t0 <= self.hi] or [1]
+        exit_level = self.hold_exit(x, g)
+        if exit_level is not None:
+            return exit_level, "descend"
         u_lqr = self.lqr_action(x, g, self.finite_lqr_scale, self.finite_lqr_cap)
         if u_lqr is not None and not self.in_lqr and abs(x[2]) > self.finite_lqr_moving * self.r \
                 and self.lqr_action(x, g, self.finite_lqr_scale / self.finite_lqr_inner,
@@ -427,6 +473,7 @@ class TwoMassSQTOC(Policy):
     def reset(self) -> None:
         self.tm.sd_error = 0.0
         self.tm.in_lqr = False
+        self.tm.descending = 0.0
 
     def state(self, obs) -> tuple[np.ndarray, dict]:
         o = self.model.decode(obs)

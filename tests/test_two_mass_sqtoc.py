@@ -94,16 +94,18 @@ def _finite_vs_stpm() -> tuple[list[float], list[int]]:
 
 def test_finite_sqtoc_vs_stpm_measured_status():
     """Finite: band time over the STPM's (continuous switching times, |x_0| ≤ x̂_0).
-    Measured on seeds 0–24 (24 start outside their band): median 1.0095, 19/24 within 3 %,
-    worst 1.50 (seed 10: a second full-torque cycle); before the near-x^ss on-Γ tolerance
-    (TwoMassModel.finite_near_on_gamma) 1.017, 14/24, worst 2.18. Regression bounds: every run
-    settles, median ≤ 1.015, at least 18 within 3 %, worst ≤ 1.6."""
+    Measured on seeds 0–24 (24 start outside their band): median 1.0085, 20/24 within 3 %,
+    worst 1.059; the four others are the lattice seeds of
+    :func:`test_lattice_bound_exceeds_3_percent_on_some_seeds`.  Before the terminal-phase
+    fixes of TwoMassModel (finite_near_on_gamma, finite_lqr_moving, finite_exit_window):
+    1.017, 14/24, worst 2.18 (second full-torque cycles).  Regression bounds: every run
+    settles, median ≤ 1.015, at least 19 within 3 %, worst ≤ 1.1."""
     ratios, _ = _finite_vs_stpm()
     assert len(ratios) >= 20
     assert all(np.isfinite(ratios)), ratios
     assert np.median(ratios) <= 1.015, ratios
-    assert sum(abs(r - 1) <= 0.03 for r in ratios) >= 18, ratios
-    assert max(ratios) <= 1.6, ratios
+    assert sum(abs(r - 1) <= 0.03 for r in ratios) >= 19, ratios
+    assert max(ratios) <= 1.1, ratios
 
 
 @pytest.mark.parametrize("seed, relaxed, lattice", [(5, 1.038, 1.038), (13, 1.046, 1.054),
@@ -115,7 +117,8 @@ def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, relaxed, lattice):
     seeds 5 and 13 even the optimistic relaxation of :func:`lattice_ratios` gives an STPM band
     time more than 3 % above the STPM's with x̂_0; on seeds 1 and 3 the STPM on the lattice's
     own limits does.  These are four of the five seeds (0–24) where the finite SQTOC misses 3 %
-    (1.035, 1.050, 1.044, 1.059); the fifth, seed 10 (1.50), is a controller miss.  Measured on
+    (1.035, 1.050, 1.044, 1.059), and the only ones since TwoMassModel.hold_exit (seed 10's
+    1.50 was a controller miss).  Measured on
     seeds 0–24 (24 start outside their band): relaxed median 1.014, 22/24 within 3 %; lattice
     median 1.019, 19/24 (also 21 at 1.036, where the SQTOC's band entry beats the exact-arrival
     trajectory's: 1.003)."""
@@ -124,8 +127,8 @@ def test_lattice_bound_exceeds_3_percent_on_some_seeds(seed, relaxed, lattice):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4 open point: finite two-mass SQTOC within 3 % of the STPM "
-                   "on every seed. Not met: 5/24 need more, up to 1.50×; the x_0 lattice alone rules it out "
-                   "on seeds 1, 3, 5, 13 (test_lattice_bound_exceeds_3_percent_on_some_seeds)")
+                   "on every seed. Not met: 4/24 need more, up to 1.059×, all four where the STPM on the x_0 "
+                   "lattice is itself > 3 % slower (test_lattice_bound_exceeds_3_percent_on_some_seeds)")
 def test_finite_sqtoc_within_3_percent_of_stpm_every_seed():
     ratios, _ = _finite_vs_stpm()
     assert max(abs(r - 1) for r in ratios) <= 0.03, ratios
@@ -184,10 +187,30 @@ def test_finite_settled_state_is_adjacent_level_dither():
     of u is a one-level ±û step, none at full x_0 amplitude) and the x_3 ripple is below
     0.005 N m (5 % of the env's 0.1 N m band floor). The ±û dither rate is inherent (the LQR's
     sigma-delta sets it) and only measured: 0.8–31 sign changes per ms. Measured on seeds
-    0–24: levels ≤ 0.98 δ, ripple ≤ 0.0023 N m on all 24 (seeds 0–44: ≤ 0.0027 N m).
+    0–24: levels ≤ 0.98 δ, ripple ≤ 0.0007 N m on all 24 (seeds 0–44 alike).
     Before the finite LQR ellipsoid was enlarged, seeds 4 and 11 limit-cycled at full
     amplitude (x_0 swinging between its lattice limits, x_3 ripple 0.15 N m)."""
     res = _finite_dither()
     assert len(res) >= 20
     bad = {s: r for s, r in res.items() if r["levels"] > 1.05 or r["ripple"] > 0.005}
     assert not bad, bad
+
+
+@pytest.mark.parametrize("x3_ref, d, x0_hold", [(-3.0, 0.0, 9.5), (4.0, 1.0, -9.2), (2.0, -2.0, 9.9)])
+def test_hold_exit_point_descends_onto_the_steady_state(x3_ref, d, x0_hold):
+    """TwoMassModel.hold_exit's P*: from x_0 held at a limit and (x_1, x_2) = P*, the descent
+    with sgn(x_0^ss − x_0)û for τ_0|x_0^ss − x_0|/û ends at x^ss (10.14), by the exact
+    response of baselines.stpm; and hold_exit starts the descent there."""
+    p = abstract_preset("two_mass", "finite")
+    h = 30.725e-6
+    m = TwoMassModel(p, p.u_max, h)
+    g = m.targets(x3_ref, d)
+    s = np.sign(g["x0ss"] - x0_hold)
+    cy = p.k_u * s * p.u_max / p.omega_c
+    phi = p.omega_c * p.tau0 * abs(g["x0ss"] - x0_hold) / p.u_max
+    px, py = g["x1ss"] - np.sin(phi) * cy, cy - np.cos(phi) * cy
+    x = np.array([x0_hold, px, py, (x0_hold - px / p.k1) / p.sigma])   # x_3 by the invariant
+    end = stpm.two_mass_response(x, s * p.u_max, phi / p.omega_c, d, p)
+    np.testing.assert_allclose(end, stpm.steady_state("two_mass", p, x3_ref, d), atol=1e-9)
+    m.lo, m.hi = (x0_hold, p.x0_max) if s > 0 else (-p.x0_max, x0_hold)
+    assert m.hold_exit(tuple(x), g) == (2 if s > 0 else 0) and m.descending == s
