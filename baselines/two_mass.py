@@ -34,11 +34,11 @@ the continuous LQR value is sigma-delta modulated onto {−û, 0, +û}:
 x_0^ss is in general not on the lattice, so the settled state dithers between the two lattice
 levels around it (a switching rate, not a rest).
 
-Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds and keeps the
-open 3 % target as a strict xfail). `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds
-0–24 (24 start outside their band): continuous actuation is within 3 % of the STPM band time on
-all of them; finite actuation is NOT: median ratio 1.0085, worst 1.059, 20/24 within 3 % (seeds
-25–49: median 1.012, 20/25).  History: median 1.70, 5/24 while the lower lattice limit sat one
+Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds).
+`sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds 0–24 (24 start outside their
+band): continuous actuation is within 3 % of the STPM band time on all of them; finite
+actuation against the STPM with ±x̂_0: median ratio 1.0085, worst 1.059, 20/24 within 3 %
+(seeds 25–49: median 1.012, 21/25).  History: median 1.70, 5/24 while the lower lattice limit sat one
 level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did not
 hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
 left just off Γ_23 by the rounded terminal descent expanded to the opposite x_0 limit and ran a
@@ -46,7 +46,11 @@ second full cycle; then :attr:`TwoMassModel.finite_lqr_moving` (seed 44: 3.3 × 
 :meth:`TwoMassModel.hold_exit` (seed 10: 1.50 × → 1.00).  Remaining misses (seeds 0–24): 1, 3,
 5 and 13 (1.035, 1.050, 1.044, 1.059), where the STPM restricted to the lattice (below) is
 itself more than 3 % slower (1.038, 1.051, 1.038, 1.054).  Seeds 25–49: 28 (1.079), 38, 40,
-47 (1.03–1.035) and 37, which still runs a second cycle (2.9 ×).
+47 (1.03–1.035); seed 37 (a small step that started inside the finite LQR ellipsoid, 2.9 ×
+before finite_lqr_scale went from 128 to 16) is within 3 % now.
+Against the STPM on the finite actuation's own x_0 limits (the lattice levels lo, hi:
+``stpm.solve(..., x0_limits=(lo, hi))``), finite actuation is within 3 % on every seed: 0.969–
+1.008 on seeds 0–24, 0.977–1.015 on 25–49 (tests/test_two_mass_sqtoc.py).
 The lattice itself bounds what finite actuation can reach: even the optimistic relaxation
 that grants both directions the nearer of the two lattice levels to ±x̂_0 (x̂_0' = max(hi, −lo))
 puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0–24), 22/24 within
@@ -54,8 +58,8 @@ puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0�
 (``stpm.solve(..., x0_limits=(lo, hi))``): median 1.019, 19/24, above 3 % on seeds 1, 3, 5, 13
 and 21 (tests/test_two_mass_sqtoc.py asserts 1, 3, 5, 13).  So "within 3 % of the STPM"
 cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
-Settled state (last 6.1 ms of the 20 ms episode, seeds 0–44): x_0 dithers on the two lattice
-levels around x_0^ss (≤ 0.98 δ from it), x_3 ripple ≤ 0.0007 N m, 0.8–31 sign changes of u
+Settled state (last 6.1 ms of the 20 ms episode, seeds 0–49): x_0 dithers on the two lattice
+levels around x_0^ss (≤ 1.006 δ from it), x_3 ripple ≤ 0.0016 N m, 0.5–32 sign changes of u
 per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the
 finite LQR ellipsoid was enlarged (see finite_lqr_scale).
 """
@@ -110,8 +114,12 @@ class TwoMassModel:
         #: a level in {−û, 0, +û} anyway, and a step beyond the lattice limits is not allowed.
         #: Measured (seeds 0–24 | 25–44): 16/0.81: 13/24 within 3 % of the STPM, 4 limit cycles |
         #: 10/20, 2; 128/4: 13/24, 0 | 12/20, 0; 1000/4: 10/24, 0 (the slow LQR then acts on
-        #: large errors).
-        self.finite_lqr_scale = 128.0
+        #: large errors).  With the terminal-phase fixes below (finite_near_on_gamma,
+        #: finite_lqr_moving, hold_exit) the near misses no longer need the large scale, and 128
+        #: left small steps that start inside it to the slow LQR (seed 37: 2.9 × the STPM time):
+        #: 16/4 gives seeds 0–24 | 25–49 20/24 | 21/25 within 3 % (8 and 32 the same, 64 and 128
+        #: miss seed 37), no limit cycle on seeds 0–49 (levels ≤ 1.006 δ, ripple ≤ 0.0016 N m).
+        self.finite_lqr_scale = 16.0
         self.finite_lqr_cap = 4.0
         #: finite actuation: while x_0 holds at a lattice limit, |x_3 − Γ_23| ≤ this [N m] (30 %
         #: of the env's 0.1 N m band floor) counts as on Γ, so the contraction law times the

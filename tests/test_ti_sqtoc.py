@@ -46,12 +46,21 @@ def test_rollback_crossing_9_22():
         assert xr[1] == pytest.approx(-np.sign(xr[0]) * m.tau * xr[0] ** 2, abs=1e-6 * max(1, abs(xr[1])))
 
 
-def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int):
+def finite_lattice_limits(core, x0: float) -> tuple[float, float]:
+    """(lo, hi): the extreme x_0 levels x_0 + jδ inside ±x̂_0 that finite steps δ = hû/τ_0 reach."""
+    p = core.params
+    dl = core.h * p.u_max / p.tau0
+    return (x0 - math.floor((p.x0_max + x0) / dl + 1e-9) * dl,
+            x0 + math.floor((p.x0_max - x0) / dl + 1e-9) * dl)
+
+
+def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int, lattice: bool = False):
     """Closed loop of the registered "sqtoc" over seeded random resets of an abstract env.
 
     Returns (ratios, changes): the time-to-target (the env's band) over the STPM optimum's
     band time per reset that starts outside its band, and the sign changes of the actuation
-    after band entry (dead zone 1 % of û).
+    after band entry (dead zone 1 % of û).  ``lattice``: the STPM on the finite actuation's
+    own x_0 limits (:func:`finite_lattice_limits`) instead of ±x̂_0.
     """
     env = gym.make(env_id, actuation=actuation)
     core = env.unwrapped.core
@@ -64,7 +73,9 @@ def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int):
         o = core.decode_observation(obs)
         if abs(o[name] - o[name + "_ref"]) <= band:
             continue                                        # starts inside its band
-        res = stpm.solve(core.params, [o[f"x{i}"] for i in range(index + 1)], o[name + "_ref"], o["d"])
+        limits = finite_lattice_limits(core, float(o["x0"])) if lattice else None
+        res = stpm.solve(core.params, [o[f"x{i}"] for i in range(index + 1)], o[name + "_ref"], o["d"],
+                         x0_limits=limits)
         t_star = res.band_time(index, o[name + "_ref"], band)
         policy.reset()
         n = int(1.3 * res.time / core.h) + 300
@@ -101,9 +112,7 @@ def lattice_ratios(env_id: str, seed: int, index: int) -> tuple[float, float]:
     name = f"x{index}"
     ref, band = o[name + "_ref"], info["band"][name]
     x = [o[f"x{i}"] for i in range(index + 1)]
-    dl = core.h * p.u_max / p.tau0
-    hi = o["x0"] + math.floor((p.x0_max - o["x0"]) / dl + 1e-9) * dl
-    lo = o["x0"] - math.floor((p.x0_max + o["x0"]) / dl + 1e-9) * dl
+    lo, hi = finite_lattice_limits(core, float(o["x0"]))
     t_free = stpm.solve(p, x, ref, o["d"]).band_time(index, ref, band)
     relaxed = stpm.solve(dataclasses.replace(p, x0_max=max(hi, -lo)), x, ref, o["d"])
     lattice = stpm.solve(p, x, ref, o["d"], x0_limits=(lo, hi))
@@ -131,6 +140,15 @@ def test_sqtoc_within_3_percent_of_stpm_and_no_chattering(actuation):
     assert max(abs(r - 1) for r in ratios) <= tol, ratios
     assert np.median(ratios) <= 1.02, ratios
     assert max(changes) <= 6, changes
+
+
+def test_finite_sqtoc_within_3_percent_of_the_lattice_stpm_every_seed():
+    """Finite, seeds 0–24 (25 start outside their band): band time within 3 % of the STPM band
+    time on the finite actuation's own x_0 limits (:func:`finite_lattice_limits`); measured
+    0.987–0.999, median 0.9945."""
+    ratios, _ = sqtoc_vs_stpm("qtoc/TripleIntegrator-v0", "finite", range(25), 2, lattice=True)
+    assert len(ratios) >= 20
+    assert max(ratios) <= 1.03, ratios
 
 
 def test_speed_limit_digest_case():
