@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from .predict import current_within
+from .predict import current_within, pmsm_euler, pmsm_torque_errors
 
 
 def fs_mpc_select(predict: Callable[[np.ndarray], np.ndarray], cost: Callable[[np.ndarray], np.ndarray],
@@ -80,3 +80,16 @@ def fs_torque_choice(pred: np.ndarray, e: np.ndarray, t_ref: float, lam2: float,
         ok[j] = ok_i[j] and abs(e[j, 0] + t_ref) <= T_max
         any_ok = any_ok or ok[j]
     return _argmin_masked(cost, ok if any_ok else ok_i)
+
+
+@njit(cache=True)
+def fs_torque_step(i_a: float, i_b: float, w: float, th: float, v: np.ndarray, r_s: float, psi_m: float,
+                   L_d: float, L_q: float, p: float, h: float, th_eval: float, t_ref: float, lam2: float,
+                   i_max: float, T_max: float) -> tuple[int, float]:
+    """The FS-MPC torque + MTPA decision in one compiled call: the Euler predictions (3.12)–(3.13)
+    for the candidate voltages ``v`` (``pmsm_euler``), the errors (4.4) (``pmsm_torque_errors``)
+    and :func:`fs_torque_choice`. Returns (index, T_e⁺ − T_e* of that candidate [N m])."""
+    pred = pmsm_euler(i_a, i_b, w, th, v, r_s, psi_m, L_d, L_q, h, th_eval)
+    e = pmsm_torque_errors(pred, t_ref, p, psi_m, L_d, L_q)
+    k = fs_torque_choice(pred, e, t_ref, lam2, i_max, T_max)
+    return k, e[k, 0]

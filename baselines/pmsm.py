@@ -41,7 +41,7 @@ from qtoc_envs.physics.params import DIParams
 from .csmpc import cs_mpc_voltage, voltage_to_action
 from .di import fs_cost
 from .foc import PI, MTPATable, PMSMCurrentLoops, pi_pole_placement
-from .fsmpc import argmin_feasible
+from .fsmpc import argmin_feasible, fs_torque_step
 from .predict import candidate_voltages, committed_voltage, current_within, pmsm_euler, pmsm_torque_errors
 from .registry import Policy, register
 from .sqtoc import K_LINEAR, sqtoc_di
@@ -107,6 +107,17 @@ class PMSMPolicy(Policy):
         th_e = th + w * self.h if self.advance_angle else th
         m = self.m
         return pmsm_euler(i_a, i_b, w, th, self.voltages, m.r_s, m.psi_m, m.L_d, m.L_q, self.h, th_e)
+
+    def fs_torque(self, i_a: float, i_b: float, w: float, th: float, T_ref: float, lam2: float,
+                  i_lim: float, T_max: float = math.inf) -> tuple[int, float]:
+        """FS-MPC torque + MTPA (4.4)–(4.6) with MTPA weight ``lam2`` (λ², (4.6)) among the
+        switching states predicted within |i⃗| ≤ ``i_lim`` [A] and |T_e| ≤ ``T_max`` [N m]
+        (:func:`baselines.fsmpc.fs_torque_choice`), in one compiled call; returns (state index,
+        its predicted T_e − T_e* [N m])."""
+        m = self.m
+        th_e = th + w * self.h if self.advance_angle else th
+        return fs_torque_step(i_a, i_b, w, th, self.voltages, m.r_s, m.psi_m, m.L_d, m.L_q, float(m.p),
+                              self.h, th_e, T_ref, lam2, i_lim, T_max)
 
     def torque_errors(self, pred: np.ndarray, T_ref: float) -> np.ndarray:
         """(7, 2) e = g(x⁺) of (4.4): [T_e − T_e*, MTPA residual] on the predictions."""

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from qtoc_envs.physics.params import OMEGA_MAX_POSITION, TIParams
 
-from .fsmpc import fs_torque_choice
 from .pmsm import PMSMPolicy
 from .registry import register
 from .ti import TIModel
@@ -73,8 +72,7 @@ class PositionSQTOC(PMSMPolicy):
         self.last_torque_ref = t_ref
         if self.model.actuation == "continuous":
             return self.cs_mpc_action(state, t_ref)
-        pred = self.predictions(*state)
-        return fs_torque_choice(pred, self.torque_errors(pred, t_ref), t_ref, self.lam2, self.i_max, self.T_max)
+        return self.fs_torque(*state, t_ref, self.lam2, self.i_max, self.T_max)[0]
 
 
 register("sqtoc", PositionSQTOC, envs=PMSM_POSITION, actuations=("continuous", "finite"),

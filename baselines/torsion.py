@@ -91,7 +91,6 @@ import math
 
 from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
 
-from .fsmpc import fs_torque_choice
 from .foc import PI, pi_pole_placement
 from .pmsm import PMSMPolicy
 from .predict import committed_voltage, pmsm_euler
@@ -207,10 +206,8 @@ class TwoMassDrivePolicy(PMSMPolicy):
             return self.cs_mpc_action(elec, T_ref)
         lqr = self.last_stage == "lqr" and self.fs_sigma_delta
         T_cmd = T_ref + (self.fs_carry if lqr else 0.0)
-        pred = self.predictions(*elec)
-        e = self.torque_errors(pred, T_cmd)
-        k = fs_torque_choice(pred, e, T_cmd, self.lam2, self.i_fs_max, math.inf)   # no T_e cap here
-        self.fs_carry = min(max(-e[k, 0], -self.fs_step), self.fs_step) if lqr else 0.0
+        k, e_T = self.fs_torque(*elec, T_cmd, self.lam2, self.i_fs_max)             # no T_e cap here
+        self.fs_carry = min(max(-e_T, -self.fs_step), self.fs_step) if lqr else 0.0
         return k
 
     def reset(self) -> None:

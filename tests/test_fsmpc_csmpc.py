@@ -290,3 +290,23 @@ def test_di_minimum_time_rejects_bad_inputs():
         sqtoc.di_minimum_time(p, (2.0, 0.0), 1.0)
     with pytest.raises(ValueError, match="target"):
         sqtoc.di_minimum_time(p, (0.0, 0.0), (0.3, 1.0))
+
+
+def test_fused_fs_torque_step_equals_its_parts():
+    """baselines.fsmpc.fs_torque_step = pmsm_euler → pmsm_torque_errors → fs_torque_choice."""
+    from baselines.fsmpc import fs_torque_choice, fs_torque_step
+    from baselines.predict import candidate_voltages, pmsm_euler, pmsm_torque_errors
+    from qtoc_envs.physics.params import PMSMParams
+    m, h = PMSMParams(), 30.725e-6
+    v = candidate_voltages(m.v_dc)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        i_a, i_b = rng.uniform(-10, 10, 2)
+        w, th, t_ref = rng.uniform(-600, 600), rng.uniform(-np.pi, np.pi), rng.uniform(-10.24, 10.24)
+        i_lim, t_max = rng.choice([9.0, 10.5]), rng.choice([np.inf, 9.58])
+        pred = pmsm_euler(i_a, i_b, w, th, v, m.r_s, m.psi_m, m.L_d, m.L_q, h, th + w * h)
+        e = pmsm_torque_errors(pred, t_ref, float(m.p), m.psi_m, m.L_d, m.L_q)
+        k = fs_torque_choice(pred, e, t_ref, 2.0, i_lim, t_max)
+        k2, e_t = fs_torque_step(i_a, i_b, w, th, v, m.r_s, m.psi_m, m.L_d, m.L_q, float(m.p), h, th + w * h,
+                                 t_ref, 2.0, i_lim, t_max)
+        assert k2 == k and e_t == pytest.approx(e[k, 0], abs=1e-12)
