@@ -95,7 +95,7 @@ from .foc import PI, pi_pole_placement
 from .pmsm import PMSMPolicy
 from .predict import committed_voltage, pmsm_euler
 from .registry import register
-from .two_mass import TwoMassModel
+from .two_mass import LQR_CAP, TwoMassModel
 
 TWO_MASS_TORSION = ("qtoc/TwoMassTorsion-v0",)
 #: FS-MPC skips candidates predicted beyond this multiple of î (module docstring).
@@ -105,8 +105,6 @@ FS_CURRENT_MARGIN = 1.05
 LQR_EXIT = 4.0
 #: The drive's LQR ellipsoid scale (TwoMassModel.lqr_scale; the abstract SQTOC uses 4).
 LQR_SCALE = 8.0
-#: Its cap by the x_0 margin (TwoMassModel.lqr_cap), full observation.
-LQR_CAP = 0.81
 #: Measured mode (on the EKF): a large, saturating LQR region (why: baselines.measured docstring).
 MEASURED_LQR = {"lqr_scale": 64.0, "lqr_cap": 16.0}
 #: Outer PI natural frequency of Fig 10.8 [rad/s] (8.67 Hz, "6 times slower" than f_c).
@@ -125,8 +123,8 @@ class TwoMassDrivePolicy(PMSMPolicy):
             the LQR acts (module docstring); False gives the plain FS-MPC torque loop.
         lqr_scale: the SQTOC's LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û
             (:class:`TwoMassModel`; 8 here, module docstring).
-        lqr_cap: the ellipsoid's cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`, 0.81);
-            the measured-mode variant uses :data:`MEASURED_LQR`.
+        lqr_cap: the ellipsoid's cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`, default
+            :data:`baselines.two_mass.LQR_CAP`); the measured-mode variant uses :data:`MEASURED_LQR`.
     """
 
     def __init__(self, env, advance_angle: bool = True, sigma_delta: bool = True,

@@ -38,9 +38,9 @@ Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds).
 `sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds 0–24 (24 start outside their
 band): continuous actuation is within 3 % of the STPM band time on all of them; finite
 actuation against the STPM with ±x̂_0: median ratio 1.0085, worst 1.059, 20/24 within 3 %
-(seeds 25–49: median 1.012, 21/25).  History: median 1.70, 5/24 while the lower lattice limit sat one
-level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did not
-hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
+(seeds 25–49: median 1.012, 21/25).  History: median 1.70, 5/24 while the lower lattice limit
+sat one level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did
+not hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
 left just off Γ_23 by the rounded terminal descent expanded to the opposite x_0 limit and ran a
 second full cycle; then :attr:`TwoMassModel.finite_lqr_moving` (seed 44: 3.3 × → 1.00) and
 :meth:`TwoMassModel.hold_exit` (seed 10: 1.50 × → 1.00).  Remaining misses (seeds 0–24): 1, 3,
@@ -75,6 +75,11 @@ from qtoc_envs.physics.params import AbstractTwoMassParams
 from .registry import Policy, register
 
 
+#: The LQR ellipsoid's default cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`): on
+#: zᵀPz ≤ 0.81·margin²/(P⁻¹)_00, x_0 stays within 0.9·margin of x_0^ss.
+LQR_CAP = 0.81
+
+
 def _sgn(v: float) -> float:
     return (v > 0) - (v < 0)
 
@@ -90,8 +95,6 @@ class TwoMassModel:
         self._t0, self._t3, self._sig = float(p.tau0), float(p.tau3), float(p.sigma)
         #: the x_0 limits in use: [−x̂_0, x̂_0], or the lattice levels finite steps reach.
         self.lo, self.hi = -p.x0_max, p.x0_max
-        #: finite actuation: the sigma-delta modulator's carried quantisation error [V].
-        self.sd_error = 0.0
         self.r = p.k_u * u_max / p.omega_c                        # (10.23)
         self.q_scale = q_scale
         #: |x_3 − Γ_23(x_2)| below this share of one period's x_3 motion counts as "on Γ":
@@ -100,10 +103,9 @@ class TwoMassModel:
         #: the LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û.
         self.lqr_scale = 4.0
         #: the cap of that ellipsoid, zᵀPz ≤ lqr_cap·margin²/(P⁻¹)_00 (margin: x_0^ss to its nearer
-        #: limit): 0.81 keeps x_0 within 0.9·margin of x_0^ss on it.  Larger caps give a
-        #: saturating LQR (u and x_0 still clipped), which the measured-mode drive needs
-        #: (baselines.torsion.MEASURED_LQR).
-        self.lqr_cap = 0.81
+        #: limit; default :data:`LQR_CAP`).  Larger caps give a saturating LQR (u and x_0 still
+        #: clipped), which the measured-mode drive needs (baselines.torsion.MEASURED_LQR).
+        self.lqr_cap = LQR_CAP
         #: finite actuation: the sigma-delta LQR's ellipsoid, zᵀPz ≤ min(scale·c_u, cap·margin²/(P⁻¹)_00)
         #: (continuous: 4 and 0.81, so that |Kz| ≤ 1.8û and x_0 stays inside its limits on it).
         #: Much larger for finite: (i) the rounded bang-bang arcs end up to ~0.02 N m off x^ss,
@@ -143,7 +145,7 @@ class TwoMassModel:
         #: off x^ss (x_0 on the lattice level next to x_0^ss) the contraction law's u rounds to 0
         #: and the state stalled there (seed 1: x_3 0.04 N m off for 9 ms) instead of reaching
         #: the sigma-delta LQR.
-        self.near_moving = 0.001
+        self.finite_near_moving = 0.001
         #: finite actuation: a state that enters the finite LQR ellipsoid while the terminal arc
         #: still moves fast (|x_2| > this share of r) is left to the SQTOC's contraction until
         #: it is inside 1/:attr:`finite_lqr_inner` of the ellipsoid; once the LQR acts it keeps
@@ -153,8 +155,6 @@ class TwoMassModel:
         #: the same, 0.001 breaks seed 13 (2.1 ×), 0.008 misses seed 44 again.
         self.finite_lqr_moving = 0.003
         self.finite_lqr_inner = 16.0
-        #: finite actuation: whether the sigma-delta LQR acted at the last decision.
-        self.in_lqr = False
         #: finite actuation, the exit from the final hold (:meth:`hold_exit`): while x_0 holds at
         #: a lattice limit, descend toward x_0^ss at the sample where the (x_1, x_2) state passes
         #: closest to the point P* from which the descent ends at x^ss, if it passes within this
@@ -164,9 +164,17 @@ class TwoMassModel:
         #: 20/24 | 20 → 20/25 within 3 %, worst 1.50 → 1.059 | 2.9 unchanged (seed 37); the
         #: same for 0.003–0.007, 0.01 breaks seeds 2 and 40 (1.12, 1.13), 0.02 more.
         self.finite_exit_window = 0.005
-        #: finite actuation: the sign of the descent under way (0: none).
-        self.descending = 0.0
+        self.reset()
         self._lqr()
+
+    def reset(self) -> None:
+        """Forget the finite actuation's decision state (start of an episode)."""
+        #: the sigma-delta modulator's carried quantisation error [V]
+        self.sd_error = 0.0
+        #: whether the sigma-delta LQR acted at the last decision
+        self.in_lqr = False
+        #: the sign of the descent under way (0: none), :meth:`hold_exit`
+        self.descending = 0.0
 
     # ------------------------------------------------------------------ Γ_23 (10.24)–(10.28)
     def targets(self, x3_ref: float, d: float) -> dict:
@@ -326,7 +334,7 @@ class TwoMassModel:
         tol = self.on_gamma * abs(x[2]) * self.h / self._t3
         if held_on_gamma > tol and abs(self.clip_u(x[0], -math.copysign(self.u_max, F))) < 0.01 * self.u_max:
             tol = held_on_gamma
-        if near_on_gamma > tol and abs(F) <= near_on_gamma and abs(x[2]) > self.near_moving * self.r \
+        if near_on_gamma > tol and abs(F) <= near_on_gamma and abs(x[2]) > self.finite_near_moving * self.r \
                 and self.lqr_action(
                 x, g, self.finite_near_scale * self.finite_lqr_scale,
                 self.finite_near_scale * self.finite_lqr_cap) is not None:
@@ -479,9 +487,7 @@ class TwoMassSQTOC(Policy):
         self.last_stage = ""
 
     def reset(self) -> None:
-        self.tm.sd_error = 0.0
-        self.tm.in_lqr = False
-        self.tm.descending = 0.0
+        self.tm.reset()
 
     def state(self, obs) -> tuple[np.ndarray, dict]:
         o = self.model.decode(obs)

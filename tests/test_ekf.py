@@ -552,8 +552,9 @@ def test_two_mass_shaft_torque_in_measured_mode(actuation):
     Bounds: every case settles in its band, within 25 ms (continuous; measured 11.4–19.0 ms)
     or 32 ms (finite; 14.6–26.8 ms), and stays within 0.1 N m over the last 10 ms (measured
     ≤ 0.043 / 0.067 N m); |i_s| ≤ 1.03 î continuous (measured 1.016), 1.08 î finite (measured
-    1.061: the FS candidates are checked against 1.05 î on the noisy measured current). Before the measured-mode LQR region (baselines.torsion.MEASURED_LQR)
-    and the slower T_s random walk of the EKF, 8 of 9 cases still swung by 0.4–1.0 N m.
+    1.061: the FS candidates are checked against 1.05 î on the noisy measured current).
+    Before the measured-mode LQR region (baselines.torsion.MEASURED_LQR) and the slower T_s
+    random walk of the EKF, 8 of 9 cases still swung by 0.4–1.0 N m.
     """
     runs = _shaft_runs(actuation)
     limit = 0.025 if actuation == "continuous" else 0.032
