@@ -1,0 +1,497 @@
+"""Learned-policy inference at controller speed: an SB3 MLP policy as a compiled forward pass.
+
+    python -m agents.export RUN_FOLDER_OR_MODEL.zip [--vecnormalize PATH] [--out policy.npz]
+
+An SB3 ``predict`` call costs 100–200 µs, almost all of it torch and argument handling,
+against the drives' sampling periods h = 30.7 / 46.1 µs; the network itself (two hidden
+layers of 64–256 units) is a few µs of arithmetic. :func:`export` reads the deterministic
+decision path of a trained model out of its torch modules into plain arrays, and
+:class:`ExportedPolicy` runs it in one numba call, so the benchmark's decision-time and
+RTF columns compare a learned agent with the thesis controllers like with like.
+
+What is exported (the deterministic ``predict(obs, deterministic=True)`` path):
+
+* **Observation normalisation** of a ``VecNormalize`` wrapper (``norm_obs``), exactly as
+  SB3 applies it: ``clip((obs − mean) / sqrt(var + epsilon), −clip_obs, clip_obs)`` in
+  float64 with the frozen running statistics, then cast to float32.
+* **The network**: the ``nn.Sequential`` stacks of ``Linear`` layers and activations
+  (Tanh, ReLU, LeakyReLU, ELU, Hardtanh, Identity) behind a ``FlattenExtractor``:
+  PPO/A2C (``ActorCriticPolicy``: ``mlp_extractor.policy_net`` → ``action_net``),
+  SAC and sb3-contrib's TQC (actor ``latent_pi`` → ``mu``), TD3 (actor ``mu``) and DQN
+  (``q_net``). Computed in float64 from the float32 weights.
+* **The head**, as SB3's ``predict`` ends: Box actions of an unsquashed Gaussian (PPO/A2C)
+  are the mean, clipped to ``[low, high]``; squashed policies (SAC/TQC: tanh of the mean;
+  TD3: the actor's own tanh; gSDE with ``squash_output``) are rescaled
+  ``low + (a + 1)(high − low)/2``; Discrete actions are the argmax of the logits (PPO/A2C)
+  or of the Q-values (DQN). The action has SB3's dtype and shape (float32 (n,) or an int64
+  0-d array).
+
+Anything else (CNN or dict observations, recurrent policies, other action spaces, unknown
+layers) raises a ``TypeError`` that names it. The arrays go to a small ``.npz``
+(:meth:`ExportedPolicy.save`, :func:`load`), normally ``policy.npz`` beside ``model.zip``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+#: Format version of the .npz; a file of another version is refused by :func:`load`.
+FORMAT_VERSION = 1
+#: Activation codes of the compiled forward pass, and their names.
+ACTIVATIONS = {"identity": 0, "tanh": 1, "relu": 2, "leaky_relu": 3, "elu": 4, "hardtanh": 5}
+#: How the network output becomes the action (SB3 ``predict``'s last step).
+HEADS = {"clip": 0, "squash_unscale": 1, "unscale": 2, "argmax": 3}
+
+
+@njit(cache=True)
+def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params, head, low, high):
+    """The decision: normalise, the MLP layer by layer, the head. float64 throughout."""
+    n_in = obs.shape[0]
+    x = np.empty(n_in)
+    for i in range(n_in):
+        v = obs[i]
+        if norm:
+            v = (v - mean[i]) / scale[i]
+            if v > clip_obs:
+                v = clip_obs
+            elif v < -clip_obs:
+                v = -clip_obs
+            v = np.float64(np.float32(v))        # VecNormalize returns float32
+        else:
+            v = np.float64(np.float32(v))        # SB3 feeds float32 tensors
+        x[i] = v
+    for k in range(len(weights)):
+        w = weights[k]
+        b = biases[k]
+        y = np.dot(w, x) + b                     # BLAS gemv in float64
+        code = acts[k]
+        p0 = act_params[k, 0]
+        p1 = act_params[k, 1]
+        for j in range(y.shape[0]):
+            s = y[j]
+            if code == 1:
+                s = math.tanh(s)
+            elif code == 2:
+                s = s if s > 0.0 else 0.0
+            elif code == 3:
+                s = s if s >= 0.0 else p0 * s
+            elif code == 4:
+                s = s if s > 0.0 else p0 * (math.exp(s) - 1.0)
+            elif code == 5:
+                s = p0 if s < p0 else (p1 if s > p1 else s)
+            y[j] = s
+        x = y
+    if head == 3:
+        best = 0
+        for j in range(1, x.shape[0]):
+            if x[j] > x[best]:
+                best = j
+        out = np.empty(1)
+        out[0] = best
+        return out
+    out = np.empty(x.shape[0])
+    for j in range(x.shape[0]):
+        a = x[j]
+        if head == 1:
+            a = math.tanh(a)
+        if head == 0:
+            a = low[j] if a < low[j] else (high[j] if a > high[j] else a)
+        else:
+            a = low[j] + 0.5 * (a + 1.0) * (high[j] - low[j])
+        out[j] = a
+    return out
+
+
+@dataclass
+class ExportedPolicy:
+    """A deterministic MLP policy as arrays, with an SB3-style ``predict``.
+
+    Attributes:
+        weights: per Linear layer, (out, in) float64 weight matrices.
+        biases: per Linear layer, (out,) float64 biases.
+        activations: per Linear layer, the activation after it (a key of :data:`ACTIVATIONS`).
+        activation_params: per layer (p0, p1): LeakyReLU slope / ELU alpha in p0, Hardtanh
+            (min, max).
+        head: a key of :data:`HEADS`.
+        obs_shape: the observation shape (a 1-D Box).
+        obs_mean, obs_var, epsilon, clip_obs: VecNormalize's frozen statistics, or None
+            (``obs_mean is None``: raw observations).
+        low, high: the Box action bounds (float64), or None for a Discrete action space.
+        n_actions: the size of the Discrete action space, or None for a Box.
+        meta: where it came from (algo, SB3 version, source file).
+    """
+
+    weights: list[np.ndarray]
+    biases: list[np.ndarray]
+    activations: list[str]
+    activation_params: list[tuple[float, float]]
+    head: str
+    obs_shape: tuple[int, ...]
+    obs_mean: np.ndarray | None = None
+    obs_var: np.ndarray | None = None
+    epsilon: float = 1e-8
+    clip_obs: float = 10.0
+    low: np.ndarray | None = None
+    high: np.ndarray | None = None
+    n_actions: int | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self._validate()
+        f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)   # noqa: E731
+        self._weights = tuple(f64(w) for w in self.weights)
+        self._biases = tuple(f64(b) for b in self.biases)
+        self._acts = np.array([ACTIVATIONS[a] for a in self.activations], dtype=np.int64)
+        self._act_params = np.array(self.activation_params, dtype=np.float64).reshape(-1, 2)
+        n_in = int(np.prod(self.obs_shape))
+        self._norm = self.obs_mean is not None
+        if self._norm:
+            self._mean = f64(self.obs_mean).reshape(n_in)
+            self._scale = np.sqrt(f64(self.obs_var).reshape(n_in) + self.epsilon)
+        else:
+            self._mean = self._scale = np.zeros(n_in)
+        self._head = HEADS[self.head]
+        if self.n_actions is None:
+            self._low, self._high = f64(self.low), f64(self.high)
+            self._action_shape = self._low.shape
+        else:
+            self._low = self._high = np.zeros(0)
+        self._n_in = n_in
+
+    def _validate(self) -> None:
+        if not self.weights or len(self.weights) != len(self.biases) or len(self.weights) != len(self.activations) \
+                or len(self.weights) != len(self.activation_params):
+            raise ValueError("ExportedPolicy: weights, biases, activations and activation_params must be "
+                             f"non-empty lists of one length, got {len(self.weights)}, {len(self.biases)}, "
+                             f"{len(self.activations)}, {len(self.activation_params)}")
+        if len(self.obs_shape) != 1:
+            raise ValueError(f"obs_shape: expected a 1-D observation, got {self.obs_shape}")
+        n = self.obs_shape[0]
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            w, b = np.asarray(w), np.asarray(b)
+            if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != n:
+                raise ValueError(f"layer {k}: expected weights (out, {n}) and biases (out,), got {w.shape} and "
+                                 f"{b.shape}")
+            if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+                raise ValueError(f"layer {k}: weights or biases are not finite")
+            n = w.shape[0]
+        for a in self.activations:
+            if a not in ACTIVATIONS:
+                raise ValueError(f"activations: unknown {a!r}; expected one of {sorted(ACTIVATIONS)}")
+        if self.head not in HEADS:
+            raise ValueError(f"head: expected one of {sorted(HEADS)}, got {self.head!r}")
+        if (self.head == "argmax") != (self.n_actions is not None):
+            raise ValueError(f"head {self.head!r}: argmax goes with a Discrete space (n_actions), the others "
+                             f"with a Box (low, high); got n_actions={self.n_actions!r}")
+        if self.n_actions is not None:
+            if self.n_actions != n:
+                raise ValueError(f"n_actions: {self.n_actions} but the last layer has {n} outputs")
+        else:
+            if self.low is None or self.high is None or np.shape(self.low) != (n,) or np.shape(self.high) != (n,):
+                raise ValueError(f"low, high: expected two arrays of shape ({n},) like the last layer, got "
+                                 f"{None if self.low is None else np.shape(self.low)} and "
+                                 f"{None if self.high is None else np.shape(self.high)}")
+            if not (np.all(np.isfinite(self.low)) and np.all(np.isfinite(self.high))):
+                raise ValueError("low, high: a Box action space with infinite bounds cannot be exported")
+        if self.obs_mean is not None:
+            shape = tuple(self.obs_shape)
+            if np.shape(self.obs_mean) != shape or np.shape(self.obs_var) != shape:
+                raise ValueError(f"obs_mean, obs_var: expected shape {shape}, got {np.shape(self.obs_mean)} and "
+                                 f"{np.shape(self.obs_var)}")
+            if not (self.epsilon >= 0 and self.clip_obs > 0 and np.all(np.asarray(self.obs_var) >= 0)):
+                raise ValueError(f"VecNormalize statistics: expected var >= 0, epsilon >= 0 and clip_obs > 0, got "
+                                 f"epsilon={self.epsilon!r}, clip_obs={self.clip_obs!r}")
+
+    # --- deciding ---------------------------------------------------------------------------------------------
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3's ``predict`` for one observation: (action, None). Deterministic only.
+
+        Raises:
+            ValueError: ``observation`` is not of the exported shape, or ``deterministic`` is False.
+        """
+        if not deterministic:
+            raise ValueError("deterministic: the exported policy is the deterministic decision; got False")
+        obs = np.asarray(observation)
+        if obs.shape != self.obs_shape or obs.dtype.kind not in "fiu":
+            raise ValueError(f"observation: expected a numeric array of shape {self.obs_shape}, got "
+                             f"{obs.dtype} {obs.shape}")
+        out = _forward(obs.astype(np.float64).reshape(self._n_in), self._mean, self._scale, float(self.clip_obs),
+                       self._norm, self._weights, self._biases, self._acts, self._act_params, self._head,
+                       self._low, self._high)
+        if self.n_actions is not None:
+            return np.array(int(out[0]), dtype=np.int64), None
+        return out.astype(np.float32).reshape(self._action_shape), None
+
+    def reset(self) -> None:
+        """Stateless: nothing to reset (the benchmark calls it before each case)."""
+
+    # --- files ------------------------------------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> Path:
+        """Write the arrays to ``path`` (.npz, through a temporary file); returns the path."""
+        path = Path(path)
+        arrays: dict[str, np.ndarray] = {}
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            arrays[f"w{k}"] = np.asarray(w, dtype=np.float32 if np.asarray(w).dtype == np.float32 else np.float64)
+            arrays[f"b{k}"] = np.asarray(b, dtype=arrays[f"w{k}"].dtype)
+        arrays["activation_params"] = np.array(self.activation_params, dtype=np.float64).reshape(-1, 2)
+        if self.obs_mean is not None:
+            arrays["obs_mean"] = np.asarray(self.obs_mean, dtype=np.float64)
+            arrays["obs_var"] = np.asarray(self.obs_var, dtype=np.float64)
+        if self.n_actions is None:
+            arrays["low"] = np.asarray(self.low, dtype=np.float64)
+            arrays["high"] = np.asarray(self.high, dtype=np.float64)
+        header = {"format": FORMAT_VERSION, "layers": len(self.weights), "activations": list(self.activations),
+                  "head": self.head, "obs_shape": list(self.obs_shape), "epsilon": self.epsilon,
+                  "clip_obs": self.clip_obs, "n_actions": self.n_actions, "meta": self.meta}
+        arrays["header"] = np.array(json.dumps(header))
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        os.close(fd)
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+        return path
+
+
+def load(path: str | Path) -> ExportedPolicy:
+    """An :class:`ExportedPolicy` from a file written by :meth:`ExportedPolicy.save`.
+
+    Raises:
+        ValueError: no such file, not an exported policy, or another format version.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"path: no exported policy at {str(path)!r}")
+    with np.load(path, allow_pickle=False) as z:
+        if "header" not in z.files:
+            raise ValueError(f"{path}: not an exported policy (no header)")
+        h = json.loads(str(z["header"]))
+        if h.get("format") != FORMAT_VERSION:
+            raise ValueError(f"{path}: format {h.get('format')!r}, this code reads {FORMAT_VERSION}")
+        n = h["layers"]
+        return ExportedPolicy(
+            weights=[z[f"w{k}"] for k in range(n)], biases=[z[f"b{k}"] for k in range(n)],
+            activations=list(h["activations"]), activation_params=[tuple(p) for p in z["activation_params"]],
+            head=h["head"], obs_shape=tuple(h["obs_shape"]),
+            obs_mean=z["obs_mean"] if "obs_mean" in z.files else None,
+            obs_var=z["obs_var"] if "obs_var" in z.files else None,
+            epsilon=float(h["epsilon"]), clip_obs=float(h["clip_obs"]),
+            low=z["low"] if "low" in z.files else None, high=z["high"] if "high" in z.files else None,
+            n_actions=h["n_actions"], meta=h.get("meta", {}))
+
+
+# --- reading an SB3 model ---------------------------------------------------------------------------------------
+
+
+def _layers(modules, where: str) -> tuple[list, list, list, list]:
+    """Linear layers and the activation after each, from a sequence of torch modules."""
+    from torch import nn
+
+    weights, biases, acts, params = [], [], [], []
+    for m in modules:
+        if isinstance(m, nn.Sequential):
+            sub = _layers(list(m), where)
+            if sub[0]:
+                weights += sub[0]
+                biases += sub[1]
+                acts += sub[2]
+                params += sub[3]
+            continue
+        if isinstance(m, nn.Linear):
+            weights.append(m.weight.detach().cpu().numpy().astype(np.float32))
+            biases.append(np.zeros(m.out_features, np.float32) if m.bias is None
+                          else m.bias.detach().cpu().numpy().astype(np.float32))
+            acts.append("identity")
+            params.append((0.0, 0.0))
+            continue
+        if isinstance(m, (nn.Identity, nn.Flatten)):
+            continue
+        if isinstance(m, nn.Dropout):            # eval mode: identity (SB3 predict sets eval mode)
+            continue
+        kinds = ((nn.Tanh, "tanh", lambda m: (0.0, 0.0)), (nn.ReLU, "relu", lambda m: (0.0, 0.0)),
+                 (nn.LeakyReLU, "leaky_relu", lambda m: (float(m.negative_slope), 0.0)),
+                 (nn.ELU, "elu", lambda m: (float(m.alpha), 0.0)),
+                 (nn.Hardtanh, "hardtanh", lambda m: (float(m.min_val), float(m.max_val))))
+        for cls, name, par in kinds:
+            if type(m) is cls:
+                if not acts or acts[-1] != "identity":
+                    raise TypeError(f"{where}: {type(m).__name__} must follow a Linear layer (two activations in a "
+                                    "row, or one first, cannot be exported)")
+                acts[-1] = name
+                params[-1] = par(m)
+                break
+        else:
+            raise TypeError(f"{where}: cannot export a {type(m).__name__} layer; supported: Linear, "
+                            f"{', '.join(sorted(ACTIVATIONS))}, Flatten, Dropout")
+    return weights, biases, acts, params
+
+
+def _check_extractor(fe, where: str) -> None:
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    if not isinstance(fe, FlattenExtractor):
+        raise TypeError(f"{where}: only MLP policies (FlattenExtractor) can be exported, got {type(fe).__name__}")
+
+
+def _network(policy) -> tuple[list, list, list, list, str, bool]:
+    """(weights, biases, activations, params, where, squashed-by-head) of the deterministic path."""
+    from stable_baselines3.common import distributions as d
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    name = type(policy).__name__
+    if isinstance(policy, ActorCriticPolicy):
+        fe = policy.pi_features_extractor if not policy.share_features_extractor else policy.features_extractor
+        _check_extractor(fe, name)
+        dist = policy.action_dist
+        if not isinstance(dist, (d.DiagGaussianDistribution, d.StateDependentNoiseDistribution,
+                                 d.CategoricalDistribution)):
+            raise TypeError(f"{name}: cannot export the action distribution {type(dist).__name__}; supported: "
+                            "DiagGaussian, StateDependentNoise (Box), Categorical (Discrete)")
+        w, b, a, p = _layers([policy.mlp_extractor.policy_net, policy.action_net], name)
+        squash = isinstance(dist, d.StateDependentNoiseDistribution) and dist.bijector is not None
+        return w, b, a, p, name, squash
+    if hasattr(policy, "q_net") and hasattr(policy.q_net, "q_net"):           # DQN
+        _check_extractor(policy.q_net.features_extractor, name)
+        w, b, a, p = _layers([policy.q_net.q_net], name)
+        return w, b, a, p, name, False
+    actor = getattr(policy, "actor", None)
+    if actor is not None and hasattr(actor, "latent_pi"):                     # SAC, TQC
+        _check_extractor(actor.features_extractor, name)
+        dist = actor.action_dist
+        if not isinstance(dist, (d.SquashedDiagGaussianDistribution, d.StateDependentNoiseDistribution)):
+            raise TypeError(f"{name}: cannot export the actor distribution {type(dist).__name__}")
+        if isinstance(dist, d.StateDependentNoiseDistribution) and dist.bijector is None:
+            raise TypeError(f"{name}: a gSDE actor without squashing cannot be exported")
+        w, b, a, p = _layers([actor.latent_pi, actor.mu], name)
+        return w, b, a, p, name, True
+    if actor is not None and hasattr(actor, "mu"):                            # TD3 (DDPG)
+        _check_extractor(actor.features_extractor, name)
+        w, b, a, p = _layers([actor.mu], name)
+        return w, b, a, p, name, False
+    raise TypeError(f"policy: cannot export a {name}; supported: ActorCriticPolicy (PPO, A2C), DQN's QNetwork, "
+                    "SAC/TQC and TD3 actors")
+
+
+def export(model, vec_normalize=None, meta: dict | None = None) -> ExportedPolicy:
+    """The deterministic decision of an SB3 ``model`` (and its ``VecNormalize``) as an :class:`ExportedPolicy`.
+
+    Args:
+        model: a stable-baselines3 (or sb3-contrib) algorithm with an MLP policy.
+        vec_normalize: the ``VecNormalize`` the model was trained in (its observation
+            statistics are frozen into the export; reward normalisation plays no part in
+            deciding), or None for raw observations.
+        meta: extra provenance stored with the arrays.
+
+    Raises:
+        TypeError: a policy, space or layer that cannot be exported (named in the message).
+    """
+    from gymnasium import spaces
+
+    if getattr(model, "policy", None) is None:
+        raise TypeError(f"model: expected an SB3 algorithm with .policy, got {type(model).__name__}")
+    policy = model.policy
+    if getattr(policy, "lstm_actor", None) is not None:
+        raise TypeError("model: recurrent policies cannot be exported")
+    obs_space, act_space = policy.observation_space, policy.action_space
+    if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1:
+        raise TypeError(f"observation space: expected a 1-D Box, got {obs_space}")
+    w, b, a, p, where, squash = _network(policy)
+    if isinstance(act_space, spaces.Discrete):
+        if int(act_space.start) != 0:
+            raise TypeError(f"action space: a Discrete space must start at 0, got start={act_space.start}")
+        head, low, high, n_act = "argmax", None, None, int(act_space.n)
+    elif isinstance(act_space, spaces.Box) and len(act_space.shape) == 1:
+        n_act = None
+        low, high = act_space.low.astype(np.float64), act_space.high.astype(np.float64)
+        if squash:
+            head = "squash_unscale"
+        elif policy.squash_output:
+            head = "unscale"
+        else:
+            head = "clip"
+    else:
+        raise TypeError(f"action space: expected Discrete or a 1-D Box, got {act_space}")
+    mean = var = None
+    eps, clip = 1e-8, 10.0
+    if vec_normalize is not None:
+        if getattr(vec_normalize, "norm_obs", False):
+            rms = vec_normalize.obs_rms
+            if isinstance(rms, dict):
+                raise TypeError("vec_normalize: dict observations cannot be exported")
+            mean, var = np.array(rms.mean, dtype=np.float64), np.array(rms.var, dtype=np.float64)
+            eps, clip = float(vec_normalize.epsilon), float(vec_normalize.clip_obs)
+    import stable_baselines3
+
+    info = {"algo": type(model).__name__, "policy": where, "sb3": stable_baselines3.__version__,
+            "normalized": mean is not None}
+    info.update(meta or {})
+    return ExportedPolicy(weights=w, biases=b, activations=a, activation_params=p, head=head,
+                          obs_shape=tuple(int(s) for s in obs_space.shape), obs_mean=mean, obs_var=var, epsilon=eps,
+                          clip_obs=clip, low=low, high=high, n_actions=n_act, meta=info)
+
+
+def load_sb3(path: str | Path, algo: str):
+    """Load a saved SB3 / sb3-contrib model of class ``algo`` (e.g. "PPO", "TQC") on the CPU."""
+    import stable_baselines3 as sb3
+
+    cls = getattr(sb3, algo.upper(), None)
+    if cls is None:
+        try:
+            import sb3_contrib
+        except ImportError:
+            sb3_contrib = None
+        cls = getattr(sb3_contrib, algo.upper(), None) if sb3_contrib is not None else None
+    if cls is None:
+        raise ValueError(f"algo: {algo!r} is neither a stable_baselines3 nor an sb3_contrib algorithm")
+    return cls.load(str(path), device="cpu")
+
+
+def load_vec_normalize(path: str | Path):
+    """The ``VecNormalize`` statistics pickled by SB3 (``VecNormalize.save``), without an env."""
+    import pickle
+
+    with open(path, "rb") as f:
+        vn = pickle.load(f)
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not isinstance(vn, VecNormalize):
+        raise ValueError(f"{path}: expected a pickled VecNormalize, got {type(vn).__name__}")
+    return vn
+
+
+def export_file(model_path: str | Path, algo: str, vecnormalize_path: str | Path | None = None,
+                out: str | Path | None = None) -> Path:
+    """Export a saved model (and its ``vecnormalize.pkl``) to ``out`` (default ``policy.npz`` beside it)."""
+    model_path = Path(model_path)
+    model = load_sb3(model_path, algo)
+    vn = load_vec_normalize(vecnormalize_path) if vecnormalize_path is not None else None
+    pol = export(model, vn, meta={"source": model_path.name})
+    path = pol.save(Path(out) if out is not None else model_path.with_name("policy.npz"))
+    print(f"wrote {path}")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.export", description=__doc__.split("\n\n")[0])
+    ap.add_argument("model", help="a saved SB3 model (.zip)")
+    ap.add_argument("--algo", required=True, help="the SB3 / sb3-contrib class name (PPO, SAC, TQC, ...)")
+    ap.add_argument("--vecnormalize", default=None, help="the VecNormalize pickle saved beside the model")
+    ap.add_argument("--out", default=None, help="output .npz (default: policy.npz beside the model)")
+    args = ap.parse_args(argv)
+    export_file(args.model, args.algo, args.vecnormalize, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
