@@ -11,7 +11,7 @@ $(BIN)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip >/dev/null
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[rl,plot,dev]"
+	$(BIN)/pip install -q -e ".[rl,plot,dev,stats]"
 	touch $@
 
 install: $(BIN)/.installed

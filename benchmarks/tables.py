@@ -156,9 +156,14 @@ TRIVIAL = ("zero", "random")
 def headline(rows: list[dict]) -> list[str]:
     """A compact table of the ``step`` scenario: one line per env × actuation × policy
     (the trivial zero/random policies left out), with the time-optimal bounds and ratios:
-    ``ratio`` band to band (the headline), ``ratio exact`` against exact arrival."""
+    ``ratio`` band to band (the headline), ``ratio exact`` against exact arrival; the soft-limit
+    violations (samples, worst excess), the MTPA residual (PMSM drives) and whether the run is
+    admissible (``benchmarks.admissibility``: no trip, no soft limit exceeded beyond its tolerance)."""
+    from .admissibility import reason
+
     out = ["| env | actuation | policy | t_target [ms] | t_min band [ms] | ratio | t_min exact [ms] | ratio exact | "
-           "overshoot [%] | f_sw [kHz] | decision median [µs] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "overshoot [%] | f_sw [kHz] | decision median [µs] | violations | worst excess [%] | MTPA residual [A] | "
+           "admissible |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r["env"], r["actuation"], r["policy"])):
         if r.get("status") != "ok" or r.get("case") != "step" or r["policy"] in TRIVIAL:
             continue
@@ -169,12 +174,15 @@ def headline(rows: list[dict]) -> list[str]:
         if math.isinf(tt):
             rt = math.inf if tmin else rt
             rb = math.inf if tb else rb
+        why = reason(r) if r.get("worst_excess_pct") is not None else "no limit metrics"
         out.append(f"| {r['env'].split('/')[1]} | {r['actuation']} | `{r['policy']}` | {_fmt(tt * 1e3, '.4g')} | "
                    f"{_fmt(None if tb is None else tb * 1e3, '.4g')} | {_fmt(rb, '.3f')} | "
                    f"{_fmt(None if tmin is None else tmin * 1e3, '.4g')} | {_fmt(rt, '.3f')} | "
                    f"{_fmt(r.get('overshoot_pct'), '.2f')} | "
                    f"{_fmt(None if r.get('f_sw') is None else r['f_sw'] / 1e3, '.3g')} | "
-                   f"{_fmt(r.get('decision_us_median'), '.3g')} |")
+                   f"{_fmt(r.get('decision_us_median'), '.3g')} | {r.get('violations', '—')} | "
+                   f"{_fmt(r.get('worst_excess_pct'), '.2g')} | {_fmt(r.get('mtpa_rms'), '.3g')} | "
+                   f"{'yes' if why is None else 'no: ' + why} |")
     return out
 
 
@@ -195,7 +203,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
              "Violations: samples beyond the soft limits. Decision: wall time of one `predict` call on "
              "this machine; RTF = h / median decision time.", ""]
     if meta.get("suite") == "thesis":
-        lines += ["## The step scenarios (reference controllers)", ""] + headline(rows) + [""]
+        lines += ["## The step scenarios (every policy but zero/random)", ""] + headline(rows) + [""]
     by_env = summary_rows(rows)
     bound_src = {}
     for r in rows:

@@ -1,0 +1,308 @@
+"""Aggregates of benchmark rows over seeds × cases, with rliable's estimators.
+
+    python -m benchmarks.aggregate results/leaderboard [--reps 5000] [--seed 0]
+
+Input: result rows (``benchmarks.tables.joined``: one per policy × case, with the case's
+bound and ratio). They are grouped per env × actuation × scope × family, where the scope is
+the thesis scenario name (``step``, ``load_step``: one case each) or ``random`` (the random
+cases pooled), and the *family* is a policy with its training seeds: a zoo agent
+``…/<algo>/seed<k>`` is run ``seed<k>`` of family ``…/<algo>``; a thesis controller is a
+family of one run (:func:`family_and_run`). In each group the scores form rliable's
+(runs × cases) matrix over the cases every run has.
+
+Per group (:func:`aggregate_group`):
+
+* **admissible**: the share of runs × cases admissible (``benchmarks.admissibility``).
+* **settled**: the share of runs × cases that are admissible and reach the target.
+* **ratio** (the headline): t_target / t_min band, an inadmissible or unsettled run counted
+  as never (+∞); cases without a bound are left out (``ratio cases``). Its **median**
+  (``rliable.metrics.aggregate_median``: the median over cases of the mean over runs) and
+  **interquartile mean** (``aggregate_iqm``: the 25 % trimmed mean over all runs × cases),
+  and the **worst case** (max). ``ratio_all``: the median with admissibility ignored.
+* 95 % **stratified-bootstrap intervals** of settled, median and IQM:
+  ``rliable.library.StratifiedBootstrap`` resamples the runs within each case and, where a
+  group has at least :data:`TASK_BOOTSTRAP_MIN_CASES` cases (the random scope), the cases
+  too (rliable's ``task_bootstrap``: the random cases are themselves a sample of the env's
+  reset distribution); percentile intervals as rliable's, computed here so that +∞ entries
+  interpolate correctly (numpy's interpolation gives NaN between two infinities). A thesis
+  controller on one case has a zero-width interval. rliable draws its indices from numpy's
+  global generator, so :func:`bootstrap` seeds it (and restores it): a fixed ``seed``
+  reproduces every interval.
+* **violations** (samples beyond a soft limit, summed), the runs with any, and the **worst
+  excess** [% of the limit]; the **MTPA residual** (median of the runs' RMS, A; PMSM drives
+  only); **decision** time (median of the runs' medians, µs; max p99) and **RTF** (median).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+
+from . import admissibility
+
+#: Groups with at least this many cases bootstrap over cases as well as runs.
+TASK_BOOTSTRAP_MIN_CASES = 10
+#: Bootstrap replications (rliable's default is 50,000; intervals move in the third digit).
+DEFAULT_REPS = 5000
+CONFIDENCE = 0.95
+_SEED_DIR = re.compile(r"^(?P<family>.+)/(?P<run>seed\d+)/?$")
+
+
+def family_and_run(policy: str) -> tuple[str, str]:
+    """(family, run) of a policy spec: ``…/<algo>/seed<k>`` → (``…/<algo>``, ``seed<k>``); any
+    other spec is a family of one run (``"-"``)."""
+    m = _SEED_DIR.match(policy.replace("\\", "/"))
+    return (m["family"], m["run"]) if m else (policy, "-")
+
+
+@contextlib.contextmanager
+def _numpy_global_seed(seed: int):
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def percentile(values: np.ndarray, q: float) -> float:
+    """Linear-interpolation percentile (numpy's default) that reads +∞ as a value: the result is
+    +∞ when the interpolation involves an infinite neighbour with a nonzero weight."""
+    v = np.sort(np.asarray(values, dtype=float).ravel())
+    if v.size == 0 or np.isnan(v).any():
+        raise ValueError(f"percentile: expected non-empty values without NaN, got {v.size} values")
+    pos = q / 100.0 * (v.size - 1)
+    i = int(math.floor(pos))
+    f = pos - i
+    a, b = v[i], v[min(i + 1, v.size - 1)]
+    if f == 0.0 or a == b:
+        return float(a)
+    return float(a + (b - a) * f)
+
+
+def bootstrap(scores: np.ndarray, func: Callable[[np.ndarray], np.ndarray], *, reps: int = DEFAULT_REPS,
+              seed: int = 0, task_bootstrap: bool | None = None,
+              confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Point estimates and stratified-bootstrap percentile intervals of ``func`` on ``scores``.
+
+    Args:
+        scores: (runs, cases) matrix, no NaN (+∞ allowed).
+        func: (runs, cases) → 1-D array of statistics (e.g. rliable's ``aggregate_iqm``).
+        reps: bootstrap replications.
+        seed: seeds the resampling (reproducible intervals).
+        task_bootstrap: resample cases too; default: when there are at least
+            :data:`TASK_BOOTSTRAP_MIN_CASES` cases.
+
+    Returns:
+        (point, lower, upper), each of the statistics' length.
+    """
+    from rliable.library import StratifiedBootstrap
+
+    s = np.asarray(scores, dtype=float)
+    if s.ndim != 2 or s.size == 0:
+        raise ValueError(f"scores: expected a non-empty (runs, cases) matrix, got shape {s.shape}")
+    if np.isnan(s).any():
+        raise ValueError("scores: NaN entries (a missing score must be left out or counted as +inf)")
+    if isinstance(reps, bool) or not isinstance(reps, int) or reps < 10:
+        raise ValueError(f"reps: expected an integer >= 10, got {reps!r}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence: expected a number in (0, 1), got {confidence!r}")
+    if task_bootstrap is None:
+        task_bootstrap = s.shape[1] >= TASK_BOOTSTRAP_MIN_CASES
+    point = np.atleast_1d(np.asarray(func(s), dtype=float))
+    with _numpy_global_seed(seed), np.errstate(invalid="ignore"):
+        # rliable draws the resampling indices from numpy's global generator (seeded above)
+        bs = StratifiedBootstrap(s, task_bootstrap=task_bootstrap)
+        values = np.asarray(bs.apply(func, reps), dtype=float).reshape(reps, -1)
+    alpha = 100.0 * (1.0 - confidence) / 2.0
+    lower = np.array([percentile(values[:, j], alpha) for j in range(values.shape[1])])
+    upper = np.array([percentile(values[:, j], 100.0 - alpha) for j in range(values.shape[1])])
+    return point, lower, upper
+
+
+def _median_iqm(scores: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    with np.errstate(invalid="ignore"):
+        return np.array([metrics.aggregate_median(scores), metrics.aggregate_iqm(scores)])
+
+
+def _mean(scores: np.ndarray) -> np.ndarray:
+    return np.array([float(np.mean(scores))])
+
+
+def _num(v: Any) -> float:
+    if v is None or v == "":
+        return math.nan
+    return float(v)
+
+
+def _settled(row: Mapping[str, Any]) -> bool:
+    v = row.get("settled")
+    if isinstance(v, str):
+        return v == "True"
+    return bool(v) and not math.isnan(_num(row.get("t_target")))
+
+
+def scope(row: Mapping[str, Any]) -> str:
+    """The thesis scenario's name, or the suite name for random cases (pooled)."""
+    return row["case"] if row.get("suite") == "thesis" else str(row.get("suite", ""))
+
+
+@dataclass(frozen=True)
+class _Entry:
+    run: str
+    case: str
+    admissible: bool
+    reason: str | None
+    settled: bool
+    ratio: float            # +inf: not settled; NaN: no bound
+    row: Mapping[str, Any]
+
+
+def _entries(rows: Iterable[Mapping[str, Any]], tolerance_pct: float) -> list[_Entry]:
+    out = []
+    for r in rows:
+        why = admissibility.reason(r, tolerance_pct)
+        settled = r.get("status") == "ok" and _settled(r)
+        band = _num(r.get("t_min_band"))
+        if math.isnan(band) or band <= 0:
+            ratio = math.nan
+        elif not settled:
+            ratio = math.inf
+        else:
+            ratio = _num(r.get("ratio"))
+        out.append(_Entry(family_and_run(r["policy"])[1], r["case"], why is None, why, settled, ratio, r))
+    return out
+
+
+def aggregate_group(rows: list[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, seed: int = 0,
+                    tolerance_pct: float = admissibility.EXCESS_TOLERANCE_PCT) -> dict[str, Any]:
+    """The aggregate of one family's rows in one env × actuation × scope (module docstring)."""
+    entries = _entries(rows, tolerance_pct)
+    runs = sorted({e.run for e in entries})
+    by_run = {run: {e.case: e for e in entries if e.run == run} for run in runs}
+    cases = sorted(set.intersection(*(set(d) for d in by_run.values()))) if by_run else []
+    if not cases:
+        raise ValueError("rows: no case is shared by every run of the group")
+    grid = [[by_run[run][c] for c in cases] for run in runs]
+    flat = [e for line in grid for e in line]
+    adm = np.array([[e.admissible for e in line] for line in grid], dtype=float)
+    settled = np.array([[e.admissible and e.settled for e in line] for line in grid], dtype=float)
+    out: dict[str, Any] = {"runs": len(runs), "cases": len(cases), "admissible": float(adm.mean())}
+    p, lo, hi = bootstrap(settled, _mean, reps=reps, seed=seed)
+    out.update(settled=p[0], settled_lo=lo[0], settled_hi=hi[0])
+    with_bound = [j for j, c in enumerate(cases) if not math.isnan(grid[0][j].ratio)]
+    out["ratio_cases"] = len(with_bound)
+    if with_bound:
+        ratio = np.array([[line[j].ratio if line[j].admissible else math.inf for j in with_bound] for line in grid])
+        raw = np.array([[line[j].ratio for j in with_bound] for line in grid])
+        p, lo, hi = bootstrap(ratio, _median_iqm, reps=reps, seed=seed)
+        out.update(ratio_median=p[0], ratio_median_lo=lo[0], ratio_median_hi=hi[0],
+                   ratio_iqm=p[1], ratio_iqm_lo=lo[1], ratio_iqm_hi=hi[1], ratio_worst=float(np.max(ratio)),
+                   ratio_all_median=float(_median_iqm(raw)[0]))
+    else:
+        for k in ("ratio_median", "ratio_median_lo", "ratio_median_hi", "ratio_iqm", "ratio_iqm_lo", "ratio_iqm_hi",
+                  "ratio_worst", "ratio_all_median"):
+            out[k] = math.nan
+    ok = [e.row for e in flat if e.row.get("status") == "ok"]
+    viol = np.array([_num(r.get("violations")) for r in ok])
+    out["violations"] = int(np.nansum(viol)) if viol.size else 0
+    out["runs_with_violations"] = int(np.sum(viol > 0)) if viol.size else 0
+    excess = np.array([_num(r.get("worst_excess_pct")) for r in ok])
+    out["worst_excess_pct"] = float(np.nanmax(excess)) if excess.size and not np.isnan(excess).all() else math.nan
+
+    def med(field: str) -> float:
+        x = np.array([_num(r.get(field)) for r in ok])
+        x = x[~np.isnan(x)]
+        return float(np.median(x)) if x.size else math.nan
+
+    out["mtpa_rms"] = med("mtpa_rms")
+    out["decision_us_median"] = med("decision_us_median")
+    p99 = np.array([_num(r.get("decision_us_p99")) for r in ok])
+    out["decision_us_p99"] = float(np.nanmax(p99)) if p99.size and not np.isnan(p99).all() else math.nan
+    out["rtf"] = med("rtf")
+    reasons: dict[str, int] = {}
+    for e in flat:
+        if e.reason is not None:
+            key = e.reason.split(" by ")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+    out["inadmissible"] = "; ".join(f"{k}: {n}" for k, n in sorted(reasons.items()))
+    return out
+
+
+def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, seed: int = 0,
+              tolerance_pct: float = admissibility.EXCESS_TOLERANCE_PCT) -> list[dict[str, Any]]:
+    """One aggregate per env × actuation × scope × family, ranked within each env × actuation ×
+    scope: families admissible on every run × case first, then by headline IQM, median."""
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        if r.get("status") == "n/a":
+            continue
+        fam = family_and_run(r["policy"])[0]
+        groups.setdefault((r["env"], r["actuation"], scope(r), fam), []).append(r)
+    out = []
+    for (env, act, sc, fam), rs in sorted(groups.items()):
+        a = {"env": env, "actuation": act, "scope": sc, "family": fam}
+        a.update(aggregate_group(rs, reps=reps, seed=seed, tolerance_pct=tolerance_pct))
+        out.append(a)
+
+    def rank_key(a):
+        nan_last = lambda x: math.inf if math.isnan(x) else x     # noqa: E731
+        return (a["env"], a["actuation"], a["scope"] != "random", a["scope"], a["admissible"] < 1.0,
+                nan_last(a["ratio_iqm"]), nan_last(a["ratio_median"]), a["family"])
+
+    out.sort(key=rank_key)
+    rank, last = 0, None
+    for a in out:
+        k = (a["env"], a["actuation"], a["scope"])
+        rank = 1 if k != last else rank + 1
+        last = k
+        a["rank"] = rank
+    return out
+
+
+def read_rows(folder: str | Path) -> list[dict]:
+    """The joined rows of a benchmark output folder (its results.json)."""
+    from .tables import joined
+
+    data = json.loads((Path(folder) / "results.json").read_text())
+    return joined(data["rows"], data["bounds"])
+
+
+def write_csv(path: Path, aggregates: list[dict]) -> None:
+    """The aggregates, one line each (NaN as empty, +inf as ``inf``)."""
+    from .tables import atomic_write
+    import io
+
+    fields = list(aggregates[0]) if aggregates else ["env", "actuation", "scope", "family"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields)
+    w.writeheader()
+    for a in aggregates:
+        w.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in a.items()})
+    atomic_write(path, buf.getvalue())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.aggregate", description=__doc__.split("\n\n")[0])
+    ap.add_argument("folder", help="a benchmark output folder (results.json)")
+    ap.add_argument("--reps", type=int, default=DEFAULT_REPS)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    aggs = aggregate(read_rows(args.folder), reps=args.reps, seed=args.seed)
+    write_csv(Path(args.folder) / "aggregate.csv", aggs)
+    print(f"{len(aggs)} aggregates → {Path(args.folder) / 'aggregate.csv'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
