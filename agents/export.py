@@ -1,6 +1,6 @@
 """Learned-policy inference at controller speed: an SB3 MLP policy as a compiled forward pass.
 
-    python -m agents.export RUN_FOLDER_OR_MODEL.zip [--vecnormalize PATH] [--out policy.npz]
+    python -m agents.export MODEL.zip --algo ALGO [--vecnormalize PATH] [--out PATH.npz]
 
 An SB3 ``predict`` call costs 100–200 µs, almost all of it torch and argument handling,
 against the drives' sampling periods h = 30.7 / 46.1 µs; the network itself (two hidden
@@ -28,7 +28,9 @@ What is exported (the deterministic ``predict(obs, deterministic=True)`` path):
 
 Anything else (CNN or dict observations, recurrent policies, other action spaces, unknown
 layers) raises a ``TypeError`` that names it. The arrays go to a small ``.npz``
-(:meth:`ExportedPolicy.save`, :func:`load`), normally ``policy.npz`` beside ``model.zip``.
+(:meth:`ExportedPolicy.save`, :func:`load`), normally ``model_export.npz`` beside ``model.zip``
+(:func:`export_path`; :func:`exported_run` makes a run folder's ``agents.run_folder.Run``
+decide through it).
 """
 from __future__ import annotations
 
@@ -472,14 +474,75 @@ def load_vec_normalize(path: str | Path):
 
 def export_file(model_path: str | Path, algo: str, vecnormalize_path: str | Path | None = None,
                 out: str | Path | None = None) -> Path:
-    """Export a saved model (and its ``vecnormalize.pkl``) to ``out`` (default ``policy.npz`` beside it)."""
+    """Export a saved model (and its ``vecnormalize.pkl``) to ``out`` (default :func:`export_path`)."""
     model_path = Path(model_path)
     model = load_sb3(model_path, algo)
     vn = load_vec_normalize(vecnormalize_path) if vecnormalize_path is not None else None
     pol = export(model, vn, meta={"source": model_path.name})
-    path = pol.save(Path(out) if out is not None else model_path.with_name("policy.npz"))
+    path = pol.save(Path(out) if out is not None else export_path(model_path))
     print(f"wrote {path}")
     return path
+
+
+def export_path(model_path: str | Path) -> Path:
+    """Where the export of ``model_path`` lives: ``<stem>_export.npz`` beside it."""
+    p = Path(model_path)
+    return p.with_name(p.stem + "_export.npz")
+
+
+def _digest(*paths: Path | None) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for p in paths:
+        if p is not None and Path(p).is_file():
+            h.update(Path(p).read_bytes())
+    return h.hexdigest()
+
+
+class ExportedModel:
+    """An :class:`ExportedPolicy` in the place of a run's SB3 model: ``predict`` and the spaces."""
+
+    def __init__(self, policy: ExportedPolicy, observation_space, action_space) -> None:
+        self.policy, self.observation_space, self.action_space = policy, observation_space, action_space
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.policy.predict(observation, deterministic=deterministic)
+
+
+def exported_run(run, save: bool = True):
+    """A copy of an ``agents.run_folder.Run`` that decides through its export.
+
+    The export (network and normalisation) is read from ``<model>_export.npz`` beside the
+    model when that file was made from the same model and statistics files (a SHA-256 of
+    both in its meta), else made and, with ``save``, written there. The copy's
+    ``vecnormalize`` is None: the normalisation is part of the export.
+
+    Raises:
+        TypeError: the run's policy cannot be exported (recurrent, CNN, other layers).
+    """
+    import dataclasses
+
+    vn_path = run.model_path.with_name("best_vecnormalize.pkl") if run.model_path.name == "best_model.zip" \
+        else run.model_path.with_name("vecnormalize.pkl")
+    if run.vecnormalize is not None and not vn_path.is_file():
+        vn_path = None
+    digest = _digest(run.model_path, vn_path if run.vecnormalize is not None else None)
+    path = export_path(run.model_path)
+    pol = None
+    if path.is_file():
+        try:
+            cached = load(path)
+        except ValueError:
+            cached = None
+        if cached is not None and cached.meta.get("sha256") == digest:
+            pol = cached
+    if pol is None:
+        pol = export(run.model, run.vecnormalize, meta={"source": run.model_path.name, "sha256": digest})
+        if save:
+            pol.save(path)
+    model = ExportedModel(pol, run.model.observation_space, run.model.action_space)
+    return dataclasses.replace(run, model=model, vecnormalize=None)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -487,7 +550,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("model", help="a saved SB3 model (.zip)")
     ap.add_argument("--algo", required=True, help="the SB3 / sb3-contrib class name (PPO, SAC, TQC, ...)")
     ap.add_argument("--vecnormalize", default=None, help="the VecNormalize pickle saved beside the model")
-    ap.add_argument("--out", default=None, help="output .npz (default: policy.npz beside the model)")
+    ap.add_argument("--out", default=None, help="output .npz (default: <model>_export.npz beside the model)")
     args = ap.parse_args(argv)
     export_file(args.model, args.algo, args.vecnormalize, args.out)
     return 0

@@ -10,12 +10,16 @@ A run (one policy on one case) is **inadmissible** when
   :data:`EXCESS_TOLERANCE_PCT` of the limit on any sample (``worst_excess_pct``, from
   ``benchmarks.metrics``).
 
-The tolerance: a sampled controller bounds the current it *predicts* at the next sample; the
-switching within one period (finite set) and the one-sample prediction error of its model
-move the actual samples slightly past it. 2 % of the limit (0.2 A of the PMSM's 10 A) admits
-that and nothing that could be read as using more current than allowed to be faster; the
-thesis controllers are measured against the same number (the benchmark's tables report
-every violation, tolerated or not, in their violations and worst-excess columns).
+The tolerance (:data:`EXCESS_TOLERANCE_PCT`, per actuation, % of the limit) is the excess a
+controller that respects the limit at its decisions cannot avoid:
+
+* ``continuous``: 2 %. The averaged SVM voltage lets a controller hold the current on its
+  limit; the thesis's continuous controllers stay within 0.03 % of it on their thesis steps.
+* ``finite``: 10 %. One switching state held for one period moves the PMSM current by about
+  (2/3) v_dc h / L_d = (2/3 · 565 V · 30.7 µs) / 8.4 mH ≈ 1.4 A, 14 % of î = 10 A, so a
+  controller that bounds the current it predicts still lands past the limit by part of that
+  step: the thesis FS-MPC measures 5.2 % (torque + MTPA) and 6.1 % (current control) on the
+  PMSM torque step, the two-mass SQTOC over FS-MPC 4.8 % on its T_s step.
 
 Every policy, thesis controller or learned agent, is held to this one rule. The leaderboard
 ranks admissible entries before inadmissible ones and computes its headline ratio with every
@@ -26,8 +30,15 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-#: Largest tolerated excess over a soft limit, % of the limit (see the module docstring).
-EXCESS_TOLERANCE_PCT = 2.0
+#: Largest tolerated excess over a soft limit per actuation, % of the limit (module docstring).
+EXCESS_TOLERANCE_PCT = {"continuous": 2.0, "finite": 10.0}
+
+
+def tolerance(actuation: str) -> float:
+    """The tolerated soft-limit excess [% of the limit] of ``actuation``."""
+    if actuation not in EXCESS_TOLERANCE_PCT:
+        raise ValueError(f"actuation: expected one of {sorted(EXCESS_TOLERANCE_PCT)}, got {actuation!r}")
+    return EXCESS_TOLERANCE_PCT[actuation]
 
 
 def _number(row: Mapping[str, Any], field: str) -> float:
@@ -51,12 +62,18 @@ def _flag(v: Any) -> bool:
     return bool(v)
 
 
-def reason(row: Mapping[str, Any], tolerance_pct: float = EXCESS_TOLERANCE_PCT) -> str | None:
+def reason(row: Mapping[str, Any], tolerance_pct: float | None = None) -> str | None:
     """Why ``row`` (a benchmark result row) is inadmissible, or None if it is admissible.
 
+    ``tolerance_pct``: the tolerated excess [% of the limit]; default :func:`tolerance` of the
+    row's actuation.
+
     Raises:
-        ValueError: ``tolerance_pct`` is negative or not finite, or a row field is not a number.
+        ValueError: ``tolerance_pct`` is negative or not finite, the row's actuation unknown,
+            or a row field is not a number.
     """
+    if tolerance_pct is None:
+        tolerance_pct = tolerance(row.get("actuation"))
     if not (isinstance(tolerance_pct, (int, float)) and math.isfinite(tolerance_pct) and tolerance_pct >= 0):
         raise ValueError(f"tolerance_pct: expected a finite number >= 0, got {tolerance_pct!r}")
     status = row.get("status")
@@ -78,6 +95,6 @@ def reason(row: Mapping[str, Any], tolerance_pct: float = EXCESS_TOLERANCE_PCT) 
     return None
 
 
-def admissible(row: Mapping[str, Any], tolerance_pct: float = EXCESS_TOLERANCE_PCT) -> bool:
+def admissible(row: Mapping[str, Any], tolerance_pct: float | None = None) -> bool:
     """Whether ``row`` is admissible (:func:`reason` is None)."""
     return reason(row, tolerance_pct) is None

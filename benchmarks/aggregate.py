@@ -168,7 +168,7 @@ class _Entry:
     row: Mapping[str, Any]
 
 
-def _entries(rows: Iterable[Mapping[str, Any]], tolerance_pct: float) -> list[_Entry]:
+def _entries(rows: Iterable[Mapping[str, Any]], tolerance_pct: float | None) -> list[_Entry]:
     out = []
     for r in rows:
         why = admissibility.reason(r, tolerance_pct)
@@ -185,7 +185,7 @@ def _entries(rows: Iterable[Mapping[str, Any]], tolerance_pct: float) -> list[_E
 
 
 def aggregate_group(rows: list[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, seed: int = 0,
-                    tolerance_pct: float = admissibility.EXCESS_TOLERANCE_PCT) -> dict[str, Any]:
+                    tolerance_pct: float | None = None) -> dict[str, Any]:
     """The aggregate of one family's rows in one env × actuation × scope (module docstring)."""
     entries = _entries(rows, tolerance_pct)
     runs = sorted({e.run for e in entries})
@@ -240,7 +240,7 @@ def aggregate_group(rows: list[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, 
 
 
 def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, seed: int = 0,
-              tolerance_pct: float = admissibility.EXCESS_TOLERANCE_PCT) -> list[dict[str, Any]]:
+              tolerance_pct: float | None = None) -> list[dict[str, Any]]:
     """One aggregate per env × actuation × scope × family, ranked within each env × actuation ×
     scope: families admissible on every run × case first, then by headline IQM, median."""
     groups: dict[tuple, list] = {}

@@ -98,8 +98,11 @@ def _row(policy="p", case="seed0", ratio=1.1, settled=True, excess=0.0, tripped=
 
 def test_admissibility_rule():
     assert adm.admissible(_row())
-    assert adm.admissible(_row(excess=adm.EXCESS_TOLERANCE_PCT))            # at the tolerance: admitted
-    assert not adm.admissible(_row(excess=adm.EXCESS_TOLERANCE_PCT * 1.01))
+    tol = adm.EXCESS_TOLERANCE_PCT["continuous"]
+    assert adm.admissible(_row(excess=tol))                                  # at the tolerance: admitted
+    assert not adm.admissible(_row(excess=tol * 1.01))
+    assert adm.admissible(_row(excess=6.1, actuation="finite"))              # FS-MPC's one-step excess
+    assert not adm.admissible(_row(excess=6.1))                              # not with continuous actuation
     assert "i_mag" in adm.reason(_row(excess=5.0))
     assert adm.reason(_row(tripped="i_mag")) == "tripped (i_mag)"
     assert adm.reason(_row(status="error", error="boom")).startswith("status 'error'")
@@ -113,6 +116,8 @@ def test_admissibility_rule():
 def test_admissibility_bad_input():
     with pytest.raises(ValueError, match="tolerance_pct"):
         adm.reason(_row(), tolerance_pct=-1)
+    with pytest.raises(ValueError, match="actuation"):
+        adm.reason(_row(actuation="pwm"))
     r = _row()
     del r["worst_excess_pct"]
     with pytest.raises(ValueError, match="worst_excess_pct"):

@@ -140,7 +140,7 @@ def test_trained_model_files_round_trip(tmp_path):
     venv.save(str(tmp_path / "vecnormalize.pkl"))
     assert np.any(venv.obs_rms.var != 1.0)                                   # statistics were learned
     path = ex.export_file(tmp_path / "model.zip", "ppo", tmp_path / "vecnormalize.pkl")
-    assert path == tmp_path / "policy.npz"
+    assert path == tmp_path / "model_export.npz"
     pol = ex.load(path)
     assert pol.meta["algo"] == "PPO" and pol.meta["normalized"] and pol.clip_obs == 5.0
     reloaded = PPO.load(tmp_path / "model.zip", device="cpu")
