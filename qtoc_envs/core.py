@@ -29,6 +29,21 @@ MAX_SUBSTEP = 50e-6
 MAX_AUTO_SUBSTEPS = 1000
 #: Friction acts on this state (the load-side speed for the two-mass drive).
 FRICTION_SPEED_STATE = {"pmsm": "omega", "im": "omega", "two_mass": "omega_l"}
+EPISODE_ENDS = ("time_limit", "target")
+#: Default ``target_dwell`` of ``episode_end="target"``: this share of the task's episode time.
+TARGET_DWELL_SHARE = 0.1
+
+
+def default_target_dwell(task: Task) -> float:
+    """The default dwell [s] of ``episode_end="target"``: 10 % of the task's episode time (the
+    episode covers the slowest transient of the random starts at the time-optimal bound)."""
+    return TARGET_DWELL_SHARE * task.episode_time
+
+
+def _positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}: expected a positive integer (1, 2, …), got {value!r}")
+    return int(value)
 
 
 @dataclass
@@ -44,6 +59,7 @@ class Batch:
     t: np.ndarray            # (N,) time [s]
     steps: np.ndarray        # (N,) steps taken
     pending: np.ndarray      # (N, a) action waiting for the one-sample delay
+    dwell: np.ndarray        # (N,) consecutive samples with every error in its band (episode_end="target")
 
     def copy(self) -> "Batch":
         return Batch(**{k: v.copy() for k, v in self.__dict__.items()})
@@ -93,8 +109,14 @@ class DriveCore:
             ⌈h / 50 µs⌉ (at most 1000), i.e. 1 at the default periods, where one RK4 step already matches
             solve_ivp to < 1e-8 over 1,000 random steps (tests/test_physics.py).
         limit_penalty: weight of the limit-excess penalty in the reward.
-        max_episode_steps: steps after which the episode is truncated (used for the
+        max_episode_steps: plant samples after which the episode is truncated (used for the
             trip penalty); default from the task's episode time at the default h.
+        decision_interval: K ≥ 1, plant samples per agent step (the action is held for K
+            samples, the rewards of the samples add up; a row stops early when its episode ends).
+        episode_end: ``"time_limit"`` (trips terminate, otherwise truncation) or ``"target"``
+            (also terminate once every controlled error has stayed in its band for the dwell).
+        target_dwell: the dwell [s] of ``episode_end="target"``; default
+            :func:`default_target_dwell`; rounded up to whole samples (at least one).
     """
 
     def __init__(self, task: Task, *, actuation: str = "finite", observation: str = "full",
@@ -102,7 +124,8 @@ class DriveCore:
                  pwm: str = "average", delay: int = 0, load_torque: float = 0.0,
                  load_step: tuple[float, float] | None = None, friction: float = 0.0,
                  current_noise: float = 0.0, substeps: int | None = None, limit_penalty: float = 1.0,
-                 max_episode_steps: int | None = None) -> None:
+                 max_episode_steps: int | None = None, decision_interval: int = 1,
+                 episode_end: str = "time_limit", target_dwell: float | None = None) -> None:
         self.task = task
         self.actuation = _choice("actuation", actuation, ACTUATIONS)
         self.observation = _choice("observation", observation, OBSERVATIONS)
@@ -141,6 +164,19 @@ class DriveCore:
         self.max_episode_steps = (int(round(task.episode_time / H_FINITE)) if max_episode_steps is None
                                   else int(max_episode_steps))
 
+        self.decision_interval = _positive_int("decision_interval", decision_interval)
+        self.episode_end = _choice("episode_end", episode_end, EPISODE_ENDS)
+        if target_dwell is not None and self.episode_end != "target":
+            raise ValueError("target_dwell: only applies with episode_end='target'")
+        self.target_dwell = (default_target_dwell(task) if target_dwell is None
+                             else _real("target_dwell", target_dwell, positive=True))
+        #: the dwell in samples (0 without a target end)
+        self.dwell_samples = (max(1, math.ceil(self.target_dwell / self.h - 1e-9))
+                              if self.episode_end == "target" else 0)
+        self.command = "voltage"
+        self.inner_name: str | None = None
+        self.inner_params = np.zeros(1)
+
         self.params = task.make_params(self.actuation, self.v_dc)
         self.kernel = self.params.kernel()
         self.plant = PLANTS[task.plant]
@@ -157,11 +193,14 @@ class DriveCore:
         self._limits = [(lim.signal, lim.trip) for lim in task.limits]
         self.load_name = "d" if task.is_abstract else "T_l"
         if task.is_abstract:
-            self.action_dim = 1
+            self.input_dim = 1
             self.n_actions = 3
         else:
-            self.action_dim = 2
+            self.input_dim = 2
             self.n_actions = 8
+        #: the agent's action: Discrete(n_actions) (finite voltage command), else a Box of action_dim
+        self.discrete_action = self.actuation == "finite" and self.command == "voltage"
+        self.action_dim = 1 if self.discrete_action else self.input_dim
         self._friction_index = (self.state_names.index(FRICTION_SPEED_STATE[task.family])
                                 if self.friction else None)
         if self.observation == "measured":
@@ -176,12 +215,12 @@ class DriveCore:
         return Batch(x=np.zeros((n, self.plant.n_state)), ref=np.zeros((n, r)), load=np.zeros(n),
                      step_time=np.full(n, np.inf), step_to=np.zeros(n), band=np.ones((n, r)),
                      t=np.zeros(n), steps=np.zeros(n, dtype=np.int64),
-                     pending=self._zero_action(n))
+                     pending=self._zero_action(n), dwell=np.zeros(n, dtype=np.int64))
 
     def _zero_action(self, n: int) -> np.ndarray:
         if self.actuation == "finite":
             return np.full((n, 1), 0 if not self.task.is_abstract else 1, dtype=np.float64)
-        return np.zeros((n, self.action_dim))
+        return np.zeros((n, self.input_dim))
 
     def scenario_for(self, rng: np.random.Generator, options: dict | None) -> Scenario:
         """The episode's starting case: a named scenario or a random sample, then overrides."""
@@ -266,6 +305,8 @@ class DriveCore:
         for name, j in self._ref_index.items():
             c = self.task.controlled[name]
             batch.band[rows, j] = np.maximum(0.02 * np.abs(batch.ref[rows, j] - sig[c.signal]), c.band_floor)
+        view = Batch(**{k: v[rows] for k, v in batch.__dict__.items()})
+        batch.dwell[rows] = self.in_band(view, sig).astype(np.int64)     # the start sample counts
         return sig
 
     def _validate_rows(self, batch: Batch, rows: np.ndarray, sig: dict) -> None:
@@ -290,7 +331,7 @@ class DriveCore:
     # ------------------------------------------------------------------ actions
     def check_actions(self, action, n: int) -> np.ndarray:
         """Validate a batch of actions; returns (N, 1) state indices or (N, m) floats."""
-        if self.actuation == "finite":
+        if self.discrete_action:
             a = np.asarray(action)
             if a.dtype.kind not in "iu" and not (a.dtype.kind == "f" and np.all(np.isfinite(a))
                                                  and np.all(a == np.round(a))):
@@ -346,11 +387,14 @@ class DriveCore:
 
     # ------------------------------------------------------------------ stepping
     def step(self, batch: Batch, a: np.ndarray, rng: np.random.Generator | None = None) -> dict:
-        """Advance every row by one period with validated actions ``a``; updates ``batch``.
+        """Advance every row by one agent step (``decision_interval`` periods) with validated
+        actions ``a``; updates ``batch``.
 
-        Returns a dict of arrays: obs, reward, terminated, blowup, tripped (index of the
-        limit that tripped or −1), applied (the applied action), u (period-average input),
-        duty (or None), load (the load over the period). Runs the compiled kernel
+        Returns a dict of arrays: obs, reward (summed over the samples), terminated (trip,
+        blow-up or target reached), blowup, tripped (index of the limit that tripped or −1),
+        applied (the applied action), u (period-average input), duty (or None), load (the load
+        over the period), reached (the target's dwell completed), samples (periods taken),
+        potential (Φ at the last sample); per-period entries are of the last period. Runs the compiled kernel
         (:mod:`qtoc_envs.kernels`); :meth:`step_numpy` is the same step in NumPy.
         """
         obs, out = self.step_raw(batch, a, rng)
@@ -360,7 +404,8 @@ class DriveCore:
                 "tripped": out[:, kernels.TRIPPED].astype(np.int64),
                 "applied": out[:, f.applied0:].copy(), "u": out[:, kernels.U0:f.duty0].copy(),
                 "duty": out[:, f.duty0:f.applied0].copy() if f.mode in (kernels.SVM_AVERAGE, kernels.SVM_SWITCHED)
-                else None, "load": out[:, kernels.LOAD_PERIOD].copy()}
+                else None, "load": out[:, kernels.LOAD_PERIOD].copy(), "reached": out[:, kernels.REACHED] > 0,
+                "samples": out[:, kernels.SAMPLES].astype(np.int64), "potential": out[:, kernels.POTENTIAL].copy()}
 
     def step_raw(self, batch: Batch, action, rng=None) -> tuple[np.ndarray, np.ndarray]:
         """The fast step: raw ``action`` (N actions, checked here) → (obs (N, k) float32,
@@ -376,12 +421,12 @@ class DriveCore:
         a, noise, obs, out = f.work(n)
         t = type(action)
         if t is int or t is np.int64:
-            if n != 1 or self.actuation != "finite":
+            if n != 1 or not self.discrete_action:
                 self.check_actions(action, n)
             a[0, 0] = action
         else:
             arr = np.asarray(action)
-            if arr.dtype.kind not in ("iuf" if self.actuation == "finite" else "iufb") or \
+            if arr.dtype.kind not in ("iuf" if self.discrete_action else "iufb") or \
                     arr.size != a.size:
                 arr = self.check_actions(action, n)
             a.reshape(-1)[:] = arr.reshape(-1)
@@ -399,7 +444,45 @@ class DriveCore:
         return obs, out
 
     def step_numpy(self, batch: Batch, a: np.ndarray, rng: np.random.Generator | None = None) -> dict:
-        """:meth:`step` in readable NumPy: the reference the compiled kernel is tested against."""
+        """:meth:`step` in readable NumPy: the reference the compiled kernel is tested against.
+
+        One agent step = ``decision_interval`` samples of :meth:`sample_numpy` with the
+        action held; a row whose episode ends (trip, blow-up, target, sample budget) stops.
+        """
+        n = batch.x.shape[0]
+        active = np.ones(n, dtype=bool)
+        total = np.zeros(n)
+        samples = np.zeros(n, dtype=np.int64)
+        res = None
+        for _ in range(self.decision_interval):
+            rows = np.flatnonzero(active)
+            view = Batch(**{k: v[rows] for k, v in batch.__dict__.items()})
+            r = self.sample_numpy(view, a[rows])
+            for k, v in view.__dict__.items():
+                getattr(batch, k)[rows] = v
+            if res is None:
+                res = {k: np.zeros((n,) + np.shape(v)[1:], dtype=np.asarray(v).dtype)
+                       for k, v in r.items() if v is not None}
+                res["duty"] = None if r["duty"] is None else res["duty"]
+            for k, v in r.items():
+                if v is not None:
+                    res[k][rows] = v
+            total[rows] += r["reward"]
+            samples[rows] += 1
+            ended = r["terminated"] | r["reached"] | (view.steps >= self.max_episode_steps)
+            active[rows[ended]] = False
+            if not active.any():
+                break
+        reward = np.nan_to_num(total, nan=-1e6, posinf=-1e6, neginf=-1e6)
+        sig = self.task.signals(batch.x, self.params)
+        obs = self.observe(batch, sig, rng)
+        return {"obs": obs, "reward": reward, "terminated": res["terminated"] | res["reached"],
+                "blowup": res["blowup"], "tripped": res["tripped"], "applied": res["applied"],
+                "u": res["u"], "duty": res["duty"], "load": res["load"], "reached": res["reached"],
+                "samples": samples, "potential": self.potential(batch, sig)}
+
+    def sample_numpy(self, batch: Batch, a: np.ndarray) -> dict:
+        """One plant sample of every row of ``batch`` with validated actions ``a``."""
         if self.delay:
             applied = batch.pending
             batch.pending = a.copy()
@@ -420,9 +503,21 @@ class DriveCore:
             tripped = np.where((tripped < 0) & (np.abs(sig[name]) > trip), k, tripped)
         terminated = blowup | (tripped >= 0)
         reward = self.reward(batch, sig, terminated)
-        obs = self.observe(batch, sig, rng)
-        return {"obs": obs, "reward": reward, "terminated": terminated, "blowup": blowup,
-                "tripped": tripped, "applied": applied, "u": mean, "duty": duty, "load": d}
+        inside = self.in_band(batch, sig)
+        if self.episode_end == "target":
+            batch.dwell = np.where(inside, batch.dwell + 1, 0)
+            reached = ~terminated & (batch.dwell >= self.dwell_samples)
+        else:
+            reached = np.zeros(batch.x.shape[0], dtype=bool)
+        return {"reward": reward, "terminated": terminated, "blowup": blowup, "tripped": tripped,
+                "applied": applied, "u": mean, "duty": duty, "load": d, "reached": reached}
+
+    def potential(self, batch: Batch, sig: dict) -> np.ndarray:
+        """Φ per row: −mean |error|/scale over the controlled quantities (the tracking reward
+        without its limit terms), the potential of ``shaping``."""
+        scales = np.array([self.task.controlled[n].scale for n in self.ref_names])
+        phi = -np.mean(np.abs(self.errors(batch, sig)) / scales, axis=1)
+        return np.nan_to_num(phi, nan=-1e6, posinf=-1e6, neginf=-1e6)
 
     def errors(self, batch: Batch, sig: dict) -> np.ndarray:
         """(N, r) control errors signal − reference, SI."""

@@ -6,6 +6,7 @@ sections). The physics is the batch-of-one case of :class:`~qtoc_envs.core.Drive
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -13,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import kernels
-from .core import DriveCore
+from .core import DriveCore, default_target_dwell
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
 from .tasks import TASKS, Task
@@ -22,7 +23,7 @@ from .tasks import TASKS, Task
 def single_spaces(core: DriveCore) -> tuple[spaces.Box, spaces.Space]:
     """Observation and action space of one episode of ``core`` (the scalar env's spaces)."""
     obs = spaces.Box(-core.obs_bound, core.obs_bound, dtype=np.float32)
-    if core.actuation == "finite":
+    if core.discrete_action:
         return obs, spaces.Discrete(core.n_actions)
     return obs, spaces.Box(-1.0, 1.0, shape=(core.action_dim,), dtype=np.float32)
 
@@ -75,7 +76,12 @@ class DriveEnv(gym.Env):
         info = self._step_info(row, out)
         if self.render_mode:
             self._history.append(self._record(info))
-        return obs, row[kernels.REWARD], row[kernels.TERMINATED] > 0, False, info
+        return obs, row[kernels.REWARD], row[kernels.TERMINATED] > 0, self._truncated(), info
+
+    def _truncated(self) -> bool:
+        """With ``decision_interval`` > 1 the env truncates itself after ``max_episode_steps``
+        plant samples (Gymnasium's TimeLimit counts agent steps); with K = 1 TimeLimit does."""
+        return self.core.decision_interval > 1 and self._batch.steps.item() >= self.core.max_episode_steps
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -132,6 +138,10 @@ class DriveEnv(gym.Env):
         k = int(row[kernels.TRIPPED])
         info["tripped"] = core.task.limits[k].signal if k >= 0 else None
         info["numerical_blowup"] = row[kernels.BLOWUP] > 0
+        if core.decision_interval > 1:
+            info["samples"] = int(row[kernels.SAMPLES])
+        if core.episode_end == "target":
+            info["target_reached"] = row[kernels.REACHED] > 0
         return info
 
     def _record(self, info: dict) -> dict:
@@ -158,8 +168,18 @@ _ARGUMENTS = """\
 * `current_noise`: std [A] of Gaussian noise on the observed currents (measured mode).
 * `substeps`: RK4 sub-steps per period (default ⌈h/50 µs⌉: 1 at the default periods),
   `limit_penalty` (default 1.0).
+* `decision_interval`: K ≥ 1 (default 1): the agent acts every K samples, the plant still runs at
+  h (see Rewards and Episode End).
+* `episode_end`: `"time_limit"` (default) or `"target"` (see Episode End); `target_dwell` [s]: the
+  dwell of `"target"` (default 10 % of the episode time, see Episode End).
 * `render_mode`: `None` or `"rgb_array"`.
 """
+
+_INTERVAL_DOC = """With `decision_interval=K` one `step` holds the action for K samples (the plant still runs at h;
+with `delay=1` the first sample applies the previous action): the reward is the sum of the K
+samples' rewards, the observation and `info` are those of the last sample taken, and
+`info["samples"]` is the number of samples taken. An episode that ends inside the interval (trip,
+target, the sample budget) ends the step there, with the samples up to it."""
 
 
 def _doc(task: Task) -> str:
@@ -184,6 +204,7 @@ def _doc(task: Task) -> str:
     controlled = ", ".join(f"`{n}` (error scale {c.scale:.4g}, band max(2 % of the initial error, {c.band_floor:.3g}))"
                            for n, c in task.controlled.items())
     scen = "\n".join(f"* `{k}`: {s.description}" for k, s in task.scenarios.items())
+    dwell = default_target_dwell(task)
     limits = ", ".join(f"|{lim.signal}| > {lim.trip:.4g}" for lim in task.limits)
     soft = ", ".join(f"|{lim.signal}| ≤ {lim.soft:.4g}" for lim in task.limits if lim.soft is not None)
     return f"""{task.id}: {task.description} (thesis chapter {task.chapter}).
@@ -210,9 +231,10 @@ input ({applied}), `tripped` (the signal whose trip limit ended the episode, or 
 `numerical_blowup`.
 
 ## Rewards
-`reward="tracking"`: −mean |error|/scale over the controlled quantities. `reward="time"`: −1 per step
+`reward="tracking"`: −mean |error|/scale over the controlled quantities. `reward="time"`: −1 per sample
 while any controlled error is outside its band. Both subtract `limit_penalty`·Σ max(0, |s|/limit − 1)
-for the operating limits ({soft or "none"}) and, on termination, the number of steps left.
+for the operating limits ({soft or "none"}) and, on termination by a trip, the number of samples
+left. {_INTERVAL_DOC}
 
 ## Starting State
 `reset(options=...)` takes a `scenario` name and `state`, `reference` and `load` dicts (names as in
@@ -227,6 +249,18 @@ Without a scenario: {task.random_description}.
 Terminated when a trip limit is broken ({limits}) or the state is not finite
 (`info["numerical_blowup"]`); truncated after the registered `max_episode_steps` = {steps}
 ({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs).
+`max_episode_steps` counts plant samples: with `decision_interval` K > 1 the env truncates itself
+after that many samples (⌈{steps}/K⌉ steps; the TimeLimit wrapper of `gym.make` counts steps).
+
+`episode_end="target"` also terminates (without a penalty, `info["target_reached"]`) once every
+controlled error has stayed inside its band (`info["band"]`) for the dwell: D = ⌈`target_dwell`/h⌉
+consecutive samples, the start sample included; default `target_dwell` = {dwell * 1e3:g} ms (10 % of
+the episode time; {math.ceil(dwell / H_FINITE - 1e-9)} samples at 30.725 µs). The band and the
+"stays inside" are the benchmark's time-to-target t_target (`benchmarks.metrics`): for an episode
+that stays inside its band once it has held it for D samples, the episode ends at t_target + (D − 1)h
+and with `reward="time"` (and no limit penalty) its return is −(the samples outside the band in
+(0, t_target)) = 1 − t_target/h for a trajectory that enters its band once (the start sample
+earns no reward) — the time-optimal problem as an episodic RL task.
 
 ## Arguments
 {_ARGUMENTS}

@@ -42,12 +42,14 @@ _SQRT3 = math.sqrt(3.0)
 
 # action modes
 FINITE_DRIVE, FINITE_ABSTRACT, SVM_AVERAGE, SVM_SWITCHED, CONT_ABSTRACT = range(5)
-# columns of the per-row output array
-REWARD, TERMINATED, BLOWUP, TRIPPED, IN_BAND, LOAD_PERIOD, LOAD_AFTER, U0 = range(8)
+# columns of the per-row output array: REACHED (the target's dwell completed), SAMPLES (plant
+# samples taken in this step, 1 … decision_interval), POTENTIAL (the shaping potential Φ at the
+# last sample)
+REWARD, TERMINATED, BLOWUP, TRIPPED, IN_BAND, LOAD_PERIOD, LOAD_AFTER, REACHED, SAMPLES, POTENTIAL, U0 = range(11)
 # header of the integer configuration
 (_MODE, _DELAY, _FRIC, _RWD, _MEAS, _SUB, _NACT, _K, _L, _S, _R, _IA, _IB, _COS, _SIN, _TH, _THE,
- _NOISE) = range(18)
-_IHEAD = 18
+ _NOISE, _INTERVAL, _TARGET, _DWELL, _CMD, _NAPP) = range(23)
+_IHEAD = 23
 (_H, _VDC, _UMAX, _FRICTION, _LPEN, _MAXSTEPS, _ENC) = range(7)
 _FHEAD = 7
 
@@ -182,27 +184,36 @@ def pwm_row(duty, v_dc, frac, volts):
 
 
 # ----------------------------------------------------------------------------- the fused step
-def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, noise, p, ci, cf, obs, out,
-                n_chunks):
+def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell, a, noise, p, ip, ci, cf,
+                obs, out, n_chunks):
     """The fused batch step; a template compiled once per plant by :func:`compiled_step`, with
-    the globals ``_INTEGRATE_ROW`` (the plant's RK4 row step, ``Plant.integrate_row``) and
-    ``_SIGNALS_ROW`` (its family's signal row) bound.
+    the globals ``_INTEGRATE_ROW`` (the plant's RK4 row step, ``Plant.integrate_row``),
+    ``_SIGNALS_ROW`` (its family's signal row) and ``_INNER_ROW`` (the inner torque loop of
+    ``command="torque"``, :mod:`qtoc_envs.inner`; parameters ``ip``) bound.
 
-    Updates the batch arrays in place, writes observations (N, k) float32 and the per-row
-    outputs (columns REWARD … U0…) and returns 0, or 1 without touching anything when an
-    action is invalid (the caller then raises the descriptive error). Rows are split into
-    ``n_chunks`` blocks (``prange``: threads in the parallel build, a plain loop otherwise).
+    One call is one agent step: ``ci[_INTERVAL]`` = K plant samples per row with the row's
+    action held (with ``command="torque"`` the inner loop turns it into a plant input at every
+    sample), the rewards of the samples summed; a row stops early on a trip, a blow-up, the
+    target's dwell (``ci[_TARGET]``: ``dwell`` counts the consecutive in-band samples, the
+    target is reached when it reaches ``ci[_DWELL]``) or the sample budget ``cf[_MAXSTEPS]``.
+    Updates the batch arrays in place, writes observations (N, k) float32 (of the last
+    sample) and the per-row outputs (columns REWARD … U0…) and returns 0, or 1 without
+    touching anything when an action is invalid (the caller then raises the descriptive
+    error). Rows are split into ``n_chunks`` blocks (``prange``: threads in the parallel
+    build, a plain loop otherwise).
     """
     n_rows, n = x.shape
     mode = ci[_MODE]
     na = a.shape[1]
+    cascade = ci[_CMD] != 0
     finite = mode == FINITE_DRIVE or mode == FINITE_ABSTRACT
+    finite_action = finite and not cascade
     for r in range(n_rows):                      # validate everything first
         for j in range(na):
             v = a[r, j]
             if not np.isfinite(v):
                 return 1
-            if finite:
+            if finite_action:
                 if v != np.floor(v) or v < 0 or v >= ci[_NACT]:
                     return 1
             elif abs(v) > 1.0 + 1e-6:
@@ -211,7 +222,12 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, no
     v_dc = cf[_VDC]
     u_max = cf[_UMAX]
     friction = cf[_FRICTION]
+    max_steps = cf[_MAXSTEPS]
     fi = ci[_FRIC]
+    n_app = ci[_NAPP]
+    n_interval = ci[_INTERVAL]
+    target = ci[_TARGET] != 0
+    n_dwell = ci[_DWELL]
     k_obs, n_lim, n_soft, n_ref = ci[_K], ci[_L], ci[_S], ci[_R]
     o_src = _IHEAD
     o_lim = o_src + k_obs
@@ -235,100 +251,123 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, a, no
         u_seg = np.zeros((7, m))
         frac = np.ones(7)
         duty = np.zeros(3)
-        app = np.empty(na)
+        app = np.empty(n_app)
         k1 = np.empty(n)
         k2 = np.empty(n)
         k3 = np.empty(n)
         k4 = np.empty(n)
         tmp = np.empty(n)
         for r in range(lo, hi):
-            # ---- the applied action (one-sample delay) and the plant input
-            for j in range(na):
-                v = a[r, j]
-                if not finite:
-                    v = min(max(v, -1.0), 1.0)
-                if ci[_DELAY]:
-                    app[j] = pending[r, j]
-                    pending[r, j] = v
-                else:
-                    app[j] = v
-            n_seg = 1
-            frac[0] = 1.0
-            if mode == FINITE_DRIVE:
-                kk = int(app[0])
-                u_seg[0, 0] = v_dc * _VEC[kk, 0]
-                u_seg[0, 1] = v_dc * _VEC[kk, 1]
-            elif mode == FINITE_ABSTRACT:
-                u_seg[0, 0] = (app[0] - 1.0) * u_max
-            elif mode == CONT_ABSTRACT:
-                u_seg[0, 0] = app[0] * u_max
-            else:
-                svm_row(app[0] * c23, app[1] * c23, v_dc, duty)
-                for j in range(3):
-                    out[r, duty0 + j] = duty[j]
-                if mode == SVM_SWITCHED:
-                    pwm_row(duty, v_dc, frac, u_seg)
-                    n_seg = 7
-                else:
-                    _clarke_volts(duty[0], duty[1], duty[2], v_dc, u_seg[0])
-            if mode == SVM_SWITCHED:
-                _clarke_volts(duty[0], duty[1], duty[2], v_dc, out[r, U0:U0 + 2])
-            else:
-                for j in range(m):
-                    out[r, U0 + j] = u_seg[0, j]
-            for j in range(na):
-                out[r, app0 + j] = app[j]
-            # ---- load over the period, then integrate
-            d = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
-            if fi >= 0:
-                d = d + friction * np.sign(x[r, fi])
-            out[r, LOAD_PERIOD] = d
             xr = x[r]
-            _INTEGRATE_ROW(xr, u_seg[:n_seg], frac[:n_seg], d, p, h, ci[_SUB], k1, k2, k3, k4, tmp)
+            rw_sum = 0.0
             blow = False
-            for j in range(n):
-                if not np.isfinite(xr[j]):
-                    blow = True
-            if blow:
-                for j in range(n):
-                    v = xr[j]
-                    if np.isnan(v):
-                        xr[j] = 0.0
-                    elif v == np.inf:
-                        xr[j] = 1e300
-                    elif v == -np.inf:
-                        xr[j] = -1e300
-            t[r] = t[r] + h
-            steps[r] = steps[r] + 1
-            # ---- signals, trips, reward
-            _SIGNALS_ROW(xr, p, sg)
             tripped = -1
-            for k in range(n_lim):
-                if tripped < 0 and abs(sg[ci[o_lim + k]]) > cf[f_trip + k]:
-                    tripped = k
-            term = blow or tripped >= 0
+            term = False
+            reached = False
             in_band = True
             acc = 0.0
-            for j in range(n_ref):
-                e = abs(sg[ci[o_ctrl + j]] - ref[r, j])
-                if not e <= band[r, j]:
-                    in_band = False
-                acc += e / cf[f_ctrl + j]
-            if ci[_RWD] == 0:
-                rw = -(acc / n_ref)
-            else:
-                rw = -(0.0 if in_band else 1.0)
-            for k in range(n_soft):
-                rw = rw - cf[_LPEN] * np.maximum(abs(sg[ci[o_soft + k]]) / cf[f_soft + k] - 1.0, 0.0)
-            if term:
-                rw = rw - max(cf[_MAXSTEPS] - steps[r], 0.0)
-            if np.isnan(rw) or np.isinf(rw):
-                rw = -1e6
-            out[r, REWARD] = rw
-            out[r, TERMINATED] = 1.0 if term else 0.0
+            n_done = 0
+            for _s in range(n_interval):
+                # ---- the applied action (inner loop, or the one-sample delay) and the plant input
+                if cascade:
+                    _INNER_ROW(xr, a[r], ip, app)
+                else:
+                    for j in range(na):
+                        v = a[r, j]
+                        if not finite:
+                            v = min(max(v, -1.0), 1.0)
+                        if ci[_DELAY]:
+                            app[j] = pending[r, j]
+                            pending[r, j] = v
+                        else:
+                            app[j] = v
+                n_seg = 1
+                frac[0] = 1.0
+                if mode == FINITE_DRIVE:
+                    kk = int(app[0])
+                    u_seg[0, 0] = v_dc * _VEC[kk, 0]
+                    u_seg[0, 1] = v_dc * _VEC[kk, 1]
+                elif mode == FINITE_ABSTRACT:
+                    u_seg[0, 0] = (app[0] - 1.0) * u_max
+                elif mode == CONT_ABSTRACT:
+                    u_seg[0, 0] = app[0] * u_max
+                else:
+                    svm_row(app[0] * c23, app[1] * c23, v_dc, duty)
+                    for j in range(3):
+                        out[r, duty0 + j] = duty[j]
+                    if mode == SVM_SWITCHED:
+                        pwm_row(duty, v_dc, frac, u_seg)
+                        n_seg = 7
+                    else:
+                        _clarke_volts(duty[0], duty[1], duty[2], v_dc, u_seg[0])
+                if mode == SVM_SWITCHED:
+                    _clarke_volts(duty[0], duty[1], duty[2], v_dc, out[r, U0:U0 + 2])
+                else:
+                    for j in range(m):
+                        out[r, U0 + j] = u_seg[0, j]
+                for j in range(n_app):
+                    out[r, app0 + j] = app[j]
+                # ---- load over the period, then integrate
+                d = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
+                if fi >= 0:
+                    d = d + friction * np.sign(xr[fi])
+                out[r, LOAD_PERIOD] = d
+                _INTEGRATE_ROW(xr, u_seg[:n_seg], frac[:n_seg], d, p, h, ci[_SUB], k1, k2, k3, k4, tmp)
+                for j in range(n):
+                    if not np.isfinite(xr[j]):
+                        blow = True
+                if blow:
+                    for j in range(n):
+                        v = xr[j]
+                        if np.isnan(v):
+                            xr[j] = 0.0
+                        elif v == np.inf:
+                            xr[j] = 1e300
+                        elif v == -np.inf:
+                            xr[j] = -1e300
+                t[r] = t[r] + h
+                steps[r] = steps[r] + 1
+                n_done += 1
+                # ---- signals, trips, reward
+                _SIGNALS_ROW(xr, p, sg)
+                for k in range(n_lim):
+                    if tripped < 0 and abs(sg[ci[o_lim + k]]) > cf[f_trip + k]:
+                        tripped = k
+                term = blow or tripped >= 0
+                in_band = True
+                acc = 0.0
+                for j in range(n_ref):
+                    e = abs(sg[ci[o_ctrl + j]] - ref[r, j])
+                    if not e <= band[r, j]:
+                        in_band = False
+                    acc += e / cf[f_ctrl + j]
+                if ci[_RWD] == 0:
+                    rw = -(acc / n_ref)
+                else:
+                    rw = -(0.0 if in_band else 1.0)
+                for k in range(n_soft):
+                    rw = rw - cf[_LPEN] * np.maximum(abs(sg[ci[o_soft + k]]) / cf[f_soft + k] - 1.0, 0.0)
+                if term:
+                    rw = rw - max(max_steps - steps[r], 0.0)
+                if np.isnan(rw) or np.isinf(rw):
+                    rw = -1e6
+                rw_sum += rw
+                if target:
+                    dwell[r] = dwell[r] + 1 if in_band else 0
+                    reached = not term and dwell[r] >= n_dwell
+                if term or reached or steps[r] >= max_steps:
+                    break
+            if np.isnan(rw_sum) or np.isinf(rw_sum):
+                rw_sum = -1e6
+            out[r, REWARD] = rw_sum
+            out[r, TERMINATED] = 1.0 if (term or reached) else 0.0
             out[r, BLOWUP] = 1.0 if blow else 0.0
             out[r, TRIPPED] = tripped
             out[r, IN_BAND] = 1.0 if in_band else 0.0
+            out[r, REACHED] = 1.0 if reached else 0.0
+            out[r, SAMPLES] = n_done
+            pot = -(acc / n_ref)
+            out[r, POTENTIAL] = pot if np.isfinite(pot) else -1e6
             # ---- observation
             d_after = step_to[r] if t[r] >= step_time[r] - 1e-12 else load[r]
             if fi >= 0:
@@ -374,19 +413,33 @@ def _plant_key(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name)
 
 
-def compiled_step(plant, family: str, parallel: bool = False):
-    """The compiled fused step of ``plant`` (a ``Plant``) and signal ``family``; ``parallel``:
-    the multi-threaded build (``prange`` over row blocks), compiled on first use.
+@njit(cache=True, inline="always")
+def no_inner_row(xr, command, ip, app):
+    """The inner loop of ``command="voltage"``: none (the kernel applies the action itself)."""
 
-    The template's source is compiled per plant under its own name and file position, so
-    numba's on-disk cache (``cache=True``) keeps one entry per plant across processes.
+
+def compiled_step(plant, family: str, parallel: bool = False, inner: str | None = None):
+    """The compiled fused step of ``plant`` (a ``Plant``) and signal ``family``; ``parallel``:
+    the multi-threaded build (``prange`` over row blocks), compiled on first use; ``inner``:
+    the name of the inner torque loop of ``command="torque"`` (``qtoc_envs.inner.INNER_ROWS``),
+    None for ``command="voltage"``.
+
+    The template's source is compiled per plant (and inner loop) under its own name and file
+    position, so numba's on-disk cache (``cache=True``) keeps one entry per build across processes.
     """
-    key = (plant.name, family, parallel)
+    key = (plant.name, family, parallel, inner)
     if key not in _KERNELS:
         _check_dependency_stamp()
-        name = f"_fused_step_{_plant_key(plant.name)}_{family}" + ("_parallel" if parallel else "")
+        name = (f"_fused_step_{_plant_key(plant.name)}_{family}" + ("" if inner is None else f"_{inner}")
+                + ("_parallel" if parallel else ""))
         src = "\n" * (_TEMPLATE_LINE - 1) + _TEMPLATE.replace("def _fused_step(", f"def {name}(", 1)
-        scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=SIGNAL_ROWS[family])
+        if inner is None:
+            inner_row = no_inner_row
+        else:
+            from .inner import INNER_ROWS
+            inner_row = INNER_ROWS[inner]
+        scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=SIGNAL_ROWS[family],
+                     _INNER_ROW=inner_row)
         exec(compile(src, __file__, "exec"), scope)
         _KERNELS[key] = njit(cache=True, parallel=parallel)(scope[name])
     return _KERNELS[key]
@@ -429,7 +482,8 @@ class StepKernel:
     def __init__(self, core) -> None:
         task = core.task
         self.core = core
-        self.kernel = compiled_step(core.plant, task.family)
+        self.inner = core.inner_name
+        self.kernel = compiled_step(core.plant, task.family, inner=self.inner)
         self._parallel_kernel = None
         names = signal_names(task.family, core.plant.n_state)
         slot = {nm: j for j, nm in enumerate(names)}
@@ -442,7 +496,8 @@ class StepKernel:
         self.m = 1 if task.is_abstract else 2
         self.duty0 = U0 + self.m
         self.applied0 = self.duty0 + (0 if task.is_abstract else 3)
-        self.width = self.applied0 + (1 if core.actuation == "finite" else core.action_dim)
+        self.n_applied = 1 if core.actuation == "finite" else core.input_dim
+        self.width = self.applied0 + self.n_applied
         src = []
         for o in core.obs_spec:
             if o.source.startswith("ref:"):
@@ -462,6 +517,8 @@ class StepKernel:
                                              "theta_encoder")]
         self.noisy = core.observation == "measured" and core.current_noise > 0
         head.append(1 if self.noisy else 0)
+        head += [core.decision_interval, 1 if core.episode_end == "target" else 0, core.dwell_samples,
+                 0 if self.inner is None else 1, self.n_applied]
         assert len(head) == _IHEAD
         self.ci = np.array(head + src + lim_sig + soft_sig + [slot[c.signal] for c in ctrl], dtype=np.int64)
         fhead = [core.h, core.v_dc, core.u_max, core.friction, core.limit_penalty,
@@ -475,7 +532,7 @@ class StepKernel:
         """(action (N, a), noise (N, 2), obs (N, k) float32, out (N, width)) buffers for N rows."""
         w = self._work.get(n)
         if w is None:
-            a_dim = 1 if self.core.actuation == "finite" else self.core.action_dim
+            a_dim = self.core.action_dim
             w = (np.zeros((n, a_dim)), np.zeros((n, 2)), np.zeros((n, len(self.core.obs_spec)), np.float32),
                  np.zeros((n, self.width)))
             self._work[n] = w
@@ -488,8 +545,9 @@ class StepKernel:
         kernel = self.kernel
         if threads > 1:
             if self._parallel_kernel is None:
-                self._parallel_kernel = compiled_step(self.core.plant, self.core.task.family, parallel=True)
+                self._parallel_kernel = compiled_step(self.core.plant, self.core.task.family, parallel=True,
+                                                      inner=self.inner)
             kernel = self._parallel_kernel
         return kernel(batch.x, batch.ref, batch.load, batch.step_time, batch.step_to, batch.band,
-                      batch.t, batch.steps, batch.pending, a, noise, self.core.kernel, self.ci, self.cf,
-                      obs, out, threads)
+                      batch.t, batch.steps, batch.pending, batch.dwell, a, noise, self.core.kernel,
+                      self.core.inner_params, self.ci, self.cf, obs, out, threads)

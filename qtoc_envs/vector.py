@@ -237,6 +237,12 @@ class DriveVectorEnv(VectorEnv):
         infos["tripped"] = tripped
         infos["numerical_blowup"] = out[:, kernels.BLOWUP] > 0
         keys += ["tripped", "numerical_blowup"]
+        if core.decision_interval > 1:
+            infos["samples"] = out[:, kernels.SAMPLES].astype(np.int64)
+            keys.append("samples")
+        if core.episode_end == "target":
+            infos["target_reached"] = out[:, kernels.REACHED] > 0
+            keys.append("target_reached")
         mask = stepped.copy()
         for key in keys:
             infos["_" + key] = mask

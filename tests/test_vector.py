@@ -143,17 +143,21 @@ def test_kernel_matches_numpy_reference(env_id):
                 a = ar.integers(0, core.n_actions, size=(n, 1)).astype(float)
             else:
                 a = ar.uniform(-1.0, 1.0, size=(n, core.action_dim))
-            o1, o2 = core.step(fast, a, g1), core.step_numpy(ref, a, g2)
-            assert o1.keys() == o2.keys()
-            for key in o1:
-                if o2[key] is None:
-                    assert o1[key] is None, key
-                    continue
-                v1 = np.asarray(o1[key], dtype=float)
-                v2 = np.asarray(o2[key], dtype=float).reshape(v1.shape)
-                assert np.allclose(v1, v2, rtol=1e-12, atol=1e-9 if key == "obs" else 1e-12), (cfg, key)
-            for field in ("x", "t", "steps", "pending"):
-                assert np.allclose(getattr(fast, field), getattr(ref, field), rtol=1e-12, atol=1e-12), field
+            assert_same_step(core.step(fast, a, g1), core.step_numpy(ref, a, g2), fast, ref, cfg)
+
+
+def assert_same_step(o1: dict, o2: dict, fast, ref, cfg) -> None:
+    """The compiled step's outputs ``o1`` and batch ``fast`` equal the NumPy reference's."""
+    assert o1.keys() == o2.keys()
+    for key in o1:
+        if o2[key] is None:
+            assert o1[key] is None, key
+            continue
+        v1 = np.asarray(o1[key], dtype=float)
+        v2 = np.asarray(o2[key], dtype=float).reshape(v1.shape)
+        assert np.allclose(v1, v2, rtol=1e-12, atol=1e-9 if key == "obs" else 1e-12), (cfg, key)
+    for field in ("x", "t", "steps", "pending", "dwell"):
+        assert np.allclose(getattr(fast, field), getattr(ref, field), rtol=1e-12, atol=1e-12), field
 
 
 def test_kernel_signals_match_signals_module():
