@@ -3,6 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 # torch==2.13.0 is the CPU wheel on this machine's disk; an unpinned torch pulls a multi-GB CUDA build.
+# It is installed first, so the extras (rl-zoo3, sb3-contrib need torch>=2.3) keep it.
 TORCH ?= torch==2.13.0
 
 .PHONY: demo test install bench throughput clean
@@ -11,7 +12,7 @@ $(BIN)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip >/dev/null
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[rl,plot,dev]"
+	$(BIN)/pip install -q -e ".[rl,zoo,plot,dev]"
 	touch $@
 
 install: $(BIN)/.installed

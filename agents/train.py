@@ -1,16 +1,35 @@
-"""Train a stable-baselines3 agent on a qtoc environment.
+"""Train a stable-baselines3 / sb3-contrib agent on a qtoc environment.
 
-    python -m agents.train qtoc/PMSMTorque-v0 --algo ppo --timesteps 200000 --out runs/ppo_torque
+    python -m agents.train ENV_ID --algo ALGO [--env-kwargs k=v ...] [--seed S ...]
+        [--timesteps N] [--n-envs N] [--threads T] [--out DIR] [--hp k=v ...] [--conf FILE]
+        [--eval-freq N] [--eval-cases N] [--checkpoint-freq N] [--no-progress] [--[no-]tensorboard]
 
-The hyperparameters come from ``agents/hyperparams/<algo>.json`` (overridable with
-``--hp key=value``). Discrete algorithms (DQN) need ``actuation="finite"``; SAC/TD3 need
-``"continuous"``. The saved model (``<out>/model.zip``) can be benchmarked with
-``python -m benchmarks.run --policy <algo>:<out>/model.zip``.
+The configuration is the env's entry in ``agents/hyperparams/<algo>.yml`` (rl-zoo3's format,
+``agents.config``; ``--conf`` another file), updated by ``--hp`` (hyperparameters),
+``--env-kwargs`` (merged into the entry's ``env_kwargs``), ``--timesteps`` and ``--n-envs``.
+The env is the native vector env through the SB3 adapter (``qtoc_envs.sb3``) under
+``VecMonitor`` and, where the entry says ``normalize``, ``VecNormalize``. ``--threads`` sets
+``torch.set_num_threads`` (default 1). Algorithms: ``agents.algos.ALGOS``.
+
+The run folder (``--out``, default ``runs/<Env>/<algo>/seed<S>``; with several seeds
+``<out>/seed<S>`` each) is the layout ``agents.run_folder`` documents: ``model.zip``,
+``best_model.zip`` and ``evaluations.csv`` from the validation callback
+(``agents.evaluation``; t_target and ratio as the benchmark defines them), ``vecnormalize.pkl``,
+``checkpoints/``, ``tb/`` (TensorBoard, with the ``tb`` extra) and ``config.json`` (env kwargs,
+hyperparameters, versions, git commit, CPU and wall seconds). Benchmark it with
+``python -m benchmarks.run --suite thesis --env ENV --policy <run folder>`` or
+``python -m agents.evaluate <run folder>``.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -18,92 +37,175 @@ import gymnasium as gym
 
 import qtoc_envs  # noqa: F401  (registers the ids)
 
-ALGOS = ("ppo", "a2c", "dqn", "sac", "td3")
-HP_DIR = Path(__file__).with_name("hyperparams")
+from .algos import ALGOS, check_action_space, get_algo
+from .config import parse_overrides, read_entry, training_config
+from .envs import check_env_kwargs, resolve_env_id
+from .run_folder import Run
+
+PACKAGES = ("qtoc", "stable_baselines3", "sb3_contrib", "torch", "gymnasium", "numpy", "numba", "rl_zoo3")
 
 
-def algo_class(name: str):
-    """The SB3 class for ``name`` (one of :data:`ALGOS`)."""
-    import stable_baselines3 as sb3
-
-    if name not in ALGOS:
-        raise ValueError(f"algo: expected one of {ALGOS}, got {name!r}")
-    return getattr(sb3, name.upper())
-
-
-def hyperparameters(algo: str, overrides: list[str] | None = None) -> dict[str, Any]:
-    """Defaults from ``hyperparams/<algo>.json`` with ``key=value`` overrides (JSON values)."""
-    path = HP_DIR / f"{algo}.json"
-    hp = json.loads(path.read_text()) if path.exists() else {}
-    for item in overrides or []:
-        if "=" not in item:
-            raise ValueError(f"--hp: expected key=value, got {item!r}")
-        key, value = item.split("=", 1)
+def versions() -> dict[str, str | None]:
+    """Installed versions of the packages a run depends on (None: not installed)."""
+    out: dict[str, str | None] = {"python": platform.python_version()}
+    for name in PACKAGES:
         try:
-            hp[key] = json.loads(value)
-        except json.JSONDecodeError:
-            hp[key] = value
-    return hp
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
 
 
-def default_actuation(algo: str) -> str:
-    return "finite" if algo == "dqn" else "continuous"
-
-
-def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict):
-    """An SB3 VecEnv: the native batched env through ``qtoc_envs.sb3`` when available."""
+def git_commit() -> str | None:
+    """The repository's HEAD commit (``+dirty`` with uncommitted tracked changes), or None
+    outside a git checkout."""
+    root = Path(__file__).resolve().parent.parent
     try:
-        from qtoc_envs.sb3 import SB3VecEnv
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
+def _cpu_seconds() -> float:
+    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+
+
+def _tensorboard(requested: bool | None) -> bool:
+    try:
+        import tensorboard  # noqa: F401
     except ImportError:
-        from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+        if requested:
+            raise ImportError("--tensorboard needs the tensorboard package: pip install -e '.[tb]'") from None
+        if requested is None:
+            print("note: TensorBoard logging is off (pip install -e '.[tb]' to log to <out>/tb)", file=sys.stderr)
+        return False
+    return requested is not False
 
-        return sb3_make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
-    return SB3VecEnv(gym.make_vec(env_id, num_envs=n_envs, **env_kwargs), seed=seed)
+
+def _positive(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    return value
 
 
-def train(env_id: str, algo: str = "ppo", timesteps: int = 100_000, n_envs: int = 8, seed: int = 0,
-          out: str | Path = "runs/model", env_kwargs: dict | None = None,
-          hp: dict | None = None) -> Path:
-    """Train and save; returns the path of the saved ``model.zip``."""
-    env_kwargs = dict(env_kwargs or {})
-    env_kwargs.setdefault("actuation", default_actuation(algo))
-    cls = algo_class(algo)
-    if algo in ("dqn",) and env_kwargs["actuation"] != "finite":
-        raise ValueError("actuation: DQN needs 'finite'")
-    if algo in ("sac", "td3") and env_kwargs["actuation"] != "continuous":
-        raise ValueError(f"actuation: {algo.upper()} needs 'continuous'")
-    venv = make_vec_env(env_id, 1 if algo in ("dqn", "sac", "td3") else n_envs, seed, env_kwargs)
-    model = cls("MlpPolicy", venv, seed=seed, verbose=0, **(hp or {}))
-    model.learn(total_timesteps=int(timesteps))
-    out = Path(out)
+def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | None = None,
+          n_envs: int | None = None, env_kwargs: dict[str, Any] | None = None,
+          hp: dict[str, Any] | None = None, out: str | Path | None = None, threads: int = 1,
+          conf: str | Path | None = None, eval_freq: int | None = None, eval_cases: int = 3,
+          checkpoint_freq: int | None = None, progress_bar: bool = True, tensorboard: bool | None = None,
+          verbose: int = 0) -> Path:
+    """Train one seed; returns the run folder.
+
+    ``eval_freq`` (timesteps, default a tenth of the run; 0: no evaluation),
+    ``checkpoint_freq`` (timesteps, default a fifth; 0: none), ``tensorboard`` (None: on when
+    the package is installed, with a note when it is not).
+
+    Raises:
+        ValueError: unknown algorithm, env or env kwarg, an algorithm that cannot take the env's
+            action space, a bad hyperparameter entry.
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CheckpointCallback
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from qtoc_envs.sb3 import make_sb3_vec_env
+
+    from .evaluation import BenchmarkEvalCallback, validation_cases
+    from benchmarks.episode import case_bound
+
+    spec = get_algo(algo)
+    env_id = resolve_env_id(env_id)
+    entry, key = read_entry(spec.name, env_id, conf)
+    entry.update(hp or {})
+    entry["env_kwargs"] = check_env_kwargs({**(entry.get("env_kwargs") or {}), **(env_kwargs or {})})
+    if timesteps is not None:
+        entry["n_timesteps"] = _positive("timesteps", timesteps)
+    if n_envs is not None:
+        entry["n_envs"] = _positive("n_envs", n_envs)
+    _positive("threads", threads)
+    probe = gym.make(env_id, **entry["env_kwargs"])
+    action_space = probe.action_space
+    actuation = probe.unwrapped.core.actuation
+    probe.close()
+    check_action_space(spec, action_space, f"{env_id} with env kwargs {entry['env_kwargs']}")
+    tc = training_config(entry, action_space.shape[0] if isinstance(action_space, gym.spaces.Box) else None)
+    out = Path(out) if out is not None else Path("runs") / env_id.split("/")[1].split("-")[0] / spec.name / f"seed{seed}"
     out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model")
-    (out / "config.json").write_text(json.dumps({"env_id": env_id, "algo": algo, "env_kwargs": env_kwargs,
-                                                 "timesteps": timesteps, "seed": seed, "hp": hp or {}},
-                                                indent=2))
-    return out / "model.zip"
+    if key == "default":
+        print(f"note: {spec.name}.yml has no entry for {env_id}; using its 'default' entry", file=sys.stderr)
+
+    torch.set_num_threads(threads)
+    cpu0, wall0 = _cpu_seconds(), time.perf_counter()
+    venv = VecMonitor(make_sb3_vec_env(env_id, n_envs=tc.n_envs, **tc.env_kwargs))
+    if tc.normalize is not None:
+        venv = VecNormalize(venv, **tc.normalize)
+    tb = _tensorboard(tensorboard)
+    model = spec.cls()(tc.policy, venv, seed=seed, verbose=verbose, device="cpu",
+                       tensorboard_log=str(out / "tb") if tb else None, **tc.model_kwargs)
+    callbacks = []
+    ckpt = tc.n_timesteps // 5 if checkpoint_freq is None else checkpoint_freq
+    if ckpt > 0:
+        callbacks.append(CheckpointCallback(max(ckpt // tc.n_envs, 1), str(out / "checkpoints"), name_prefix="model",
+                                            save_vecnormalize=tc.normalize is not None))
+    every = max(tc.n_timesteps // 10, 1) if eval_freq is None else eval_freq
+    if every > 0:
+        val = validation_cases(env_id, actuation, eval_cases)
+        bounds = [case_bound(c, "all") for c in val]
+        template = Run(out, "agents", out / "best_model.zip", None, None, env_id, tc.env_kwargs, spec.name)
+        callbacks.append(BenchmarkEvalCallback(template, val, bounds, every, out, verbose=1))
+    model.learn(total_timesteps=tc.n_timesteps, callback=callbacks, progress_bar=progress_bar)
+    model.save(out / "model.zip")
+    if tc.normalize is not None:
+        venv.save(str(out / "vecnormalize.pkl"))
+    venv.close()
+    config = {"env_id": env_id, "env_kwargs": tc.env_kwargs, "algo": spec.name, "hyperparams": tc.raw,
+              "seed": seed, "n_envs": tc.n_envs, "timesteps": tc.n_timesteps,
+              "normalize": tc.normalize if tc.normalize is not None else False, "versions": versions(),
+              "git_commit": git_commit(), "cpu_seconds": round(_cpu_seconds() - cpu0, 2),
+              "wall_seconds": round(time.perf_counter() - wall0, 2)}
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=repr) + "\n")
+    return out
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("env_id")
-    ap.add_argument("--algo", default="ppo", choices=ALGOS)
-    ap.add_argument("--timesteps", type=int, default=100_000)
-    ap.add_argument("--n-envs", type=int, default=8)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--actuation", choices=("finite", "continuous"))
-    ap.add_argument("--reward", choices=("tracking", "time"), default="tracking")
-    ap.add_argument("--out", default=None)
-    ap.add_argument("--hp", nargs="*", default=[], help="hyperparameter overrides key=value")
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
+    ap.add_argument("env_id", help="qtoc env id (qtoc/PMSMTorque-v0, PMSMTorque-v0 or PMSMTorque)")
+    ap.add_argument("--algo", default="ppo", help=f"one of {sorted(ALGOS)} (default ppo)")
+    ap.add_argument("--env-kwargs", nargs="*", default=[], metavar="K=V", help="env keyword arguments (YAML values)")
+    ap.add_argument("--hp", nargs="*", default=[], metavar="K=V", help="hyperparameter overrides (YAML values)")
+    ap.add_argument("--seed", type=int, nargs="+", default=[0])
+    ap.add_argument("--timesteps", type=int, default=None, help="default: the entry's n_timesteps")
+    ap.add_argument("--n-envs", type=int, default=None, help="default: the entry's n_envs")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    ap.add_argument("--out", default=None, help="run folder (default runs/<Env>/<algo>/seed<S>)")
+    ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
+    ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
+    ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
+    ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None)
+    ap.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: episode statistics)")
     args = ap.parse_args(argv)
-    env_kwargs = {"reward": args.reward}
-    if args.actuation:
-        env_kwargs["actuation"] = args.actuation
-    out = args.out or f"runs/{args.algo}_{args.env_id.split('/')[-1]}"
-    path = train(args.env_id, args.algo, args.timesteps, args.n_envs, args.seed, out, env_kwargs,
-                 hyperparameters(args.algo, args.hp))
-    print(f"saved {path}")
+    try:
+        env_kwargs, hp = parse_overrides(args.env_kwargs), parse_overrides(args.hp)
+        for s in args.seed:
+            out = args.out if args.out is None or len(args.seed) == 1 else Path(args.out) / f"seed{s}"
+            path = train(args.env_id, args.algo, seed=s, timesteps=args.timesteps, n_envs=args.n_envs,
+                         env_kwargs=env_kwargs, hp=hp, out=out, threads=args.threads, conf=args.conf,
+                         eval_freq=args.eval_freq, eval_cases=args.eval_cases, checkpoint_freq=args.checkpoint_freq,
+                         progress_bar=not args.no_progress, tensorboard=args.tensorboard, verbose=args.verbose)
+            cfg = json.loads((path / "config.json").read_text())
+            print(f"saved {path} ({cfg['cpu_seconds'] / 60:.2f} CPU-min, {cfg['wall_seconds'] / 60:.2f} min wall)")
+    except (ValueError, TypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

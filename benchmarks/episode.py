@@ -31,8 +31,9 @@ UNITS = {"T_e": "N m", "omega": "rad/s", "theta": "rad", "psi": "Wb", "T_s": "N 
          "x2": "", "x3": ""}
 
 
-def make_env(case: Case, observation: str = "full"):
-    return gym.make(case.env_id, actuation=case.actuation, observation=observation)
+def make_env(case: Case, observation: str = "full", **kwargs):
+    """The case's env; ``kwargs``: interface kwargs a policy needs (``policies.env_kwargs``)."""
+    return gym.make(case.env_id, actuation=case.actuation, observation=observation, **kwargs)
 
 
 def load_step(env) -> tuple[float, float] | None:
@@ -127,7 +128,7 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
            "case": case.name, "seed": case.seed, "policy": spec, "duration": case.duration}
     wall = time.perf_counter()
     try:
-        env = make_env(case, observation)
+        env = make_env(case, observation, **policies.env_kwargs(spec))
         policy = policies.build(spec, env)
         if policy is None:
             row["status"] = "n/a"
@@ -142,6 +143,17 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
     row["wall_s"] = time.perf_counter() - wall
     row["finished_at"] = time.time()
     return row
+
+
+def run_policy(case: Case, policy, observation: str = "full", env_kwargs: dict | None = None) -> dict:
+    """The metrics of one episode of ``policy`` (an object with ``predict``) on ``case``: the
+    row :func:`run_case` records, without the trace (``env_kwargs``: interface kwargs of the
+    case's env, e.g. a learned agent's ``command``)."""
+    env = make_env(case, observation, **(env_kwargs or {}))
+    try:
+        return _episode(env, case, policy, "policy", None)
+    finally:
+        env.close()
 
 
 def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:

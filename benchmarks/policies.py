@@ -5,9 +5,16 @@
 * ``module:attr``: any importable object with ``predict(obs, deterministic=True) ->
   (action, state)`` (used as is, ``reset()`` called before each case if it has one), or a
   factory (class or function) called with the env that returns such an object.
-* ``path/to/model.zip`` or ``algo:path`` (algo one of ppo, a2c, dqn, sac, td3): a saved
-  stable-baselines3 model. Without ``algo:`` the loaders are tried in that order. A model
-  runs only on envs whose observation and action spaces match its own.
+* a run folder (``agents.train``'s layout or rl-zoo3's, ``agents.run_folder``), or a ``.zip``
+  inside one: the model with its frozen normalisation statistics and env kwargs. It runs on
+  the cases of its env id and actuation (n/a on the others); the case's env is built with the
+  run's interface kwargs (``command``; ``decision_interval`` K is applied by holding each
+  action for K samples), and a run whose observation mode, plant kwargs or spaces do not fit
+  the case is refused with a ValueError naming the mismatch.
+* ``path/to/model.zip`` or ``algo:path`` (algo one of ppo, a2c, dqn, sac, td3) outside a run
+  folder: a bare stable-baselines3 model, on raw observations. Without ``algo:`` the loaders
+  are tried in that order. A model runs only on envs whose observation and action spaces
+  match its own.
 """
 from __future__ import annotations
 
@@ -21,12 +28,17 @@ import baselines
 
 SB3_ALGOS = ("ppo", "a2c", "dqn", "sac", "td3")
 _SB3_CACHE: dict[str, Any] = {}
+_RUN_CACHE: dict[str, Any] = {}
 
 
 def kind(spec: str) -> str:
-    """``"registry"``, ``"module"`` or ``"sb3"``."""
+    """``"registry"``, ``"module"``, ``"run"`` or ``"sb3"``."""
     if not isinstance(spec, str) or not spec:
         raise ValueError(f"--policy: expected a name, module:attr or a model path, got {spec!r}")
+    from agents.run_folder import is_run_folder
+
+    if is_run_folder(spec):
+        return "run"
     head, _, tail = spec.partition(":")
     if spec.endswith(".zip") or (tail and head.lower() in SB3_ALGOS) or os.path.isfile(spec):
         return "sb3"
@@ -70,6 +82,35 @@ def _sb3_model(spec: str):
     raise ValueError(f"--policy {spec!r}: no SB3 loader could read it ({'; '.join(errors)})")
 
 
+def _run(spec: str):
+    """The run loaded from ``spec`` (cached while its folder's files are unchanged)."""
+    from agents.run_folder import load_run
+
+    folder = spec if os.path.isdir(spec) else os.path.dirname(spec)
+    stamp = tuple(sorted((e.name, e.stat().st_mtime_ns) for e in os.scandir(folder) if e.is_file()))
+    key = (spec, stamp)
+    if key not in _RUN_CACHE:
+        _RUN_CACHE[key] = load_run(spec)
+    return _RUN_CACHE[key]
+
+
+def env_kwargs(spec: str) -> dict[str, Any]:
+    """Extra env kwargs the case's env needs for ``spec`` (a run's interface kwargs; else none)."""
+    if kind(spec) != "run":
+        return {}
+    from agents.run_folder import case_env_kwargs
+
+    return case_env_kwargs(_run(spec))
+
+
+def run_fits(spec: str, env_id: str, actuation: str) -> bool:
+    """Whether a run spec was trained on ``env_id`` with ``actuation`` (other specs: True)."""
+    if kind(spec) != "run":
+        return True
+    r = _run(spec)
+    return r.env_id == env_id and r.env_kwargs.get("actuation", "finite") == actuation
+
+
 def spaces_match(model, env) -> bool:
     """The model's observation and action spaces equal the env's (shape, type, size)."""
     mo, eo = model.observation_space, env.observation_space
@@ -83,9 +124,22 @@ def spaces_match(model, env) -> bool:
 
 def applicable(spec: str, env) -> bool:
     """Whether the spec should run on ``env`` (registry names: ``baselines.available``)."""
-    if kind(spec) == "registry":
+    k = kind(spec)
+    if k == "registry":
         return spec in baselines.available(env)
+    if k == "run":
+        u = env.unwrapped
+        return run_fits(spec, u.task.id, u.core.actuation)
     return True
+
+
+def run_misfit(spec: str, case_keys: list[tuple[str, str]]) -> str | None:
+    """For a run spec that fits none of the (env id, actuation) pairs: the message naming why."""
+    if kind(spec) != "run" or any(run_fits(spec, e, a) for e, a in case_keys):
+        return None
+    r = _run(spec)
+    return (f"--policy {spec!r}: the model was trained on {r.env_id} with actuation="
+            f"{r.env_kwargs.get('actuation', 'finite')!r}; the selected cases are {sorted(set(case_keys))}")
 
 
 def build(spec: str, env):
@@ -100,6 +154,17 @@ def build(spec: str, env):
         if spec not in baselines.available(env):
             return None
         return baselines.make(spec, env)
+    if k == "run":
+        from agents.run_folder import RunPolicy, mismatches, space_mismatches
+
+        run = _run(spec)
+        u = env.unwrapped
+        if not run_fits(spec, u.task.id, u.core.actuation):
+            return None
+        wrong = mismatches(run, u.task.id, u.core.actuation, u.core.observation) + space_mismatches(run, u)
+        if wrong:
+            raise ValueError(f"--policy {spec!r} does not fit this case: {'; '.join(wrong)}")
+        return RunPolicy(run)
     if k == "sb3":
         model = _sb3_model(spec)
         return model if spaces_match(model, env.unwrapped) else None

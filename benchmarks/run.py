@@ -168,6 +168,10 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
         for spec in _policy_specs(case, policy_specs, fitting):
             if not store.finished(f"{case.key}|{spec}", bands):
                 tasks.append(("row", case, spec, observation, trace_dir))
+    for s in policy_specs or ():
+        msg = policies.run_misfit(s, [(c.env_id, c.actuation) for c in todo_cases])
+        if msg:
+            raise ValueError(msg)
     unknown = [s for s in policy_specs or () if policies.kind(s) == "registry" and s not in fitting]
     if unknown:
         raise ValueError(f"--policy: {unknown} fit none of the selected envs/actuations; registered names that "

@@ -1,34 +1,199 @@
-"""agents.train: an SB3 agent trains for a few hundred steps, saves, reloads and acts."""
+"""agents: training toolchain, run folders (both layouts), benchmark loading, bad input.
+
+Each run trains for a few thousand steps at most: these check the plumbing (save, load, frozen
+normalisation, evaluation with the benchmark's metrics), not learning; the trained agents and
+their figures are in the README.
+"""
 from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
+pytest.importorskip("sb3_contrib")
 
-from agents.train import hyperparameters, train  # noqa: E402
+from agents.algos import ALGOS, get_algo  # noqa: E402
+from agents.config import parse_overrides, read_entry, training_config  # noqa: E402
+from agents.evaluate import evaluate, main as evaluate_main  # noqa: E402
+from agents.run_folder import CONFIG_KEYS, EVALUATION_COLUMNS, RunPolicy, load_run  # noqa: E402
+from agents.train import main as train_main, train  # noqa: E402
+from benchmarks.episode import run_case  # noqa: E402
+from benchmarks.scenarios import cases  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+TORQUE = "qtoc/PMSMTorque-v0"
+SMALL_NET = {"policy_kwargs": "dict(net_arch=[16])"}
+# per algorithm: env kwargs and hyperparameters for a run of a few thousand steps
+SMOKE = {
+    "ppo": ({"actuation": "continuous"}, {"n_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1}),
+    "a2c": ({"actuation": "finite"}, {"n_envs": 4, "n_steps": 8}),
+    "sac": ({"actuation": "continuous"}, {"learning_starts": 200, "batch_size": 32, "train_freq": 8}),
+    "td3": ({"actuation": "continuous"}, {"learning_starts": 200, "batch_size": 32, "train_freq": 8}),
+    "dqn": ({"actuation": "finite"}, {"learning_starts": 200, "batch_size": 32, "train_freq": 8}),
+    "tqc": ({"actuation": "continuous"}, {"learning_starts": 200, "batch_size": 32, "train_freq": 8}),
+    "ppo_lstm": ({"actuation": "continuous"}, {"n_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 1,
+                                               "policy_kwargs": "dict(net_arch=[16], lstm_hidden_size=16)"}),
+}
 
 
-def test_train_ppo_saves_a_model_that_acts(tmp_path):
-    from stable_baselines3 import PPO
-
-    path = train("qtoc/PMSMTorque-v0", "ppo", timesteps=256, n_envs=2, out=tmp_path,
-                 hp={"n_steps": 64, "batch_size": 64})
-    model = PPO.load(path)
-    env = gym.make("qtoc/PMSMTorque-v0", actuation="continuous")
-    obs, _ = env.reset(seed=1)
-    action, _ = model.predict(obs, deterministic=True)
-    assert env.action_space.contains(np.asarray(action, dtype=np.float32).clip(-1, 1))
+def _train(tmp_path: Path, algo: str, timesteps: int = 1024, **kw) -> Path:
+    env_kwargs, hp = SMOKE[algo]
+    hp = {**SMALL_NET, **hp}
+    return train(TORQUE, algo, timesteps=timesteps, env_kwargs=env_kwargs, hp=hp, out=tmp_path / algo,
+                 eval_freq=timesteps, eval_cases=1, checkpoint_freq=timesteps, progress_bar=False,
+                 tensorboard=False, **kw)
 
 
-def test_hyperparameter_overrides_parse_json():
-    hp = hyperparameters("ppo", ["n_steps=32", "gamma=0.9"])
-    assert hp["n_steps"] == 32 and hp["gamma"] == 0.9
+@pytest.mark.parametrize("algo", sorted(SMOKE))
+def test_smoke_train_save_load_evaluate(tmp_path, algo):
+    out = _train(tmp_path, algo)
+    cfg = json.loads((out / "config.json").read_text())
+    assert tuple(cfg) == CONFIG_KEYS
+    assert cfg["env_id"] == TORQUE and cfg["algo"] == algo and cfg["timesteps"] == 1024
+    assert cfg["env_kwargs"] == SMOKE[algo][0]
+    assert cfg["cpu_seconds"] > 0 and cfg["wall_seconds"] > 0 and cfg["versions"]["stable_baselines3"]
+    assert (out / "model.zip").is_file() and (out / "best_model.zip").is_file()
+    assert list((out / "checkpoints").glob("model_*_steps.zip"))
+    with open(out / "evaluations.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == EVALUATION_COLUMNS and rows[-1]["timesteps"] == "1024"
+    run = load_run(out, "final")
+    assert run.algo == algo and run.env_id == TORQUE and run.model_path.name == "model.zip"
+    assert isinstance(run.model, get_algo(algo).cls())
+    env = gym.make(TORQUE, **SMOKE[algo][0])
+    policy = RunPolicy(run)
+    obs, _ = env.reset(seed=3)
+    for _ in range(5):
+        action, _ = policy.predict(obs)
+        assert env.action_space.contains(np.asarray(action).astype(env.action_space.dtype).reshape(env.action_space.shape))
+        obs, *_ = env.step(action)
+    rows = evaluate(run)
+    assert [r["case"] for r in rows] == [c.name for c in cases("thesis", [TORQUE], [SMOKE[algo][0]["actuation"]])]
+    r = rows[0]
+    assert r["t_min_band"] > 0 and isinstance(r["settled"], bool)
+    assert math.isnan(r["ratio"]) != r["settled"]          # a ratio exactly when it settles
+
+
+def test_vecnormalize_round_trip_through_the_benchmark(tmp_path):
+    from benchmarks.episode import run_policy
+
+    env_kwargs, hp = SMOKE["ppo"]
+    out = train(TORQUE, "ppo", timesteps=2048, env_kwargs=env_kwargs, hp={**SMALL_NET, **hp}, out=tmp_path / "n",
+                eval_freq=0, checkpoint_freq=0, progress_bar=False, tensorboard=False)
+    assert json.loads((out / "config.json").read_text())["normalize"]["norm_obs"] is True  # ppo.yml's entry
+    run = load_run(out)
+    vn = run.vecnormalize
+    assert vn is not None and not vn.training and not vn.norm_reward
+    assert np.all(vn.obs_rms.var > 0) and not np.allclose(vn.obs_rms.mean, 0.0)
+    case = cases("thesis", [TORQUE], ["continuous"])[0]
+    row = run_case(case, str(out))
+    assert row["status"] == "ok", row.get("error")
+
+    class Hand:
+        """The model on the saved statistics, driven by hand."""
+
+        def predict(self, o, deterministic=True):
+            return run.model.predict(vn.normalize_obs(o), deterministic=True)[0], None
+
+    hand = run_policy(case, Hand())       # the benchmark's row is this episode (the copper energy
+    assert hand["steps"] == row["steps"] and hand["copper_j"] == row["copper_j"]   # sums the trajectory)
+    raw = run_policy(case, run.model)     # the same model on raw observations acts otherwise
+    assert raw["copper_j"] != row["copper_j"]
+    # a normalised run without its statistics is refused, not run on raw observations
+    (out / "vecnormalize.pkl").unlink()
+    with pytest.raises(ValueError, match="vecnormalize.pkl"):
+        load_run(out)
+
+
+def test_rl_zoo3_command_runs_the_same_configuration(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--gym-packages", "qtoc_envs", "--env", TORQUE, "--algo", "ppo",
+           "-conf", str(ROOT / "agents/hyperparams/ppo.yml"), "-n", "2048", "--eval-freq", "-1", "-f",
+           str(tmp_path / "logs"), "--seed", "1", "--hyperparams", "n_steps:32", "n_epochs:1"]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600,
+                          env={**__import__("os").environ, "OMP_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    folder = tmp_path / "logs" / "ppo" / "qtoc-PMSMTorque-v0_1"
+    run = load_run(folder)
+    assert run.layout == "rl-zoo3" and run.algo == "ppo" and run.env_id == TORQUE
+    entry, _ = read_entry("ppo", TORQUE)
+    tc = training_config(entry)
+    assert run.env_kwargs == tc.env_kwargs                         # the YAML entry's env kwargs
+    assert run.vecnormalize is not None and not run.vecnormalize.training   # and its normalize
+    assert run.config["hyperparams"]["n_envs"] == tc.n_envs
+    assert run.model.n_steps == 32 and run.model.batch_size == entry["batch_size"]
+    rows = evaluate(run)
+    assert rows[0]["case"] == "step" and rows[0]["t_min_band"] > 0
+    row = run_case(cases("thesis", [TORQUE], ["continuous"])[0], str(folder))
+    assert row["status"] == "ok", row.get("error")
+
+
+def test_yaml_entries_parse_for_every_algorithm():
+    for name, algo in ALGOS.items():
+        entry, key = read_entry(name, "qtoc/NoSuch-v0")
+        assert key == "default"
+        tc = training_config(entry, action_dim=2)
+        space = gym.spaces.Box(-1, 1, (2,)) if tc.env_kwargs["actuation"] == "continuous" else gym.spaces.Discrete(8)
+        assert algo.takes(space), name
+    assert parse_overrides(["gamma=0.9", "net=[1, 2]"]) == {"gamma": 0.9, "net": [1, 2]}
     with pytest.raises(ValueError, match="key=value"):
-        hyperparameters("ppo", ["oops"])
+        parse_overrides(["oops"])
 
 
-def test_dqn_needs_finite_actuation(tmp_path):
-    with pytest.raises(ValueError, match="actuation"):
-        train("qtoc/PMSMTorque-v0", "dqn", timesteps=10, out=tmp_path, env_kwargs={"actuation": "continuous"})
+# ----------------------------------------------------------------------------- bad input
+def test_unknown_algorithm_and_env_are_named_with_the_choices(tmp_path):
+    with pytest.raises(ValueError, match=r"algo: unknown 'nope'.*'ppo'.*'tqc'"):
+        train(TORQUE, "nope", out=tmp_path)
+    with pytest.raises(ValueError, match=r"unknown 'NoSuch'.*PMSMTorque-v0"):
+        train("NoSuch", "ppo", out=tmp_path)
+    assert train_main(["NoSuch", "--algo", "ppo", "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize("algo,actuation,space", [("dqn", "continuous", "Box"), ("sac", "finite", "Discrete"),
+                                                  ("tqc", "finite", "Discrete")])
+def test_an_algorithm_that_cannot_take_the_action_space(tmp_path, algo, actuation, space):
+    with pytest.raises(ValueError, match=rf"algo '{algo}' takes .*{space}.*actuation=.*one of the algos"):
+        train(TORQUE, algo, env_kwargs={"actuation": actuation}, out=tmp_path, timesteps=10)
+
+
+def test_an_env_kwarg_the_env_does_not_take(tmp_path):
+    with pytest.raises(ValueError, match=r"takes no \['no_such'\].*'actuation'"):
+        train(TORQUE, "ppo", env_kwargs={"no_such": 1}, out=tmp_path, timesteps=10)
+
+
+def test_a_model_for_another_env_is_refused(tmp_path, capsys):
+    out = _train(tmp_path, "dqn", timesteps=300)
+    run = load_run(out)
+    with pytest.raises(ValueError, match=r"trained on qtoc/PMSMTorque-v0, the case is qtoc/PMSMSpeed-v0"):
+        evaluate(run, "PMSMSpeed")
+    assert evaluate_main([str(out), "--env", "DoubleIntegrator"]) == 2
+    assert "does not fit qtoc/DoubleIntegrator-v0" in capsys.readouterr().err
+    from benchmarks.run import run_suite
+
+    with pytest.raises(ValueError, match=r"trained on qtoc/PMSMTorque-v0 with actuation='finite'"):
+        run_suite("thesis", envs=["PMSMSpeed"], policy_specs=[str(out)], out=tmp_path / "b", plots=False)
+    # on its own env but the other actuation: not applicable (n/a), not an error
+    row = run_case(cases("thesis", [TORQUE], ["continuous"])[0], str(out))
+    assert row["status"] == "n/a"
+    # another plant than the case's: refused by name
+    cfg = json.loads((out / "config.json").read_text())
+    cfg["env_kwargs"]["v_dc"] = 400.0
+    (out / "config.json").write_text(json.dumps(cfg))
+    row = run_case(cases("thesis", [TORQUE], ["finite"])[0], str(out))
+    assert row["status"] == "error" and "v_dc=400.0 (the case uses 565.0)" in row["error"]
+
+
+def test_a_folder_that_is_no_run(tmp_path):
+    with pytest.raises(ValueError, match="neither an agents.train run folder"):
+        load_run(tmp_path)
+    with pytest.raises(ValueError, match="no run folder or model file"):
+        load_run(tmp_path / "missing")

@@ -1,0 +1,80 @@
+"""Evaluate a trained run on its env's thesis scenarios with the benchmark's metrics.
+
+    python -m agents.evaluate RUN_DIR [--env ID] [--which auto|final|best] [--random N]
+
+``RUN_DIR``: a run folder of ``agents.train`` or rl-zoo3 (``agents.run_folder``), or a model
+``.zip`` inside one; its frozen normalisation statistics and env kwargs are used. ``--env``
+names the env to evaluate on (default: the run's own); a run that does not fit it (another
+env, actuation or observation mode, plant kwargs, spaces) is refused, naming the mismatch.
+Prints t_target, the band-to-band time-optimal bound, ratio, overshoot and limit violations
+per case (``agents.evaluation.evaluate_case``); ``--random N`` adds N of the validation seeds.
+The full benchmark table: ``python -m benchmarks.run --suite thesis --env ENV --policy RUN_DIR``.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import gymnasium as gym
+
+from benchmarks.scenarios import cases
+
+from .envs import resolve_env_id
+from .evaluation import evaluate_case, validation_cases
+from .run_folder import WHICH, Run, case_env_kwargs, load_run, mismatches, space_mismatches
+
+
+def check_fits(run: Run, env_id: str) -> str:
+    """The run's actuation on ``env_id``; a ValueError naming every mismatch if it does not fit."""
+    env_id = resolve_env_id(env_id)
+    actuation = run.env_kwargs.get("actuation", "finite")
+    observation = run.env_kwargs.get("observation", "full")
+    wrong = mismatches(run, env_id, actuation, observation)
+    if not wrong:
+        env = gym.make(env_id, actuation=actuation, observation=observation, **case_env_kwargs(run))
+        wrong = space_mismatches(run, env.unwrapped)
+        env.close()
+    if wrong:
+        raise ValueError(f"run {str(run.path)!r} does not fit {env_id}: {'; '.join(wrong)}")
+    return actuation
+
+
+def evaluate(run: Run, env_id: str | None = None, n_random: int = 0) -> list[dict]:
+    """Rows of :func:`~agents.evaluation.evaluate_case` on the thesis scenarios (+ validation seeds)."""
+    env_id = resolve_env_id(env_id or run.env_id)
+    actuation = check_fits(run, env_id)
+    todo = cases("thesis", [env_id], [actuation])
+    if n_random:
+        todo += validation_cases(env_id, actuation, n_random)
+    return [evaluate_case(run, c) for c in todo]
+
+
+def _fmt(x, scale: float = 1.0, fmt: str = ".4g") -> str:
+    return "never" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x * scale, fmt)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0])
+    ap.add_argument("run", help="run folder (agents.train or rl-zoo3 layout) or a .zip inside one")
+    ap.add_argument("--env", default=None, help="env to evaluate on (default: the run's)")
+    ap.add_argument("--which", choices=WHICH, default="auto", help="model: best (if any) / final")
+    ap.add_argument("--random", type=int, default=0, help="also N validation-seed cases")
+    args = ap.parse_args(argv)
+    try:
+        run = load_run(args.run, args.which)
+        rows = evaluate(run, args.env, args.random)
+    except (ValueError, TypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{run.path} ({run.layout}, {run.algo}, {run.model_path.name}) on {run.env_id} {run.env_kwargs}")
+    print("| case | t_target [ms] | bound: t_min band [ms] | ratio | overshoot [%] | violations | tripped |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['case']} | {_fmt(r['t_target'], 1e3)} | {_fmt(r['t_min_band'], 1e3)} | {_fmt(r['ratio'], 1, '.3f')} "
+              f"| {_fmt(r['overshoot_pct'], 1, '.2f')} | {r['violations']} | {r['tripped'] or '—'} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,125 @@
+"""Benchmark evaluation of learned agents: validation during training, and of a saved run.
+
+Both use the benchmark's own definitions: an episode is ``benchmarks.episode.run_policy`` (the
+recorder and ``benchmarks.metrics.compute`` behind every row of the benchmark), the bound is
+``benchmarks.episode.case_bound`` and the ratio ``benchmarks.bounds.ratio`` of t_target to the
+band-to-band bound, as in the benchmark's tables.
+
+Validation cases are random resets of the training env with fixed seeds (default
+:data:`VALIDATION_SEED` …, away from the benchmark's random suite, seeds 0–49, and from its
+thesis steps), so the best model is not chosen on the cases it is benchmarked on.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from benchmarks.bounds import ratio
+from benchmarks.episode import case_bound, run_policy
+from benchmarks.scenarios import Case, cases
+
+from .run_folder import EVALUATION_COLUMNS, Run, RunPolicy, case_env_kwargs
+
+VALIDATION_SEED = 100_000
+
+
+def validation_cases(env_id: str, actuation: str, n: int, seed: int = VALIDATION_SEED) -> list[Case]:
+    """``n`` random-reset cases of ``env_id`` with seeds ``seed, seed + 1, …``."""
+    return cases("random", [env_id], [actuation], n, seed)
+
+
+def freeze(vecnormalize) -> tuple[Any | None, bytes | None]:
+    """A copy of a VecNormalize's statistics, detached from its env, with training=False and
+    norm_reward=False, and the pickle it came from (what ``VecNormalize.save`` writes);
+    (None, None) without one."""
+    if vecnormalize is None:
+        return None, None
+    blob = pickle.dumps(vecnormalize)   # __getstate__ drops the venv
+    vn = pickle.loads(blob)
+    vn.training = False
+    vn.norm_reward = False
+    return vn, blob
+
+
+def evaluate_case(run: Run, case: Case, bound: dict | None = None) -> dict[str, Any]:
+    """One benchmark episode of ``run`` on ``case``: t_target [s], ratio, settled, overshoot [%],
+    limit violations (samples), tripped; ``bound``: the case's :func:`case_bound` (computed if None)."""
+    b = case_bound(case, "all") if bound is None else bound
+    row = run_policy(case, RunPolicy(run), run.env_kwargs.get("observation", "full"), case_env_kwargs(run))
+    t = row["t_target"]
+    return {"case": case.name, "t_target": t, "t_min_band": b["t_min_band"],
+            "ratio": ratio(t, b["t_min_band"], b.get("t_offset") or 0.0), "settled": bool(row["settled"]),
+            "overshoot_pct": row["overshoot_pct"], "violations": row["violations"], "tripped": row["tripped"]}
+
+
+class BenchmarkEvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps (timesteps), run the validation cases with the current
+    model and its current normalisation statistics (frozen copy); append the rows to
+    ``evaluations.csv`` (:data:`~agents.run_folder.EVALUATION_COLUMNS`), log ``eval/settled``
+    (share), ``eval/ratio_median`` and ``eval/t_target_ms_median`` (of the settled cases), and
+    save ``best_model.zip`` (+ ``best_vecnormalize.pkl``) when the evaluation is the best so far:
+    most cases settled, then the lowest median ratio, then (nothing settled) the highest mean
+    training-episode return."""
+
+    def __init__(self, run_template: Run, val_cases: list[Case], bounds: list[dict], eval_freq: int,
+                 out: Path, verbose: int = 1) -> None:
+        super().__init__(verbose)
+        if eval_freq < 1:
+            raise ValueError(f"eval_freq: expected a positive number of timesteps, got {eval_freq!r}")
+        self.template = run_template
+        self.cases = val_cases
+        self.bounds = bounds
+        self.eval_freq = int(eval_freq)
+        self.out = Path(out)
+        self.csv = self.out / "evaluations.csv"
+        self._next = self.eval_freq
+        self.best: tuple | None = None
+        self._last: int | None = None
+        with open(self.csv, "w", newline="") as f:
+            csv.writer(f).writerow(EVALUATION_COLUMNS)
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.eval_freq
+            self.evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.best is None or self._last != self.num_timesteps:
+            self.evaluate()
+
+    def evaluate(self) -> None:
+        self._last = self.num_timesteps
+        vn, blob = freeze(self.model.get_vec_normalize_env())
+        run = Run(self.out, "agents", self.out / "best_model.zip", self.model, vn, self.template.env_id,
+                  self.template.env_kwargs, self.template.algo)
+        rows = [evaluate_case(run, c, b) for c, b in zip(self.cases, self.bounds)]
+        with open(self.csv, "a", newline="") as f:
+            w = csv.writer(f)
+            for r in rows:
+                w.writerow([self.num_timesteps, r["case"], r["t_target"], r["ratio"], int(r["settled"])])
+        settled = [r for r in rows if r["settled"]]
+        ratios = [r["ratio"] for r in settled if math.isfinite(r["ratio"])]
+        med_ratio = float(np.median(ratios)) if ratios else math.nan
+        med_t = float(np.median([r["t_target"] for r in settled])) * 1e3 if settled else math.nan
+        self.logger.record("eval/settled", len(settled) / len(rows))
+        self.logger.record("eval/ratio_median", med_ratio)
+        self.logger.record("eval/t_target_ms_median", med_t)
+        ep = [e["r"] for e in self.model.ep_info_buffer] if self.model.ep_info_buffer else []
+        ret = float(np.mean(ep)) if ep else -math.inf
+        score = (len(settled), -med_ratio if ratios else -math.inf, ret)
+        new_best = self.best is None or score > self.best
+        if new_best:
+            self.best = score
+            self.model.save(self.out / "best_model.zip")
+            if blob is not None:
+                (self.out / "best_vecnormalize.pkl").write_bytes(blob)
+        if self.verbose:
+            print(f"eval @ {self.num_timesteps}: settled {len(settled)}/{len(rows)}, median ratio {med_ratio:.3f}, "
+                  f"median t_target {med_t:.4g} ms{' (best)' if new_best else ''}", flush=True)

@@ -1,0 +1,7 @@
+# rl-zoo3 format (see ppo.yml).
+default:
+  n_timesteps: 100000
+  policy: MlpPolicy
+  n_envs: 8
+  env_kwargs:
+    actuation: continuous
