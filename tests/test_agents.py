@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -197,3 +196,23 @@ def test_a_folder_that_is_no_run(tmp_path):
         load_run(tmp_path)
     with pytest.raises(ValueError, match="no run folder or model file"):
         load_run(tmp_path / "missing")
+
+
+def test_run_policy_decides_every_decision_interval_samples_and_holds():
+    from agents.run_folder import Run
+
+    class Counting:
+        calls = 0
+
+        def predict(self, obs, deterministic=True):
+            Counting.calls += 1
+            return np.array([float(Counting.calls)]), None
+
+    run = Run(Path("."), "agents", Path("model.zip"), Counting(), None, TORQUE, {"decision_interval": 3}, "ppo")
+    policy = RunPolicy(run)
+    actions = [float(policy.predict(np.zeros(6, np.float32))[0][0]) for _ in range(7)]
+    assert actions == [1, 1, 1, 2, 2, 2, 3]
+    policy.reset()
+    assert float(policy.predict(np.zeros(6, np.float32))[0][0]) == 4     # a new episode decides at once
+    with pytest.raises(ValueError, match="decision_interval"):
+        RunPolicy(Run(Path("."), "agents", Path("m.zip"), Counting(), None, TORQUE, {"decision_interval": 0}, "ppo"))
