@@ -7,8 +7,10 @@ their figures are in the README.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -114,12 +116,15 @@ def test_vecnormalize_round_trip_through_the_benchmark(tmp_path):
 
 
 def test_rl_zoo3_command_runs_the_same_configuration(tmp_path):
-    pytest.importorskip("rl_zoo3")
+    # rl_zoo3 is not imported here: its import patches gymnasium's TimeLimit (rl_zoo3.gym_patches)
+    # for every later test of this process
+    if importlib.util.find_spec("rl_zoo3") is None:
+        pytest.skip("rl-zoo3 is not installed (the zoo extra)")
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--gym-packages", "qtoc_envs", "--env", TORQUE, "--algo", "ppo",
            "-conf", str(ROOT / "agents/hyperparams/ppo.yml"), "-n", "2048", "--eval-freq", "-1", "-f",
            str(tmp_path / "logs"), "--seed", "1", "--hyperparams", "n_steps:32", "n_epochs:1"]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600,
-                          env={**__import__("os").environ, "OMP_NUM_THREADS": "1"})
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert done.returncode == 0, done.stderr[-3000:]
     folder = tmp_path / "logs" / "ppo" / "qtoc-PMSMTorque-v0_1"
     run = load_run(folder)
