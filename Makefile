@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 # It is installed first, so the extras (rl-zoo3, sb3-contrib need torch>=2.3) keep it.
 TORCH ?= torch==2.13.0
 
-.PHONY: demo test install bench throughput clean
+.PHONY: demo test install bench throughput leaderboard clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -24,6 +24,10 @@ test: install
 	$(BIN)/python -m pytest -n 2 tests
 
 bench: demo
+
+# the zoo (agents/zoo/<Env>/<algo>/seed<k>) against the thesis controllers and the bound
+leaderboard: install
+	$(BIN)/python -m benchmarks.leaderboard --out results/leaderboard
 
 throughput: install
 	$(BIN)/python -m benchmarks.throughput

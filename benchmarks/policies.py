@@ -11,6 +11,10 @@
   run's interface kwargs (``command``; ``decision_interval`` K is applied by holding each
   action for K samples), and a run whose observation mode, plant kwargs or spaces do not fit
   the case is refused with a ValueError naming the mismatch.
+* ``export:<run folder or .zip inside one>``: the same run deciding through its exported
+  forward pass (``agents.export``: the MLP and its normalisation in one compiled call, equal
+  to SB3's ``predict`` to 1e-6, at controller speed), saved as ``<model>_export.npz`` beside
+  the model.
 * ``path/to/model.zip`` or ``algo:path`` (algo one of ppo, a2c, dqn, sac, td3) outside a run
   folder: a bare stable-baselines3 model, on raw observations. Without ``algo:`` the loaders
   are tried in that order. A model runs only on envs whose observation and action spaces
@@ -27,6 +31,8 @@ import numpy as np
 import baselines
 
 SB3_ALGOS = ("ppo", "a2c", "dqn", "sac", "td3")
+#: Prefix of a run spec that decides through the exported forward pass (``agents.export``).
+EXPORT_PREFIX = "export:"
 _SB3_CACHE: dict[str, Any] = {}
 _RUN_CACHE: dict[str, Any] = {}
 
@@ -37,6 +43,11 @@ def kind(spec: str) -> str:
         raise ValueError(f"--policy: expected a name, module:attr or a model path, got {spec!r}")
     from agents.run_folder import is_run_folder
 
+    if spec.startswith(EXPORT_PREFIX):
+        if is_run_folder(spec[len(EXPORT_PREFIX):]):
+            return "run"
+        raise ValueError(f"--policy {spec!r}: {EXPORT_PREFIX} expects a run folder (or a .zip inside one), "
+                         f"found none at {spec[len(EXPORT_PREFIX):]!r}")
     if is_run_folder(spec):
         return "run"
     head, _, tail = spec.partition(":")
@@ -83,14 +94,24 @@ def _sb3_model(spec: str):
 
 
 def _run(spec: str):
-    """The run loaded from ``spec`` (cached while its folder's files are unchanged)."""
+    """The run loaded from ``spec`` (cached while its folder's files are unchanged); an
+    ``export:`` spec's run decides through ``agents.export.exported_run``."""
     from agents.run_folder import load_run
 
-    folder = spec if os.path.isdir(spec) else os.path.dirname(spec)
-    stamp = tuple(sorted((e.name, e.stat().st_mtime_ns) for e in os.scandir(folder) if e.is_file()))
+    exported = spec.startswith(EXPORT_PREFIX)
+    path = spec[len(EXPORT_PREFIX):] if exported else spec
+    folder = path if os.path.isdir(path) else os.path.dirname(path)
+    # the export this spec writes beside the model does not count as a change of the run
+    stamp = tuple(sorted((e.name, e.stat().st_mtime_ns) for e in os.scandir(folder)
+                         if not e.name.endswith(("_export.npz", ".npz.tmp")) and e.is_file()))
     key = (spec, stamp)
     if key not in _RUN_CACHE:
-        _RUN_CACHE[key] = load_run(spec)
+        run = load_run(path)
+        if exported:
+            from agents.export import exported_run
+
+            run = exported_run(run)
+        _RUN_CACHE[key] = run
     return _RUN_CACHE[key]
 
 

@@ -3,6 +3,7 @@
     python -m benchmarks.run --suite thesis [--env ID ...] [--policy SPEC ...]
         [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
         [--jobs J] [--max-time SECONDS] [--bounds all|analytic] [--no-plots]
+    python -m benchmarks.run --suite leaderboard [...]   (= python -m benchmarks.leaderboard)
 
 ``--policy`` (default: every reference controller that ``baselines.available(env,
 benchmark=True)`` lists for each env and actuation: the registered policies that control
@@ -252,9 +253,31 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     return store
 
 
+def guarded(call: Callable[[], object], out) -> tuple[int, object]:
+    """A command line's run: (0, what ``call`` returned); (2, None) after a ValueError (printed),
+    (130, None) after Ctrl-C (the finished cases stay in ``out``)."""
+    try:
+        return 0, call()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2, None
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
+              file=sys.stderr)
+        return 130, None
+
+
 def main(argv: list[str] | None = None) -> int:
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--suite")
+    known, rest = pre.parse_known_args(argv)
+    if known.suite == "leaderboard":          # the zoo against the thesis controllers: its own options
+        from .leaderboard import main as leaderboard_main
+
+        return leaderboard_main(rest)
     ap = argparse.ArgumentParser(prog="python -m benchmarks.run", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--suite", choices=SUITES, default="thesis")
+    ap.add_argument("--suite", choices=SUITES + ("leaderboard",), default="thesis",
+                    help="thesis, random, or leaderboard (python -m benchmarks.leaderboard --help)")
     ap.add_argument("--env", nargs="+", help="env ids (PMSMSpeed, PMSMSpeed-v0 or qtoc/PMSMSpeed-v0); default all")
     ap.add_argument("--policy", nargs="+", help="registered name, module:attr, or an SB3 model (path.zip, algo:path)")
     ap.add_argument("--actuation", nargs="+", choices=ACTUATIONS, help="default both")
@@ -274,18 +297,12 @@ def main(argv: list[str] | None = None) -> int:
         print("note: SB3 models run on every env whose spaces match theirs; name the env with --env",
               file=sys.stderr)
     command = "python -m benchmarks.run " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    try:
-        store = run_suite(args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
-                          n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
-                          observation=args.observation, plots=not args.no_plots, command=command.strip(),
-                          bounds=args.bounds)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
-              file=sys.stderr)
-        return 130
+    rc, store = guarded(lambda: run_suite(
+        args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
+        n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time, observation=args.observation,
+        plots=not args.no_plots, command=command.strip(), bounds=args.bounds), out)
+    if rc:
+        return rc
     print(store.markdown())
     print(f"\nwall time: {store.meta['wall_s']:.1f} s in total for {out}", file=sys.stderr)
     return 0

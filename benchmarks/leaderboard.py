@@ -1,0 +1,295 @@
+"""The leaderboard: learned agents against the thesis controllers and the time-optimal bound.
+
+    python -m benchmarks.leaderboard [--zoo agents/zoo] [--out results/leaderboard]
+        [--env ID ...] [--actuation finite|continuous ...] [--cases 50] [--jobs J]
+        [--max-time S] [--reps 5000] [--bounds analytic|all]
+    (= python -m benchmarks.run --suite leaderboard ...; make leaderboard)
+
+For each env and actuation: every run folder found under ``<zoo>/<EnvShort>/<algo>/seed<k>/``
+(``agents.run_folder``: ``model.zip``, optional ``vecnormalize.pkl``, ``config.json``,
+``evaluations.csv``), deciding through its exported forward pass (``agents.export``, spec
+``export:<folder>``; on the thesis cases also through SB3's ``predict``, spec ``<folder>``,
+so both decision times are reported), beside the thesis controllers (``baselines.available(env,
+benchmark=True)`` without zero/random) and the bound, on
+
+* the thesis cases (``benchmarks.scenarios``, suite ``thesis``: the step and the load step), and
+* ``--cases`` (default 50) random cases with seeds ``TEST_SEED, TEST_SEED + 1, …`` (suite
+  ``random``), disjoint from every training and validation seed.
+
+Seeds, in one place:
+
+==========================  ======================================================================
+training                    a run's ``config.json`` ``seed`` k: its vector env's sub-env i is reset
+                            first with seed k + i (i < ``n_envs``); later resets draw from those
+                            sub-envs' own generators
+validation                  ``agents.evaluation.VALIDATION_SEED`` + j (the ``seed<k>`` case names of
+                            ``evaluations.csv``), chosen the best model
+benchmark ``random`` suite  0, 1, … (``python -m benchmarks.run --suite random``)
+leaderboard test cases      :data:`TEST_SEED` + j, j < ``--cases`` (at most :data:`MAX_CASES`)
+==========================  ======================================================================
+
+:func:`check_seeds` refuses a zoo run whose training or validation seeds meet the test seeds.
+
+Output in ``--out``: ``thesis/`` and ``random/`` (``benchmarks.run`` folders: resumable; a
+second run skips the finished cases), ``results.csv`` (one row per policy × case, as the
+benchmark writes, both suites), ``aggregate.csv`` and ``leaderboard.md`` (``benchmarks.aggregate``
+per env × actuation × scope × family; admissible entries first, ``benchmarks.admissibility``),
+and the learning curves ``curves/<Env>.png`` (``benchmarks.learning_curves``). An env and
+actuation without zoo agents is run with the thesis controllers alone, and its table says so.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shlex
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from .policies import EXPORT_PREFIX as EXPORT
+from .scenarios import ACTUATIONS, resolve_env
+
+#: The first seed of the leaderboard's random test cases.
+TEST_SEED = 1_000_000
+#: Test cases per env and actuation at most (the seed range TEST_SEED … TEST_SEED + MAX_CASES − 1).
+MAX_CASES = 10_000
+DEFAULT_CASES = 50
+TRIVIAL = ("zero", "random")
+
+
+@dataclass(frozen=True)
+class ZooRun:
+    """One trained agent of the zoo."""
+
+    path: Path
+    env_id: str
+    actuation: str
+    algo: str
+    seed: int | None
+    training_seeds: range
+    validation_seeds: frozenset[int]
+
+
+def _validation_seeds(folder: Path) -> frozenset[int]:
+    ev = folder / "evaluations.csv"
+    if not ev.is_file():
+        return frozenset()
+    from .learning_curves import read_evaluations
+
+    names = {c for per in read_evaluations(ev).values() for c in per}
+    return frozenset(int(n[4:]) for n in names if n.startswith("seed") and n[4:].isdigit())
+
+
+def zoo_runs(zoo: str | Path, envs: list[str] | None = None, actuations: list[str] | None = None) -> list[ZooRun]:
+    """The run folders ``<zoo>/<EnvShort>/<algo>/seed<k>/`` for the selected envs and actuations.
+
+    Raises:
+        ValueError: a folder that is not a run folder, or whose config names another env
+            than its place in the zoo.
+    """
+    from agents.run_folder import is_run_folder
+
+    zoo = Path(zoo)
+    wanted = None if not envs else {resolve_env(e) for e in envs}
+    out = []
+    for folder in sorted(p for p in zoo.glob("*/*/seed*") if p.is_dir()):
+        if not is_run_folder(folder):
+            raise ValueError(f"zoo: {folder} is not a run folder (no config.json / model)")
+        cfg = json.loads((folder / "config.json").read_text())
+        env_id = cfg["env_id"]
+        short = env_id.split("/")[-1].split("-")[0]
+        if short != folder.parent.parent.name:
+            raise ValueError(f"zoo: {folder} holds a run of {env_id}; expected it under {zoo / short}")
+        act = (cfg.get("env_kwargs") or {}).get("actuation", "finite")
+        if (wanted is not None and env_id not in wanted) or (actuations and act not in actuations):
+            continue
+        seed = cfg.get("seed")
+        n_envs = int(cfg.get("n_envs") or 1)
+        train = range(int(seed), int(seed) + n_envs) if seed is not None else range(0)
+        out.append(ZooRun(folder, env_id, act, str(cfg.get("algo")), seed, train, _validation_seeds(folder)))
+    return out
+
+
+def check_seeds(runs: list[ZooRun], n_cases: int) -> None:
+    """Raise ValueError if any run's training or validation seeds meet the test seeds."""
+    test = range(TEST_SEED, TEST_SEED + n_cases)
+    for r in runs:
+        hit = [s for s in r.training_seeds if s in test] + sorted(s for s in r.validation_seeds if s in test)
+        if hit:
+            raise ValueError(f"zoo run {r.path}: training/validation seeds {hit[:5]} are leaderboard test seeds "
+                             f"({test.start}–{test.stop - 1}); retrain with other seeds")
+
+
+def _thesis_controllers(env_ids: list[str], actuations: list[str]) -> list[str]:
+    import gymnasium as gym
+
+    import baselines
+
+    names: list[str] = []
+    for env_id in env_ids:
+        for act in actuations:
+            env = gym.make(env_id, actuation=act)
+            names += [n for n in baselines.available(env, benchmark=True) if n not in TRIVIAL and n not in names]
+            env.close()
+    return names
+
+
+def family_label(family: str) -> str:
+    """``export:agents/zoo/PMSMTorque/ppo`` → ``ppo (zoo)``; a zoo run on SB3 predict →
+    ``ppo (zoo, SB3 predict)``; a thesis controller → ``cs_mpc (thesis)``."""
+    exported = family.startswith(EXPORT)
+    path = family[len(EXPORT):] if exported else family
+    if "/" in path:
+        return f"{Path(path).name} (zoo{'' if exported else ', SB3 predict'})"
+    return f"{path} (thesis)"
+
+
+def _fmt(x: float, spec: str) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if math.isinf(x):
+        return "never"
+    return format(x, spec)
+
+
+def _ci(a: dict, key: str, spec: str = ".3f") -> str:
+    return f"{_fmt(a[key], spec)} [{_fmt(a[key + '_lo'], spec)}, {_fmt(a[key + '_hi'], spec)}]"
+
+
+COLUMNS = ("rank", "policy", "scope", "runs × cases", "admissible", "settled [95 % CI]", "ratio median [95 % CI]",
+           "ratio IQM [95 % CI]", "ratio worst", "violations (runs)", "worst excess [%]", "MTPA residual [A]",
+           "decision median [µs]", "RTF", "inadmissible")
+
+
+def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str]], meta: dict,
+             bound_sources: dict[tuple[str, str], set[str]]) -> str:
+    """The leaderboard tables, one per env × actuation."""
+    lines = ["# Leaderboard: learned agents, thesis controllers and the time-optimal bound", "",
+             f"Command: `{meta['command']}`", "",
+             f"Cases: the thesis scenarios and {meta['cases']} random cases per env and actuation (seeds "
+             f"{TEST_SEED}–{TEST_SEED + meta['cases'] - 1}, disjoint from every training and validation seed). "
+             "ratio = t_target / t_min band (1 = the time-optimal bound, `benchmarks.bounds`); an inadmissible run "
+             "(a trip, or a soft limit exceeded beyond the tolerance of `benchmarks.admissibility`: "
+             "2 % continuous, 10 % finite) or an unsettled one counts as never. Median and IQM are rliable's "
+             "(median over cases of the mean over seeds; 25 % trimmed mean over seeds × cases) with 95 % "
+             "stratified-bootstrap intervals; entries admissible on every run × case rank first. Zoo agents "
+             "decide through their exported forward pass (`agents.export`); on the thesis step the same agents "
+             "through SB3's `predict` are listed too (`SB3 predict`), for the decision time.", ""]
+    by_key: dict[tuple[str, str], list[dict]] = {}
+    for a in aggs:
+        by_key.setdefault((a["env"], a["actuation"]), []).append(a)
+    for env_id, act in env_acts:
+        lines += [f"## {env_id.split('/')[1]} ({act})", ""]
+        zoo_here = [r for r in runs if r.env_id == env_id and r.actuation == act]
+        if not zoo_here:
+            lines += [f"No trained agents in the zoo for {env_id} with {act} actuation: thesis controllers only.",
+                      ""]
+        else:
+            algos = sorted({r.algo for r in zoo_here})
+            lines += [f"Zoo: {', '.join(f'{a} ({sum(r.algo == a for r in zoo_here)} seeds)' for a in algos)}.", ""]
+        src = ", ".join(sorted(bound_sources.get((env_id, act), ()))) or "none (no bound for these cases)"
+        lines += [f"Bound: {src}.", ""]
+        rows = by_key.get((env_id, act), [])
+        if not rows:
+            lines += ["No finished runs yet.", ""]
+            continue
+        lines.append("| " + " | ".join(COLUMNS) + " |")
+        lines.append("|" + "|".join("---" for _ in COLUMNS) + "|")
+        for a in rows:
+            lines.append("| " + " | ".join([
+                str(a["rank"]), family_label(a["family"]), a["scope"], f"{a['runs']} × {a['cases']}",
+                f"{100 * a['admissible']:.0f} %", _ci(a, "settled", ".2f"), _ci(a, "ratio_median"), _ci(a, "ratio_iqm"),
+                _fmt(a["ratio_worst"], ".3f"), f"{a['violations']} ({a['runs_with_violations']})",
+                _fmt(a["worst_excess_pct"], ".2g"), _fmt(a["mtpa_rms"], ".3g"), _fmt(a["decision_us_median"], ".3g"),
+                _fmt(a["rtf"], ".3g"), a["inadmissible"] or "—"]) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderboard", *,
+                    envs: list[str] | None = None, actuations: list[str] | None = None,
+                    n_cases: int = DEFAULT_CASES, jobs: int = 1, max_time: float | None = None,
+                    reps: int | None = None, bounds: str | None = None, curves: bool = True,
+                    command: str = "") -> dict:
+    """Run the leaderboard into ``out`` (module docstring); returns {"aggregates", "runs", "files"}."""
+    from . import aggregate as ag
+    from .run import run_suite
+    from .tables import joined, write_csv, atomic_write
+    from qtoc_envs.tasks import TASKS
+
+    if isinstance(n_cases, bool) or not isinstance(n_cases, int) or not 1 <= n_cases <= MAX_CASES:
+        raise ValueError(f"cases: expected an integer in 1…{MAX_CASES}, got {n_cases!r}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env_ids = list(TASKS) if not envs else [resolve_env(e) for e in envs]
+    acts = list(actuations or ACTUATIONS)
+    runs = zoo_runs(zoo, env_ids, acts)
+    check_seeds(runs, n_cases)
+    controllers = _thesis_controllers(env_ids, acts)
+    exported = [EXPORT + str(r.path) for r in runs]
+    sb3 = [str(r.path) for r in runs]
+    print(f"leaderboard: {len(runs)} zoo agents under {zoo}, thesis controllers {controllers}", file=sys.stderr)
+    stores = {
+        "thesis": run_suite("thesis", envs=env_ids, policy_specs=controllers + exported + sb3, actuations=acts,
+                            out=out / "thesis", jobs=jobs, max_time=max_time, plots=False, command=command,
+                            bounds=bounds),
+        "random": run_suite("random", envs=env_ids, policy_specs=controllers + exported, actuations=acts,
+                            out=out / "random", n_cases=n_cases, seed=TEST_SEED, jobs=jobs, max_time=max_time,
+                            plots=False, command=command, bounds=bounds),
+    }
+    rows = []
+    for st in stores.values():
+        rows += joined(st.rows, st.bounds)
+    # a zoo run listed on SB3 predict runs on the thesis cases only (decision time, not ranking)
+    write_csv(out / "results.csv", rows)
+    aggs = ag.aggregate(rows, **({} if reps is None else {"reps": reps}))
+    ag.write_csv(out / "aggregate.csv", aggs)
+    bound_sources: dict[tuple[str, str], set[str]] = {}
+    for r in rows:
+        if r.get("bound"):
+            bound_sources.setdefault((r["env"], r["actuation"]), set()).add(r["bound"])
+    meta = {"command": command, "cases": n_cases}
+    atomic_write(out / "leaderboard.md", markdown(aggs, runs, [(e, a) for e in env_ids for a in acts], meta,
+                                                  bound_sources))
+    files = [out / "results.csv", out / "aggregate.csv", out / "leaderboard.md"]
+    if curves and runs:
+        from .learning_curves import plot_all
+
+        files += plot_all(zoo, out / "curves")
+    return {"aggregates": aggs, "runs": runs, "files": files}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.leaderboard", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--zoo", default="agents/zoo")
+    ap.add_argument("--out", default="results/leaderboard")
+    ap.add_argument("--env", nargs="+", help="env ids (PMSMSpeed, …); default all")
+    ap.add_argument("--actuation", nargs="+", choices=ACTUATIONS, help="default both")
+    ap.add_argument("--cases", type=int, default=DEFAULT_CASES, help="random test cases per env and actuation")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
+    ap.add_argument("--reps", type=int, default=None, help="bootstrap replications (default "
+                    "benchmarks.aggregate.DEFAULT_REPS)")
+    ap.add_argument("--bounds", choices=("all", "analytic"), default=None,
+                    help="time-optimal bounds (default: all on the thesis cases, analytic on the random ones)")
+    ap.add_argument("--no-curves", action="store_true", help="skip the learning-curve figures")
+    args = ap.parse_args(argv)
+    command = "python -m benchmarks.leaderboard " + " ".join(
+        shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    from .run import guarded
+
+    rc, res = guarded(lambda: run_leaderboard(
+        args.zoo, args.out, envs=args.env, actuations=args.actuation, n_cases=args.cases, jobs=args.jobs,
+        max_time=args.max_time, reps=args.reps, bounds=args.bounds, curves=not args.no_curves,
+        command=command.strip()), args.out)
+    if rc:
+        return rc
+    print((Path(args.out) / "leaderboard.md").read_text())
+    print("\n".join(f"wrote {f}" for f in res["files"]), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

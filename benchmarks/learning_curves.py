@@ -1,0 +1,217 @@
+"""Learning curves of the zoo: the ratio on the validation cases against env steps.
+
+    python -m benchmarks.learning_curves [--zoo agents/zoo] [--out results/leaderboard/curves]
+
+Each run folder's ``evaluations.csv`` (``agents.run_folder``: timesteps, case, t_target,
+ratio, settled; one row per validation case per evaluation) gives, per evaluation, the
+**median ratio over the validation cases** (a case not settled counts as never, +∞) and the
+**settled share**. One figure per env (``<Env>.png``), one column per actuation: the ratio
+(top, log scale; a median that reads never is drawn at the top edge with ×) and the settled
+share (bottom) of every agent (colour per algorithm, one line per seed), beside
+
+* the **thesis controller's** median ratio on the same validation cases (the first of
+  :data:`REFERENCE_ORDER` that ``baselines`` registers for the env and actuation: SQTOC
+  where the task has one), a dashed line;
+* the **time-optimal bound**, ratio 1 (``benchmarks.bounds``), a solid black line.
+
+The reference's ratio uses the bound of each case as the agent's evaluation had it
+(t_target / ratio of a settled evaluation row of that case); cases no evaluation settled on
+get ``benchmarks.episode.case_bound`` (the STPM where the task needs it). The references are
+cached in ``<out>/reference.json`` by env, actuation, controller and case.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: The thesis controller drawn beside the agents: the first of these registered for the env.
+REFERENCE_ORDER = ("sqtoc", "cs_mpc", "fs_mpc", "optimal_bi", "fs_cost")
+_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+Y_MAX = 5.0
+
+
+def read_evaluations(path: str | Path) -> dict[int, dict[str, dict[str, Any]]]:
+    """``evaluations.csv`` → {timesteps: {case: {"t_target", "ratio", "settled"}}} (NaN for empty)."""
+    out: dict[int, dict[str, dict[str, Any]]] = {}
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = {"timesteps", "case", "t_target", "ratio", "settled"} - set(reader.fieldnames or ())
+        if missing:
+            raise ValueError(f"{path}: expected columns timesteps, case, t_target, ratio, settled; missing "
+                             f"{sorted(missing)}")
+        for r in reader:
+            num = lambda v: math.nan if v in ("", None) else float(v)     # noqa: E731
+            out.setdefault(int(r["timesteps"]), {})[r["case"]] = {
+                "t_target": num(r["t_target"]), "ratio": num(r["ratio"]),
+                "settled": r["settled"] in ("True", "true", "1")}
+    return out
+
+
+def curve(evals: dict[int, dict[str, dict[str, Any]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(timesteps, median ratio (+∞: never), settled share) per evaluation; cases without a
+    ratio because they have no bound are left out of the median."""
+    steps = np.array(sorted(evals), dtype=float)
+    med, share = [], []
+    for s in sorted(evals):
+        rows = evals[s].values()
+        r = [x["ratio"] if x["settled"] else math.inf for x in rows
+             if not x["settled"] or not math.isnan(x["ratio"])]
+        med.append(float(np.median(r)) if r else math.nan)
+        share.append(float(np.mean([x["settled"] for x in rows])) if rows else math.nan)
+    return steps, np.array(med), np.array(share)
+
+
+def case_bounds(evals_per_run: list[dict[int, dict[str, dict[str, Any]]]]) -> dict[str, float]:
+    """t_min band per validation case, read back from settled evaluation rows (t_target / ratio)."""
+    out: dict[str, float] = {}
+    for evals in evals_per_run:
+        for per_case in evals.values():
+            for case, x in per_case.items():
+                if x["settled"] and x["ratio"] > 0 and math.isfinite(x["t_target"]):
+                    out.setdefault(case, x["t_target"] / x["ratio"])
+    return out
+
+
+def reference_ratio(env_id: str, actuation: str, case_names: list[str], known_bounds: dict[str, float],
+                    cache: dict) -> tuple[str | None, float, int]:
+    """(controller, median ratio over the cases, cases with a bound) of the thesis reference on
+    the validation cases ``case_names`` (``seed<k>`` random resets)."""
+    import gymnasium as gym
+
+    import baselines
+    from .bounds import ratio
+    from .episode import case_bound, run_case
+    from .scenarios import cases
+
+    env = gym.make(env_id, actuation=actuation)
+    names = [n for n in REFERENCE_ORDER if n in baselines.available(env)]
+    env.close()
+    if not names:
+        return None, math.nan, 0
+    ctl = names[0]
+    ratios = []
+    for name in sorted(case_names):
+        if not name.startswith("seed") or not name[4:].isdigit():
+            raise ValueError(f"validation case {name!r}: expected a random case named seed<k>")
+        key = f"{env_id}|{actuation}|{ctl}|{name}"
+        if key not in cache:
+            case = cases("random", [env_id], [actuation], 1, int(name[4:]))[0]
+            row = run_case(case, ctl)
+            band = known_bounds.get(name)
+            if band is None:
+                b = case_bound(case, "all")
+                band = b["t_min_band"]
+            cache[key] = {"t_target": row.get("t_target"), "t_min_band": band, "status": row["status"]}
+        c = cache[key]
+        if c["t_min_band"] is None:
+            continue
+        t = c["t_target"]
+        ratios.append(math.inf if t is None or not math.isfinite(t) else ratio(t, c["t_min_band"]))
+    return ctl, (float(np.median(ratios)) if ratios else math.nan), len(ratios)
+
+
+def _runs(zoo: Path) -> dict[str, dict[str, list[tuple[str, str, Path]]]]:
+    """{EnvShort: {actuation: [(algo, seed<k>, evaluations.csv)]}} from the zoo's config files."""
+    out: dict[str, dict[str, list]] = {}
+    for ev in sorted(zoo.glob("*/*/seed*/evaluations.csv")):
+        folder = ev.parent
+        cfg = json.loads((folder / "config.json").read_text())
+        act = cfg.get("env_kwargs", {}).get("actuation", "finite")
+        out.setdefault(folder.parent.parent.name, {}).setdefault(act, []).append(
+            (folder.parent.name, folder.name, ev))
+    return out
+
+
+def plot_env(env_short: str, per_act: dict[str, list[tuple[str, str, Path]]], path: Path, cache: dict) -> Path:
+    """One env's figure (module docstring)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import ScalarFormatter
+
+    from .scenarios import resolve_env
+
+    env_id = resolve_env(env_short)
+    acts = sorted(per_act)
+    fig = Figure(figsize=(6.5 * len(acts), 6.0), dpi=100)
+    FigureCanvasAgg(fig)
+    for col, act in enumerate(acts):
+        ax = fig.add_subplot(2, len(acts), col + 1)
+        ax2 = fig.add_subplot(2, len(acts), len(acts) + col + 1, sharex=ax)
+        runs = per_act[act]
+        algos = sorted({a for a, _, _ in runs})
+        evals = {(a, s): read_evaluations(p) for a, s, p in runs}
+        x_max, y_min = 1.0, 0.8
+        for (algo, seed), ev in sorted(evals.items()):
+            steps, med, share = curve(ev)
+            if steps.size == 0:
+                continue
+            x_max = max(x_max, float(steps.max()))
+            color = _COLORS[algos.index(algo) % len(_COLORS)]
+            label = algo if seed == min(s for a, s in evals if a == algo) else None
+            shown = np.where(np.isinf(med), Y_MAX, med)
+            if np.isfinite(med).any():
+                y_min = min(y_min, 0.9 * float(np.nanmin(med[np.isfinite(med)])))
+            ax.plot(steps, shown, color=color, lw=1.0, alpha=0.85, label=label, marker=".", ms=3)
+            never = np.isinf(med)
+            if never.any():
+                ax.plot(steps[never], np.full(never.sum(), Y_MAX), "x", color=color, ms=5)
+            ax2.plot(steps, share, color=color, lw=1.0, alpha=0.85)
+        case_names = sorted({c for ev in evals.values() for per in ev.values() for c in per})
+        ctl, ref, n = reference_ratio(env_id, act, case_names, case_bounds(list(evals.values())), cache)
+        if ctl is not None and math.isfinite(ref):
+            y_min = min(y_min, 0.9 * ref)
+            ax.axhline(ref, color="k", ls="--", lw=1.0, label=f"{ctl} (thesis), {n} cases: {ref:.3f}")
+        ax.axhline(1.0, color="k", lw=1.2, label="time-optimal bound")
+        ax.set_yscale("log")
+        ax.set_ylim(y_min, Y_MAX * 1.1)
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_minor_formatter(ScalarFormatter())
+        ax.set_title(f"{env_short} ({act}): median ratio on {len(case_names)} validation cases", fontsize=9)
+        ax.set_ylabel("t_target / t_min band", fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="upper right")
+        ax2.set_ylim(-0.05, 1.05)
+        ax2.set_ylabel("settled share", fontsize=9)
+        ax2.set_xlabel("env steps", fontsize=9)
+        ax2.set_xlim(0, x_max * 1.02)
+        ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderboard/curves") -> list[Path]:
+    """Every env's learning-curve figure from the zoo's run folders; returns the files."""
+    zoo, out = Path(zoo), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cache_path = out / "reference.json"
+    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+    written = []
+    try:
+        for env_short, per_act in sorted(_runs(zoo).items()):
+            written.append(plot_env(env_short, per_act, out / f"{env_short}.png", cache))
+    finally:
+        from .tables import atomic_write
+
+        atomic_write(cache_path, json.dumps(cache, indent=1, sort_keys=True))
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.learning_curves", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--zoo", default="agents/zoo")
+    ap.add_argument("--out", default="results/leaderboard/curves")
+    args = ap.parse_args(argv)
+    files = plot_all(args.zoo, args.out)
+    print("\n".join(str(f) for f in files) if files else f"no evaluations.csv under {args.zoo}/<Env>/<algo>/seed<k>/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,150 @@
+"""benchmarks.leaderboard and benchmarks.learning_curves on a small zoo made here.
+
+The zoo's agents are SB3 PPO models with their initial weights (what matters here is the
+machinery: discovery, the exported decision beside SB3's, the seeds, the tables, resuming),
+saved in ``agents.train``'s run-folder layout with a ``VecNormalize`` and an
+``evaluations.csv``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("rliable")
+
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
+
+import qtoc_envs  # noqa: E402,F401
+from benchmarks import learning_curves as lc  # noqa: E402
+from benchmarks import leaderboard as lb  # noqa: E402
+
+ENV = "qtoc/PMSMTorque-v0"
+
+
+def _run_folder(folder, seed: int, actuation: str = "continuous", validation=(100_000, 100_001)) -> None:
+    folder.mkdir(parents=True)
+    env = gym.make(ENV, actuation=actuation)
+    model = PPO("MlpPolicy", env, seed=seed, device="cpu")
+    model.save(folder / "model.zip")
+    vn = VecNormalize(DummyVecEnv([lambda: gym.make(ENV, actuation=actuation)]), training=False)
+    rng = np.random.default_rng(seed)
+    n = env.observation_space.shape[0]
+    vn.obs_rms.mean, vn.obs_rms.var = rng.normal(0, 0.2, n), rng.uniform(0.5, 2.0, n)
+    vn.save(str(folder / "vecnormalize.pkl"))
+    (folder / "config.json").write_text(json.dumps({
+        "env_id": ENV, "env_kwargs": {"actuation": actuation}, "algo": "ppo", "hyperparams": {}, "seed": seed,
+        "n_envs": 4, "timesteps": 2000, "normalize": True}))
+    with open(folder / "evaluations.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["timesteps", "case", "t_target", "ratio", "settled"])
+        for k, steps in enumerate((1000, 2000)):
+            for j, s in enumerate(validation):
+                settled = k == 1 or j == 0
+                ratio = 1.5 - 0.2 * k + 0.1 * j
+                w.writerow([steps, f"seed{s}", 3.5e-4 * ratio if settled else "", ratio if settled else "", settled])
+
+
+@pytest.fixture(scope="module")
+def zoo(tmp_path_factory):
+    root = tmp_path_factory.mktemp("zoo")
+    for seed in (0, 1):
+        _run_folder(root / "PMSMTorque" / "ppo" / f"seed{seed}", seed)
+    return root
+
+
+@pytest.fixture(scope="module")
+def board(zoo, tmp_path_factory):
+    out = tmp_path_factory.mktemp("board")
+    res = lb.run_leaderboard(zoo, out, envs=["PMSMTorque"], actuations=["continuous", "finite"], n_cases=3,
+                             jobs=1, reps=100, command="test")
+    return out, res
+
+
+def test_zoo_discovery_and_seeds(zoo):
+    runs = lb.zoo_runs(zoo)
+    assert [(r.env_id, r.actuation, r.algo, r.seed) for r in runs] == [(ENV, "continuous", "ppo", 0),
+                                                                       (ENV, "continuous", "ppo", 1)]
+    assert runs[0].training_seeds == range(0, 4) and runs[0].validation_seeds == {100_000, 100_001}
+    assert lb.zoo_runs(zoo, envs=["PMSMSpeed"]) == [] and lb.zoo_runs(zoo, actuations=["finite"]) == []
+    lb.check_seeds(runs, 50)
+
+
+def test_a_run_on_test_seeds_is_refused(tmp_path):
+    _run_folder(tmp_path / "PMSMTorque" / "ppo" / "seed0", 0, validation=(lb.TEST_SEED + 2,))
+    with pytest.raises(ValueError, match="leaderboard test seeds"):
+        lb.check_seeds(lb.zoo_runs(tmp_path), 50)
+    lb.check_seeds(lb.zoo_runs(tmp_path), 2)                      # seeds 1_000_000-1_000_001 only
+
+
+def test_a_misplaced_run_is_refused(tmp_path):
+    _run_folder(tmp_path / "PMSMSpeed" / "ppo" / "seed0", 0)
+    with pytest.raises(ValueError, match="expected it under"):
+        lb.zoo_runs(tmp_path)
+
+
+def test_leaderboard_rows_tables_and_figures(board, zoo):
+    out, res = board
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    policies = {r["policy"] for r in rows}
+    exported = {f"export:{zoo}/PMSMTorque/ppo/seed{k}" for k in (0, 1)}
+    sb3 = {f"{zoo}/PMSMTorque/ppo/seed{k}" for k in (0, 1)}
+    assert exported | sb3 | {"cs_mpc", "foc", "fs_mpc", "fs_mpc_current"} == policies
+    random_rows = [r for r in rows if r["suite"] == "random"]
+    assert {r["seed"] for r in random_rows} == {str(lb.TEST_SEED + j) for j in range(3)}
+    assert not any(r["policy"] in sb3 for r in random_rows)       # SB3 predict on the thesis cases only
+    assert all(r["status"] == "ok" for r in rows)
+    # the exported decision gives SB3's trajectory, faster
+    by = {(r["case"], r["policy"]): r for r in rows if r["suite"] == "thesis"}
+    for k in (0, 1):
+        a, b = by[("step", f"export:{zoo}/PMSMTorque/ppo/seed{k}")], by[("step", f"{zoo}/PMSMTorque/ppo/seed{k}")]
+        assert a["t_target"] == b["t_target"] and a["violations"] == b["violations"]
+        assert float(a["decision_us_median"]) < float(b["decision_us_median"])
+    assert (zoo / "PMSMTorque" / "ppo" / "seed0" / "model_export.npz").is_file()
+    aggs = res["aggregates"]
+    fam = [a for a in aggs if a["family"] == f"export:{zoo}/PMSMTorque/ppo" and a["scope"] == "random"]
+    assert len(fam) == 1 and fam[0]["runs"] == 2 and fam[0]["cases"] == 3
+    text = (out / "leaderboard.md").read_text()
+    assert "No trained agents in the zoo for qtoc/PMSMTorque-v0 with finite actuation: thesis controllers only." in text
+    assert "Zoo: ppo (2 seeds)." in text and "ppo (zoo)" in text and "cs_mpc (thesis)" in text
+    assert (out / "aggregate.csv").is_file() and (out / "curves" / "PMSMTorque.png").is_file()
+
+
+def test_leaderboard_resumes(board, zoo):
+    out, _ = board
+    before = json.loads((out / "random" / "results.json").read_text())["rows"]
+    lb.run_leaderboard(zoo, out, envs=["PMSMTorque"], actuations=["continuous", "finite"], n_cases=3, jobs=1,
+                       reps=100, curves=False, command="test")
+    after = json.loads((out / "random" / "results.json").read_text())["rows"]
+    assert {k: r["finished_at"] for k, r in before.items()} == {k: r["finished_at"] for k, r in after.items()}
+
+
+def test_empty_zoo_runs_the_thesis_controllers(tmp_path):
+    res = lb.run_leaderboard(tmp_path / "nozoo", tmp_path / "out", envs=["PMSMTorque"], actuations=["finite"],
+                             n_cases=2, jobs=1, reps=50, command="test")
+    assert res["runs"] == [] and {a["family"] for a in res["aggregates"]} == {"fs_mpc", "fs_mpc_current"}
+    assert "thesis controllers only" in (tmp_path / "out" / "leaderboard.md").read_text()
+
+
+def test_learning_curve_from_evaluations(zoo):
+    ev = lc.read_evaluations(zoo / "PMSMTorque" / "ppo" / "seed0" / "evaluations.csv")
+    steps, med, share = lc.curve(ev)
+    assert list(steps) == [1000, 2000]
+    assert med[0] == np.inf and share[0] == 0.5               # median of (1.5, never); one of two settled
+    assert med[1] == pytest.approx(np.median([1.3, 1.4])) and share[1] == 1.0
+    assert lc.case_bounds([ev]) == pytest.approx({"seed100000": 3.5e-4, "seed100001": 3.5e-4})
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="cases"):
+        lb.run_leaderboard(tmp_path, tmp_path / "o", n_cases=0)
+    bad = tmp_path / "e.csv"
+    bad.write_text("timesteps,case\n1,seed0\n")
+    with pytest.raises(ValueError, match="missing"):
+        lc.read_evaluations(bad)
