@@ -11,7 +11,7 @@ states (k = 0 … 6, v_7 ≡ v_0; ``e_0`` the zero-vector prediction):
    the hexagon, go to its boundary along the ray from e_0;
 4. ``v⃗* = d_a v⃗_a + d_b v⃗_b`` (4.14), then SVM (the env's continuous actuation).
 
-If no pair qualifies (e.g. e_0 ≈ 0) v_0 is applied (DIGEST §4.3 [NOTE]). The validity
+If no pair qualifies (e.g. e_0 ≈ 0) v_0 is applied (thesis-notes §4.3 [NOTE]). The validity
 rests on the dynamics being linear over one period. The SVM schemes of the thesis keep
 ``|v⃗*| ≤ û_CS = 0.9 (√3/3) v_dc`` ((6.5), (7.15)); :func:`cs_mpc_voltage` takes that
 bound as ``v_max`` and scales a longer v* back along its ray, which (the error map being
@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Adjacent active vectors in counter-clockwise hexagon order (DIGEST §2.1, §4.3).
+#: Adjacent active vectors in counter-clockwise hexagon order (thesis-notes §2.1, §4.3).
 HEXAGON_PAIRS = np.array([(1, 3), (3, 2), (2, 6), (6, 4), (4, 5), (5, 1)], dtype=np.int64)
 
 

@@ -7,7 +7,7 @@ The DI with load and reference (5.11)–(5.12) in error coordinates ``e_0 = x_0 
 **The lattice (5.7).** With ``q_0 = hû/τ_0`` and ``q_1 = h²û/(2τ_0τ_1)``, the points
 ``e = (j q_0, k q_1)`` with integers j, k map to lattice points: ``j⁺ = j + s``,
 ``k⁺ = k + 2j + s`` for u = sû. Those that reach the origin exactly are the ones with
-``k + j`` even, i.e. ``e_1 ± τe_0² + (h²û/(τ_0τ_1)) i = 0`` (5.7, û restored, DIGEST
+``k + j`` even, i.e. ``e_1 ± τe_0² + (h²û/(τ_0τ_1)) i = 0`` (5.7, û restored, thesis-notes
 erratum 11). Backward induction is a breadth-first search from the origin over the
 inverse map ``j = j⁺ − s``, ``k = k⁺ − 2j⁺ + s`` on integer keys, discarding |x_0| > x̂_0.
 
@@ -31,7 +31,7 @@ DOUBLE_INTEGRATOR = ("qtoc/DoubleIntegrator-v0",)
 # ----------------------------------------------------------------------------- FS cost
 @njit(cache=True)
 def fs_cost(e0: float, e1: float, tau: float, x0_max: float, d: float) -> float:
-    """The FS cost (5.15)–(5.16) with the corrected limits (5.13)/(5.14) (DIGEST erratum 13).
+    """The FS cost (5.15)–(5.16) with the corrected limits (5.13)/(5.14) (thesis-notes erratum 13).
 
     ``F_c = |ẽ_1 + sgn(e_0) τ e_0²|``, ``ẽ_1 = clip(e_1, ě_1, ê_1)``,
     ``ê_1 = τ(x̂_0 + d)²`` (decelerating branch), ``ě_1 = −τ(x̂_0 − d)²`` (accelerating).
@@ -189,7 +189,7 @@ class OptimalBI(DIPolicy):
 class FSCostDI(DIPolicy):
     """The FS cost-function controller (5.15): horizon 1 over {−û, 0, û} through (5.3),
     cost :func:`fs_cost` with the corrected (5.13)/(5.14); candidates breaking |x_0| ≤ x̂_0
-    are skipped (DIGEST §5.1)."""
+    are skipped (thesis-notes §5.1)."""
 
     name = "fs_cost"
 

@@ -1,4 +1,4 @@
-"""Reduced-order extended Kalman filter of Appendix A (DIGEST §11, (A.1)–(A.22)).
+"""Reduced-order extended Kalman filter of Appendix A (thesis-notes §11, (A.1)–(A.22)).
 
 The drive's state is split into the measured stator currents y_2 = i⃗_s (treated as
 noise-free, (A.8)) and the reduced state p of everything else, which is filtered:
@@ -40,7 +40,7 @@ Together these are the predictor-form EKF ``p̂[n+1|n+1] = g(p̂[n|n]) + H (z[n]
 :func:`tests.test_ekf` checks the equivalence. The encoder angle of sample n therefore
 enters the estimate of sample n+1, as in the thesis.
 
-Tuning (Q, R and P_0 are not given in the thesis, which tuned them by trial; DIGEST §11).
+Tuning (Q, R and P_0 are not given in the thesis, which tuned them by trial; thesis-notes §11).
 They are chosen here per drive as standard deviations (:data:`TUNINGS`):
 
 * R: θ — the encoder's quantisation, step/√12 (the half-step bias of the floor quantiser

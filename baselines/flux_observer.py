@@ -1,7 +1,7 @@
 """Induction-motor state observer for measured mode: the App. B current model and the
 encoder speed.
 
-The current-model rotor-flux observer (App. B, (B.1)–(B.5); DIGEST §12) integrates
+The current-model rotor-flux observer (App. B, (B.1)–(B.5); thesis-notes §12) integrates
 
     τ_r dψ̂⃗_r/dt + ψ̂⃗_r = L_m i⃗_s + J ω_r τ_r ψ̂⃗_r            (B.1) = (2.44)
 
@@ -13,7 +13,7 @@ forward-Euler step in the stationary frame,
 ``ψ̂[n+1] = ψ̂[n] + (h/τ_r)((J ω τ_r − I) ψ̂[n] + L_m i⃗[n])``, integrates the rotation
 ``J ω ψ̂`` with the growth factor √(1 + (ωh)²) per step. At h = 46.088 µs and ω = 2π·50 rad/s
 that growth ((ωh)²/2 ≈ 1.0e-4 per step) is half the decay h/τ_r ≈ 2.2e-4, and the steady-state
-estimate is 1.13 Wb for a true 0.6 Wb (1.46× at h = 30.725 µs). DIGEST §12 marks (B.1)–(B.5)
+estimate is 1.13 Wb for a true 0.6 Wb (1.46× at h = 30.725 µs). thesis-notes §12 marks (B.1)–(B.5)
 [OK] as equations; the equations are right, the stationary-frame Euler is not usable at speed.
 The default (``rotation="exact"``) applies the same Euler step to the decay and the current
 input, i.e. in rotor coordinates where (B.1) has no rotation term, and turns the result by

@@ -15,7 +15,7 @@ difference quotient of Fig 6.3 is too coarse for these costs). Delay (§3.2.2): 
 ``delay=1`` the state is first advanced by the Euler model with the already committed
 voltage. The flux reference |ψ|* must be positive (it scales τ_0 of (8.8) and the costs).
 
-Controllers (DIGEST §6, §8; errata cited where used):
+Controllers (thesis-notes §6, §8; errata cited where used):
 
 * :class:`IMFluxFSMPC` — FS-MPC torque + flux, cost (6.16)–(6.22):
   ``F_c = e_Te² + λ² |ẽ_ψ + sgn(e_id) τ e_id²|`` with e_Te (6.17), e_ψ (6.18), e_id (6.19);
@@ -26,7 +26,7 @@ Controllers (DIGEST §6, §8; errata cited where used):
 * :class:`IMFluxSQTOC` — SQTOC (§5.2) on the flux DI (6.14) (u = v_d, x_0 = i_d, τ_0 = σL_s,
   x_1 = ψ_d, τ_1 = τ_r/L_m, target (6.6) (|ψ|*/L_m, |ψ|*)) gives i_d*; CS-MPC (4.12)–(4.15)
   with (6.23) ``g = [(3pk_r/2)|ψ|* i_q − T_e*, i_d − i_d*]``. The thesis ran Figs 6.7/6.8 at
-  h = 61.5 µs; the env's continuous default is 46.088 µs (DIGEST §1.4), pass
+  h = 61.5 µs; the env's continuous default is 46.088 µs (thesis-notes §1.4), pass
   ``sampling_time=61.5e-6`` to reproduce the thesis's period.
 * :class:`IMFOC` — FOC (§3.1, Fig 3.2): PI flux loop → i_d*, PI current loops in the flux
   frame with decoupling feed-forward from (6.1)/(8.1), circular voltage limit û_CS, SVM; the
@@ -48,7 +48,7 @@ Current limit: FS-MPC skips candidates whose predicted |i⃗[n+1]| exceeds î (i
 is feasible); the continuous controllers give the flux priority, ``|i_q*| ≤ √(î² − i_d*²)``.
 
 Voltage: at the default v_dc = 565 V the IM's T̂_e = 6 N m at 2π·50 rad/s is a configured limit,
-not the voltage limit (DIGEST §14: the steady state needs 221.7 V of û_CS = 293.6 V); the
+not the voltage limit (thesis-notes §14: the steady state needs 221.7 V of û_CS = 293.6 V); the
 thesis's bench behaved as if v_dc ≈ 384–427 V. The CS-MPC keeps |v⃗*| ≤ û_CS (6.5).
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Every controller reads the observation (``EnvModel`` scales) and the model parameters,
 nothing else. Angles and speeds are electrical (rad, rad/s). The predictive model is the
 Euler step (3.12)–(3.13) of :mod:`baselines.predict`; the predicted currents are rotated
-to dq at θ + ωh (DIGEST §3.2 [NOTE]: where the next sample is taken, not in the thesis;
+to dq at θ + ωh (thesis-notes §3.2 [NOTE]: where the next sample is taken, not in the thesis;
 ``advance_angle=False`` restores (3.16)).
 
 Delay compensation (§3.2.2, (3.19)): with ``delay=1`` the env applies the action one
@@ -19,7 +19,7 @@ PMSMTorque
     * ``foc`` (continuous): PI current loops with decoupling and MTPA references (§3.1).
 PMSMSpeed
     * ``fs_mpc`` (finite): cost (7.16) ``|ẽ_ω + sgn(e_Te)τe_Te²| + λ²e_d²``, τ (7.19),
-      λ = √τ(3/2)pψ_m (DIGEST erratum 21), ẽ_ω clipped with the corrected (5.13)/(5.14)
+      λ = √τ(3/2)pψ_m (thesis-notes erratum 21), ẽ_ω clipped with the corrected (5.13)/(5.14)
       at x̂_0 = T̂_e, d = T_l (erratum 13).
     * ``sqtoc`` (continuous): SQTOC (§5.2) on the DI (7.13) gives T_e*, CS-MPC torque +
       MTPA tracks it (§7.3).
@@ -219,7 +219,7 @@ class FSMPCSpeed(PMSMPolicy):
     ``F_c = |ẽ_ω + sgn(e_Te) τ e_Te²| + λ² e_d²`` on the predictions: e_ω = ω⁺ − ω* (ω⁺ by
     the N = 2 Taylor step, :func:`baselines.predict.speed_next`), e_Te = T_e⁺ − T_l (T_l
     from the observation), e_d the MTPA residual (4.4). τ = L_q/(√3ψ_mJ_mv_dc) (7.19) =
-    τ_0/(2τ_1û_FS); λ = √τ(3/2)pψ_m (7.23 corrected, DIGEST erratum 21). ẽ_ω is e_ω
+    τ_0/(2τ_1û_FS); λ = √τ(3/2)pψ_m (7.23 corrected, thesis-notes erratum 21). ẽ_ω is e_ω
     clipped to [ě, ê], ê = τ(T̂_e + T_l)², ě = −τ(T̂_e − T_l)² (5.13)/(5.14) corrected
     (erratum 13), T̂_e = 9.58 N m. Candidates whose prediction breaks |i⃗| ≤ î are skipped
     (the DI's |x_0| ≤ x̂_0 is enforced by the clipped cost, whose minimum on the limit

@@ -6,7 +6,7 @@ the equations. A controller that predicted with the plant integrator would hide 
 model error the thesis's controllers live with.
 
 * PMSM currents, (3.12)–(3.13): forward Euler (N = 1 in (2.58)) of the current equation
-  of (2.36), written through the corrected rotor-frame model (2.28) (DIGEST §2.2.2,
+  of (2.36), written through the corrected rotor-frame model (2.28) (thesis-notes §2.2.2,
   erratum 3): ``di⃗/dt = T(θ) di̊/dt + ω J i⃗`` with
   ``L_d di_d/dt = v_d − r_s i_d + ω L_q i_q``, ``L_q di_q/dt = v_q − r_s i_q − ω(L_d i_d + ψ_m)``.
   ω and θ are frozen over the step (3.13). The same function predicts the currents of
@@ -49,7 +49,7 @@ def pmsm_euler(i_a: float, i_b: float, omega: float, theta: float, v: np.ndarray
         v: (K, 2) αβ voltages [V] held over the period. r_s [Ω], psi_m [Wb], L_d, L_q [H].
         h: period [s]. theta_eval: angle [rad el.] at which the predicted current is
             rotated to dq (θ for the thesis's (3.16), θ + ωh to evaluate it where the
-            rotor will be, DIGEST §3.2 [NOTE]).
+            rotor will be, thesis-notes §3.2 [NOTE]).
 
     Returns:
         (K, 4): i_α, i_β, i_d, i_q [A] at sample n + 1.
@@ -85,7 +85,7 @@ def pmsm_currents_next(i_ab, omega: float, theta: float, v: np.ndarray, m, h: fl
             (or the ``motor`` of ``TwoMassParams``). h: period [s].
         advance_angle: rotate the prediction to dq at θ + ωh (where the next sample is
             taken) instead of the thesis's θ (3.16); removes the small bias at speed
-            (DIGEST §3.2 [NOTE]).
+            (thesis-notes §3.2 [NOTE]).
 
     Returns:
         (K, 4): i_α, i_β, i_d, i_q [A] at n + 1.

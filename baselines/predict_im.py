@@ -1,6 +1,6 @@
 """Induction-motor predictive model: the Euler (N = 1) discretisation (2.58) of (2.56).
 
-    x[n+1] = x[n] + h f(x[n], v⃗[n], T_l),   x = [i_α, i_β, ψ_rα, ψ_rβ, ω_r]   (DIGEST §2.3, §2.4)
+    x[n+1] = x[n] + h f(x[n], v⃗[n], T_l),   x = [i_α, i_β, ψ_rα, ψ_rβ, ω_r]   (thesis-notes §2.3, §2.4)
 
 The right-hand side f is the plant's own (2.56) row function
 (``qtoc_envs.physics.plants``, shared as the house rules allow); the discretisation is the

@@ -5,7 +5,7 @@ errors ``e_0 = x_0 − d``, ``e_1 = x_1 − x_1*``; |u| ≤ û, |x_0| ≤ x̂_0.
 coordinates it is the unloaded DI, whose switching curve is ``e_1 = −sgn(e_0) τ e_0²``
 with ``τ = τ_0/(2τ_1û)`` (5.8).
 
-SQTOC, each sample (DIGEST §5.2):
+SQTOC, each sample (thesis-notes §5.2):
 
 1. ``c = e_1 + (h/(2τ_1)) e_0``; the ray (5.19) of reachable predictions meets the
    switching curve at ``e_0*`` (5.20).
@@ -13,7 +13,7 @@ SQTOC, each sample (DIGEST §5.2):
 3. Inside the region (5.26)–(5.27), ``|e_0| ≤ (h/τ_0)û`` and ``|e_1| ≤ (h²/(τ_0τ_1))û``,
    the linear law (5.22)–(5.24) takes over: ``e_0** = −k (2τ_1/h) e_1`` with k = 0.24498
    (ζ = 1/√2 for (5.25)).
-4. ``x_0,ref = e_0** + d``, clipped to ±x̂_0 (the torque/current limit, DIGEST §5.2
+4. ``x_0,ref = e_0** + d``, clipped to ±x̂_0 (the torque/current limit, thesis-notes §5.2
    [NOTE]); ``u* = (τ_0/h)(x_0,ref − x_0)``, clipped to ±û.
 
 For the drives ``x_0,ref`` is the torque (or i_d) reference of the inner CS-MPC.
@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-#: The linear-law gain of (5.24): poles |z| = √k, ζ = 0.70710 (DIGEST §5.2).
+#: The linear-law gain of (5.24): poles |z| = √k, ζ = 0.70710 (thesis-notes §5.2).
 K_LINEAR = 0.24498
 
 
@@ -31,7 +31,7 @@ def simple_integrator_rule(x: float, tau: float, h: float, u_max: float) -> floa
     """The deadbeat-limited minimum-time rule (4.11) for ``x[n+1] = x[n] + (h/τ)u``.
 
     ``π(x) = −(τ/h)x`` if ``|x| ≤ (h/τ)û`` else ``−sgn(x)û`` (the printed condition's u is
-    û, DIGEST erratum 9).
+    û, thesis-notes erratum 9).
     """
     if not (tau > 0 and h > 0 and u_max > 0):
         raise ValueError(f"tau, h, u_max: expected positive values, got {tau!r}, {h!r}, {u_max!r}")

@@ -4,12 +4,12 @@ For an abstract system — double integrator (5.11), triple integrator (9.1)/(9.
 abstract two-mass system (10.11), with a constant load/disturbance ``d`` — the
 minimum-time bang-bang input from an initial state to a target is found by fixing an
 actuation sequence ``u_1 … u_m`` (±û and the u = 0 segments that active state
-constraints need, DIGEST §3.3.2 [NOTE]) and minimising the sum of the segment durations
+constraints need, thesis-notes §3.3.2 [NOTE]) and minimising the sum of the segment durations
 with scipy's COBYLA (3.30)–(3.37).  Propagation is exact: piecewise polynomials for the
 integrator chains ((5.3)/(9.14) corrected, erratum 23) and the closed-form oscillator
 response (10.16)–(10.20) for the two-mass system, with x_3 integrated directly.
 
-COBYLA is local and can return infeasible iterates (DIGEST §3.3.2): every run is checked
+COBYLA is local and can return infeasible iterates (thesis-notes §3.3.2): every run is checked
 (``success``, ``maxcv``) and the result is re-simulated densely against the limits and the
 target ball; several sequences and initial guesses are tried, and the shortest feasible
 result wins.  For rest-to-rest moves of the integrator chains the initial guess is the

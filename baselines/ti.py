@@ -1,11 +1,11 @@
-"""Triple-integrator SQTOC (§9.3) with the corrected formulas of DIGEST §9.
+"""Triple-integrator SQTOC (§9.3) with the corrected formulas of thesis-notes §9.
 
 The TI (9.1)/(9.6) in error coordinates e_0 = x_0 − d, e_1 = x_1, e_2 = x_2 − x_2*:
 ė_0 = u/τ_0, ė_1 = e_0/τ_1, ė_2 = e_1/τ_2, |u| ≤ û, e_0 ∈ [x̌_0, x̂_0] = [−x̂_0 − d, x̂_0 − d]
 ((9.7)–(9.10)); the x_1 limit ω̂ is handled by the expansion reference (never active in the
 abstract env's random resets, where |Δx_2| ≤ 2π).
 
-Per sample (§9.3.2, DIGEST algorithm steps 1–7):
+Per sample (§9.3.2, thesis-notes §9 algorithm steps 1–7):
 
 1. u_e = −sgn(e_2 − Γ_12(e_1)) û (9.16) with the corrected Γ_12 (9.15, erratum 24).
 2. Three expansion predictions x_e = f(e, u) (exact ZOH (9.18)) for u ∈ {u_e, 0, −u_e},

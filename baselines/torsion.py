@@ -4,7 +4,7 @@ The two-mass drive ``qtoc/TwoMassTorsion-v0`` (chapter 10, Fig 10.1): a PMSM dri
 through an elastic shaft (Table 10.1, f_c = 52.64 Hz). Angles and speeds are electrical
 (rad, rad/s), torques in N m.
 
-Composition (Fig 10.1, DIGEST §10.5 decision notes):
+Composition (Fig 10.1, thesis-notes §10.5 decision notes):
 
 * **Abstract state.** From the observation (``i_alpha, i_beta, cos_theta, sin_theta,
   omega_m, T_s, omega_l, T_s_ref, T_l``) the drive state is mapped to the abstract
@@ -13,7 +13,7 @@ Composition (Fig 10.1, DIGEST §10.5 decision notes):
   σ = 1 + J_m/J_l and k_1 = p/(J_mω_c). The abstract parameters are (10.12)–(10.13)
   (:meth:`AbstractTwoMassParams.from_two_mass`, T̂_e = 10.24 N m, û of the actuation).
 * **Outer loop.** The abstract two-mass SQTOC of :mod:`baselines.two_mass` (§10.3 with the
-  DIGEST corrections (10.22), (10.24), (10.26), (10.27), (10.29)–(10.31), (10.35) and the
+  thesis-notes §10.5 corrections (10.22), (10.24), (10.26), (10.27), (10.29)–(10.31), (10.35) and the
   LQR hand-over) decides u ∈ [−û, û] for the coming period; the torque reference is the
   x_0 it predicts, ``T_e* = x_0 + h u/τ_0`` (expansion: the u_e prediction; rollback: the
   −u_e prediction; the linear combination of two predictions is the prediction of the
@@ -67,7 +67,7 @@ Controllers
     :class:`TwoMassPISpeed`: load-speed control (Fig 10.8). A PI on ω_l, tuned by pole
     placement for ``dω_l/dt = (p/J_l)(T_s − T_l)`` (the thesis's ``G(s) = 1/(J_l s)`` on the
     mechanical speed has the same poles; here J = J_l/p for the electrical speed), natural
-    frequency ω_n = 2π·8.67 rad/s (f_c/6.07, DIGEST §1.6), ξ = 1/√2 (not given in the
+    frequency ω_n = 2π·8.67 rad/s (f_c/6.07, thesis-notes §1.6), ξ = 1/√2 (not given in the
     thesis; as Fig 4.8), conditional-integration anti-windup, gives the T_s reference of
     the SQTOC. Its output is clipped to the shaft torques the drive can hold while the
     whole system accelerates (x_2 = 0 steady state (10.14) within ``pi_margin``·T̂_e):

@@ -1,4 +1,4 @@
-"""Abstract two-mass SQTOC (§10.3) with every DIGEST §10.5 correction.
+"""Abstract two-mass SQTOC (§10.3) with every thesis-notes §10.5 correction.
 
 System (10.11): ẋ_0 = u/τ_0, ẋ_1 = −ω_c x_2 + k_u u, ẋ_2 = ω_c x_1 + k_d d, ẋ_3 = x_2/τ_3,
 x = [T_e, k_1(T_e − σT_s), ω_m − ω_l, T_s] (N m, —, rad/s el., N m), |x_0| ≤ x̂_0.

@@ -8,7 +8,7 @@ Two bounds per case, both from the task's *abstract model* (chapter 3.3):
   *exactly*; ``ratio_exact = t_target / t_min``. Because ``t_target`` counts entry into
   the band while ``t_min`` is exact arrival, a time-optimal policy scores ratio_exact < 1
   (the thesis compares this way: SQTOC 280.6 ms against a continuous-time minimum of
-  281.1 ms, DIGEST §5.2), which is why it is the secondary column.
+  281.1 ms, thesis-notes §5.2), which is why it is the secondary column.
 
 How ``t_min_band`` is obtained depends on the bound (see the table): analytic bounds give
 the exact minimum time after which the model can hold the band for ever (the exact lower

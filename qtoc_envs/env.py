@@ -151,7 +151,7 @@ _ARGUMENTS = """\
 * `observation`: `"full"` (default) or `"measured"` (drive envs).
 * `reward`: `"tracking"` (default) or `"time"`.
 * `sampling_time`: period h [s]; default 30.725 µs (finite) or 46.088 µs (continuous).
-* `v_dc`: dc-link voltage [V], default 565 V (the thesis gives none, DIGEST §14).
+* `v_dc`: dc-link voltage [V], default 565 V (the thesis gives none, thesis-notes §14).
 * `pwm`: `"average"` (default) or `"switched"` (centre-aligned PWM segments, continuous drives).
 * `delay`: 0 (default) or 1, the one-sample computation delay (§3.2.2).
 * `load_torque` [N m], `load_step` (time [s], torque [N m]), `friction` [N m] (drives with mechanics).
@@ -177,7 +177,7 @@ def _doc(task: Task) -> str:
         action = ("`Discrete(3)`: u ∈ {−û, 0, +û} (index 0, 1, 2) for `actuation=\"finite\"`; "
                   "`Box(-1, 1, (1,))`: u/û for `\"continuous\"`. û = (√3/3)·v_dc (finite) or 0.9 of it.")
     else:
-        action = ("`Discrete(8)`: the inverter switching state k = s_c s_b s_a (v_0 … v_7, DIGEST §2.1) held "
+        action = ("`Discrete(8)`: the inverter switching state k = s_c s_b s_a (v_0 … v_7, thesis-notes §2.1) held "
                   "for the period (`actuation=\"finite\"`); or `Box(-1, 1, (2,))`: the αβ voltage reference "
                   "divided by the hexagon vertex 2·v_dc/3, projected along its ray into the hexagon and "
                   "applied through SVM (`\"continuous\"`).")

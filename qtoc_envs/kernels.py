@@ -1,7 +1,7 @@
 """Compiled (numba) hot path of :class:`~qtoc_envs.core.DriveCore`: one fused step kernel.
 
 One call advances a whole batch by one sampling period: action check → inverter input
-(switching vector, SVM duty cycles or the seven centre-aligned PWM segments, DIGEST §2.1)
+(switching vector, SVM duty cycles or the seven centre-aligned PWM segments, thesis-notes §2.1)
 → load and friction → the plant's RK4 integrator (``Plant.integrate_row`` over the ONE
 right-hand side of ``qtoc_envs.physics.plants``) → signals → trips → reward → observation.
 It computes exactly what :meth:`DriveCore.step_numpy` (the readable NumPy path, the
@@ -127,7 +127,7 @@ def signal_names(family: str, n_state: int) -> tuple[str, ...]:
 @njit(cache=True, inline="always")
 def svm_row(v0, v1, v_dc, duty):
     """inverter.svm_duty_cycles for one reference [V] into ``duty`` (3,): projection onto the
-    hexagon, then d_x = δ_a s_x(v_a) + δ_b s_x(v_b) + δ_0/2 (DIGEST §2.1, erratum 5).
+    hexagon, then d_x = δ_a s_x(v_a) + δ_b s_x(v_b) + δ_0/2 (thesis-notes §2.1, erratum 5).
 
     The sector (60° wide, from 0°) by comparisons with the sector edges instead of the angle,
     and δ_a, δ_b solving v = δ_a v_a + δ_b v_b: (2.8)'s law-of-sines form without its atan2 and

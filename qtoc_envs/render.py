@@ -48,7 +48,7 @@ def _switching_curve(ax, tau: float, x0_target: float, x1_target: float, x0_span
 
 
 def _gamma12(x1: np.ndarray, ti: P.TIParams, x0_max: float) -> np.ndarray:
-    """Γ_12 (9.15) as corrected in DIGEST §9 (no load): x_2 on the curve for each x_1."""
+    """Γ_12 (9.15) as corrected in thesis-notes §9 (no load): x_2 on the curve for each x_1."""
     u = ti.u_max
     tau = ti.tau0 / (2 * ti.tau1 * u)
     x0p, x0m = x0_max, -x0_max

@@ -145,7 +145,7 @@ T_TM = P.T_MAX_TWO_MASS
 _pmsm_current_limit = Limit("i_mag", I_MAX, I_TRIP)
 _PMSM = P.PMSMParams()
 #: [N m] The PMSMTorque band floor: the torque one finite-set sample can move, hû_FS/τ_0 with
-#: τ_0 = 2L_q/(3pψ_m) (DIGEST §14: 0.919 N m at 565.7 V). FS-MPC's inherent ripple is about
+#: τ_0 = 2L_q/(3pψ_m) (thesis-notes §14: 0.919 N m at 565.7 V). FS-MPC's inherent ripple is about
 #: that peak-to-peak (1.1–1.2 N m measured, |error| up to ≈ 0.6–0.65 N m with EKF noise), so
 #: a tighter floor (0.2, or 0.6 N m) makes the FS time-to-target the time of the last ripple
 #: excursion, not of the step. It is 9 % of T̂_e = 10.24 N m.

@@ -177,7 +177,7 @@ def test_fs_cost_steady_error_within_5_17_5_18(finite_env):
 def test_fs_cost_with_load_uses_the_corrected_limits(finite_env):
     """Decelerating 2π·150 → 0 against d = 2 (so x_0 − d reaches −x̂_0 − d): with the corrected
     (5.13)/(5.14) the FS controller settles within 6 % of the minimum time (the printed ones
-    are about 50 % slower, DIGEST §5.1)."""
+    are about 50 % slower, thesis-notes §5.1)."""
     p, h, u_max = finite_env.unwrapped.params, finite_env.unwrapped.sampling_time, finite_env.unwrapped.u_max
     d = 2.0
     x, _, term = episode(finite_env, baselines.make("fs_cost", finite_env),

@@ -243,7 +243,7 @@ def test_di_minimum_time_rest_to_rest_closed_forms():
     assert sqtoc.di_minimum_time(p, (0.0, 0.0), 5.0) == pytest.approx(1.0 + 5.0)
     # with a load d the window is asymmetric: accelerating against d=0.5 uses x_0 − d ≤ 0.5
     assert sqtoc.di_minimum_time(p, (0.5, 0.0), (0.5, 5.0), d=0.5) == pytest.approx(0.5 + 5.0 / 0.5)
-    # PMSM speed DI (7.13), û_CS: DIGEST §5.2 gives 281.1 ms
+    # PMSM speed DI (7.13), û_CS: thesis-notes §5.2 gives 281.1 ms
     assert sqtoc.di_minimum_time(P, (0.0, 0.0), 2 * math.pi * 150) == pytest.approx(0.2811, abs=1e-4)
 
 

@@ -1,6 +1,6 @@
 """Two-level inverter: the switching-state table, Clarke/Park, SVM and centre-aligned PWM.
 
-Every expected value below comes from DIGEST §2.1 or from an independent construction
+Every expected value below comes from thesis-notes §2.1 or from an independent construction
 (hexagon edge normals, a least-squares solve), not from the module under test.
 """
 import math
@@ -13,7 +13,7 @@ from qtoc_envs.physics import inverter as inv
 S3 = math.sqrt(3.0)
 V_DC = 565.0
 
-#: DIGEST §2.1 table: k -> ((s_a, s_b, s_c), α/v_dc, β/v_dc, angle [deg] or None).
+#: thesis-notes §2.1 table: k -> ((s_a, s_b, s_c), α/v_dc, β/v_dc, angle [deg] or None).
 TABLE = {
     0: ((0, 0, 0), 0.0, 0.0, None),
     7: ((1, 1, 1), 0.0, 0.0, None),

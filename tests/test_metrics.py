@@ -251,8 +251,8 @@ def test_di_minimum_time_closed_forms():
     assert float(di_time(2.0, -2.0, 0.0, 0.0, k=1.0, tau1=1.0, lo=-5, hi=5)) == pytest.approx(2.0)
 
 
-def test_pmsm_speed_step_bound_matches_digest():
-    # DIGEST §5.2: the PMSM speed DI (v_dc = 565 V, CS û) has a continuous-time minimum of 281.1 ms
+def test_pmsm_speed_step_bound_matches_notes():
+    # thesis-notes §5.2: the PMSM speed DI (v_dc = 565 V, CS û) has a continuous-time minimum of 281.1 ms
     di = abstract_preset("di", "continuous")
     from benchmarks.bounds import _DI
     t, tb = _DI(di.tau0, di.tau1, di.u_max, di.x0_max).times(0.0, 0.0, 2 * math.pi * 150, 0.0, 2 * math.pi * 3)

@@ -209,7 +209,7 @@ def _ls(m, th):
 
 
 def test_inductance_matrix_and_its_derivative():
-    """L_s(θ) = T diag(L_d, L_q) Tᵀ (2.24) and ∂L_s/∂θ (DIGEST §2.2.1), against a finite difference."""
+    """L_s(θ) = T diag(L_d, L_q) Tᵀ (2.24) and ∂L_s/∂θ (thesis-notes §2.2.1), against a finite difference."""
     m = PMSM_M
     for th in np.linspace(-3, 3, 7):
         t = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
@@ -316,7 +316,7 @@ def test_integrators_are_exact(system):
 
 def test_abstract_two_mass_matches_zoh_and_keeps_its_invariant():
     """(10.11) over 500 periods equals the exact zero-order-hold solution (matrix exponential),
-    and x_1 = k_1 (x_0 − σ x_3) holds along the way (DIGEST §10.2)."""
+    and x_1 = k_1 (x_0 − σ x_3) holds along the way (thesis-notes §10.2)."""
     p = P.abstract_preset("two_mass", "continuous", V_DC)
     a, b, e = _linear_abstract("two_mass", p)
     h = P.H_CONTINUOUS
@@ -339,7 +339,7 @@ def test_im_flux_step_from_rest():
     i_d' = û/(σL_s) − i_d/τ_σ + k_r ψ_d/(τ_r σL_s), ψ_d' = (L_m i_d − ψ_d)/τ_r. The plant
     matches its exact solution (matrix exponential) and the Taylor terms (6.10)–(6.11).
 
-    The corrected closed form (6.7)–(6.9) of the DIGEST drops the −i_d/τ_σ term (its decay
+    The corrected closed form (6.7)–(6.9) of thesis-notes §6 drops the −i_d/τ_σ term (its decay
     rates are those of r_σ = 0), so it is not a model of the plant and is not used here.
     """
     m = IM_M
@@ -363,7 +363,7 @@ def test_im_flux_step_from_rest():
 
 
 def test_pmsm_torque_and_mtpa_numbers():
-    """(2.30) and MTPA (4.2)–(4.3): 10.2413 N m at |i| = 10 A (DIGEST §14), the brute-force
+    """(2.30) and MTPA (4.2)–(4.3): 10.2413 N m at |i| = 10 A (thesis-notes §14), the brute-force
     maximum of the plant's torque on the current circle, and the MTPA condition (2.35)."""
     m = PMSM_M
     i_d, i_q = m.mtpa_currents(10.0)

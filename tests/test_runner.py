@@ -273,7 +273,7 @@ def test_bounds_of_another_version_are_recomputed_rows_kept(tmp_path):
 
 
 def test_pmsm_torque_band_holds_the_finite_set_ripple():
-    """The PMSMTorque band floor (tasks.FS_TORQUE_STEP = hû_FS/τ_0, DIGEST §14: 0.919 N m) holds
+    """The PMSMTorque band floor (tasks.FS_TORQUE_STEP = hû_FS/τ_0, thesis-notes §14: 0.919 N m) holds
     FS-MPC's inherent ripple: its time-to-target is the step's, not the last ripple excursion's
     (with the old 0.2 N m floor: 2.95 ms for fs_mpc, never for fs_mpc_current)."""
     from qtoc_envs.tasks import FS_TORQUE_STEP

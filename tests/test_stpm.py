@@ -1,4 +1,4 @@
-"""STPM (§3.3.2) against independent references: the analytic DI minimum time, the DIGEST
+"""STPM (§3.3.2) against independent references: the analytic DI minimum time, the thesis-notes §3.3.2
 TI case (T = 13.0) and the discrete-time LP minimum horizon (expm ZOH + linprog)."""
 import math
 
@@ -17,8 +17,8 @@ def test_di_matches_analytic(x0, ref, d):
     assert res.time == pytest.approx(stpm.di_minimum_time(p, x0, ref, d), rel=2e-4)
 
 
-def test_ti_digest_case_13():
-    """DIGEST §3.3.2: τ = 1, |x_0| ≤ 1, |x_1| ≤ 2, x(0) = (0, 0, −20) → T = 13.0."""
+def test_ti_thesis_notes_case_13():
+    """thesis-notes §3.3.2: τ = 1, |x_0| ≤ 1, |x_1| ≤ 2, x(0) = (0, 0, −20) → T = 13.0."""
     res = stpm.solve(TIParams(1, 1, 1, 1, 1, 2), (0, 0, -20), 0.0)
     assert res.feasible and res.time == pytest.approx(13.0, rel=2e-4)
     assert np.max(np.abs(res.x[:, 1])) <= 2 + 1e-5 and np.max(np.abs(res.x[:, 0])) <= 1 + 1e-5

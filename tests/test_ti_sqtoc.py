@@ -151,7 +151,7 @@ def test_finite_sqtoc_within_3_percent_of_the_lattice_stpm_every_seed():
     assert max(ratios) <= 1.03, ratios
 
 
-def test_speed_limit_digest_case():
+def test_speed_limit_thesis_notes_case():
     """τ = 1, |x_0| ≤ 1, |x_1| ≤ 2, x(0) = (0, 0, −20): the SQTOC keeps |x_1| ≤ 2 and settles
     close to the STPM's T = 13.0 (the plant here is the exact chain response)."""
     h = 0.005

@@ -1,4 +1,4 @@
-"""Two-level voltage-source inverter: switching states, Clarke/Park, SVM (DIGEST §2.1).
+"""Two-level voltage-source inverter: switching states, Clarke/Park, SVM (thesis-notes §2.1).
 
 Switching state ``k`` is the binary number ``s_c s_b s_a`` (so ``s_a = k & 1``), as the
 thesis numbers its vectors v_0 … v_7 (2.4). Voltages are phase quantities in the
@@ -77,7 +77,7 @@ def project_to_hexagon(v_ref: np.ndarray, v_dc: float) -> np.ndarray:
 def svm_duty_cycles(v_ref: np.ndarray, v_dc: float) -> np.ndarray:
     """Per-phase duty cycles (N, 3) in [0, 1] that synthesise ``v_ref`` (N, 2) [V] on average.
 
-    Sector-based SVM (2.8)–(2.11) in its general per-phase form (DIGEST §2.1, erratum 5):
+    Sector-based SVM (2.8)–(2.11) in its general per-phase form (thesis-notes §2.1, erratum 5):
     ``d_x = δ_a s_x(v_a) + δ_b s_x(v_b) + δ_0/2``, the zero time split evenly between
     v_0 and v_7. References outside the hexagon are first projected onto it.
     """

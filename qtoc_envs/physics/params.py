@@ -1,6 +1,6 @@
 """Model parameters: frozen dataclasses with the thesis presets and validation.
 
-Every speed and angle is **electrical** (rad/s, rad), as in the thesis (DIGEST §0).
+Every speed and angle is **electrical** (rad/s, rad), as in the thesis (thesis-notes §0).
 Each dataclass validates its fields on construction: a non-positive resistance,
 inductance, inertia, stiffness, limit or voltage, ``L_m >= L_s`` or a NaN raises
 ``ValueError`` naming the field.  ``kernel()`` returns a plain ``NamedTuple`` of
@@ -8,9 +8,9 @@ floats that the compiled right-hand sides (``qtoc_envs.physics.plants``) take.
 
 Presets:
 
-* :data:`PMSM_TABLE_2_1` — Table 2.1 (DIGEST §1.1).
-* :data:`IM_TABLE_2_2` — Table 2.2 (DIGEST §1.2).
-* :data:`TWO_MASS_TABLE_10_1` — Table 10.1 mechanics with Table 2.1 electrics (DIGEST §1.3).
+* :data:`PMSM_TABLE_2_1` — Table 2.1 (thesis-notes §1.1).
+* :data:`IM_TABLE_2_2` — Table 2.2 (thesis-notes §1.2).
+* :data:`TWO_MASS_TABLE_10_1` — Table 10.1 mechanics with Table 2.1 electrics (thesis-notes §1.3).
 
 Abstract systems (:class:`DIParams`, :class:`TIParams`, :class:`AbstractTwoMassParams`)
 are built from a drive by the thesis mappings (7.13), (6.14)/(8.5), (8.8), (9.5) and
@@ -24,9 +24,9 @@ from typing import NamedTuple
 
 SQRT3 = math.sqrt(3.0)
 #: Default dc-link voltage [V]. The thesis never states one; 565 V reproduces its timing
-#: ratios ("233 times", "about 50 times"), DIGEST §14.
+#: ratios ("233 times", "about 50 times"), thesis-notes §14.
 V_DC_DEFAULT = 565.0
-#: Sampling periods [s], DIGEST §1.4.
+#: Sampling periods [s], thesis-notes §1.4.
 H_FINITE = 30.725e-6
 H_CONTINUOUS = 46.088e-6
 #: Share of the inscribed-circle amplitude used by continuous-set (SVM) schemes, (6.5).
@@ -109,7 +109,7 @@ class PMSMParams:
 
     @property
     def max_torque(self) -> float:
-        """Largest torque at |i_s| = î under MTPA [N m] (10.2413 N m for Table 2.1, DIGEST §14)."""
+        """Largest torque at |i_s| = î under MTPA [N m] (10.2413 N m for Table 2.1, thesis-notes §14)."""
         return self.torque(*self.mtpa_currents(self.i_max))
 
 
@@ -363,12 +363,12 @@ class AbstractTwoMassParams:
                    m.p / t.J_l, m.p / t.c, u_max(m.v_dc, actuation), T_max)
 
 
-#: Torque limits of the thesis experiments [N m] (DIGEST §1.6).
+#: Torque limits of the thesis experiments [N m] (thesis-notes §1.6).
 T_MAX_PMSM_TORQUE = 10.24
 T_MAX_PMSM_SPEED = 9.58
 T_MAX_TWO_MASS = 10.24
 T_MAX_IM = 6.0
-#: Speed bound of the position experiments [rad/s el.] (DIGEST §1.6).
+#: Speed bound of the position experiments [rad/s el.] (thesis-notes §1.6).
 OMEGA_MAX_POSITION = 2 * math.pi * 120
 
 

@@ -1,4 +1,4 @@
-"""Plant right-hand sides and the accurate integrator (DIGEST §2.2, §2.3, §10).
+"""Plant right-hand sides and the accurate integrator (thesis-notes §2.2, §2.3, §10).
 
 Each plant's right-hand side is written **once**, as a compiled (numba) function of one
 state row ``rhs_row(x, u, d, p, out)``: ``x`` the state, ``u`` the applied input (αβ
@@ -38,7 +38,7 @@ from numba import njit
 # ----------------------------------------------------------------------------- PMSM
 @njit(cache=True, inline="always")
 def _pmsm_current_derivative(i_a, i_b, w, th, v_a, v_b, r_s, psi_m, L_d, L_q):
-    """di⃗/dt of (2.36) via the corrected rotor-frame model (2.28) (DIGEST §2.2.4, erratum 3).
+    """di⃗/dt of (2.36) via the corrected rotor-frame model (2.28) (thesis-notes §2.2.4, erratum 3).
 
     L_d di_d/dt = v_d − r_s i_d + ω L_q i_q,  L_q di_q/dt = v_q − r_s i_q − ω (L_d i_d + ψ_m),
     then di⃗/dt = T(θ) di̊/dt + ω J i⃗.  Returns (di_α/dt, di_β/dt, T_e).
