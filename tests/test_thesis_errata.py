@@ -1,8 +1,9 @@
-"""Corrections of docs/thesis-notes.md that no controller or plant test covers, and its §14 numbers.
+"""Corrections of docs/thesis-notes.md that no other test checks directly, and its §1 and §14 numbers.
 
 Each check compares the corrected form with something it must agree with (a symmetric
 inductance matrix mapped by the Clarke transform, the plant's right-hand side, the matrix
-exponential of the ODE a closed form claims to solve) and shows that the printed form does not.
+exponential of the ODE a closed form claims to solve, the circles of the two-mass rollback) and shows
+that the printed form does not.
 The numbers are the tables' parameters put through the thesis's formulas.
 """
 from __future__ import annotations
@@ -158,3 +159,48 @@ def test_section_14_timing_ratios_and_voltages():
     sls = IM.sigma * IM.L_s
     v = math.hypot(IM.r_s * i_d - sls * w_k * i_q, IM.r_sigma * i_q + sls * w_k * i_d + IM.k_r * 2 * math.pi * 50 * psi_d)
     assert math.isclose(v, 221.7, abs_tol=0.05)
+
+
+def _two_mass_model():
+    from baselines.two_mass import TwoMassModel
+
+    p = P.abstract_preset("two_mass", "continuous")
+    return p, TwoMassModel(p, p.u_max, P.H_CONTINUOUS)
+
+
+@pytest.mark.parametrize("d", [0.0, 2.0, -1.5])
+def test_erratum_32_rollback_circle_meets_the_contraction_circle(d):
+    """(10.29)–(10.31) corrected: inside either disk R^± (centres at x_1 = −k_d d/ω_c) the chosen u_r rolls
+    back on a circle around C = (−k_d d/ω_c, k_u u_r/ω_c) that meets the contraction circle (centre
+    (−k_d d/ω_c, −k_u u_r/ω_c), radius r), i.e. r ≤ ‖x − C‖ ≤ 3r; the printed labels (−u_r) never do."""
+    p, m = _two_mass_model()
+    g = m.targets(3.0, d)
+    c1, r = -p.k_d * d / p.omega_c, m.r
+    assert g["x1ss"] == pytest.approx(c1)
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        rad, ang = r * math.sqrt(rng.uniform(0.0, 0.98)), rng.uniform(0, 2 * math.pi)
+        side = rng.choice([-1.0, 1.0])                      # R⁺: centre (c1, −r); R⁻: centre (c1, +r)
+        x1, x2 = c1 + rad * math.cos(ang), side * r + rad * math.sin(ang)
+        u_r = m.rollback_sign(np.array([0.0, x1, x2, 0.0]), g)
+        assert u_r == pytest.approx(-side * p.u_max)
+        for u, meets in ((u_r, True), (-u_r, False)):
+            dist = math.hypot(x1 - c1, x2 - p.k_u * u / p.omega_c)
+            assert (r * (1 - 1e-12) <= dist <= 3 * r) is meets
+
+
+def test_erratum_33_rollback_time_is_clipped_where_x0_meets_its_limit():
+    """(10.35) corrected: rolling back with u_r = −u_e, x_0 reaches −sgn(u_e) x̂_0 after
+    t_c = (τ_0/û)(x̂_0 + sgn(u_e) x_0); the rollback ends there. The printed t_c, the time to the limit
+    moving with u_e, would carry x_0 to x̂_0 + 2|x_0| beyond it."""
+    p, m = _two_mass_model()
+    g = m.targets(3.0, 0.0)
+    for x0, u_r in ((3.0, p.u_max), (-4.0, -p.u_max)):
+        u_e = -u_r
+        xe = np.array([x0, p.k1 * (x0 - p.sigma * 0.0), 0.9 * m.r * np.sign(u_r), 0.0])   # far from Γ: clipped
+        x_r = m.rollback(xe, u_r, g)
+        assert x_r[0] == pytest.approx(-np.sign(u_e) * p.x0_max, abs=1e-9)
+        t_c = p.tau0 / p.u_max * (p.x0_max + np.sign(u_e) * x0)
+        assert x0 + u_r * t_c / p.tau0 == pytest.approx(-np.sign(u_e) * p.x0_max)
+        t_printed = p.tau0 / u_e * (np.sign(u_e) * p.x0_max - x0)
+        assert abs(x0 + u_r * t_printed / p.tau0) == pytest.approx(p.x0_max + 2 * abs(x0))
