@@ -115,3 +115,10 @@ def test_tests_named_in_the_notes_exist(doc):
             if not fnmatch.filter(pool, pattern):
                 missing.append(f"tests/{current or '*'}::{pattern}")
     assert not missing, f"{doc.name} names tests that do not exist:\n" + "\n".join(missing)
+
+
+def test_the_notes_own_cross_references_resolve():
+    """Inside the notes every "§N.M" is one of their keys (thesis sections are written "thesis Sec. N.M")."""
+    sections, _ = _anchors()
+    body = "\n".join(line for line in NOTES.read_text().splitlines() if not line.startswith("#"))
+    assert set(re.findall(r"§(\d+(?:\.\d+)*)", body)) <= sections
