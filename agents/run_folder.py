@@ -54,6 +54,7 @@ class Run:
     env_kwargs: dict[str, Any]
     algo: str
     config: dict[str, Any] = field(default_factory=dict)
+    vecnormalize_path: Path | None = None   # the file ``vecnormalize`` was read from
 
     @property
     def observation_space(self):
@@ -188,7 +189,8 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
     if vn is None and config.get("normalize"):
         raise ValueError(f"run {str(folder)!r} was trained with normalize={config['normalize']!r} but has no "
                          f"{vn_path.relative_to(folder)}: its model would run on raw observations")
-    return Run(folder, layout, model_path, model, vn, env_id, env_kwargs, algo.name, config)
+    return Run(folder, layout, model_path, model, vn, env_id, env_kwargs, algo.name, config,
+               vn_path if vn is not None else None)
 
 
 class RunPolicy:
