@@ -523,11 +523,7 @@ def exported_run(run, save: bool = True):
     """
     import dataclasses
 
-    vn_path = run.model_path.with_name("best_vecnormalize.pkl") if run.model_path.name == "best_model.zip" \
-        else run.model_path.with_name("vecnormalize.pkl")
-    if run.vecnormalize is not None and not vn_path.is_file():
-        vn_path = None
-    digest = _digest(run.model_path, vn_path if run.vecnormalize is not None else None)
+    digest = _digest(run.model_path, run.vecnormalize_path if run.vecnormalize is not None else None)
     path = export_path(run.model_path)
     pol = None
     if path.is_file():

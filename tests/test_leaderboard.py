@@ -148,3 +148,32 @@ def test_bad_arguments(tmp_path):
     bad.write_text("timesteps,case\n1,seed0\n")
     with pytest.raises(ValueError, match="missing"):
         lc.read_evaluations(bad)
+
+
+def test_exported_run_follows_its_files(tmp_path):
+    """The export beside the model is reused while model and statistics are unchanged, and
+    made again when the statistics change; it decides as the run's SB3 model does."""
+    from agents.export import export_path, exported_run, load
+    from agents.run_folder import RunPolicy, load_run
+
+    folder = tmp_path / "PMSMTorque" / "ppo" / "seed0"
+    _run_folder(folder, 0)
+    exported_run(load_run(folder))
+    sha = load(export_path(folder / "model.zip")).meta["sha256"]
+    assert exported_run(load_run(folder)).model.policy.meta["sha256"] == sha
+    vn = VecNormalize.load(str(folder / "vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(ENV,
+                                                                                          actuation="continuous")]))
+    vn.obs_rms.mean = vn.obs_rms.mean + 0.5
+    vn.save(str(folder / "vecnormalize.pkl"))
+    run = load_run(folder)
+    again = exported_run(run)
+    assert again.model.policy.meta["sha256"] != sha and load(export_path(folder / "model.zip")).meta["sha256"] != sha
+    env = gym.make(ENV, actuation="continuous")
+    obs, _ = env.reset(seed=3)
+    sb3, exp = RunPolicy(run), RunPolicy(again)
+    for _ in range(30):
+        a, b = sb3.predict(obs)[0], exp.predict(obs)[0]
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-6)
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
