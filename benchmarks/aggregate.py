@@ -118,6 +118,8 @@ def bootstrap(scores: np.ndarray, func: Callable[[np.ndarray], np.ndarray], *, r
     if task_bootstrap is None:
         task_bootstrap = s.shape[1] >= TASK_BOOTSTRAP_MIN_CASES
     point = np.atleast_1d(np.asarray(func(s), dtype=float))
+    if np.all(s == s.flat[0]):                # every resample is this matrix: the interval is the point
+        return point, point.copy(), point.copy()
     with _numpy_global_seed(seed), np.errstate(invalid="ignore"):
         # rliable draws the resampling indices from numpy's global generator (seeded above)
         bs = StratifiedBootstrap(s, task_bootstrap=task_bootstrap)
