@@ -23,3 +23,4 @@ from . import ti, two_mass  # noqa: E402,F401  (TI and abstract two-mass SQTOC, 
 from . import position  # noqa: E402,F401  (PMSMPosition: TI SQTOC → torque, Fig 9.1)
 from . import torsion  # noqa: E402,F401  (TwoMassTorsion drive: SQTOC → CS/FS-MPC torque, PI load speed, ch. 10)
 from . import measured  # noqa: E402,F401  (measured-mode variants on the reduced-order EKF, App. A)
+from . import cascade  # noqa: E402,F401  (the sqtoc outer loops on command="torque" envs)

@@ -14,9 +14,9 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-from numba import njit
 
-from .predict import current_within, pmsm_euler, pmsm_torque_errors
+# the compiled choices live with the env's inner loop (qtoc_envs.control)
+from qtoc_envs.control.mpc import argmin_masked, fs_torque_choice, fs_torque_step  # noqa: F401
 
 
 def fs_mpc_select(predict: Callable[[np.ndarray], np.ndarray], cost: Callable[[np.ndarray], np.ndarray],
@@ -45,51 +45,5 @@ def argmin_feasible(cost: np.ndarray, feasible: np.ndarray | None = None) -> int
     c = np.asarray(cost, dtype=np.float64)
     if feasible is None:
         return int(c.argmin())
-    return int(_argmin_masked(c, np.asarray(feasible, dtype=np.bool_)))
+    return int(argmin_masked(c, np.asarray(feasible, dtype=np.bool_)))
 
-
-@njit(cache=True)
-def _argmin_masked(cost: np.ndarray, ok: np.ndarray) -> int:
-    best, best_ok = 0, False
-    for j in range(cost.shape[0]):
-        if ok[j] and (not best_ok or cost[j] < cost[best]):
-            best, best_ok = j, True
-        elif not best_ok and cost[j] < cost[best]:
-            best = j
-    return best
-
-
-@njit(cache=True)
-def fs_torque_choice(pred: np.ndarray, e: np.ndarray, t_ref: float, lam2: float, i_max: float,
-                     T_max: float) -> int:
-    """FS-MPC torque + MTPA choice (4.5) among the switching states that keep |i⃗| ≤ î and
-    |T_e| ≤ T̂_e at n + 1 (only |i⃗| ≤ î if none does; any state if none of those does).
-
-    Args:
-        pred: (K, 4) predicted currents (:meth:`PMSMPolicy.predictions`). e: (K, 2) the errors
-            (4.4) [T_e − T_e*, MTPA residual] on them. t_ref: T_e* [N m]. lam2: λ² of (4.6).
-        i_max: î [A]. T_max: T̂_e [N m].
-    """
-    k = pred.shape[0]
-    cost = np.empty(k)
-    ok_i = current_within(pred, i_max)
-    ok = np.empty(k, dtype=np.bool_)
-    any_ok = False
-    for j in range(k):
-        cost[j] = e[j, 0] * e[j, 0] + lam2 * (e[j, 1] * e[j, 1])
-        ok[j] = ok_i[j] and abs(e[j, 0] + t_ref) <= T_max
-        any_ok = any_ok or ok[j]
-    return _argmin_masked(cost, ok if any_ok else ok_i)
-
-
-@njit(cache=True)
-def fs_torque_step(i_a: float, i_b: float, w: float, th: float, v: np.ndarray, r_s: float, psi_m: float,
-                   L_d: float, L_q: float, p: float, h: float, th_eval: float, t_ref: float, lam2: float,
-                   i_max: float, T_max: float) -> tuple[int, float]:
-    """The FS-MPC torque + MTPA decision in one compiled call: the Euler predictions (3.12)–(3.13)
-    for the candidate voltages ``v`` (``pmsm_euler``), the errors (4.4) (``pmsm_torque_errors``)
-    and :func:`fs_torque_choice`. Returns (index, T_e⁺ − T_e* of that candidate [N m])."""
-    pred = pmsm_euler(i_a, i_b, w, th, v, r_s, psi_m, L_d, L_q, h, th_eval)
-    e = pmsm_torque_errors(pred, t_ref, p, psi_m, L_d, L_q)
-    k = fs_torque_choice(pred, e, t_ref, lam2, i_max, T_max)
-    return k, e[k, 0]

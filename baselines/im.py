@@ -58,6 +58,8 @@ import math
 import numpy as np
 from numba import njit
 
+# the compiled costs and errors live with the env's inner loop (qtoc_envs.control.mpc)
+from qtoc_envs.control.mpc import clipped_switching_term, torque_flux_cost, torque_flux_errors  # noqa: F401
 from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
 
 from .csmpc import cs_mpc_voltage, voltage_to_action
@@ -83,36 +85,6 @@ def flux_dq(i_alpha: float, i_beta: float, psi_alpha: float, psi_beta: float) ->
     th = math.atan2(psi_beta, psi_alpha)
     c, s = math.cos(th), math.sin(th)
     return c * i_alpha + s * i_beta, -s * i_alpha + c * i_beta, math.hypot(psi_alpha, psi_beta)
-
-
-@njit(cache=True)
-def clipped_switching_term(e1: float, e0: float, tau: float, x0_max: float, d: float) -> float:
-    """``ẽ_1 + sgn(e_0) τ e_0²`` of (5.15)–(5.16): the distance to the switching curve (5.8),
-    with ẽ_1 = clip(e_1, −τ(x̂_0 − d)², τ(x̂_0 + d)²) (corrected (5.13)/(5.14), erratum 13)."""
-    e1c = min(max(e1, -tau * (x0_max - d) ** 2), tau * (x0_max + d) ** 2)
-    return e1c + np.sign(e0) * tau * e0 * e0
-
-
-@njit(cache=True)
-def torque_flux_cost(pred: np.ndarray, psi_d: float, T_ref: float, psi_ref: float, kt: float,
-                     tau: float, i_max: float, L_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """(6.16)–(6.22) on predictions (K, 4) [i_α, i_β, i_d, i_q] with ψ_d[n+1]; and |i⃗| ≤ î.
-
-    ``F_c = e_Te² + λ²|ẽ_ψ + sgn(e_id) τ e_id²|``, e_Te = kt i_q − T_e* (6.17), e_ψ = ψ_d − |ψ|*
-    (6.18), e_id = i_d − |ψ|*/L_m (6.19), x̂_0 = î (6.20), λ² = kt²/τ (erratum 17).
-    Returns (costs (K,), feasible (K,)).
-    """
-    k = pred.shape[0]
-    cost = np.empty(k)
-    ok = np.empty(k, dtype=np.bool_)
-    id_ref = psi_ref / L_m
-    lam2 = kt * kt / tau
-    for j in range(k):
-        e_te = kt * pred[j, 3] - T_ref
-        sw = clipped_switching_term(psi_d - psi_ref, pred[j, 2] - id_ref, tau, i_max, id_ref)
-        cost[j] = e_te * e_te + lam2 * abs(sw)
-        ok[j] = pred[j, 0] ** 2 + pred[j, 1] ** 2 <= i_max * i_max
-    return cost, ok
 
 
 _speed_next = njit(cache=True)(speed_next)       # the N = 2 step of baselines.predict, compiled
@@ -143,17 +115,6 @@ def speed_flux_cost(pred: np.ndarray, psi_d: float, omega: float, T_e: float, om
         cost[j] = sw_w * sw_w + lam2 * sw_f * sw_f
         ok[j] = pred[j, 0] ** 2 + pred[j, 1] ** 2 <= i_max * i_max
     return cost, ok
-
-
-@njit(cache=True)
-def torque_flux_errors(pred: np.ndarray, kt: float, T_ref: float, id_ref: float) -> np.ndarray:
-    """e = g(x⁺) of (6.23)/(8.18) for predictions (K, 4): [kt i_q − T_e*, i_d − i_d*] → (K, 2)."""
-    k = pred.shape[0]
-    e = np.empty((k, 2))
-    for j in range(k):
-        e[j, 0] = kt * pred[j, 3] - T_ref
-        e[j, 1] = pred[j, 2] - id_ref
-    return e
 
 
 class IMPolicy(Policy):
@@ -425,14 +386,17 @@ class IMSpeedSQTOC(_TorqueFluxCS):
 
     name = "sqtoc"
 
-    def _decide(self, x, o, T_l):
+    def torque_reference(self, x, o: np.ndarray, T_l: float) -> float:
+        """T_e* [N m]: the speed SQTOC's x_0 reference on the DI (8.8) at the state x."""
         m = self.m
         psi_ref, w_ref = self._get(o, "psi_ref"), self._get(o, "omega_ref")
         sdi = self._di("speed", psi_ref, self.model.actuation)                        # (8.8)
         _, i_q, _ = flux_dq(x[0], x[1], x[2], x[3])
-        T_ref = sqtoc_di(torque_constant(m, psi_ref) * i_q, x[4], w_ref, T_l, sdi.tau0, sdi.tau1,
-                         sdi.u_max, self.T_max, self.model.h).x0_ref
-        return self._torque_flux_cs(x, T_ref, psi_ref, T_l)
+        return sqtoc_di(torque_constant(m, psi_ref) * i_q, x[4], w_ref, T_l, sdi.tau0, sdi.tau1,
+                        sdi.u_max, self.T_max, self.model.h).x0_ref
+
+    def _decide(self, x, o, T_l):
+        return self._torque_flux_cs(x, self.torque_reference(x, o, T_l), self._get(o, "psi_ref"), T_l)
 
 
 class IMSpeedPI(_TorqueFluxFS, _TorqueFluxCS):

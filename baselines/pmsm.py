@@ -278,15 +278,18 @@ class SQTOCSpeed(PMSMPolicy):
         self.di = self.speed_di()
         self.k = float(k)
 
-    def decide(self, o):
+    def torque_reference(self, o: list[float], state: tuple[float, float, float, float]) -> float:
+        """T_e* [N m]: the DI SQTOC's x_0 reference at the (delay-compensated) state."""
         ix = self._index
-        state = self._state(o)
         i_a, i_b, w, th = state
         te = self.m.torque(*self._dq(i_a, i_b, th))
         di = self.di
-        out = sqtoc_di(te, w, o[ix["omega_ref"]], o[ix["T_l"]], di.tau0, di.tau1, di.u_max, di.x0_max,
-                       self.h, self.k)
-        return self.cs_mpc_action(state, out.x0_ref)
+        return sqtoc_di(te, w, o[ix["omega_ref"]], o[ix["T_l"]], di.tau0, di.tau1, di.u_max, di.x0_max,
+                        self.h, self.k).x0_ref
+
+    def decide(self, o):
+        state = self._state(o)
+        return self.cs_mpc_action(state, self.torque_reference(o, state))
 
 
 class PISpeed(PMSMPolicy):

@@ -18,68 +18,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+# the compiled candidate predictions live with the env's inner loop (qtoc_envs.control.predict)
+from qtoc_envs.control.predict import IM_CANDIDATES, im_candidate_currents  # noqa: F401
 from qtoc_envs.physics.params import IMParams
-from qtoc_envs.physics.plants import PLANTS, im_held_rhs_row, im_rhs_row
+from qtoc_envs.physics.plants import PLANTS
 
 IM_PLANTS = ("im", "im_held")
-
-
-@njit(cache=True)
-def im_candidate_currents(ia0: float, ib0: float, psi_alpha: float, psi_beta: float,
-                          v: np.ndarray, b: float) -> np.ndarray:
-    """Predicted currents of candidate voltages v (K, 2) [V] from the free prediction (ia0, ib0)
-    and the gain b = h/(σL_s), rotated into the frame of the predicted flux ψ⃗[n+1] (B.3)–(B.4).
-
-    Returns:
-        (K, 4): i_α, i_β, i_d, i_q [A] at n + 1.
-    """
-    th = np.arctan2(psi_beta, psi_alpha)
-    c = np.cos(th)
-    s = np.sin(th)
-    k = v.shape[0]
-    out = np.empty((k, 4))
-    for j in range(k):
-        ia = ia0 + b * v[j, 0]
-        ib = ib0 + b * v[j, 1]
-        out[j, 0] = ia
-        out[j, 1] = ib
-        out[j, 2] = c * ia + s * ib
-        out[j, 3] = -s * ia + c * ib
-    return out
-
-
-@njit(cache=True)
-def _state_row(ia: float, ib: float, fa: float, fb: float, w: float) -> np.ndarray:
-    x = np.zeros(6)
-    x[0], x[1], x[2], x[3], x[4] = ia, ib, fa, fb, w
-    return x
-
-
-@njit(cache=True)
-def _from_free(x: np.ndarray, f: np.ndarray, h: float, v: np.ndarray, b: float):
-    fa1 = x[2] + h * f[2]
-    fb1 = x[3] + h * f[3]
-    return (im_candidate_currents(x[0] + h * f[0], x[1] + h * f[1], fa1, fb1, v, b),
-            np.hypot(fa1, fb1), x[4] + h * f[4])
-
-
-@njit(cache=True)
-def _candidates_im(ia, ib, fa, fb, w, T_l, p, h, v, b):
-    x, f = _state_row(ia, ib, fa, fb, w), np.empty(6)
-    im_rhs_row(x, np.zeros(2), T_l, p, f)
-    return _from_free(x, f, h, v, b)
-
-
-@njit(cache=True)
-def _candidates_im_held(ia, ib, fa, fb, w, T_l, p, h, v, b):
-    x, f = _state_row(ia, ib, fa, fb, w), np.empty(6)
-    im_held_rhs_row(x, np.zeros(2), T_l, p, f)
-    return _from_free(x, f, h, v, b)
-
-
-_CANDIDATES = {"im": _candidates_im, "im_held": _candidates_im_held}
 
 
 class IMEulerModel:
@@ -100,7 +45,7 @@ class IMEulerModel:
         self.h = float(h)
         self.plant = plant
         self._rhs_row = PLANTS[plant].rhs_row
-        self._candidates = _CANDIDATES[plant]
+        self._candidates = IM_CANDIDATES[plant]
         self._kernel = params.kernel()
         #: ∂i⃗[n+1]/∂v⃗ = h/(σL_s) [A/V]
         self.b = self.h / (params.sigma * params.L_s)

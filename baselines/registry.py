@@ -1,7 +1,7 @@
 """Policy interface and registry: ``make``, ``available``, ``register``."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -19,6 +19,9 @@ class EnvModel:
         observation_names, reference_names, state_names: the env's names.
         obs_scale: the normalisation of each observation element.
         plant: the plant name (``qtoc_envs.physics.plants.PLANTS``).
+        command: ``"voltage"`` or ``"torque"`` (the env's action: the inverter input or the
+            inner torque/flux reference). command_ranges: per command channel (centre,
+            half-width) in SI units, reference = centre + half-width · action.
     """
 
     env_id: str
@@ -36,6 +39,8 @@ class EnvModel:
     obs_scale: np.ndarray
     plant: str
     is_abstract: bool
+    command: str = "voltage"
+    command_ranges: dict = field(default_factory=dict)
 
     @classmethod
     def of(cls, env) -> "EnvModel":
@@ -43,7 +48,8 @@ class EnvModel:
         task = core.task
         return cls(task.id, core.actuation, core.observation, core.params, core.h, core.v_dc, core.u_max,
                    core.delay, dict(task.constants), core.observation_names, core.ref_names,
-                   core.state_names, core.obs_scale.copy(), task.plant, task.is_abstract)
+                   core.state_names, core.obs_scale.copy(), task.plant, task.is_abstract, core.command,
+                   dict(core.command_ranges))
 
     def decode(self, obs: np.ndarray) -> dict[str, float]:
         """Observation → dict of SI floats keyed by observation name."""
@@ -81,6 +87,7 @@ class _Entry:
     observations: tuple[str, ...]
     description: str
     benchmark: bool = True                 # in the default benchmark set
+    commands: tuple[str, ...] = ("voltage",)
 
 
 _REGISTRY: dict[str, list[_Entry]] = {}
@@ -89,8 +96,10 @@ _REGISTRY: dict[str, list[_Entry]] = {}
 def register(name: str, factory: Callable[..., Policy], *, envs: tuple[str, ...] | None = None,
              actuations: tuple[str, ...] = ("finite", "continuous"),
              observations: tuple[str, ...] = ("full",), description: str = "",
-             benchmark: bool = True) -> None:
-    """Register ``factory(env, **kwargs)`` under ``name`` for these envs/actuations/observations.
+             benchmark: bool = True, commands: tuple[str, ...] = ("voltage",)) -> None:
+    """Register ``factory(env, **kwargs)`` under ``name`` for these envs/actuations/observations
+    and env commands (``"voltage"``: the inverter input; ``"torque"``: an outer loop acting
+    on the inner reference of ``command="torque"``).
 
     One name may have several entries (e.g. "sqtoc" on different envs). ``benchmark=False``
     keeps the entry out of the default benchmark set (``available(env, benchmark=True)``):
@@ -98,17 +107,17 @@ def register(name: str, factory: Callable[..., Policy], *, envs: tuple[str, ...]
     reference of its constructor instead of the env's); it still runs when named.
     """
     _REGISTRY.setdefault(name, []).append(_Entry(factory, envs, tuple(actuations), tuple(observations),
-                                                 description, bool(benchmark)))
+                                                 description, bool(benchmark), tuple(commands)))
 
 
-def _fits(entry: _Entry, env_id: str, actuation: str, observation: str) -> bool:
+def _fits(entry: _Entry, env_id: str, actuation: str, observation: str, command: str) -> bool:
     return ((entry.envs is None or env_id in entry.envs) and actuation in entry.actuations
-            and observation in entry.observations)
+            and observation in entry.observations and command in entry.commands)
 
 
-def _key(env) -> tuple[str, str, str]:
+def _key(env) -> tuple[str, str, str, str]:
     core = env.unwrapped.core
-    return core.task.id, core.actuation, core.observation
+    return core.task.id, core.actuation, core.observation, core.command
 
 
 def available(env, *, benchmark: bool = False) -> list[str]:
@@ -141,4 +150,4 @@ def make(name: str, env, **kwargs: Any) -> Policy:
         if _fits(entry, *key):
             return entry.factory(env, **kwargs)
     raise ValueError(f"policy {name!r} does not fit {key[0]} with actuation={key[1]!r}, "
-                     f"observation={key[2]!r}; available: {available(env)}")
+                     f"observation={key[2]!r}, command={key[3]!r}; available: {available(env)}")

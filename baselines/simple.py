@@ -7,12 +7,13 @@ from .registry import Policy, register
 
 
 class ZeroPolicy(Policy):
-    """Zero voltage: v_0 (finite drives), u = 0 (index 1, finite abstract), zeros (continuous)."""
+    """Zero voltage: v_0 (finite drives), u = 0 (index 1, finite abstract), zeros (continuous);
+    with ``command="torque"`` the zero command (T_e* = 0, |ψ|* = 0.6 Wb)."""
 
     name = "zero"
 
     def act(self, obs):
-        if self.model.actuation == "finite":
+        if self.model.actuation == "finite" and self.model.command == "voltage":
             return 1 if self.model.is_abstract else 0
         return np.zeros(self.action_space.shape, dtype=np.float32)
 
@@ -34,6 +35,7 @@ class RandomPolicy(Policy):
         return self.action_space.sample()
 
 
-register("zero", ZeroPolicy, observations=("full", "measured"), description="zero voltage (v_0 or u = 0)")
-register("random", RandomPolicy, observations=("full", "measured"),
+register("zero", ZeroPolicy, observations=("full", "measured"), commands=("voltage", "torque"),
+         description="zero voltage (v_0 or u = 0), or the zero command")
+register("random", RandomPolicy, observations=("full", "measured"), commands=("voltage", "torque"),
          description="uniform random actions (seeded)")

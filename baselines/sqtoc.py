@@ -1,30 +1,18 @@
 """SQTOC for the double integrator (§5.2) and the simple-integrator rule (4.11).
 
-The DI with load and reference (5.11)–(5.12): ``ẋ_0 = u/τ_0``, ``ẋ_1 = (x_0 − d)/τ_1``,
-errors ``e_0 = x_0 − d``, ``e_1 = x_1 − x_1*``; |u| ≤ û, |x_0| ≤ x̂_0. In error
-coordinates it is the unloaded DI, whose switching curve is ``e_1 = −sgn(e_0) τ e_0²``
-with ``τ = τ_0/(2τ_1û)`` (5.8).
-
-SQTOC, each sample (DIGEST §5.2):
-
-1. ``c = e_1 + (h/(2τ_1)) e_0``; the ray (5.19) of reachable predictions meets the
-   switching curve at ``e_0*`` (5.20).
-2. ``e_0** = clip(e_0*, e_0 ∓ (h/τ_0)û)`` (5.21).
-3. Inside the region (5.26)–(5.27), ``|e_0| ≤ (h/τ_0)û`` and ``|e_1| ≤ (h²/(τ_0τ_1))û``,
-   the linear law (5.22)–(5.24) takes over: ``e_0** = −k (2τ_1/h) e_1`` with k = 0.24498
-   (ζ = 1/√2 for (5.25)).
-4. ``x_0,ref = e_0** + d``, clipped to ±x̂_0 (the torque/current limit, DIGEST §5.2
-   [NOTE]); ``u* = (τ_0/h)(x_0,ref − x_0)``, clipped to ±û.
-
-For the drives ``x_0,ref`` is the torque (or i_d) reference of the inner CS-MPC.
+One SQTOC decision (5.19)–(5.27) is the compiled :func:`qtoc_envs.control.sqtoc.sqtoc_step`
+(its docstring states the law; the env's ``command="torque"`` IM flux loop uses it too);
+:func:`sqtoc_di` returns it as :class:`SQTOCOut`. :func:`di_minimum_time` is the DI's
+continuous-time minimum time, the benchmark's bound. For the drives ``x_0,ref`` is the torque
+(or i_d) reference of the inner CS-MPC.
 """
 from __future__ import annotations
 
 import math
 from typing import NamedTuple
 
-#: The linear-law gain of (5.24): poles |z| = √k, ζ = 0.70710 (DIGEST §5.2).
-K_LINEAR = 0.24498
+# the compiled decision (5.19)–(5.27) lives with the env's inner loop (qtoc_envs.control.sqtoc)
+from qtoc_envs.control.sqtoc import K_LINEAR, sqtoc_step, switching_curve_intersection  # noqa: F401
 
 
 def simple_integrator_rule(x: float, tau: float, h: float, u_max: float) -> float:
@@ -38,17 +26,6 @@ def simple_integrator_rule(x: float, tau: float, h: float, u_max: float) -> floa
     if abs(x) <= h / tau * u_max:
         return -tau / h * x
     return -math.copysign(u_max, x)
-
-
-def switching_curve_intersection(e0: float, e1: float, tau0: float, tau1: float, h: float,
-                                 u_max: float) -> float:
-    """e_0* of (5.20): where the ray (5.19) from (e_0, e_1) meets the switching curve (5.8)."""
-    c = e1 + h / (2.0 * tau1) * e0
-    a = h * u_max / (2.0 * tau0)
-    g = 8.0 * tau0 * tau1 / (h * h * u_max)
-    if c >= 0.0:
-        return a * (1.0 - math.sqrt(1.0 + g * c))
-    return a * (-1.0 + math.sqrt(1.0 - g * c))
 
 
 class SQTOCOut(NamedTuple):
@@ -72,18 +49,8 @@ def sqtoc_di(x0: float, x1: float, x1_ref: float, d: float, tau0: float, tau1: f
     Returns:
         :class:`SQTOCOut`.
     """
-    e0 = x0 - d
-    e1 = x1 - x1_ref
-    step = h / tau0 * u_max
-    linear = abs(e0) <= step and abs(e1) <= h * h / (tau0 * tau1) * u_max
-    if linear:
-        e0_ref = -k * 2.0 * tau1 / h * e1
-    else:
-        e0_ref = switching_curve_intersection(e0, e1, tau0, tau1, h, u_max)
-    e0_ref = min(max(e0_ref, e0 - step), e0 + step)
-    x0_ref = min(max(e0_ref + d, -x0_max), x0_max)
-    u = min(max(tau0 / h * (x0_ref - x0), -u_max), u_max)
-    return SQTOCOut(x0_ref, u, linear)
+    return SQTOCOut(*sqtoc_step(float(x0), float(x1), float(x1_ref), float(d), float(tau0), float(tau1),
+                                float(u_max), float(x0_max), float(h), float(k)))
 
 
 def di_minimum_time(params, x0: tuple[float, float], target: tuple[float, float] | float,

@@ -89,6 +89,7 @@ from __future__ import annotations
 
 import math
 
+from qtoc_envs.control.inner import TWO_MASS_FS_CURRENT_MARGIN
 from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
 
 from .foc import PI, pi_pole_placement
@@ -98,8 +99,9 @@ from .registry import register
 from .two_mass import LQR_CAP, TwoMassModel
 
 TWO_MASS_TORSION = ("qtoc/TwoMassTorsion-v0",)
-#: FS-MPC skips candidates predicted beyond this multiple of î (module docstring).
-FS_CURRENT_MARGIN = 1.05
+#: FS-MPC skips candidates predicted beyond this multiple of î (module docstring; the env's
+#: ``command="torque"`` inner loop uses the same margin).
+FS_CURRENT_MARGIN = TWO_MASS_FS_CURRENT_MARGIN
 #: LQR hand-over hysteresis: the LQR, once acting, keeps the state until zᵀPz exceeds this
 #: multiple of the entry level of :meth:`TwoMassModel.lqr_action` (module docstring).
 LQR_EXIT = 4.0
@@ -213,11 +215,16 @@ class TwoMassDrivePolicy(PMSMPolicy):
         self.last_stage = ""
         self.fs_carry = 0.0
 
-    def control_shaft(self, o: list[float], T_s_ref: float):
-        """One decision for the shaft-torque reference ``T_s_ref`` [N m] → env action."""
+    def shaft_torque_reference(self, o: list[float], T_s_ref: float) -> tuple[tuple[float, ...], float]:
+        """(drive state, T_e* [N m]): the outer loop's decision for the shaft-torque reference ``T_s_ref``."""
         state = self.drive_state(o)
         T_ref = self.torque_reference(self.abstract_state(state), T_s_ref, o[self._index["T_l"]])
         self.last_T_ref = T_ref
+        return state, T_ref
+
+    def control_shaft(self, o: list[float], T_s_ref: float):
+        """One decision for the shaft-torque reference ``T_s_ref`` [N m] → env action."""
+        state, T_ref = self.shaft_torque_reference(o, T_s_ref)
         return self.torque_action(state, T_ref)
 
 

@@ -5,6 +5,9 @@ Prints, as medians of several repeats (the machine is shared and noisy):
 1. the scalar env through ``gym.make`` (finite and continuous), every id: steps/s;
 2. the native vector env (``gym.make_vec``) at N = 1, 64, 1024, 4096: env-steps/s;
 3. the SB3 adapter (``qtoc_envs.sb3``) at N = 64 and 4096;
+3b. the cascade mode ``command="torque"`` (the thesis's inner torque loop inside the kernel at
+   every sample) of the outer-loop envs at N = 64, beside the same env with ``command="voltage"``
+   (``--cascade-only``: this table alone);
 4. gym-electric-motor 3.0.3 (the ``gem`` extra), when importable here or through
    ``--gem-python`` (another interpreter, e.g. a separate venv): Finite-SC-PMSM-v0,
    Cont-SC-PMSM-v0, Cont-SC-SCIM-v0, measured in the same run, with the ratios
@@ -83,17 +86,17 @@ def bench_scalar(env_id: str, actuation: str, steps: int, repeats: int) -> tuple
 
 
 def bench_vector(env_id: str, actuation: str, n: int, env_steps: int, repeats: int,
-                 sb3: bool = False) -> tuple[float, float]:
+                 sb3: bool = False, **env_kwargs) -> tuple[float, float]:
     import gymnasium as gym
     import qtoc_envs  # noqa: F401
     if sb3:
         from qtoc_envs.sb3 import make_sb3_vec_env
-        venv = make_sb3_vec_env(env_id, n_envs=n, actuation=actuation)
+        venv = make_sb3_vec_env(env_id, n_envs=n, actuation=actuation, **env_kwargs)
         venv.seed(0)
         venv.reset()
         space = venv.venv.action_space
     else:
-        venv = gym.make_vec(env_id, num_envs=n, actuation=actuation)
+        venv = gym.make_vec(env_id, num_envs=n, actuation=actuation, **env_kwargs)
         venv.reset(seed=0)
         space = venv.action_space
     steps = max(10, min(env_steps // n, 20000))
@@ -109,6 +112,19 @@ def bench_vector(env_id: str, actuation: str, n: int, env_steps: int, repeats: i
     for a in actions[:5]:
         step(a)
     return _timed(run, repeats)
+
+
+def bench_cascade(env_steps: int, repeats: int) -> None:
+    """Print the table of ``command="torque"`` against ``command="voltage"`` at N = 64."""
+    from qtoc_envs.control.inner import CASCADE_TASKS
+    print("## Cascade command='torque' (inner CS-/FS-MPC loop in the kernel), vector env N=64 (env-steps/s)")
+    print(f"{'env':28s} {'actuation':11s} {'torque':>21s} {'voltage':>21s} {'ratio':>6s}")
+    for env_id in CASCADE_TASKS:
+        for act in ("finite", "continuous"):
+            t = bench_vector(env_id, act, 64, env_steps, repeats, command="torque")
+            v = bench_vector(env_id, act, 64, env_steps, repeats)
+            print(f"{env_id:28s} {act:11s} {_fmt(t[0]):>10s} |{_fmt(t[1]):>10s} {_fmt(v[0]):>10s} |{_fmt(v[1]):>10s} "
+                  f"{t[1] / v[1]:6.2f}")
 
 
 # ----------------------------------------------------------------------------- GEM
@@ -209,6 +225,7 @@ def main(argv: list[str] | None = None) -> None:
                     help="interpreter with gym-electric-motor, when this one has none")
     ap.add_argument("--gem-only", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--no-controllers", action="store_true", help="skip the decision-time table")
+    ap.add_argument("--cascade-only", action="store_true", help="only the command='torque' table (N = 64)")
     args = ap.parse_args(argv)
     steps = args.steps or (3000 if args.quick else 20000)
     repeats = args.repeats or (3 if args.quick else 5)
@@ -226,6 +243,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"# qtoc throughput  (python {sys.version.split()[0]}, {os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.1f} at start; medians of {repeats} repeats)")
     print("# rates: wall-clock steps/s | steps per CPU-second of this process; single thread\n")
+    if args.cascade_only:
+        bench_cascade(env_steps, repeats)
+        return
 
     # Controllers first, in a fresh interpreter state: after the threaded vector section (and
     # GEM's imports) the same predict() calls measured ~1.7x slower in one process.
@@ -269,6 +289,9 @@ def main(argv: list[str] | None = None) -> None:
     for n in (64, 4096):
         w, c = bench_vector("qtoc/PMSMSpeed-v0", "continuous", n, env_steps, repeats, sb3=True)
         print(f"N={n:<5d} {_fmt(w):>10s} | {_fmt(c):>10s} per CPU-s")
+
+    print()
+    bench_cascade(env_steps, repeats)
 
     print(f"\n## gym-electric-motor 3.0.3: {gem_src}")
     if gem is not None:

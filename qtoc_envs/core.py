@@ -15,6 +15,7 @@ from .physics import inverter as inv
 from . import kernels
 from .physics.params import H_CONTINUOUS, H_FINITE, u_max
 from .physics.plants import PLANTS
+from .control import inner as inner_loop
 from .tasks import Scenario, Task
 
 ACTUATIONS = ("finite", "continuous")
@@ -60,6 +61,7 @@ class Batch:
     steps: np.ndarray        # (N,) steps taken
     pending: np.ndarray      # (N, a) action waiting for the one-sample delay
     dwell: np.ndarray        # (N,) consecutive samples with every error in its band (episode_end="target")
+    potential: np.ndarray    # (N,) the shaping potential Φ of the current state (weighted)
 
     def copy(self) -> "Batch":
         return Batch(**{k: v.copy() for k, v in self.__dict__.items()})
@@ -117,6 +119,14 @@ class DriveCore:
             (also terminate once every controlled error has stayed in its band for the dwell).
         target_dwell: the dwell [s] of ``episode_end="target"``; default
             :func:`default_target_dwell`; rounded up to whole samples (at least one).
+        shaping_gamma: None (default: no shaping) or the agent's discount γ ∈ (0, 1] of the
+            potential-based shaping term γΦ(s′) − Φ(s) added to each step's reward (Ng et al.
+            1999), Φ = −``shaping_weight``·mean |error|/scale, Φ = 0 at termination.
+        shaping_weight: the weight of Φ (default 1.0; only with ``shaping_gamma``).
+        command: ``"voltage"`` (the action is the inverter input) or ``"torque"`` (outer-loop
+            tasks, :data:`qtoc_envs.control.inner.CASCADE_TASKS`: the action is the inner
+            torque (and flux) reference, tracked at every sample by the thesis's inner loop,
+            :mod:`qtoc_envs.control.inner`).
     """
 
     def __init__(self, task: Task, *, actuation: str = "finite", observation: str = "full",
@@ -125,7 +135,9 @@ class DriveCore:
                  load_step: tuple[float, float] | None = None, friction: float = 0.0,
                  current_noise: float = 0.0, substeps: int | None = None, limit_penalty: float = 1.0,
                  max_episode_steps: int | None = None, decision_interval: int = 1,
-                 episode_end: str = "time_limit", target_dwell: float | None = None) -> None:
+                 episode_end: str = "time_limit", target_dwell: float | None = None,
+                 command: str = "voltage", shaping_gamma: float | None = None,
+                 shaping_weight: float | None = None) -> None:
         self.task = task
         self.actuation = _choice("actuation", actuation, ACTUATIONS)
         self.observation = _choice("observation", observation, OBSERVATIONS)
@@ -173,11 +185,31 @@ class DriveCore:
         #: the dwell in samples (0 without a target end)
         self.dwell_samples = (max(1, math.ceil(self.target_dwell / self.h - 1e-9))
                               if self.episode_end == "target" else 0)
-        self.command = "voltage"
+        self.command = _choice("command", command, inner_loop.COMMANDS)
+        if shaping_gamma is not None:
+            shaping_gamma = _real("shaping_gamma", shaping_gamma, positive=True)
+            if shaping_gamma > 1.0:
+                raise ValueError(f"shaping_gamma: expected the agent's discount in (0, 1], got {shaping_gamma!r}")
+        elif shaping_weight is not None:
+            raise ValueError("shaping_weight: only applies with shaping_gamma (the agent's discount)")
+        self.shaping_gamma = shaping_gamma
+        self.shaping_weight = 1.0 if shaping_weight is None else _real("shaping_weight", shaping_weight, nonneg=True)
+        self.params = task.make_params(self.actuation, self.v_dc)
         self.inner_name: str | None = None
         self.inner_params = np.zeros(1)
-
-        self.params = task.make_params(self.actuation, self.v_dc)
+        self.command_names: tuple[str, ...] = ()
+        self.command_ranges: dict[str, tuple[float, float]] = {}
+        if self.command == "torque":
+            if task.id not in inner_loop.CASCADE_TASKS:
+                raise ValueError(f"command: 'torque' needs an outer-loop task, one of {inner_loop.CASCADE_TASKS}; "
+                                 f"{task.id} has no inner torque loop to command (use command='voltage')")
+            if self.delay:
+                raise ValueError("delay: command='torque' runs the inner loop on the sample it acts on; "
+                                 "expected delay=0")
+            self.inner_name, self.inner_params = inner_loop.inner_loop(task, self.params, self.actuation,
+                                                                      self.h, self.v_dc)
+            self.command_names = inner_loop.command_names(task)
+            self.command_ranges = inner_loop.command_ranges(task)
         self.kernel = self.params.kernel()
         self.plant = PLANTS[task.plant]
         self.state_names = self.plant.state_names
@@ -200,7 +232,8 @@ class DriveCore:
             self.n_actions = 8
         #: the agent's action: Discrete(n_actions) (finite voltage command), else a Box of action_dim
         self.discrete_action = self.actuation == "finite" and self.command == "voltage"
-        self.action_dim = 1 if self.discrete_action else self.input_dim
+        self.action_dim = (1 if self.discrete_action else
+                           len(self.command_names) if self.command == "torque" else self.input_dim)
         self._friction_index = (self.state_names.index(FRICTION_SPEED_STATE[task.family])
                                 if self.friction else None)
         if self.observation == "measured":
@@ -215,7 +248,7 @@ class DriveCore:
         return Batch(x=np.zeros((n, self.plant.n_state)), ref=np.zeros((n, r)), load=np.zeros(n),
                      step_time=np.full(n, np.inf), step_to=np.zeros(n), band=np.ones((n, r)),
                      t=np.zeros(n), steps=np.zeros(n, dtype=np.int64),
-                     pending=self._zero_action(n), dwell=np.zeros(n, dtype=np.int64))
+                     pending=self._zero_action(n), dwell=np.zeros(n, dtype=np.int64), potential=np.zeros(n))
 
     def _zero_action(self, n: int) -> np.ndarray:
         if self.actuation == "finite":
@@ -307,6 +340,7 @@ class DriveCore:
             batch.band[rows, j] = np.maximum(0.02 * np.abs(batch.ref[rows, j] - sig[c.signal]), c.band_floor)
         view = Batch(**{k: v[rows] for k, v in batch.__dict__.items()})
         batch.dwell[rows] = self.in_band(view, sig).astype(np.int64)     # the start sample counts
+        batch.potential[rows] = self.shaping_weight * self.potential(view, sig)
         return sig
 
     def _validate_rows(self, batch: Batch, rows: np.ndarray, sig: dict) -> None:
@@ -441,7 +475,18 @@ class DriveCore:
         if f.run(batch, a, noise, obs, out):
             self.check_actions(action, n)
             raise ValueError(f"action: invalid {action!r}")
+        if self.shaping_gamma is not None:
+            out[:, kernels.REWARD] += self.shape(batch, out[:, kernels.POTENTIAL], out[:, kernels.TERMINATED] > 0)
         return obs, out
+
+    def shape(self, batch: Batch, phi: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+        """The potential-based shaping term F = γΦ(s′) − Φ(s) per row (Ng et al. 1999) for the
+        step that ended in potentials ``phi`` (unweighted, :meth:`potential`); Φ(s′) = 0 when the
+        episode terminated (the absorbing state), not on truncation. Updates ``batch.potential``."""
+        new = self.shaping_weight * phi
+        f = self.shaping_gamma * np.where(terminated, 0.0, new) - batch.potential
+        batch.potential[:] = new
+        return f
 
     def step_numpy(self, batch: Batch, a: np.ndarray, rng: np.random.Generator | None = None) -> dict:
         """:meth:`step` in readable NumPy: the reference the compiled kernel is tested against.
@@ -476,14 +521,20 @@ class DriveCore:
         reward = np.nan_to_num(total, nan=-1e6, posinf=-1e6, neginf=-1e6)
         sig = self.task.signals(batch.x, self.params)
         obs = self.observe(batch, sig, rng)
-        return {"obs": obs, "reward": reward, "terminated": res["terminated"] | res["reached"],
+        terminated = res["terminated"] | res["reached"]
+        phi = self.potential(batch, sig)
+        if self.shaping_gamma is not None:
+            reward = reward + self.shape(batch, phi, terminated)
+        return {"obs": obs, "reward": reward, "terminated": terminated,
                 "blowup": res["blowup"], "tripped": res["tripped"], "applied": res["applied"],
                 "u": res["u"], "duty": res["duty"], "load": res["load"], "reached": res["reached"],
-                "samples": samples, "potential": self.potential(batch, sig)}
+                "samples": samples, "potential": phi}
 
     def sample_numpy(self, batch: Batch, a: np.ndarray) -> dict:
         """One plant sample of every row of ``batch`` with validated actions ``a``."""
-        if self.delay:
+        if self.command == "torque":
+            applied = self.inner_inputs(batch.x, a)
+        elif self.delay:
             applied = batch.pending
             batch.pending = a.copy()
         else:
@@ -511,6 +562,16 @@ class DriveCore:
             reached = np.zeros(batch.x.shape[0], dtype=bool)
         return {"reward": reward, "terminated": terminated, "blowup": blowup, "tripped": tripped,
                 "applied": applied, "u": mean, "duty": duty, "load": d, "reached": reached}
+
+    def inner_inputs(self, x: np.ndarray, commands: np.ndarray) -> np.ndarray:
+        """``command="torque"``: the inner loop's plant inputs (N, 1) switching states or (N, 2)
+        normalised voltages for the states ``x`` (N, n) and commands (N, c) in [−1, 1]."""
+        row = inner_loop.INNER_ROWS[self.inner_name]
+        out = np.zeros((x.shape[0], 1 if self.actuation == "finite" else self.input_dim))
+        for r in range(x.shape[0]):
+            row(np.ascontiguousarray(x[r]), np.ascontiguousarray(commands[r], dtype=np.float64), self.kernel,
+                self.inner_params, out[r])
+        return out
 
     def potential(self, batch: Batch, sig: dict) -> np.ndarray:
         """Φ per row: −mean |error|/scale over the controlled quantities (the tracking reward

@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import kernels
+from .control import inner as inner_loop
 from .core import DriveCore, default_target_dwell
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
@@ -172,6 +173,9 @@ _ARGUMENTS = """\
   h (see Rewards and Episode End).
 * `episode_end`: `"time_limit"` (default) or `"target"` (see Episode End); `target_dwell` [s]: the
   dwell of `"target"` (default 10 % of the episode time, see Episode End).
+* `command`: `"voltage"` (default) or `"torque"` (the outer-loop envs; see Action Space).
+* `shaping_gamma`: None (default) or the agent's discount γ ∈ (0, 1]; `shaping_weight` (default 1):
+  potential-based shaping (see Rewards).
 * `render_mode`: `None` or `"rgb_array"`.
 """
 
@@ -180,6 +184,22 @@ with `delay=1` the first sample applies the previous action): the reward is the 
 samples' rewards, the observation and `info` are those of the last sample taken, and
 `info["samples"]` is the number of samples taken. An episode that ends inside the interval (trip,
 target, the sample budget) ends the step there, with the samples up to it."""
+
+
+def _command_doc(task: Task) -> str:
+    if task.id not in inner_loop.CASCADE_TASKS:
+        return "`command=\"torque\"` does not apply (no outer loop over an inner torque loop)."
+    ranges = inner_loop.command_ranges(task)
+    chans = ", ".join(f"{'T_e*' if n == 'T_e' else '|ψ_r|*'} = {c:g} + {hw:g}·a_{j} "
+                      f"{'N m' if n == 'T_e' else 'Wb'}" for j, (n, (c, hw)) in enumerate(ranges.items()))
+    inner = ("SQTOC flux → i_d* and CS-MPC (6.23) (continuous) or FS-MPC torque + flux (6.16) (finite)"
+             if task.family == "im" else
+             "CS-MPC torque + MTPA (§4.3) (continuous) or FS-MPC torque + MTPA (4.4)–(4.6) (finite)")
+    return (f"`command=\"torque\"`: the cascade of the thesis's SQTOC policies: `Box(-1, 1, ({len(ranges)},))`, "
+            f"the inner reference {chans}, tracked at every sample by the thesis's inner loop, {inner}, on the "
+            "plant's currents, angle, speed and flux (`qtoc_envs.control.inner`; `delay=0` only). "
+            "`info` reports the applied inverter input as for `\"voltage\"`; `baselines.make(\"sqtoc\", env)` "
+            "is the thesis's outer law on this interface.")
 
 
 def _doc(task: Task) -> str:
@@ -216,6 +236,8 @@ angles and speeds. Controlled: {controlled}.
 ## Action Space
 {action}
 
+{_command_doc(task)}
+
 ## Observation Space
 A flat float32 `Box`; each element is a signal divided by its scale (in brackets) and lies in
 [−1, 1] unless another bound is given (`env.unwrapped.observation_names`). A value beyond its
@@ -235,6 +257,13 @@ input ({applied}), `tripped` (the signal whose trip limit ended the episode, or 
 while any controlled error is outside its band. Both subtract `limit_penalty`·Σ max(0, |s|/limit − 1)
 for the operating limits ({soft or "none"}) and, on termination by a trip, the number of samples
 left. {_INTERVAL_DOC}
+
+Optional potential-based shaping (Ng, Harada & Russell 1999: it leaves the optimal policies of the
+discounted problem unchanged): with `shaping_gamma=γ` each step's reward gets γΦ(s′) − Φ(s),
+Φ = −`shaping_weight`·mean |error|/scale over the controlled quantities at the step's last
+sample, Φ(s′) = 0 when the episode terminates (trip or target: the absorbing state) and not on
+truncation. Pass the learner's own γ (per agent step, so with `decision_interval` the γ of the
+K-sample step). With γ = 1 the shaping terms of a terminated episode sum to −Φ(s_0).
 
 ## Starting State
 `reset(options=...)` takes a `scenario` name and `state`, `reference` and `load` dicts (names as in

@@ -189,7 +189,7 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell
     """The fused batch step; a template compiled once per plant by :func:`compiled_step`, with
     the globals ``_INTEGRATE_ROW`` (the plant's RK4 row step, ``Plant.integrate_row``),
     ``_SIGNALS_ROW`` (its family's signal row) and ``_INNER_ROW`` (the inner torque loop of
-    ``command="torque"``, :mod:`qtoc_envs.inner`; parameters ``ip``) bound.
+    ``command="torque"``, :mod:`qtoc_envs.control.inner`; parameters ``ip``) bound.
 
     One call is one agent step: ``ci[_INTERVAL]`` = K plant samples per row with the row's
     action held (with ``command="torque"`` the inner loop turns it into a plant input at every
@@ -270,7 +270,7 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell
             for _s in range(n_interval):
                 # ---- the applied action (inner loop, or the one-sample delay) and the plant input
                 if cascade:
-                    _INNER_ROW(xr, a[r], ip, app)
+                    _INNER_ROW(xr, a[r], p, ip, app)
                 else:
                     for j in range(na):
                         v = a[r, j]
@@ -414,14 +414,14 @@ def _plant_key(name: str) -> str:
 
 
 @njit(cache=True, inline="always")
-def no_inner_row(xr, command, ip, app):
+def no_inner_row(xr, command, p, ip, app):
     """The inner loop of ``command="voltage"``: none (the kernel applies the action itself)."""
 
 
 def compiled_step(plant, family: str, parallel: bool = False, inner: str | None = None):
     """The compiled fused step of ``plant`` (a ``Plant``) and signal ``family``; ``parallel``:
     the multi-threaded build (``prange`` over row blocks), compiled on first use; ``inner``:
-    the name of the inner torque loop of ``command="torque"`` (``qtoc_envs.inner.INNER_ROWS``),
+    the name of the inner torque loop of ``command="torque"`` (``qtoc_envs.control.inner.INNER_ROWS``),
     None for ``command="voltage"``.
 
     The template's source is compiled per plant (and inner loop) under its own name and file
@@ -436,7 +436,7 @@ def compiled_step(plant, family: str, parallel: bool = False, inner: str | None 
         if inner is None:
             inner_row = no_inner_row
         else:
-            from .inner import INNER_ROWS
+            from .control.inner import INNER_ROWS
             inner_row = INNER_ROWS[inner]
         scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=SIGNAL_ROWS[family],
                      _INNER_ROW=inner_row)
@@ -452,7 +452,9 @@ PARALLEL_MIN_ROWS: int | None = None
 
 
 #: Sources compiled into the cached kernels besides this file (numba only watches this one).
-_DEPENDENCIES = (Path(__file__).parent / "physics" / "plants.py", Path(__file__).parent / "physics" / "inverter.py")
+_DEPENDENCIES = tuple(Path(__file__).parent / f for f in (
+    "physics/plants.py", "physics/inverter.py", "control/inner.py", "control/mpc.py", "control/predict.py",
+    "control/sqtoc.py"))
 _stamp_checked = False
 
 

@@ -32,6 +32,21 @@ from test_vector import _run_equivalence, assert_same_step
 IDS = tuple(TASKS)
 
 
+def _batch_pair(core: DriveCore, n: int, seed: int):
+    """Two equal batches of ``n`` random starts (compiled, NumPy reference) and the generator."""
+    fast = core.new_batch(n)
+    rng = np.random.default_rng(seed)
+    core.reset_rows(fast, np.arange(n), [core.scenario_for(rng, None) for _ in range(n)])
+    return fast, fast.copy(), rng
+
+
+def _reset_both(core: DriveCore, fast, ref, rows: np.ndarray, rng) -> None:
+    if len(rows):
+        sc = [core.scenario_for(rng, None) for _ in rows]
+        core.reset_rows(fast, rows, sc)
+        core.reset_rows(ref, rows, sc)
+
+
 # ----------------------------------------------------------------------------- kernel = NumPy
 @pytest.mark.parametrize("env_id", IDS)
 def test_kernel_matches_numpy_reference_with_interval_and_target(env_id):
@@ -44,9 +59,7 @@ def test_kernel_matches_numpy_reference_with_interval_and_target(env_id):
         core = DriveCore(task, decision_interval=4, episode_end="target", target_dwell=2e-4,
                          max_episode_steps=150, **cfg)
         n = 6
-        fast = core.new_batch(n)
-        rng = np.random.default_rng(2)
-        core.reset_rows(fast, np.arange(n), [core.scenario_for(rng, None) for _ in range(n)])
+        fast, _, rng = _batch_pair(core, n, 2)
         fast.x[:3] *= 0.0          # three rows start at rest on a reference 0 (in band: the target)
         fast.ref[:3] = 0.0
         fast.dwell[:3] = 1
@@ -63,12 +76,8 @@ def test_kernel_matches_numpy_reference_with_interval_and_target(env_id):
             assert_same_step(o1, core.step_numpy(ref, a), fast, ref, cfg)
             seen["reached"] += int(o1["reached"].sum())
             seen["short"] += int((o1["samples"] < 4).sum())
-            done = o1["terminated"] | (fast.steps >= core.max_episode_steps)
-            if done.any():
-                rows = np.flatnonzero(done)
-                sc = [core.scenario_for(rng, None) for _ in rows]
-                core.reset_rows(fast, rows, sc)
-                core.reset_rows(ref, rows, sc)
+            _reset_both(core, fast, ref, np.flatnonzero(o1["terminated"] | (fast.steps >= core.max_episode_steps)),
+                        rng)
         assert seen["reached"] > 0 and seen["short"] > 0, seen
 
 
@@ -244,3 +253,153 @@ def test_checkers_pass_for_the_new_modes(env_id, kwargs):
         gym_check_env(gym.make(env_id, **kwargs).unwrapped, skip_render_check=True)
         sb3_check_env(gym.make(env_id, **kwargs), warn=True)
     assert [str(w.message) for w in caught] == []
+
+
+# ----------------------------------------------------------------------------- command="torque"
+CASCADE = [("qtoc/PMSMSpeed-v0", "continuous"), ("qtoc/PMSMPosition-v0", "finite"),
+           ("qtoc/IMFlux-v0", "continuous"), ("qtoc/IMSpeed-v0", "finite"), ("qtoc/TwoMassTorsion-v0", "finite")]
+
+
+@pytest.mark.parametrize("env_id,act", CASCADE)
+def test_torque_command_kernel_matches_numpy_reference(env_id, act):
+    """The inner loop inside the compiled kernel = DriveCore.step_numpy calling the same row
+    function from Python, with K = 3 and the target end."""
+    core = DriveCore(TASKS[env_id], actuation=act, command="torque", decision_interval=3, episode_end="target",
+                     target_dwell=1e-4)
+    n = 4
+    fast, ref, rng = _batch_pair(core, n, 4)
+    ar = np.random.default_rng(5)
+    for _ in range(40):
+        a = ar.uniform(-1.0, 1.0, size=(n, core.action_dim))
+        assert_same_step(core.step(fast, a), core.step_numpy(ref, a), fast, ref, env_id)
+        _reset_both(core, fast, ref, np.flatnonzero(fast.steps >= 60), rng)
+
+
+@pytest.mark.parametrize("env_id,act", CASCADE)
+def test_torque_command_vector_matches_scalar(env_id, act):
+    kwargs = dict(actuation=act, command="torque", decision_interval=2)
+    _run_equivalence(env_id, 8, 18, **kwargs)
+    _run_equivalence(env_id, 1, 18, **kwargs)
+
+
+REPRO = [("PMSMSpeed", "continuous", {}), ("PMSMPosition", "continuous", {}), ("PMSMPosition", "finite", {}),
+         ("TwoMassTorsion", "continuous", {}), ("TwoMassTorsion", "finite", {"sigma_delta": False}),
+         ("IMFlux", "continuous", {}), ("IMSpeed", "continuous", {})]
+
+
+def _trajectory(env, policy, n):
+    obs, info = env.reset(seed=0, options={"scenario": "step"})
+    policy.reset()
+    states, inside = [list(info["state"].values())], [info["in_band"]]
+    for _ in range(n):
+        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+        states.append(list(info["state"].values()))
+        inside.append(info["in_band"])
+        assert not (term or trunc)
+    return np.array(states), np.array(inside)
+
+
+@pytest.mark.parametrize("name,act,kw", REPRO)
+def test_sqtoc_outer_law_on_the_torque_command_reproduces_the_sqtoc_policy(name, act, kw):
+    """The thesis step: the cascade env driven by the SQTOC outer law (baselines.cascade) and the
+    voltage env driven by the ``sqtoc`` policy (the same outer law, its own inner loop) give the
+    same samples: bitwise for finite actuation (the FS-MPC choice is the same), and for
+    continuous actuation the same trajectory up to the float32 rounding of the observation the
+    voltage-mode policy reads (the controlled quantity within 5 % of its band, the same
+    time-to-target within one sample)."""
+    case = next(c for c in scenarios.cases("thesis", envs=[name], actuations=[act]) if c.scenario == "step")
+    volt = gym.make(case.env_id, actuation=act)
+    torque = gym.make(case.env_id, actuation=act, command="torque")
+    n = min(int(1.3 * bench_episode.run_case(case, "sqtoc")["t_target"] / volt.unwrapped.core.h),
+            volt.spec.max_episode_steps)
+    xa, ia = _trajectory(volt, baselines.make("sqtoc", volt, **kw), n)
+    xb, ib = _trajectory(torque, baselines.make("sqtoc", torque), n)
+    core = volt.unwrapped.core
+    if act == "finite":
+        np.testing.assert_array_equal(xa, xb)
+        return
+    for ref_name, c in core.task.controlled.items():
+        ya = core.task.signals(xa, core.params)[c.signal]
+        yb = core.task.signals(xb, core.params)[c.signal]
+        band = volt.unwrapped._band[ref_name]
+        assert np.max(np.abs(ya - yb)) < 0.05 * band, ref_name
+    assert abs(settling_index(ia) - settling_index(ib)) <= 1
+
+
+def test_torque_command_spaces_and_scaling():
+    env = gym.make("qtoc/IMSpeed-v0", actuation="finite", command="torque")
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    assert env.unwrapped.core.command_ranges == {"T_e": (0.0, 6.0), "psi": (0.6, 0.55)}
+    assert gym.make("qtoc/TwoMassTorsion-v0", command="torque").unwrapped.core.command_ranges == {"T_e": (0.0, 10.24)}
+    assert baselines.available(gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", command="torque")) == \
+        ["random", "sqtoc", "zero"]
+
+
+@pytest.mark.parametrize("env_id,kwargs,match", [
+    ("qtoc/PMSMSpeed-v0", dict(command="current"), r"command: expected one of \('voltage', 'torque'\)"),
+    ("qtoc/PMSMTorque-v0", dict(command="torque"), r"command: 'torque' needs an outer-loop task, one of \("),
+    ("qtoc/DoubleIntegrator-v0", dict(command="torque"), r"command: 'torque' needs an outer-loop task"),
+    ("qtoc/PMSMSpeed-v0", dict(command="torque", delay=1), "delay: command='torque'"),
+])
+def test_bad_command_names_the_argument(env_id, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make(env_id, **kwargs)
+    with pytest.raises(ValueError, match=match):
+        gym.make_vec(env_id, num_envs=2, **kwargs)
+
+
+@pytest.mark.parametrize("env_id,kwargs", [
+    ("qtoc/PMSMSpeed-v0", dict(actuation="finite", command="torque")),
+    ("qtoc/IMSpeed-v0", dict(actuation="continuous", command="torque", decision_interval=5, episode_end="target")),
+])
+def test_checkers_pass_for_the_torque_command(env_id, kwargs):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(gym.make(env_id, **kwargs).unwrapped, skip_render_check=True)
+        sb3_check_env(gym.make(env_id, **kwargs), warn=True)
+    assert [str(w.message) for w in caught] == []
+
+
+# ----------------------------------------------------------------------------- shaping
+def test_shaping_kernel_matches_numpy_and_vector_matches_scalar():
+    core = DriveCore(TASKS["qtoc/PMSMSpeed-v0"], actuation="continuous", decision_interval=3, shaping_gamma=0.97,
+                     shaping_weight=2.0, episode_end="target", target_dwell=1e-4)
+    n = 5
+    fast, ref, _ = _batch_pair(core, n, 6)
+    ar = np.random.default_rng(1)
+    for _ in range(30):
+        a = ar.uniform(-1.0, 1.0, size=(n, 2))
+        assert_same_step(core.step(fast, a), core.step_numpy(ref, a), fast, ref, "shaping")
+        assert np.allclose(fast.potential, ref.potential, rtol=1e-12, atol=1e-12)
+    for kwargs in (dict(actuation="finite", shaping_gamma=0.9), dict(actuation="finite", shaping_gamma=1.0,
+                                                                     episode_end="target", target_dwell=1e-9)):
+        _run_equivalence("qtoc/PMSMTorque-v0", 8, 30, **kwargs)
+
+
+def test_shaping_telescopes_to_minus_the_start_potential():
+    """γ = 1: a terminated episode's shaped return = its plain return − Φ(s_0), Φ(s_0) =
+    −w·|ω* − ω(0)|/scale (the DI SQTOC on the target end: the shaping changes no decision)."""
+    returns = {}
+    for kw in ({}, dict(shaping_gamma=1.0, shaping_weight=3.0)):
+        env = gym.make("qtoc/DoubleIntegrator-v0", actuation="continuous", episode_end="target", reward="time", **kw)
+        pol = baselines.make("sqtoc", env)
+        obs, _ = env.reset(seed=0, options={"scenario": "step"})
+        ret, term = 0.0, False
+        while not term:
+            obs, rew, term, trunc, info = env.step(pol.predict(obs)[0])
+            ret += rew
+            assert not trunc
+        returns[bool(kw)] = ret
+    phi0 = -3.0 * (2 * math.pi * 150) / TASKS["qtoc/DoubleIntegrator-v0"].controlled["x1"].scale
+    assert returns[True] == pytest.approx(returns[False] - phi0, abs=1e-9)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(shaping_gamma=1.5), r"shaping_gamma: expected the agent's discount in \(0, 1\]"),
+    (dict(shaping_gamma=0.0), "shaping_gamma: expected a positive number"),
+    (dict(shaping_weight=2.0), "shaping_weight: only applies with shaping_gamma"),
+    (dict(shaping_gamma=0.99, shaping_weight=-1.0), "shaping_weight: expected a non-negative number"),
+])
+def test_bad_shaping_names_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("qtoc/PMSMSpeed-v0", **kwargs)
