@@ -19,7 +19,7 @@ def simple_integrator_rule(x: float, tau: float, h: float, u_max: float) -> floa
     """The deadbeat-limited minimum-time rule (4.11) for ``x[n+1] = x[n] + (h/τ)u``.
 
     ``π(x) = −(τ/h)x`` if ``|x| ≤ (h/τ)û`` else ``−sgn(x)û`` (the printed condition's u is
-    û, DIGEST erratum 9).
+    û, thesis-notes erratum 9).
     """
     if not (tau > 0 and h > 0 and u_max > 0):
         raise ValueError(f"tau, h, u_max: expected positive values, got {tau!r}, {h!r}, {u_max!r}")

@@ -13,7 +13,7 @@ flux measurements; a real drive's inner loop runs on its sensors):
   FS-MPC torque + MTPA ((4.4)–(4.6), λ = 3pψ_m/2) for finite actuation, among the switching
   states predicted within |i⃗| ≤ î and |T_e| ≤ T̂_e (two-mass: |i⃗| ≤ 1.05 î, no torque cap:
   :data:`TWO_MASS_FS_CURRENT_MARGIN`, see ``baselines.torsion``). The predictions are rotated
-  to dq at θ + ωh (DIGEST §3.2 [NOTE]). Figs 7.x, 9.1 and 10.1: the inner loops of the
+  to dq at θ + ωh (thesis-notes §3.2 [NOTE]). Figs 7.x, 9.1 and 10.1: the inner loops of the
   ``sqtoc`` policies.
 * IMFlux, IMSpeed: the torque + flux controllers of chapter 6: SQTOC flux (§5.2 on the flux
   DI (6.14)) → i_d*, then CS-MPC with (6.23) ``g = [(3pk_r/2)|ψ|* i_q − T_e*, i_d − i_d*]``,
