@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .physics import inverter as inv
-from . import kernels
+from . import checks, kernels
 from .physics.params import H_CONTINUOUS, H_FINITE, u_max
 from .physics.plants import PLANTS
-from .tasks import Scenario, Task
+from .tasks import I_MAX, Scenario, Task
 
 ACTUATIONS = ("finite", "continuous")
 OBSERVATIONS = ("full", "measured")
@@ -25,10 +25,10 @@ ENCODER_LINES = {"pmsm": 5000, "two_mass": 5000, "im": 1024}
 RESET_OPTION_KEYS = ("state", "reference", "load", "scenario")
 #: Longest RK4 sub-step of the default ``substeps`` [s].
 MAX_SUBSTEP = 50e-6
-#: Cap of the default ``substeps`` (periods beyond 50 ms are integrated less finely).
-MAX_AUTO_SUBSTEPS = 1000
 #: Friction acts on this state (the load-side speed for the two-mass drive).
 FRICTION_SPEED_STATE = {"pmsm": "omega", "im": "omega", "two_mass": "omega_l"}
+#: Largest ``current_noise`` std [A]: the current limit î; noise beyond it drowns the measurement.
+CURRENT_NOISE_MAX = I_MAX
 
 
 @dataclass
@@ -49,26 +49,6 @@ class Batch:
         return Batch(**{k: v.copy() for k, v in self.__dict__.items()})
 
 
-def _real(name: str, value, positive: bool = False, nonneg: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: expected a finite number, got {value!r}")
-    if positive and not v > 0:
-        raise ValueError(f"{name}: expected a positive number, got {value!r}")
-    if nonneg and v < 0:
-        raise ValueError(f"{name}: expected a non-negative number, got {value!r}")
-    return v
-
-
-def _choice(name: str, value, allowed: tuple) -> str:
-    if value not in allowed:
-        raise ValueError(f"{name}: expected one of {allowed}, got {value!r}")
-    return value
-
-
 class DriveCore:
     """Configuration and batched dynamics of one task.
 
@@ -77,8 +57,9 @@ class DriveCore:
             ``"continuous"`` (normalised αβ voltage reference, or u/û).
         observation: ``"full"`` or ``"measured"`` (drives only).
         reward: ``"tracking"`` or ``"time"``.
-        sampling_time: period h [s]; default 30.725 µs (finite) or 46.088 µs (continuous).
-        v_dc: dc-link voltage [V].
+        sampling_time: period h [s] in ``checks.SAMPLING_TIME_RANGE`` (1 µs … 1 ms); default
+            30.725 µs (finite) or 46.088 µs (continuous).
+        v_dc: dc-link voltage [V] in ``checks.V_DC_RANGE`` (1 V … 10 kV).
         pwm: ``"average"`` (period-average voltage) or ``"switched"`` (centre-aligned PWM
             segments) for continuous drive actuation.
         delay: 0, or 1 for the one-sample computation delay (§3.2.2).
@@ -88,13 +69,19 @@ class DriveCore:
             ``load_torque``, which offsets every load of the episode).
         friction: Coulomb friction torque magnitude [N m] acting against the speed
             (≈ 0.8 N m in the thesis experiments).
-        current_noise: std of Gaussian noise on observed currents [A] (measured mode).
-        substeps: RK4 sub-steps per period (per PWM segment when switched); default
-            ⌈h / 50 µs⌉ (at most 1000), i.e. 1 at the default periods, where one RK4 step already matches
-            solve_ivp to < 1e-8 over 1,000 random steps (tests/test_physics.py).
+        current_noise: std of Gaussian noise on observed currents [A], at most
+            ``CURRENT_NOISE_MAX`` (measured mode).
+        substeps: RK4 sub-steps per period (per PWM segment when switched), at most
+            ``checks.MAX_SUBSTEPS`` = 1000; default ⌈h / 50 µs⌉, i.e. 1 at the default periods,
+            where one RK4 step already matches solve_ivp to < 1e-8 over 1,000 random steps
+            (tests/test_physics.py).
         limit_penalty: weight of the limit-excess penalty in the reward.
         max_episode_steps: steps after which the episode is truncated (used for the
             trip penalty); default from the task's episode time at the default h.
+
+    A value of the wrong type is a TypeError, one out of range a ValueError, each naming the
+    argument (:mod:`qtoc_envs.checks`); ``load_torque``, ``load_step`` and ``friction`` are also
+    checked against the load observation's bound here, not only at each reset.
     """
 
     def __init__(self, task: Task, *, actuation: str = "finite", observation: str = "full",
@@ -104,28 +91,27 @@ class DriveCore:
                  current_noise: float = 0.0, substeps: int | None = None, limit_penalty: float = 1.0,
                  max_episode_steps: int | None = None) -> None:
         self.task = task
-        self.actuation = _choice("actuation", actuation, ACTUATIONS)
-        self.observation = _choice("observation", observation, OBSERVATIONS)
+        self.actuation = checks.choice("actuation", actuation, ACTUATIONS)
+        self.observation = checks.choice("observation", observation, OBSERVATIONS)
         if task.is_abstract and observation == "measured":
             raise ValueError("observation: 'measured' is for the drive envs; abstract systems are 'full' only")
-        self.reward_kind = _choice("reward", reward, REWARDS)
-        self.pwm = _choice("pwm", pwm, PWM_MODES)
+        self.reward_kind = checks.choice("reward", reward, REWARDS)
+        self.pwm = checks.choice("pwm", pwm, PWM_MODES)
         if self.pwm == "switched" and (actuation != "continuous" or task.is_abstract):
             raise ValueError("pwm: 'switched' needs actuation='continuous' on a drive env")
-        if delay not in (0, 1) or isinstance(delay, bool):
-            raise ValueError(f"delay: expected 0 or 1, got {delay!r}")
-        self.delay = int(delay)
+        self.delay = checks.integer("delay", delay, 0, 1)
         default_h = H_FINITE if actuation == "finite" else H_CONTINUOUS
-        self.h = default_h if sampling_time is None else _real("sampling_time", sampling_time, positive=True)
-        self.v_dc = _real("v_dc", v_dc, positive=True)
-        self.load_torque = _real("load_torque", load_torque)
+        self.h = default_h if sampling_time is None else checks.real("sampling_time", sampling_time,
+                                                                     *checks.SAMPLING_TIME_RANGE)
+        self.v_dc = checks.real("v_dc", v_dc, *checks.V_DC_RANGE)
+        self.load_torque = checks.real("load_torque", load_torque)
         if load_step is not None:
             if not isinstance(load_step, (tuple, list)) or len(load_step) != 2:
-                raise ValueError(f"load_step: expected (time [s], torque [N m]), got {load_step!r}")
-            load_step = (_real("load_step time", load_step[0], nonneg=True), _real("load_step torque", load_step[1]))
+                raise TypeError(f"load_step: expected (time [s], torque [N m]), got {checks.show(load_step)}")
+            load_step = (checks.real("load_step time", load_step[0], 0.0), checks.real("load_step torque", load_step[1]))
         self.load_step = load_step
-        self.friction = _real("friction", friction, nonneg=True)
-        self.current_noise = _real("current_noise", current_noise, nonneg=True)
+        self.friction = checks.real("friction", friction, 0.0)
+        self.current_noise = checks.real("current_noise", current_noise, 0.0, CURRENT_NOISE_MAX)
         if self.current_noise > 0 and observation != "measured":
             raise ValueError("current_noise: only applies with observation='measured'")
         if not task.has_load and (self.load_torque or load_step or self.friction):
@@ -133,13 +119,12 @@ class DriveCore:
         if self.friction and task.is_abstract:
             raise ValueError("friction: abstract systems take a constant disturbance (load_torque) only")
         if substeps is None:
-            substeps = int(min(max(1, math.ceil(self.h / MAX_SUBSTEP - 1e-9)), MAX_AUTO_SUBSTEPS))
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
-        self.substeps = int(substeps)
-        self.limit_penalty = _real("limit_penalty", limit_penalty, nonneg=True)
+            substeps = max(1, math.ceil(self.h / MAX_SUBSTEP - 1e-9))
+        self.substeps = checks.integer("substeps", substeps, 1, checks.MAX_SUBSTEPS)
+        self.limit_penalty = checks.real("limit_penalty", limit_penalty, 0.0)
         self.max_episode_steps = (int(round(task.episode_time / H_FINITE)) if max_episode_steps is None
-                                  else int(max_episode_steps))
+                                  else checks.integer("max_episode_steps", max_episode_steps, 1,
+                                                      checks.MAX_EPISODE_STEPS))
 
         self.params = task.make_params(self.actuation, self.v_dc)
         self.kernel = self.params.kernel()
@@ -155,6 +140,9 @@ class DriveCore:
         self._ref_index = {n: j for j, n in enumerate(self.ref_names)}
         self._limit_soft = [(lim.signal, lim.soft) for lim in task.limits if lim.soft is not None]
         self._limits = [(lim.signal, lim.trip) for lim in task.limits]
+        #: Bound [N m] (abstract: of d) of the load observation, None where the load is not observed.
+        self._load_limit = next((o.bound * o.scale for o in spec if o.source == "load"), None)
+        self._check_constant_loads()
         self.load_name = "d" if task.is_abstract else "T_l"
         if task.is_abstract:
             self.action_dim = 1
@@ -169,6 +157,23 @@ class DriveCore:
             pole_pairs = self.params.motor.p if task.family == "two_mass" else self.params.p
             self._encoder_step = 2 * math.pi / (4 * lines) * pole_pairs   # quadrature, electrical rad
         self._fused = kernels.StepKernel(self)
+
+    def _check_constant_loads(self) -> None:
+        """``load_torque``, ``load_step`` and ``friction`` within the load observation's bound, the
+        check every reset makes (:meth:`_validate_rows`) for a scenario without load of its own."""
+        limit = self._load_limit
+        if limit is None:
+            return
+        given = [n for n, v in (("load_torque", self.load_torque), ("friction", self.friction)) if v] or ["load_torque"]
+        base = abs(self.load_torque) + self.friction
+        if base > limit:
+            raise ValueError(f"{' + '.join(given)}: |load_torque| + friction = {base:.6g} exceeds the load "
+                             f"observation's bound ±{limit:.6g}")
+        if self.load_step is not None:
+            after = abs(self.load_step[1] + self.load_torque) + self.friction
+            if after > limit:
+                raise ValueError(f"load_step: |torque + load_torque| + friction = {after:.6g} exceeds the load "
+                                 f"observation's bound ±{limit:.6g}")
 
     # ------------------------------------------------------------------ batches and resets
     def new_batch(self, n: int) -> Batch:
@@ -189,14 +194,18 @@ class DriveCore:
             return self.task.sample(rng, self.params)       # the common (autoreset) case
         options = {} if options is None else options
         if not isinstance(options, dict):
-            raise ValueError(f"options: expected a dict, got {type(options).__name__}")
+            raise TypeError(f"options: expected a dict, got {type(options).__name__} {checks.show(options)}")
         for key in options:
             if key not in RESET_OPTION_KEYS:
-                raise ValueError(f"options: unknown key {key!r}; expected some of {RESET_OPTION_KEYS}")
+                raise ValueError(f"options: unknown key {checks.show(key)}; expected some of {RESET_OPTION_KEYS}")
         name = options.get("scenario")
         if name is not None:
+            names = tuple(self.task.scenarios)
+            if not isinstance(name, str):
+                raise TypeError(f"scenario: expected a scenario name, one of {names}, got "
+                                f"{type(name).__name__} {checks.show(name)}")
             if name not in self.task.scenarios:
-                raise ValueError(f"scenario: unknown {name!r}; {self.task.id} has {tuple(self.task.scenarios)}")
+                raise ValueError(f"scenario: unknown {name!r}; {self.task.id} has {names}")
             base = self.task.scenarios[name]
         else:
             base = self.task.sample(rng, self.params)
@@ -217,12 +226,12 @@ class DriveCore:
     @staticmethod
     def _names(what: str, given, allowed: tuple[str, ...]) -> dict[str, float]:
         if not isinstance(given, dict):
-            raise ValueError(f"{what}: expected a dict with keys from {allowed}, got {given!r}")
+            raise TypeError(f"{what}: expected a dict with keys from {allowed}, got {checks.show(given)}")
         out = {}
         for key, value in given.items():
             if key not in allowed:
-                raise ValueError(f"{what}: unknown name {key!r}; expected some of {allowed}")
-            out[key] = _real(f"{what}[{key!r}]", value)
+                raise ValueError(f"{what}: unknown name {checks.show(key)}; expected some of {allowed}")
+            out[key] = checks.real(f"{what}[{key!r}]", value)
         return out
 
     def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario]) -> dict[str, np.ndarray]:
@@ -253,66 +262,80 @@ class DriveCore:
             step_tos.append(load if step is None else step[1] + self.load_torque)
         if len(xs) != len(rows):
             raise ValueError(f"scenarios: expected one per row ({len(rows)}), got {len(xs)}")
-        batch.x[rows] = xs
-        batch.ref[rows] = refs
-        batch.load[rows] = loads
+        n = len(rows)
+        x = np.array(xs, dtype=np.float64).reshape(n, self.plant.n_state)
+        ref = np.array(refs, dtype=np.float64).reshape(n, len(self.ref_names))
+        load = np.array(loads, dtype=np.float64)
+        step_to = np.array(step_tos, dtype=np.float64)
+        sig = self.task.signals(x, self.params)
+        self._validate_rows(ref, load, step_to, sig)
+        band = np.empty_like(ref)
+        for name, j in self._ref_index.items():
+            c = self.task.controlled[name]
+            band[:, j] = np.maximum(0.02 * np.abs(ref[:, j] - sig[c.signal]), c.band_floor)
+        batch.x[rows] = x                      # checked: now change the batch
+        batch.ref[rows] = ref
+        batch.load[rows] = load
         batch.step_time[rows] = step_times
-        batch.step_to[rows] = step_tos
+        batch.step_to[rows] = step_to
         batch.t[rows] = 0.0
         batch.steps[rows] = 0
         batch.pending[rows] = self._zero_action(1)[0]
-        sig = self.task.signals(batch.x[rows], self.params)
-        self._validate_rows(batch, rows, sig)
-        for name, j in self._ref_index.items():
-            c = self.task.controlled[name]
-            batch.band[rows, j] = np.maximum(0.02 * np.abs(batch.ref[rows, j] - sig[c.signal]), c.band_floor)
+        batch.band[rows] = band
         return sig
 
-    def _validate_rows(self, batch: Batch, rows: np.ndarray, sig: dict) -> None:
-        """Starting states within the trip limits, references and loads within the obs bounds."""
+    def _validate_rows(self, ref: np.ndarray, load: np.ndarray, step_to: np.ndarray, sig: dict) -> None:
+        """Starting states within the trip limits (and finite), references and loads within the
+        observation bounds; ``ref`` (N, r), ``load`` and ``step_to`` (N,) of the rows to start."""
         for name, trip in self._limits:
-            bad = np.flatnonzero(np.abs(sig[name]) > trip)
+            bad = np.flatnonzero(~(np.abs(sig[name]) <= trip))
             if len(bad):
                 raise ValueError(f"state: {name} = {sig[name][bad[0]]:.6g} is beyond its trip limit ±{trip:.6g}")
         for o in self.obs_spec:
-            limit = o.bound * o.scale
             if o.source.startswith("ref:"):
-                value = batch.ref[rows, self._ref_index[o.source[4:]]]
+                limit = o.bound * o.scale
+                value = ref[:, self._ref_index[o.source[4:]]]
                 bad = np.flatnonzero(np.abs(value) > limit)
                 if len(bad):
                     raise ValueError(f"reference: {o.source[4:]} = {value[bad[0]]:.6g} exceeds ±{limit:.6g}")
             elif o.source == "load":
-                worst = np.maximum(np.abs(batch.load[rows]), np.abs(batch.step_to[rows])) + self.friction
-                bad = np.flatnonzero(worst > limit)
+                worst = np.maximum(np.abs(load), np.abs(step_to)) + self.friction
+                bad = np.flatnonzero(worst > self._load_limit)
                 if len(bad):
-                    raise ValueError(f"load: |{self.load_name}| = {worst[bad[0]]:.6g} exceeds ±{limit:.6g}")
+                    raise ValueError(f"load: |{self.load_name}| = {worst[bad[0]]:.6g} exceeds ±{self._load_limit:.6g}")
 
     # ------------------------------------------------------------------ actions
     def check_actions(self, action, n: int) -> np.ndarray:
-        """Validate a batch of actions; returns (N, 1) state indices or (N, m) floats."""
+        """Validate a batch of actions; returns (N, 1) state indices or (N, m) floats.
+
+        Anything outside the action space is a ValueError naming ``action``: besides wrong shapes
+        and values, bools, strings, complex and object arrays, and masked arrays (whose mask
+        would be ignored). Integral floats are accepted as state indices.
+        """
+        if isinstance(action, np.ma.MaskedArray):
+            raise ValueError(f"action: expected a plain number or array, got a masked array {checks.show(action)}")
+        a = np.asarray(action)
         if self.actuation == "finite":
-            a = np.asarray(action)
             if a.dtype.kind not in "iu" and not (a.dtype.kind == "f" and np.all(np.isfinite(a))
                                                  and np.all(a == np.round(a))):
                 raise ValueError(f"action: expected integer switching-state indices in [0, {self.n_actions}), "
-                                 f"got {action!r}")
+                                 f"got {checks.show(action)}")
             if a.size != n:
                 raise ValueError(f"action: expected {n} integer(s) in [0, {self.n_actions}), got shape {a.shape}")
             a = a.reshape(n, 1).astype(np.float64)
             if np.any(a < 0) or np.any(a >= self.n_actions):
-                raise ValueError(f"action: expected integers in [0, {self.n_actions}), got {action!r}")
+                raise ValueError(f"action: expected integers in [0, {self.n_actions}), got {checks.show(action)}")
             return a
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"action: expected a float array of shape ({self.action_dim},), got {action!r}") from None
+        if a.dtype.kind not in "iuf":
+            raise ValueError(f"action: expected a float array of shape ({self.action_dim},), got "
+                             f"{a.dtype} {checks.show(action)}")
         if a.size != n * self.action_dim:
             raise ValueError(f"action: expected shape ({self.action_dim},) per env, got {np.shape(action)}")
-        a = a.reshape(n, self.action_dim)
+        a = a.reshape(n, self.action_dim).astype(np.float64)
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"action: expected finite values in [-1, 1], got {action!r}")
+            raise ValueError(f"action: expected finite values in [-1, 1], got {checks.show(action)}")
         if np.any(np.abs(a) > 1.0 + 1e-6):
-            raise ValueError(f"action: expected values in [-1, 1] (the Box), got {action!r}")
+            raise ValueError(f"action: expected values in [-1, 1] (the Box), got {checks.show(action)}")
         return np.clip(a, -1.0, 1.0)
 
     def inputs(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray]:
@@ -376,15 +399,14 @@ class DriveCore:
         a, noise, obs, out = f.work(n)
         t = type(action)
         if t is int or t is np.int64:
-            if n != 1 or self.actuation != "finite":
-                self.check_actions(action, n)
+            if n != 1 or self.actuation != "finite" or not 0 <= action < self.n_actions:
+                self.check_actions(action, n)          # raises, except for a valid Box action
             a[0, 0] = action
+        elif (t is np.ndarray or t is list or t is tuple) and \
+                (arr := np.asarray(action)).dtype.kind in "iuf" and arr.size == a.size:
+            a.reshape(-1)[:] = arr.reshape(-1)         # values: checked by the kernel
         else:
-            arr = np.asarray(action)
-            if arr.dtype.kind not in ("iuf" if self.actuation == "finite" else "iufb") or \
-                    arr.size != a.size:
-                arr = self.check_actions(action, n)
-            a.reshape(-1)[:] = arr.reshape(-1)
+            a.reshape(-1)[:] = self.check_actions(action, n).reshape(-1)
         if f.noisy and rng is not None:
             if isinstance(rng, np.random.Generator):
                 noise[:] = rng.normal(0.0, self.current_noise, size=(n, 2))
@@ -395,7 +417,7 @@ class DriveCore:
             noise[:] = 0.0
         if f.run(batch, a, noise, obs, out):
             self.check_actions(action, n)
-            raise ValueError(f"action: invalid {action!r}")
+            raise ValueError(f"action: invalid {checks.show(action)}")
         return obs, out
 
     def step_numpy(self, batch: Batch, a: np.ndarray, rng: np.random.Generator | None = None) -> dict:

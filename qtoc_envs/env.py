@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import kernels
+from . import checks, kernels
 from .core import DriveCore
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
@@ -44,8 +44,8 @@ class DriveEnv(gym.Env):
     task: Task
 
     def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        if render_mode is not None:
+            checks.choice("render_mode", render_mode, ("rgb_array",))
         self.render_mode = render_mode
         self.core = core = DriveCore(self.task, **kwargs)
         expose_model(self, core)
@@ -57,9 +57,23 @@ class DriveEnv(gym.Env):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        scenario = self.core.scenario_for(self.np_random, options)
-        self.core.reset_rows(self._batch, np.array([0]), [scenario])
+        """Start an episode (Gymnasium's ``reset``); the options are in the class docstring.
+
+        Atomic: a reset that raises (a bad seed or option) leaves the episode, its band and the
+        generator as they were, so the next ``step`` goes on from the pre-reset state.
+        """
+        checks.seed("seed", seed)
+        rng, rng_seed = self._np_random, self._np_random_seed
+        rng_state = None if rng is None else rng.bit_generator.state
+        try:
+            super().reset(seed=seed)
+            scenario = self.core.scenario_for(self.np_random, options)
+            self.core.reset_rows(self._batch, np.array([0]), [scenario])
+        except Exception:
+            self._np_random, self._np_random_seed = rng, rng_seed
+            if rng is not None:
+                rng.bit_generator.state = rng_state
+            raise
         self._band = dict(zip(self.core.ref_names, self._batch.band[0].tolist()))
         obs = self.core.observe(self._batch, rng=self.np_random)[0]
         self._last_obs = obs
@@ -150,15 +164,26 @@ _ARGUMENTS = """\
 * `actuation`: `"finite"` (default) or `"continuous"`.
 * `observation`: `"full"` (default) or `"measured"` (drive envs).
 * `reward`: `"tracking"` (default) or `"time"`.
-* `sampling_time`: period h [s]; default 30.725 µs (finite) or 46.088 µs (continuous).
-* `v_dc`: dc-link voltage [V], default 565 V (the thesis gives none, DIGEST §14).
+* `sampling_time`: period h [s] in [1 µs, 1 ms]; default 30.725 µs (finite) or 46.088 µs (continuous).
+* `v_dc`: dc-link voltage [V] in [1 V, 10 kV], default 565 V (the thesis gives none, DIGEST §14).
 * `pwm`: `"average"` (default) or `"switched"` (centre-aligned PWM segments, continuous drives).
 * `delay`: 0 (default) or 1, the one-sample computation delay (§3.2.2).
-* `load_torque` [N m], `load_step` (time [s], torque [N m]), `friction` [N m] (drives with mechanics).
-* `current_noise`: std [A] of Gaussian noise on the observed currents (measured mode).
-* `substeps`: RK4 sub-steps per period (default ⌈h/50 µs⌉: 1 at the default periods),
-  `limit_penalty` (default 1.0).
+* `load_torque` [N m], `load_step` (time [s] ≥ 0, torque [N m]), `friction` [N m] ≥ 0 (drives with
+  mechanics): |load_torque| + friction and |load_step torque + load_torque| + friction within the
+  load observation's bound (checked at construction).
+* `current_noise`: std [A] in [0, 10 A] of Gaussian noise on the observed currents (measured mode).
+* `substeps`: RK4 sub-steps per period, an integer in [1, 1000] (default ⌈h/50 µs⌉: 1 at the
+  default periods; beyond 1000 the truncation error is below round-off and a step only slower),
+  `limit_penalty` ≥ 0 (default 1.0).
 * `render_mode`: `None` or `"rgb_array"`.
+
+Numbers are `int` or `float` (NumPy scalars too); a bool, string, complex number, `None` or
+array given for a number is a `TypeError`, as is any value of the wrong type; a number
+outside its range a `ValueError`. Both name the argument (`qtoc_envs.checks`). The same holds
+for `reset`: `seed` is None or an integer ≥ 0, the option values are numbers, and a reset that
+raises leaves the env as it was. An action outside the action space is a `ValueError` naming
+`action`, including bools (also for the `Discrete` space, whose `contains(True)` holds), strings,
+complex, object and masked arrays.
 """
 
 

@@ -38,12 +38,15 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import kernels
+from . import checks, kernels
 from .core import DriveCore
 from .env import ENV_CLASSES, expose_model, single_spaces
 from .tasks import TASKS, Task
 
 AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+#: Most sub-envs of one vector env: about 0.4 kB each in the batch and work arrays, so 2**24
+#: take some 7 GB before the infos' copies.
+MAX_NUM_ENVS = 2 ** 24
 
 
 def _mask(n: int, value: bool = True) -> np.ndarray:
@@ -59,18 +62,15 @@ class DriveVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = "next_step", render_mode: str | None = None,
                  **kwargs: Any) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs: expected a positive integer, got {num_envs!r}")
+        num_envs = checks.integer("num_envs", num_envs, 1, MAX_NUM_ENVS)
         if render_mode is not None:
-            raise ValueError(f"render_mode: the vector env does not render (expected None), got {render_mode!r}")
-        mode = AUTORESET_MODES.get(autoreset_mode, autoreset_mode)
-        if mode not in AUTORESET_MODES.values():
-            raise ValueError(f"autoreset_mode: expected one of {tuple(AUTORESET_MODES)}, got {autoreset_mode!r}")
-        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or
-                                              not isinstance(max_episode_steps, (int, np.integer))
-                                              or max_episode_steps < 1):
-            raise ValueError(f"max_episode_steps: expected a positive integer, got {max_episode_steps!r}")
-        self.num_envs = int(num_envs)
+            raise ValueError(f"render_mode: the vector env does not render (expected None), got "
+                             f"{checks.show(render_mode)}")
+        if isinstance(autoreset_mode, AutoresetMode):
+            mode = autoreset_mode
+        else:
+            mode = AUTORESET_MODES[checks.choice("autoreset_mode", autoreset_mode, tuple(AUTORESET_MODES))]
+        self.num_envs = num_envs
         self.render_mode = None
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode)
@@ -92,16 +92,21 @@ class DriveVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        """Reset every sub-env (or those of ``options["reset_mask"]``); see the module docstring.
+
+        Atomic: a reset that raises (a bad seed or option) leaves every sub-env, its generator
+        and the batch as they were.
+        """
         n = self.num_envs
-        if seed is None:
-            seeds = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
-            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        if isinstance(seed, (list, tuple)) or (isinstance(seed, np.ndarray) and seed.ndim == 1):
+            if len(seed) != n:
+                raise ValueError(f"seed: expected an int, None or a list of {n} seeds, got {checks.show(seed)}")
+            seeds = [checks.seed(f"seed[{i}]", s) for i, s in enumerate(seed)]
         else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed: expected an int, None or a list of {n} seeds, got {seed!r}")
+            first = checks.seed("seed", seed)
+            seeds = [None] * n if first is None else [first + i for i in range(n)]
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options: expected a dict, got {type(options).__name__} {checks.show(options)}")
         options = dict(options) if options else {}
         mask = options.pop("reset_mask", None)
         if mask is None:
@@ -110,22 +115,45 @@ class DriveVectorEnv(VectorEnv):
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
                 raise ValueError(f"options['reset_mask']: expected a bool array of shape ({n},) with a True, "
-                                 f"got {options.get('reset_mask', mask)!r}")
+                                 f"got {checks.show(mask)}")
             if self._needs_reset and not mask.all():
                 raise ValueError("options['reset_mask']: the first reset must reset every sub-env")
             rows = np.flatnonzero(mask)
-        for i in rows:
-            if seeds[i] is not None:
-                self._rngs[i] = seeding.np_random(int(seeds[i]))[0]
-            elif self._rngs[i] is None:
-                self._rngs[i] = seeding.np_random(None)[0]
-        fresh = self._reset_rows(rows, options)
+        saved = self._generators(rows)
+        try:
+            if isinstance(seed, (int, np.integer)):
+                self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+            for i in rows:
+                if seeds[i] is not None:
+                    self._rngs[i] = seeding.np_random(seeds[i])[0]
+                elif self._rngs[i] is None:
+                    self._rngs[i] = seeding.np_random(None)[0]
+            fresh = self._reset_rows(rows, options)
+        except Exception:
+            self._restore_generators(rows, saved)
+            raise
         self._autoreset[rows] = False
         self._needs_reset = False
         valid = np.zeros(n, dtype=np.bool_)
         valid[rows] = True
         infos = self._base_info(valid, fresh=fresh)
         return self._obs.copy(), infos
+
+    def _generators(self, rows: np.ndarray) -> tuple:
+        """The vector env's generator and those of ``rows``, with their states, for a rollback."""
+        own = self._np_random
+        subs = [(self._rngs[i], None if self._rngs[i] is None else self._rngs[i].bit_generator.state) for i in rows]
+        return own, self._np_random_seed, None if own is None else own.bit_generator.state, subs
+
+    def _restore_generators(self, rows: np.ndarray, saved: tuple) -> None:
+        own, own_seed, own_state, subs = saved
+        self._np_random, self._np_random_seed = own, own_seed
+        if own is not None:
+            own.bit_generator.state = own_state
+        for i, (gen, state) in zip(rows, subs):
+            self._rngs[i] = gen
+            if gen is not None:
+                gen.bit_generator.state = state
 
     def step(self, actions):
         if self._needs_reset:

@@ -3,12 +3,13 @@ and a numerical blow-up that ends the episode without a NaN in the observation."
 from __future__ import annotations
 
 import math
+import re
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-import qtoc_envs  # noqa: F401  (registers the ids)
+import qtoc_envs
 from qtoc_envs.physics import params as P
 
 SQRT3 = math.sqrt(3.0)
@@ -96,10 +97,16 @@ def test_unknown_make_kwarg_is_a_type_error_naming_it():
 
 BAD_ARGS = [
     ("actuation", "foo"), ("observation", "partial"), ("reward", "energy"), ("pwm", "triangle"),
-    ("sampling_time", -1.0), ("sampling_time", 0.0), ("sampling_time", float("nan")), ("sampling_time", "fast"),
-    ("v_dc", float("nan")), ("v_dc", -565.0), ("v_dc", float("inf")), ("delay", 2), ("delay", True),
-    ("substeps", 0), ("substeps", 1.5), ("current_noise", -0.1), ("friction", -0.8), ("load_torque", float("nan")),
-    ("load_step", (1e-3,)), ("load_step", (-1.0, 2.0)), ("limit_penalty", -1.0), ("render_mode", "ansi"),
+    ("sampling_time", -1.0), ("sampling_time", 0.0), ("sampling_time", float("nan")),
+    ("v_dc", float("nan")), ("v_dc", -565.0), ("v_dc", float("inf")), ("delay", 2),
+    ("substeps", 0), ("current_noise", -0.1), ("friction", -0.8), ("load_torque", float("nan")),
+    ("load_step", (-1.0, 2.0)), ("limit_penalty", -1.0), ("render_mode", "ansi"),
+]
+#: A value of the wrong type: a TypeError (see qtoc_envs.checks).
+BAD_ARG_TYPES = [
+    ("sampling_time", "fast"), ("delay", True), ("substeps", 1.5), ("load_step", (1e-3,)),
+    ("v_dc", True), ("v_dc", "565"), ("v_dc", 565 + 0j), ("v_dc", np.array([565.0])), ("v_dc", None),
+    ("substeps", np.bool_(True)), ("actuation", None), ("reward", ["time"]),
 ]
 
 
@@ -107,6 +114,12 @@ BAD_ARGS = [
 @pytest.mark.filterwarnings("ignore:.*render_mode:UserWarning")
 def test_bad_make_values_name_the_argument(name, value):
     with pytest.raises(ValueError, match=name.split("_")[0]):
+        gym.make("qtoc/PMSMSpeed-v0", **{name: value})
+
+
+@pytest.mark.parametrize("name,value", BAD_ARG_TYPES, ids=lambda v: repr(v))
+def test_make_values_of_the_wrong_type_are_type_errors_naming_the_argument(name, value):
+    with pytest.raises(TypeError, match=f"^{name}: expected"):
         gym.make("qtoc/PMSMSpeed-v0", **{name: value})
 
 
@@ -124,8 +137,8 @@ def test_inconsistent_make_arguments(kw, name):
 # ----------------------------------------------------------------------------- reset options
 BAD_OPTIONS = [
     ({"scenari": "step"}, "scenari"), ({"scenario": "stepp"}, "stepp"), ({"state": {"speed": 1.0}}, "speed"),
-    ({"state": {"omega": float("nan")}}, "omega"), ({"state": [1.0, 2.0]}, "state"),
-    ({"reference": {"theta": 1.0}}, "theta"), ({"reference": {"omega": "fast"}}, "omega"),
+    ({"state": {"omega": float("nan")}}, "omega"),
+    ({"reference": {"theta": 1.0}}, "theta"),
     ({"load": {"T_load": 1.0}}, "T_load"), ({"load": {"T_l": 100.0}}, "load"),
     ({"state": {"i_alpha": 50.0}}, "i_mag"), ({"reference": {"omega": 1e5}}, "omega"),
 ]
@@ -138,8 +151,21 @@ def test_bad_reset_options_name_the_key(options, key):
         env.reset(seed=0, options=options)
 
 
+BAD_OPTION_TYPES = [
+    ({"state": [1.0, 2.0]}, "state"), ({"reference": {"omega": "fast"}}, "omega"),
+    ({"reference": {"omega": True}}, "omega"), ({"load": {"T_l": 1 + 1j}}, "T_l"),
+]
+
+
+@pytest.mark.parametrize("options,key", BAD_OPTION_TYPES, ids=lambda v: repr(v))
+def test_reset_options_of_the_wrong_type_are_type_errors_naming_the_key(options, key):
+    env = gym.make("qtoc/PMSMSpeed-v0")
+    with pytest.raises(TypeError, match=key):
+        env.reset(seed=0, options=options)
+
+
 def test_reset_options_must_be_a_dict():
-    with pytest.raises(ValueError, match="options"):
+    with pytest.raises(TypeError, match="options"):
         gym.make("qtoc/PMSMSpeed-v0").reset(options=["step"])
 
 
@@ -190,18 +216,221 @@ def test_u_max_rejects_unknown_actuation():
 
 # ----------------------------------------------------------------------------- numerical blow-up
 @pytest.mark.parametrize("eid,action,kw", [
-    ("qtoc/DoubleIntegrator-v0", 2, dict(sampling_time=1e300, substeps=1)),
-    ("qtoc/PMSMSpeed-v0", 1, dict(sampling_time=1e200, substeps=1)),
-    ("qtoc/IMSpeed-v0", np.array([1.0, 0.0]), dict(sampling_time=1e200, actuation="continuous")),
-    ("qtoc/AbstractTwoMass-v0", 2, dict(sampling_time=1e250, substeps=1)),
+    ("qtoc/DoubleIntegrator-v0", 2, {}),
+    ("qtoc/PMSMSpeed-v0", 1, {}),
+    ("qtoc/IMSpeed-v0", np.array([1.0, 0.0]), dict(actuation="continuous")),
+    ("qtoc/AbstractTwoMass-v0", 2, {}),
 ])
 def test_numerical_blowup_terminates_without_nan(eid, action, kw):
+    """The blow-up guard of the kernel: validated arguments and starts cannot overflow the RK4
+    step (sampling_time ≤ 1 ms, states within their trip limits), so the state that does is
+    written into the batch here."""
     env = gym.make(eid, **kw)
     env.reset(seed=0, options={"scenario": "step"})
-    for _ in range(5):
+    env.unwrapped._batch.x[0] = 1e308
+    with np.errstate(over="ignore", invalid="ignore"):
         obs, r, term, trunc, info = env.step(action)
-        assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
-        assert math.isfinite(r)
-        if term:
-            break
+    assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+    assert math.isfinite(r)
+    assert all(math.isfinite(v) for v in info["state"].values())
     assert term and info["numerical_blowup"] is True
+
+
+# ----------------------------------------------------------------------------- issue 12, env inputs
+# Each B-item's reproduction from the issue, then the documented neighbours.
+def test_b1_huge_ints_are_value_errors_naming_the_argument():
+    with pytest.raises(ValueError, match="^v_dc: expected a finite number"):
+        gym.make("qtoc/PMSMSpeed-v0", v_dc=2 ** 1100)
+    env = _env()
+    with pytest.raises(ValueError, match="^action: expected integer"):
+        env.step(2 ** 1100)
+    for options, name in [({"state": {"omega": 2 ** 1100}}, r"state\['omega'\]"),
+                          ({"reference": {"omega": -2 ** 1100}}, r"reference\['omega'\]"),
+                          ({"load": {"T_l": 2 ** 1100}}, r"load\['T_l'\]")]:
+        with pytest.raises(ValueError, match=f"^{name}: expected a finite number"):
+            env.reset(options=options)
+    cont = _env(actuation="continuous")
+    with pytest.raises(ValueError, match="^action"):
+        cont.step(np.array([2 ** 1100, 0], dtype=object))
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="^action"):
+        venv.step(np.array([2 ** 1100, 1], dtype=object))
+    with pytest.raises(ValueError, match="^num_envs"):
+        gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2 ** 1100)
+
+
+@pytest.mark.parametrize("v_dc", [1e-200, 1e200, 0.99, 1.0001e4])
+def test_b2_b3_v_dc_outside_its_range_is_rejected_at_construction(v_dc):
+    with pytest.raises(ValueError, match=r"^v_dc: expected a number in \[1, 10000\]"):
+        gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", v_dc=v_dc)
+
+
+@pytest.mark.parametrize("eid", ["qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/TwoMassTorsion-v0"])
+@pytest.mark.parametrize("v_dc", [1.0, 1e4])
+@pytest.mark.parametrize("pwm", ["average", "switched"])
+def test_b2_b3_v_dc_at_its_range_ends_gives_finite_inputs(eid, v_dc, pwm):
+    """B2 (v_dc = 1e-200 divided by zero in the SVM) and B3 (v_dc = 1e200: NaN v_alpha, v_beta and
+    duty cycles): at the ends of the accepted range every reported input is finite."""
+    env = gym.make(eid, actuation="continuous", v_dc=v_dc, pwm=pwm)
+    env.reset(seed=0)
+    for action in ([0.3, 0.2], [1.0, 1.0], [-1.0, 0.0], [0.0, 0.0]):
+        obs, r, term, trunc, info = env.step(np.array(action))
+        values = [info["v_alpha"], info["v_beta"], r, *info["duty_cycles"], *obs, *info["state"].values()]
+        assert all(math.isfinite(v) for v in values), info
+        assert np.all((info["duty_cycles"] >= 0) & (info["duty_cycles"] <= 1))
+        if term:
+            env.reset()
+
+
+@pytest.mark.parametrize("substeps", [10 ** 7, 2 ** 62, 1001])
+def test_b4_substeps_beyond_the_bound_are_rejected(substeps):
+    with pytest.raises(ValueError, match=r"^substeps: expected an integer in \[1, 1000\]"):
+        gym.make("qtoc/PMSMSpeed-v0", substeps=substeps)
+
+
+def test_b4_substeps_at_the_bound_runs():
+    env = _env(substeps=1000)
+    obs, r, *_ = env.step(3)
+    assert np.all(np.isfinite(obs)) and math.isfinite(r)
+
+
+@pytest.mark.parametrize("sampling_time", [0.99e-6, 1.01e-3, 1e200])
+def test_sampling_time_outside_its_range_is_rejected(sampling_time):
+    with pytest.raises(ValueError, match=r"^sampling_time: expected a number in \[1e-06, 0.001\]"):
+        gym.make("qtoc/PMSMSpeed-v0", sampling_time=sampling_time)
+
+
+@pytest.mark.parametrize("eid", qtoc_envs.ENV_IDS)
+@pytest.mark.parametrize("h", [1e-6, 1e-3])
+def test_sampling_time_at_its_range_ends_runs_finite(eid, h):
+    """The largest period with one RK4 step: a trip ends the episode before anything overflows."""
+    env = gym.make(eid, sampling_time=h, substeps=1)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(50):
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        assert np.all(np.isfinite(obs)) and math.isfinite(r) and not info["numerical_blowup"]
+        if term or trunc:
+            env.reset()
+
+
+def _batch_bytes(env) -> list[bytes]:
+    return [v.tobytes() for v in env.unwrapped._batch.__dict__.values()]
+
+
+FAILING_RESETS = [dict(options={"state": {"omega": 1e6}}), dict(options={"reference": {"omega": 1e5}}),
+                  dict(seed=5, options={"state": {"omega": 1e6}}), dict(seed=-1), dict(seed=1.5),
+                  dict(options={"scenario": ["step"]}), dict(options={"load": {"T_l": 100.0}})]
+
+
+def test_b5_a_failed_reset_leaves_the_scalar_env_as_it_was():
+    """After the failed resets the env steps on from its pre-reset state with its band and the
+    generator's stream: bit-equal to an env that never saw them, through its next reset too."""
+    env, ref = _env(), _env()
+    for a in (3, 5, 1):
+        env.step(a)
+        ref.step(a)
+    before = _batch_bytes(env)
+    for kw in FAILING_RESETS:
+        with pytest.raises((ValueError, TypeError)):
+            env.reset(**kw)
+        assert _batch_bytes(env) == before, kw
+    for a in (2, 6, 0):
+        got, want = env.step(a), ref.step(a)
+        assert np.array_equal(got[0], want[0]) and got[1] == want[1] and got[4] == want[4]
+        assert got[4]["state"]["omega"] < 1e3
+    got, want = env.reset(), ref.reset()             # no seed: the stream goes on unchanged
+    assert np.array_equal(got[0], want[0]) and got[1] == want[1]
+
+
+def test_b5_a_failed_first_reset_leaves_the_generator_unset():
+    env = gym.make("qtoc/PMSMSpeed-v0", disable_env_checker=True).unwrapped
+    with pytest.raises(ValueError, match="omega"):
+        env.reset(seed=3, options={"state": {"omega": 1e6}})
+    assert env._np_random is None and env._np_random_seed is None
+
+
+def test_b5_a_failed_reset_leaves_the_vector_env_as_it_was():
+    venv, ref = (gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=3) for _ in range(2))
+    for v in (venv, ref):
+        v.reset(seed=0)
+        v.step(np.array([3, 5, 1]))
+    before = _batch_bytes(venv)
+    mask = np.array([True, False, True])
+    for kw in FAILING_RESETS + [dict(seed=[1, 2, -3]), dict(seed=[1, 2]),
+                                dict(seed=7, options={"reset_mask": mask, "state": {"omega": 1e6}}),
+                                dict(options=["step"])]:
+        with pytest.raises((ValueError, TypeError)):
+            venv.reset(**kw)
+        assert _batch_bytes(venv) == before, kw
+    for a in ([2, 6, 0], [1, 1, 1]):
+        got, want = venv.step(np.array(a)), ref.step(np.array(a))
+        assert all(np.array_equal(g, w) for g, w in zip(got[:4], want[:4]))
+    got, want = venv.reset(options={"reset_mask": mask}), ref.reset(options={"reset_mask": mask})
+    assert np.array_equal(got[0], want[0])
+
+
+def test_b6_errors_name_the_argument():
+    with pytest.raises(TypeError, match=r"^delay: expected an integer in \[0, 1\]"):
+        gym.make("qtoc/PMSMSpeed-v0", delay=np.array([0, 1]))
+    with pytest.raises(TypeError, match="^scenario: expected a scenario name"):
+        gym.make("qtoc/PMSMSpeed-v0").reset(options={"scenario": ["step"]})
+    with pytest.raises(TypeError, match=r"^delay: expected an integer in \[0, 1\]"):
+        gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2, delay=np.array([1]))
+    assert gym.make("qtoc/PMSMSpeed-v0", delay=np.int64(1)).unwrapped.core.delay == 1
+
+
+@pytest.mark.parametrize("kw,name", [(dict(load_torque=100.0), "load_torque"), (dict(friction=100.0), "friction"),
+                                     (dict(load_step=(0.1, 100.0)), "load_step"),
+                                     (dict(load_torque=9.0, friction=0.8), "load_torque + friction"),
+                                     (dict(load_torque=5.0, load_step=(0.1, 5.0)), "load_step")])
+def test_b7_loads_beyond_the_load_bound_are_rejected_at_construction(kw, name):
+    with pytest.raises(ValueError, match=f"^{re.escape(name)}: .* exceeds the load observation's bound ±9.58"):
+        gym.make("qtoc/PMSMSpeed-v0", **kw)
+    with pytest.raises(ValueError, match=f"^{re.escape(name)}: "):
+        gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2, **kw)
+
+
+def test_b7_loads_within_the_bound_reset_every_time():
+    env = gym.make("qtoc/PMSMSpeed-v0", load_torque=4.0, friction=0.8, load_step=(1e-3, -8.0))
+    for seed in range(20):
+        env.reset(seed=seed, options={"scenario": "step"})
+    env.reset(seed=0)
+
+
+# ----------------------------------------------------------------------------- lenient inputs, decided
+def test_numbers_as_bools_strings_or_complex_are_type_errors():
+    for value in (True, "565", 565 + 0j, np.bool_(False)):
+        with pytest.raises(TypeError, match="^v_dc: expected a real number"):
+            gym.make("qtoc/PMSMSpeed-v0", v_dc=value)
+    for value in (np.float32(400.0), np.int64(400), 400):
+        assert gym.make("qtoc/PMSMSpeed-v0", v_dc=value).unwrapped.core.v_dc == 400.0
+
+
+def test_a_bool_is_no_discrete_action():
+    """Discrete(8).contains(True) holds in Gymnasium; the env rejects it as it does every bool."""
+    env = _env()
+    assert env.action_space.contains(True)
+    for action in (True, np.bool_(False), np.array([True])):
+        with pytest.raises(ValueError, match="^action: expected integer"):
+            env.step(action)
+
+
+@pytest.mark.parametrize("action", [np.array(["0.1", "0.2"]), np.array([True, False]), [True, False],
+                                    np.array([0.1 + 0.0j, 0.2]), np.array([0.1, 0.2], dtype=object),
+                                    np.ma.masked_array([0.1, 0.2], mask=[True, False]), "0.1"], ids=repr)
+def test_non_numeric_box_actions_are_rejected(action):
+    env = _env(actuation="continuous")
+    before = _batch_bytes(env)
+    with pytest.raises(ValueError, match="^action: expected"):
+        env.step(action)
+    assert _batch_bytes(env) == before
+
+
+@pytest.mark.parametrize("seed,error", [(-1, ValueError), (True, TypeError), (1.5, TypeError), ("0", TypeError)])
+def test_bad_seeds_name_the_seed(seed, error):
+    with pytest.raises(error, match="^seed"):
+        gym.make("qtoc/PMSMSpeed-v0").reset(seed=seed)
+    with pytest.raises(error, match=r"^seed"):
+        gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2).reset(seed=seed)

@@ -1,0 +1,97 @@
+"""Validation of the envs' arguments and reset options: the accepted types and ranges.
+
+The rule everywhere: a value of the wrong type is a ``TypeError``, a value of the right type
+outside its range a ``ValueError``; both messages start with the argument's name and say what
+was expected. Numbers are ``int``/``float`` (and NumPy's integer and floating scalars); bools,
+strings, complex numbers, ``None`` and arrays are not numbers here, even where Python or NumPy
+would convert them (``float(True)``, ``float("565")``). Actions are checked by
+:meth:`qtoc_envs.core.DriveCore.check_actions` (a ``ValueError`` for anything outside the
+action space).
+"""
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+#: dc-link voltage v_dc [V]: two-level inverters run from low-voltage battery links (12–48 V) to
+#: about 1.5 kV; 1 V … 10 kV covers all of them with a decade of margin. Outside it the inverter
+#: arithmetic of the kernel under- or overflows (v_dc = 1e-200 divides by zero in the SVM,
+#: v_dc = 1e200 gives inf − inf = NaN duty cycles).
+V_DC_RANGE = (1.0, 1.0e4)
+#: Sampling period h [s]: 1 µs (a 1 MHz control rate, beyond any two-level inverter's switching
+#: frequency) … 1 ms (a slow speed loop; the PMSMTorque episode of 3 ms is then three periods).
+SAMPLING_TIME_RANGE = (1.0e-6, 1.0e-3)
+#: Most RK4 sub-steps per period (per PWM segment when switched). One RK4 step already matches
+#: solve_ivp to < 1e-8 at the default periods; 1000 sub-steps shrink its truncation error by
+#: 1000⁴ = 1e12, below round-off, so more only cost time (one period then takes ≈ 0.2 ms).
+MAX_SUBSTEPS = 1000
+#: Most steps of an episode (``max_episode_steps``): the largest count the kernel's float64
+#: arithmetic (the trip penalty, steps left) holds exactly.
+MAX_EPISODE_STEPS = 2 ** 53
+
+
+def show(value: object, limit: int = 80) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a 2**1100 or a big array in a message)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    if isinstance(value, numbers.Integral):
+        return f"{text[:12]}… (an integer of {len(text)} digits)"
+    return text[:limit] + " …"
+
+
+def is_number(value: object) -> bool:
+    """An int or float (Python or NumPy scalar), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def real(name: str, value: object, lo: float | None = None, hi: float | None = None, *,
+         positive: bool = False) -> float:
+    """``value`` as a finite float in [lo, hi] (``positive``: > 0), else TypeError/ValueError."""
+    if not is_number(value):
+        raise TypeError(f"{name}: expected a real number (int or float), got {type(value).__name__} {show(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        v = math.inf
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {show(value)}")
+    if positive and not v > 0:
+        raise ValueError(f"{name}: expected a positive number, got {show(value)}")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        span = (f"in [{lo:g}, {hi:g}]" if lo is not None and hi is not None
+                else f"≥ {lo:g}" if lo is not None else f"≤ {hi:g}")
+        raise ValueError(f"{name}: expected a number {span}, got {show(value)}")
+    return v
+
+
+def integer(name: str, value: object, lo: int, hi: int) -> int:
+    """``value`` as an int in [lo, hi] (Python or NumPy integer, not a bool)."""
+    if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}: expected an integer in [{lo}, {hi}], got {type(value).__name__} {show(value)}")
+    v = int(value)
+    if not lo <= v <= hi:
+        raise ValueError(f"{name}: expected an integer in [{lo}, {hi}], got {show(value)}")
+    return v
+
+
+def choice(name: str, value: object, allowed: tuple[str, ...]) -> str:
+    """One of the strings ``allowed``."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name}: expected one of {allowed}, got {type(value).__name__} {show(value)}")
+    if value not in allowed:
+        raise ValueError(f"{name}: expected one of {allowed}, got {value!r}")
+    return value
+
+
+def seed(name: str, value: object) -> int | None:
+    """A reset seed: None or a non-negative integer."""
+    if value is None:
+        return None
+    if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}: expected None or a non-negative integer, got {type(value).__name__} {show(value)}")
+    if value < 0:
+        raise ValueError(f"{name}: expected None or a non-negative integer, got {show(value)}")
+    return int(value)
