@@ -76,6 +76,14 @@ KWARGS = st.fixed_dictionaries({}, optional={
     "substeps": _number(st.integers(1, 4)),
     "limit_penalty": _number(st.floats(0.0, 10.0)),
 })
+#: The vector env's own kwargs, beside the scalar env's: short episodes exercise truncation.
+VECTOR_KWARGS = st.fixed_dictionaries({}, optional={
+    "max_episode_steps": _number(st.integers(1, 30)),
+    "autoreset_mode": _name(("next_step", "same_step")),
+})
+#: Mostly small sizes; the hostile ones are all rejected before anything is allocated.
+NUM_ENVS = st.one_of(st.integers(1, 4), st.integers(1, 4), st.integers(1, 4),
+                     st.sampled_from([0, -1, 2 ** 24 + 1, 2 ** 1100, True, 2.0, "2", np.array([2])]))
 SEED = st.one_of(st.none(), st.integers(0, 2 ** 64), st.integers(0, 2 ** 64), st.integers(-3, -1), NOT_A_NUMBER)
 MAGNITUDE = st.sampled_from([1e-3, 1.0, 10.0, 100.0, 1e3, 1e4])
 #: Reset-option keys whose name a reset error may lead with.
@@ -231,9 +239,9 @@ def test_scalar_env_contract(eid, kwargs, data):
 
 @pytest.mark.parametrize("eid", IDS)
 @FAST_VECTOR
-@given(kwargs=KWARGS, n=st.integers(1, 4), data=st.data())
-def test_vector_env_contract(eid, kwargs, n, data):
-    _contract(eid, kwargs, data, n)
+@given(kwargs=KWARGS, vector_kwargs=VECTOR_KWARGS, n=NUM_ENVS, data=st.data())
+def test_vector_env_contract(eid, kwargs, vector_kwargs, n, data):
+    _contract(eid, {**kwargs, **vector_kwargs}, data, n)
 
 
 @pytest.mark.slow
@@ -247,6 +255,6 @@ def test_scalar_env_contract_long(eid, kwargs, data):
 @pytest.mark.slow
 @pytest.mark.parametrize("eid", IDS)
 @SLOW_VECTOR
-@given(kwargs=KWARGS, n=st.integers(1, 6), data=st.data())
-def test_vector_env_contract_long(eid, kwargs, n, data):
-    _contract(eid, kwargs, data, n)
+@given(kwargs=KWARGS, vector_kwargs=VECTOR_KWARGS, n=NUM_ENVS, data=st.data())
+def test_vector_env_contract_long(eid, kwargs, vector_kwargs, n, data):
+    _contract(eid, {**kwargs, **vector_kwargs}, data, n)
