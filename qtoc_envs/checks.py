@@ -27,6 +27,9 @@ SAMPLING_TIME_RANGE = (1.0e-6, 1.0e-3)
 #: solve_ivp to < 1e-8 at the default periods; 1000 sub-steps shrink its truncation error by
 #: 1000⁴ = 1e12, below round-off, so more only cost time (one period then takes ≈ 0.2 ms).
 MAX_SUBSTEPS = 1000
+#: Most plant samples per agent step (``decision_interval``): 1e5 samples are 3 s at the
+#: default period, longer than every task's episode; the bound keeps one step finite.
+MAX_DECISION_INTERVAL = 100_000
 #: Most steps of an episode (``max_episode_steps``): the largest count the kernel's float64
 #: arithmetic (the trip penalty, steps left) holds exactly.
 MAX_EPISODE_STEPS = 2 ** 53

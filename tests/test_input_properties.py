@@ -75,6 +75,9 @@ KWARGS = st.fixed_dictionaries({}, optional={
     "current_noise": _number(st.floats(0.0, 12.0)),
     "substeps": _number(st.integers(1, 4)),
     "limit_penalty": _number(st.floats(0.0, 10.0)),
+    "decision_interval": _number(st.integers(1, 6)),
+    "episode_end": _name(("time_limit", "target")),
+    "target_dwell": _number(_log_uniform(1e-7, 1e-2)),
 })
 #: The vector env's own kwargs, beside the scalar env's: short episodes exercise truncation.
 VECTOR_KWARGS = st.fixed_dictionaries({}, optional={
