@@ -140,6 +140,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
         print(f"note: {spec.name}.yml has no entry for {env_id}; using its 'default' entry", file=sys.stderr)
 
     torch.set_num_threads(threads)
+    commit = git_commit()                # the code the run starts from
     cpu0, wall0 = _cpu_seconds(), time.perf_counter()
     venv = VecMonitor(make_sb3_vec_env(env_id, n_envs=tc.n_envs, **tc.env_kwargs))
     if tc.normalize is not None:
@@ -166,7 +167,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     config = {"env_id": env_id, "env_kwargs": tc.env_kwargs, "algo": spec.name, "hyperparams": tc.raw,
               "seed": seed, "n_envs": tc.n_envs, "timesteps": tc.n_timesteps,
               "normalize": tc.normalize if tc.normalize is not None else False, "versions": versions(),
-              "git_commit": git_commit(), "cpu_seconds": round(_cpu_seconds() - cpu0, 2),
+              "git_commit": commit, "cpu_seconds": round(_cpu_seconds() - cpu0, 2),
               "wall_seconds": round(time.perf_counter() - wall0, 2)}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=repr) + "\n")
     return out

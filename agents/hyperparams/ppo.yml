@@ -27,3 +27,26 @@ qtoc/PMSMTorque-v0:
   gamma: 0.99
   gae_lambda: 0.95
   ent_coef: 0.0
+
+# Double integrator (5.1), continuous u: the agent decides every K = 10 samples (0.46 ms; x_0 moves
+# at most û h K / τ_0 = 12.4 per decision, its soft limit is 9.58), so the 275 ms step is ~600
+# decisions; γ = 0.998 (horizon 1/(1 − γ) = 500 decisions). reward "time" with episode_end "target":
+# the return is −(samples outside the band), i.e. −t_target/h.
+qtoc/DoubleIntegrator-v0:
+  n_timesteps: 500000
+  policy: MlpPolicy
+  n_envs: 32
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs:
+    actuation: continuous
+    reward: time
+    episode_end: target
+    decision_interval: 10
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.998
+  gae_lambda: 0.98
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64])"
