@@ -30,9 +30,31 @@ qtoc/PMSMTorque-v0:
 
 # Double integrator (5.1), continuous u: the agent decides every K = 10 samples (0.46 ms; x_0 moves
 # at most û h K / τ_0 = 12.4 per decision, its soft limit is 9.58), so the 275 ms step is ~600
-# decisions; γ = 0.998 (horizon 1/(1 − γ) = 500 decisions). reward "time" with episode_end "target":
-# the return is −(samples outside the band), i.e. −t_target/h.
+# decisions; γ = 0.998 (horizon 1/(1 − γ) = 500 decisions); episode_end "target". reward "time"
+# (−1 per sample outside the band) gave no settling agent in 500k steps (0/3 validation cases);
+# the dense "tracking" reward is used.
 qtoc/DoubleIntegrator-v0:
+  n_timesteps: 2500000
+  policy: MlpPolicy
+  n_envs: 32
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs:
+    actuation: continuous
+    reward: tracking
+    episode_end: target
+    decision_interval: 10
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.998
+  gae_lambda: 0.98
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+# Triple integrator (9.1), continuous u: K = 10 as for the double integrator; the thesis step
+# (x_2 −3 → 3) takes 76 ms, ~165 decisions, so γ = 0.995 (horizon 200 decisions).
+qtoc/TripleIntegrator-v0:
   n_timesteps: 500000
   policy: MlpPolicy
   n_envs: 32
@@ -46,7 +68,7 @@ qtoc/DoubleIntegrator-v0:
   batch_size: 512
   n_epochs: 5
   learning_rate: 0.0003
-  gamma: 0.998
+  gamma: 0.995
   gae_lambda: 0.98
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64])"
