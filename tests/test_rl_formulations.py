@@ -6,7 +6,7 @@
 * ``episode_end="target"``: the episode terminates after the dwell in the band; with
   ``reward="time"`` the return of a thesis controller's step is 1 − t_target/h, t_target
   the benchmark's (``benchmarks.metrics``), and the episode lasts t_target/h + dwell − 1 samples.
-* Bad kwargs raise ValueError naming the argument; gymnasium's and SB3's checkers pass.
+* Bad kwargs raise ValueError (TypeError for a wrong type) naming the argument; gymnasium's and SB3's checkers pass.
 """
 from __future__ import annotations
 
@@ -219,18 +219,20 @@ def test_time_reward_return_is_the_benchmarks_time_to_target(name, act, policy):
 
 
 # ----------------------------------------------------------------------------- bad input, checkers
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(decision_interval=0), "decision_interval: expected a positive integer"),
-    (dict(decision_interval=2.5), "decision_interval: expected a positive integer"),
-    (dict(decision_interval=True), "decision_interval: expected a positive integer"),
-    (dict(episode_end="settled"), r"episode_end: expected one of \('time_limit', 'target'\)"),
-    (dict(target_dwell=1e-3), "target_dwell: only applies with episode_end='target'"),
-    (dict(episode_end="target", target_dwell=-1.0), "target_dwell: expected a positive number"),
+@pytest.mark.parametrize("kwargs,error,match", [
+    (dict(decision_interval=0), ValueError, r"decision_interval: expected an integer in \[1, 100000\]"),
+    (dict(decision_interval=100_001), ValueError, r"decision_interval: expected an integer in \[1, 100000\]"),
+    (dict(decision_interval=2.5), TypeError, r"decision_interval: expected an integer in \[1, 100000\]"),
+    (dict(decision_interval=True), TypeError, r"decision_interval: expected an integer in \[1, 100000\]"),
+    (dict(episode_end="settled"), ValueError, r"episode_end: expected one of \('time_limit', 'target'\)"),
+    (dict(target_dwell=1e-3), ValueError, "target_dwell: only applies with episode_end='target'"),
+    (dict(episode_end="target", target_dwell=-1.0), ValueError, "target_dwell: expected a positive number"),
+    (dict(episode_end="target", target_dwell=1e300), ValueError, "target_dwell: expected a number ≤"),
 ])
-def test_bad_kwargs_name_the_argument(kwargs, match):
-    with pytest.raises(ValueError, match=match):
+def test_bad_kwargs_name_the_argument(kwargs, error, match):
+    with pytest.raises(error, match=match):
         gym.make("qtoc/PMSMSpeed-v0", **kwargs)
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(error, match=match):
         gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2, **kwargs)
 
 
