@@ -13,7 +13,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import kernels
+from . import checks, kernels
+from .control import inner as inner_loop
 from .core import DriveCore, default_target_dwell
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
@@ -45,8 +46,8 @@ class DriveEnv(gym.Env):
     task: Task
 
     def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        if render_mode is not None:
+            checks.choice("render_mode", render_mode, ("rgb_array",))
         self.render_mode = render_mode
         self.core = core = DriveCore(self.task, **kwargs)
         expose_model(self, core)
@@ -58,9 +59,23 @@ class DriveEnv(gym.Env):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        scenario = self.core.scenario_for(self.np_random, options)
-        self.core.reset_rows(self._batch, np.array([0]), [scenario])
+        """Start an episode (Gymnasium's ``reset``); the options are in the class docstring.
+
+        Atomic: a reset that raises (a bad seed or option) leaves the episode, its band and the
+        generator as they were, so the next ``step`` goes on from the pre-reset state.
+        """
+        checks.seed("seed", seed)
+        rng, rng_seed = self._np_random, self._np_random_seed
+        rng_state = None if rng is None else rng.bit_generator.state
+        try:
+            super().reset(seed=seed)
+            scenario = self.core.scenario_for(self.np_random, options)
+            self.core.reset_rows(self._batch, np.array([0]), [scenario])
+        except Exception:
+            self._np_random, self._np_random_seed = rng, rng_seed
+            if rng is not None:
+                rng.bit_generator.state = rng_state
+            raise
         self._band = dict(zip(self.core.ref_names, self._batch.band[0].tolist()))
         obs = self.core.observe(self._batch, rng=self.np_random)[0]
         self._last_obs = obs
@@ -160,19 +175,33 @@ _ARGUMENTS = """\
 * `actuation`: `"finite"` (default) or `"continuous"`.
 * `observation`: `"full"` (default) or `"measured"` (drive envs).
 * `reward`: `"tracking"` (default) or `"time"`.
-* `sampling_time`: period h [s]; default 30.725 µs (finite) or 46.088 µs (continuous).
-* `v_dc`: dc-link voltage [V], default 565 V (the thesis gives none, thesis-notes §14).
+* `sampling_time`: period h [s] in [1 µs, 1 ms]; default 30.725 µs (finite) or 46.088 µs (continuous).
+* `v_dc`: dc-link voltage [V] in [1 V, 10 kV], default 565 V (the thesis gives none, thesis-notes §14).
 * `pwm`: `"average"` (default) or `"switched"` (centre-aligned PWM segments, continuous drives).
 * `delay`: 0 (default) or 1, the one-sample computation delay (§3.2.2).
-* `load_torque` [N m], `load_step` (time [s], torque [N m]), `friction` [N m] (drives with mechanics).
-* `current_noise`: std [A] of Gaussian noise on the observed currents (measured mode).
-* `substeps`: RK4 sub-steps per period (default ⌈h/50 µs⌉: 1 at the default periods),
-  `limit_penalty` (default 1.0).
-* `decision_interval`: K ≥ 1 (default 1): the agent acts every K samples, the plant still runs at
-  h (see Rewards and Episode End).
+* `load_torque` [N m], `load_step` (time [s] ≥ 0, torque [N m]), `friction` [N m] ≥ 0 (drives with
+  mechanics): |load_torque| + friction and |load_step torque + load_torque| + friction within the
+  load observation's bound (checked at construction).
+* `current_noise`: std [A] in [0, 10 A] of Gaussian noise on the observed currents (measured mode).
+* `substeps`: RK4 sub-steps per period, an integer in [1, 1000] (default ⌈h/50 µs⌉: 1 at the
+  default periods; beyond 1000 the truncation error is below round-off and a step only slower),
+  `limit_penalty` ≥ 0 (default 1.0).
+* `decision_interval`: K in [1, 100000] (default 1): the agent acts every K samples, the plant
+  still runs at h (see Rewards and Episode End).
 * `episode_end`: `"time_limit"` (default) or `"target"` (see Episode End); `target_dwell` [s]: the
-  dwell of `"target"` (default 10 % of the episode time, see Episode End).
+  dwell of `"target"`, > 0 and at most the episode (default 10 % of the episode time, see Episode End).
+* `command`: `"voltage"` (default) or `"torque"` (the outer-loop envs; see Action Space).
+* `shaping_gamma`: None (default) or the agent's discount γ ∈ (0, 1]; `shaping_weight` ≥ 0 (default 1):
+  potential-based shaping (see Rewards).
 * `render_mode`: `None` or `"rgb_array"`.
+
+Numbers are `int` or `float` (NumPy scalars too); a bool, string, complex number, `None` or
+array given for a number is a `TypeError`, as is any value of the wrong type; a number
+outside its range a `ValueError`. Both name the argument (`qtoc_envs.checks`). The same holds
+for `reset`: `seed` is None or an integer ≥ 0, the option values are numbers, and a reset that
+raises leaves the env as it was. An action outside the action space is a `ValueError` naming
+`action`, including bools (also for the `Discrete` space, whose `contains(True)` holds), strings,
+complex, object and masked arrays.
 """
 
 _INTERVAL_DOC = """With `decision_interval=K` one `step` holds the action for K samples (the plant still runs at h;
@@ -180,6 +209,22 @@ with `delay=1` the first sample applies the previous action): the reward is the 
 samples' rewards, the observation and `info` are those of the last sample taken, and
 `info["samples"]` is the number of samples taken. An episode that ends inside the interval (trip,
 target, the sample budget) ends the step there, with the samples up to it."""
+
+
+def _command_doc(task: Task) -> str:
+    if task.id not in inner_loop.CASCADE_TASKS:
+        return "`command=\"torque\"` does not apply (no outer loop over an inner torque loop)."
+    ranges = inner_loop.command_ranges(task)
+    chans = ", ".join(f"{'T_e*' if n == 'T_e' else '|ψ_r|*'} = {c:g} + {hw:g}·a_{j} "
+                      f"{'N m' if n == 'T_e' else 'Wb'}" for j, (n, (c, hw)) in enumerate(ranges.items()))
+    inner = ("SQTOC flux → i_d* and CS-MPC (6.23) (continuous) or FS-MPC torque + flux (6.16) (finite)"
+             if task.family == "im" else
+             "CS-MPC torque + MTPA (§4.3) (continuous) or FS-MPC torque + MTPA (4.4)–(4.6) (finite)")
+    return (f"`command=\"torque\"`: the cascade of the thesis's SQTOC policies: `Box(-1, 1, ({len(ranges)},))`, "
+            f"the inner reference {chans}, tracked at every sample by the thesis's inner loop, {inner}, on the "
+            "plant's currents, angle, speed and flux (`qtoc_envs.control.inner`; `delay=0` only). "
+            "`info` reports the applied inverter input as for `\"voltage\"`; `baselines.make(\"sqtoc\", env)` "
+            "is the thesis's outer law on this interface.")
 
 
 def _doc(task: Task) -> str:
@@ -216,6 +261,8 @@ angles and speeds. Controlled: {controlled}.
 ## Action Space
 {action}
 
+{_command_doc(task)}
+
 ## Observation Space
 A flat float32 `Box`; each element is a signal divided by its scale (in brackets) and lies in
 [−1, 1] unless another bound is given (`env.unwrapped.observation_names`). A value beyond its
@@ -235,6 +282,13 @@ input ({applied}), `tripped` (the signal whose trip limit ended the episode, or 
 while any controlled error is outside its band. Both subtract `limit_penalty`·Σ max(0, |s|/limit − 1)
 for the operating limits ({soft or "none"}) and, on termination by a trip, the number of samples
 left. {_INTERVAL_DOC}
+
+Optional potential-based shaping (Ng, Harada & Russell 1999: it leaves the optimal policies of the
+discounted problem unchanged): with `shaping_gamma=γ` each step's reward gets γΦ(s′) − Φ(s),
+Φ = −`shaping_weight`·mean |error|/scale over the controlled quantities at the step's last
+sample, Φ(s′) = 0 when the episode terminates (trip or target: the absorbing state) and not on
+truncation. Pass the learner's own γ (per agent step, so with `decision_interval` the γ of the
+K-sample step). With γ = 1 the shaping terms of a terminated episode sum to −Φ(s_0).
 
 ## Starting State
 `reset(options=...)` takes a `scenario` name and `state`, `reference` and `load` dicts (names as in
