@@ -7,7 +7,9 @@
 
 For each env and actuation: every run folder found under ``<zoo>/<EnvShort>/<algo>/seed<k>/``
 (``agents.run_folder``: ``model.zip``, optional ``vecnormalize.pkl``, ``config.json``,
-``evaluations.csv``), deciding through its exported forward pass (``agents.export``, spec
+``evaluations.csv``; the actuation and env kwargs come from ``config.json``, so ``<algo>`` is a
+free label that can name the variant where one env has several, e.g. ``ppo_finite``,
+``sac_torque``; the seeds of one label form one family), deciding through its exported forward pass (``agents.export``, spec
 ``export:<folder>``; on the thesis cases also through SB3's ``predict``, spec ``<folder>``,
 so both decision times are reported), beside the thesis controllers (``baselines.available(env,
 benchmark=True)`` without zero/random) and the bound, on
@@ -187,8 +189,9 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
             lines += [f"No trained agents in the zoo for {env_id} with {act} actuation: thesis controllers only.",
                       ""]
         else:
-            algos = sorted({r.algo for r in zoo_here})
-            lines += [f"Zoo: {', '.join(f'{a} ({sum(r.algo == a for r in zoo_here)} seeds)' for a in algos)}.", ""]
+            names = sorted({r.path.parent.name for r in zoo_here})
+            lines += [f"Zoo: {', '.join(f'{a} ({sum(r.path.parent.name == a for r in zoo_here)} seeds)' for a in names)}.",
+                      ""]
         src = ", ".join(sorted(bound_sources.get((env_id, act), ()))) or "none (no bound for these cases)"
         lines += [f"Bound: {src}.", ""]
         rows = by_key.get((env_id, act), [])
