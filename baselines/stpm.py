@@ -516,23 +516,39 @@ def di_minimum_time(p: DIParams, x0, x1_ref: float, d: float = 0.0) -> float:
 
 
 # ----------------------------------------------------------------------------- LP cross-check
-def _continuous_matrices(pr: Problem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    p = pr.params
-    if pr.system == "two_mass":
+def linear_model(params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous-time matrices (A, B, E) of an abstract system, ẋ = A x + B u + E d.
+
+    ``params``: DIParams (5.11), TIParams (9.1) or AbstractTwoMassParams (10.11).
+    """
+    system, p = _system_of(params)
+    if system == "two_mass":
         A = np.array([[0, 0, 0, 0], [0, 0, -p.omega_c, 0], [0, p.omega_c, 0, 0], [0, 0, 1 / p.tau3, 0.0]])
         B = np.array([1 / p.tau0, p.k_u, 0, 0])
         E = np.array([0, 0, p.k_d, 0.0])
-    else:
-        n = pr.n
-        A = np.zeros((n, n))
-        A[1, 0] = 1 / p.tau1
-        B = np.zeros(n)
-        B[0] = 1 / p.tau0
-        E = np.zeros(n)
-        E[1] = -1 / p.tau1
-        if n == 3:
-            A[2, 1] = 1 / p.tau2
+        return A, B, E
+    n = 2 if system == "di" else 3
+    A = np.zeros((n, n))
+    A[1, 0] = 1 / p.tau1
+    B = np.zeros(n)
+    B[0] = 1 / p.tau0
+    E = np.zeros(n)
+    E[1] = -1 / p.tau1
+    if n == 3:
+        A[2, 1] = 1 / p.tau2
     return A, B, E
+
+
+def zoh(A: np.ndarray, B: np.ndarray, E: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation over ``h`` [s] (matrix exponential of the augmented
+    system): x_{k+1} = Ad x_k + Bd u_k + Ed d_k for u, d constant over the period."""
+    n = A.shape[0]
+    M = np.zeros((n + 2, n + 2))
+    M[:n, :n] = A
+    M[:n, n] = B
+    M[:n, n + 1] = E
+    Md = expm(M * h)
+    return Md[:n, :n], Md[:n, n], Md[:n, n + 1]
 
 
 def discrete_minimum_time(system, x0, target, d: float = 0.0, *, h: float, tol: float = 1e-5,
@@ -544,14 +560,8 @@ def discrete_minimum_time(system, x0, target, d: float = 0.0, *, h: float, tol: 
     ``tol`` is in the same state scales as :func:`solve`.
     """
     pr = make_problem(system, x0, target, d)
-    A, B, E = _continuous_matrices(pr)
+    Ad, Bd, Ed = zoh(*linear_model(pr.params), h)
     n = pr.n
-    M = np.zeros((n + 2, n + 2))
-    M[:n, :n] = A
-    M[:n, n] = B
-    M[:n, n + 1] = E
-    Md = expm(M * h)
-    Ad, Bd, Ed = Md[:n, :n], Md[:n, n], Md[:n, n + 1]
     um = pr.u_max
     x_init, tgt = np.asarray(pr.x0), np.asarray(pr.target)
     lo, hi = pr.x0_limits

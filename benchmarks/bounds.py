@@ -84,19 +84,53 @@ from qtoc_envs.physics import params as P
 
 
 #: Stored with each case's bound: a results folder whose bounds carry another version has
-#: them recomputed (the finished policy rows are kept).
-VERSION = 2
+#: them recomputed (the finished policy rows are kept); the on-disk cache is per version too.
+VERSION = 3
+
+#: Kinds of bound (stored with each one and shown in the tables).
+#: No trajectory of the env's own model within its soft limits, with inputs in the convex hull
+#: of its actuation set, meets the criterion earlier: a policy scoring below 1 is a bug.
+CERTIFIED = "certified lower bound"
+#: The certified bound of the task's abstract model: the drive is not that model (hexagon
+#: corners beyond û, back-emf, current limits), so a drive can come out slightly below it.
+ABSTRACT = "abstract-model bound"
+#: A feasible trajectory's time: the minimum is at most this.
+UPPER = "upper estimate"
+#: Neither a lower bound nor a feasible time (e.g. IMFlux's flux DI, which fixes the flux
+#: decay at its target value; the continuous-time DI band time, within a sample of the LP).
+ESTIMATE = "estimate"
+KINDS = (CERTIFIED, ABSTRACT, UPPER, ESTIMATE)
 
 
 @dataclass(frozen=True)
 class Bound:
-    """A case's time-optimal bound [s] and where it came from."""
+    """A case's time-optimal bounds [s], their kinds and where they came from.
 
-    t_min: float
+    ``t_min_band`` is the headline ratio's denominator: the tightest certified lower bound of
+    the band time where the case has one, else the best bound of kind ``band_kind``.
+    """
+
+    t_min: float | None
     t_min_band: float | None
     source: str
     #: Time before which the case sits at its target (the load-step time), else 0.
     t_offset: float = 0.0
+    band_kind: str = ESTIMATE
+    t_min_kind: str = ESTIMATE
+    #: Least time at which the abstract model can be at rest inside the band (LP): a second
+    #: figure, not a lower bound.
+    t_min_rest: float | None = None
+    #: The STPM exact-arrival trajectory's band time (cross-check of the LP; upper estimate).
+    t_min_band_stpm: float | None = None
+    #: The analytic continuous-time DI band time (cross-check of the LP).
+    t_min_band_analytic: float | None = None
+    #: Full drive model (PMSMTorque): certified lower bound and the nonlinear upper estimate.
+    t_min_model: float | None = None
+    t_min_model_upper: float | None = None
+    #: Wall and CPU seconds of the solves, and the number of LP solves.
+    solve_s: float = 0.0
+    solve_cpu_s: float = 0.0
+    lp_solves: int = 0
 
 
 # ----------------------------------------------------------------------------- analytic DI
@@ -293,10 +327,17 @@ def _times(kind: str, abstract, x: list[float], ref_value: float, d: float,
     return _stpm_times(abstract, x, ref_value, d, band) if solver else (None, None)
 
 
+#: The abstract envs: their model is the env's own, so their LP band bound is certified.
+OWN_MODEL = ("DoubleIntegrator-v0", "TripleIntegrator-v0", "AbstractTwoMass-v0")
+_KINDS = {"si": (ABSTRACT, ABSTRACT), "di": (ABSTRACT, ABSTRACT), "di_flux": (ESTIMATE, ESTIMATE),
+          "stpm": (UPPER, UPPER)}
+
+
 def case_bound(task_id: str, params, actuation: str, start: dict[str, float], reference: dict[str, float],
                load: float, load_step: tuple[float, float] | None, bands: dict[str, float],
-               solver: bool = True) -> Bound | None:
-    """The time-optimal bound of one case, or None where the task has none (yet).
+               solver: bool = True, *, h: float | None = None, steps: int | None = None,
+               stpm: bool = True) -> Bound | None:
+    """The time-optimal bounds of one case, or None where the task has none (yet).
 
     Args:
         task_id: the env id. params: the env's plant parameters (``core.params``).
@@ -304,30 +345,109 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
         start: the plant signals at t = 0 (``Task.signals`` of the start state, SI floats).
         reference: the references (SI). load: the load (or abstract d) over the first period.
         load_step: (time [s], new load) or None. bands: band half-width per reference name.
-        solver: use the STPM solver for the tasks without an analytic bound (seconds to
-            minutes per case); False gives None for them.
+        solver: use the solvers (STPM, band LP) for the tasks without an analytic bound
+            (seconds to minutes per case); False gives the closed forms only.
+        h, steps: the env's sampling period [s] and the case's last sample index; the band
+            LP (:mod:`benchmarks.band_lp`) needs them.
+        stpm: with ``solver``, also the STPM (exact arrival, minutes on some random starts);
+            False: the LPs only (no ``t_min`` for the TI and two-mass tasks).
     """
     spec = _abstract_start(task_id, params, actuation, start, reference)
     if spec is None:
         return None
     kind, abstract, x, ref_value, ref_name, source = spec[:6]
+    name = task_id.split("/")[-1]
     band = bands.get(ref_name)
     d0 = spec[6] if len(spec) > 6 else load
+    t_kind, b_kind = _KINDS[kind]
+    if name == "DoubleIntegrator-v0":
+        t_kind, b_kind = CERTIFIED, ESTIMATE        # continuous time: the LP is the sampled one
+    base = _base_bound(kind, abstract, x, ref_value, d0, load_step, band, solver and stpm)
+    if base is None:
+        return None
+    t_min, t_band, t_offset = base
+    extra: dict = {"t_min_kind": t_kind, "band_kind": b_kind}
+    if name == "PMSMTorque-v0" and solver and band is not None and h is not None and steps is not None:
+        return _pmsm_torque_bound(params, start, ref_value, band, h, steps, t_min, t_band, source, extra)
+    use_lp = solver and band is not None and h is not None and steps is not None and (
+        kind == "stpm" or name == "DoubleIntegrator-v0")
+    if not use_lp:
+        if t_min is None:
+            return None
+        return Bound(t_min, t_band, source + (" after the load step" if t_offset else ""), t_offset, **extra)
+    from . import band_lp
+
+    case = band_lp.abstract_case(abstract, x, ref_value, band, h=h, steps=steps, load=d0, load_step=load_step)
+    if kind == "stpm":
+        extra["t_min_band_stpm"] = t_band
+        guess_step = 1 if t_band is None else max(1, int(0.004 * t_band / h))
+    else:
+        extra["t_min_band_analytic"] = t_band
+        guess_step = 1
+    lp = band_lp.band_time(case, t_band, guess_step=guess_step)
+    solves, wall, cpu = lp.solves, lp.seconds, lp.cpu_seconds
+    if lp.time is not None and kind == "stpm":
+        rest = band_lp.rest_time(case, lp.time, guess_step=max(1, lp.samples // 64))
+        solves, wall, cpu = solves + rest.solves, wall + rest.seconds, cpu + rest.cpu_seconds
+        extra["t_min_rest"] = rest.time
+    elif lp.time is not None:           # the DI at rest in the band: analytic
+        extra["t_min_rest"] = _di_rest_time(abstract, x, ref_value, d0, band)
+    if lp.time is None:
+        return None if t_min is None else Bound(t_min, t_band, source, t_offset, **extra)
+    extra["band_kind"] = CERTIFIED if name in OWN_MODEL else ABSTRACT
+    src = source + ", band: LP at h" + (" after the load step" if t_offset else "")
+    return Bound(t_min, lp.time, src, t_offset, solve_s=wall, solve_cpu_s=cpu,
+                 lp_solves=solves, **extra)
+
+
+def _pmsm_torque_bound(m, start: dict, T_ref: float, band: float, h: float, steps: int, t_min: float,
+                       t_band: float, source: str, extra: dict) -> Bound:
+    """PMSMTorque: the full-model relaxation (certified, the headline) and its nonlinear upper
+    estimate (:mod:`benchmarks.pmsm_bounds`); the simple-integrator band time stays as the
+    closed-form figure."""
+    from . import pmsm_bounds
+
+    c = pmsm_bounds.TorqueCase(m, start["omega"], start["theta"], (start["i_alpha"], start["i_beta"]), h, steps,
+                               T_ref, band)
+    lo = pmsm_bounds.lower_bound(c, None if t_band is None else int(t_band / h))
+    up = pmsm_bounds.upper_estimate(c, lo)
+    extra = dict(extra, t_min_band_analytic=t_band, t_min_model=lo.time, t_min_model_upper=up.time)
+    wall, solves = lo.seconds + up.seconds, lo.solves + up.solves
+    if lo.time is None:
+        return Bound(t_min, t_band, source, solve_s=wall, lp_solves=solves, **extra)
+    extra["band_kind"] = CERTIFIED
+    return Bound(t_min, lo.time, source + ", band: dq model, hexagon, current circle (relaxation)",
+                 solve_s=wall, lp_solves=solves, **extra)
+
+
+def _base_bound(kind: str, abstract, x: list[float], ref_value: float, d0: float,
+                load_step: tuple[float, float] | None, band: float | None,
+                solver: bool) -> tuple[float | None, float | None, float] | None:
+    """(t_min, t_min_band, t_offset) of the closed forms and the STPM; None: no bound at all."""
     t0, tb0 = _times(kind, abstract, x, ref_value, d0, band, solver)
     if load_step is None or kind in ("si", "di_flux"):
-        return None if t0 is None else Bound(t0, tb0, source)
+        return t0, tb0, 0.0
     t_s, new_load = load_step
     if t0 is None or t0 > 1e-9:
-        return None                     # the bound assumes the case is at its target until the step
-    if kind == "stpm":
-        x_after = _steady(abstract, ref_value, d0)
-    else:
-        x_after = [d0, ref_value]
+        return None if kind != "stpm" else (None, None, t_s)
+    x_after = _steady(abstract, ref_value, d0) if kind == "stpm" else [d0, ref_value]
     t1, tb1 = _times(kind, abstract, x_after, ref_value, new_load, band, solver)
     if t1 is None:
-        return None
+        return None if kind != "stpm" else (None, None, t_s)
     tb = None if tb1 is None else (0.0 if tb1 == 0.0 and (tb0 or 0.0) == 0.0 else t_s + tb1)
-    return Bound(t_s + t1, tb, source + " after the load step", t_s)
+    return t_s + t1, tb, t_s
+
+
+def _di_rest_time(abstract, x: list[float], ref_value: float, d: float, band: float) -> float:
+    """Least continuous time at which the DI rests (e_0 = 0) with |e_1| ≤ band."""
+    di = _di_of(abstract)
+    k = di.u_max / di.tau0
+    p, q = x[0] - d, x[1] - ref_value
+    if abs(p) < 1e-12 and abs(q) <= band:
+        return 0.0
+    t = di_time(p, q, np.zeros(2), np.array([-band, band]), k=k, tau1=di.tau1, lo=-di.x0_max - d,
+                hi=di.x0_max - d)
+    return float(np.min(t))
 
 
 def _steady(abstract, ref_value: float, d: float) -> list[float]:

@@ -9,6 +9,7 @@ The one private read is the scheduled load step (:func:`load_step`).
 """
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -22,7 +23,7 @@ import numpy as np
 
 import qtoc_envs  # noqa: F401  (registers the ids)
 
-from . import bounds, policies
+from . import bound_cache, bounds, policies
 from .metrics import Channel, LimitTrace, Trajectory, compute
 from .scenarios import Case
 
@@ -66,22 +67,44 @@ def case_bands(case: Case) -> dict[str, float]:
         env.close()
 
 
-def case_bound(case: Case, mode: str = "all") -> dict:
-    """The case's time-optimal bound (``benchmarks.bounds``) as a JSON-able dict.
+def case_steps(case: Case, h: float) -> int:
+    """The case's number of periods at the sampling period ``h`` [s] (its last sample index)."""
+    return max(1, int(math.floor(case.duration / h + 1e-9)))
 
-    ``mode``: ``"all"`` (analytic bounds and the STPM solver) or ``"analytic"``.
+
+def case_bound(case: Case, mode: str = "all") -> dict:
+    """The case's time-optimal bounds (``benchmarks.bounds``) as a JSON-able dict.
+
+    ``mode``: ``"all"`` (closed forms and the solvers: STPM, band LP, PMSMTorque relaxation),
+    ``"lp"`` (the same without the STPM: no exact-arrival time for the TI and two-mass tasks)
+    or ``"analytic"`` (closed forms only).
+    Read from and written to the on-disk cache (``benchmarks.bound_cache``): ``solve_s`` and
+    ``solve_cpu_s`` are the wall and CPU seconds of the solve that made it.
     """
     env = make_env(case)
     core = env.unwrapped.core
     sig, ref, bands, load, step = _start(env, case)
+    steps = case_steps(case, core.h)
+    inputs = {"env": case.env_id, "actuation": case.actuation, "params": repr(core.params), "start": sig,
+              "reference": ref, "bands": bands, "load": load, "load_step": step, "h": core.h, "steps": steps,
+              "mode": mode}
+    stem = bound_cache.key(inputs, bounds.VERSION)
+    hit = bound_cache.get(stem)
+    if hit is not None:
+        env.close()
+        return hit
     b = bounds.case_bound(case.env_id, core.params, case.actuation, sig, ref, load, step, bands,
-                          solver=mode == "all")
+                          solver=mode in ("all", "lp"), h=core.h, steps=steps, stpm=mode == "all")
     env.close()
     if b is None:
-        return {"t_min": None, "t_min_band": None, "bound": None, "t_offset": 0.0, "mode": mode,
-                "version": bounds.VERSION}
-    return {"t_min": b.t_min, "t_min_band": b.t_min_band, "bound": b.source, "t_offset": b.t_offset,
-            "mode": mode, "version": bounds.VERSION}
+        out = {"t_min": None, "t_min_band": None, "bound": None, "t_offset": 0.0}
+    else:
+        out = dataclasses.asdict(b)
+        out["bound"] = out.pop("source")
+    out = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+    out.update(mode=mode, version=bounds.VERSION)
+    bound_cache.put(stem, inputs, out)
+    return out
 
 
 def _applied_key(core) -> str | None:
@@ -154,7 +177,7 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     ref = dict(info["reference"])
     load0 = float(info["load"][core.load_name])
     scheduled = load_step(env)
-    n = max(1, int(math.floor(case.duration / core.h + 1e-9)))
+    n = case_steps(case, core.h)
     n_state = len(core.state_names)
     states = np.empty((n + 1, n_state))
     states[0] = np.fromiter(info["state"].values(), float, n_state)

@@ -2,7 +2,7 @@
 
     python -m benchmarks.run --suite thesis [--env ID ...] [--policy SPEC ...]
         [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
-        [--jobs J] [--max-time SECONDS] [--bounds all|analytic] [--no-plots]
+        [--jobs J] [--max-time SECONDS] [--bounds all|lp|analytic] [--no-plots]
 
 ``--policy`` (default: every reference controller that ``baselines.available(env,
 benchmark=True)`` lists for each env and actuation: the registered policies that control
@@ -37,6 +37,8 @@ from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
 from .tables import joined, markdown, write_csv, write_json, atomic_write
 
 RESULTS = ("results.json", "results.csv", "results.md")
+#: ``--bounds`` modes, cheapest first (a folder's bounds of a cheaper mode are recomputed).
+MODES = ("analytic", "lp", "all")
 
 
 class _Progress:
@@ -162,7 +164,7 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
     for case in todo_cases:
         old = store.bounds.get(case.key)
         if (old is None or old.get("version") != BOUNDS_VERSION
-                or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic")):
+                or MODES.index(mode) > MODES.index(old.get("mode", "analytic"))):
             tasks.append(("bound", case, mode))
         bands = case_bands(case)
         for spec in _policy_specs(case, policy_specs, fitting):
@@ -217,8 +219,9 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
               bounds: str | None = None) -> Store:
     """Run the suite and write the results to ``out``; returns the :class:`Store`.
 
-    ``bounds``: ``"all"`` (analytic and STPM) or ``"analytic"``; default "all" for the
-    thesis suite and "analytic" for the random one (STPM solves from arbitrary starts take
+    ``bounds``: ``"all"`` (closed forms, band LPs and STPM), ``"lp"`` (without the STPM) or
+    ``"analytic"``; default "all" for the thesis suite and "analytic" for the random one
+    (band LPs take seconds to a minute per case, STPM solves from arbitrary starts
     up to minutes each).
 
     ``after_each(key, row)`` is called after each case is written (a hook for tests).
@@ -230,8 +233,8 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
     todo_cases = cases(suite, envs, actuations, n_cases, seed, max_time)
     mode = bounds or ("all" if suite == "thesis" else "analytic")
-    if mode not in ("all", "analytic"):
-        raise ValueError(f"bounds: expected 'all' or 'analytic', got {mode!r}")
+    if mode not in MODES:
+        raise ValueError(f"bounds: expected one of {MODES}, got {mode!r}")
     store = Store(out, meta)
     start = time.perf_counter()
     try:
@@ -261,9 +264,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
     ap.add_argument("--observation", choices=("full", "measured"), default="full")
     ap.add_argument("--no-plots", action="store_true", help="skip the plots of the thesis suite")
-    ap.add_argument("--bounds", choices=("all", "analytic"), default=None,
-                    help="time-optimal bounds: analytic only, or also the STPM solver (default: all for "
-                         "the thesis suite, analytic for random)")
+    ap.add_argument("--bounds", choices=MODES, default=None,
+                    help="time-optimal bounds: closed forms only (analytic), also the band LPs (lp), or also "
+                         "the STPM (all); default: all for the thesis suite, analytic for random")
     args = ap.parse_args(argv)
     out = args.out or f"results/{args.suite}"
     if args.policy and any(policies.kind(s) == "sb3" for s in args.policy) and not args.env:

@@ -15,7 +15,7 @@ from .bounds import ratio
 from .episode import UNITS
 
 SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
-                   "t_min band [ms]", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
+                   "t_min band [ms]", "bound kind", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
                    "violations", "worst excess [%]", "decision median / p99 [µs]", "RTF")
 
 
@@ -34,6 +34,16 @@ def _clean(v):
     return v
 
 
+#: Bound fields copied onto each result row (``benchmarks.bounds.Bound``).
+BOUND_FIELDS = ("band_kind", "t_min_kind", "t_min_rest", "t_min_band_stpm", "t_min_band_analytic", "t_min_model",
+                "t_min_model_upper", "solve_s")
+
+
+def _kind(rs: list[dict]) -> str:
+    kinds = sorted({r.get("band_kind") for r in rs if r.get("band_kind")})
+    return ", ".join(kinds) if kinds else "—"
+
+
 def joined(rows: dict, bounds_: dict) -> list[dict]:
     """Result rows with their case's bound and ratios, in a stable order."""
     out = []
@@ -44,6 +54,8 @@ def joined(rows: dict, bounds_: dict) -> list[dict]:
         r["t_min"] = b.get("t_min")
         r["t_min_band"] = b.get("t_min_band")
         r["bound"] = b.get("bound")
+        for f in BOUND_FIELDS:
+            r[f] = b.get(f)
         t = r.get("t_target")
         t = math.nan if t is None else t
         off = b.get("t_offset", 0.0) or 0.0
@@ -135,7 +147,7 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
             scenario, act, f"`{pol}`", str(len(rs)), f"{int(np.sum(~np.isnan(tt)))}/{len(rs)}",
             _fmt(_median_inf(tt) * 1e3, ".4g"),
             _fmt(float(np.max(np.where(np.isnan(tt), np.inf, tt))) * 1e3, ".4g"),
-            _fmt(_nanmedian(_num(rs, "t_min_band")) * 1e3, ".4g"),
+            _fmt(_nanmedian(_num(rs, "t_min_band")) * 1e3, ".4g"), _kind(rs),
             _fmt(_median_inf(rb_valid) if rb_valid.size else math.nan, ".3f"),
             _fmt(_median_inf(rt_valid) if rt_valid.size else math.nan, ".3f"),
             _fmt(_nanmax(_num(rs, "overshoot_pct")), ".2f"),
@@ -157,8 +169,9 @@ def headline(rows: list[dict]) -> list[str]:
     """A compact table of the ``step`` scenario: one line per env × actuation × policy
     (the trivial zero/random policies left out), with the time-optimal bounds and ratios:
     ``ratio`` band to band (the headline), ``ratio exact`` against exact arrival."""
-    out = ["| env | actuation | policy | t_target [ms] | t_min band [ms] | ratio | t_min exact [ms] | ratio exact | "
-           "overshoot [%] | f_sw [kHz] | decision median [µs] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| env | actuation | policy | t_target [ms] | t_min band [ms] | bound kind | ratio | t_min exact [ms] | "
+           "ratio exact | t_min rest [ms] | overshoot [%] | f_sw [kHz] | decision median [µs] |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r["env"], r["actuation"], r["policy"])):
         if r.get("status") != "ok" or r.get("case") != "step" or r["policy"] in TRIVIAL:
             continue
@@ -170,8 +183,9 @@ def headline(rows: list[dict]) -> list[str]:
             rt = math.inf if tmin else rt
             rb = math.inf if tb else rb
         out.append(f"| {r['env'].split('/')[1]} | {r['actuation']} | `{r['policy']}` | {_fmt(tt * 1e3, '.4g')} | "
-                   f"{_fmt(None if tb is None else tb * 1e3, '.4g')} | {_fmt(rb, '.3f')} | "
-                   f"{_fmt(None if tmin is None else tmin * 1e3, '.4g')} | {_fmt(rt, '.3f')} | "
+                   f"{_fmt(None if tb is None else tb * 1e3, '.4g')} | {r.get('band_kind') or '—'} | "
+                   f"{_fmt(rb, '.3f')} | {_fmt(None if tmin is None else tmin * 1e3, '.4g')} | {_fmt(rt, '.3f')} | "
+                   f"{_fmt(None if r.get('t_min_rest') is None else r['t_min_rest'] * 1e3, '.4g')} | "
                    f"{_fmt(r.get('overshoot_pct'), '.2f')} | "
                    f"{_fmt(None if r.get('f_sw') is None else r['f_sw'] / 1e3, '.3g')} | "
                    f"{_fmt(r.get('decision_us_median'), '.3g')} |")
@@ -184,12 +198,15 @@ def markdown(rows: list[dict], meta: dict) -> str:
              f"Command: `{meta.get('command', '')}`", "",
              "t_target: first time after which every controlled error stays inside its band "
              "(max(2 % of the step, the task's floor)) to the end of the case; `never` if it does not. "
-             "ratio (the headline): t_target / t_min band, the time after which the task's abstract model stays "
-             "inside the same band (benchmarks/bounds.py: exact minimum for the analytic bounds, the band time "
-             "of the exact-arrival optimal trajectory for the STPM ones; — where the case has no bound). "
+             "ratio (the headline): t_target / t_min band, the least time after which the model can stay inside the "
+             "same band to the end of the case (benchmarks/bounds.py; — where the case has no bound). Its kind: "
+             "`certified lower bound` (the env's own model: a ratio below 1 is a bug), `abstract-model bound` "
+             "(certified for the task's abstract model; the drive is not that model and can come out slightly "
+             "below it), `estimate` (neither). "
              "ratio exact: t_target / t_min, the minimum time in which the abstract model reaches the target "
              "exactly; below 1 for a time-optimal policy, which enters the band before the exact arrival. "
-             "A ratio below 1 otherwise means the drive beat its abstract model. Ripple: peak-to-peak of the first controlled "
+             "t_min rest: the least time at which the abstract model can rest inside the band (not a lower bound). "
+             "Ripple: peak-to-peak of the first controlled "
              "quantity after settling. f_sw: commutations per leg per second (finite drives: switching "
              "states; continuous: centre-aligned PWM duty cycles; abstract finite: input level changes). "
              "Violations: samples beyond the soft limits. Decision: wall time of one `predict` call on "

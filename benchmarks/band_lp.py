@@ -1,0 +1,258 @@
+"""Certified band-to-band minimum times of the abstract models: LP feasibility at the env's h.
+
+The question is the metric's own (``benchmarks.metrics``): the least sample index N such that
+some input sequence u_0 … u_{n−1} with |u_k| ≤ û (the convex hull of the finite set
+{−û, 0, +û}, so the bound holds for both actuations), with the model's state limits at every
+sample k ≥ 1, keeps the controlled error inside the band at every sample k = N … n, n the
+case's last sample (``t_target = N h``). The abstract systems are linear,
+ẋ = A x + B u + E d (``baselines.stpm.linear_model``), discretised exactly by zero-order hold
+(``baselines.stpm.zoh``) with the load d_k of each period as the affine term (a scheduled load
+step switches it at the first sample t_k ≥ t_step, as the env does). For a given N the
+constraints are linear in the states and inputs, so feasibility is one LP (HiGHS through
+``scipy.optimize.linprog``), sparse in the stacked variables (x_0 … x_n, u_0 … u_{n−1}) with
+the dynamics as equality rows; feasibility is monotone in N, so a bracket search from an
+estimate and bisection find the least feasible N in a few solves.
+
+Certification: the band and the limits are widened by ``RELAX`` (relative) before the
+solve, so an LP that HiGHS's tolerances call marginally infeasible at the true minimum is
+feasible: the result can only come out lower, never higher, than the exact discrete minimum.
+The env integrates each period with RK4, which is exact for the integrator chains (DI, TI)
+and differs from the matrix exponential of the two-mass oscillator by O((ω_c h)⁵) ≈ 1e-10
+of the state, far inside ``RELAX``.
+
+:func:`rest_time` is a second figure, not a lower bound: the least N at which the model can be
+*at rest* (an equilibrium under u = 0 at the load of that period) with the controlled error
+inside the band. It is at least the band bound and at most the exact arrival time.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+from baselines.stpm import linear_model, zoh
+
+#: Relative widening of the band and of the state limits in the LP (see the module docstring).
+RELAX = 1e-6
+
+
+@dataclass(frozen=True)
+class LinearCase:
+    """One case of a linear abstract model, in SI units of its states.
+
+    Attributes:
+        A, B, E: continuous-time matrices (n, n), (n,), (n,) of ẋ = A x + B u + E d.
+        h: sampling period [s]; steps: the case's last sample index n (t_n = n h).
+        u_max: input bound û. x_init: the state at t_0 (n,).
+        loads: the load d_k of each period (steps,).
+        lower, upper: state limits (n,) (±inf where there is none), held at samples k ≥ 1.
+        index: the controlled state; reference, band: its reference and band half-width.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    h: float
+    steps: int
+    u_max: float
+    x_init: np.ndarray
+    loads: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    index: int
+    reference: float
+    band: float
+
+
+def abstract_case(params, x_init, reference: float, band: float, *, h: float, steps: int,
+                  load: float = 0.0, load_step: tuple[float, float] | None = None) -> LinearCase:
+    """A :class:`LinearCase` of an abstract system's params (DIParams, TIParams,
+    AbstractTwoMassParams), its limits |x_0| ≤ x̂_0 (and |x_1| ≤ x̂_1 for the TI); the
+    controlled state is the chain's last one (x_1, x_2, x_3)."""
+    if not (isinstance(steps, (int, np.integer)) and steps >= 1):
+        raise ValueError(f"steps: expected a positive integer, got {steps!r}")
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
+    if not (math.isfinite(band) and band > 0):
+        raise ValueError(f"band: expected a positive half-width, got {band!r}")
+    A, B, E = linear_model(params)
+    n = A.shape[0]
+    x = np.asarray(x_init, dtype=float).reshape(-1)
+    if x.shape != (n,) or not np.all(np.isfinite(x)):
+        raise ValueError(f"x_init: expected {n} finite numbers, got {x_init!r}")
+    upper = np.full(n, np.inf)
+    upper[0] = params.x0_max
+    if hasattr(params, "x1_max"):
+        upper[1] = params.x1_max
+    t = np.arange(steps) * h
+    loads = np.full(steps, float(load))
+    if load_step is not None:
+        loads = np.where(t >= load_step[0] - 1e-12, float(load_step[1]), loads)
+    return LinearCase(A, B, E, float(h), int(steps), float(params.u_max), x, loads, -upper, upper,
+                      n - 1, float(reference), float(band))
+
+
+class _LP:
+    """The sparse feasibility LP of one case over its first ``horizon`` periods.
+
+    ``feasible(N)`` asks for the band at samples N … horizon (and, with ``rest``, an
+    equilibrium at sample N). With ``horizon`` < the case's steps the LP is a relaxation of
+    the case's own (fewer constraints), so its infeasibility still proves the case's.
+    """
+
+    def __init__(self, c: LinearCase) -> None:
+        self.c = c
+        Ad, Bd, Ed = zoh(c.A, c.B, c.E, c.h)
+        n = c.A.shape[0]
+        # per-state scales (states in their own units differ by orders of magnitude)
+        ref = np.zeros(n)
+        ref[c.index] = c.reference
+        fin = np.where(np.isfinite(c.upper), c.upper, 0.0)
+        s = np.maximum.reduce([np.abs(c.x_init), np.abs(ref), fin, np.full(n, c.band)])
+        s = np.where(s > 0, s, 1.0)
+        self.s = s
+        self.Ads = Ad * (1 / s)[:, None] * s[None, :]
+        self.Bds = Bd * c.u_max / s
+        self.Eds = Ed / s
+        self.solves = 0
+        self.seconds = 0.0
+        self.cpu_seconds = 0.0
+
+    def feasible(self, N: int, horizon: int, rest: bool = False) -> bool:
+        c, s, j, n = self.c, self.s, self.c.index, self.c.A.shape[0]
+        m = int(min(max(horizon, N, 1), c.steps))
+        if N == 0 and abs(c.x_init[j] - c.reference) > c.band * (1 + RELAX):
+            return False
+        # rows k = 0 … m−1: ξ_{k+1} − Ads ξ_k − Bds v_k = Eds d_k  (ξ = x/s, v = u/û)
+        eye = sp.identity(m * n, format="csr")
+        shift = sp.hstack([sp.csr_matrix((m * n, n)), eye])
+        prev = sp.hstack([sp.kron(sp.identity(m), sp.csr_matrix(self.Ads)), sp.csr_matrix((m * n, n))])
+        inp = sp.kron(sp.identity(m), sp.csr_matrix(self.Bds.reshape(-1, 1)))
+        blocks = [sp.hstack([shift - prev, -inp])]
+        b_eq = [(c.loads[:m, None] * self.Eds[None, :]).ravel()]
+        if rest:    # A x_N + E d_N = 0 (its independent rows): an equilibrium under u = 0
+            U, sv, Vt = np.linalg.svd(c.A * s[None, :])
+            r = int(np.sum(sv > 1e-12 * sv[0]))
+            eq = sp.lil_matrix((r, (m + 1) * n + m))
+            eq[:, N * n:(N + 1) * n] = Vt[:r]
+            blocks.append(eq.tocsr())
+            b_eq.append((U[:, :r].T @ (-c.E * c.loads[min(N, c.steps - 1)])) / sv[:r])
+        lo = np.tile(c.lower * (1 + RELAX) / s, (m + 1, 1))
+        hi = np.tile(c.upper * (1 + RELAX) / s, (m + 1, 1))
+        lo[0] = hi[0] = c.x_init / s
+        w = c.band * (1 + RELAX)
+        lo[N:, j] = np.maximum(lo[N:, j], (c.reference - w) / s[j])
+        hi[N:, j] = np.minimum(hi[N:, j], (c.reference + w) / s[j])
+        if np.any(lo > hi):
+            return False
+        bounds = np.concatenate([np.c_[lo.ravel(), hi.ravel()], np.tile([-1.0, 1.0], (m, 1))])
+        A_eq = sp.vstack(blocks).tocsc()
+        t0, c0 = time.perf_counter(), time.process_time()
+        for method in ("highs", "highs-ipm"):
+            res = linprog(np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=np.concatenate(b_eq), bounds=bounds,
+                          method=method)
+            if res.status in (0, 2):
+                break
+        self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.process_time() - c0
+        self.solves += 1
+        if res.status not in (0, 2):
+            raise RuntimeError(f"band LP (N = {N}): HiGHS could not decide feasibility: {res.message}")
+        return res.status == 0
+
+
+def least_feasible(feasible: Callable[[int], bool], n: int, guess: int | None = None,
+                   step: int = 1) -> int | None:
+    """Least N in [0, n] with ``feasible(N)`` (monotone: feasible at N ⇒ at N + 1), or None.
+
+    A bracket search from ``guess`` (steps ``step``, 2·step, 4·step, … away from it) and then
+    bisection: about 2 log2(|N − guess| / step) + log2(step) solves.
+    """
+    g = n // 4 if guess is None else min(max(int(guess), 0), n)
+    step = max(int(step), 1)
+    if feasible(g):
+        hi, lo = g, None
+        while lo is None:
+            cand = hi - step
+            if cand < 0:
+                if g == 0 or feasible(0):
+                    return 0
+                lo = 0
+                break
+            if feasible(cand):
+                hi, step = cand, 2 * step
+            else:
+                lo = cand
+    else:
+        lo, hi = g, None
+        while hi is None:
+            cand = min(lo + step, n)
+            if feasible(cand):
+                hi = cand
+            elif cand == n:
+                return None
+            else:
+                lo, step = cand, 2 * step
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@dataclass(frozen=True)
+class LPResult:
+    """Least sample N (None: not reachable within the case) and N·h [s]; ``exact``: N is also
+    feasible over the case's whole horizon (so it is the minimum, not only a lower bound);
+    the LP solves and their wall/CPU seconds."""
+
+    samples: int | None
+    time: float | None
+    exact: bool
+    solves: int
+    seconds: float
+    cpu_seconds: float
+
+
+#: Periods after N over which the band is asked during the search (the case's own horizon
+#: is checked once at the end; see :func:`band_time`).
+TAIL = 600
+
+
+def _search(c: LinearCase, guess: float | None, guess_step: int, rest: bool, tail: int) -> LPResult:
+    lp = _LP(c)
+    g = None if guess is None or not math.isfinite(guess) else int(math.ceil(guess / c.h - 1e-9))
+    while True:
+        N = least_feasible(lambda k: lp.feasible(k, k + tail, rest), c.steps, g, guess_step)
+        if N is None:
+            return LPResult(None, None, False, lp.solves, lp.seconds, lp.cpu_seconds)
+        # N − 1 is infeasible over a relaxation: N is a lower bound; exact if N holds to the end
+        if N + tail >= c.steps or lp.feasible(N, c.steps, rest):
+            return LPResult(N, N * c.h, True, lp.solves, lp.seconds, lp.cpu_seconds)
+        tail, g, guess_step = 4 * tail, N, 1
+
+
+def band_time(c: LinearCase, guess: float | None = None, *, guess_step: int = 1, tail: int = TAIL) -> LPResult:
+    """Certified minimum band time [s] of ``c``: the least N·h after which some admissible
+    input keeps the controlled error in the band at every sample to the case's end.
+
+    The search asks for the band over ``tail`` periods after N (a relaxation: each
+    infeasible answer holds for the case too), then checks the result over the case's whole
+    horizon, quadrupling ``tail`` until it holds. ``guess``: an estimate [s] to start the
+    bracket search from (analytic DI band time, STPM band time); ``guess_step``: the first
+    bracket step [samples].
+    """
+    return _search(c, guess, guess_step, False, tail)
+
+
+def rest_time(c: LinearCase, guess: float | None = None, *, guess_step: int = 1, tail: int = TAIL) -> LPResult:
+    """Least N·h [s] at which the model can be at rest (A x_N + E d_N = 0) inside the band and
+    stay inside it to the case's end: a second figure, **not** a lower bound of t_target."""
+    return _search(c, guess, guess_step, True, tail)

@@ -1,0 +1,133 @@
+"""The certified band-to-band bounds (benchmarks.band_lp): against the analytic DI band time,
+and against every registered policy (and a random one) on the abstract envs: no policy may
+enter its band and hold it to the end of the case before the certified lower bound."""
+import math
+
+import numpy as np
+import pytest
+
+from benchmarks import band_lp
+from benchmarks.bounds import CERTIFIED, di_band_time
+from benchmarks.episode import case_bound, make_env, run_case
+from benchmarks.scenarios import cases
+from qtoc_envs.physics import params as P
+
+H = P.H_FINITE
+
+
+def _di_lp_and_analytic(di, x0, x1, ref, d, band, steps, h=H):
+    c = band_lp.abstract_case(di, [x0, x1], ref, band, h=h, steps=steps, load=d)
+    tb = di_band_time(x0 - d, x1 - ref, band, k=di.u_max / di.tau0, tau1=di.tau1, lo=-di.x0_max - d,
+                      hi=di.x0_max - d)
+    return band_lp.band_time(c, tb), tb
+
+
+@pytest.mark.parametrize("actuation", ["finite", "continuous"])
+def test_lp_band_time_is_the_analytic_di_band_time_within_one_sample(actuation):
+    """Seeded DI starts (steps up to 2π·40 rad/s, loads up to ±2.4 N m, moving starts), h = 4
+    finite periods: the LP's least band sample N·h is within one sample of the analytic
+    continuous-time minimum (bounds.di_band_time), and N holds over the whole horizon."""
+    di = P.abstract_preset("di", actuation)
+    rng = np.random.default_rng(3 if actuation == "finite" else 4)
+    h = 4 * H
+    for _ in range(5):
+        d = rng.uniform(-2.4, 2.4)
+        x0 = float(np.clip(d + rng.uniform(-3, 3), -di.x0_max, di.x0_max))
+        x1, ref = rng.uniform(-2 * math.pi * 20, 2 * math.pi * 20, 2)
+        band = max(0.02 * abs(ref - x1), 2 * math.pi)
+        lp, tb = _di_lp_and_analytic(di, x0, x1, ref, d, band, 600, h)
+        assert lp.exact and lp.time is not None
+        assert abs(lp.time - tb) <= h * (1 + 1e-9), (x0, x1, ref, d, lp.time, tb)
+
+
+@pytest.mark.slow
+def test_lp_band_time_thesis_di_step():
+    """The DoubleIntegrator thesis step 0 → 2π·150 rad/s over its whole 0.8 s (26037 samples):
+    8959 samples, the analytic 275.256 ms / h = 8958.7."""
+    di = P.abstract_preset("di", "finite")
+    ref = 2 * math.pi * 150
+    lp, tb = _di_lp_and_analytic(di, 0.0, 0.0, ref, 0.0, 0.02 * ref, 26037)
+    assert lp.samples == 8959 and lp.exact
+    assert abs(lp.time - tb) <= H
+
+
+@pytest.mark.slow
+def test_band_lp_is_a_relaxation_of_rest_and_below_exact_arrival():
+    """TI step −3 → 3 rad (band 0.12 rad) at the finite h: band LP ≤ rest LP ≤ the STPM's exact
+    arrival, and the band LP is below the STPM trajectory's band time (an upper estimate)."""
+    (case,) = [c for c in cases("thesis", ["TripleIntegrator"], ["finite"]) if c.name == "step"]
+    b = case_bound(case)
+    assert b["band_kind"] == CERTIFIED
+    assert b["t_min_band"] <= b["t_min_rest"] <= b["t_min"]
+    assert b["t_min_band"] < b["t_min_band_stpm"]
+    assert b["t_min_band"] == pytest.approx(73.62e-3, abs=H)      # 2396 samples
+
+
+def test_small_ti_case_band_below_rest_below_stpm():
+    """TI move 0 → 0.5 rad (band 0.05 rad) at h = 4 finite periods over 60 ms: band LP < rest LP
+    ≤ the STPM exact arrival (+ a sample), and the band LP ≤ the STPM trajectory's band time."""
+    from baselines import stpm
+    from benchmarks.bounds import stpm_band_time
+    ti = P.abstract_preset("ti", "continuous")
+    h = 4 * H
+    c = band_lp.abstract_case(ti, [0.0, 0.0, 0.0], 0.5, 0.05, h=h, steps=int(0.06 / h))
+    res = stpm.solve(ti, [0.0, 0.0, 0.0], 0.5)
+    sb = stpm_band_time(res, 2, 0.5, 0.05)
+    band, rest = band_lp.band_time(c, sb, guess_step=4), band_lp.rest_time(c, sb, guess_step=4)
+    assert band.exact and rest.exact
+    assert band.time < rest.time <= res.time + h
+    assert band.time <= sb + h
+
+
+def test_bad_input_names_the_argument():
+    di = P.abstract_preset("di", "finite")
+    with pytest.raises(ValueError, match="band"):
+        band_lp.abstract_case(di, [0, 0], 1.0, 0.0, h=H, steps=10)
+    with pytest.raises(ValueError, match="steps"):
+        band_lp.abstract_case(di, [0, 0], 1.0, 0.1, h=H, steps=0)
+    with pytest.raises(ValueError, match="x_init"):
+        band_lp.abstract_case(di, [0, 0, 0], 1.0, 0.1, h=H, steps=10)
+
+
+def _policies(case) -> list[str]:
+    from baselines import available
+    env = make_env(case)
+    try:
+        return available(env)
+    finally:
+        env.close()
+
+
+def _no_policy_beats_the_bound(env: str, actuation: str, seeds: range, max_time: float | None) -> int:
+    """Runs every registered policy (and ``random``) on the seeded random cases; asserts each
+    settled run's t_target is at least the certified band bound. Returns the runs compared."""
+    compared = 0
+    for case in cases("random", [env], [actuation], len(seeds), seeds.start, max_time):
+        b = case_bound(case, "lp")
+        assert b["band_kind"] == CERTIFIED, b
+        if b["t_min_band"] is None:
+            continue
+        for spec in _policies(case):
+            row = run_case(case, spec)
+            assert row["status"] == "ok", row.get("traceback")
+            t = row["t_target"]
+            if t is None or not math.isfinite(t):
+                continue
+            assert t >= b["t_min_band"] - 1e-12, (case.key, spec, t, b["t_min_band"])
+            compared += 1
+    return compared
+
+
+@pytest.mark.parametrize("actuation", ["finite", "continuous"])
+def test_no_policy_beats_the_certified_bound_fast(actuation):
+    """Fast subset: AbstractTwoMass seeds 0–1 (full cases); the sweep is ``slow``."""
+    assert _no_policy_beats_the_bound("AbstractTwoMass", actuation, range(0, 2), None) >= 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("actuation", ["finite", "continuous"])
+@pytest.mark.parametrize("env,max_time", [("AbstractTwoMass", None), ("TripleIntegrator", None),
+                                          ("DoubleIntegrator", None)])
+def test_no_policy_beats_the_certified_bound_sweep(env, max_time, actuation):
+    """≥ 20 seeded random cases per env and actuation, every registered policy and random."""
+    assert _no_policy_beats_the_bound(env, actuation, range(0, 20), max_time) >= 20
