@@ -123,7 +123,9 @@ class _LP:
         self.seconds = 0.0
         self.cpu_seconds = 0.0
 
-    def feasible(self, N: int, horizon: int, rest: bool = False) -> bool:
+    def feasible(self, N: int, horizon: int, rest: bool = False, rest_at_end: bool = False) -> bool:
+        """Band at samples N … horizon; ``rest``: an equilibrium at N; ``rest_at_end``: an
+        equilibrium at the horizon (u = 0 then holds the band for ever if the load stays)."""
         c, s, j, n = self.c, self.s, self.c.index, self.c.A.shape[0]
         m = int(min(max(horizon, N, 1), c.steps))
         if N == 0 and abs(c.x_init[j] - c.reference) > c.band * (1 + RELAX):
@@ -135,13 +137,14 @@ class _LP:
         inp = sp.kron(sp.identity(m), sp.csr_matrix(self.Bds.reshape(-1, 1)))
         blocks = [sp.hstack([shift - prev, -inp])]
         b_eq = [(c.loads[:m, None] * self.Eds[None, :]).ravel()]
-        if rest:    # A x_N + E d_N = 0 (its independent rows): an equilibrium under u = 0
-            U, sv, Vt = np.linalg.svd(c.A * s[None, :])
-            r = int(np.sum(sv > 1e-12 * sv[0]))
-            eq = sp.lil_matrix((r, (m + 1) * n + m))
-            eq[:, N * n:(N + 1) * n] = Vt[:r]
-            blocks.append(eq.tocsr())
-            b_eq.append((U[:, :r].T @ (-c.E * c.loads[min(N, c.steps - 1)])) / sv[:r])
+        U, sv, Vt = np.linalg.svd(c.A * s[None, :])
+        r = int(np.sum(sv > 1e-12 * sv[0]))
+        for at, on in ((N, rest), (m, rest_at_end)):
+            if on:      # A x_at + E d_at = 0 (its independent rows): an equilibrium under u = 0
+                eq = sp.lil_matrix((r, (m + 1) * n + m))
+                eq[:, at * n:(at + 1) * n] = Vt[:r]
+                blocks.append(eq.tocsr())
+                b_eq.append((U[:, :r].T @ (-c.E * c.loads[min(at, c.steps - 1)])) / sv[:r])
         lo = np.tile(c.lower * (1 + RELAX) / s, (m + 1, 1))
         hi = np.tile(c.upper * (1 + RELAX) / s, (m + 1, 1))
         lo[0] = hi[0] = c.x_init / s
@@ -233,8 +236,12 @@ def _search(c: LinearCase, guess: float | None, guess_step: int, rest: bool, tai
         N = least_feasible(lambda k: lp.feasible(k, k + tail, rest), c.steps, g, guess_step)
         if N is None:
             return LPResult(None, None, False, lp.solves, lp.seconds, lp.cpu_seconds)
-        # N − 1 is infeasible over a relaxation: N is a lower bound; exact if N holds to the end
-        if N + tail >= c.steps or lp.feasible(N, c.steps, rest):
+        # N − 1 is infeasible over a relaxation: N is a lower bound; exact if N holds to the end,
+        # shown by a trajectory at rest at the end of the tail (then u = 0 holds it, the load
+        # being constant from there) or else over the whole horizon
+        end = N + tail
+        if end >= c.steps or (np.all(c.loads[end:] == c.loads[end]) and lp.feasible(N, end, rest, True)) \
+                or lp.feasible(N, c.steps, rest):
             return LPResult(N, N * c.h, True, lp.solves, lp.seconds, lp.cpu_seconds)
         tail, g, guess_step = 4 * tail, N, 1
 

@@ -1,52 +1,67 @@
 """Time-optimal bounds per task: the denominator of the time-optimality ratio.
 
-Two bounds per case, both from the task's *abstract model* (chapter 3.3):
+Per case (:class:`Bound`), each stored with its kind (:data:`KINDS`):
 
-* ``t_min_band``: the time after which the abstract model stays inside the same band as
-  the policy's ``t_target`` (band to band). The headline ``ratio = t_target / t_min_band``.
+* ``t_min_band``: the least time after which the model can stay inside the same band as the
+  policy's ``t_target`` to the end of the case (band to band, the metric's own definition:
+  the band ``max(2 % of the step, floor)`` at the samples t_k = k h). The headline
+  ``ratio = t_target / t_min_band``; it is the tightest *certified* lower bound where the case
+  has one (``band_kind``).
 * ``t_min``: the minimum time in which the abstract model reaches the target state
-  *exactly*; ``ratio_exact = t_target / t_min``. Because ``t_target`` counts entry into
-  the band while ``t_min`` is exact arrival, a time-optimal policy scores ratio_exact < 1
+  *exactly*; ``ratio_exact = t_target / t_min``. A time-optimal policy scores ratio_exact < 1
   (the thesis compares this way: SQTOC 280.6 ms against a continuous-time minimum of
-  281.1 ms, thesis-notes §5.2), which is why it is the secondary column.
+  281.1 ms, §5.2), which is why it is the secondary column.
+* ``t_min_rest``: the least time at which the abstract model can be at rest inside the band
+  (a second figure between the two, not a lower bound).
+* ``t_min_model`` / ``t_min_model_upper`` (PMSMTorque): the full drive model's certified
+  lower bound and a feasible time of it (:mod:`benchmarks.pmsm_bounds`).
 
-How ``t_min_band`` is obtained depends on the bound (see the table): analytic bounds give
-the exact minimum time after which the model can hold the band for ever (the exact lower
-bound of ``t_target``); the STPM bounds give the band time of the exact-arrival optimal
-trajectory (``STPMResult.band_time``, refined by bisection between its samples), an upper
-estimate of that minimum (a trajectory aimed at the band edge can settle a little sooner),
-so a time-optimal policy can score a ratio slightly below 1 there.
+Kinds: :data:`CERTIFIED` — no trajectory of the env's own model within its soft limits and
+with inputs in the convex hull of its actuation set meets the band earlier, so a ratio below 1
+against it is a bug (the tests assert it); :data:`ABSTRACT` — the same for the task's abstract
+model, which the drive is not (hexagon corners beyond û, back-emf, the i_d = 0 approximation),
+so a drive can come out a little below it; :data:`UPPER` — a feasible trajectory's time;
+:data:`ESTIMATE` — neither.
 
 Which bound each task uses
 --------------------------
 =========================  ======================================================================
-``PMSMTorque-v0``          simple integrator (4.7), x = T_e, τ_0 = 2L_q/(3pψ_m), |u| ≤ û:
-                           t_min = |T* − T_0| τ_0/û (full slope û/τ_0 all the way; the
-                           deadbeat-limited rule (4.8)–(4.11) is time-optimal for it);
-                           t_min_band = (|T* − T_0| − band) τ_0/û (analytic, exact).
+``PMSMTorque-v0``          t_min_band: the dq model at the held speed with the voltage hexagon
+                           and the current circle, torque band relaxed to its convex hull
+                           (certified; :mod:`benchmarks.pmsm_bounds`), with the sequential-LP
+                           upper estimate beside it. Closed form kept as ``t_min_band_analytic``
+                           and ``t_min``: simple integrator (4.7), τ_0 = 2L_q/(3pψ_m), |u| ≤ û,
+                           t_min = |T* − T_0| τ_0/û, band (|T* − T_0| − band) τ_0/û (abstract
+                           model: the hexagon corners reach 2v_dc/3 > û, so the drive beats it).
 ``PMSMSpeed-v0``           double integrator (7.13): x_0 = T_e, x_1 = ω_r, τ_0 = 2L_q/(3pψ_m),
                            τ_1 = J_m/p, x̂_0 = T̂_e = 9.58 N m, d = T_l (the load included).
 ``IMFlux-v0``              flux DI (6.14): x_0 = i_d, x_1 = |ψ_r|, τ_0 = σL_s, τ_1 = τ_r/L_m,
                            x̂_0 = î = 10 A, d = |ψ_r|*/L_m. The torque channel is not bounded
                            (it needs the flux first), so this is the flux channel's bound. The
                            DI fixes the flux-decay term at its target value (d = |ψ_r|*/L_m);
-                           below the target the real flux decays less, so the drive can beat
-                           this bound (SQTOC: ratio ≈ 0.9).
+                           below the target the real flux decays less, so the drive beats this
+                           figure (SQTOC: ratio ≈ 0.9): kind ``estimate``.
 ``IMSpeed-v0``             speed DI (8.8) at |ψ_r| = |ψ_r|*: τ_0 = 2σL_s/(3pk_r|ψ_r|*),
                            τ_1 = J_m/p, x̂_0 = 6 N m, d = T_l.
-``DoubleIntegrator-v0``    the env's DI (5.11) itself. For every DI-type task t_min is
-                           :func:`di_time`, t_min_band :func:`di_band_time` (analytic,
-                           exact to the boundary sampling).
+``DoubleIntegrator-v0``    the env's DI (5.11) itself: t_min_band the band LP at the env's h
+                           (:mod:`benchmarks.band_lp`, certified), the analytic
+                           :func:`di_band_time` beside it (continuous time, within a sample).
+                           For every DI-type task t_min is :func:`di_time`; the drives'
+                           t_min_band is :func:`di_band_time` (abstract model).
 ``PMSMPosition-v0``,       triple integrator (9.5)/(9.1) and abstract two-mass system
-``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): ``baselines.stpm.solve`` (STPM, §3.3.2):
-``TwoMassTorsion-v0``,     t_min its time, t_min_band its trajectory's band time of the
-``AbstractTwoMass-v0``     controlled state (x_2 = θ, x_3 = T_s); no bound ("—") where the
-                           module is missing or the solve finds no feasible solution
-                           (e.g. the TI load step). Solves are cached per process.
+``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): t_min_band the band LP at the env's h
+``TwoMassTorsion-v0``,     (certified for the abstract envs, abstract-model bound for the
+``AbstractTwoMass-v0``     drives); t_min ``baselines.stpm.solve`` (STPM, §3.3.2, an upper
+                           estimate: COBYLA is local), whose trajectory's band time is kept as
+                           the cross-check ``t_min_band_stpm``; "—" where the solvers find no
+                           solution (the TI load step has no STPM one).
 =========================  ======================================================================
 
-The STPM solves take from a fraction of a second (rest-to-rest) to minutes (other starts),
-so the runner uses them for the thesis suite and, with ``--bounds all``, for the random one.
+Cost: the closed forms are instant; a band LP takes a few to ~15 sparse HiGHS solves of up
+to ~10⁵ variables (seconds to a minute each on the 2-core machine), the PMSMTorque LPs ~1 s,
+the STPM from a fraction of a second (rest to rest) to minutes (other starts). The runner's
+``--bounds`` picks ``analytic``, ``lp`` (no STPM) or ``all``; results are cached on disk
+(:mod:`benchmarks.bound_cache`; the thesis cases' cache ships with the repository).
 
 û follows the actuation: (√3/3)v_dc (finite) or 0.9 of it (continuous), (6.4)/(6.5). The
 drives are not their abstract models: back-emf, the i_d = 0 approximation and hexagon
@@ -55,7 +70,8 @@ little under or over its bound.
 
 Load steps: when a case starts at its target and the load jumps at t_s, the bound is
 t_s + the minimum time from the state the load step leaves (x_0 − d_new, 0); zero for
-``t_min_band`` when that state can stay inside the band. The ratio then compares the
+``t_min_band`` when that state can stay inside the band (the band LP takes the load
+schedule as its affine term directly). The ratio then compares the
 recovery, (t_target − t_s)/(t_min − t_s), and is undefined ("—") when the optimum never
 leaves the band (``t_min_band`` = 0).
 
