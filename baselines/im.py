@@ -71,6 +71,10 @@ from .sqtoc import sqtoc_di
 
 IM_FLUX = "qtoc/IMFlux-v0"
 IM_SPEED = "qtoc/IMSpeed-v0"
+#: The smallest flux reference |ψ|* [Wb] the controllers take (0.17 % of the thesis's 0.6 Wb):
+#: the torque constant (6.17) and the speed DI's τ_0 (8.8) divide by |ψ|*, which at a
+#: subnormal reference overflows to inf.
+PSI_REF_MIN = 1e-3
 
 
 def torque_constant(m, psi_ref: float) -> float:
@@ -249,9 +253,9 @@ class IMPolicy(Policy):
 
     def act(self, obs: np.ndarray):
         o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
-        if "psi_ref" in self._col and not o[self._col["psi_ref"]] > 0:
+        if "psi_ref" in self._col and not o[self._col["psi_ref"]] >= PSI_REF_MIN:
             raise ValueError(f"reference: psi = {float(o[self._col['psi_ref']]):g} Wb; the IM controllers need a "
-                             "positive flux reference |ψ|*")
+                             f"positive flux reference |ψ|* ≥ {PSI_REF_MIN:g} Wb")
         x = self._state(o)
         T_l = self._load(o)
         if self.model.delay:

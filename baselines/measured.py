@@ -62,7 +62,7 @@ from qtoc_envs.core import ENCODER_LINES
 
 from .ekf import EncoderAngle, ReducedOrderEKF, Tuning
 from .predict import committed_voltage
-from .registry import EnvModel, Policy, make, register
+from .registry import EnvModel, Policy, check_observation, make, register
 from .torsion import MEASURED_LQR, TWO_MASS_TORSION
 
 #: Plant of each measured-capable family → its EKF model (held-speed plants use the free one).
@@ -163,8 +163,16 @@ class MeasuredAdapter(Policy):
         return np.array([0.0, theta, 0.0, 0.0, 0.0])
 
     def full_observation(self, obs) -> np.ndarray:
-        """Correction step (A.14) on a measured observation → the full observation of x̂ (A.22)."""
-        o = np.asarray(obs).reshape(-1)
+        """Correction step (A.14) on a measured observation → the full observation of x̂ (A.22).
+
+        Raises:
+            ValueError, TypeError: a bad observation (:func:`baselines.registry.check_observation`),
+                before the filter changes.
+        """
+        return self._full_observation(check_observation(obs, self.model))
+
+    def _full_observation(self, o: np.ndarray) -> np.ndarray:
+        """:meth:`full_observation` of a checked observation (shape and values)."""
         sc, (j_a, j_b, j_c, j_s, j_t) = self._meas_scale, self._meas_ix
         i_a, i_b = float(o[j_a]) * sc[j_a], float(o[j_b]) * sc[j_b]
         theta = self.angle(float(o[j_c]) * sc[j_c], float(o[j_s]) * sc[j_s],
@@ -186,7 +194,7 @@ class MeasuredAdapter(Policy):
         return self.ekf.estimate()
 
     def act(self, obs):
-        a = self.inner.act(self.full_observation(obs))
+        a = self.inner.act(self._full_observation(obs))
         applied = a if self._delay == 0 else self._pending
         if self._actuation == "finite":          # the eight v⃗_k [V] of committed_voltage, tabulated
             self.ekf.predict(self._vectors[int(applied)])
@@ -202,9 +210,16 @@ def _assemble(o, meas_scale, i_a, i_b, p, theta_x, pool, take, scale, bound, out
 
     ``pool`` = [i⃗, p̂ without T_l (the plant layout), cos θ̂, sin θ̂, T̂_l, the measured
     observation in SI]; element j of the full observation is pool[take[j]] / scale[j],
-    clipped to ±bound[j].
+    clipped to ±bound[j]. Raises ValueError, writing nothing, when the lengths disagree
+    (the caller checks the observation first; this guards the buffers).
     """
     n = p.shape[0] + 1                            # plant states: i⃗ and p without T_l
+    if (o.shape[0] != meas_scale.shape[0] or pool.shape[0] != n + 3 + o.shape[0] or not 2 <= theta_x < n
+            or take.shape[0] != out.shape[0] or scale.shape[0] != out.shape[0] or bound.shape[0] != out.shape[0]):
+        raise ValueError("_assemble: buffer lengths disagree with the observation")
+    for j in range(take.shape[0]):
+        if not 0 <= take[j] < pool.shape[0]:
+            raise ValueError("_assemble: take indexes outside the pool")
     pool[0] = i_a
     pool[1] = i_b
     for j in range(n - 2):

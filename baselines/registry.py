@@ -1,10 +1,20 @@
-"""Policy interface and registry: ``make``, ``available``, ``register``."""
+"""Policy interface and registry: ``make``, ``available``, ``register``.
+
+Every policy's ``predict`` checks its observation in one place (:func:`check_observation`):
+shape, a real numeric dtype, every element finite and inside the env's observation space.
+A bad observation is a ValueError/TypeError before any of the policy's state (observers,
+integrators, the delayed action) changes or any compiled code runs.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
+from numba import njit
+
+from qtoc_envs.core import DriveCore
+from qtoc_envs.tasks import TASKS
 
 
 @dataclass(frozen=True)
@@ -18,6 +28,7 @@ class EnvModel:
             (or abstract û). delay: 0 or 1. constants: the task's limits (T_max, i_max, …).
         observation_names, reference_names, state_names: the env's names.
         obs_scale: the normalisation of each observation element.
+        obs_bound: the observation space's bound of each element (|element| ≤ bound).
         plant: the plant name (``qtoc_envs.physics.plants.PLANTS``).
     """
 
@@ -34,16 +45,19 @@ class EnvModel:
     reference_names: tuple[str, ...]
     state_names: tuple[str, ...]
     obs_scale: np.ndarray
+    obs_bound: np.ndarray
     plant: str
     is_abstract: bool
 
     @classmethod
     def of(cls, env) -> "EnvModel":
-        core = env.unwrapped.core
+        """The model of a qtoc env made with ``gym.make`` (wrappers allowed); see :func:`env_core`."""
+        core = env_core(env)
         task = core.task
         return cls(task.id, core.actuation, core.observation, core.params, core.h, core.v_dc, core.u_max,
                    core.delay, dict(task.constants), core.observation_names, core.ref_names,
-                   core.state_names, core.obs_scale.copy(), task.plant, task.is_abstract)
+                   core.state_names, core.obs_scale.copy(), core.obs_bound.astype(np.float64), task.plant,
+                   task.is_abstract)
 
     def decode(self, obs: np.ndarray) -> dict[str, float]:
         """Observation → dict of SI floats keyed by observation name."""
@@ -51,8 +65,80 @@ class EnvModel:
         return {n: float(v) for n, v in zip(self.observation_names, o)}
 
 
+def env_core(env) -> DriveCore:
+    """The :class:`~qtoc_envs.core.DriveCore` of one qtoc env (``gym.make("qtoc/…")``, wrappers allowed).
+
+    Raises:
+        TypeError: ``env`` is not a Gymnasium env (e.g. None).
+        ValueError: a vector env, or an env that is not one of the qtoc ids.
+    """
+    ids = sorted(TASKS)
+    if env is None or not hasattr(env, "unwrapped"):
+        raise TypeError(f"env: expected a qtoc environment made with gym.make (one of {ids}), "
+                        f"got {type(env).__name__} {env!r:.80}")
+    base = env.unwrapped
+    if hasattr(env, "num_envs") or hasattr(base, "num_envs"):
+        raise ValueError(f"env: a vector env (num_envs={getattr(env, 'num_envs', getattr(base, 'num_envs', '?'))}); "
+                         "reference policies act on one episode's observation: make the policy for "
+                         "gym.make(id) with the same arguments")
+    core = getattr(base, "core", None)
+    if not isinstance(core, DriveCore):
+        spec = getattr(env, "spec", None)
+        name = getattr(spec, "id", None) or type(base).__name__
+        raise ValueError(f"env: {name} is not a qtoc environment; expected one of {ids}")
+    return core
+
+
+@njit(cache=True)
+def _inside(o, bound) -> bool:
+    """Whether every |o[j]| ≤ bound[j] (False for NaN and ±inf); o and bound of one length."""
+    for j in range(o.shape[0]):
+        if not abs(o[j]) <= bound[j]:
+            return False
+    return True
+
+
+def check_observation(observation, model: EnvModel) -> np.ndarray:
+    """``observation`` as an array the policy may act on, or a ValueError/TypeError saying what is wrong.
+
+    Accepted: a real numeric array (or sequence) of the env's observation shape whose every
+    element is finite and inside the observation space (|element| ≤ ``model.obs_bound``) —
+    what the env's ``reset`` and ``step`` return. float32/float64 arrays are passed on as
+    they are; other real dtypes as float64.
+
+    Raises:
+        TypeError: not a real numeric array (bool, complex, strings, objects).
+        ValueError: another shape, or an element that is NaN, ±inf or outside the bound.
+    """
+    bound = model.obs_bound
+    try:
+        o = np.asarray(observation)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"observation: expected a real numeric array of shape {bound.shape}, got "
+                        f"{type(observation).__name__} ({exc})") from None
+    kind = o.dtype.kind
+    if kind not in "fiu":
+        raise TypeError(f"observation: expected a real numeric array (the env's float32 observation), "
+                        f"got dtype {o.dtype}")
+    if o.shape != bound.shape:
+        raise ValueError(f"observation: expected shape {bound.shape} ({', '.join(model.observation_names)}), "
+                         f"got shape {o.shape}")
+    if o.dtype != np.float32 and o.dtype != np.float64:
+        o = o.astype(np.float64)
+    if not _inside(o, bound):
+        bad = [j for j in range(o.shape[0]) if not abs(float(o[j])) <= bound[j]]
+        raise ValueError("observation: expected finite elements inside the observation space; "
+                         + ", ".join(f"{model.observation_names[j]} = {float(o[j])!r} (|·| ≤ {bound[j]:g})"
+                                     for j in bad))
+    return o
+
+
 class Policy:
-    """Base class of reference policies. Subclasses implement :meth:`act`."""
+    """Base class of reference policies. Subclasses implement :meth:`act`.
+
+    :meth:`predict` checks the observation (:func:`check_observation`) and hands it to
+    :meth:`act`; ``act`` itself takes an observation that is known to be good.
+    """
 
     name = "policy"
 
@@ -69,8 +155,13 @@ class Policy:
         raise NotImplementedError
 
     def predict(self, observation: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
-        """SB3-style: ``(action, None)``."""
-        return self.act(np.asarray(observation)), None
+        """SB3-style: ``(action, None)`` for one observation of the env.
+
+        Raises:
+            ValueError, TypeError: a bad observation (:func:`check_observation`); the
+                policy's state is as it was before the call.
+        """
+        return self.act(check_observation(observation, self.model)), None
 
 
 @dataclass(frozen=True)
@@ -107,7 +198,7 @@ def _fits(entry: _Entry, env_id: str, actuation: str, observation: str) -> bool:
 
 
 def _key(env) -> tuple[str, str, str]:
-    core = env.unwrapped.core
+    core = env_core(env)
     return core.task.id, core.actuation, core.observation
 
 
@@ -133,12 +224,16 @@ def make(name: str, env, **kwargs: Any) -> Policy:
     """A policy ``name`` for ``env`` (made with ``gym.make``, wrappers allowed).
 
     Raises:
-        ValueError: the name does not fit this env/actuation/observation; the message lists
-            the names that do.
+        TypeError: ``name`` is not a str, or ``env`` not a Gymnasium env (:func:`env_core`).
+        ValueError: the name does not fit this env/actuation/observation (the message lists
+            the names that do), or ``env`` is a vector env or not a qtoc env.
     """
     key = _key(env)
+    if not isinstance(name, str):
+        raise TypeError(f"name: expected a policy name (str), got {type(name).__name__} {name!r:.80}; "
+                        f"available: {available(env)}")
     for entry in _REGISTRY.get(name, []):
         if _fits(entry, *key):
             return entry.factory(env, **kwargs)
-    raise ValueError(f"policy {name!r} does not fit {key[0]} with actuation={key[1]!r}, "
+    raise ValueError(f"name: policy {name!r} does not fit {key[0]} with actuation={key[1]!r}, "
                      f"observation={key[2]!r}; available: {available(env)}")

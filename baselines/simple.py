@@ -1,6 +1,8 @@
 """Trivial policies for every env: zero voltage and uniform random actions."""
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from .registry import Policy, register
@@ -18,20 +20,25 @@ class ZeroPolicy(Policy):
 
 
 class RandomPolicy(Policy):
-    """Uniform random actions from the action space, seeded by ``seed``."""
+    """Uniform random actions from the action space, seeded by ``seed``.
+
+    It samples from its own copy of the space: two random policies on one env (or anything
+    else sampling the env's space) do not share, or advance, each other's generator.
+    """
 
     name = "random"
 
     def __init__(self, env, seed: int = 0) -> None:
         super().__init__(env)
         self._seed = seed
+        self._space = copy.deepcopy(env.action_space)
         self.reset()
 
     def reset(self) -> None:
-        self.action_space.seed(self._seed)
+        self._space.seed(self._seed)
 
     def act(self, obs):
-        return self.action_space.sample()
+        return self._space.sample()
 
 
 register("zero", ZeroPolicy, observations=("full", "measured"), description="zero voltage (v_0 or u = 0)")

@@ -48,6 +48,10 @@ from .registry import Policy, register
 from .sqtoc import switching_curve_intersection
 
 
+#: Γ_12's smallest x_0 margin, a share of x̂_0 (:meth:`TIModel.gamma12` at |d| = x̂_0).
+GAMMA_MIN_MARGIN = 1e-9
+
+
 class TIModel:
     """Γ_12, the expansion/rollback predictions and the SQTOC decision for one TI.
 
@@ -65,8 +69,15 @@ class TIModel:
 
     # ------------------------------------------------------------------ Γ_12 (9.15) corrected
     def gamma12(self, e1: float, lo: float, hi: float) -> float:
-        """Γ_12(e_1) (9.15, erratum 24) with x_0⁺ = hi = x̂_0 − d, x_0⁻ = lo = −x̂_0 − d."""
+        """Γ_12(e_1) (9.15, erratum 24) with x_0⁺ = hi = x̂_0 − d, x_0⁻ = lo = −x̂_0 − d.
+
+        At |d| = x̂_0 (the edge of the env's load range) one margin is zero and the arc on
+        that side degenerates (its curvature is 1/margin); Γ_12 is then taken at the margin
+        :data:`GAMMA_MIN_MARGIN`·x̂_0, the limit of the curve as the margin goes to zero.
+        """
         tau, t1, t2 = self.tau, self.tau1, self.tau2
+        m = GAMMA_MIN_MARGIN * self.x0_max
+        lo, hi = min(lo, -m), max(hi, m)
         c3 = tau * self.tau0 / (3 * t2 * self.u_max)
         x1p, x1m = -tau * hi * hi, tau * lo * lo
         if e1 < x1p:
@@ -129,7 +140,8 @@ class TIModel:
         x0s = switching_curve_intersection(e0, e1 - e1_ref, t0, self.tau1, h, um)
         step = h * um / t0
         x0s = min(max(x0s, e0 - step, lo), e0 + step, hi)
-        return (t0 / h) * (x0s - e0)
+        # |u| ≤ û also when e_0 starts outside [lo, hi] (the lo/hi clip above would ask for more)
+        return min(max((t0 / h) * (x0s - e0), -um), um)
 
     # ------------------------------------------------------------------ LQR
     def _lqr(self) -> None:

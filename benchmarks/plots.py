@@ -119,11 +119,17 @@ def plot_all(out: str | Path, jobs: int = 1) -> list[Path]:
     items = sorted(groups.items())
     if jobs <= 1 or len(items) <= 1:
         return [p for (env_id, act), files in items for p in _plot_group(out, env_id, act, files)]
-    from concurrent.futures import ProcessPoolExecutor
+    from .workers import stop_workers, worker_pool
 
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    pool = worker_pool(jobs)
+    try:
         futures = [pool.submit(_plot_group, out, env_id, act, files) for (env_id, act), files in items]
-        return [p for f in futures for p in f.result()]
+        written = [p for f in futures for p in f.result()]
+    except BaseException:
+        stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
+    return written
 
 
 if __name__ == "__main__":

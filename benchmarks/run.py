@@ -10,12 +10,24 @@ the env's own task; e.g. ``pi_sqtoc``, which tracks its own load-speed reference
 when named) takes registered names, ``module:attr`` objects or
 factories with ``predict``, and saved SB3 models (``path.zip`` or ``algo:path``); see
 ``benchmarks.policies``. Each finished case is written at once to ``DIR/results.json``,
-``results.csv`` and ``results.md`` (temporary file + ``os.replace``); running again with
-the same ``--out`` skips the finished cases, so an interrupted run loses nothing (cases
-that raised, and rows measured with another band than the env now sets, are rerun; bounds
-of another ``bounds.VERSION`` are recomputed). The thesis suite also writes the per-env plots to ``DIR/plots``.
+``results.csv`` and ``results.md`` (temporary file + ``os.replace``; the previous
+``results.json`` is kept as ``results.json.bak``); running again with the same ``--out``
+skips the finished cases, so an interrupted run loses nothing (cases that raised, and rows
+measured with another band than the env now sets, are rerun; bounds of another
+``bounds.VERSION`` are recomputed). The thesis suite also writes the per-env plots to ``DIR/plots``.
 Cases run in ``--jobs`` worker processes (default: up to 2), the longest first; each
 case's time-optimal bound (``benchmarks.bounds``) is computed once per case, not per policy.
+
+Crash safety. One run writes to a folder at a time: ``DIR/.lock`` is held with ``flock``,
+which the kernel releases when the run's process dies, however it dies; the workers
+(``benchmarks.workers``) do not hold it and die with the run (SIGKILL included). SIGTERM
+stops a run like Ctrl-C (the finished cases are saved; exit status 130). An unreadable
+``results.json`` (truncated, empty) is set aside as ``results.json.damaged`` with a warning
+naming it, and the run goes on from ``results.json.bak`` (the cases after that copy are
+rerun) or, without a good copy, from nothing. ``meta.wall_s`` is the wall time of every
+run that wrote the folder, killed ones included (``meta.sessions_wall_s``, one entry per
+run; a run's entry is kept up to date in ``DIR/.lock`` about every second while it waits
+for its workers, and after each finished case).
 """
 from __future__ import annotations
 
@@ -24,9 +36,10 @@ import fcntl
 import json
 import os
 import shlex
+import signal
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 from typing import Callable
 
@@ -35,8 +48,11 @@ from .bounds import VERSION as BOUNDS_VERSION
 from .episode import case_bands, case_bound, make_env, run_case
 from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
 from .tables import joined, markdown, write_csv, write_json, atomic_write
+from .workers import stop_workers, worker_pool
 
 RESULTS = ("results.json", "results.csv", "results.md")
+#: While it waits for its workers, a run rewrites its wall-time entry in DIR/.lock this often [s].
+HEARTBEAT_S = 1.0
 
 
 class _Progress:
@@ -92,38 +108,113 @@ def _work(task: tuple) -> tuple:
 
 
 class Store:
-    """The run's state on disk: rows and bounds, rewritten atomically after each case."""
+    """The run's state on disk: rows and bounds, rewritten atomically after each case.
+
+    Holds ``out/.lock`` (``flock``) while open; the lock file's text is this run's
+    heartbeat, ``{"pid", "session", "wall_s"}``, read back by the next run to account for
+    a killed run's wall time (module docstring).
+    """
 
     def __init__(self, out: Path, meta: dict) -> None:
         self.out = out
-        self._lock = open(out / ".lock", "w")
+        self._lock = open(out / ".lock", "a+", encoding="utf-8")
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
+            holder = self._heartbeat().get("pid")
             self._lock.close()
-            raise SystemExit(f"--out {out}: another benchmark run is writing there; wait for it or use "
-                             "another --out") from None
+            raise SystemExit(f"--out {out}: another benchmark run{f' (pid {holder})' if holder else ''} is "
+                             "writing there; wait for it or use another --out") from None
         self.path = out / "results.json"
+        self.backup = out / "results.json.bak"
         self.rows: dict = {}
         self.bounds: dict = {}
         self.meta = dict(meta)
+        self._clock = time.perf_counter()
         try:
             self._load(meta)
         except BaseException:
             self.close()
             raise
 
+    @property
+    def lock_fd(self) -> int:
+        """The lock's descriptor (for the workers to close: they must not hold it)."""
+        return self._lock.fileno()
+
+    def _heartbeat(self) -> dict:
+        """The lock file's heartbeat ({} if absent or unreadable, e.g. cut by a kill)."""
+        try:
+            self._lock.seek(0)
+            beat = json.loads(self._lock.read() or "{}")
+        except (OSError, ValueError):
+            return {}
+        return beat if isinstance(beat, dict) else {}
+
+    def _read_results(self) -> dict | None:
+        """results.json, else results.json.bak, else None; an unreadable results.json is
+        moved to results.json.damaged, with a warning naming both files."""
+        damaged = []
+        for path in (self.path, self.backup):
+            if not path.exists():
+                continue
+            try:
+                data = json.loads(path.read_text(encoding="utf-8"))
+                if not (isinstance(data, dict) and isinstance(data.get("rows", {}), dict)
+                        and isinstance(data.get("bounds", {}), dict) and isinstance(data.get("meta", {}), dict)):
+                    raise ValueError("not a results file (expected an object with meta, bounds and rows)")
+            except (ValueError, UnicodeDecodeError) as exc:
+                damaged.append(f"{path} ({exc})")
+                if path == self.path:
+                    os.replace(path, path.with_name(path.name + ".damaged"))
+                continue
+            if damaged:
+                print(f"warning: unreadable {'; '.join(damaged)}, kept as results.json.damaged; going on from "
+                      f"{path} (cases finished after it was written are rerun)", file=sys.stderr)
+            return data
+        if damaged:
+            print(f"warning: unreadable {'; '.join(damaged)}, kept as results.json.damaged; no good copy "
+                  f"({self.backup.name}): every case is rerun", file=sys.stderr)
+        return None
+
     def _load(self, meta: dict) -> None:
-        if self.path.exists():
-            data = json.loads(self.path.read_text())
-            old = data.get("meta", {})
-            for key in ("suite", "max_time", "observation", "seed"):
-                if key in old and old[key] != meta[key]:
-                    raise SystemExit(f"--out {self.out}: holds results with {key}={old[key]!r}, this run has "
-                                     f"{meta[key]!r}; use another --out")
+        data = self._read_results()
+        old = {} if data is None else data.get("meta", {})
+        for key in ("suite", "max_time", "observation", "seed"):
+            if key in old and old[key] != meta[key]:
+                raise SystemExit(f"--out {self.out}: holds results with {key}={old[key]!r}, this run has "
+                                 f"{meta[key]!r}; use another --out")
+        if data is not None:
             self.rows = data.get("rows", {})
             self.bounds = data.get("bounds", {})
-            self.meta["wall_s"] = old.get("wall_s", 0.0)
+        sessions = [float(w) for w in old.get("sessions_wall_s", [old["wall_s"]] if old.get("wall_s") else [])]
+        beat = self._heartbeat()                # the previous run's last heartbeat (killed or not)
+        k, w = beat.get("session"), beat.get("wall_s")
+        if isinstance(k, int) and 0 <= k <= len(sessions) and isinstance(w, (int, float)):
+            if k == len(sessions):
+                sessions.append(float(w))       # killed before it saved a case
+            else:
+                sessions[k] = max(sessions[k], float(w))
+        self._session = len(sessions)
+        self.meta["sessions_wall_s"] = sessions + [0.0]
+        self._beat()
+
+    def _beat(self) -> None:
+        """Bring this run's wall time up to date in meta and in the lock file's heartbeat."""
+        sessions = self.meta["sessions_wall_s"]
+        sessions[self._session] = time.perf_counter() - self._clock
+        self.meta["wall_s"] = sum(sessions)
+        if self._lock.closed:
+            return
+        self._lock.seek(0)
+        self._lock.truncate()
+        self._lock.write(json.dumps({"pid": os.getpid(), "session": self._session,
+                                     "wall_s": sessions[self._session]}))
+        self._lock.flush()
+
+    def heartbeat(self) -> None:
+        """Record this run's wall time so far (the next run counts it if this one is killed)."""
+        self._beat()
 
     def finished(self, key: str, bands: dict[str, float] | None = None) -> bool:
         """A row is finished if it ran (or does not apply) and, given the case's current
@@ -140,7 +231,8 @@ class Store:
         self.save()
 
     def save(self) -> None:
-        write_json(self.path, self.meta, self.rows, self.bounds)
+        self._beat()
+        write_json(self.path, self.meta, self.rows, self.bounds, backup=self.backup)
         rows = joined(self.rows, self.bounds)
         write_csv(self.out / "results.csv", rows)
         atomic_write(self.out / "results.md", markdown(rows, self.meta))
@@ -195,17 +287,18 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
             for t in tasks:
                 done(_work(t))
             return
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        pool = worker_pool(jobs, close_fds=(store.lock_fd,))
+        try:
             pending = {pool.submit(_work, t) for t in tasks}
-            try:
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        done(f.result())
-            except BaseException:
-                for f in pending:
-                    f.cancel()
-                raise
+            while pending:
+                finished, pending = wait(pending, timeout=HEARTBEAT_S, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    done(f.result())
+                store.heartbeat()
+        except BaseException:
+            stop_workers(pool)                  # now, not after the running cases
+            raise
+        pool.shutdown(wait=True)
     finally:
         bar.close()
 
@@ -233,11 +326,9 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     if mode not in ("all", "analytic"):
         raise ValueError(f"bounds: expected 'all' or 'analytic', got {mode!r}")
     store = Store(out, meta)
-    start = time.perf_counter()
     try:
         _execute(store, todo_cases, mode, policy_specs, observation, str(trace_dir), jobs, after_each, suite)
     finally:
-        store.meta["wall_s"] = store.meta.get("wall_s", 0.0) + time.perf_counter() - start
         store.save()
         store.close()
     if plots and suite == "thesis":
@@ -246,6 +337,11 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
         written = plot_all(out, jobs)
         print(f"plots: {len(written)} files in {out / 'plots'}", file=sys.stderr)
     return store
+
+
+def _interrupt(signum: int, frame) -> None:
+    """SIGTERM handler: stop the run as a Ctrl-C does."""
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -270,6 +366,7 @@ def main(argv: list[str] | None = None) -> int:
         print("note: SB3 models run on every env whose spaces match theirs; name the env with --env",
               file=sys.stderr)
     command = "python -m benchmarks.run " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    previous = signal.signal(signal.SIGTERM, _interrupt)       # SIGTERM stops the run like Ctrl-C
     try:
         store = run_suite(args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
                           n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
@@ -282,6 +379,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
               file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(store.markdown())
     print(f"\nwall time: {store.meta['wall_s']:.1f} s in total for {out}", file=sys.stderr)
     return 0

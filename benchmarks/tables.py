@@ -7,6 +7,7 @@ import io
 import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -19,10 +20,25 @@ SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_tar
                    "violations", "worst excess [%]", "decision median / p99 [µs]", "RTF")
 
 
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
+def atomic_write(path: Path, text: str, backup: Path | None = None) -> None:
+    """Write ``text`` to ``path`` through a flushed temporary file and ``os.replace``.
+
+    ``backup``: first keep the file ``path`` holds now (if any) as ``backup`` (a hard link,
+    or a copy where links are not possible), so that one good previous version survives.
+    """
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    if backup is not None and path.exists():
+        keep = backup.with_name(backup.name + ".tmp")
+        keep.unlink(missing_ok=True)
+        try:
+            os.link(path, keep)
+        except OSError:
+            shutil.copyfile(path, keep)
+        os.replace(keep, backup)
     os.replace(tmp, path)
 
 
@@ -54,9 +70,10 @@ def joined(rows: dict, bounds_: dict) -> list[dict]:
     return out
 
 
-def write_json(path: Path, meta: dict, rows: dict, bounds_: dict) -> None:
+def write_json(path: Path, meta: dict, rows: dict, bounds_: dict, backup: Path | None = None) -> None:
+    """results.json: meta, bounds and rows (non-finite floats as null); ``backup`` as in :func:`atomic_write`."""
     data = {"meta": meta, "bounds": bounds_, "rows": {k: {f: _clean(v) for f, v in r.items()} for k, r in rows.items()}}
-    atomic_write(path, json.dumps(data, indent=1, sort_keys=True, allow_nan=False))
+    atomic_write(path, json.dumps(data, indent=1, sort_keys=True, allow_nan=False), backup)
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:

@@ -1,0 +1,306 @@
+"""Every reference policy against bad environments and bad observations (issue 12: B10–B12).
+
+The contract: ``predict`` on an observation either returns a valid action of the env's
+action space (never NaN) or raises ValueError/TypeError saying what was wrong; never
+another exception, never a crash of the process; a rejected observation leaves the
+policy's state (observers, EKF, integrators, the delayed action) as it was.
+Property-based over every id × actuation × observation mode × policy name in
+``baselines.available``; more examples under the ``slow`` marker.
+"""
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import baselines
+import qtoc_envs  # noqa: F401  (registers the ids)
+from baselines.measured import MeasuredAdapter, _assemble
+from qtoc_envs.tasks import TASKS
+
+
+def _configs() -> list[tuple[str, str, str, str]]:
+    out = []
+    for env_id in sorted(TASKS):
+        for act in ("finite", "continuous"):
+            for mode in ("full", "measured"):
+                if mode == "measured" and TASKS[env_id].is_abstract:
+                    continue
+                env = gym.make(env_id, actuation=act, observation=mode)
+                out.extend((env_id, act, mode, name) for name in baselines.available(env))
+                env.close()
+    return out
+
+
+CONFIGS = _configs()
+_ENVS: dict = {}
+
+
+def _env(env_id: str, act: str, mode: str):
+    key = (env_id, act, mode)
+    if key not in _ENVS:
+        _ENVS[key] = gym.make(env_id, actuation=act, observation=mode)
+    return _ENVS[key]
+
+
+def _id(config) -> str:
+    env_id, act, mode, name = config
+    return f"{env_id.split('/')[1]}-{act}-{mode}-{name}"
+
+
+def _reset_observations(env, n: int = 4) -> list[np.ndarray]:
+    return [env.reset(seed=s)[0] for s in range(n)]
+
+
+def _is_good(obs, bound: np.ndarray) -> bool:
+    """The contract's valid observation, written independently of the policies' check."""
+    if isinstance(obs, (str, bytes)) or obs is None:
+        return False
+    try:
+        a = np.asarray(obs)
+    except (TypeError, ValueError):
+        return False
+    if a.dtype.kind not in "fiu" or a.shape != bound.shape:
+        return False
+    v = a.astype(np.float64)
+    return bool(np.all(np.isfinite(v)) and np.all(np.abs(v) <= bound))
+
+
+def _assert_valid_action(env, action) -> None:
+    space = env.action_space
+    if isinstance(space, gym.spaces.Discrete):
+        assert isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)), action
+        assert space.contains(action), action
+    else:
+        a = np.asarray(action)
+        assert a.dtype == np.float32 and a.shape == space.shape, (a.dtype, a.shape)
+        assert not np.any(np.isnan(a)) and space.contains(a), a
+
+
+# ----------------------------------------------------------------------------- strategies
+def _observations(bound: np.ndarray, resets: list[np.ndarray], uniform: bool):
+    """Valid observations (inside the box, or the env's own), one bad element, any floats,
+    wrong shapes and wrong dtypes."""
+    n = bound.shape[0]
+    valid = [st.sampled_from(resets)]
+    if uniform:
+        valid.append(st.tuples(*(st.floats(-float(b), float(b), width=32) for b in bound))
+                     .map(lambda t: np.array(t, dtype=np.float32)))
+    inside = st.one_of(*valid)
+    special = st.sampled_from([math.nan, -math.nan, math.inf, -math.inf, 1e30, -1e300, 2.5, -3.0])
+
+    def put(args):
+        o, j, v = args
+        o = np.array(o, dtype=np.float64)
+        o[j] = v
+        return o
+
+    return st.one_of(
+        inside, inside,
+        inside.map(lambda o: o.astype(np.float64)),
+        inside.map(lambda o: np.round(o).astype(np.int64)),
+        st.tuples(inside, st.integers(0, n - 1), special).map(put),
+        arrays(np.float64, n, elements=st.floats(allow_nan=True, allow_infinity=True)),
+        st.integers(0, 2 * n).filter(lambda k: k != n).flatmap(lambda k: arrays(np.float32, k,
+                                                                                elements=st.floats(-1, 1, width=32))),
+        inside.map(lambda o: np.asarray(o).reshape(1, n)),
+        inside.map(lambda o: np.append(o, 0.0)),
+        inside.map(lambda o: np.asarray(o).astype(np.complex128)),
+        inside.map(lambda o: np.asarray(o) != 0),
+        inside.map(lambda o: np.asarray(o).astype(str)),
+        st.sampled_from([None, "obs", 0.0, [None] * n, {"i_alpha": 0.0}, object()]),
+    )
+
+
+def _contract(config, max_examples: int, derandomize: bool) -> None:
+    env_id, act, mode, name = config
+    env = _env(env_id, act, mode)
+    policy = baselines.make(name, env)
+    bound = env.unwrapped.core.obs_bound.astype(np.float64)
+    resets = _reset_observations(env)
+    # optimal_bi builds its backward-induction table per (error, load): up to seconds and
+    # ~0.7 GB for errors far from the env's own; the default run feeds it the env's observations
+    uniform = name != "optimal_bi" or not derandomize
+
+    @settings(max_examples=max_examples, deadline=None, derandomize=derandomize, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(st.lists(_observations(bound, resets, uniform), min_size=1, max_size=3))
+    def check(sequence):
+        policy.reset()
+        for obs in sequence:
+            good = _is_good(obs, bound)
+            try:
+                action, state = policy.predict(obs, deterministic=True)
+            except (ValueError, TypeError) as exc:
+                msg = str(exc)
+                if good:     # a valid observation may still name an unusable reference
+                    assert msg.startswith("reference:"), msg
+                else:
+                    assert msg.startswith("observation:"), msg
+                continue
+            assert good, f"accepted a bad observation {obs!r}"
+            assert state is None
+            _assert_valid_action(env, action)
+
+    check()
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=_id)
+def test_every_policy_answers_any_observation_with_an_action_or_a_clear_error(config):
+    _contract(config, max_examples=30, derandomize=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", CONFIGS, ids=_id)
+def test_every_policy_observation_contract_many_examples(config):
+    _contract(config, max_examples=600, derandomize=False)
+
+
+# ----------------------------------------------------------------------------- state untouched
+_BAD = (lambda o: np.where(np.arange(o.size) == 0, np.nan, o),
+        lambda o: np.where(np.arange(o.size) == o.size - 1, np.inf, o),
+        lambda o: np.append(o, 0.0),
+        lambda o: o[:-1],
+        lambda o: o.astype(np.complex128))
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=_id)
+def test_a_rejected_observation_leaves_the_policy_as_it_was(config):
+    """After rejected NaN / inf / wrong-length / complex samples, continuing with good samples
+    gives the same actions as never having sent them (EKF, observers, integrators, delay)."""
+    env_id, act, mode, name = config
+    env = gym.make(env_id, actuation=act, observation=mode)
+    clean, probed = baselines.make(name, env), baselines.make(name, env)
+    obs, _ = env.reset(seed=3)
+    for n in range(40):
+        if n % 7 == 3:
+            for bad in _BAD:
+                with pytest.raises((ValueError, TypeError), match="^observation:"):
+                    probed.predict(bad(obs))
+        a, _ = clean.predict(obs)
+        b, _ = probed.predict(obs)
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f"step {n}")
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+
+
+# ----------------------------------------------------------------------------- the issue's reproductions
+def test_b10_measured_policy_rejects_a_longer_observation_before_compiled_code():
+    env = gym.make("qtoc/PMSMPosition-v0", observation="measured")
+    p = baselines.make("sqtoc", env)
+    o, _ = env.reset(seed=0)
+    for _ in range(20):                         # aborted the process (free(): invalid pointer)
+        with pytest.raises(ValueError, match=r"observation: expected shape \(6,\).*got shape \(7,\)"):
+            p.predict(np.append(o, 0.))
+    action, _ = p.predict(o)                    # and the policy still works
+    assert env.action_space.contains(action)
+
+
+@pytest.mark.parametrize("config", [c for c in CONFIGS if c[2] == "measured"], ids=_id)
+def test_b10_every_measured_policy_checks_the_length(config):
+    env = _env(*config[:3])
+    p = baselines.make(config[3], env)
+    o, _ = env.reset(seed=0)
+    for wrong in (np.append(o, 0.0), np.append(o, o), o[:-1], o[:0]):
+        with pytest.raises(ValueError, match="^observation: expected shape"):
+            p.predict(wrong)
+    if isinstance(p, MeasuredAdapter):
+        with pytest.raises(ValueError, match="^observation: expected shape"):
+            p.full_observation(np.append(o, 0.0))
+
+
+def test_b10_the_compiled_assembly_guards_its_buffers():
+    env = gym.make("qtoc/PMSMPosition-v0", observation="measured")
+    p = baselines.make("sqtoc", env)
+    o, _ = env.reset(seed=0)
+    full = p.full_observation(o)                 # the buffers as the adapter sizes them
+    args = dict(meas_scale=p._meas_scale, i_a=0.0, i_b=0.0, p=p.ekf.p_hat, theta_x=p._theta_x, pool=p._pool,
+                take=p._take, scale=p._scale, bound=p._bound, out=np.empty_like(full))
+    good = np.asarray(o, dtype=np.float32)
+    _assemble(good, *args.values())
+    for bad in (np.append(good, np.float32(0)), good[:-1]):
+        with pytest.raises(ValueError, match="_assemble"):
+            _assemble(bad, *args.values())
+    short_out = dict(args, out=np.empty(full.shape[0] - 1, dtype=np.float32))
+    with pytest.raises(ValueError, match="_assemble"):
+        _assemble(good, *short_out.values())
+
+
+def test_b11_non_qtoc_none_and_vector_envs_are_clear_errors():
+    cartpole = gym.make("CartPole-v1")
+    for call in (lambda: baselines.make("sqtoc", cartpole), lambda: baselines.available(cartpole)):
+        with pytest.raises(ValueError, match=r"^env: CartPole-v1 is not a qtoc environment; expected one of .*"
+                                             r"qtoc/PMSMSpeed-v0"):
+            call()
+    for call in (lambda: baselines.make("sqtoc", None), lambda: baselines.available(None)):
+        with pytest.raises(TypeError, match=r"^env: expected a qtoc environment made with gym.make .*got NoneType"):
+            call()
+    vec = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2, actuation="continuous")
+    for call in (lambda: baselines.make("sqtoc", vec), lambda: baselines.available(vec)):
+        with pytest.raises(ValueError, match=r"^env: a vector env \(num_envs=2\).*gym.make\(id\)"):
+            call()
+    vec.close()
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
+    with pytest.raises(TypeError, match=r"^name: expected a policy name \(str\), got int 3; available: .*'sqtoc'"):
+        baselines.make(3, env)
+    with pytest.raises(ValueError, match=r"^name: policy 'nope' does not fit .*available: .*'sqtoc'"):
+        baselines.make("nope", env)
+
+
+# the policies the issue found answering NaN/inf with an action (B12)
+B12_CASES = [("qtoc/TripleIntegrator-v0", "continuous", "sqtoc"), ("qtoc/TripleIntegrator-v0", "finite", "sqtoc"),
+             ("qtoc/PMSMTorque-v0", "continuous", "foc"), ("qtoc/DoubleIntegrator-v0", "continuous", "sqtoc"),
+             ("qtoc/AbstractTwoMass-v0", "continuous", "sqtoc"), ("qtoc/PMSMTorque-v0", "finite", "fs_mpc"),
+             ("qtoc/PMSMSpeed-v0", "continuous", "sqtoc"), ("qtoc/TwoMassTorsion-v0", "finite", "sqtoc")]
+
+
+@pytest.mark.parametrize("env_id,act,name", B12_CASES)
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_b12_nan_and_inf_observations_are_value_errors_naming_the_element(env_id, act, name, value):
+    env = gym.make(env_id, actuation=act)
+    p = baselines.make(name, env)
+    o, _ = env.reset(seed=0)
+    bad = o.copy()
+    bad[0] = value
+    first = env.unwrapped.observation_names[0]
+    with pytest.raises(ValueError, match=rf"^observation: expected finite elements .*{first} = "):
+        p.predict(bad)
+
+
+def test_observation_outside_the_box_is_rejected_and_inside_accepted_in_any_real_dtype():
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
+    p = baselines.make("sqtoc", env)
+    o, _ = env.reset(seed=0)
+    bound = env.observation_space.high
+    for dtype in (np.float32, np.float64, np.float16):
+        p.reset()
+        assert env.action_space.contains(p.predict(o.astype(dtype))[0])
+    assert env.action_space.contains(p.predict(o.tolist())[0])          # a plain list
+    over = o.copy()
+    over[4] = np.nextafter(bound[4], np.float32(np.inf))
+    with pytest.raises(ValueError, match=r"omega = .*\(\|·\| ≤ 1\)"):
+        p.predict(over)
+    with pytest.raises(TypeError, match="^observation: expected a real numeric array .*got dtype bool"):
+        p.predict(o > 0)
+    with pytest.raises(TypeError, match="^observation: expected a real numeric array"):
+        p.predict(["a"] * o.size)
+
+
+def test_triple_integrator_sqtoc_at_the_load_limit_and_outside_the_x0_window():
+    """Found by the property test: d = ±x̂_0 (the env's load bound) divided by zero in Γ_12,
+    and x_0 outside its window asked for |u| > û."""
+    env = gym.make("qtoc/TripleIntegrator-v0", actuation="continuous")
+    p = baselines.make("sqtoc", env)
+    for o in ([0, 0, 1, 0, 1], [0, 0, 1, 0, -1], [-1, 0, 0, -1, 1], [0.8, -0.47, -0.6, -0.46, -0.31],
+              [1, -1, -1, 1, 0]):
+        p.reset()
+        _assert_valid_action(env, p.predict(np.array(o, dtype=np.float32))[0])
+    env = gym.make("qtoc/PMSMPosition-v0", actuation="continuous")
+    p = baselines.make("sqtoc", env)
+    _assert_valid_action(env, p.predict(np.array([-2, 0, -1, 0, 0, 0, -1, 1], dtype=np.float32))[0])
