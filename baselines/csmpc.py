@@ -33,7 +33,12 @@ def cs_mpc_duties(e: np.ndarray) -> tuple[int, int, float, float]:
     Returns:
         (a, b, d_a, d_b): the switching states of the pair and their shares of the period;
         (0, 0, 0.0, 0.0) when no pair qualifies (apply v_0).
+
+    Raises:
+        ValueError: e has fewer than 7 rows (v_0 … v_6) or 2 columns.
     """
+    if e.shape[0] < 7 or e.shape[1] < 2:
+        raise ValueError("cs_mpc_duties: e must be (7, 2), one row per v_0 ... v_6")
     t0 = -e[0, 0]
     t1 = -e[0, 1]
     for j in range(6):
@@ -67,6 +72,8 @@ def cs_mpc_voltage(e: np.ndarray, voltages: np.ndarray, v_max: float) -> np.ndar
 
     ``v_max`` > 0 bounds |v⃗*| (û_CS of (6.5)/(7.15)); pass ``np.inf`` for the bare hexagon.
     """
+    if voltages.shape[0] < 7 or voltages.shape[1] < 2:
+        raise ValueError("cs_mpc_voltage: voltages must be (7, 2), one row per v_0 ... v_6")
     a, b, da, db = cs_mpc_duties(e)
     out = np.zeros(2)
     out[0] = da * voltages[a, 0] + db * voltages[b, 0]

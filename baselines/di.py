@@ -43,6 +43,8 @@ def fs_cost(e0: float, e1: float, tau: float, x0_max: float, d: float) -> float:
 @njit(cache=True)
 def fs_costs(e0: np.ndarray, e1: np.ndarray, tau: float, x0_max: float, d: float) -> np.ndarray:
     """:func:`fs_cost` over arrays of predicted errors (the candidates)."""
+    if e1.shape[0] != e0.shape[0]:
+        raise ValueError("fs_costs: e0 and e1 differ in length")
     out = np.empty(e0.shape[0])
     for j in range(e0.shape[0]):
         out[j] = fs_cost(e0[j], e1[j], tau, x0_max, d)

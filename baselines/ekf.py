@@ -334,10 +334,19 @@ def linearise(drive: str, p: np.ndarray, y2, v, kernel, h: float):
     """g(p), c(p) and the Jacobians A = ∂g/∂p (A.15), C = ∂c/∂p (A.16) by the complex step.
 
     For tests and analysis; the filter computes the same inside its compiled step.
+
+    Raises:
+        ValueError: an unknown drive, or p, y2, v not of the drive's lengths (p: P_NAMES[drive]; 2, 2).
     """
+    if drive not in MODELS:
+        raise ValueError(f"drive: expected one of {DRIVES}, got {drive!r}")
     p = np.asarray(p, dtype=np.float64)
+    y2, v = np.asarray(y2, dtype=np.float64), np.asarray(v, dtype=np.float64)
+    for name, a, n in (("p", p, len(P_NAMES[drive])), ("y2", y2, 2), ("v", v, 2)):
+        if a.shape != (n,):
+            raise ValueError(f"{name}: expected shape ({n},) for drive {drive!r}, got {a.shape}")
     X, G, Z = _complex_step_points(p)
-    MODELS[drive](X, np.asarray(y2, dtype=np.float64), np.asarray(v, dtype=np.float64), kernel, h, G, Z)
+    MODELS[drive](X, y2, v, kernel, h, G, Z)
     return G[0].real.copy(), Z[0].real.copy(), G[1:].imag.T / _EPS, Z[1:].imag.T / _EPS
 
 

@@ -50,6 +50,8 @@ def argmin_feasible(cost: np.ndarray, feasible: np.ndarray | None = None) -> int
 
 @njit(cache=True)
 def _argmin_masked(cost: np.ndarray, ok: np.ndarray) -> int:
+    if ok.shape[0] != cost.shape[0]:
+        raise ValueError("_argmin_masked: cost and ok differ in length")
     best, best_ok = 0, False
     for j in range(cost.shape[0]):
         if ok[j] and (not best_ok or cost[j] < cost[best]):
@@ -70,6 +72,8 @@ def fs_torque_choice(pred: np.ndarray, e: np.ndarray, t_ref: float, lam2: float,
             (4.4) [T_e − T_e*, MTPA residual] on them. t_ref: T_e* [N m]. lam2: λ² of (4.6).
         i_max: î [A]. T_max: T̂_e [N m].
     """
+    if e.shape[0] != pred.shape[0] or e.shape[1] < 2 or pred.shape[1] < 2:
+        raise ValueError("fs_torque_choice: pred must be (K, 4) and e (K, 2)")
     k = pred.shape[0]
     cost = np.empty(k)
     ok_i = current_within(pred, i_max)

@@ -106,6 +106,8 @@ def torque_flux_cost(pred: np.ndarray, psi_d: float, T_ref: float, psi_ref: floa
     (6.18), e_id = i_d − |ψ|*/L_m (6.19), x̂_0 = î (6.20), λ² = kt²/τ (erratum 17).
     Returns (costs (K,), feasible (K,)).
     """
+    if pred.shape[1] < 4:
+        raise ValueError("torque_flux_cost: pred must be (K, 4) [i_alpha, i_beta, i_d, i_q]")
     k = pred.shape[0]
     cost = np.empty(k)
     ok = np.empty(k, dtype=np.bool_)
@@ -134,6 +136,8 @@ def speed_flux_cost(pred: np.ndarray, psi_d: float, omega: float, T_e: float, om
     T_e[n] and the physical T_e[n+1] = (3pk_r/2) ψ_d[n+1] i_q[n+1] (2.55).
     Returns (costs (K,), feasible (K,)).
     """
+    if pred.shape[1] < 4:
+        raise ValueError("speed_flux_cost: pred must be (K, 4) [i_alpha, i_beta, i_d, i_q]")
     k = pred.shape[0]
     cost = np.empty(k)
     ok = np.empty(k, dtype=np.bool_)
@@ -152,6 +156,8 @@ def speed_flux_cost(pred: np.ndarray, psi_d: float, omega: float, T_e: float, om
 @njit(cache=True)
 def torque_flux_errors(pred: np.ndarray, kt: float, T_ref: float, id_ref: float) -> np.ndarray:
     """e = g(x⁺) of (6.23)/(8.18) for predictions (K, 4): [kt i_q − T_e*, i_d − i_d*] → (K, 2)."""
+    if pred.shape[1] < 4:
+        raise ValueError("torque_flux_errors: pred must be (K, 4) [i_alpha, i_beta, i_d, i_q]")
     k = pred.shape[0]
     e = np.empty((k, 2))
     for j in range(k):

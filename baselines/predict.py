@@ -60,6 +60,8 @@ def pmsm_euler(i_a: float, i_b: float, omega: float, theta: float, v: np.ndarray
     i_q = -s * i_a + c * i_b
     ce = np.cos(theta_eval)
     se = np.sin(theta_eval)
+    if v.shape[1] < 2:
+        raise ValueError("pmsm_euler: v must be (K, 2) alpha-beta voltages")
     k = v.shape[0]
     out = np.empty((k, 4))
     for j in range(k):
@@ -112,6 +114,8 @@ def pmsm_torque_errors(pred: np.ndarray, T_ref: float, p: float, psi_m: float, L
     ``e_Te = (3/2)p(ψ_m i_q + (L_d − L_q) i_d i_q) − T_e*`` [N m] and the MTPA residual
     ``e_d = i_d + ((L_d − L_q)/ψ_m)(i_d² − i_q²)`` [A].
     """
+    if pred.shape[1] < 4:
+        raise ValueError("pmsm_torque_errors: pred must be (K, 4) with i_d, i_q in columns 2, 3")
     k = pred.shape[0]
     e = np.empty((k, 2))
     for j in range(k):
@@ -125,6 +129,8 @@ def pmsm_torque_errors(pred: np.ndarray, T_ref: float, p: float, psi_m: float, L
 @njit(cache=True)
 def current_within(pred: np.ndarray, i_max: float) -> np.ndarray:
     """(K,) bool: the predicted αβ current (columns 0, 1) keeps |i⃗| ≤ î."""
+    if pred.shape[1] < 2:
+        raise ValueError("current_within: pred must be (K, >= 2) with i_alpha, i_beta in columns 0, 1")
     k = pred.shape[0]
     ok = np.empty(k, dtype=np.bool_)
     for j in range(k):

@@ -38,6 +38,8 @@ def im_candidate_currents(ia0: float, ib0: float, psi_alpha: float, psi_beta: fl
     th = np.arctan2(psi_beta, psi_alpha)
     c = np.cos(th)
     s = np.sin(th)
+    if v.shape[1] < 2:
+        raise ValueError("im_candidate_currents: v must be (K, 2) alpha-beta voltages")
     k = v.shape[0]
     out = np.empty((k, 4))
     for j in range(k):
