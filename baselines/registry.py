@@ -213,6 +213,18 @@ def available(env, *, benchmark: bool = False) -> list[str]:
                   if any(_fits(e, *key) and (e.benchmark or not benchmark) for e in entries))
 
 
+def combinations() -> list[tuple[str, str, str, str]]:
+    """Every (env id, actuation, observation mode, policy name) that :func:`make` accepts,
+    sorted; the same names as :func:`available` on each such env, without making envs."""
+    out = set()
+    for env_id, task in TASKS.items():
+        for actuation in ("finite", "continuous"):
+            for observation in (("full",) if task.is_abstract else ("full", "measured")):
+                out.update((env_id, actuation, observation, n) for n, entries in _REGISTRY.items()
+                           if any(_fits(e, env_id, actuation, observation) for e in entries))
+    return sorted(out)
+
+
 def describe(env) -> dict[str, str]:
     """Name → one-line description, for the fitting policies."""
     key = _key(env)

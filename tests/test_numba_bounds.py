@@ -57,33 +57,26 @@ def test_kernels_that_take_caller_arrays_check_their_shapes():
 
 _AUDIT = textwrap.dedent("""
     import numpy as np, gymnasium as gym, qtoc_envs, baselines
-    from qtoc_envs.tasks import TASKS
     rng = np.random.default_rng(0)
     runs = 0
-    for env_id in sorted(TASKS):
-        for act in ("finite", "continuous"):
-            for mode in ("full", "measured"):
-                if mode == "measured" and TASKS[env_id].is_abstract:
-                    continue
-                env = gym.make(env_id, actuation=act, observation=mode)
-                bound = env.unwrapped.core.obs_bound
-                for name in baselines.available(env):
-                    p = baselines.make(name, env)
-                    obs, _ = env.reset(seed=1)
-                    for _ in range(40):                       # the env's own trajectory
-                        a, _ = p.predict(obs)
-                        obs, _, term, trunc, _ = env.step(a)
-                        if term or trunc:
-                            break
-                    if name == "optimal_bi":
-                        continue                              # its table size follows the error
-                    for _ in range(40):                       # anything inside the box
-                        o = (rng.uniform(-1, 1, bound.shape) * bound).astype(np.float32)
-                        try:
-                            p.predict(o)
-                        except ValueError as exc:
-                            assert str(exc).startswith("reference:"), exc
-                    runs += 1
+    for env_id, act, mode, name in baselines.registry.combinations():
+        env = gym.make(env_id, actuation=act, observation=mode)
+        bound = env.unwrapped.core.obs_bound
+        p = baselines.make(name, env)
+        obs, _ = env.reset(seed=1)
+        for _ in range(40):                       # the env's own trajectory
+            a, _ = p.predict(obs)
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+        if name != "optimal_bi":                  # its table size follows the error
+            for _ in range(40):                   # anything inside the box
+                o = (rng.uniform(-1, 1, bound.shape) * bound).astype(np.float32)
+                try:
+                    p.predict(o)
+                except ValueError as exc:
+                    assert str(exc).startswith("reference:"), exc
+        runs += 1
     print("audited", runs)
 """)
 

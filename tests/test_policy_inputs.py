@@ -24,20 +24,7 @@ from baselines.measured import MeasuredAdapter, _assemble
 from qtoc_envs.tasks import TASKS
 
 
-def _configs() -> list[tuple[str, str, str, str]]:
-    out = []
-    for env_id in sorted(TASKS):
-        for act in ("finite", "continuous"):
-            for mode in ("full", "measured"):
-                if mode == "measured" and TASKS[env_id].is_abstract:
-                    continue
-                env = gym.make(env_id, actuation=act, observation=mode)
-                out.extend((env_id, act, mode, name) for name in baselines.available(env))
-                env.close()
-    return out
-
-
-CONFIGS = _configs()
+CONFIGS = baselines.registry.combinations()
 _ENVS: dict = {}
 
 
@@ -51,6 +38,17 @@ def _env(env_id: str, act: str, mode: str):
 def _id(config) -> str:
     env_id, act, mode, name = config
     return f"{env_id.split('/')[1]}-{act}-{mode}-{name}"
+
+
+def test_combinations_are_what_available_lists_on_each_env():
+    made = set()
+    for env_id in sorted(TASKS):
+        for act in ("finite", "continuous"):
+            for mode in (("full",) if TASKS[env_id].is_abstract else ("full", "measured")):
+                env = gym.make(env_id, actuation=act, observation=mode)
+                made.update((env_id, act, mode, name) for name in baselines.available(env))
+                env.close()
+    assert made == set(CONFIGS) and len(CONFIGS) == len(made)
 
 
 def _reset_observations(env, n: int = 4) -> list[np.ndarray]:
