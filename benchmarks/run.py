@@ -40,6 +40,7 @@ import signal
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
+from itertools import zip_longest
 from pathlib import Path
 from typing import Callable
 
@@ -111,8 +112,8 @@ class Store:
     """The run's state on disk: rows and bounds, rewritten atomically after each case.
 
     Holds ``out/.lock`` (``flock``) while open; the lock file's text is this run's
-    heartbeat, ``{"pid", "session", "wall_s"}``, read back by the next run to account for
-    a killed run's wall time (module docstring).
+    heartbeat, ``{"pid", "sessions_wall_s"}`` (every run's wall time so far, this one's
+    last), read back by the next run to account for killed runs (module docstring).
     """
 
     def __init__(self, out: Path, meta: dict) -> None:
@@ -188,13 +189,11 @@ class Store:
             self.rows = data.get("rows", {})
             self.bounds = data.get("bounds", {})
         sessions = [float(w) for w in old.get("sessions_wall_s", [old["wall_s"]] if old.get("wall_s") else [])]
-        beat = self._heartbeat()                # the previous run's last heartbeat (killed or not)
-        k, w = beat.get("session"), beat.get("wall_s")
-        if isinstance(k, int) and 0 <= k <= len(sessions) and isinstance(w, (int, float)):
-            if k == len(sessions):
-                sessions.append(float(w))       # killed before it saved a case
-            else:
-                sessions[k] = max(sessions[k], float(w))
+        # the previous run's last heartbeat (killed or not) holds every run's time up to its own,
+        # also those of runs killed before they saved a case
+        beat = self._heartbeat().get("sessions_wall_s")
+        if isinstance(beat, list) and all(isinstance(w, (int, float)) and not isinstance(w, bool) for w in beat):
+            sessions = [max(a, float(b)) for a, b in zip_longest(sessions, beat, fillvalue=0.0)]
         self._session = len(sessions)
         self.meta["sessions_wall_s"] = sessions + [0.0]
         self._beat()
@@ -208,8 +207,7 @@ class Store:
             return
         self._lock.seek(0)
         self._lock.truncate()
-        self._lock.write(json.dumps({"pid": os.getpid(), "session": self._session,
-                                     "wall_s": sessions[self._session]}))
+        self._lock.write(json.dumps({"pid": os.getpid(), "sessions_wall_s": sessions}))
         self._lock.flush()
 
     def heartbeat(self) -> None:

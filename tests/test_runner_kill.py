@@ -108,9 +108,10 @@ def _kill_points(seed: int, n: int, span: float) -> list[tuple[int, float]]:
 
 
 def _heartbeat(out: Path) -> float:
+    """This run's wall time so far, from the lock file's heartbeat (0 before the first)."""
     try:
-        return float(json.loads((out / ".lock").read_text() or "{}").get("wall_s", 0.0))
-    except (OSError, ValueError):
+        return float((json.loads((out / ".lock").read_text() or "{}").get("sessions_wall_s") or [0.0])[-1])
+    except (OSError, ValueError, TypeError):
         return 0.0
 
 
@@ -148,20 +149,28 @@ def test_killed_many_times_at_random_points(tmp_path):
         assert _rows(out) == reference
 
 
-def test_lock_of_a_dead_run_does_not_block(tmp_path):
-    """B8: the lock is the kernel's (flock): a SIGKILLed holder releases it."""
+def test_lock_of_a_dead_run_does_not_block_and_its_time_is_counted(tmp_path):
+    """B8: the lock is the kernel's (flock): a SIGKILLed holder releases it. B9: runs killed
+    before they saved a case still count (their heartbeat in the lock file)."""
     code = ("import sys, time; from pathlib import Path; from benchmarks.run import Store; "
             "s = Store(Path(sys.argv[1]), {'suite': 'random', 'max_time': None, 'observation': 'full', "
-            "'seed': 0, 'command': ''}); print('held', flush=True); time.sleep(60)")
-    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT, env=_env(),
-                            stdout=subprocess.PIPE, text=True)
-    assert proc.stdout.readline().strip() == "held"
+            "'seed': 0, 'command': ''}); time.sleep(0.2); s.heartbeat(); print('held', flush=True); "
+            "time.sleep(60)")
     meta = {"suite": "random", "max_time": None, "observation": "full", "seed": 0, "command": ""}
-    with pytest.raises(SystemExit, match=rf"another benchmark run \(pid {proc.pid}\)"):
-        Store(tmp_path, meta)
-    proc.kill()
-    proc.wait()
-    Store(tmp_path, meta).close()
+    for _ in range(2):
+        proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT, env=_env(),
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "held"
+        with pytest.raises(SystemExit, match=rf"another benchmark run \(pid {proc.pid}\)"):
+            Store(tmp_path, meta)
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+    store = Store(tmp_path, meta)
+    sessions = store.meta["sessions_wall_s"]
+    store.close()
+    assert len(sessions) == 3 and all(w >= 0.2 for w in sessions[:2])
+    assert not (tmp_path / "results.json").exists()          # neither killed run saved anything
 
 
 @pytest.mark.parametrize("damage", ["", "{\"meta\": {\"suite\"", "\x00\x00", "[1, 2]"])
