@@ -7,12 +7,13 @@ integrators, the delayed action) changes or any compiled code runs.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 from numba import njit
 
+from qtoc_envs.control.inner import CASCADE_TASKS
 from qtoc_envs.core import DriveCore
 from qtoc_envs.tasks import TASKS
 
@@ -30,6 +31,9 @@ class EnvModel:
         obs_scale: the normalisation of each observation element.
         obs_bound: the observation space's bound of each element (|element| ≤ bound).
         plant: the plant name (``qtoc_envs.physics.plants.PLANTS``).
+        command: ``"voltage"`` or ``"torque"`` (the env's action: the inverter input or the
+            inner torque/flux reference). command_ranges: per command channel (centre,
+            half-width) in SI units, reference = centre + half-width · action.
     """
 
     env_id: str
@@ -48,6 +52,8 @@ class EnvModel:
     obs_bound: np.ndarray
     plant: str
     is_abstract: bool
+    command: str = "voltage"
+    command_ranges: dict = field(default_factory=dict)
 
     @classmethod
     def of(cls, env) -> "EnvModel":
@@ -57,7 +63,7 @@ class EnvModel:
         return cls(task.id, core.actuation, core.observation, core.params, core.h, core.v_dc, core.u_max,
                    core.delay, dict(task.constants), core.observation_names, core.ref_names,
                    core.state_names, core.obs_scale.copy(), core.obs_bound.astype(np.float64), task.plant,
-                   task.is_abstract)
+                   task.is_abstract, core.command, dict(core.command_ranges))
 
     def decode(self, obs: np.ndarray) -> dict[str, float]:
         """Observation → dict of SI floats keyed by observation name."""
@@ -172,6 +178,7 @@ class _Entry:
     observations: tuple[str, ...]
     description: str
     benchmark: bool = True                 # in the default benchmark set
+    commands: tuple[str, ...] = ("voltage",)
 
 
 _REGISTRY: dict[str, list[_Entry]] = {}
@@ -180,8 +187,10 @@ _REGISTRY: dict[str, list[_Entry]] = {}
 def register(name: str, factory: Callable[..., Policy], *, envs: tuple[str, ...] | None = None,
              actuations: tuple[str, ...] = ("finite", "continuous"),
              observations: tuple[str, ...] = ("full",), description: str = "",
-             benchmark: bool = True) -> None:
-    """Register ``factory(env, **kwargs)`` under ``name`` for these envs/actuations/observations.
+             benchmark: bool = True, commands: tuple[str, ...] = ("voltage",)) -> None:
+    """Register ``factory(env, **kwargs)`` under ``name`` for these envs/actuations/observations
+    and env commands (``"voltage"``: the inverter input; ``"torque"``: an outer loop acting
+    on the inner reference of ``command="torque"``).
 
     One name may have several entries (e.g. "sqtoc" on different envs). ``benchmark=False``
     keeps the entry out of the default benchmark set (``available(env, benchmark=True)``):
@@ -189,17 +198,17 @@ def register(name: str, factory: Callable[..., Policy], *, envs: tuple[str, ...]
     reference of its constructor instead of the env's); it still runs when named.
     """
     _REGISTRY.setdefault(name, []).append(_Entry(factory, envs, tuple(actuations), tuple(observations),
-                                                 description, bool(benchmark)))
+                                                 description, bool(benchmark), tuple(commands)))
 
 
-def _fits(entry: _Entry, env_id: str, actuation: str, observation: str) -> bool:
+def _fits(entry: _Entry, env_id: str, actuation: str, observation: str, command: str) -> bool:
     return ((entry.envs is None or env_id in entry.envs) and actuation in entry.actuations
-            and observation in entry.observations)
+            and observation in entry.observations and command in entry.commands)
 
 
-def _key(env) -> tuple[str, str, str]:
+def _key(env) -> tuple[str, str, str, str]:
     core = env_core(env)
-    return core.task.id, core.actuation, core.observation
+    return core.task.id, core.actuation, core.observation, core.command
 
 
 def available(env, *, benchmark: bool = False) -> list[str]:
@@ -213,15 +222,16 @@ def available(env, *, benchmark: bool = False) -> list[str]:
                   if any(_fits(e, *key) and (e.benchmark or not benchmark) for e in entries))
 
 
-def combinations() -> list[tuple[str, str, str, str]]:
-    """Every (env id, actuation, observation mode, policy name) that :func:`make` accepts,
-    sorted; the same names as :func:`available` on each such env, without making envs."""
+def combinations() -> list[tuple[str, str, str, str, str]]:
+    """Every (env id, actuation, observation mode, command, policy name) that :func:`make`
+    accepts, sorted; the same names as :func:`available` on each such env, without making envs."""
     out = set()
     for env_id, task in TASKS.items():
         for actuation in ("finite", "continuous"):
             for observation in (("full",) if task.is_abstract else ("full", "measured")):
-                out.update((env_id, actuation, observation, n) for n, entries in _REGISTRY.items()
-                           if any(_fits(e, env_id, actuation, observation) for e in entries))
+                for command in ("voltage", "torque") if env_id in CASCADE_TASKS else ("voltage",):
+                    out.update((env_id, actuation, observation, command, n) for n, entries in _REGISTRY.items()
+                               if any(_fits(e, env_id, actuation, observation, command) for e in entries))
     return sorted(out)
 
 
@@ -248,4 +258,4 @@ def make(name: str, env, **kwargs: Any) -> Policy:
         if _fits(entry, *key):
             return entry.factory(env, **kwargs)
     raise ValueError(f"name: policy {name!r} does not fit {key[0]} with actuation={key[1]!r}, "
-                     f"observation={key[2]!r}; available: {available(env)}")
+                     f"observation={key[2]!r}, command={key[3]!r}; available: {available(env)}")

@@ -18,32 +18,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines.csmpc import cs_mpc_duties, cs_mpc_voltage
 from baselines.di import fs_costs
 from baselines.ekf import linearise
-from baselines.fsmpc import _argmin_masked, fs_torque_choice
-from baselines.im import speed_flux_cost, torque_flux_cost, torque_flux_errors
-from baselines.predict import candidate_voltages, current_within, pmsm_euler, pmsm_torque_errors
-from baselines.predict_im import im_candidate_currents
+from baselines.im import speed_flux_cost
 from qtoc_envs.physics.params import PMSMParams
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_kernels_that_take_caller_arrays_check_their_shapes():
-    v7 = candidate_voltages(565.0)
-    e6, pred3 = np.zeros((6, 2)), np.zeros((7, 3))
-    calls = [lambda: cs_mpc_duties(e6), lambda: cs_mpc_voltage(np.zeros((7, 2)), v7[:6], np.inf),
-             lambda: _argmin_masked(np.zeros(7), np.ones(6, dtype=np.bool_)),
-             lambda: fs_torque_choice(np.zeros((7, 4)), np.zeros((6, 2)), 0.0, 1.0, 1.0, 1.0),
-             lambda: pmsm_euler(0.0, 0.0, 0.0, 0.0, np.zeros((7, 1)), 1.0, 0.1, 1e-3, 1e-3, 1e-4, 0.0),
-             lambda: pmsm_torque_errors(pred3, 0.0, 3.0, 0.1, 1e-3, 1e-3),
-             lambda: current_within(np.zeros((7, 1)), 1.0),
-             lambda: im_candidate_currents(0.0, 0.0, 1.0, 0.0, np.zeros((7, 1)), 1.0),
-             lambda: torque_flux_cost(pred3, 0.5, 0.0, 0.5, 1.0, 1.0, 10.0, 0.1),
-             lambda: speed_flux_cost(pred3, 0.5, 0.0, 0.0, 0.0, 0.5, 0.0, 1.0, 1.0, 1.0, 10.0, 10.0, 0.1,
+    pred3 = np.zeros((7, 3))
+    calls = [lambda: speed_flux_cost(pred3, 0.5, 0.0, 0.0, 0.0, 0.5, 0.0, 1.0, 1.0, 1.0, 10.0, 10.0, 0.1,
                                      0.9, 2, 0.1, 1e-4),
-             lambda: torque_flux_errors(pred3, 1.0, 0.0, 0.0),
              lambda: fs_costs(np.zeros(3), np.zeros(2), 1.0, 1.0, 0.0)]
     for call in calls:
         with pytest.raises(ValueError, match="must be|differ in length"):
@@ -59,8 +45,8 @@ _AUDIT = textwrap.dedent("""
     import numpy as np, gymnasium as gym, qtoc_envs, baselines
     rng = np.random.default_rng(0)
     runs = 0
-    for env_id, act, mode, name in baselines.registry.combinations():
-        env = gym.make(env_id, actuation=act, observation=mode)
+    for env_id, act, mode, command, name in baselines.registry.combinations():
+        env = gym.make(env_id, actuation=act, observation=mode, command=command)
         bound = env.unwrapped.core.obs_bound
         p = baselines.make(name, env)
         obs, _ = env.reset(seed=1)

@@ -28,16 +28,16 @@ CONFIGS = baselines.registry.combinations()
 _ENVS: dict = {}
 
 
-def _env(env_id: str, act: str, mode: str):
-    key = (env_id, act, mode)
+def _env(env_id: str, act: str, mode: str, command: str):
+    key = (env_id, act, mode, command)
     if key not in _ENVS:
-        _ENVS[key] = gym.make(env_id, actuation=act, observation=mode)
+        _ENVS[key] = gym.make(env_id, actuation=act, observation=mode, command=command)
     return _ENVS[key]
 
 
 def _id(config) -> str:
-    env_id, act, mode, name = config
-    return f"{env_id.split('/')[1]}-{act}-{mode}-{name}"
+    env_id, act, mode, command, name = config
+    return f"{env_id.split('/')[1]}-{act}-{mode}-{command}-{name}"
 
 
 def test_combinations_are_what_available_lists_on_each_env():
@@ -45,9 +45,13 @@ def test_combinations_are_what_available_lists_on_each_env():
     for env_id in sorted(TASKS):
         for act in ("finite", "continuous"):
             for mode in (("full",) if TASKS[env_id].is_abstract else ("full", "measured")):
-                env = gym.make(env_id, actuation=act, observation=mode)
-                made.update((env_id, act, mode, name) for name in baselines.available(env))
-                env.close()
+                for command in ("voltage", "torque"):
+                    try:
+                        env = gym.make(env_id, actuation=act, observation=mode, command=command)
+                    except ValueError:               # no inner loop to command on this env
+                        continue
+                    made.update((env_id, act, mode, command, name) for name in baselines.available(env))
+                    env.close()
     assert made == set(CONFIGS) and len(CONFIGS) == len(made)
 
 
@@ -116,8 +120,8 @@ def _observations(bound: np.ndarray, resets: list[np.ndarray], uniform: bool):
 
 
 def _contract(config, max_examples: int, derandomize: bool) -> None:
-    env_id, act, mode, name = config
-    env = _env(env_id, act, mode)
+    env_id, act, mode, command, name = config
+    env = _env(env_id, act, mode, command)
     policy = baselines.make(name, env)
     bound = env.unwrapped.core.obs_bound.astype(np.float64)
     resets = _reset_observations(env)
@@ -171,8 +175,8 @@ _BAD = (lambda o: np.where(np.arange(o.size) == 0, np.nan, o),
 def test_a_rejected_observation_leaves_the_policy_as_it_was(config):
     """After rejected NaN / inf / wrong-length / complex samples, continuing with good samples
     gives the same actions as never having sent them (EKF, observers, integrators, delay)."""
-    env_id, act, mode, name = config
-    env = gym.make(env_id, actuation=act, observation=mode)
+    env_id, act, mode, command, name = config
+    env = gym.make(env_id, actuation=act, observation=mode, command=command)
     clean, probed = baselines.make(name, env), baselines.make(name, env)
     obs, _ = env.reset(seed=3)
     for n in range(40):
@@ -202,8 +206,8 @@ def test_b10_measured_policy_rejects_a_longer_observation_before_compiled_code()
 
 @pytest.mark.parametrize("config", [c for c in CONFIGS if c[2] == "measured"], ids=_id)
 def test_b10_every_measured_policy_checks_the_length(config):
-    env = _env(*config[:3])
-    p = baselines.make(config[3], env)
+    env = _env(*config[:4])
+    p = baselines.make(config[4], env)
     o, _ = env.reset(seed=0)
     for wrong in (np.append(o, 0.0), np.append(o, o), o[:-1], o[:0]):
         with pytest.raises(ValueError, match="^observation: expected shape"):
