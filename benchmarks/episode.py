@@ -31,8 +31,10 @@ UNITS = {"T_e": "N m", "omega": "rad/s", "theta": "rad", "psi": "Wb", "T_s": "N 
          "x2": "", "x3": ""}
 
 
-def make_env(case: Case, observation: str = "full"):
-    return gym.make(case.env_id, actuation=case.actuation, observation=observation)
+def make_env(case: Case, observation: str = "full", env_kwargs: dict | None = None):
+    """The case's env through ``gym.make``; ``env_kwargs``: further constructor arguments
+    (``delay``, ``sampling_time``, ``v_dc`` …) on top of its actuation and observation mode."""
+    return gym.make(case.env_id, actuation=case.actuation, observation=observation, **(env_kwargs or {}))
 
 
 def load_step(env) -> tuple[float, float] | None:
@@ -118,8 +120,12 @@ def trace_name(case: Case, spec: str) -> str:
     return f"{safe(case.env_id.split('/')[1])}__{case.actuation}__{case.name}__{safe(spec)}.npz"
 
 
-def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | None = None) -> dict:
+def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | None = None,
+             env_kwargs: dict | None = None) -> dict:
     """Run ``spec`` on ``case``; a result row (``status`` "ok", "n/a" or "error").
+
+    ``env_kwargs``: further arguments of the case's env (see :func:`make_env`); the case
+    still runs for ``case.duration`` seconds, at the env's own sampling period.
 
     KeyboardInterrupt propagates (an interrupted run keeps the cases already written).
     """
@@ -127,7 +133,7 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
            "case": case.name, "seed": case.seed, "policy": spec, "duration": case.duration}
     wall = time.perf_counter()
     try:
-        env = make_env(case, observation)
+        env = make_env(case, observation, env_kwargs)
         policy = policies.build(spec, env)
         if policy is None:
             row["status"] = "n/a"

@@ -7,12 +7,27 @@ from __future__ import annotations
 import gymnasium as gym
 
 from .env import ENV_CLASSES, DriveEnv
-from .physics.params import H_FINITE
+from . import core as _core
+from .core import registered_steps
 from .tasks import TASKS, Task
 
-__all__ = ["DriveEnv", "TASKS", "Task", "ENV_IDS", "register_envs"]
+__all__ = ["DriveEnv", "TASKS", "Task", "ENV_IDS", "register_envs", "episode_steps"]
 
 ENV_IDS = tuple(TASKS)
+
+
+def episode_steps(env_id: str, actuation: str = "finite", sampling_time: float | None = None) -> int:
+    """Steps of one episode of ``env_id`` at ``sampling_time`` [s] (default: the actuation's h):
+    the registered ``max_episode_steps``' duration at the default h, as the env and the vector
+    env count it. Pass it to ``gym.make(..., max_episode_steps=...)`` with another
+    ``sampling_time`` (gym.make's TimeLimit counts the spec's steps whatever the kwargs)."""
+    if env_id not in TASKS:
+        raise ValueError(f"env_id: unknown {env_id!r}; expected one of {ENV_IDS}")
+    if actuation not in _core.ACTUATIONS:
+        raise ValueError(f"actuation: expected one of {_core.ACTUATIONS}, got {actuation!r}")
+    h = _core.default_sampling_time(actuation) if sampling_time is None else \
+        _core._real("sampling_time", sampling_time, positive=True)
+    return _core.episode_steps(TASKS[env_id], actuation, h)
 
 
 def register_envs() -> None:
@@ -29,8 +44,7 @@ def register_envs() -> None:
         except ImportError:
             pass
         gym.register(id=env_id, entry_point=f"qtoc_envs.env:{cls.__name__}",
-                     max_episode_steps=int(round(task.episode_time / H_FINITE)), kwargs=kwargs,
-                     vector_entry_point=vector)
+                     max_episode_steps=registered_steps(task), kwargs=kwargs, vector_entry_point=vector)
 
 
 register_envs()

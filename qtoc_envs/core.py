@@ -7,14 +7,16 @@ array operations. The scalar env is the batch of one; the vector env the batch o
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from .physics import inverter as inv
 from . import kernels
-from .physics.params import H_CONTINUOUS, H_FINITE, u_max
+from .physics.params import H_CONTINUOUS, H_FINITE, V_DC_DEFAULT, u_max
 from .physics.plants import PLANTS
+from .physics.steady_state import top_speed
 from .tasks import Scenario, Task
 
 ACTUATIONS = ("finite", "continuous")
@@ -47,6 +49,24 @@ class Batch:
 
     def copy(self) -> "Batch":
         return Batch(**{k: v.copy() for k, v in self.__dict__.items()})
+
+
+def default_sampling_time(actuation: str) -> float:
+    """The default period h [s] of an actuation: 30.725 µs finite, 46.088 µs continuous."""
+    return H_FINITE if actuation == "finite" else H_CONTINUOUS
+
+
+def registered_steps(task: Task) -> int:
+    """The id's registered ``max_episode_steps``: the task's episode time at h = 30.725 µs."""
+    return int(round(task.episode_time / H_FINITE))
+
+
+def episode_steps(task: Task, actuation: str, h: float) -> int:
+    """Steps of an episode at period ``h`` [s] that lasts as long as the registered steps at the
+    actuation's default period (so the default period gives exactly the registered number)."""
+    n = registered_steps(task)
+    h0 = default_sampling_time(actuation)
+    return n if h == h0 else max(1, int(round(n * h0 / h)))
 
 
 def _real(name: str, value, positive: bool = False, nonneg: bool = False) -> float:
@@ -94,7 +114,10 @@ class DriveCore:
             solve_ivp to < 1e-8 over 1,000 random steps (tests/test_physics.py).
         limit_penalty: weight of the limit-excess penalty in the reward.
         max_episode_steps: steps after which the episode is truncated (used for the
-            trip penalty); default from the task's episode time at the default h.
+            trip penalty). Default (None, or the registered number, which ``gym.make_vec``
+            passes when it is not given) :func:`episode_steps`: the registered episode's
+            duration at the actuation's default h, so another ``sampling_time`` keeps the
+            duration, not the step count.
     """
 
     def __init__(self, task: Task, *, actuation: str = "finite", observation: str = "full",
@@ -115,7 +138,7 @@ class DriveCore:
         if delay not in (0, 1) or isinstance(delay, bool):
             raise ValueError(f"delay: expected 0 or 1, got {delay!r}")
         self.delay = int(delay)
-        default_h = H_FINITE if actuation == "finite" else H_CONTINUOUS
+        default_h = default_sampling_time(actuation)
         self.h = default_h if sampling_time is None else _real("sampling_time", sampling_time, positive=True)
         self.v_dc = _real("v_dc", v_dc, positive=True)
         self.load_torque = _real("load_torque", load_torque)
@@ -138,7 +161,8 @@ class DriveCore:
             raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
         self.substeps = int(substeps)
         self.limit_penalty = _real("limit_penalty", limit_penalty, nonneg=True)
-        self.max_episode_steps = (int(round(task.episode_time / H_FINITE)) if max_episode_steps is None
+        self.max_episode_steps = (episode_steps(task, self.actuation, self.h)
+                                  if max_episode_steps is None or max_episode_steps == registered_steps(task)
                                   else int(max_episode_steps))
 
         self.params = task.make_params(self.actuation, self.v_dc)
@@ -147,12 +171,14 @@ class DriveCore:
         self.state_names = self.plant.state_names
         self.ref_names = tuple(task.controlled)
         self.u_max = u_max(self.v_dc, self.actuation)
+        self._warn_voltage()
         spec = task.observe_full if observation == "full" else task.observe_measured
         self.obs_spec = spec
         self.observation_names = tuple(o.name for o in spec)
         self.obs_scale = np.array([o.scale for o in spec])
         self.obs_bound = np.array([o.bound for o in spec], dtype=np.float32)
         self._ref_index = {n: j for j, n in enumerate(self.ref_names)}
+        self.band_floors = self._band_floors(default_h)
         self._limit_soft = [(lim.signal, lim.soft) for lim in task.limits if lim.soft is not None]
         self._limits = [(lim.signal, lim.trip) for lim in task.limits]
         self.load_name = "d" if task.is_abstract else "T_l"
@@ -169,6 +195,33 @@ class DriveCore:
             pole_pairs = self.params.motor.p if task.family == "two_mass" else self.params.p
             self._encoder_step = 2 * math.pi / (4 * lines) * pole_pairs   # quadrature, electrical rad
         self._fused = kernels.StepKernel(self)
+
+    def _warn_voltage(self) -> None:
+        """UserWarning when û cannot hold the reference range's most demanding steady point
+        (``Task.steady_point``, the steady-state voltage of ``qtoc_envs.physics.steady_state``)."""
+        if self.task.steady_point is None:
+            return
+        extra = abs(self.load_torque) + self.friction + (abs(self.load_step[1]) if self.load_step else 0.0)
+        point = self.task.steady_point(self.params, extra)
+        need = point.line.voltage(point.omega)
+        if need <= self.u_max:
+            return
+        reach = top_speed(point.line, self.u_max)
+        reaches = (f"û reaches ω = {reach:.0f} rad/s there" if math.isfinite(reach)
+                   else "û holds no speed ≥ 0 there")
+        warnings.warn(f"v_dc = {self.v_dc:g} V: the reference range of {self.task.id} is beyond what û = "
+                      f"{self.u_max:.1f} V ({self.actuation}) can reach in steady state: {point.what} needs "
+                      f"|v| = {need:.1f} V at ω = {point.omega:.0f} rad/s; {reaches}, and controllers plateau "
+                      f"short of such references (v_dc ≥ {self.v_dc * need / self.u_max:.0f} V holds it)",
+                      UserWarning, stacklevel=3)
+
+    def _band_floors(self, default_h: float) -> dict[str, float]:
+        """Band floor per reference name [SI]: the task's, scaled by (h/h_default)·(v_dc/565 V)
+        where it is a per-sample step (``Controlled.per_sample``; the default h and v_dc give the
+        task's value exactly)."""
+        scale = (self.h / default_h) * (self.v_dc / V_DC_DEFAULT)
+        return {n: c.band_floor * scale if c.per_sample else c.band_floor
+                for n, c in ((n, self.task.controlled[n]) for n in self.ref_names)}
 
     # ------------------------------------------------------------------ batches and resets
     def new_batch(self, n: int) -> Batch:
@@ -265,7 +318,8 @@ class DriveCore:
         self._validate_rows(batch, rows, sig)
         for name, j in self._ref_index.items():
             c = self.task.controlled[name]
-            batch.band[rows, j] = np.maximum(0.02 * np.abs(batch.ref[rows, j] - sig[c.signal]), c.band_floor)
+            batch.band[rows, j] = np.maximum(0.02 * np.abs(batch.ref[rows, j] - sig[c.signal]),
+                                             self.band_floors[name])
         return sig
 
     def _validate_rows(self, batch: Batch, rows: np.ndarray, sig: dict) -> None:

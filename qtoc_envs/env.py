@@ -13,8 +13,8 @@ import numpy as np
 from gymnasium import spaces
 
 from . import kernels
-from .core import DriveCore
-from .physics.params import H_CONTINUOUS, H_FINITE
+from .core import DriveCore, registered_steps
+from .physics.params import H_CONTINUOUS
 from .physics.plants import PLANTS
 from .tasks import TASKS, Task
 
@@ -169,7 +169,7 @@ def _doc(task: Task) -> str:
     lines = {"pmsm": 5000, "two_mass": 5000, "im": 1024}.get(task.family)
     meas_note = ("." if lines is None else f" (cos/sin of the electrical angle of a quadrature encoder, {lines} "
                  "lines × 4 counts per mechanical turn; optional Gaussian noise `current_noise` [A] on the currents).")
-    steps = int(round(task.episode_time / H_FINITE))
+    steps = registered_steps(task)
     load_key = "d" if task.is_abstract else "T_l"
     state_names = ", ".join(f"`{n}`" for n in PLANTS[task.plant].state_names)
     applied = "`u`" if task.is_abstract else "`v_alpha`, `v_beta` [V] and `switching_state` or `duty_cycles`"
@@ -226,7 +226,12 @@ Without a scenario: {task.random_description}.
 ## Episode End
 Terminated when a trip limit is broken ({limits}) or the state is not finite
 (`info["numerical_blowup"]`); truncated after the registered `max_episode_steps` = {steps}
-({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs).
+({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs, the
+defaults of the finite and continuous actuation). Another `sampling_time` keeps that duration in
+round(steps · h_default / h) steps: `env.unwrapped.core.max_episode_steps`, the vector env's
+truncation and the trip penalty's count. `gym.make`'s `TimeLimit` counts the spec's steps
+whatever the kwargs (gymnasium has no hook for it), so give it
+`max_episode_steps=qtoc_envs.episode_steps(id, actuation, h)` with another `sampling_time`.
 
 ## Arguments
 {_ARGUMENTS}

@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from .physics import params as P
+from .physics.steady_state import VoltageLine, im_line, pmsm_line
 from .signals import abstract_signals, im_signals, pmsm_signals, two_mass_signals
 
 TWO_PI = 2.0 * math.pi
@@ -34,11 +35,17 @@ class Obs:
 
 @dataclass(frozen=True)
 class Controlled:
-    """A controlled quantity: its signal, its reference, error scale and band floor."""
+    """A controlled quantity: its signal, its reference, error scale and band floor.
+
+    ``per_sample``: the floor is what one sample of the actuation moves (hû/τ_0), given at
+    the default period and dc-link voltage; an env with another h or v_dc scales it by
+    (h/h_default)·(v_dc/565 V) (``DriveCore.band_floors``).
+    """
 
     signal: str
     scale: float
     band_floor: float
+    per_sample: bool = False
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,17 @@ class Scenario:
 
 
 @dataclass(frozen=True)
+class SteadyPoint:
+    """The steady operating point of a task's reference range that needs the most voltage:
+    its voltage line (``qtoc_envs.physics.steady_state``), rotor speed [rad/s el.] and a
+    description ("ω* = 2π·150 rad/s with T_l = 2.4 N m")."""
+
+    line: VoltageLine
+    omega: float
+    what: str
+
+
+@dataclass(frozen=True)
 class Task:
     id: str
     chapter: str
@@ -87,6 +105,10 @@ class Task:
     #: Operating limits and references a controller may know: T_max [N m], omega_max [rad/s], …
     constants: dict = field(default_factory=dict)
     extras: dict = field(default_factory=dict)
+    #: (params, extra load [N m]) -> the reference range's most demanding steady point; the env
+    #: warns when û cannot hold it (``DriveCore``). The extra load is what the env's
+    #: ``load_torque``, ``load_step`` and ``friction`` add to the random cases' largest load.
+    steady_point: Callable[[object, float], SteadyPoint] | None = None
 
     @property
     def is_abstract(self) -> bool:
@@ -126,6 +148,26 @@ def _u(rng, lo, hi):
 
 
 # ----------------------------------------------------------------------------- drive tasks
+def _pmsm_point(m: P.PMSMParams, omega: float, torque: float, what: str) -> SteadyPoint:
+    """The PMSM at speed ω [rad/s el.] with the MTPA currents of ``torque`` [N m] (at most T̂_e)."""
+    torque = min(torque, m.max_torque)
+    return SteadyPoint(pmsm_line(m, torque), omega, f"{what} (T_e = {torque:.3g} N m)")
+
+
+def _im_point(m: P.IMParams, omega: float, psi: float, torque: float, what: str) -> SteadyPoint:
+    return SteadyPoint(im_line(m, psi, torque), omega, f"{what} (|ψ_r| = {psi:g} Wb, T_e = {torque:.3g} N m)")
+
+
+def _two_mass_point(m: P.TwoMassParams, T_s: float, load: float, t_end: float) -> SteadyPoint:
+    """T_s* held against the load −|T_l| for the episode: both masses accelerate at
+    p(T_s − T_l)/J_l, so T_e = T_s + (J_m/J_l)(T_s − T_l) and ω_m(t_end) = p(T_s − T_l)t_end/J_l."""
+    net = T_s + load
+    omega = m.motor.p * net * t_end / m.J_l
+    return _pmsm_point(m.motor, omega, T_s + m.J_m / m.J_l * net,
+                       f"T_s* = {T_s:g} N m held for {t_end * 1e3:g} ms against a load of {load:.3g} N m "
+                       f"(ω_m → {omega:.0f} rad/s)")
+
+
 def _pmsm_params(actuation: str, v_dc: float) -> P.PMSMParams:
     return P.PMSMParams(v_dc=v_dc)
 
@@ -148,14 +190,15 @@ _PMSM = P.PMSMParams()
 #: τ_0 = 2L_q/(3pψ_m) (DIGEST §14: 0.919 N m at 565.7 V). FS-MPC's inherent ripple is about
 #: that peak-to-peak (1.1–1.2 N m measured, |error| up to ≈ 0.6–0.65 N m with EKF noise), so
 #: a tighter floor (0.2, or 0.6 N m) makes the FS time-to-target the time of the last ripple
-#: excursion, not of the step. It is 9 % of T̂_e = 10.24 N m.
+#: excursion, not of the step. It is 9 % of T̂_e = 10.24 N m. This is the floor at the default
+#: h and v_dc; an env with another period or voltage scales it (``Controlled.per_sample``).
 FS_TORQUE_STEP = P.H_FINITE * P.u_max(_PMSM.v_dc, "finite") * 3 * _PMSM.p * _PMSM.psi_m / (2 * _PMSM.L_q)
 
 PMSM_TORQUE = Task(
     id="qtoc/PMSMTorque-v0", chapter="4", plant="pmsm_held", family="pmsm",
     make_params=_pmsm_params,
     # band floor = FS_TORQUE_STEP (0.918 N m), not 0.2 N m: see FS_TORQUE_STEP.
-    controlled={"T_e": Controlled("T_e", T_PT, FS_TORQUE_STEP)},
+    controlled={"T_e": Controlled("T_e", T_PT, FS_TORQUE_STEP, per_sample=True)},
     observe_full=_currents() + _encoder() + (Obs("omega", "omega", OMEGA_TRIP_PMSM),
                                              Obs("T_e_ref", "ref:T_e", T_PT)),
     observe_measured=_currents() + _encoder() + (Obs("T_e_ref", "ref:T_e", T_PT),),
@@ -167,6 +210,7 @@ PMSM_TORQUE = Task(
                                    {"T_e": _u(rng, -T_PT, T_PT)}),
     random_description="i = 0; ω ~ U(±2π·100) rad/s (held); θ ~ U(±π); T_e* ~ U(±10.24) N m",
     episode_time=3e-3, has_load=False, constants={"T_max": T_PT, "i_max": I_MAX},
+    steady_point=lambda p, load: _pmsm_point(p, TWO_PI * 100, T_PT, "T_e* = 10.24 N m at the held ω = 2π·100 rad/s"),
     description="PMSM torque control with MTPA; the speed is held by the load machine.",
 )
 
@@ -190,6 +234,8 @@ PMSM_SPEED = Task(
                                    _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
     random_description="i = 0; ω, ω* ~ U(±2π·150) rad/s; θ ~ U(±π); T_l ~ U(±2.4) N m",
     episode_time=0.8, constants={"T_max": T_PS, "i_max": I_MAX},
+    steady_point=lambda p, load: _pmsm_point(p, TWO_PI * 150, 0.25 * T_PS + load,
+                                             f"ω* = 2π·150 rad/s with T_l = {0.25 * T_PS + load:.3g} N m"),
     description="PMSM speed control; T_e limited to 9.58 N m.",
 )
 
@@ -215,6 +261,9 @@ PMSM_POSITION = Task(
                                    _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
     random_description="i = 0, ω = 0; θ, θ* ~ U(±π) rad; T_l ~ U(±2.4) N m",
     episode_time=0.2, constants={"T_max": T_PS, "i_max": I_MAX, "omega_max": P.OMEGA_MAX_POSITION},
+    steady_point=lambda p, load: _pmsm_point(p, P.OMEGA_MAX_POSITION, 0.25 * T_PS + load,
+                                             f"the speed limit |ω_r| = 2π·120 rad/s the position moves at, with "
+                                             f"T_l = {0.25 * T_PS + load:.3g} N m"),
     description="PMSM position control with |ω_r| ≤ 2π·120 rad/s and T_e ≤ 9.58 N m.",
 )
 
@@ -234,6 +283,8 @@ IM_FLUX = Task(
                                    {"psi": _u(rng, 0.3, 0.9), "T_e": _u(rng, -0.5 * T_IM, 0.5 * T_IM)}),
     random_description="i = ψ = 0; ω ~ U(±2π·25) rad/s (held); |ψ|* ~ U(0.3, 0.9) Wb; T_e* ~ U(±3) N m",
     episode_time=0.1, has_load=False, constants={"T_max": T_IM, "i_max": I_MAX},
+    steady_point=lambda p, load: _im_point(p, TWO_PI * 25, 0.9, 0.5 * T_IM,
+                                           "|ψ|* = 0.9 Wb, T_e* = 3 N m at the held ω = 2π·25 rad/s"),
     description="Induction-motor rotor-flux and torque control; the speed is held.",
 )
 
@@ -265,6 +316,8 @@ IM_SPEED = Task(
                                    _u(rng, -0.25 * T_IM, 0.25 * T_IM)),
     random_description="magnetised to 0.6 Wb; ω, ω* ~ U(±2π·50) rad/s; T_l ~ U(±1.5) N m",
     episode_time=1.1, constants={"T_max": T_IM, "i_max": I_MAX, "psi_ref": PSI_REF},
+    steady_point=lambda p, load: _im_point(p, TWO_PI * 50, PSI_REF, 0.25 * T_IM + load,
+                                           f"ω* = 2π·50 rad/s with T_l = {0.25 * T_IM + load:.3g} N m"),
     description="Induction-motor speed control with the rotor flux held at |ψ|*; T_e ≤ 6 N m.",
 )
 
@@ -285,6 +338,7 @@ TWO_MASS = Task(
                                    {"T_s": _u(rng, -7.0, 7.0)}),
     random_description="at rest, θ_m ~ U(±π); T_s* ~ U(±7) N m; no load",
     episode_time=0.02, constants={"T_max": T_TM, "i_max": I_MAX},
+    steady_point=lambda p, load: _two_mass_point(p, 7.0, load, 0.02),
     description="Shaft-torque control of a PMSM two-mass drive (elastic shaft, f_c = 52.6 Hz).",
 )
 

@@ -19,7 +19,9 @@ Semantics — each sub-env i behaves exactly like the scalar env (same numbers):
   returns the reset observation and puts the last one in ``infos["final_obs"]`` (object array)
   and its info in ``infos["final_info"]``. ``metadata["autoreset_mode"]`` says which.
 * **Truncation** after ``max_episode_steps`` steps (``gym.make_vec`` passes the registered
-  value; the same number sets the trip penalty, as in the scalar env's default).
+  value, read as the registered episode *duration*: with another ``sampling_time`` it becomes
+  ``qtoc_envs.episode_steps(id, actuation, h)``, ``DriveCore``'s default; the same number sets
+  the trip penalty, as in the scalar env).
 * **Infos** follow the gymnasium vector convention: the scalar env's keys, each an array over
   the sub-envs with a boolean ``"_key"`` mask (nested dicts such as ``"state"`` likewise);
   ``"tripped"`` is an object array of limit names or None.
