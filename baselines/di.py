@@ -20,9 +20,10 @@ import math
 import numpy as np
 from numba import njit
 
+from .abstract import AbstractPolicy
 from .fsmpc import fs_mpc_select
 from .predict import di_next
-from .registry import Policy, register
+from .registry import register
 from .sqtoc import K_LINEAR, sqtoc_di
 
 DOUBLE_INTEGRATOR = ("qtoc/DoubleIntegrator-v0",)
@@ -137,8 +138,9 @@ class BackwardInductionTable:
 
 
 # ----------------------------------------------------------------------------- policies
-class DIPolicy(Policy):
-    """Shared decoding for the DI env: x_0, x_1, x_1*, d from the observation."""
+class DIPolicy(AbstractPolicy):
+    """Shared decoding for the DI env: x_0, x_1, x_1*, d from the observation; the exact step
+    (5.3) for delay compensation (:mod:`baselines.abstract`)."""
 
     def __init__(self, env) -> None:
         super().__init__(env)
@@ -149,9 +151,15 @@ class DIPolicy(Policy):
         self._names = self.model.observation_names
         self._scale = self.model.obs_scale
 
-    def _decode(self, obs) -> tuple[float, float, float, float]:
+    def state(self, obs) -> tuple[float, float, float, float]:
+        """(x_0, x_1, x_1*, d) from the observation."""
         o = dict(zip(self._names, (np.asarray(obs).reshape(-1) * self._scale).tolist()))
         return o["x0"], o["x1"], o["x1_ref"], o["d"]
+
+    def advance(self, x, u: float) -> tuple[float, float, float, float]:
+        x0, x1, x1_ref, d = x
+        x0n, x1n = di_next(x0, x1, u, d, self.tau0, self.tau1, self.h)
+        return float(x0n), float(x1n), x1_ref, d
 
 
 class OptimalBI(DIPolicy):
@@ -178,8 +186,8 @@ class OptimalBI(DIPolicy):
                                                     need + 2 * span ** 2)
         return t
 
-    def act(self, obs):
-        x0, x1, x1_ref, d = self._decode(obs)
+    def decide(self, x):
+        x0, x1, x1_ref, d = x
         e0, e1 = x0 - d, x1 - x1_ref
         t = self.table_for(e1, d)
         j, k = t.key(e0, e1)
@@ -197,8 +205,8 @@ class FSCostDI(DIPolicy):
         super().__init__(env)
         self.candidates = np.array([-self.u_max, 0.0, self.u_max])
 
-    def act(self, obs):
-        x0, x1, x1_ref, d = self._decode(obs)
+    def decide(self, x):
+        x0, x1, x1_ref, d = x
         tau, x0_max = self.tau, self.x0_max
 
         def predict(u):
@@ -223,8 +231,8 @@ class SQTOCDI(DIPolicy):
         super().__init__(env)
         self.k = float(k)
 
-    def act(self, obs):
-        x0, x1, x1_ref, d = self._decode(obs)
+    def decide(self, x):
+        x0, x1, x1_ref, d = x
         out = sqtoc_di(x0, x1, x1_ref, d, self.tau0, self.tau1, self.u_max, self.x0_max, self.h, self.k)
         return np.array([out.u / self.u_max], dtype=np.float32)
 

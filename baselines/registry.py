@@ -15,7 +15,9 @@ class EnvModel:
         env_id: the registered id. actuation, observation: the env's modes.
         params: the plant parameters (``qtoc_envs.physics.params``).
         h: sampling period [s]. v_dc: dc-link voltage [V]. u_max: actuation bound û [V]
-            (or abstract û). delay: 0 or 1. constants: the task's limits (T_max, i_max, …).
+            (or abstract û). delay: 0 or 1, the env's one-sample computation delay (its public
+            ``delay`` attribute): with 1 the thesis controllers predict one sample ahead under
+            the action they committed before (§3.2.2). constants: the task's limits (T_max, i_max, …).
         observation_names, reference_names, state_names: the env's names.
         obs_scale: the normalisation of each observation element.
         plant: the plant name (``qtoc_envs.physics.plants.PLANTS``).
@@ -39,10 +41,11 @@ class EnvModel:
 
     @classmethod
     def of(cls, env) -> "EnvModel":
-        core = env.unwrapped.core
+        u = env.unwrapped
+        core = u.core
         task = core.task
-        return cls(task.id, core.actuation, core.observation, core.params, core.h, core.v_dc, core.u_max,
-                   core.delay, dict(task.constants), core.observation_names, core.ref_names,
+        return cls(task.id, core.actuation, core.observation, u.params, u.sampling_time, u.v_dc, u.u_max,
+                   u.delay, dict(task.constants), core.observation_names, core.ref_names,
                    core.state_names, core.obs_scale.copy(), task.plant, task.is_abstract)
 
     def decode(self, obs: np.ndarray) -> dict[str, float]:

@@ -44,7 +44,8 @@ import math
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from .registry import Policy, register
+from .abstract import AbstractPolicy
+from .registry import register
 from .sqtoc import switching_curve_intersection
 
 
@@ -221,7 +222,7 @@ class TIModel:
         return k, stage
 
 
-class TISQTOC(Policy):
+class TISQTOC(AbstractPolicy):
     """SQTOC for ``qtoc/TripleIntegrator-v0`` (§9.3), continuous or finite actuation.
 
     Observes x_0, x_1, x_2, x_2*, d; acts with u/û (continuous) or the index of {−û, 0, +û}.
@@ -244,8 +245,15 @@ class TISQTOC(Policy):
         e = np.array([o["x0"] - d, o["x1"], o["x2"] - o["x2_ref"]])
         return e, -self.ti.x0_max - d, self.ti.x0_max - d
 
-    def act(self, obs):
-        e, lo, hi = self.error(obs)
+    def state(self, obs):
+        return self.error(obs)
+
+    def advance(self, x, u: float):
+        e, lo, hi = x
+        return np.array(self.ti.step(e, u)), lo, hi
+
+    def decide(self, x):
+        e, lo, hi = x
         if self.model.actuation == "finite":
             k, self.last_stage = self.ti.finite(e, lo, hi, self.e2_dead)
             return k

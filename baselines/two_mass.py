@@ -72,7 +72,8 @@ from scipy.linalg import expm, solve_discrete_are
 
 from qtoc_envs.physics.params import AbstractTwoMassParams
 
-from .registry import Policy, register
+from .abstract import AbstractPolicy
+from .registry import register
 
 
 #: The LQR ellipsoid's default cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`): on
@@ -473,7 +474,7 @@ class TwoMassModel:
         return (k if k in allowed else 1), stage
 
 
-class TwoMassSQTOC(Policy):
+class TwoMassSQTOC(AbstractPolicy):
     """SQTOC for ``qtoc/AbstractTwoMass-v0`` (§10.3), continuous or finite actuation.
 
     Observes x_0 … x_3, x_3*, d; acts with u/û (continuous) or the index of {−û, 0, +û}.
@@ -487,6 +488,7 @@ class TwoMassSQTOC(Policy):
         self.last_stage = ""
 
     def reset(self) -> None:
+        super().reset()
         self.tm.reset()
 
     def state(self, obs) -> tuple[np.ndarray, dict]:
@@ -494,8 +496,12 @@ class TwoMassSQTOC(Policy):
         x = np.array([o["x0"], o["x1"], o["x2"], o["x3"]])
         return x, self.tm.targets(o["x3_ref"], o["d"])
 
-    def act(self, obs):
-        x, g = self.state(obs)
+    def advance(self, x, u: float):
+        x, g = x
+        return np.array(self.tm.step(x, u, g["d"])), g
+
+    def decide(self, x):
+        x, g = x
         if self.model.actuation == "finite":
             k, self.last_stage = self.tm.finite(x, g)
             return k

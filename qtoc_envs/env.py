@@ -28,13 +28,16 @@ def single_spaces(core: DriveCore) -> tuple[spaces.Box, spaces.Space]:
 
 
 def expose_model(env: Any, core: DriveCore) -> None:
-    """The attributes users and policies read on an env: names, params, h [s], û [V]."""
+    """The attributes users and policies read on an env: names, params, h [s], û [V], the
+    one-sample computation delay (0 or 1, §3.2.2) and v_dc [V]."""
     env.observation_names = core.observation_names
     env.state_names = core.state_names
     env.reference_names = core.ref_names
     env.params = core.params
     env.sampling_time = core.h
     env.u_max = core.u_max
+    env.delay = core.delay
+    env.v_dc = core.v_dc
 
 
 class DriveEnv(gym.Env):
