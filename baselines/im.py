@@ -12,8 +12,8 @@ and the encoder cos/sin θ, and the controllers run the App. B current-model flu
 (rotor-frame Euler, started from the standstill steady state ψ̂ = L_m i⃗[0]) and the encoder
 speed/load observer (:mod:`baselines.flux_observer`; its docstring says why the plain
 difference quotient of Fig 6.3 is too coarse for these costs). Delay (§3.2.2): with
-``delay=1`` the state is first advanced by the Euler model with the already committed
-voltage. The flux reference |ψ|* must be positive (it scales τ_0 of (8.8) and the costs).
+``delay=1`` the state is first advanced one period with the already committed voltage
+(``IMEulerModel.ahead``: the model's right-hand side by one RK4 step). The flux reference |ψ|* must be positive (it scales τ_0 of (8.8) and the costs).
 
 Controllers (DIGEST §6, §8; errata cited where used):
 
@@ -255,7 +255,7 @@ class IMPolicy(Policy):
         x = self._state(o)
         T_l = self._load(o)
         if self.model.delay:
-            x = self.pred.step(*x, *self._v_pending, T_l)
+            x = self.pred.ahead(*x, *self._v_pending, T_l)
         action, v = self._decide(x, o, T_l)
         self._v_pending = v
         return action

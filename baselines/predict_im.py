@@ -119,6 +119,26 @@ class IMEulerModel:
         return (i_alpha + h * f[0], i_beta + h * f[1], psi_alpha + h * f[2], psi_beta + h * f[3],
                 omega + h * f[4])
 
+    def ahead(self, i_alpha: float, i_beta: float, psi_alpha: float, psi_beta: float, omega: float,
+              v_alpha: float, v_beta: float, T_l: float = 0.0) -> tuple[float, float, float, float, float]:
+        """The state one period ahead with v⃗ [V] held: the delay compensation's x̂[n+1] (§3.2.2).
+
+        The same right-hand side (2.56), integrated by one classic RK4 step rather than Euler:
+        the FS-MPC flux term (6.16) weighs |ψ| errors of 1e-5 Wb against the torque error, and
+        the Euler step's error on x̂[n+1] alone made the IMFlux FS-MPC with ``delay=1`` trade
+        0.65 N m torque spikes for it (t_target 92.9 ms against 47.1 ms with this step).
+        """
+        x = np.array([i_alpha, i_beta, psi_alpha, psi_beta, omega, 0.0])
+        u = np.array([v_alpha, v_beta], dtype=np.float64)
+        h, p, rhs, d = self.h, self._kernel, self._rhs_row, float(T_l)
+        k1, k2, k3, k4 = (np.empty(6) for _ in range(4))
+        rhs(x, u, d, p, k1)
+        rhs(x + 0.5 * h * k1, u, d, p, k2)
+        rhs(x + 0.5 * h * k2, u, d, p, k3)
+        rhs(x + h * k3, u, d, p, k4)
+        y = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return float(y[0]), float(y[1]), float(y[2]), float(y[3]), float(y[4])
+
     def candidates(self, x, T_l: float, v: np.ndarray) -> tuple[np.ndarray, float, float]:
         """For candidate voltages v (K, 2) [V] at the state x = (i_α, i_β, ψ_α, ψ_β, ω):
         (:func:`im_candidate_currents` (K, 4), ψ_d[n+1] = |ψ⃗[n+1]| [Wb], ω[n+1] (N = 1) [rad/s]),
