@@ -184,7 +184,9 @@ def _doc(task: Task) -> str:
                   "for the period (`actuation=\"finite\"`); or `Box(-1, 1, (2,))`: the αβ voltage reference "
                   "divided by the hexagon vertex 2·v_dc/3, projected along its ray into the hexagon and "
                   "applied through SVM (`\"continuous\"`).")
-    controlled = ", ".join(f"`{n}` (error scale {c.scale:.4g}, band max(2 % of the initial error, {c.band_floor:.3g}))"
+    controlled = ", ".join(f"`{n}` (error scale {c.scale:.4g}, band max(2 % of the initial error, {c.band_floor:.3g}"
+                           + (" at the default h and v_dc, scaled by h/h_default · v_dc/565 V: the torque one "
+                              "finite-set sample moves" if c.per_sample else "") + "))"
                            for n, c in task.controlled.items())
     scen = "\n".join(f"* `{k}`: {s.description}" for k, s in task.scenarios.items())
     limits = ", ".join(f"|{lim.signal}| > {lim.trip:.4g}" for lim in task.limits)
