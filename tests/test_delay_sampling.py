@@ -83,13 +83,12 @@ def _row(case, observation: str, policy: str, delay: int = 0, h_factor: float = 
     return row
 
 
-def _params(setting: str, fast: bool):
+def _params(setting: str):
+    """Every step case for ``setting``; outside the default subset (:data:`FAST_ENVS`, full
+    observation) slow-marked; the known exceptions strict xfails."""
     out = []
     for short, case, observation, name in STEPS:
-        is_fast = short in FAST_ENVS and observation == "full"
-        if fast != is_fast:
-            continue
-        marks = [] if fast else [pytest.mark.slow]
+        marks = [] if short in FAST_ENVS and observation == "full" else [pytest.mark.slow]
         reason = KNOWN.get((short, case.actuation, observation, name, setting))
         if reason is not None:
             marks.append(pytest.mark.xfail(strict=True, reason=reason))
@@ -113,33 +112,18 @@ def _check_settles(case, observation, name, factor):
     assert r["settled"] and math.isfinite(r["t_target"]), f"h × {factor}: never held its band"
 
 
-@pytest.mark.parametrize("case,observation,name", _params("delay", fast=True))
+@pytest.mark.parametrize("case,observation,name", _params("delay"))
 def test_delay_compensated(case, observation, name):
     _check_delay(case, observation, name)
 
 
-@pytest.mark.parametrize("case,observation,name", _params("h/2", fast=True))
+@pytest.mark.parametrize("case,observation,name", _params("h/2"))
 def test_settles_at_half_h(case, observation, name):
     _check_settles(case, observation, name, 0.5)
 
 
-@pytest.mark.parametrize("case,observation,name", _params("2h", fast=True))
+@pytest.mark.parametrize("case,observation,name", _params("2h"))
 def test_settles_at_double_h(case, observation, name):
-    _check_settles(case, observation, name, 2.0)
-
-
-@pytest.mark.parametrize("case,observation,name", _params("delay", fast=False))
-def test_delay_compensated_sweep(case, observation, name):
-    _check_delay(case, observation, name)
-
-
-@pytest.mark.parametrize("case,observation,name", _params("h/2", fast=False))
-def test_settles_at_half_h_sweep(case, observation, name):
-    _check_settles(case, observation, name, 0.5)
-
-
-@pytest.mark.parametrize("case,observation,name", _params("2h", fast=False))
-def test_settles_at_double_h_sweep(case, observation, name):
     _check_settles(case, observation, name, 2.0)
 
 
