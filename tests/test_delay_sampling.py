@@ -39,6 +39,20 @@ KNOWN = {
         "short of the band edge at sample 13; the torque FS-MPC (fs_mpc) makes it in 13",
     ("PMSMTorque", "finite", "measured", "fs_mpc_current", "delay"):
         "as with the full observation (the same 12 → 14 samples on the EKF)",
+    ("IMFlux", "finite", "measured", "fs_mpc", "delay"):
+        "on the App. B flux observer and the encoder speed observer: 49.93 ms against 1.05 × 46.67 "
+        "+ h = 49.04 ms (with the full observation 47.10 against 47.07 ms)",
+    ("TwoMassTorsion", "finite", "measured", "sqtoc", "delay"):
+        "on the EKF: 15.18 ms against 1.05 × 14.38 + h = 15.13 ms",
+    ("TwoMassTorsion", "finite", "measured", "sqtoc", "h/2"):
+        "on the EKF the step takes 14.4 ms of the 20 ms episode at the default h; at h/2 its band "
+        "is held from 36.8 ms, after the episode",
+    ("TwoMassTorsion", "continuous", "measured", "sqtoc", "h/2"):
+        "on the EKF the step takes 18.2 ms of the 20 ms episode at the default h; at h/2 its band "
+        "is held from 20.3 ms (0.18 N m off at the episode's end)",
+    ("TwoMassTorsion", "continuous", "measured", "sqtoc", "2h"):
+        "on the EKF the step takes 18.2 ms of the 20 ms episode at the default h; at 2h its band "
+        "is held from 20.5 ms",
     ("AbstractTwoMass", "finite", "full", "sqtoc", "2h"):
         "at 2h the finite steps move x_0 by δ = 2hû/τ_0 = 1.84 N m: the lattice levels 5δ = 9.18 and "
         "6δ = 11.02 straddle x̂_0 = 10.24, so x_0^ss = σx_3* = 9.6 cannot be held (nor dithered "
