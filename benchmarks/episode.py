@@ -31,10 +31,10 @@ UNITS = {"T_e": "N m", "omega": "rad/s", "theta": "rad", "psi": "Wb", "T_s": "N 
          "x2": "", "x3": ""}
 
 
-def make_env(case: Case, observation: str = "full", env_kwargs: dict | None = None):
-    """The case's env through ``gym.make``; ``env_kwargs``: further constructor arguments
-    (``delay``, ``sampling_time``, ``v_dc`` …) on top of its actuation and observation mode."""
-    return gym.make(case.env_id, actuation=case.actuation, observation=observation, **(env_kwargs or {}))
+def make_env(case: Case, observation: str = "full", **kwargs):
+    """The case's env; ``kwargs``: interface kwargs a policy needs (``policies.env_kwargs``) and
+    any other constructor arguments (``delay``, ``sampling_time``, ``v_dc`` …)."""
+    return gym.make(case.env_id, actuation=case.actuation, observation=observation, **kwargs)
 
 
 def load_step(env) -> tuple[float, float] | None:
@@ -124,7 +124,7 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
              env_kwargs: dict | None = None) -> dict:
     """Run ``spec`` on ``case``; a result row (``status`` "ok", "n/a" or "error").
 
-    ``env_kwargs``: further arguments of the case's env (see :func:`make_env`); the case
+    ``env_kwargs``: further arguments of the case's env (:func:`make_env`); the case
     still runs for ``case.duration`` seconds, at the env's own sampling period.
 
     KeyboardInterrupt propagates (an interrupted run keeps the cases already written).
@@ -133,7 +133,7 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
            "case": case.name, "seed": case.seed, "policy": spec, "duration": case.duration}
     wall = time.perf_counter()
     try:
-        env = make_env(case, observation, env_kwargs)
+        env = make_env(case, observation, **{**policies.env_kwargs(spec), **(env_kwargs or {})})
         policy = policies.build(spec, env)
         if policy is None:
             row["status"] = "n/a"
@@ -148,6 +148,17 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
     row["wall_s"] = time.perf_counter() - wall
     row["finished_at"] = time.time()
     return row
+
+
+def run_policy(case: Case, policy, observation: str = "full", env_kwargs: dict | None = None) -> dict:
+    """The metrics of one episode of ``policy`` (an object with ``predict``) on ``case``: the
+    row :func:`run_case` records, without the trace (``env_kwargs``: interface kwargs of the
+    case's env, e.g. a learned agent's ``command``)."""
+    env = make_env(case, observation, **(env_kwargs or {}))
+    try:
+        return _episode(env, case, policy, "policy", None)
+    finally:
+        env.close()
 
 
 def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
