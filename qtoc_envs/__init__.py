@@ -7,7 +7,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from .env import ENV_CLASSES, DriveEnv
-from . import core as _core
+from . import checks, core as _core
 from .core import registered_steps
 from .tasks import TASKS, Task
 
@@ -26,7 +26,7 @@ def episode_steps(env_id: str, actuation: str = "finite", sampling_time: float |
     if actuation not in _core.ACTUATIONS:
         raise ValueError(f"actuation: expected one of {_core.ACTUATIONS}, got {actuation!r}")
     h = _core.default_sampling_time(actuation) if sampling_time is None else \
-        _core._real("sampling_time", sampling_time, positive=True)
+        checks.real("sampling_time", sampling_time, *checks.SAMPLING_TIME_RANGE)
     return _core.episode_steps(TASKS[env_id], actuation, h)
 
 
