@@ -13,13 +13,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-<<<<<<< HEAD
-from . import kernels
-from .core import DriveCore, default_target_dwell, registered_steps
-=======
 from . import checks, kernels
-from .core import DriveCore, default_target_dwell
->>>>>>> main
+from .core import DriveCore, default_target_dwell, registered_steps
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
 from .tasks import TASKS, Task
