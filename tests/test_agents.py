@@ -221,3 +221,26 @@ def test_run_policy_decides_every_decision_interval_samples_and_holds():
     assert float(policy.predict(np.zeros(6, np.float32))[0][0]) == 4     # a new episode decides at once
     with pytest.raises(ValueError, match="decision_interval"):
         RunPolicy(Run(Path("."), "agents", Path("m.zip"), Counting(), None, TORQUE, {"decision_interval": 0}, "ppo"))
+
+
+def test_a_decision_interval_run_is_benchmarked_sample_by_sample(tmp_path):
+    """A run trained with decision_interval K, reward "time" and episode_end "target": the case's
+    env takes none of them (the benchmark records every sample of its fixed-length case), and the
+    policy decides every K samples."""
+    di = "qtoc/DoubleIntegrator-v0"
+    env_kwargs = {"actuation": "continuous", "reward": "time", "episode_end": "target", "decision_interval": 10}
+    out = train(di, "ppo", timesteps=512, env_kwargs=env_kwargs, out=tmp_path / "di",
+                hp={**SMALL_NET, "n_envs": 4, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
+                eval_freq=0, checkpoint_freq=0, progress_bar=False, tensorboard=False)
+    case = cases("thesis", [di], ["continuous"], max_time=0.01)[0]
+    row = run_case(case, str(out))
+    assert row["status"] == "ok", row.get("error")
+    assert row["steps"] == math.floor(0.01 / row["h"] + 1e-9)  # every sample of the case, no early end
+    run = load_run(out)
+    policy = RunPolicy(run)
+    calls = []
+    predict = run.model.predict
+    run.model.predict = lambda *a, **k: (calls.append(1), predict(*a, **k))[1]
+    for _ in range(25):
+        policy.predict(np.zeros(run.observation_space.shape, np.float32))
+    assert len(calls) == 3                                      # samples 0, 10, 20
