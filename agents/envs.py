@@ -24,7 +24,8 @@ from benchmarks.scenarios import resolve_env
 from qtoc_envs.core import DriveCore
 
 #: Kwargs that change only the reward and the episode's end during training.
-EPISODE_KWARGS = ("reward", "limit_penalty", "episode_end", "target_dwell", "shaping", "max_episode_steps")
+EPISODE_KWARGS = ("reward", "limit_penalty", "episode_end", "target_dwell", "shaping_gamma",
+                  "shaping_weight", "max_episode_steps")
 #: Kwargs that set the action/observation interface.
 INTERFACE_KWARGS = ("actuation", "observation", "command", "decision_interval")
 _NOT_KWARGS = ("self", "task")
