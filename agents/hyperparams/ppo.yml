@@ -52,16 +52,40 @@ qtoc/DoubleIntegrator-v0:
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-# Triple integrator (9.1), continuous u: K = 10 as for the double integrator; the thesis step
-# (x_2 −3 → 3) takes 76 ms, ~165 decisions, so γ = 0.995 (horizon 200 decisions).
-qtoc/TripleIntegrator-v0:
-  n_timesteps: 500000
+# PMSM speed (ch 7) through the torque cascade (command "torque": the action is T_e*/T̂_e, tracked
+# by CS-MPC at every sample): K = 10 samples per decision (0.46 ms), the 275 ms step is ~600
+# decisions, γ = 0.998; episode_end "target" with the tracking reward.
+qtoc/PMSMSpeed-v0:
+  n_timesteps: 1000000
   policy: MlpPolicy
   n_envs: 32
   normalize: "dict(norm_obs=True, norm_reward=True)"
   env_kwargs:
     actuation: continuous
-    reward: time
+    command: torque
+    reward: tracking
+    episode_end: target
+    decision_interval: 10
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.998
+  gae_lambda: 0.98
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+# PMSM position (ch 9) through the torque cascade: K = 10 (0.46 ms), the 76 ms step is ~165
+# decisions, γ = 0.995 (horizon 200 decisions); episode_end "target" with the tracking reward.
+qtoc/PMSMPosition-v0:
+  n_timesteps: 1000000
+  policy: MlpPolicy
+  n_envs: 32
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs:
+    actuation: continuous
+    command: torque
+    reward: tracking
     episode_end: target
     decision_interval: 10
   n_steps: 128
