@@ -75,24 +75,3 @@ qtoc/PMSMSpeed-v0:
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-# PMSM position (ch 9) through the torque cascade: K = 10 (0.46 ms), the 76 ms step is ~165
-# decisions, γ = 0.995 (horizon 200 decisions); episode_end "target" with the tracking reward.
-qtoc/PMSMPosition-v0:
-  n_timesteps: 1000000
-  policy: MlpPolicy
-  n_envs: 32
-  normalize: "dict(norm_obs=True, norm_reward=True)"
-  env_kwargs:
-    actuation: continuous
-    command: torque
-    reward: tracking
-    episode_end: target
-    decision_interval: 10
-  n_steps: 128
-  batch_size: 512
-  n_epochs: 5
-  learning_rate: 0.0003
-  gamma: 0.995
-  gae_lambda: 0.98
-  ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[64, 64])"
