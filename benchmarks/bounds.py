@@ -1,52 +1,67 @@
 """Time-optimal bounds per task: the denominator of the time-optimality ratio.
 
-Two bounds per case, both from the task's *abstract model* (chapter 3.3):
+Per case (:class:`Bound`), each stored with its kind (:data:`KINDS`):
 
-* ``t_min_band``: the time after which the abstract model stays inside the same band as
-  the policy's ``t_target`` (band to band). The headline ``ratio = t_target / t_min_band``.
+* ``t_min_band``: the least time after which the model can stay inside the same band as the
+  policy's ``t_target`` to the end of the case (band to band, the metric's own definition:
+  the band ``max(2 % of the step, floor)`` at the samples t_k = k h). The headline
+  ``ratio = t_target / t_min_band``; it is the tightest *certified* lower bound where the case
+  has one (``band_kind``).
 * ``t_min``: the minimum time in which the abstract model reaches the target state
-  *exactly*; ``ratio_exact = t_target / t_min``. Because ``t_target`` counts entry into
-  the band while ``t_min`` is exact arrival, a time-optimal policy scores ratio_exact < 1
+  *exactly*; ``ratio_exact = t_target / t_min``. A time-optimal policy scores ratio_exact < 1
   (the thesis compares this way: SQTOC 280.6 ms against a continuous-time minimum of
-  281.1 ms, thesis-notes §5.2), which is why it is the secondary column.
+  281.1 ms, §5.2), which is why it is the secondary column.
+* ``t_min_rest``: the least time at which the abstract model can be at rest inside the band
+  (a second figure between the two, not a lower bound).
+* ``t_min_model`` / ``t_min_model_upper`` (PMSMTorque): the full drive model's certified
+  lower bound and a feasible time of it (:mod:`benchmarks.pmsm_bounds`).
 
-How ``t_min_band`` is obtained depends on the bound (see the table): analytic bounds give
-the exact minimum time after which the model can hold the band for ever (the exact lower
-bound of ``t_target``); the STPM bounds give the band time of the exact-arrival optimal
-trajectory (``STPMResult.band_time``, refined by bisection between its samples), an upper
-estimate of that minimum (a trajectory aimed at the band edge can settle a little sooner),
-so a time-optimal policy can score a ratio slightly below 1 there.
+Kinds: :data:`CERTIFIED` — no trajectory of the env's own model within its soft limits and
+with inputs in the convex hull of its actuation set meets the band earlier, so a ratio below 1
+against it is a bug (the tests assert it); :data:`ABSTRACT` — the same for the task's abstract
+model, which the drive is not (hexagon corners beyond û, back-emf, the i_d = 0 approximation),
+so a drive can come out a little below it; :data:`UPPER` — a feasible trajectory's time;
+:data:`ESTIMATE` — neither.
 
 Which bound each task uses
 --------------------------
 =========================  ======================================================================
-``PMSMTorque-v0``          simple integrator (4.7), x = T_e, τ_0 = 2L_q/(3pψ_m), |u| ≤ û:
-                           t_min = |T* − T_0| τ_0/û (full slope û/τ_0 all the way; the
-                           deadbeat-limited rule (4.8)–(4.11) is time-optimal for it);
-                           t_min_band = (|T* − T_0| − band) τ_0/û (analytic, exact).
+``PMSMTorque-v0``          t_min_band: the dq model at the held speed with the voltage hexagon
+                           and the current circle, torque band relaxed to its convex hull
+                           (certified; :mod:`benchmarks.pmsm_bounds`), with the sequential-LP
+                           upper estimate beside it. Closed form kept as ``t_min_band_analytic``
+                           and ``t_min``: simple integrator (4.7), τ_0 = 2L_q/(3pψ_m), |u| ≤ û,
+                           t_min = |T* − T_0| τ_0/û, band (|T* − T_0| − band) τ_0/û (abstract
+                           model: the hexagon corners reach 2v_dc/3 > û, so the drive beats it).
 ``PMSMSpeed-v0``           double integrator (7.13): x_0 = T_e, x_1 = ω_r, τ_0 = 2L_q/(3pψ_m),
                            τ_1 = J_m/p, x̂_0 = T̂_e = 9.58 N m, d = T_l (the load included).
 ``IMFlux-v0``              flux DI (6.14): x_0 = i_d, x_1 = |ψ_r|, τ_0 = σL_s, τ_1 = τ_r/L_m,
                            x̂_0 = î = 10 A, d = |ψ_r|*/L_m. The torque channel is not bounded
                            (it needs the flux first), so this is the flux channel's bound. The
                            DI fixes the flux-decay term at its target value (d = |ψ_r|*/L_m);
-                           below the target the real flux decays less, so the drive can beat
-                           this bound (SQTOC: ratio ≈ 0.9).
+                           below the target the real flux decays less, so the drive beats this
+                           figure (SQTOC: ratio ≈ 0.9): kind ``estimate``.
 ``IMSpeed-v0``             speed DI (8.8) at |ψ_r| = |ψ_r|*: τ_0 = 2σL_s/(3pk_r|ψ_r|*),
                            τ_1 = J_m/p, x̂_0 = 6 N m, d = T_l.
-``DoubleIntegrator-v0``    the env's DI (5.11) itself. For every DI-type task t_min is
-                           :func:`di_time`, t_min_band :func:`di_band_time` (analytic,
-                           exact to the boundary sampling).
+``DoubleIntegrator-v0``    the env's DI (5.11) itself: t_min_band the band LP at the env's h
+                           (:mod:`benchmarks.band_lp`, certified), the analytic
+                           :func:`di_band_time` beside it (continuous time, within a sample).
+                           For every DI-type task t_min is :func:`di_time`; the drives'
+                           t_min_band is :func:`di_band_time` (abstract model).
 ``PMSMPosition-v0``,       triple integrator (9.5)/(9.1) and abstract two-mass system
-``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): ``baselines.stpm.solve`` (STPM, §3.3.2):
-``TwoMassTorsion-v0``,     t_min its time, t_min_band its trajectory's band time of the
-``AbstractTwoMass-v0``     controlled state (x_2 = θ, x_3 = T_s); no bound ("—") where the
-                           module is missing or the solve finds no feasible solution
-                           (e.g. the TI load step). Solves are cached per process.
+``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): t_min_band the band LP at the env's h
+``TwoMassTorsion-v0``,     (certified for the abstract envs, abstract-model bound for the
+``AbstractTwoMass-v0``     drives); t_min ``baselines.stpm.solve`` (STPM, §3.3.2, an upper
+                           estimate: COBYLA is local), whose trajectory's band time is kept as
+                           the cross-check ``t_min_band_stpm``; "—" where the solvers find no
+                           solution (the TI load step has no STPM one).
 =========================  ======================================================================
 
-The STPM solves take from a fraction of a second (rest-to-rest) to minutes (other starts),
-so the runner uses them for the thesis suite and, with ``--bounds all``, for the random one.
+Cost: the closed forms are instant; a band LP takes a few to ~15 sparse HiGHS solves of up
+to ~10⁵ variables (seconds to a minute each on the 2-core machine), the PMSMTorque LPs ~1 s,
+the STPM from a fraction of a second (rest to rest) to minutes (other starts). The runner's
+``--bounds`` picks ``analytic``, ``lp`` (no STPM) or ``all``; results are cached on disk
+(:mod:`benchmarks.bound_cache`; the thesis cases' cache ships with the repository).
 
 û follows the actuation: (√3/3)v_dc (finite) or 0.9 of it (continuous), (6.4)/(6.5). The
 drives are not their abstract models: back-emf, the i_d = 0 approximation and hexagon
@@ -55,7 +70,8 @@ little under or over its bound.
 
 Load steps: when a case starts at its target and the load jumps at t_s, the bound is
 t_s + the minimum time from the state the load step leaves (x_0 − d_new, 0); zero for
-``t_min_band`` when that state can stay inside the band. The ratio then compares the
+``t_min_band`` when that state can stay inside the band (the band LP takes the load
+schedule as its affine term directly). The ratio then compares the
 recovery, (t_target − t_s)/(t_min − t_s), and is undefined ("—") when the optimum never
 leaves the band (``t_min_band`` = 0).
 
@@ -84,19 +100,53 @@ from qtoc_envs.physics import params as P
 
 
 #: Stored with each case's bound: a results folder whose bounds carry another version has
-#: them recomputed (the finished policy rows are kept).
-VERSION = 2
+#: them recomputed (the finished policy rows are kept); the on-disk cache is per version too.
+VERSION = 3
+
+#: Kinds of bound (stored with each one and shown in the tables).
+#: No trajectory of the env's own model within its soft limits, with inputs in the convex hull
+#: of its actuation set, meets the criterion earlier: a policy scoring below 1 is a bug.
+CERTIFIED = "certified lower bound"
+#: The certified bound of the task's abstract model: the drive is not that model (hexagon
+#: corners beyond û, back-emf, current limits), so a drive can come out slightly below it.
+ABSTRACT = "abstract-model bound"
+#: A feasible trajectory's time: the minimum is at most this.
+UPPER = "upper estimate"
+#: Neither a lower bound nor a feasible time (e.g. IMFlux's flux DI, which fixes the flux
+#: decay at its target value; the continuous-time DI band time, within a sample of the LP).
+ESTIMATE = "estimate"
+KINDS = (CERTIFIED, ABSTRACT, UPPER, ESTIMATE)
 
 
 @dataclass(frozen=True)
 class Bound:
-    """A case's time-optimal bound [s] and where it came from."""
+    """A case's time-optimal bounds [s], their kinds and where they came from.
 
-    t_min: float
+    ``t_min_band`` is the headline ratio's denominator: the tightest certified lower bound of
+    the band time where the case has one, else the best bound of kind ``band_kind``.
+    """
+
+    t_min: float | None
     t_min_band: float | None
     source: str
     #: Time before which the case sits at its target (the load-step time), else 0.
     t_offset: float = 0.0
+    band_kind: str = ESTIMATE
+    t_min_kind: str = ESTIMATE
+    #: Least time at which the abstract model can be at rest inside the band (LP): a second
+    #: figure, not a lower bound.
+    t_min_rest: float | None = None
+    #: The STPM exact-arrival trajectory's band time (cross-check of the LP; upper estimate).
+    t_min_band_stpm: float | None = None
+    #: The analytic continuous-time DI band time (cross-check of the LP).
+    t_min_band_analytic: float | None = None
+    #: Full drive model (PMSMTorque): certified lower bound and the nonlinear upper estimate.
+    t_min_model: float | None = None
+    t_min_model_upper: float | None = None
+    #: Wall and CPU seconds of the solves, and the number of LP solves.
+    solve_s: float = 0.0
+    solve_cpu_s: float = 0.0
+    lp_solves: int = 0
 
 
 # ----------------------------------------------------------------------------- analytic DI
@@ -293,10 +343,17 @@ def _times(kind: str, abstract, x: list[float], ref_value: float, d: float,
     return _stpm_times(abstract, x, ref_value, d, band) if solver else (None, None)
 
 
+#: The abstract envs: their model is the env's own, so their LP band bound is certified.
+OWN_MODEL = ("DoubleIntegrator-v0", "TripleIntegrator-v0", "AbstractTwoMass-v0")
+_KINDS = {"si": (ABSTRACT, ABSTRACT), "di": (ABSTRACT, ABSTRACT), "di_flux": (ESTIMATE, ESTIMATE),
+          "stpm": (UPPER, UPPER)}
+
+
 def case_bound(task_id: str, params, actuation: str, start: dict[str, float], reference: dict[str, float],
                load: float, load_step: tuple[float, float] | None, bands: dict[str, float],
-               solver: bool = True) -> Bound | None:
-    """The time-optimal bound of one case, or None where the task has none (yet).
+               solver: bool = True, *, h: float | None = None, steps: int | None = None,
+               stpm: bool = True) -> Bound | None:
+    """The time-optimal bounds of one case, or None where the task has none (yet).
 
     Args:
         task_id: the env id. params: the env's plant parameters (``core.params``).
@@ -304,30 +361,109 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
         start: the plant signals at t = 0 (``Task.signals`` of the start state, SI floats).
         reference: the references (SI). load: the load (or abstract d) over the first period.
         load_step: (time [s], new load) or None. bands: band half-width per reference name.
-        solver: use the STPM solver for the tasks without an analytic bound (seconds to
-            minutes per case); False gives None for them.
+        solver: use the solvers (STPM, band LP) for the tasks without an analytic bound
+            (seconds to minutes per case); False gives the closed forms only.
+        h, steps: the env's sampling period [s] and the case's last sample index; the band
+            LP (:mod:`benchmarks.band_lp`) needs them.
+        stpm: with ``solver``, also the STPM (exact arrival, minutes on some random starts);
+            False: the LPs only (no ``t_min`` for the TI and two-mass tasks).
     """
     spec = _abstract_start(task_id, params, actuation, start, reference)
     if spec is None:
         return None
     kind, abstract, x, ref_value, ref_name, source = spec[:6]
+    name = task_id.split("/")[-1]
     band = bands.get(ref_name)
     d0 = spec[6] if len(spec) > 6 else load
+    t_kind, b_kind = _KINDS[kind]
+    if name == "DoubleIntegrator-v0":
+        t_kind, b_kind = CERTIFIED, ESTIMATE        # continuous time: the LP is the sampled one
+    base = _base_bound(kind, abstract, x, ref_value, d0, load_step, band, solver and stpm)
+    if base is None:
+        return None
+    t_min, t_band, t_offset = base
+    extra: dict = {"t_min_kind": t_kind, "band_kind": b_kind}
+    if name == "PMSMTorque-v0" and solver and band is not None and h is not None and steps is not None:
+        return _pmsm_torque_bound(params, start, ref_value, band, h, steps, t_min, t_band, source, extra)
+    use_lp = solver and band is not None and h is not None and steps is not None and (
+        kind == "stpm" or name == "DoubleIntegrator-v0")
+    if not use_lp:
+        if t_min is None:
+            return None
+        return Bound(t_min, t_band, source + (" after the load step" if t_offset else ""), t_offset, **extra)
+    from . import band_lp
+
+    case = band_lp.abstract_case(abstract, x, ref_value, band, h=h, steps=steps, load=d0, load_step=load_step)
+    if kind == "stpm":
+        extra["t_min_band_stpm"] = t_band
+        guess_step = 1 if t_band is None else max(1, int(0.004 * t_band / h))
+    else:
+        extra["t_min_band_analytic"] = t_band
+        guess_step = 1
+    lp = band_lp.band_time(case, t_band, guess_step=guess_step)
+    solves, wall, cpu = lp.solves, lp.seconds, lp.cpu_seconds
+    if lp.time is not None and kind == "stpm":
+        rest = band_lp.rest_time(case, lp.time, guess_step=max(1, lp.samples // 64))
+        solves, wall, cpu = solves + rest.solves, wall + rest.seconds, cpu + rest.cpu_seconds
+        extra["t_min_rest"] = rest.time
+    elif lp.time is not None:           # the DI at rest in the band: analytic
+        extra["t_min_rest"] = _di_rest_time(abstract, x, ref_value, d0, band)
+    if lp.time is None:
+        return None if t_min is None else Bound(t_min, t_band, source, t_offset, **extra)
+    extra["band_kind"] = CERTIFIED if name in OWN_MODEL else ABSTRACT
+    src = source + ", band: LP at h" + (" after the load step" if t_offset else "")
+    return Bound(t_min, lp.time, src, t_offset, solve_s=wall, solve_cpu_s=cpu,
+                 lp_solves=solves, **extra)
+
+
+def _pmsm_torque_bound(m, start: dict, T_ref: float, band: float, h: float, steps: int, t_min: float,
+                       t_band: float, source: str, extra: dict) -> Bound:
+    """PMSMTorque: the full-model relaxation (certified, the headline) and its nonlinear upper
+    estimate (:mod:`benchmarks.pmsm_bounds`); the simple-integrator band time stays as the
+    closed-form figure."""
+    from . import pmsm_bounds
+
+    c = pmsm_bounds.TorqueCase(m, start["omega"], start["theta"], (start["i_alpha"], start["i_beta"]), h, steps,
+                               T_ref, band)
+    lo = pmsm_bounds.lower_bound(c, None if t_band is None else int(t_band / h))
+    up = pmsm_bounds.upper_estimate(c, lo)
+    extra = dict(extra, t_min_band_analytic=t_band, t_min_model=lo.time, t_min_model_upper=up.time)
+    wall, solves = lo.seconds + up.seconds, lo.solves + up.solves
+    if lo.time is None:
+        return Bound(t_min, t_band, source, solve_s=wall, lp_solves=solves, **extra)
+    extra["band_kind"] = CERTIFIED
+    return Bound(t_min, lo.time, source + ", band: dq model, hexagon, current circle (relaxation)",
+                 solve_s=wall, lp_solves=solves, **extra)
+
+
+def _base_bound(kind: str, abstract, x: list[float], ref_value: float, d0: float,
+                load_step: tuple[float, float] | None, band: float | None,
+                solver: bool) -> tuple[float | None, float | None, float] | None:
+    """(t_min, t_min_band, t_offset) of the closed forms and the STPM; None: no bound at all."""
     t0, tb0 = _times(kind, abstract, x, ref_value, d0, band, solver)
     if load_step is None or kind in ("si", "di_flux"):
-        return None if t0 is None else Bound(t0, tb0, source)
+        return t0, tb0, 0.0
     t_s, new_load = load_step
     if t0 is None or t0 > 1e-9:
-        return None                     # the bound assumes the case is at its target until the step
-    if kind == "stpm":
-        x_after = _steady(abstract, ref_value, d0)
-    else:
-        x_after = [d0, ref_value]
+        return None if kind != "stpm" else (None, None, t_s)
+    x_after = _steady(abstract, ref_value, d0) if kind == "stpm" else [d0, ref_value]
     t1, tb1 = _times(kind, abstract, x_after, ref_value, new_load, band, solver)
     if t1 is None:
-        return None
+        return None if kind != "stpm" else (None, None, t_s)
     tb = None if tb1 is None else (0.0 if tb1 == 0.0 and (tb0 or 0.0) == 0.0 else t_s + tb1)
-    return Bound(t_s + t1, tb, source + " after the load step", t_s)
+    return t_s + t1, tb, t_s
+
+
+def _di_rest_time(abstract, x: list[float], ref_value: float, d: float, band: float) -> float:
+    """Least continuous time at which the DI rests (e_0 = 0) with |e_1| ≤ band."""
+    di = _di_of(abstract)
+    k = di.u_max / di.tau0
+    p, q = x[0] - d, x[1] - ref_value
+    if abs(p) < 1e-12 and abs(q) <= band:
+        return 0.0
+    t = di_time(p, q, np.zeros(2), np.array([-band, band]), k=k, tau1=di.tau1, lo=-di.x0_max - d,
+                hi=di.x0_max - d)
+    return float(np.min(t))
 
 
 def _steady(abstract, ref_value: float, d: float) -> list[float]:

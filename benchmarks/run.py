@@ -2,7 +2,8 @@
 
     python -m benchmarks.run --suite thesis [--env ID ...] [--policy SPEC ...]
         [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
-        [--jobs J] [--max-time SECONDS] [--bounds all|analytic] [--no-plots]
+        [--jobs J] [--max-time SECONDS] [--bounds all|lp|analytic] [--no-plots]
+    python -m benchmarks.run --suite leaderboard [...]   (= python -m benchmarks.leaderboard)
 
 ``--policy`` (default: every reference controller that ``baselines.available(env,
 benchmark=True)`` lists for each env and actuation: the registered policies that control
@@ -37,6 +38,8 @@ from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
 from .tables import joined, markdown, write_csv, write_json, atomic_write
 
 RESULTS = ("results.json", "results.csv", "results.md")
+#: ``--bounds`` modes, cheapest first (a folder's bounds of a cheaper mode are recomputed).
+MODES = ("analytic", "lp", "all")
 
 
 class _Progress:
@@ -162,7 +165,7 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
     for case in todo_cases:
         old = store.bounds.get(case.key)
         if (old is None or old.get("version") != BOUNDS_VERSION
-                or (mode == "all" and old.get("bound") is None and old.get("mode") == "analytic")):
+                or MODES.index(mode) > MODES.index(old.get("mode", "analytic"))):
             tasks.append(("bound", case, mode))
         bands = case_bands(case)
         for spec in _policy_specs(case, policy_specs, fitting):
@@ -221,8 +224,9 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
               bounds: str | None = None) -> Store:
     """Run the suite and write the results to ``out``; returns the :class:`Store`.
 
-    ``bounds``: ``"all"`` (analytic and STPM) or ``"analytic"``; default "all" for the
-    thesis suite and "analytic" for the random one (STPM solves from arbitrary starts take
+    ``bounds``: ``"all"`` (closed forms, band LPs and STPM), ``"lp"`` (without the STPM) or
+    ``"analytic"``; default "all" for the thesis suite and "analytic" for the random one
+    (band LPs take seconds to a minute per case, STPM solves from arbitrary starts
     up to minutes each).
 
     ``after_each(key, row)`` is called after each case is written (a hook for tests).
@@ -234,8 +238,8 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
     todo_cases = cases(suite, envs, actuations, n_cases, seed, max_time)
     mode = bounds or ("all" if suite == "thesis" else "analytic")
-    if mode not in ("all", "analytic"):
-        raise ValueError(f"bounds: expected 'all' or 'analytic', got {mode!r}")
+    if mode not in MODES:
+        raise ValueError(f"bounds: expected one of {MODES}, got {mode!r}")
     store = Store(out, meta)
     start = time.perf_counter()
     try:
@@ -252,9 +256,31 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     return store
 
 
+def guarded(call: Callable[[], object], out) -> tuple[int, object]:
+    """A command line's run: (0, what ``call`` returned); (2, None) after a ValueError (printed),
+    (130, None) after Ctrl-C (the finished cases stay in ``out``)."""
+    try:
+        return 0, call()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2, None
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
+              file=sys.stderr)
+        return 130, None
+
+
 def main(argv: list[str] | None = None) -> int:
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--suite")
+    known, rest = pre.parse_known_args(argv)
+    if known.suite == "leaderboard":          # the zoo against the thesis controllers: its own options
+        from .leaderboard import main as leaderboard_main
+
+        return leaderboard_main(rest)
     ap = argparse.ArgumentParser(prog="python -m benchmarks.run", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--suite", choices=SUITES, default="thesis")
+    ap.add_argument("--suite", choices=SUITES + ("leaderboard",), default="thesis",
+                    help="thesis, random, or leaderboard (python -m benchmarks.leaderboard --help)")
     ap.add_argument("--env", nargs="+", help="env ids (PMSMSpeed, PMSMSpeed-v0 or qtoc/PMSMSpeed-v0); default all")
     ap.add_argument("--policy", nargs="+", help="registered name, module:attr, or an SB3 model (path.zip, algo:path)")
     ap.add_argument("--actuation", nargs="+", choices=ACTUATIONS, help="default both")
@@ -265,27 +291,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
     ap.add_argument("--observation", choices=("full", "measured"), default="full")
     ap.add_argument("--no-plots", action="store_true", help="skip the plots of the thesis suite")
-    ap.add_argument("--bounds", choices=("all", "analytic"), default=None,
-                    help="time-optimal bounds: analytic only, or also the STPM solver (default: all for "
-                         "the thesis suite, analytic for random)")
+    ap.add_argument("--bounds", choices=MODES, default=None,
+                    help="time-optimal bounds: closed forms only (analytic), also the band LPs (lp), or also "
+                         "the STPM (all); default: all for the thesis suite, analytic for random")
     args = ap.parse_args(argv)
     out = args.out or f"results/{args.suite}"
     if args.policy and any(policies.kind(s) == "sb3" for s in args.policy) and not args.env:
         print("note: SB3 models run on every env whose spaces match theirs; name the env with --env",
               file=sys.stderr)
     command = "python -m benchmarks.run " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    try:
-        store = run_suite(args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
-                          n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
-                          observation=args.observation, plots=not args.no_plots, command=command.strip(),
-                          bounds=args.bounds)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
-              file=sys.stderr)
-        return 130
+    rc, store = guarded(lambda: run_suite(
+        args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
+        n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time, observation=args.observation,
+        plots=not args.no_plots, command=command.strip(), bounds=args.bounds), out)
+    if rc:
+        return rc
     print(store.markdown())
     print(f"\nwall time: {store.meta['wall_s']:.1f} s in total for {out}", file=sys.stderr)
     return 0
