@@ -26,7 +26,9 @@ class EnvModel:
         env_id: the registered id. actuation, observation: the env's modes.
         params: the plant parameters (``qtoc_envs.physics.params``).
         h: sampling period [s]. v_dc: dc-link voltage [V]. u_max: actuation bound û [V]
-            (or abstract û). delay: 0 or 1. constants: the task's limits (T_max, i_max, …).
+            (or abstract û). delay: 0 or 1, the env's one-sample computation delay (its public
+            ``delay`` attribute): with 1 the thesis controllers predict one sample ahead under
+            the action they committed before (§3.2.2). constants: the task's limits (T_max, i_max, …).
         observation_names, reference_names, state_names: the env's names.
         obs_scale: the normalisation of each observation element.
         obs_bound: the observation space's bound of each element (|element| ≤ bound).
@@ -59,9 +61,10 @@ class EnvModel:
     def of(cls, env) -> "EnvModel":
         """The model of a qtoc env made with ``gym.make`` (wrappers allowed); see :func:`env_core`."""
         core = env_core(env)
+        u = env.unwrapped
         task = core.task
-        return cls(task.id, core.actuation, core.observation, core.params, core.h, core.v_dc, core.u_max,
-                   core.delay, dict(task.constants), core.observation_names, core.ref_names,
+        return cls(task.id, core.actuation, core.observation, u.params, u.sampling_time, u.v_dc, u.u_max,
+                   u.delay, dict(task.constants), core.observation_names, core.ref_names,
                    core.state_names, core.obs_scale.copy(), core.obs_bound.astype(np.float64), task.plant,
                    task.is_abstract, core.command, dict(core.command_ranges))
 

@@ -33,7 +33,8 @@ UNITS = {"T_e": "N m", "omega": "rad/s", "theta": "rad", "psi": "Wb", "T_s": "N 
 
 
 def make_env(case: Case, observation: str = "full", **kwargs):
-    """The case's env; ``kwargs``: interface kwargs a policy needs (``policies.env_kwargs``)."""
+    """The case's env; ``kwargs``: interface kwargs a policy needs (``policies.env_kwargs``) and
+    any other constructor arguments (``delay``, ``sampling_time``, ``v_dc`` …)."""
     return gym.make(case.env_id, actuation=case.actuation, observation=observation, **kwargs)
 
 
@@ -142,8 +143,12 @@ def trace_name(case: Case, spec: str) -> str:
     return f"{safe(case.env_id.split('/')[1])}__{case.actuation}__{case.name}__{safe(spec)}.npz"
 
 
-def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | None = None) -> dict:
+def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | None = None,
+             env_kwargs: dict | None = None) -> dict:
     """Run ``spec`` on ``case``; a result row (``status`` "ok", "n/a" or "error").
+
+    ``env_kwargs``: further arguments of the case's env (:func:`make_env`); the case
+    still runs for ``case.duration`` seconds, at the env's own sampling period.
 
     KeyboardInterrupt propagates (an interrupted run keeps the cases already written).
     """
@@ -151,7 +156,7 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
            "case": case.name, "seed": case.seed, "policy": spec, "duration": case.duration}
     wall = time.perf_counter()
     try:
-        env = make_env(case, observation, **policies.env_kwargs(spec))
+        env = make_env(case, observation, **{**policies.env_kwargs(spec), **(env_kwargs or {})})
         policy = policies.build(spec, env)
         if policy is None:
             row["status"] = "n/a"

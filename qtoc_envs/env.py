@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from . import checks, kernels
 from .control import inner as inner_loop
-from .core import DriveCore, default_target_dwell
+from .core import DriveCore, default_target_dwell, registered_steps
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
 from .tasks import TASKS, Task
@@ -30,13 +30,16 @@ def single_spaces(core: DriveCore) -> tuple[spaces.Box, spaces.Space]:
 
 
 def expose_model(env: Any, core: DriveCore) -> None:
-    """The attributes users and policies read on an env: names, params, h [s], û [V]."""
+    """The attributes users and policies read on an env: names, params, h [s], û [V], the
+    one-sample computation delay (0 or 1, §3.2.2) and v_dc [V]."""
     env.observation_names = core.observation_names
     env.state_names = core.state_names
     env.reference_names = core.ref_names
     env.params = core.params
     env.sampling_time = core.h
     env.u_max = core.u_max
+    env.delay = core.delay
+    env.v_dc = core.v_dc
 
 
 class DriveEnv(gym.Env):
@@ -234,7 +237,7 @@ def _doc(task: Task) -> str:
     lines = {"pmsm": 5000, "two_mass": 5000, "im": 1024}.get(task.family)
     meas_note = ("." if lines is None else f" (cos/sin of the electrical angle of a quadrature encoder, {lines} "
                  "lines × 4 counts per mechanical turn; optional Gaussian noise `current_noise` [A] on the currents).")
-    steps = int(round(task.episode_time / H_FINITE))
+    steps = registered_steps(task)
     load_key = "d" if task.is_abstract else "T_l"
     state_names = ", ".join(f"`{n}`" for n in PLANTS[task.plant].state_names)
     applied = "`u`" if task.is_abstract else "`v_alpha`, `v_beta` [V] and `switching_state` or `duty_cycles`"
@@ -246,7 +249,9 @@ def _doc(task: Task) -> str:
                   "for the period (`actuation=\"finite\"`); or `Box(-1, 1, (2,))`: the αβ voltage reference "
                   "divided by the hexagon vertex 2·v_dc/3, projected along its ray into the hexagon and "
                   "applied through SVM (`\"continuous\"`).")
-    controlled = ", ".join(f"`{n}` (error scale {c.scale:.4g}, band max(2 % of the initial error, {c.band_floor:.3g}))"
+    controlled = ", ".join(f"`{n}` (error scale {c.scale:.4g}, band max(2 % of the initial error, {c.band_floor:.3g}"
+                           + (" at the default h and v_dc, scaled by h/h_default · v_dc/565 V: the torque one "
+                              "finite-set sample moves" if c.per_sample else "") + "))"
                            for n, c in task.controlled.items())
     scen = "\n".join(f"* `{k}`: {s.description}" for k, s in task.scenarios.items())
     dwell = default_target_dwell(task)
@@ -302,7 +307,12 @@ Without a scenario: {task.random_description}.
 ## Episode End
 Terminated when a trip limit is broken ({limits}) or the state is not finite
 (`info["numerical_blowup"]`); truncated after the registered `max_episode_steps` = {steps}
-({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs).
+({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs, the
+defaults of the finite and continuous actuation). Another `sampling_time` keeps that duration in
+round(steps · h_default / h) steps: `env.unwrapped.core.max_episode_steps`, the vector env's
+truncation and the trip penalty's count. `gym.make`'s `TimeLimit` counts the spec's steps
+whatever the kwargs (gymnasium has no hook for it), so give it
+`max_episode_steps=qtoc_envs.episode_steps(id, actuation, h)` with another `sampling_time`.
 `max_episode_steps` counts plant samples: with `decision_interval` K > 1 the env truncates itself
 after that many samples (⌈{steps}/K⌉ steps; the TimeLimit wrapper of `gym.make` counts steps).
 
