@@ -12,8 +12,8 @@ and the encoder cos/sin θ, and the controllers run the App. B current-model flu
 (rotor-frame Euler, started from the standstill steady state ψ̂ = L_m i⃗[0]) and the encoder
 speed/load observer (:mod:`baselines.flux_observer`; its docstring says why the plain
 difference quotient of Fig 6.3 is too coarse for these costs). Delay (§3.2.2): with
-``delay=1`` the state is first advanced by the Euler model with the already committed
-voltage. The flux reference |ψ|* must be positive (it scales τ_0 of (8.8) and the costs).
+``delay=1`` the state is first advanced one period with the already committed voltage
+(``IMEulerModel.ahead``: the model's right-hand side by one RK4 step). The flux reference |ψ|* must be positive (it scales τ_0 of (8.8) and the costs).
 
 Controllers (thesis-notes §6, §8; errata cited where used):
 
@@ -73,6 +73,10 @@ from .sqtoc import sqtoc_di
 
 IM_FLUX = "qtoc/IMFlux-v0"
 IM_SPEED = "qtoc/IMSpeed-v0"
+#: The smallest flux reference |ψ|* [Wb] the controllers take (0.17 % of the thesis's 0.6 Wb):
+#: the torque constant (6.17) and the speed DI's τ_0 (8.8) divide by |ψ|*, which at a
+#: subnormal reference overflows to inf.
+PSI_REF_MIN = 1e-3
 
 
 def torque_constant(m, psi_ref: float) -> float:
@@ -102,6 +106,8 @@ def speed_flux_cost(pred: np.ndarray, psi_d: float, omega: float, T_e: float, om
     T_e[n] and the physical T_e[n+1] = (3pk_r/2) ψ_d[n+1] i_q[n+1] (2.55).
     Returns (costs (K,), feasible (K,)).
     """
+    if pred.shape[1] < 4:
+        raise ValueError("speed_flux_cost: pred must be (K, 4) [i_alpha, i_beta, i_d, i_q]")
     k = pred.shape[0]
     cost = np.empty(k)
     ok = np.empty(k, dtype=np.bool_)
@@ -210,13 +216,13 @@ class IMPolicy(Policy):
 
     def act(self, obs: np.ndarray):
         o = np.asarray(obs, dtype=np.float64).reshape(-1) * self.model.obs_scale
-        if "psi_ref" in self._col and not o[self._col["psi_ref"]] > 0:
+        if "psi_ref" in self._col and not o[self._col["psi_ref"]] >= PSI_REF_MIN:
             raise ValueError(f"reference: psi = {float(o[self._col['psi_ref']]):g} Wb; the IM controllers need a "
-                             "positive flux reference |ψ|*")
+                             f"positive flux reference |ψ|* ≥ {PSI_REF_MIN:g} Wb")
         x = self._state(o)
         T_l = self._load(o)
         if self.model.delay:
-            x = self.pred.step(*x, *self._v_pending, T_l)
+            x = self.pred.ahead(*x, *self._v_pending, T_l)
         action, v = self._decide(x, o, T_l)
         self._v_pending = v
         return action
