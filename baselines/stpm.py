@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Callable
 
 import numpy as np
 from scipy.linalg import expm
@@ -601,11 +602,17 @@ def discrete_minimum_time(system, x0, target, d: float = 0.0, *, h: float, tol: 
         N_hi *= 2
         if N_hi > n_max:
             raise ValueError(f"target not reachable within {n_max} steps of h = {h}")
-    N_lo = N_hi // 2 if N_hi > 4 else 0
-    while N_hi - N_lo > 1:
-        mid = (N_lo + N_hi) // 2
-        if feasible(mid):
-            N_hi = mid
-        else:
-            N_lo = mid
+    N_hi = bisect_least(feasible, N_hi // 2 if N_hi > 4 else 0, N_hi)
     return N_hi * h, N_hi
+
+
+def bisect_least(feasible: Callable[[int], bool], lo: int, hi: int) -> int:
+    """Bisection for the least feasible horizon in (lo, hi], given ``feasible(hi)`` and a
+    monotone ``feasible`` (feasible at N implies feasible at every larger N)."""
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi

@@ -35,7 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from baselines.stpm import linear_model, zoh
+from baselines.stpm import bisect_least, linear_model, zoh
 
 #: Relative widening of the band and of the state limits in the LP (see the module docstring).
 RELAX = 1e-6
@@ -201,13 +201,7 @@ def least_feasible(feasible: Callable[[int], bool], n: int, guess: int | None = 
                 return None
             else:
                 lo, step = cand, 2 * step
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if feasible(mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    return bisect_least(feasible, lo, hi)
 
 
 @dataclass(frozen=True)
