@@ -12,7 +12,7 @@ $(BIN)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip >/dev/null
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[rl,zoo,plot,dev,stats]"
+	$(BIN)/pip install -q -e ".[rl,zoo,plot,dev,stats,bounds]"
 	touch $@
 
 install: $(BIN)/.installed

@@ -39,6 +39,10 @@ from baselines.stpm import bisect_least, linear_model, zoh
 
 #: Relative widening of the band and of the state limits in the LP (see the module docstring).
 RELAX = 1e-6
+#: Wall seconds HiGHS's simplex gets per LP before the interior-point method decides it instead:
+#: on some infeasible LPs just below the minimum (e.g. the two-mass step at N = 162) the dual
+#: simplex stalls for minutes where the interior-point method proves infeasibility in 0.2 s.
+SIMPLEX_TIME_LIMIT = 20.0
 
 
 @dataclass(frozen=True)
@@ -156,9 +160,9 @@ class _LP:
         bounds = np.concatenate([np.c_[lo.ravel(), hi.ravel()], np.tile([-1.0, 1.0], (m, 1))])
         A_eq = sp.vstack(blocks).tocsc()
         t0, c0 = time.perf_counter(), time.process_time()
-        for method in ("highs", "highs-ipm"):
+        for method, options in (("highs", {"time_limit": SIMPLEX_TIME_LIMIT}), ("highs-ipm", {})):
             res = linprog(np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=np.concatenate(b_eq), bounds=bounds,
-                          method=method)
+                          method=method, options=options)
             if res.status in (0, 2):
                 break
         self.seconds += time.perf_counter() - t0
