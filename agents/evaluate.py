@@ -7,7 +7,8 @@
 names the env to evaluate on (default: the run's own); a run that does not fit it (another
 env, actuation or observation mode, plant kwargs, spaces) is refused, naming the mismatch.
 Prints t_target, the band-to-band time-optimal bound, ratio, overshoot and limit violations
-per case (``agents.evaluation.evaluate_case``); ``--random N`` adds N of the validation seeds.
+per case (``agents.evaluation.evaluate_case``); ``--random N`` adds N of the validation seeds
+(their bounds in the validation mode, ``agents.evaluation.VALIDATION_BOUNDS``).
 The full benchmark table: ``python -m benchmarks.run --suite thesis --env ENV --policy RUN_DIR``.
 """
 from __future__ import annotations
@@ -21,7 +22,7 @@ import gymnasium as gym
 from benchmarks.scenarios import cases
 
 from .envs import resolve_env_id
-from .evaluation import evaluate_case, validation_cases
+from .evaluation import evaluate_case, validation_bounds, validation_cases
 from .run_folder import WHICH, Run, case_env_kwargs, load_run, mismatches, space_mismatches
 
 
@@ -44,10 +45,11 @@ def evaluate(run: Run, env_id: str | None = None, n_random: int = 0) -> list[dic
     """Rows of :func:`~agents.evaluation.evaluate_case` on the thesis scenarios (+ validation seeds)."""
     env_id = resolve_env_id(env_id or run.env_id)
     actuation = check_fits(run, env_id)
-    todo = cases("thesis", [env_id], [actuation])
+    rows = [evaluate_case(run, c) for c in cases("thesis", [env_id], [actuation])]
     if n_random:
-        todo += validation_cases(env_id, actuation, n_random)
-    return [evaluate_case(run, c) for c in todo]
+        val = validation_cases(env_id, actuation, n_random)
+        rows += [evaluate_case(run, c, b) for c, b in zip(val, validation_bounds(val))]
+    return rows
 
 
 def _fmt(x, scale: float = 1.0, fmt: str = ".4g") -> str:

@@ -7,7 +7,12 @@ band-to-band bound, as in the benchmark's tables.
 
 Validation cases are random resets of the training env with fixed seeds (default
 :data:`VALIDATION_SEED` …, away from the benchmark's random suite, seeds 0–49, and from its
-thesis steps), so the best model is not chosen on the cases it is benchmarked on.
+thesis steps), so the best model is not chosen on the cases it is benchmarked on. Their bounds
+are computed once, before training (:func:`validation_bounds`), in the benchmark's random-suite
+mode by default, :data:`VALIDATION_BOUNDS` = ``"analytic"`` (closed forms only): the band LP and
+the STPM of the position and two-mass tasks take seconds to many minutes on some random starts
+(a PMSMPosition start did not finish in 200 s), which held a run before its first step. Where a
+task has no closed form the ratio is NaN and the best model is chosen on t_target instead.
 """
 from __future__ import annotations
 
@@ -27,11 +32,23 @@ from benchmarks.scenarios import Case, cases
 from .run_folder import EVALUATION_COLUMNS, Run, RunPolicy, case_env_kwargs
 
 VALIDATION_SEED = 100_000
+#: ``benchmarks.episode.case_bound`` mode of the validation bounds (the leaderboard's random cases use it too).
+VALIDATION_BOUNDS = "analytic"
 
 
 def validation_cases(env_id: str, actuation: str, n: int, seed: int = VALIDATION_SEED) -> list[Case]:
     """``n`` random-reset cases of ``env_id`` with seeds ``seed, seed + 1, …``."""
     return cases("random", [env_id], [actuation], n, seed)
+
+
+def validation_bounds(val_cases: list[Case], mode: str = VALIDATION_BOUNDS) -> list[dict]:
+    """Each case's :func:`~benchmarks.episode.case_bound` in ``mode`` (``"analytic"``, ``"lp"`` or
+    ``"all"``), once per case (and from the on-disk bound cache where it has them)."""
+    from benchmarks.run import MODES
+
+    if mode not in MODES:
+        raise ValueError(f"eval_bounds: expected one of {MODES}, got {mode!r}")
+    return [case_bound(c, mode) for c in val_cases]
 
 
 def freeze(vecnormalize) -> tuple[Any | None, bytes | None]:
@@ -64,8 +81,8 @@ class BenchmarkEvalCallback(BaseCallback):
     ``evaluations.csv`` (:data:`~agents.run_folder.EVALUATION_COLUMNS`), log ``eval/settled``
     (share), ``eval/ratio_median`` and ``eval/t_target_ms_median`` (of the settled cases), and
     save ``best_model.zip`` (+ ``best_vecnormalize.pkl``) when the evaluation is the best so far:
-    most cases settled, then the lowest median ratio, then (nothing settled) the highest mean
-    training-episode return."""
+    most cases settled, then the lowest median ratio (the lowest median t_target where a case has
+    no bound), then (nothing settled) the highest mean training-episode return."""
 
     def __init__(self, run_template: Run, val_cases: list[Case], bounds: list[dict], eval_freq: int,
                  out: Path, verbose: int = 1) -> None:
@@ -75,6 +92,8 @@ class BenchmarkEvalCallback(BaseCallback):
         self.template = run_template
         self.cases = val_cases
         self.bounds = bounds
+        #: rank by ratio only when every case has a bound (else by t_target, on the same cases)
+        self.by_ratio = all(b.get("t_min_band") is not None for b in bounds)
         self.eval_freq = int(eval_freq)
         self.out = Path(out)
         self.csv = self.out / "evaluations.csv"
@@ -113,7 +132,8 @@ class BenchmarkEvalCallback(BaseCallback):
         self.logger.record("eval/t_target_ms_median", med_t)
         ep = [e["r"] for e in self.model.ep_info_buffer] if self.model.ep_info_buffer else []
         ret = float(np.mean(ep)) if ep else -math.inf
-        score = (len(settled), -med_ratio if ratios else -math.inf, ret)
+        second = (-med_ratio if ratios else -math.inf) if self.by_ratio else (-med_t if settled else -math.inf)
+        score = (len(settled), second, ret)
         new_best = self.best is None or score > self.best
         if new_best:
             self.best = score

@@ -2,7 +2,7 @@
 
     python -m agents.train ENV_ID --algo ALGO [--env-kwargs k=v ...] [--seed S ...]
         [--timesteps N] [--n-envs N] [--threads T] [--out DIR] [--hp k=v ...] [--conf FILE]
-        [--eval-freq N] [--eval-cases N] [--checkpoint-freq N] [--no-progress] [--[no-]tensorboard]
+        [--eval-freq N] [--eval-cases N] [--eval-bounds MODE] [--checkpoint-freq N] [--no-progress] [--[no-]tensorboard]
 
 The configuration is the env's entry in ``agents/hyperparams/<algo>.yml`` (rl-zoo3's format,
 ``agents.config``; ``--conf`` another file), updated by ``--hp`` (hyperparameters),
@@ -97,11 +97,14 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
           n_envs: int | None = None, env_kwargs: dict[str, Any] | None = None,
           hp: dict[str, Any] | None = None, out: str | Path | None = None, threads: int = 1,
           conf: str | Path | None = None, eval_freq: int | None = None, eval_cases: int = 3,
+          eval_bounds: str = "analytic",
           checkpoint_freq: int | None = None, progress_bar: bool = True, tensorboard: bool | None = None,
           verbose: int = 0) -> Path:
     """Train one seed; returns the run folder.
 
-    ``eval_freq`` (timesteps, default a tenth of the run; 0: no evaluation),
+    ``eval_freq`` (timesteps, default a tenth of the run; 0: no evaluation), ``eval_bounds``
+    (the validation bounds' ``case_bound`` mode, computed once before training:
+    ``agents.evaluation.validation_bounds``),
     ``checkpoint_freq`` (timesteps, default a fifth; 0: none), ``tensorboard`` (None: on when
     the package is installed, with a note when it is not).
 
@@ -115,8 +118,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
 
     from qtoc_envs.sb3 import make_sb3_vec_env
 
-    from .evaluation import BenchmarkEvalCallback, validation_cases
-    from benchmarks.episode import case_bound
+    from .evaluation import BenchmarkEvalCallback, validation_bounds, validation_cases
 
     spec = get_algo(algo)
     env_id = resolve_env_id(env_id)
@@ -156,7 +158,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     every = max(tc.n_timesteps // 10, 1) if eval_freq is None else eval_freq
     if every > 0:
         val = validation_cases(env_id, actuation, eval_cases)
-        bounds = [case_bound(c, "all") for c in val]
+        bounds = validation_bounds(val, eval_bounds)
         template = Run(out, "agents", out / "best_model.zip", None, None, env_id, tc.env_kwargs, spec.name)
         callbacks.append(BenchmarkEvalCallback(template, val, bounds, every, out, verbose=1))
     model.learn(total_timesteps=tc.n_timesteps, callback=callbacks, progress_bar=progress_bar)
@@ -187,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
     ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
     ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
+    ap.add_argument("--eval-bounds", default="analytic", choices=("analytic", "lp", "all"),
+                    help="validation bounds: closed forms (default), + band LP, + STPM (agents.evaluation)")
     ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None)
@@ -198,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
             out = args.out if args.out is None or len(args.seed) == 1 else Path(args.out) / f"seed{s}"
             path = train(args.env_id, args.algo, seed=s, timesteps=args.timesteps, n_envs=args.n_envs,
                          env_kwargs=env_kwargs, hp=hp, out=out, threads=args.threads, conf=args.conf,
-                         eval_freq=args.eval_freq, eval_cases=args.eval_cases, checkpoint_freq=args.checkpoint_freq,
+                         eval_freq=args.eval_freq, eval_cases=args.eval_cases,
+                         eval_bounds=args.eval_bounds, checkpoint_freq=args.checkpoint_freq,
                          progress_bar=not args.no_progress, tensorboard=args.tensorboard, verbose=args.verbose)
             cfg = json.loads((path / "config.json").read_text())
             print(f"saved {path} ({cfg['cpu_seconds'] / 60:.2f} CPU-min, {cfg['wall_seconds'] / 60:.2f} min wall)")

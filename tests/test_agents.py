@@ -244,3 +244,17 @@ def test_a_decision_interval_run_is_benchmarked_sample_by_sample(tmp_path):
     for _ in range(25):
         policy.predict(np.zeros(run.observation_space.shape, np.float32))
     assert len(calls) == 3                                      # samples 0, 10, 20
+
+
+def test_validation_bounds_are_closed_forms_by_default_and_a_bad_mode_is_named():
+    from agents.evaluation import VALIDATION_BOUNDS, validation_bounds, validation_cases
+
+    assert VALIDATION_BOUNDS == "analytic"
+    di = validation_cases("qtoc/DoubleIntegrator-v0", "continuous", 2)
+    b = validation_bounds(di)
+    assert all(x["t_min_band"] > 0 for x in b)          # the analytic DI band time
+    # the position task has no closed form: no bound, no solver run (a start took > 200 s in the STPM)
+    pos = validation_bounds(validation_cases("qtoc/PMSMPosition-v0", "continuous", 1))
+    assert pos[0]["t_min_band"] is None
+    with pytest.raises(ValueError, match="eval_bounds.*analytic"):
+        validation_bounds(di, "exact")

@@ -1,0 +1,116 @@
+"""The zoo's recorded thesis-step results, and the check that a zoo agent still reproduces them.
+
+    python -m agents.zoo record [FOLDER ...]    # (re)write FOLDER/thesis_step.json
+    python -m agents.zoo check [FOLDER ...]     # rerun each and compare with its record
+
+FOLDER defaults to every run folder of ``agents/zoo`` (``<Env>/<algo>/seed<k>/``, the layout
+``benchmarks.leaderboard`` reads). ``thesis_step.json`` holds what the leaderboard measures for
+the agent on its env's thesis ``step`` case: the run folder's model as ``load_run(folder)``
+picks it (``best_model.zip`` where there is one) deciding through its exported forward pass
+(``agents.export``), one episode of the benchmark (``benchmarks.episode.run_policy``), with
+t_target [s], settled, overshoot [%], limit-violation samples, the trip and the sampling period h [s].
+
+:func:`check` reruns the episode and compares: the same settled flag, trip and violation count,
+and t_target within one sampling period (the exported network equals SB3's ``predict`` to 1e-6,
+not bit for bit across machines, so a decision on a band edge may move the arrival by a sample).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+ZOO = Path(__file__).with_name("zoo")
+RECORD = "thesis_step.json"
+FIELDS = ("t_target", "settled", "overshoot_pct", "violations", "tripped")
+
+
+def folders(zoo: str | Path = ZOO) -> list[Path]:
+    """The run folders ``<zoo>/<Env>/<algo>/seed<k>/`` (sorted)."""
+    return sorted(p for p in Path(zoo).glob("*/*/seed*") if p.is_dir())
+
+
+def thesis_step(folder: str | Path) -> dict[str, Any]:
+    """The agent of ``folder`` on its env's thesis step, as the leaderboard runs it (module
+    docstring): ``{"model", "case", "h", "t_target", "settled", "overshoot_pct", "violations",
+    "tripped"}`` (t_target None when it never settles)."""
+    from benchmarks.episode import make_env, run_policy
+    from benchmarks.scenarios import cases
+
+    from .export import exported_run
+    from .run_folder import RunPolicy, case_env_kwargs, load_run
+
+    run = exported_run(load_run(folder), save=False)
+    actuation = run.env_kwargs.get("actuation", "finite")
+    observation = run.env_kwargs.get("observation", "full")
+    step = [c for c in cases("thesis", [run.env_id], [actuation]) if c.scenario == "step"]
+    if len(step) != 1:
+        raise ValueError(f"{folder}: {run.env_id} ({actuation}) has no single thesis 'step' case")
+    case = step[0]
+    env = make_env(case, observation, **case_env_kwargs(run))
+    h = float(env.unwrapped.core.h)
+    env.close()
+    row = run_policy(case, RunPolicy(run), observation, case_env_kwargs(run))
+    t = row["t_target"]
+    return {"model": run.model_path.name, "case": case.name, "h": h,
+            "t_target": None if t is None or not math.isfinite(t) else float(t),
+            "settled": bool(row["settled"]), "overshoot_pct": float(row["overshoot_pct"]),
+            "violations": int(row["violations"]), "tripped": row["tripped"] or None}
+
+
+def record(folder: str | Path) -> dict[str, Any]:
+    """Run :func:`thesis_step` and write it to ``folder/thesis_step.json``."""
+    rec = thesis_step(folder)
+    (Path(folder) / RECORD).write_text(json.dumps(rec, indent=2) + "\n")
+    return rec
+
+
+def differences(recorded: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    """Where ``now`` departs from ``recorded`` beyond the tolerance of the module docstring."""
+    out = [f"{k}: recorded {recorded.get(k)!r}, now {now.get(k)!r}"
+           for k in ("model", "case", "settled", "violations", "tripped") if recorded.get(k) != now.get(k)]
+    a, b = recorded.get("t_target"), now.get("t_target")
+    if (a is None) != (b is None) or (a is not None and abs(a - b) > recorded["h"] * (1 + 1e-9)):
+        out.append(f"t_target: recorded {a!r} s, now {b!r} s (tolerance one period, {recorded['h']:.4g} s)")
+    return out
+
+
+def check(folder: str | Path) -> list[str]:
+    """The differences between ``folder``'s record and a rerun (empty: reproduced).
+
+    Raises:
+        ValueError: the folder has no ``thesis_step.json``.
+    """
+    path = Path(folder) / RECORD
+    if not path.is_file():
+        raise ValueError(f"{folder}: no {RECORD} (python -m agents.zoo record {folder})")
+    return differences(json.loads(path.read_text()), thesis_step(folder))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.zoo", description=__doc__.split("\n\n")[0])
+    ap.add_argument("action", choices=("record", "check"))
+    ap.add_argument("folders", nargs="*", help=f"zoo run folders (default: all under {ZOO})")
+    args = ap.parse_args(argv)
+    todo = [Path(f) for f in args.folders] or folders()
+    bad = 0
+    for f in todo:
+        try:
+            if args.action == "record":
+                rec = record(f)
+                print(f"{f}: {rec['case']} t_target {rec['t_target']} s, settled {rec['settled']}")
+            else:
+                diff = check(f)
+                bad += bool(diff)
+                print(f"{f}: {'reproduced' if not diff else '; '.join(diff)}")
+        except (ValueError, TypeError) as exc:
+            print(f"error: {f}: {exc}", file=sys.stderr)
+            return 2
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

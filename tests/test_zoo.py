@@ -1,0 +1,47 @@
+"""The pretrained zoo loads, and each agent reproduces its recorded thesis-step t_target.
+
+Each ``agents/zoo/<Env>/<algo>/seed<k>/thesis_step.json`` was written by ``python -m agents.zoo
+record``: the agent on its env's thesis step through its exported forward pass, as the
+leaderboard runs it. One episode per agent (the abstract and PMSM steps take well under a
+second each once the kernels are compiled).
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents import zoo  # noqa: E402
+
+FOLDERS = zoo.folders()
+
+
+def test_the_zoo_is_not_empty_and_every_agent_has_a_record():
+    assert FOLDERS, "agents/zoo holds no run folders"
+    for f in FOLDERS:
+        assert (f / zoo.RECORD).is_file(), f"{f}: no {zoo.RECORD} (python -m agents.zoo record {f})"
+
+
+@pytest.mark.parametrize("folder", FOLDERS, ids=[str(f.relative_to(zoo.ZOO)) for f in FOLDERS])
+def test_zoo_agent_reproduces_its_thesis_step(folder):
+    recorded = json.loads((folder / zoo.RECORD).read_text())
+    now = zoo.thesis_step(folder)
+    assert zoo.differences(recorded, now) == []
+    if recorded["settled"]:
+        assert now["t_target"] > 0
+
+
+def test_differences_flags_a_moved_arrival_and_a_lost_settle():
+    rec = {"model": "best_model.zip", "case": "step", "h": 1e-4, "t_target": 0.01, "settled": True,
+           "overshoot_pct": 0.0, "violations": 0, "tripped": None}
+    assert zoo.differences(rec, dict(rec, t_target=0.01 + 0.5e-4)) == []
+    assert any("t_target" in d for d in zoo.differences(rec, dict(rec, t_target=0.01 + 2e-4)))
+    lost = zoo.differences(rec, dict(rec, t_target=None, settled=False))
+    assert any("settled" in d for d in lost) and any("t_target" in d for d in lost)
+
+
+def test_check_without_a_record_names_the_command(tmp_path):
+    with pytest.raises(ValueError, match="agents.zoo record"):
+        zoo.check(tmp_path)
