@@ -12,7 +12,7 @@ $(BIN)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip >/dev/null
 	$(BIN)/pip install -q "$(TORCH)"
-	$(BIN)/pip install -q -e ".[rl,zoo,plot,dev,stats]"
+	$(BIN)/pip install -q -e ".[rl,zoo,plot,dev,stats,ray]"
 	touch $@
 
 install: $(BIN)/.installed
@@ -21,7 +21,7 @@ demo: install
 	$(BIN)/python -m benchmarks.run --suite thesis --out results/thesis
 
 test: install
-	$(BIN)/python -m pytest -n 2 tests
+	$(BIN)/python -m pytest -n 2 --dist loadgroup tests
 
 bench: demo
 

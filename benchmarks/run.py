@@ -3,6 +3,7 @@
     python -m benchmarks.run --suite thesis [--env ID ...] [--policy SPEC ...]
         [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
         [--jobs J] [--max-time SECONDS] [--bounds all|lp|analytic] [--no-plots]
+        [--backend local|ray] [--address auto|HOST:PORT|ray://HOST:PORT]
     python -m benchmarks.run --suite leaderboard [...]   (= python -m benchmarks.leaderboard)
 
 ``--policy`` (default: every reference controller that ``baselines.available(env,
@@ -18,6 +19,9 @@ measured with another band than the env now sets, are rerun; bounds of another
 ``bounds.VERSION`` are recomputed). The thesis suite also writes the per-env plots to ``DIR/plots``.
 Cases run in ``--jobs`` worker processes (default: up to 2), the longest first; each
 case's time-optimal bound (``benchmarks.bounds``) is computed once per case, not per policy.
+``--backend ray`` runs the same tasks (:func:`run_task`) as Ray tasks instead, on a local Ray
+instance or the cluster at ``--address`` (``benchmarks.ray_backend``: a task whose worker dies
+is retried), and this process writes their results into the same files as they arrive.
 
 Crash safety. One run writes to a folder at a time: ``DIR/.lock`` is held with ``flock``,
 which the kernel releases when the run's process dies, however it dies; the workers
@@ -57,6 +61,8 @@ RESULTS = ("results.json", "results.csv", "results.md")
 HEARTBEAT_S = 1.0
 #: ``--bounds`` modes, cheapest first (a folder's bounds of a cheaper mode are recomputed).
 MODES = ("analytic", "lp", "all")
+#: Where the tasks run: this machine's processes, or Ray tasks (``benchmarks.ray_backend``).
+BACKENDS = ("local", "ray")
 
 
 class _Progress:
@@ -97,7 +103,10 @@ def _policy_specs(case: Case, requested: list[str] | None, seen: set[str]) -> li
         env.close()
 
 
-def _work(task: tuple) -> tuple:
+def run_task(task: tuple) -> tuple:
+    """One task of a run: ``("bound", case, mode)`` → ``("bound", case key, bound dict)`` or
+    ``("row", case, spec, observation, trace_dir)`` → ``("row", row key, row)``; the function
+    every backend runs (in this process, a ``--jobs`` worker or a Ray task)."""
     kind = task[0]
     if kind == "bound":
         case, mode = task[1], task[2]
@@ -249,7 +258,7 @@ class Store:
 
 
 def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, observation: str, trace_dir: str,
-             jobs: int, after_each, suite: str) -> None:
+             jobs: int, after_each, suite: str, backend: str = "local", address: str | None = None) -> None:
     tasks = []
     fitting: set[str] = set()
     for case in todo_cases:
@@ -272,9 +281,10 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
     # the bounds and the longest episodes first: better use of the workers
     tasks.sort(key=lambda t: (t[0] != "bound", -t[1].duration / (46e-6 if t[1].actuation == "continuous" else 30e-6)))
     n_rows = sum(1 for t in tasks if t[0] == "row")
+    workers = "on Ray" if backend == "ray" else f"{jobs} worker(s)"
     print(f"{suite}: {len(todo_cases)} cases, {n_rows} policy runs to do "
           f"({sum(1 for r in store.rows.values() if r.get('status') in ('ok', 'n/a'))} done before), "
-          f"{jobs} worker(s) → {store.out}", file=sys.stderr)
+          f"{workers} → {store.out}", file=sys.stderr)
     bar = _Progress(len(tasks))
 
     def done(result: tuple) -> None:
@@ -288,13 +298,18 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
             after_each(key, value)
 
     try:
+        if backend == "ray":
+            from .ray_backend import run_benchmark_tasks     # imports ray; the local runner does not
+
+            run_benchmark_tasks(tasks, done, store.heartbeat, address=address)
+            return
         if jobs <= 1:
             for t in tasks:
-                done(_work(t))
+                done(run_task(t))
             return
         pool = worker_pool(jobs, close_fds=(store.lock_fd,))
         try:
-            pending = {pool.submit(_work, t) for t in tasks}
+            pending = {pool.submit(run_task, t) for t in tasks}
             while pending:
                 finished, pending = wait(pending, timeout=HEARTBEAT_S, return_when=FIRST_COMPLETED)
                 for f in finished:
@@ -312,8 +327,13 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
               actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int = DEFAULT_CASES,
               seed: int = 0, jobs: int = 1, max_time: float | None = None, observation: str = "full",
               plots: bool = True, command: str = "", after_each: Callable[[str, dict], None] | None = None,
-              bounds: str | None = None) -> Store:
+              bounds: str | None = None, backend: str = "local", address: str | None = None) -> Store:
     """Run the suite and write the results to ``out``; returns the :class:`Store`.
+
+    ``backend``: ``"local"`` (this process, or ``jobs`` worker processes) or ``"ray"`` (every
+    bound and row a Ray task, ``benchmarks.ray_backend``; ``jobs`` is then unused, Ray runs as
+    many at once as its cluster has CPUs) at ``address`` (None: ``ray.init()``'s default, a
+    new local instance unless this machine runs a cluster). The files are the same either way.
 
     ``bounds``: ``"all"`` (closed forms, band LPs and STPM), ``"lp"`` (without the STPM) or
     ``"analytic"``; default "all" for the thesis suite and "analytic" for the random one
@@ -331,9 +351,14 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     mode = bounds or ("all" if suite == "thesis" else "analytic")
     if mode not in MODES:
         raise ValueError(f"bounds: expected one of {MODES}, got {mode!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address: only the ray backend takes an address, got {address!r} with backend {backend!r}")
     store = Store(out, meta)
     try:
-        _execute(store, todo_cases, mode, policy_specs, observation, str(trace_dir), jobs, after_each, suite)
+        _execute(store, todo_cases, mode, policy_specs, observation, str(trace_dir), jobs, after_each, suite,
+                 backend, address)
     finally:
         store.save()
         store.close()
@@ -352,12 +377,19 @@ def _interrupt(signum: int, frame) -> None:
 
 def guarded(call: Callable[[], object], out) -> tuple[int, object]:
     """A command line's run: (0, what ``call`` returned); (2, None) after a ValueError (printed),
-    (130, None) after Ctrl-C (the finished cases stay in ``out``)."""
+    (1, None) after Ray tasks that failed on every attempt (printed; the others' results are in
+    ``out``), (130, None) after Ctrl-C (the finished cases stay in ``out``)."""
+    from .ray_backend import TasksFailed          # the exception class only: ray is not imported
+
     try:
         return 0, call()
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2, None
+    except TasksFailed as exc:
+        print(f"error: {exc}\nthe other results are in {out}; run the same command again to retry these",
+              file=sys.stderr)
+        return 1, None
     except KeyboardInterrupt:
         print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",
               file=sys.stderr)
@@ -381,7 +413,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="output folder (default results/<suite>)")
     ap.add_argument("--cases", type=int, default=DEFAULT_CASES, help="random suite: cases per env and actuation")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first case")
-    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (local backend)")
+    ap.add_argument("--backend", choices=BACKENDS, default="local",
+                    help="local: this machine's --jobs processes; ray: every bound and case a Ray task")
+    ap.add_argument("--address", default=None,
+                    help="Ray cluster (--backend ray): auto, HOST:PORT or ray://HOST:10001; default ray.init()'s: "
+                         "this machine's cluster if one runs, else a new local instance")
     ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
     ap.add_argument("--observation", choices=("full", "measured"), default="full")
     ap.add_argument("--no-plots", action="store_true", help="skip the plots of the thesis suite")
@@ -400,7 +437,7 @@ def main(argv: list[str] | None = None) -> int:
             args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
             n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
             observation=args.observation, plots=not args.no_plots, command=command.strip(),
-            bounds=args.bounds), out)
+            bounds=args.bounds, backend=args.backend, address=args.address), out)
     finally:
         signal.signal(signal.SIGTERM, previous)
     if rc:

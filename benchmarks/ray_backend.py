@@ -1,0 +1,181 @@
+"""The Ray backend: the benchmark's tasks, and any other per-item function, as Ray tasks.
+
+    python -m benchmarks.run --backend ray [--address auto|HOST:PORT|ray://HOST:PORT] ...
+    python -m agents.sweep ... [--address ...]
+
+:func:`map_unordered` submits one Ray task per item, each with ``max_retries`` (a task whose
+worker process dies — killed, out of memory, its node lost — runs again on another worker)
+and hands each result to a callback in the driver as soon as it arrives. The benchmark runner
+(``benchmarks.run``, ``--backend ray``) runs its own task function, :func:`benchmarks.run.run_task`,
+this way and writes every result into the same resumable, atomically written
+``results.json``/``.csv``/``.md`` as the local runner, in the driver: workers never write the
+output folder, so a cluster's nodes need no shared file system for it. A row's plot trace is
+written by the worker into a temporary folder of its own node and shipped back with the row.
+
+Connecting (:func:`connect`): no address is ``ray.init()``: the cluster that ``ray start`` made
+on this machine if there is one (or ``$RAY_ADDRESS``), else a new local instance with one worker
+per CPU, shut down at the end; ``"auto"`` only connects to an existing cluster; ``HOST:PORT``
+connects to a head node's GCS port and ``ray://HOST:PORT`` through the Ray client (port 10001).
+Each node needs the same qtoc (a checkout of the same commit, ``pip install -e '.[ray]'``);
+policy specs that name files (``module:attr`` modules, SB3 run folders) are resolved on the
+workers, so those files must be there too.
+
+``ray`` is imported inside these functions only: nothing else in qtoc needs it (the ``ray``
+extra, ``pip install -e '.[ray]'``).
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+#: Retries of a task whose worker process died (Ray's ``max_retries``).
+MAX_RETRIES = 3
+#: How often the driver's heartbeat runs while it waits for results [s].
+HEARTBEAT_S = 1.0
+
+
+class TasksFailed(RuntimeError):
+    """Some tasks failed on every attempt (their worker died ``max_retries + 1`` times, or the
+    task raised); ``failures`` holds (item, exception) pairs. The other tasks' results were
+    delivered."""
+
+    def __init__(self, failures: list[tuple[Any, BaseException]]) -> None:
+        self.failures = failures
+        lines = [f"  {_label(item)}: {type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
+                 for item, exc in failures[:10]]
+        more = f"\n  … and {len(failures) - 10} more" if len(failures) > 10 else ""
+        super().__init__(f"{len(failures)} Ray task(s) failed after their retries:\n" + "\n".join(lines) + more)
+
+
+def _label(item: Any) -> str:
+    text = repr(item)
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("the Ray backend needs the ray package: pip install -e '.[ray]'") from None
+    return ray
+
+
+def connect(address: str | None = None, **init_kwargs: Any) -> bool:
+    """Initialise Ray unless it already is; True when this call did (the caller then shuts it down).
+
+    ``address``: None (``ray.init()``: the machine's running cluster, else a new local instance),
+    ``"local"`` (always a new local instance), ``"auto"``, ``HOST:PORT`` or ``ray://HOST:PORT``.
+    ``init_kwargs`` go to ``ray.init`` (e.g. ``num_cpus``, ``object_store_memory`` for a new
+    local instance).
+
+    Raises:
+        TypeError: ``address`` is not None or a str.
+        ImportError: ray is not installed.
+    """
+    if address is not None and not isinstance(address, str):
+        raise TypeError(f"address: expected None or a str such as 'auto' or 'ray://HOST:10001', got {address!r}")
+    ray = _ray()
+    if ray.is_initialized():
+        return False
+    ray.init(address=address, **init_kwargs)
+    return True
+
+
+def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], on_result: Callable[[Any, Any], None], *,
+                  address: str | None = None, max_retries: int = MAX_RETRIES, num_cpus: float = 1,
+                  heartbeat: Callable[[], None] | None = None, period_s: float = HEARTBEAT_S) -> None:
+    """Run ``fn(item)`` for every item as a Ray task and call ``on_result(item, value)`` in this
+    process as each one finishes (in order of completion).
+
+    ``fn`` must be importable by the workers (a module-level function). Each task reserves
+    ``num_cpus`` CPUs and is retried up to ``max_retries`` times when its worker process dies;
+    an exception that ``fn`` raises is not retried. ``heartbeat()`` runs about every
+    ``period_s`` seconds while the driver waits. Ray is initialised with :func:`connect` if it
+    is not yet, and then shut down at the end. On KeyboardInterrupt (or any exception in the
+    driver) the tasks still queued or running are cancelled and the exception propagates.
+
+    Raises:
+        ValueError: ``max_retries`` is not an integer ≥ 0, ``num_cpus`` not a number > 0.
+        TasksFailed: after every other result was delivered, if any task failed on every attempt.
+    """
+    if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+        raise ValueError(f"max_retries: expected an integer ≥ 0, got {max_retries!r}")
+    if isinstance(num_cpus, bool) or not isinstance(num_cpus, (int, float)) or not num_cpus > 0:
+        raise ValueError(f"num_cpus: expected a number > 0, got {num_cpus!r}")
+    items = list(items)
+    if not items:
+        return
+    ray = _ray()
+    started = connect(address)
+    pending: dict = {}
+    failures: list[tuple[Any, BaseException]] = []
+    try:
+        task = ray.remote(num_cpus=num_cpus, max_retries=max_retries, retry_exceptions=False)(fn)
+        pending = {task.remote(item): item for item in items}
+        waiting = list(pending)
+        while waiting:
+            ready, waiting = ray.wait(waiting, num_returns=1, timeout=period_s)
+            if ready and waiting:           # everything else that is ready by now, without blocking
+                more, waiting = ray.wait(waiting, num_returns=len(waiting), timeout=0)
+                ready += more
+            for ref in ready:
+                item = pending.pop(ref)
+                try:
+                    value = ray.get(ref)
+                except ray.exceptions.RayError as exc:   # worker died on every attempt, or fn raised
+                    failures.append((item, exc))
+                    continue
+                on_result(item, value)
+            if heartbeat is not None:
+                heartbeat()
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        if started:
+            ray.shutdown()
+    if failures:
+        raise TasksFailed(failures)
+
+
+def _run_task_shipping_traces(task: tuple) -> tuple[tuple, dict[str, bytes]]:
+    """On a worker: ``benchmarks.run.run_task(task)`` with a row's trace written to a temporary
+    folder of this node; (its result, {trace file name: bytes})."""
+    from .run import run_task
+
+    if task[0] != "row" or task[-1] is None:
+        return run_task(task), {}
+    with tempfile.TemporaryDirectory(prefix="qtoc-traces-") as tmp:
+        result = run_task(task[:-1] + (tmp,))
+        return result, {p.name: p.read_bytes() for p in Path(tmp).iterdir() if p.is_file()}
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def run_benchmark_tasks(tasks: list[tuple], done: Callable[[tuple], None], heartbeat: Callable[[], None], *,
+                        address: str | None = None, max_retries: int = MAX_RETRIES) -> None:
+    """The runner's ``tasks`` (``benchmarks.run``: bounds and rows) as Ray tasks; ``done(result)``
+    gets each result in this process (the runner writes it to its files), after the row's
+    trace, if any, is written into the task's trace folder."""
+    def landed(task: tuple, value: tuple) -> None:
+        result, traces = value
+        for name, data in traces.items():
+            _write_bytes(Path(task[-1]) / name, data)
+        done(result)
+
+    started = connect(address)
+    try:
+        cpus = _ray().cluster_resources().get("CPU", 0)
+        print(f"ray: {len(tasks)} tasks on a cluster of {cpus:g} CPUs", file=sys.stderr)
+        map_unordered(_run_task_shipping_traces, tasks, landed, max_retries=max_retries, heartbeat=heartbeat)
+    finally:
+        if started:
+            _ray().shutdown()

@@ -1,0 +1,174 @@
+"""The Ray backend of benchmarks.run (and agents.sweep) on one local Ray instance with 2 CPUs.
+
+Ray starts once for the module (``ray.init(address="local", num_cpus=2, ...)``, a small
+object store) and is shut down in the fixture's finaliser, which also checks that no process
+of the instance outlives it. The helper module with the policy that kills its own worker is
+put on the workers' ``PYTHONPATH`` through the job's runtime environment.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from benchmarks.run import main, run_suite  # noqa: E402
+
+# all tests of this module in one xdist worker (make test runs --dist loadgroup): Ray starts once
+pytestmark = pytest.mark.xdist_group("ray")
+
+ROOT = Path(__file__).resolve().parents[1]
+#: columns that measure time (the rest of a row is deterministic); bounds: their solve times
+TIMING = {"wall_s", "decision_us_median", "decision_us_p99", "rtf", "finished_at", "solve_s", "solve_cpu_s"}
+GRID = dict(envs=["TripleIntegrator", "AbstractTwoMass"], n_cases=2, max_time=2e-3, plots=False)
+
+HELPERS = '''
+    import os
+    import signal
+    from pathlib import Path
+
+    import numpy as np
+
+    MARKER = Path(__file__).with_name("killed_once")
+
+    def kill_once(env):
+        """The zero input; the first predict of the session SIGKILLs its own process (marker file)."""
+        space = env.action_space
+
+        class KillOnce:
+            def predict(self, obs, deterministic=True):
+                if not MARKER.exists():
+                    MARKER.write_text(str(os.getpid()))
+                    os.kill(os.getpid(), signal.SIGKILL)
+                return (1 if hasattr(space, "n") else np.zeros(space.shape, dtype=np.float32)), None
+
+        return KillOnce()
+'''
+
+
+def _descendants(pid: int) -> list[str]:
+    """Command lines of the live (not zombie) descendants of ``pid`` (Linux /proc children lists)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for task in os.listdir(f"/proc/{p}/task"):
+                todo += [int(c) for c in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
+            if p != pid and Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0] not in "ZX":
+                out.append(Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"))
+        except OSError:          # it ended meanwhile
+            continue
+    return out
+
+
+@pytest.fixture(scope="module")
+def local_ray(tmp_path_factory):
+    """A local Ray instance of 2 CPUs; yields the helper module's folder."""
+    helpers = tmp_path_factory.mktemp("ray_helpers")
+    (helpers / "ray_kill_helpers.py").write_text(textwrap.dedent(HELPERS))
+    sys.path.insert(0, str(helpers))
+    ray.init(address="local", num_cpus=2, include_dashboard=False, object_store_memory=300 * 2**20,
+             runtime_env={"env_vars": {"PYTHONPATH": str(helpers)}})
+    try:
+        yield helpers
+    finally:
+        ray.shutdown()
+        sys.path.remove(str(helpers))
+        deadline = time.monotonic() + 15.0
+        while _descendants(os.getpid()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _descendants(os.getpid()) == [], "processes of the Ray instance outlive ray.shutdown()"
+
+
+def _rows(out: Path) -> dict:
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    return {k: {f: v for f, v in r.items() if f not in TIMING} for k, r in rows.items()}
+
+
+def _bounds(out: Path) -> dict:
+    bounds = json.loads((out / "results.json").read_text())["bounds"]
+    return {k: {f: v for f, v in b.items() if f not in TIMING} for k, b in bounds.items()}
+
+
+def _csv(out: Path) -> list[dict]:
+    with open(out / "results.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
+
+
+def test_grid_on_ray_gives_the_rows_of_the_local_runner(local_ray, tmp_path):
+    local = run_suite("random", out=tmp_path / "local", jobs=1, **GRID)
+    on_ray = run_suite("random", out=tmp_path / "ray", backend="ray", **GRID)
+    assert len(local.rows) == 24 and all(r["status"] == "ok" for r in local.rows.values())
+    assert _rows(tmp_path / "ray") == _rows(tmp_path / "local")
+    assert _bounds(tmp_path / "ray") == _bounds(tmp_path / "local") and len(on_ray.bounds) == 8
+    assert _csv(tmp_path / "ray") == _csv(tmp_path / "local")
+    # the same folder again: nothing left to do, nothing submitted, the rows unchanged
+    again = run_suite("random", out=tmp_path / "ray", backend="ray", **GRID)
+    assert {k: r["finished_at"] for k, r in again.rows.items()} == {k: r["finished_at"] for k, r in on_ray.rows.items()}
+
+
+def test_thesis_traces_come_back_from_the_workers(local_ray, tmp_path):
+    kw = dict(envs=["AbstractTwoMass"], max_time=2e-3, plots=False, bounds="analytic")
+    run_suite("thesis", out=tmp_path / "local", jobs=1, **kw)
+    run_suite("thesis", out=tmp_path / "ray", backend="ray", **kw)
+    assert _rows(tmp_path / "ray") == _rows(tmp_path / "local")
+    names = sorted(p.name for p in (tmp_path / "local" / "traces").iterdir())
+    assert names and sorted(p.name for p in (tmp_path / "ray" / "traces").iterdir()) == names
+    for name in names:
+        a, b = np.load(tmp_path / "local" / "traces" / name), np.load(tmp_path / "ray" / "traces" / name)
+        assert sorted(a.files) == sorted(b.files)
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_a_killed_worker_task_is_retried_no_row_lost_or_duplicated(local_ray, tmp_path):
+    marker = local_ray / "killed_once"
+    spec = ["ray_kill_helpers:kill_once", "zero"]
+    on_ray = run_suite("random", out=tmp_path / "ray", backend="ray", policy_specs=spec, **GRID)
+    assert marker.exists(), "no worker was killed"
+    killed = int(marker.read_text())
+    assert killed != os.getpid() and not Path(f"/proc/{killed}").exists()
+    # the reference, in this process, after the marker exists (the policy no longer kills)
+    run_suite("random", out=tmp_path / "local", jobs=1, policy_specs=spec, **GRID)
+    assert len(on_ray.rows) == 16 and all(r["status"] == "ok" for r in on_ray.rows.values())
+    assert _rows(tmp_path / "ray") == _rows(tmp_path / "local")
+    rows = _csv(tmp_path / "ray")
+    keys = [r["key"] for r in rows]
+    assert len(keys) == len(set(keys)) == 16 and rows == _csv(tmp_path / "local")
+
+
+def test_command_line_backend_and_address(local_ray, tmp_path, capsys):
+    out = tmp_path / "cli"
+    argv = ["--suite", "random", "--env", "AbstractTwoMass", "--actuation", "finite", "--cases", "1",
+            "--max-time", "2e-3", "--policy", "zero", "--out", str(out)]
+    assert main(argv + ["--backend", "ray"]) == 0
+    assert list(_rows(out)) == ["qtoc/AbstractTwoMass-v0|finite|seed0|zero"]
+    assert "--backend ray" in json.loads((out / "results.json").read_text())["meta"]["command"]
+    assert main(argv + ["--address", "auto"]) == 2
+    assert "only the ray backend takes an address" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="backend"):
+        run_suite("random", out=tmp_path / "bad", backend="dask", **GRID)
+
+
+def test_the_local_runner_and_the_agents_do_not_import_ray(tmp_path):
+    code = textwrap.dedent(f"""
+        import sys
+        import agents.train, agents.run_folder, benchmarks.leaderboard, benchmarks.run
+        from benchmarks.run import run_suite
+        run_suite("random", envs=["AbstractTwoMass"], actuations=["finite"], n_cases=1, max_time=2e-3,
+                  policy_specs=["zero"], out={str(tmp_path / 'out')!r}, plots=False, jobs=2)
+        assert "ray" not in sys.modules, "ray was imported"
+    """)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
