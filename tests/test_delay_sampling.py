@@ -21,7 +21,10 @@ import math
 import warnings
 
 import gymnasium as gym
+import numpy as np
 import pytest
+from scipy.linalg import expm
+from scipy.optimize import linprog
 
 import baselines
 import qtoc_envs
@@ -54,9 +57,10 @@ KNOWN = {
         "on the EKF the step takes 18.2 ms of the 20 ms episode at the default h; at 2h its band "
         "is held from 20.5 ms",
     ("AbstractTwoMass", "finite", "full", "sqtoc", "2h"):
-        "at 2h the finite steps move x_0 by δ = 2hû/τ_0 = 1.84 N m: the lattice levels 5δ = 9.18 and "
-        "6δ = 11.02 straddle x̂_0 = 10.24, so x_0^ss = σx_3* = 9.6 cannot be held (nor dithered "
-        "around) inside |x_0| ≤ x̂_0",
+        "proven (test_abstract_two_mass_finite_2h_cannot_hold_its_band): at 2h the finite steps move "
+        "x_0 by δ = 2hû/τ_0 = 1.84 N m, so from rest |x_0| ≤ x̂_0 = 10.24 leaves the levels up to 5δ = 9.18 "
+        "(6δ = 11.02) below x_0^ss = σx_3* = 9.59; there x_3 can only pass through its band, and no "
+        "admissible input sequence keeps it inside for more than 118 samples (7.25 ms, LP relaxation)",
 }
 
 
@@ -159,3 +163,70 @@ def test_policies_read_the_delay_from_the_env_model():
     assert env.unwrapped.delay == 1
     assert baselines.EnvModel.of(env).delay == 1
     assert baselines.EnvModel.of(gym.make("qtoc/AbstractTwoMass-v0")).delay == 0
+
+
+# ----------------------------------------------------------------------------- AbstractTwoMass at 2h
+def _two_mass_zoh(p, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Φ(h), Γ(h) of (10.11) (d = 0) by the matrix exponential, u in abstract units."""
+    a = np.zeros((5, 5))
+    a[1, 2], a[2, 1], a[3, 2] = -p.omega_c, p.omega_c, 1.0 / p.tau3
+    a[0, 4], a[1, 4] = 1.0 / p.tau0, p.k_u
+    m = expm(a * h)
+    return m[:4, :4], m[:4, 4]
+
+
+def _band_hold_lp(phi, gam, p, top: float, ref: float, band: float, n: int) -> bool:
+    """Whether some input sequence u ∈ [−û, û] keeps |x_3 − ref| ≤ band at n + 1 consecutive
+    samples with |x_0| ≤ top at each of them, from any start state on the invariant
+    x_1 = k_1(x_0 − σx_3): an LP feasibility problem on the ZOH model (variables u_0 … u_{n−1}
+    /û, x_0, x_2, x_3 at the first sample)."""
+    nv = n + 3
+    f = np.zeros((4, nv))                       # x[k] = f @ v (the start state is a variable)
+    f[0, n], f[1, n], f[1, n + 2], f[2, n + 1], f[3, n + 2] = 1.0, p.k1, -p.k1 * p.sigma, 1.0, 1.0
+    rows, rhs = [], []
+    for k in range(n + 1):
+        rows += [f[3], -f[3], f[0], -f[0]]
+        rhs += [ref + band, -(ref - band), top, top]
+        if k < n:
+            f = phi @ f
+            f[:, k] += gam * p.u_max
+    res = linprog(np.zeros(nv), A_ub=np.array(rows), b_ub=np.array(rhs),
+                  bounds=[(-1.0, 1.0)] * n + [(None, None)] * 3, method="highs")
+    assert res.status in (0, 2), res.message    # 0 feasible, 2 infeasible
+    return res.status == 0
+
+
+def test_abstract_two_mass_finite_2h_cannot_hold_its_band():
+    """The proof behind the AbstractTwoMass finite 2h exception of :data:`KNOWN`.
+
+    (i) x_0 obeys ẋ_0 = u/τ_0 with no coupling (the ZOH model's first row is e_0ᵀ, and the env's
+    own step agrees with the model), so finite steps keep x_0 on the lattice x_0[0] + δℤ,
+    δ = hû/τ_0 = 1.84 N m at 2h: from rest the admissible levels are |x_0| ≤ 5δ = 9.18 N m
+    (6δ = 11.02 > x̂_0 = 10.24). (ii) With x_0 ≤ 5δ and x_3 ≥ x_3* − band, the invariant gives
+    ẍ_3 = (ω_c²/σ)(x_0 − σx_3) < 0 throughout the band: x_3 can pass through it, never stay.
+    The LP relaxation (continuous u, x_0 within ±5δ at every sample, any start state) bounds
+    the longest stay: at most 118 samples (7.25 ms, bisection of this LP); none holds it for 120
+    samples. (Only a transit timed to end the episode inside the band could meet the metric's
+    "settled"; a rest in the band is impossible.)"""
+    h = 2.0 * default_sampling_time("finite")
+    env = gym.make("qtoc/AbstractTwoMass-v0", sampling_time=h, max_episode_steps=10**6)
+    p = env.unwrapped.core.params
+    _, info = env.reset(options={"scenario": "step"})
+    ref, band = info["reference"]["x3"], info["band"]["x3"]
+    phi, gam = _two_mass_zoh(p, h)
+    assert np.array_equal(phi[0], [1.0, 0.0, 0.0, 0.0]) and gam[0] == pytest.approx(h / p.tau0, rel=1e-12)
+    delta = h * p.u_max / p.tau0
+    # the env's trajectory under random finite actions: the ZOH model's step, x_0 on the lattice
+    rng = np.random.default_rng(0)
+    x = np.zeros(4)
+    for a in rng.integers(0, 3, 300):
+        _, _, _, _, info = env.step(int(a))
+        x = phi @ x + gam * (int(a) - 1) * p.u_max
+        got = np.array([info["state"][n] for n in ("x0", "x1", "x2", "x3")])
+        assert got == pytest.approx(x, rel=1e-6, abs=1e-6 * np.abs(x).max())
+        assert abs(got[0] / delta - round(got[0] / delta)) < 1e-9
+    top = math.floor(p.x0_max / delta) * delta
+    assert top == pytest.approx(5 * delta) and 6 * delta > p.x0_max
+    assert p.sigma * (ref - band) > top          # ẍ_3 < 0 everywhere in the band
+    assert _band_hold_lp(phi, gam, p, top, ref, band, 100)          # the LP is not vacuous
+    assert not _band_hold_lp(phi, gam, p, top, ref, band, 119)
