@@ -44,7 +44,8 @@ Tuning (Q, R and P_0 are not given in the thesis, which tuned them by trial; the
 They are chosen here per drive as standard deviations (:data:`TUNINGS`):
 
 * R: θ — the encoder's quantisation, step/√12 (the half-step bias of the floor quantiser
-  is removed from the measurement by :class:`EncoderAngle`); i⃗[n+1] — √2·σ_i for the
+  is removed from the measurement by :class:`EncoderAngle`), times ``Tuning.angle_noise``
+  (1 here; the TwoMassTorsion closed loops of :mod:`baselines.measured` use 15); i⃗[n+1] — √2·σ_i for the
   current noise σ_i (it enters through i⃗[n] and i⃗[n+1]; default σ_i = 0.05 A) plus
   0.02 A of Euler model error (the one-step Euler error at 2π·100 rad/s is ≈ 0.008 A,
   checked in tests/test_ekf.py).
@@ -359,11 +360,20 @@ class Tuning:
         q: process-noise std per sample of each element of p.
         current_error: model/Euler error of the predicted i⃗[n+1] [A] (added to √2·σ_i in R).
         p0: expected initial error of each element of p (P_0 = diag(p0²)).
+        angle_noise: the std of the encoder angle's error in R as a multiple of the
+            quantisation's step/√12 (1: the quantisation as white noise; the two-mass drive's
+            is larger, see the module docstring).
     """
 
     q: tuple[float, ...]
     current_error: float
     p0: tuple[float, ...]
+    angle_noise: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.angle_noise, (int, float)) and math.isfinite(self.angle_noise)
+                and self.angle_noise > 0):
+            raise ValueError(f"angle_noise: expected a positive finite multiple of step/√12, got {self.angle_noise!r}")
 
 
 #: Per-drive tuning, chosen by simulation (see the module docstring and tests/test_ekf.py).
@@ -422,7 +432,7 @@ class ReducedOrderEKF:
         kernel: the plant kernel (``params.kernel()``; for the two-mass drive
             ``TwoMassParams.kernel()``).
         h: sampling period [s].
-        encoder_step: encoder resolution [electrical rad] (R of θ = step²/12).
+        encoder_step: encoder resolution [electrical rad] (R of θ = (angle_noise · step)²/12).
         current_noise: std σ_i [A] of the current measurement noise assumed in R.
         tuning: Q/R/P_0 (default :data:`TUNINGS` [drive]).
     """
@@ -448,7 +458,7 @@ class ReducedOrderEKF:
         self._predict = _PREDICT[drive]
         self.Q = np.diag(np.square(np.asarray(self.tuning.q, dtype=np.float64)))
         r_i = 2.0 * current_noise**2 + self.tuning.current_error**2
-        self.R = np.diag([encoder_step**2 / 12.0, r_i, r_i])
+        self.R = np.diag([(self.tuning.angle_noise * encoder_step)**2 / 12.0, r_i, r_i])
         self.P0 = np.diag(np.square(np.asarray(self.tuning.p0, dtype=np.float64)))
         self._theta = THETA_INDEX[drive]
         self.reset(np.zeros(n))

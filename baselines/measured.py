@@ -24,7 +24,7 @@ PMSMSpeed ``fs_mpc`` (finite), ``sqtoc``, ``pi_cs_mpc`` (continuous); PMSMPositi
 ``fs_mpc_ekf``, ``sqtoc_ekf`` (the IM controllers' own measured mode, App. B flux observer,
 keeps their names); TwoMassTorsion ``sqtoc`` and ``pi_sqtoc`` (both actuations).
 
-TwoMassTorsion: T_s, ω_l and T_l are four integrators from the motor's encoder. Two choices
+TwoMassTorsion: T_s, ω_l and T_l are four integrators from the motor's encoder. Three choices
 make its controllers settle on the estimate (tests/test_ekf.py, σ_i = 0.05 A):
 
 * the EKF's T_s random walk is 0.005 N m per sample (:data:`baselines.ekf.TUNINGS`; with
@@ -32,18 +32,34 @@ make its controllers settle on the estimate (tests/test_ekf.py, σ_i = 0.05 A):
 * the SQTOC's LQR region is large and saturating (:data:`baselines.torsion.MEASURED_LQR`:
   scale 64, cap 16 instead of 8 and 0.81). With the full-state region the estimate rarely
   entered it: the region is capped by the x_0 margin, and at T_s* = 7 N m x_0^ss = σT_s* =
-  9.6 N m lies 0.64 N m from T̂_e, while T̂_l errs by up to 1.6 N m during the transient
-  (moving x_0^ss by (σ−1)T̂_l); the bang-bang stages then kept correcting estimate noise.
+  9.6 N m lies 0.64 N m from T̂_e, while T̂_l errs during the transient (moving x_0^ss by
+  (σ−1)T̂_l); the bang-bang stages then kept correcting estimate noise;
+* the closed loops' filter takes the encoder angle's error at 15 × the quantisation's step/√12
+  (:data:`TWO_MASS_CLOSED_LOOP_TUNING`). With the plain quantisation noise the filter resolves
+  the encoder's staircase at the transient's low speeds (ω_m ≤ 40 rad/s el., about one step
+  per sample), and the chain θ_m → ω_m → T_s → ω_l → T_l reads its steps as torques: on the
+  env's step (no current noise) |T̂_l − T_l| reached 1.56 N m (continuous) and 4.86 N m
+  (finite), pulling T_s down to 6.1 N m and costing a shaft half-period (≈ 9.5 ms) to recover;
+  at 15 × it is 0.26 and 0.25 N m, as the filter leans on the current model (T_e from the
+  measured currents). The step then enters its band in 13.2 / 13.0 ms (continuous / finite;
+  18.2 / 14.4 ms with the quantisation noise), and at h/2, 2h and with ``delay=1`` in
+  12.4–16.7 ms (tests/test_delay_sampling.py). Factors 10–35 give the same (all eight
+  settings settle); 5 and 7 miss the finite ``delay=1`` criterion by 0.2–0.3 ms. The
+  filter's own default keeps the quantisation noise: from a wrong prior at speed (the
+  open-loop test of tests/test_ekf.py) the 15 × angle error leaves |ω̂_m − ω_m| at 4.0 rad/s
+  after 15 ms instead of 0.85.
 
-Over the last 10 ms of 40 ms runs (the nine cases below), |T_s − T_s*| peaked at 0.4–1.0 N m
-in 8 of 9 cases with neither change; the slower walk alone settled 6 of 9, the region alone
-3 of 9 (continuous; finite alike).
+Each is needed: over the nine cases below (40 ms runs), with neither of the first two
+|T_s − T_s*| peaked at 0.4–1.0 N m over the last 10 ms in 8 of 9 cases (the slower walk alone
+settled 6 of 9, the region alone 3 of 9; without the angle noise); with the walk and the angle
+noise but the full-state region, one finite case settles only at 34 ms.
 
-With both, over the env's step under three noise seeds and six random resets, the T_s step
-enters its band in 11.4–19.0 ms (continuous) / 14.6–26.8 ms (finite) — 5.2 ms with the full
-state; the thesis's experiment, Fig 10.5, hands over to its LQR ≈ 16 ms after the step —
-and stays within 0.043 / 0.067 N m; the load-speed PI (Fig 10.8) shows no sustained f_c
-oscillation (0.004–0.005 N m against 0.16–0.21 N m during the start-up).
+With all three, over the env's step under three noise seeds and six random resets, the T_s step
+enters its band in 7.7–17.7 ms (continuous) / 4.9–15.6 ms (finite) — 5.2 ms with the full
+state (11.4–19.0 / 14.6–26.8 ms before the angle noise); the thesis's experiment, Fig 10.5,
+hands over to its LQR ≈ 16 ms after the step — and stays within 0.014 / 0.017 N m; the
+load-speed PI (Fig 10.8) shows no sustained f_c oscillation (0.007 / 0.001 N m against
+0.21 / 0.16 N m during the start-up).
 
 The adapter knows what a drive engineer knows: the model parameters, the inverter
 (:func:`baselines.predict.committed_voltage`), the encoder's line count
@@ -52,6 +68,7 @@ reads the simulator's state.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Callable
 
@@ -60,7 +77,7 @@ from numba import njit
 
 from qtoc_envs.core import ENCODER_LINES
 
-from .ekf import EncoderAngle, ReducedOrderEKF, Tuning
+from .ekf import TUNINGS, EncoderAngle, ReducedOrderEKF, Tuning
 from .predict import committed_voltage
 from .registry import EnvModel, Policy, check_observation, make, register
 from .torsion import MEASURED_LQR, TWO_MASS_TORSION
@@ -235,12 +252,12 @@ def _assemble(o, meas_scale, i_a, i_b, p, theta_x, pool, take, scale, bound, out
 
 
 def with_ekf(name: str, *, envs: tuple[str, ...], actuations: tuple[str, ...] = ("finite", "continuous"),
-             as_name: str | None = None, description: str = "", inner_defaults: dict | None = None,
+             as_name: str | None = None, description: str = "", defaults: dict | None = None,
              benchmark: bool = True) -> None:
     """Register ``as_name`` (default ``name``) for ``observation="measured"`` on ``envs``:
-    the full-mode policy ``name`` run on the EKF estimate, built with ``inner_defaults``
-    (overridable by the caller's keyword arguments)."""
-    defaults = dict(inner_defaults or {})
+    the full-mode policy ``name`` run on the EKF estimate, built with ``defaults`` (keyword
+    arguments of :class:`MeasuredAdapter` or of the inner policy, overridable by the caller's)."""
+    defaults = dict(defaults or {})
 
     def factory(env, **kwargs):
         return MeasuredAdapter(env, name, **{**defaults, **kwargs})
@@ -258,12 +275,16 @@ for _name, _envs, _act in (("fs_mpc_current", _PMSM_TORQUE, "finite"), ("fs_mpc"
                            ("pi_cs_mpc", _PMSM_SPEED, "continuous")):
     with_ekf(_name, envs=_envs, actuations=(_act,))
 with_ekf("sqtoc", envs=("qtoc/PMSMPosition-v0",), actuations=("finite", "continuous"))
+#: The TwoMassTorsion closed loops' EKF tuning: :data:`baselines.ekf.TUNINGS` with the encoder
+#: angle's error in R at 15 × the quantisation's step/√12 (this module's docstring).
+TWO_MASS_CLOSED_LOOP_TUNING = dataclasses.replace(TUNINGS["two_mass"], angle_noise=15.0)
 # The TwoMassTorsion controllers (baselines/torsion.py) on the EKF, with the large saturating
-# LQR region of torsion.MEASURED_LQR (see this module's docstring).
+# LQR region of torsion.MEASURED_LQR and TWO_MASS_CLOSED_LOOP_TUNING (this module's docstring).
 for _name in ("sqtoc", "pi_sqtoc"):
-    with_ekf(_name, envs=TWO_MASS_TORSION, inner_defaults=MEASURED_LQR, benchmark=_name == "sqtoc",
+    with_ekf(_name, envs=TWO_MASS_TORSION, defaults={**MEASURED_LQR, "tuning": TWO_MASS_CLOSED_LOOP_TUNING},
+             benchmark=_name == "sqtoc",
              description=f"{_name} (TwoMassTorsion) on the reduced-order EKF (App. A), "
-                         f"LQR region {MEASURED_LQR}")
+                         f"LQR region {MEASURED_LQR}, angle noise {TWO_MASS_CLOSED_LOOP_TUNING.angle_noise:g} steps/√12")
 
 # The induction-motor controllers (baselines/im.py) run their own App. B flux observer and
 # encoder speed in measured mode; these "_ekf" variants run them on the EKF's ψ̂, ω̂, T̂_l.

@@ -37,25 +37,21 @@ DELAY_FACTOR = 1.05
 #: (env short name, actuation, observation, policy, setting) that cannot meet the criterion.
 KNOWN = {
     ("PMSMTorque", "finite", "full", "fs_mpc_current", "delay"):
-        "the 12-sample step (0.369 ms) becomes 14 samples (0.430 ms > 0.418 ms): the pending v_0 "
-        "of the first period loses 0.12 N m to the back-emf and the FS current path lands 0.1 N m "
-        "short of the band edge at sample 13; the torque FS-MPC (fs_mpc) makes it in 13",
+        "the 12-sample step (0.369 ms, the certified bound) becomes 14 samples (0.430 ms > 0.418 ms): "
+        "the delayed loop applies the delay-0 switching sequence one sample late, after the pending v_0 "
+        "of the first period has lost 0.12 N m to the back-emf; the (3.15) cost's v_2/v_3 alternation "
+        "(i_d held near 0) gains 0.778 N m per sample where 0.787 are needed, and lands at 9.217 N m, "
+        "0.105 N m short of the band edge, at sample 13 (a two-step horizon of (3.15) takes 14 too); "
+        "the torque FS-MPC (fs_mpc) reaches 9.441 N m there",
     ("PMSMTorque", "finite", "measured", "fs_mpc_current", "delay"):
         "as with the full observation (the same 12 → 14 samples on the EKF)",
     ("IMFlux", "finite", "measured", "fs_mpc", "delay"):
-        "on the App. B flux observer and the encoder speed observer: 49.93 ms against 1.05 × 46.67 "
-        "+ h = 49.04 ms (with the full observation 47.10 against 47.07 ms)",
-    ("TwoMassTorsion", "finite", "measured", "sqtoc", "delay"):
-        "on the EKF: 15.18 ms against 1.05 × 14.38 + h = 15.13 ms",
-    ("TwoMassTorsion", "finite", "measured", "sqtoc", "h/2"):
-        "on the EKF the step takes 14.4 ms of the 20 ms episode at the default h; at h/2 its band "
-        "is held from 36.8 ms, after the episode",
-    ("TwoMassTorsion", "continuous", "measured", "sqtoc", "h/2"):
-        "on the EKF the step takes 18.2 ms of the 20 ms episode at the default h; at h/2 its band "
-        "is held from 20.3 ms (0.18 N m off at the episode's end)",
-    ("TwoMassTorsion", "continuous", "measured", "sqtoc", "2h"):
-        "on the EKF the step takes 18.2 ms of the 20 ms episode at the default h; at 2h its band "
-        "is held from 20.5 ms",
+        "on the App. B flux observer: 49.93 ms against 1.05 × 46.67 + h = 49.04 ms (with the full "
+        "observation 47.10 against 47.07 ms). The flux is in its band from 43.6 ms either way; the "
+        "T_e band (±0.2 N m about 0) decides: while i_d falls from î the FS-MPC's T_e ripple is "
+        "±0.35 N m, and with the delay on the observer's ψ̂ the loop chatters between active vectors "
+        "(zero vectors 0–6 % of 45–49 ms, against 15–34 % without the delay) with T_e down to −0.50 "
+        "N m until 49.9 ms",
     ("AbstractTwoMass", "finite", "full", "sqtoc", "2h"):
         "proven (test_abstract_two_mass_finite_2h_cannot_hold_its_band): at 2h the finite steps move "
         "x_0 by δ = 2hû/τ_0 = 1.84 N m, so from rest |x_0| ≤ x̂_0 = 10.24 leaves the levels up to 5δ = 9.18 "

@@ -549,12 +549,13 @@ def test_two_mass_shaft_torque_in_measured_mode(actuation):
     enters its band at 5.2 ms; through the EKF the shaft-torque estimate has to settle first
     (the thesis's own experiment, Fig 10.5, hands over to its LQR ≈ 16 ms after the step).
 
-    Bounds: every case settles in its band, within 25 ms (continuous; measured 11.4–19.0 ms)
-    or 32 ms (finite; 14.6–26.8 ms), and stays within 0.1 N m over the last 10 ms (measured
-    ≤ 0.043 / 0.067 N m); |i_s| ≤ 1.03 î continuous (measured 1.016), 1.08 î finite (measured
+    Bounds: every case settles in its band, within 25 ms (continuous; measured 7.7–17.7 ms)
+    or 32 ms (finite; 4.9–15.6 ms), and stays within 0.1 N m over the last 10 ms (measured
+    ≤ 0.014 / 0.017 N m); |i_s| ≤ 1.03 î continuous (measured 1.014), 1.08 î finite (measured
     1.061: the FS candidates are checked against 1.05 î on the noisy measured current).
     Before the measured-mode LQR region (baselines.torsion.MEASURED_LQR) and the slower T_s
-    random walk of the EKF, 8 of 9 cases still swung by 0.4–1.0 N m.
+    random walk of the EKF, 8 of 9 cases still swung by 0.4–1.0 N m (the angle noise of
+    baselines.measured.TWO_MASS_CLOSED_LOOP_TUNING: see there).
     """
     runs = _shaft_runs(actuation)
     limit = 0.025 if actuation == "continuous" else 0.032
@@ -568,9 +569,9 @@ def test_two_mass_shaft_torque_in_measured_mode(actuation):
 def test_two_mass_load_speed_pi_in_measured_mode(actuation):
     """Fig 10.8 on the EKF: ``pi_sqtoc`` takes ω_l 0 → 2π·50 rad/s el., load 0 → 5 N m at
     0.2 s. Same bounds as the full-state test (tests/test_torsion.py) on speed and f_c:
-    ω_l overshoot ≤ 5 % (measured 2.2 %), within 1 % at 0.35 s (0.007 %), T_s amplitude in
-    0.8–1.2 f_c over the last 50 ms ≤ 0.01 N m and ≤ 0.1 × the start-up's (measured 0.0049 vs
-    0.21 N m continuous, 0.0039 vs 0.155 N m finite)."""
+    ω_l overshoot ≤ 5 % (measured 2.2 %), within 1 % at 0.35 s (0.007 / 0.009 %), T_s amplitude in
+    0.8–1.2 f_c over the last 50 ms ≤ 0.01 N m and ≤ 0.1 × the start-up's (measured 0.0068 vs
+    0.21 N m continuous, 0.0012 vs 0.160 N m finite)."""
     from test_torsion import OMEGA_L_REF, _fc_amplitude
     T_end, t_load = 0.35, 0.2
     env = gym.make("qtoc/TwoMassTorsion-v0", actuation=actuation, observation="measured",
