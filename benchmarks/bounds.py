@@ -14,7 +14,10 @@ Per case (:class:`Bound`), each stored with its kind (:data:`KINDS`):
 * ``t_min_rest``: the least time at which the abstract model can be at rest inside the band
   (a second figure between the two, not a lower bound).
 * ``t_min_model`` / ``t_min_model_upper`` (PMSMTorque): the full drive model's certified
-  lower bound and a feasible time of it (:mod:`benchmarks.pmsm_bounds`).
+  lower bound and a feasible time of it (:mod:`benchmarks.pmsm_bounds`). For the other drives
+  ``t_min_model`` is the multiple-shooting NLP's best-found band time of the env's own plant,
+  replayed in the env (:mod:`benchmarks.collocation`, an upper estimate, cached apart and merged
+  by ``benchmarks.episode.case_bound``); ``model_kind`` says which.
 
 Kinds: :data:`CERTIFIED` — no trajectory of the env's own model within its soft limits and
 with inputs in the convex hull of its actuation set meets the band earlier, so a ratio below 1

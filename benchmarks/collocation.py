@@ -43,6 +43,9 @@ from .band_lp import RELAX, least_feasible
 
 #: Samples after N over which a drive's NLP asks for the band, ending at rest.
 TAIL = 400
+#: IPOPT iterations per solve; a solve that has not converged counts as infeasible (so the
+#: least N found stays a feasible one).
+MAX_ITER = 500
 #: Signals that are constant at an equilibrium, per plant family (besides the controlled ones).
 REST_SIGNALS = {"pmsm": ("i_d", "i_q", "omega"), "two_mass": ("i_d", "i_q", "omega_m", "T_s", "omega_l"),
                 "im": ("i_mag", "psi", "T_e", "omega")}
@@ -142,6 +145,9 @@ class Solution:
     states: np.ndarray
     inputs: np.ndarray
     status: str
+    iterations: int = 0
+    #: IPOPT's multipliers (constraints, variables): the next solve's warm start
+    multipliers: tuple | None = None
 
 
 @dataclass
@@ -161,6 +167,8 @@ class BandNLP:
     seconds: float = 0.0
     cpu_seconds: float = 0.0
     solutions: dict = field(default_factory=dict)
+    #: a callable taking one progress line per solve, or None
+    log: Callable[[str], None] | None = None
 
     def __post_init__(self) -> None:
         ca = _casadi()
@@ -211,7 +219,7 @@ class BandNLP:
         z = ca.vertcat(ca.vec(Xs), ca.vec(Us), s)
         nlp = {"x": z, "p": ca.vec(w), "f": s, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-9,
-                "ipopt.max_iter": 400, "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes"}
+                "ipopt.max_iter": MAX_ITER, "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes", "expand": True}
         self.solver = ca.nlpsol("band", "ipopt", nlp, opts)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.lbx = np.concatenate([np.full(n * m + nu * m, -np.inf), [0.0]])
@@ -226,21 +234,22 @@ class BandNLP:
                 return max(abs(ref), band)
         return 1.0
 
-    def solve(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> Solution:
+    def solve(self, N: int, init: tuple[np.ndarray, np.ndarray], multipliers: tuple | None = None) -> Solution:
         """Least band widening with the band at samples N … horizon, from ``init`` = (states
-        (n, m + 1), inputs (nu, m))."""
+        (n, m + 1), inputs (nu, m)) and, if given, a previous solve's ``multipliers``."""
         m = self.horizon
         w = (np.arange(1, m + 1) >= N).astype(float)
         X0, U0 = init
-        e0 = 0.0
         z0 = np.concatenate([(X0[:, 1:] / self.x_scale[:, None]).ravel(order="F"),
-                             (U0 / self.u_scale[:, None]).ravel(order="F"), [e0]])
+                             (U0 / self.u_scale[:, None]).ravel(order="F"), [0.0]])
+        kw = {} if multipliers is None else {"lam_g0": multipliers[0], "lam_x0": multipliers[1]}
         t0, c0 = time.perf_counter(), time.process_time()
-        r = self.solver(x0=z0, p=w, lbg=self.lbg, ubg=self.ubg, lbx=self.lbx, ubx=self.ubx)
+        r = self.solver(x0=z0, p=w, lbg=self.lbg, ubg=self.ubg, lbx=self.lbx, ubx=self.ubx, **kw)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         self.solves += 1
-        status = self.solver.stats()["return_status"]
+        stats = self.solver.stats()
+        status = stats["return_status"]
         z = np.asarray(r["x"]).ravel()
         c = self.case
         n, nu = c.plant.n_state, c.plant.input_dim
@@ -248,18 +257,22 @@ class BandNLP:
         Us = z[n * m:n * m + nu * m].reshape((nu, m), order="F") * self.u_scale[:, None]
         states = np.c_[c.x_init, Xs]
         ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        sol = Solution(float(z[-1]) if ok else math.inf, states, Us, status)
+        sol = Solution(float(z[-1]) if ok else math.inf, states, Us, status, int(stats.get("iter_count", 0)),
+                       (np.asarray(r["lam_g"]).ravel(), np.asarray(r["lam_x"]).ravel()))
         self.solutions[N] = sol
+        if self.log is not None:
+            self.log(f"N = {N}: slack {sol.slack:.3g}, {status}, {sol.iterations} iterations, "
+                     f"{time.process_time() - c0:.1f} CPU-s")
         return sol
 
     def feasible(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> bool:
-        # warm start from the nearest N solved so far
-        if self.solutions:
-            near = min(self.solutions, key=lambda k: (abs(k - N), -k))
-            s = self.solutions[near]
-            if math.isfinite(s.slack):
-                init = (s.states, s.inputs)
-        return self.solve(N, init).slack <= RELAX
+        """Whether N is feasible (slack ≤ ``RELAX``), warm-started from the nearest N solved."""
+        lam = None
+        good = {k: v for k, v in self.solutions.items() if math.isfinite(v.slack)}
+        if good:
+            near = min(good, key=lambda k: (abs(k - N), -k))
+            init, lam = (good[near].states, good[near].inputs), good[near].multipliers
+        return self.solve(N, init, lam).slack <= RELAX
 
 
 @dataclass(frozen=True)
@@ -276,15 +289,17 @@ class ShootingResult:
 
 
 def least_band_sample(c: ShootingCase, init: tuple[np.ndarray, np.ndarray], guess: int | None, *,
-                      horizon: int | None = None, step: int = 1) -> ShootingResult:
+                      horizon: int | None = None, step: int = 1,
+                      log: Callable[[str], None] | None = None) -> ShootingResult:
     """The least N at which the NLP of ``c`` over ``horizon`` samples (default: the case's)
     holds the band from N to the horizon; ``init`` (states (n, ≥ horizon + 1), inputs
-    (nu, ≥ horizon)): the first warm start; ``guess``, ``step``: the bracket's start and step."""
+    (nu, ≥ horizon)): the first warm start; ``guess``, ``step``: the bracket's start and step;
+    ``log``: called with one line per solve."""
     m = c.steps if horizon is None else int(horizon)
     X0, U0 = np.asarray(init[0])[:, :m + 1], np.asarray(init[1])[:, :m]
     x_scale = np.maximum(np.max(np.abs(X0), axis=1), 1e-3)
     u_scale = np.maximum(np.max(np.abs(c.g)) / np.max(np.abs(c.G)), 1e-12) * np.ones(c.plant.input_dim)
-    nlp = BandNLP(c, m, x_scale, u_scale)
+    nlp = BandNLP(c, m, x_scale, u_scale, log=log)
     feasible: Callable[[int], bool] = lambda N: nlp.feasible(N, (X0, U0))   # noqa: E731
     N = least_feasible(feasible, m, guess, step)
     if N is None:
@@ -403,7 +418,8 @@ def replay(case, inputs: np.ndarray, hold_name: str) -> dict:
     return run_policy(case, ReplayThenHold(inputs, v_dc, hold))
 
 
-def model_bound(case, guess: float | None = None, *, tail: int = TAIL) -> dict | None:
+def model_bound(case, guess: float | None = None, *, tail: int = TAIL,
+                log: Callable[[str], None] | None = None) -> dict | None:
     """The full-model upper estimate of a continuous-actuation drive case (None: not a drive
     of :data:`DRIVES`, another actuation, or a load-step case).
 
@@ -438,9 +454,9 @@ def model_bound(case, guess: float | None = None, *, tail: int = TAIL) -> dict |
         X, U = trajectory(env, case.reset_kwargs(), baselines.make(DRIVES[name], env), horizon)
     finally:
         env.close()
-    g = n_ws if guess is None or not math.isfinite(guess) else int(math.ceil(guess / h))
+    g = n_ws if guess is None or not math.isfinite(guess) else min(n_ws, int(math.ceil(guess / h)))
     g = min(max(g, 1), horizon - 1)
-    res = least_band_sample(c, (X, U), g, step=max(1, int(0.002 * g)))
+    res = least_band_sample(c, (X, U), g, step=max(1, int(0.002 * g)), log=log)
     out = {"t_min_model_start": t_ws, "model_solves": res.solves, "model_solve_s": res.seconds,
            "model_solve_cpu_s": res.cpu_seconds, "model_source": f"multiple shooting, {DRIVES[name]} warm start"}
     if res.samples is None:

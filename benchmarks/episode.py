@@ -77,12 +77,38 @@ def case_steps(case: Case, h: float) -> int:
 def case_bound(case: Case, mode: str = "all") -> dict:
     """The case's time-optimal bounds (``benchmarks.bounds``) as a JSON-able dict.
 
-    ``mode``: ``"all"`` (closed forms and the solvers: STPM, band LP, PMSMTorque relaxation),
-    ``"lp"`` (the same without the STPM: no exact-arrival time for the TI and two-mass tasks)
-    or ``"analytic"`` (closed forms only).
+    ``mode``: ``"model"`` (everything of ``"all"`` and the drives' full-model NLP,
+    ``benchmarks.collocation``), ``"all"`` (closed forms and the solvers: STPM, band LP,
+    PMSMTorque relaxation), ``"lp"`` (the same without the STPM: no exact-arrival time for the
+    TI and two-mass tasks) or ``"analytic"`` (closed forms only).
     Read from and written to the on-disk cache (``benchmarks.bound_cache``): ``solve_s`` and
-    ``solve_cpu_s`` are the wall and CPU seconds of the solve that made it.
+    ``solve_cpu_s`` are the wall and CPU seconds of the solve that made it. The full-model
+    figure (``t_min_model`` and its ``model_kind``) is cached apart and merged in every mode
+    where the cache has it; only ``"model"`` solves it.
     """
+    base = "all" if mode == "model" else mode
+    out, inputs = _base_bound(case, base)
+    if out.get("t_min_model") is not None:      # PMSMTorque's relaxation (bounds.Bound.t_min_model)
+        out.setdefault("model_kind", bounds.CERTIFIED)
+    model_inputs = {**inputs, "mode": "model"}
+    stem = bound_cache.key(model_inputs, bounds.VERSION)
+    model = bound_cache.get(stem)
+    if model is None and mode == "model" and out.get("t_min_model") is None:
+        from . import collocation
+
+        model = collocation.model_bound(case, out.get("t_min_band"))
+        if model is not None:       # None: no full-model NLP for this case (nothing to cache)
+            model = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in model.items()}
+            bound_cache.put(stem, model_inputs, model)
+    if model is not None and model.get("t_min_model") is not None:
+        out.update(model)
+    if mode == "model":
+        out["mode"] = "model"
+    return out
+
+
+def _base_bound(case: Case, mode: str) -> tuple[dict, dict]:
+    """(the bound dict of :func:`case_bound` without the full-model NLP, its cache inputs)."""
     env = make_env(case)
     core = env.unwrapped.core
     sig, ref, bands, load, step = _start(env, case)
@@ -94,7 +120,7 @@ def case_bound(case: Case, mode: str = "all") -> dict:
     hit = bound_cache.get(stem)
     if hit is not None:
         env.close()
-        return hit
+        return hit, inputs
     b = bounds.case_bound(case.env_id, core.params, case.actuation, sig, ref, load, step, bands,
                           solver=mode in ("all", "lp"), h=core.h, steps=steps, stpm=mode == "all")
     env.close()
@@ -106,7 +132,7 @@ def case_bound(case: Case, mode: str = "all") -> dict:
     out = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
     out.update(mode=mode, version=bounds.VERSION)
     bound_cache.put(stem, inputs, out)
-    return out
+    return out, inputs
 
 
 def _applied_key(core) -> str | None:

@@ -2,7 +2,7 @@
 
     python -m benchmarks.run --suite thesis [--env ID ...] [--policy SPEC ...]
         [--actuation finite|continuous ...] [--out DIR] [--cases N] [--seed S]
-        [--jobs J] [--max-time SECONDS] [--bounds all|lp|analytic] [--no-plots]
+        [--jobs J] [--max-time SECONDS] [--bounds model|all|lp|analytic] [--no-plots]
         [--backend local|ray] [--address auto|HOST:PORT|ray://HOST:PORT]
     python -m benchmarks.run --suite leaderboard [...]   (= python -m benchmarks.leaderboard)
 
@@ -60,7 +60,7 @@ RESULTS = ("results.json", "results.csv", "results.md")
 #: While it waits for its workers, a run rewrites its wall-time entry in DIR/.lock this often [s].
 HEARTBEAT_S = 1.0
 #: ``--bounds`` modes, cheapest first (a folder's bounds of a cheaper mode are recomputed).
-MODES = ("analytic", "lp", "all")
+MODES = ("analytic", "lp", "all", "model")
 #: Where the tasks run: this machine's processes, or Ray tasks (``benchmarks.ray_backend``).
 BACKENDS = ("local", "ray")
 
@@ -335,8 +335,8 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     many at once as its cluster has CPUs) at ``address`` (None: ``ray.init()``'s default, a
     new local instance unless this machine runs a cluster). The files are the same either way.
 
-    ``bounds``: ``"all"`` (closed forms, band LPs and STPM), ``"lp"`` (without the STPM) or
-    ``"analytic"``; default "all" for the thesis suite and "analytic" for the random one
+    ``bounds``: ``"model"`` (also the drives' full-model NLP, ``benchmarks.collocation``),
+    ``"all"`` (closed forms, band LPs and STPM), ``"lp"`` (without the STPM) or ``"analytic"``; default "all" for the thesis suite and "analytic" for the random one
     (band LPs take seconds to a minute per case, STPM solves from arbitrary starts
     up to minutes each).
 
@@ -424,7 +424,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true", help="skip the plots of the thesis suite")
     ap.add_argument("--bounds", choices=MODES, default=None,
                     help="time-optimal bounds: closed forms only (analytic), also the band LPs (lp), or also "
-                         "the STPM (all); default: all for the thesis suite, analytic for random")
+                         "the STPM (all), or also the drives' full-model NLP (model; minutes per case, needs casadi); "
+                         "default: all for the thesis suite, analytic for random (cached full-model figures "
+                         "are shown in every mode)")
     args = ap.parse_args(argv)
     out = args.out or f"results/{args.suite}"
     if args.policy and any(policies.kind(s) == "sb3" for s in args.policy) and not args.env:

@@ -16,7 +16,7 @@ from .bounds import ratio
 from .episode import UNITS
 
 SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
-                   "t_min band [ms]", "bound kind", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
+                   "t_min band [ms]", "bound kind", "t_min model [ms]", "model kind", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
                    "violations", "worst excess [%]", "decision median / p99 [µs]", "RTF")
 
 
@@ -52,11 +52,11 @@ def _clean(v):
 
 #: Bound fields copied onto each result row (``benchmarks.bounds.Bound``).
 BOUND_FIELDS = ("band_kind", "t_min_kind", "t_min_rest", "t_min_band_stpm", "t_min_band_analytic", "t_min_model",
-                "t_min_model_upper", "solve_s")
+                "t_min_model_upper", "model_kind", "t_min_model_nlp", "solve_s")
 
 
-def _kind(rs: list[dict]) -> str:
-    kinds = sorted({r.get("band_kind") for r in rs if r.get("band_kind")})
+def _kind(rs: list[dict], field: str = "band_kind") -> str:
+    kinds = sorted({r.get(field) for r in rs if r.get(field)})
     return ", ".join(kinds) if kinds else "—"
 
 
@@ -165,6 +165,7 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
             _fmt(_median_inf(tt) * 1e3, ".4g"),
             _fmt(float(np.max(np.where(np.isnan(tt), np.inf, tt))) * 1e3, ".4g"),
             _fmt(_nanmedian(_num(rs, "t_min_band")) * 1e3, ".4g"), _kind(rs),
+            _fmt(_nanmedian(_num(rs, "t_min_model")) * 1e3, ".4g"), _kind(rs, "model_kind"),
             _fmt(_median_inf(rb_valid) if rb_valid.size else math.nan, ".3f"),
             _fmt(_median_inf(rt_valid) if rt_valid.size else math.nan, ".3f"),
             _fmt(_nanmax(_num(rs, "overshoot_pct")), ".2f"),
@@ -192,9 +193,9 @@ def headline(rows: list[dict]) -> list[str]:
     from .admissibility import reason
 
     out = ["| env | actuation | policy | t_target [ms] | t_min band [ms] | bound kind | ratio | t_min exact [ms] | "
-           "ratio exact | t_min rest [ms] | overshoot [%] | f_sw [kHz] | decision median [µs] | violations | "
-           "worst excess [%] | MTPA residual [A] | admissible |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "ratio exact | t_min rest [ms] | t_min model [ms] | model kind | overshoot [%] | f_sw [kHz] | "
+           "decision median [µs] | violations | worst excess [%] | MTPA residual [A] | admissible |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r["env"], r["actuation"], r["policy"])):
         if r.get("status") != "ok" or r.get("case") != "step" or r["policy"] in TRIVIAL:
             continue
@@ -210,6 +211,8 @@ def headline(rows: list[dict]) -> list[str]:
                    f"{_fmt(None if tb is None else tb * 1e3, '.4g')} | {r.get('band_kind') or '—'} | "
                    f"{_fmt(rb, '.3f')} | {_fmt(None if tmin is None else tmin * 1e3, '.4g')} | {_fmt(rt, '.3f')} | "
                    f"{_fmt(None if r.get('t_min_rest') is None else r['t_min_rest'] * 1e3, '.4g')} | "
+                   f"{_fmt(None if r.get('t_min_model') is None else r['t_min_model'] * 1e3, '.4g')} | "
+                   f"{r.get('model_kind') or '—'} | "
                    f"{_fmt(r.get('overshoot_pct'), '.2f')} | "
                    f"{_fmt(None if r.get('f_sw') is None else r['f_sw'] / 1e3, '.3g')} | "
                    f"{_fmt(r.get('decision_us_median'), '.3g')} | {r.get('violations', '—')} | "
@@ -232,6 +235,10 @@ def markdown(rows: list[dict], meta: dict) -> str:
              "ratio exact: t_target / t_min, the minimum time in which the abstract model reaches the target "
              "exactly; below 1 for a time-optimal policy, which enters the band before the exact arrival. "
              "t_min rest: the least time at which the abstract model can rest inside the band (not a lower bound). "
+             "t_min model: the full drive model's band time with its kind (model kind): PMSMTorque's convex "
+             "relaxation (`certified lower bound`), the other drives' multiple-shooting NLP replayed in the env "
+             "(`upper estimate`: a trajectory of the env reaches and holds the band then; continuous actuation, "
+             "step cases; benchmarks/collocation.py). "
              "Ripple: peak-to-peak of the first controlled "
              "quantity after settling. f_sw: commutations per leg per second (finite drives: switching "
              "states; continuous: centre-aligned PWM duty cycles; abstract finite: input level changes). "

@@ -100,9 +100,13 @@ def _policies(case) -> list[str]:
 
 def _no_policy_beats_the_bound(env: str, actuation: str, seeds: range, max_time: float | None) -> int:
     """Runs every registered policy (and ``random``) on the seeded random cases; asserts each
-    settled run's t_target is at least the certified band bound. Returns the runs compared."""
+    settled run's t_target is at least the certified band bound. Returns the runs compared and
+    prints the tally (cases, runs compared, the least t_target / t_min band per policy)."""
     compared = 0
+    least: dict[str, float] = {}
+    n_cases = 0
     for case in cases("random", [env], [actuation], len(seeds), seeds.start, max_time):
+        n_cases += 1
         b = case_bound(case, "lp")
         assert b["band_kind"] == CERTIFIED, b
         if b["t_min_band"] is None:
@@ -115,6 +119,10 @@ def _no_policy_beats_the_bound(env: str, actuation: str, seeds: range, max_time:
                 continue
             assert t >= b["t_min_band"] - 1e-12, (case.key, spec, t, b["t_min_band"])
             compared += 1
+            if b["t_min_band"] > 0:
+                least[spec] = min(least.get(spec, math.inf), t / b["t_min_band"])
+    print(f"\n{env} {actuation}: {n_cases} cases, {compared} settled runs compared, least t_target / t_min band: "
+          + ", ".join(f"{k} {v:.4f}" for k, v in sorted(least.items())))
     return compared
 
 

@@ -87,3 +87,26 @@ def test_bad_steps_names_the_argument():
     env = gym.make("qtoc/TripleIntegrator-v0")
     with pytest.raises(ValueError, match="steps"):
         collocation.from_env(env, {"seed": 0}, 0)
+
+
+def test_two_mass_torsion_model_bound_is_replayed_in_the_env():
+    """TwoMassTorsion continuous thesis step, ``case_bound(case, "model")``: the NLP's band
+    time is an upper estimate made real by the replay (its measured t_target is at most N·h:
+    the env's own step holds the band from N on), no later than the SQTOC warm start, with no
+    soft-limit violation; the headline table shows it with its kind."""
+    from benchmarks.bounds import UPPER
+    from benchmarks.episode import case_bound
+    from benchmarks.scenarios import cases
+    from benchmarks.tables import headline, joined
+
+    (case,) = [c for c in cases("thesis", ["TwoMassTorsion"], ["continuous"]) if c.name == "step"]
+    b = case_bound(case, "model")
+    assert b["model_kind"] == UPPER and b["mode"] == "model"
+    assert b["t_min_model"] <= b["t_min_model_nlp"] + 1e-12
+    assert b["t_min_model"] <= b["t_min_model_start"]
+    assert b["model_violations"] == 0
+    assert case_bound(case, "all")["t_min_model"] == b["t_min_model"]        # the cached entry, merged
+    rows = {f"{case.key}|p": {"env": case.env_id, "actuation": case.actuation, "case": "step", "policy": "p",
+                              "status": "ok", "t_target": 1.1 * b["t_min_band"], "primary": "T_s"}}
+    head = headline(joined(rows, {case.key: b}))
+    assert "| t_min model [ms] | model kind |" in head[0] and f"| {b['t_min_model'] * 1e3:.4g} | upper estimate |" in head[2]
