@@ -2,7 +2,7 @@
 
     python -m benchmarks.leaderboard [--zoo agents/zoo] [--out results/leaderboard]
         [--env ID ...] [--actuation finite|continuous ...] [--cases 50] [--jobs J]
-        [--max-time S] [--reps 5000] [--bounds analytic|all]
+        [--max-time S] [--reps 5000] [--bounds analytic|all] [--backend local|ray] [--address ADDR]
     (= python -m benchmarks.run --suite leaderboard ...; make leaderboard)
 
 For each env and actuation: every run folder found under ``<zoo>/<EnvShort>/<algo>/seed<k>/``
@@ -42,6 +42,7 @@ actuation without zoo agents is run with the thesis controllers alone, and its t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -215,8 +216,11 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
                     envs: list[str] | None = None, actuations: list[str] | None = None,
                     n_cases: int = DEFAULT_CASES, jobs: int = 1, max_time: float | None = None,
                     reps: int | None = None, bounds: str | None = None, curves: bool = True,
-                    command: str = "") -> dict:
-    """Run the leaderboard into ``out`` (module docstring); returns {"aggregates", "runs", "files"}."""
+                    command: str = "", backend: str = "local", address: str | None = None) -> dict:
+    """Run the leaderboard into ``out`` (module docstring); returns {"aggregates", "runs", "files"}.
+
+    ``backend``, ``address``: where the cases run (``benchmarks.run.run_suite``: ``"local"``, or
+    ``"ray"`` on the Ray cluster at ``address``)."""
     from . import aggregate as ag
     from .run import run_suite
     from .tables import joined, write_csv, atomic_write
@@ -234,14 +238,18 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
     exported = [EXPORT + str(r.path) for r in runs]
     sb3 = [str(r.path) for r in runs]
     print(f"leaderboard: {len(runs)} zoo agents under {zoo}, thesis controllers {controllers}", file=sys.stderr)
-    stores = {
-        "thesis": run_suite("thesis", envs=env_ids, policy_specs=controllers + exported + sb3, actuations=acts,
-                            out=out / "thesis", jobs=jobs, max_time=max_time, plots=False, command=command,
-                            bounds=bounds),
-        "random": run_suite("random", envs=env_ids, policy_specs=controllers + exported, actuations=acts,
-                            out=out / "random", n_cases=n_cases, seed=TEST_SEED, jobs=jobs, max_time=max_time,
-                            plots=False, command=command, bounds=bounds),
-    }
+    # one Ray session for both suites (run_suite joins it rather than starting its own)
+    if backend == "ray":
+        from .ray_backend import session
+    with session(address) if backend == "ray" else contextlib.nullcontext():
+        stores = {
+            "thesis": run_suite("thesis", envs=env_ids, policy_specs=controllers + exported + sb3, actuations=acts,
+                                out=out / "thesis", jobs=jobs, max_time=max_time, plots=False, command=command,
+                                bounds=bounds, backend=backend, address=address),
+            "random": run_suite("random", envs=env_ids, policy_specs=controllers + exported, actuations=acts,
+                                out=out / "random", n_cases=n_cases, seed=TEST_SEED, jobs=jobs, max_time=max_time,
+                                plots=False, command=command, bounds=bounds, backend=backend, address=address),
+        }
     rows = []
     for st in stores.values():
         rows += joined(st.rows, st.bounds)
@@ -265,6 +273,8 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .run import BACKENDS, guarded
+
     ap = argparse.ArgumentParser(prog="python -m benchmarks.leaderboard", description=__doc__.split("\n\n")[0])
     ap.add_argument("--zoo", default="agents/zoo")
     ap.add_argument("--out", default="results/leaderboard")
@@ -278,15 +288,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bounds", choices=("all", "analytic"), default=None,
                     help="time-optimal bounds (default: all on the thesis cases, analytic on the random ones)")
     ap.add_argument("--no-curves", action="store_true", help="skip the learning-curve figures")
+    ap.add_argument("--backend", choices=BACKENDS, default="local",
+                    help="local: --jobs processes; ray: every case a Ray task (benchmarks.ray_backend)")
+    ap.add_argument("--address", default=None, help="Ray cluster for --backend ray (auto, HOST:PORT, ray://HOST:10001)")
     args = ap.parse_args(argv)
     command = "python -m benchmarks.leaderboard " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    from .run import guarded
 
     rc, res = guarded(lambda: run_leaderboard(
         args.zoo, args.out, envs=args.env, actuations=args.actuation, n_cases=args.cases, jobs=args.jobs,
         max_time=args.max_time, reps=args.reps, bounds=args.bounds, curves=not args.no_curves,
-        command=command.strip()), args.out)
+        command=command.strip(), backend=args.backend, address=args.address), args.out)
     if rc:
         return rc
     print((Path(args.out) / "leaderboard.md").read_text())

@@ -25,16 +25,20 @@ extra, ``pip install -e '.[ray]'``).
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 #: Retries of a task whose worker process died (Ray's ``max_retries``).
 MAX_RETRIES = 3
 #: How often the driver's heartbeat runs while it waits for results [s].
 HEARTBEAT_S = 1.0
+#: The driver collects the results that are ready within this long in one batch [s].
+BATCH_S = 0.05
 
 
 class TasksFailed(RuntimeError):
@@ -84,6 +88,18 @@ def connect(address: str | None = None, **init_kwargs: Any) -> bool:
     return True
 
 
+@contextlib.contextmanager
+def session(address: str | None = None, **init_kwargs: Any) -> Iterator[Any]:
+    """Ray, initialised for the ``with`` block by :func:`connect` (same arguments) unless it already
+    was, and then shut down at its end; yields the ``ray`` module."""
+    started = connect(address, **init_kwargs)
+    try:
+        yield _ray()
+    finally:
+        if started:
+            _ray().shutdown()
+
+
 def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], on_result: Callable[[Any, Any], None], *,
                   address: str | None = None, max_retries: int = MAX_RETRIES, num_cpus: float = 1,
                   heartbeat: Callable[[], None] | None = None, period_s: float = HEARTBEAT_S) -> None:
@@ -108,36 +124,43 @@ def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], on_result: Cal
     items = list(items)
     if not items:
         return
-    ray = _ray()
-    started = connect(address)
+    with session(address) as ray:
+        _stream(ray, fn, items, on_result, max_retries, num_cpus, heartbeat, period_s)
+
+
+def _stream(ray, fn, items, on_result, max_retries, num_cpus, heartbeat, period_s) -> None:
     pending: dict = {}
     failures: list[tuple[Any, BaseException]] = []
     try:
         task = ray.remote(num_cpus=num_cpus, max_retries=max_retries, retry_exceptions=False)(fn)
         pending = {task.remote(item): item for item in items}
         waiting = list(pending)
+        beat = time.monotonic()
         while waiting:
-            ready, waiting = ray.wait(waiting, num_returns=1, timeout=period_s)
-            if ready and waiting:           # everything else that is ready by now, without blocking
-                more, waiting = ray.wait(waiting, num_returns=len(waiting), timeout=0)
-                ready += more
-            for ref in ready:
+            # whatever is ready within BATCH_S: one wait and one get per batch, not per task
+            ready, waiting = ray.wait(waiting, num_returns=len(waiting), timeout=BATCH_S)
+            try:
+                values = ray.get(ready)
+            except ray.exceptions.RayError:      # one of them failed: take them one by one
+                values = None
+            for k, ref in enumerate(ready):
                 item = pending.pop(ref)
+                if values is not None:
+                    on_result(item, values[k])
+                    continue
                 try:
                     value = ray.get(ref)
                 except ray.exceptions.RayError as exc:   # worker died on every attempt, or fn raised
                     failures.append((item, exc))
                     continue
                 on_result(item, value)
-            if heartbeat is not None:
+            if heartbeat is not None and time.monotonic() - beat >= period_s:
                 heartbeat()
+                beat = time.monotonic()
     except BaseException:
         for ref in pending:
             ray.cancel(ref, force=True)
         raise
-    finally:
-        if started:
-            ray.shutdown()
     if failures:
         raise TasksFailed(failures)
 
@@ -171,11 +194,7 @@ def run_benchmark_tasks(tasks: list[tuple], done: Callable[[tuple], None], heart
             _write_bytes(Path(task[-1]) / name, data)
         done(result)
 
-    started = connect(address)
-    try:
-        cpus = _ray().cluster_resources().get("CPU", 0)
-        print(f"ray: {len(tasks)} tasks on a cluster of {cpus:g} CPUs", file=sys.stderr)
+    with session(address) as ray:
+        print(f"ray: {len(tasks)} tasks on a cluster of {ray.cluster_resources().get('CPU', 0):g} CPUs",
+              file=sys.stderr)
         map_unordered(_run_task_shipping_traces, tasks, landed, max_retries=max_retries, heartbeat=heartbeat)
-    finally:
-        if started:
-            _ray().shutdown()

@@ -12,7 +12,9 @@ import json
 import os
 import subprocess
 import sys
+import signal
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -21,6 +23,7 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
+from agents import sweep as sw  # noqa: E402
 from benchmarks.run import main, run_suite  # noqa: E402
 
 # all tests of this module in one xdist worker (make test runs --dist loadgroup): Ray starts once
@@ -52,11 +55,19 @@ HELPERS = '''
                 return (1 if hasattr(space, "n") else np.zeros(space.shape, dtype=np.float32)), None
 
         return KillOnce()
+
+    def die_at_one(x):
+        """x, except that x == 1 SIGKILLs its worker on every attempt and x == 2 raises."""
+        if x == 1:
+            os.kill(os.getpid(), signal.SIGKILL)
+        if x == 2:
+            raise ValueError("two")
+        return x
 '''
 
 
-def _descendants(pid: int) -> list[str]:
-    """Command lines of the live (not zombie) descendants of ``pid`` (Linux /proc children lists)."""
+def _descendants(pid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of the live (not zombie) descendants of ``pid`` (Linux /proc children lists)."""
     out, todo = [], [pid]
     while todo:
         p = todo.pop()
@@ -64,7 +75,7 @@ def _descendants(pid: int) -> list[str]:
             for task in os.listdir(f"/proc/{p}/task"):
                 todo += [int(c) for c in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
             if p != pid and Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0] not in "ZX":
-                out.append(Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"))
+                out.append((p, Path(f"/proc/{p}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")))
         except OSError:          # it ended meanwhile
             continue
     return out
@@ -146,6 +157,24 @@ def test_a_killed_worker_task_is_retried_no_row_lost_or_duplicated(local_ray, tm
     assert len(keys) == len(set(keys)) == 16 and rows == _csv(tmp_path / "local")
 
 
+def test_a_task_that_fails_every_attempt_is_reported_after_the_others(local_ray):
+    import ray_kill_helpers
+
+    from benchmarks.ray_backend import TasksFailed, map_unordered
+
+    got = []
+    with pytest.raises(TasksFailed, match="2 Ray task") as info:
+        map_unordered(ray_kill_helpers.die_at_one, range(5), lambda item, value: got.append((item, value)),
+                      max_retries=1)
+    assert sorted(got) == [(0, 0), (3, 3), (4, 4)]
+    failed = {item: exc for item, exc in info.value.failures}
+    assert set(failed) == {1, 2}
+    assert isinstance(failed[1], ray.exceptions.WorkerCrashedError)      # died on both attempts
+    assert isinstance(failed[2], ray.exceptions.RayTaskError) and "two" in str(failed[2])
+    with pytest.raises(ValueError, match="max_retries"):
+        map_unordered(ray_kill_helpers.die_at_one, [0], print, max_retries=-1)
+
+
 def test_command_line_backend_and_address(local_ray, tmp_path, capsys):
     out = tmp_path / "cli"
     argv = ["--suite", "random", "--env", "AbstractTwoMass", "--actuation", "finite", "--cases", "1",
@@ -172,3 +201,84 @@ def test_the_local_runner_and_the_agents_do_not_import_ray(tmp_path):
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
                           timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
+
+
+# --- agents.sweep -------------------------------------------------------------------------------
+
+TINY = dict(hp={"n_steps": 64, "policy_kwargs": "dict(net_arch=[16])"}, env_kwargs={"actuation": "continuous"},
+            n_envs=4, timesteps=512, eval_freq=0, checkpoint_freq=0)
+
+
+def test_sweep_trials_grid_labels_and_checks(tmp_path):
+    found = sw.trials(["PMSMTorque"], ["ppo"], [0, 1], tmp_path, grid={"learning_rate": [1e-3, 3e-4]},
+                      hp={"n_steps": 64})
+    assert [(t.label, t.seed, t.hp) for t in found] == [
+        ("ppo-learning_rate=0.001", 0, {"n_steps": 64, "learning_rate": 1e-3}),
+        ("ppo-learning_rate=0.001", 1, {"n_steps": 64, "learning_rate": 1e-3}),
+        ("ppo-learning_rate=0.0003", 0, {"n_steps": 64, "learning_rate": 3e-4}),
+        ("ppo-learning_rate=0.0003", 1, {"n_steps": 64, "learning_rate": 3e-4})]
+    assert found[0].folder == str(tmp_path / "PMSMTorque" / "ppo-learning_rate=0.001" / "seed0")
+    assert [t.label for t in sw.trials(["PMSMTorque"], ["ppo", "a2c"], [0], tmp_path)] == ["ppo", "a2c"]
+    for bad, match in ((dict(grid={"learning_rate": 1e-3}), "grid learning_rate"),
+                       (dict(grid={"n_steps": [8]}, hp={"n_steps": 64}), "also fixed"),
+                       (dict(seeds=[0, 0]), "seeds"), (dict(algos=["nope"]), "nope"), (dict(envs=[]), "envs"),
+                       (dict(threads=0), "threads")):
+        kw = {"envs": ["PMSMTorque"], "algos": ["ppo"], "seeds": [0], **bad}
+        with pytest.raises(ValueError, match=match):
+            sw.trials(kw.pop("envs"), kw.pop("algos"), kw.pop("seeds"), tmp_path, **kw)
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    (partial / "model.zip").write_bytes(b"")
+    assert not sw.finished(partial)                     # no config.json: the run did not end
+    (partial / "config.json").write_text("{")
+    assert not sw.finished(partial)
+
+
+def _kill_first_trial(found: list, stop: threading.Event) -> None:
+    """SIGKILL the first Ray worker of this process's instance seen running a trial (once)."""
+    while not stop.is_set():
+        for pid, cmd in _descendants(os.getpid()):
+            if cmd.startswith("ray::run_trial"):
+                os.kill(pid, signal.SIGKILL)
+                found.append(pid)
+                return
+        time.sleep(0.05)
+
+
+def test_sweep_retries_a_killed_trial_skips_finished_ones_and_feeds_the_leaderboard(local_ray, tmp_path):
+    from benchmarks import leaderboard as lb
+
+    out = tmp_path / "sweep"
+    found = sw.trials(["PMSMTorque"], ["ppo", "a2c"], [0, 1], out, **TINY)
+    killed: list[int] = []
+    stop = threading.Event()
+    killer = threading.Thread(target=_kill_first_trial, args=(killed, stop), daemon=True)
+    killer.start()
+    try:
+        entries = sw.sweep(found, out)
+    finally:
+        stop.set()
+        killer.join()
+    assert killed, "no trial's worker was killed"
+    assert [e["status"] for e in entries.values()] == ["trained"] * 4
+    folders = sorted(str(p) for p in out.glob("PMSMTorque/*/seed*"))
+    assert folders == sorted(t.folder for t in found) and all(sw.finished(f) for f in folders)
+    for t in found:
+        cfg = json.loads((Path(t.folder) / "config.json").read_text())
+        assert (cfg["algo"], cfg["seed"], cfg["timesteps"]) == (t.algo, t.seed, 512)
+    manifest = json.loads((out / sw.MANIFEST).read_text())["trials"]
+    assert sorted(m["folder"] for m in manifest) == sorted(folders)
+    # again: every trial is finished, nothing is trained (the run folders are untouched)
+    stamps = {f: (Path(f) / "model.zip").stat().st_mtime_ns for f in folders}
+    again = sw.sweep(found, out)
+    assert [e["status"] for e in again.values()] == ["done before"] * 4
+    assert {f: (Path(f) / "model.zip").stat().st_mtime_ns for f in folders} == stamps
+    # the leaderboard reads the sweep's folders as its zoo
+    res = lb.run_leaderboard(out, tmp_path / "board", envs=["PMSMTorque"], actuations=["continuous"], n_cases=1,
+                             reps=50, bounds="analytic", curves=False, jobs=1)
+    assert sorted(str(r.path) for r in res["runs"]) == folders
+    with open(tmp_path / "board" / "results.csv", newline="") as f:
+        policies = {r["policy"] for r in csv.DictReader(f)}
+    assert {lb.EXPORT + p for p in folders} <= policies
+    table = (tmp_path / "board" / "leaderboard.md").read_text()
+    assert "ppo (2 seeds)" in table and "a2c (2 seeds)" in table

@@ -1,0 +1,293 @@
+"""A training sweep on Ray: envs × algorithms × hyperparameter variants × seeds, one
+``agents.train`` run per trial, each trial a Ray task.
+
+    python -m agents.sweep --env ENV ... --algo ALGO ... [--seed S ...] [--grid K=[V1,V2] ...]
+        [--hp K=V ...] [--env-kwargs K=V ...] [--timesteps N] [--n-envs N] [--conf FILE]
+        [--eval-freq N] [--eval-cases N] [--checkpoint-freq N] [--out agents/sweep]
+        [--address auto|HOST:PORT|ray://HOST:PORT] [--max-retries 3] [--cpus-per-trial 1] [--list]
+
+Each trial is :func:`agents.train.train` with one env, algorithm, seed and set of
+hyperparameter overrides (``--hp`` for every trial, and one value of each ``--grid`` key: the
+trials take the Cartesian product of the grid's lists; values are YAML), writing its run folder
+at ``<out>/<Env>/<label>/seed<k>/`` — the layout of the leaderboard's zoo, so
+``python -m benchmarks.leaderboard --zoo <out>`` ranks the sweep's agents. ``<label>`` is the
+algorithm, followed by the grid values where there is a grid (``ppo-learning_rate=0.001``).
+
+A trial trains on its worker's node into a scratch folder and comes back to this process (the
+driver) as the run folder's files, which the driver writes to ``<out>``, so the nodes need no
+shared file system. A trial whose worker process dies (killed, out of memory, its node lost) is
+retried by Ray (``--max-retries``); the retry clears the scratch folder first. A finished trial
+— its folder holds ``model.zip`` and the ``config.json`` that ``train`` writes last — is not run
+again, so the same command after an interruption runs only what is missing (the driver writes a
+folder as ``.seed<k>.partial`` and renames it, so a folder is finished or absent).
+``<out>/sweep.json`` lists the trials with their status and CPU seconds (rewritten atomically
+as each one ends). Each trial reserves
+``--cpus-per-trial`` Ray CPUs and trains with that many torch threads; Ray starts as in
+``benchmarks.ray_backend`` (no ``--address``: this machine's cluster, else a local instance).
+Seeds must stay clear of the leaderboard's test seeds (``benchmarks.leaderboard.TEST_SEED``).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import os
+import re
+import shutil
+import sys
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .algos import get_algo
+from .config import parse_overrides
+from .envs import resolve_env_id
+from .run_folder import CONFIG_KEYS
+
+#: The sweep's manifest file in ``--out``.
+MANIFEST = "sweep.json"
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One training run of a sweep (the arguments of :func:`agents.train.train`)."""
+
+    env_id: str
+    algo: str
+    seed: int
+    label: str                      # the folder name under <out>/<Env>/: the algorithm and grid values
+    folder: str
+    hp: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    timesteps: int | None = None
+    n_envs: int | None = None
+    threads: int = 1
+    conf: str | None = None
+    eval_freq: int | None = None
+    eval_cases: int = 3
+    checkpoint_freq: int | None = None
+
+
+def _short(env_id: str) -> str:
+    return env_id.split("/")[-1].split("-")[0]
+
+
+def variant_label(algo: str, values: dict[str, Any]) -> str:
+    """``ppo`` without grid values, else ``ppo-key=value-...`` (characters other than letters,
+    digits and ``._=+-`` replaced by ``_``)."""
+    parts = [algo] + [f"{k}={json.dumps(v, separators=(',', ':')) if not isinstance(v, str) else v}"
+                      for k, v in values.items()]
+    return re.sub(r"[^A-Za-z0-9._=+-]", "_", "-".join(parts))
+
+
+def expand_grid(grid: dict[str, Any]) -> list[dict[str, Any]]:
+    """The Cartesian product of ``grid``'s lists, as one dict per variant ([{}] for no grid).
+
+    Raises:
+        ValueError: a grid value that is not a non-empty list.
+    """
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise ValueError(f"grid {k}: expected a non-empty YAML list of values such as {k}=[1,2], got {v!r}")
+    keys = list(grid)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
+
+
+def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path, *,
+           grid: dict[str, Any] | None = None, hp: dict[str, Any] | None = None,
+           env_kwargs: dict[str, Any] | None = None, **train_kwargs: Any) -> list[Trial]:
+    """The sweep's trials, env by env, algorithm by algorithm, variant by variant, seed by seed.
+
+    ``train_kwargs``: ``timesteps``, ``n_envs``, ``threads``, ``conf``, ``eval_freq``,
+    ``eval_cases``, ``checkpoint_freq`` of :func:`agents.train.train`, the same for every trial.
+
+    Raises:
+        ValueError: no env, algorithm or seed; an unknown env or algorithm; a negative or
+            repeated seed; a bad grid; a grid key also in ``hp``; ``threads`` < 1.
+    """
+    for name, values in (("envs", envs), ("algos", algos), ("seeds", seeds)):
+        if not values:
+            raise ValueError(f"{name}: expected at least one")
+    if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds: expected distinct integers ≥ 0, got {seeds!r}")
+    threads = train_kwargs.get("threads", 1)
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads: expected a positive integer (CPUs per trial), got {threads!r}")
+    grid, hp = dict(grid or {}), dict(hp or {})
+    both = sorted(set(grid) & set(hp))
+    if both:
+        raise ValueError(f"grid: {both} also fixed by hp; give each hyperparameter in one of them")
+    variants = expand_grid(grid)
+    out = Path(out)
+    found = []
+    for env_id in (resolve_env_id(e) for e in envs):
+        for algo in (get_algo(a).name for a in algos):
+            for values in variants:
+                label = variant_label(algo, values)
+                for seed in seeds:
+                    found.append(Trial(env_id, algo, seed, label, str(out / _short(env_id) / label / f"seed{seed}"),
+                                       {**hp, **values}, dict(env_kwargs or {}), **train_kwargs))
+    labels = [(t.env_id, t.label, t.seed) for t in found]
+    if len(set(labels)) != len(labels):
+        raise ValueError("grid: two variants map to the same folder name; use values that differ in their text")
+    return found
+
+
+def finished(folder: str | Path) -> bool:
+    """Whether ``folder`` holds a finished ``agents.train`` run: ``model.zip`` and a complete
+    ``config.json`` (written last, after the model and its statistics)."""
+    folder = Path(folder)
+    try:
+        config = json.loads((folder / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return (folder / "model.zip").is_file() and isinstance(config, dict) and all(k in config for k in CONFIG_KEYS)
+
+
+def _summary(folder: str | Path, status: str) -> dict[str, Any]:
+    config = json.loads((Path(folder) / "config.json").read_text())
+    return {"status": status, "cpu_seconds": config["cpu_seconds"], "wall_seconds": config["wall_seconds"]}
+
+
+def _scratch(trial: Trial) -> Path:
+    """The trial's folder on the worker's node: one per trial, so that a retry clears what an
+    attempt that died left there."""
+    tag = hashlib.sha256(str(Path(trial.folder).resolve()).encode()).hexdigest()[:16]
+    return Path(tempfile.gettempdir()) / "qtoc-sweep" / tag
+
+
+def run_trial(trial: Trial) -> dict[str, Any]:
+    """On a worker: train ``trial`` into a scratch folder of this node (cleared first) and return
+    {"status": "trained", "cpu_seconds", "wall_seconds", "files": {relative path: bytes}}; the
+    driver writes the files into ``trial.folder``."""
+    from .train import train
+
+    scratch = _scratch(trial)
+    shutil.rmtree(scratch, ignore_errors=True)
+    try:
+        train(trial.env_id, trial.algo, seed=trial.seed, timesteps=trial.timesteps, n_envs=trial.n_envs,
+              env_kwargs=trial.env_kwargs, hp=trial.hp, out=scratch, threads=trial.threads, conf=trial.conf,
+              eval_freq=trial.eval_freq, eval_cases=trial.eval_cases, checkpoint_freq=trial.checkpoint_freq,
+              progress_bar=False, tensorboard=False)
+        files = {str(f.relative_to(scratch)): f.read_bytes() for f in sorted(scratch.rglob("*")) if f.is_file()}
+        return {**_summary(scratch, "trained"), "files": files}
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _land(folder: Path, files: dict[str, bytes]) -> None:
+    """Write a trained run's ``files`` as ``folder``: into ``.<name>.partial`` beside it (hidden from
+    the leaderboard's ``seed*`` glob), then renamed (what an unfinished earlier run left in
+    ``folder`` is removed first)."""
+    partial = folder.with_name(f".{folder.name}.partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    for rel, data in files.items():
+        path = partial / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+    if folder.exists():
+        shutil.rmtree(folder)
+    os.replace(partial, folder)
+
+
+def _write_manifest(out: Path, entries: dict[str, dict]) -> None:
+    from benchmarks.tables import atomic_write
+
+    atomic_write(out / MANIFEST, json.dumps({"trials": list(entries.values())}, indent=1, default=repr) + "\n")
+
+
+def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = None,
+          max_retries: int | None = None) -> dict[str, dict]:
+    """Run the unfinished trials of ``trial_list`` as Ray tasks (``benchmarks.ray_backend``);
+    returns {folder: manifest entry} (``status``: trained, done before or failed).
+
+    Raises:
+        benchmarks.ray_backend.TasksFailed: after the others ended, if a trial failed on every attempt
+            (or raised: a bad hyperparameter is a ValueError inside ``train``).
+    """
+    from benchmarks.ray_backend import MAX_RETRIES, TasksFailed, map_unordered
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    entries = {t.folder: {**asdict(t), "status": "done before" if finished(t.folder) else "pending"}
+               for t in trial_list}
+    todo = [t for t in trial_list if entries[t.folder]["status"] == "pending"]
+    for t in trial_list:
+        if entries[t.folder]["status"] == "done before":
+            entries[t.folder].update(_summary(t.folder, "done before"))
+    _write_manifest(out, entries)
+    print(f"sweep: {len(trial_list)} trials, {len(trial_list) - len(todo)} finished before, {len(todo)} to run "
+          f"→ {out}", file=sys.stderr)
+
+    def landed(trial: Trial, result: dict) -> None:
+        _land(Path(trial.folder), result.pop("files"))
+        entries[trial.folder].update(result)
+        _write_manifest(out, entries)
+        print(f"{result['status']}: {trial.folder} ({result['cpu_seconds'] / 60:.2f} CPU-min)", file=sys.stderr)
+
+    cpus = max((t.threads for t in todo), default=1)
+    try:
+        map_unordered(run_trial, todo, landed, address=address, num_cpus=cpus,
+                      max_retries=MAX_RETRIES if max_retries is None else max_retries)
+    except TasksFailed as exc:
+        for trial, err in exc.failures:
+            entries[trial.folder].update(status="failed", error=f"{type(err).__name__}: {err}"[-2000:])
+        _write_manifest(out, entries)
+        raise
+    return entries
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m agents.sweep", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--env", nargs="+", required=True, help="env ids (PMSMTorque, PMSMTorque-v0 or qtoc/PMSMTorque-v0)")
+    ap.add_argument("--algo", nargs="+", required=True, help="algorithms (agents.algos.ALGOS)")
+    ap.add_argument("--seed", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--grid", nargs="*", default=[], metavar="K=[V1,V2]",
+                    help="hyperparameters to sweep: YAML lists, one trial per combination")
+    ap.add_argument("--hp", nargs="*", default=[], metavar="K=V", help="hyperparameter overrides of every trial")
+    ap.add_argument("--env-kwargs", nargs="*", default=[], metavar="K=V", help="env keyword arguments of every trial")
+    ap.add_argument("--timesteps", type=int, default=None, help="default: each entry's n_timesteps")
+    ap.add_argument("--n-envs", type=int, default=None, help="default: each entry's n_envs")
+    ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
+    ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
+    ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
+    ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
+    ap.add_argument("--cpus-per-trial", type=int, default=1, help="Ray CPUs and torch threads per trial")
+    ap.add_argument("--out", default="agents/sweep", help="the zoo-layout folder of the run folders")
+    ap.add_argument("--address", default=None, help="Ray cluster: auto, HOST:PORT or ray://HOST:10001; default "
+                    "ray.init()'s (this machine's cluster if one runs, else a new local instance)")
+    ap.add_argument("--max-retries", type=int, default=None, help="Ray retries of a trial whose worker died (3)")
+    ap.add_argument("--list", action="store_true", help="print the trials and their status; train nothing")
+    args = ap.parse_args(argv)
+    from benchmarks.ray_backend import TasksFailed
+
+    try:
+        found = trials(args.env, args.algo, args.seed, args.out, grid=parse_overrides(args.grid),
+                       hp=parse_overrides(args.hp), env_kwargs=parse_overrides(args.env_kwargs),
+                       timesteps=args.timesteps, n_envs=args.n_envs, threads=args.cpus_per_trial, conf=args.conf,
+                       eval_freq=args.eval_freq, eval_cases=args.eval_cases, checkpoint_freq=args.checkpoint_freq)
+        if args.list:
+            for t in found:
+                print(f"{'finished' if finished(t.folder) else 'to run  '}  {t.folder}  hp={t.hp}")
+            return 0
+        entries = sweep(found, args.out, address=args.address, max_retries=args.max_retries)
+    except (ValueError, TypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except TasksFailed as exc:
+        print(f"error: {exc}\nrun the same command again to retry them", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished trials are in {args.out}; run the same command again to go on",
+              file=sys.stderr)
+        return 130
+    cpu = sum(e.get("cpu_seconds") or 0 for e in entries.values() if e["status"] == "trained")
+    print(f"sweep done: {len(entries)} trials in {args.out} ({cpu / 60:.2f} CPU-min trained now); rank them with "
+          f"python -m benchmarks.leaderboard --zoo {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
