@@ -3,7 +3,7 @@
 
     python -m agents.sweep --env ENV ... --algo ALGO ... [--seed S ...] [--grid K=[V1,V2] ...]
         [--hp K=V ...] [--env-kwargs K=V ...] [--timesteps N] [--n-envs N] [--conf FILE]
-        [--eval-freq N] [--eval-cases N] [--checkpoint-freq N] [--out agents/sweep]
+        [--eval-freq N] [--eval-cases N] [--eval-bounds MODE] [--checkpoint-freq N] [--out agents/sweep]
         [--address auto|HOST:PORT|ray://HOST:PORT] [--max-retries 3] [--cpus-per-trial 1] [--list]
 
 Each trial is :func:`agents.train.train` with one env, algorithm, seed and set of
@@ -67,6 +67,7 @@ class Trial:
     conf: str | None = None
     eval_freq: int | None = None
     eval_cases: int = 3
+    eval_bounds: str = "analytic"
     checkpoint_freq: int | None = None
 
 
@@ -101,7 +102,8 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
     """The sweep's trials, env by env, algorithm by algorithm, variant by variant, seed by seed.
 
     ``train_kwargs``: ``timesteps``, ``n_envs``, ``threads``, ``conf``, ``eval_freq``,
-    ``eval_cases``, ``checkpoint_freq`` of :func:`agents.train.train`, the same for every trial.
+    ``eval_cases``, ``eval_bounds``, ``checkpoint_freq`` of :func:`agents.train.train`, the same
+    for every trial.
 
     Raises:
         ValueError: no env, algorithm or seed; an unknown env or algorithm; a negative or
@@ -169,7 +171,8 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     try:
         train(trial.env_id, trial.algo, seed=trial.seed, timesteps=trial.timesteps, n_envs=trial.n_envs,
               env_kwargs=trial.env_kwargs, hp=trial.hp, out=scratch, threads=trial.threads, conf=trial.conf,
-              eval_freq=trial.eval_freq, eval_cases=trial.eval_cases, checkpoint_freq=trial.checkpoint_freq,
+              eval_freq=trial.eval_freq, eval_cases=trial.eval_cases, eval_bounds=trial.eval_bounds,
+              checkpoint_freq=trial.checkpoint_freq,
               progress_bar=False, tensorboard=False)
         files = {str(f.relative_to(scratch)): f.read_bytes() for f in sorted(scratch.rglob("*")) if f.is_file()}
         return {**_summary(scratch, "trained"), "files": files}
@@ -253,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
     ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
     ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
+    ap.add_argument("--eval-bounds", default="analytic", choices=("analytic", "lp", "all"),
+                    help="validation bounds (as agents.train --eval-bounds)")
     ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
     ap.add_argument("--cpus-per-trial", type=int, default=1, help="Ray CPUs and torch threads per trial")
     ap.add_argument("--out", default="agents/sweep", help="the zoo-layout folder of the run folders")
@@ -267,7 +272,8 @@ def main(argv: list[str] | None = None) -> int:
         found = trials(args.env, args.algo, args.seed, args.out, grid=parse_overrides(args.grid),
                        hp=parse_overrides(args.hp), env_kwargs=parse_overrides(args.env_kwargs),
                        timesteps=args.timesteps, n_envs=args.n_envs, threads=args.cpus_per_trial, conf=args.conf,
-                       eval_freq=args.eval_freq, eval_cases=args.eval_cases, checkpoint_freq=args.checkpoint_freq)
+                       eval_freq=args.eval_freq, eval_cases=args.eval_cases, eval_bounds=args.eval_bounds,
+                       checkpoint_freq=args.checkpoint_freq)
         if args.list:
             for t in found:
                 print(f"{'finished' if finished(t.folder) else 'to run  '}  {t.folder}  hp={t.hp}")

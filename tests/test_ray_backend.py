@@ -206,7 +206,7 @@ def test_the_local_runner_and_the_agents_do_not_import_ray(tmp_path):
 # --- agents.sweep -------------------------------------------------------------------------------
 
 TINY = dict(hp={"n_steps": 64, "policy_kwargs": "dict(net_arch=[16])"}, env_kwargs={"actuation": "continuous"},
-            n_envs=4, timesteps=512, eval_freq=0, checkpoint_freq=0)
+            n_envs=4, timesteps=512, eval_freq=512, eval_cases=1, checkpoint_freq=0)
 
 
 def test_sweep_trials_grid_labels_and_checks(tmp_path):
@@ -275,7 +275,8 @@ def test_sweep_retries_a_killed_trial_skips_finished_ones_and_feeds_the_leaderbo
     assert {f: (Path(f) / "model.zip").stat().st_mtime_ns for f in folders} == stamps
     # the leaderboard reads the sweep's folders as its zoo
     res = lb.run_leaderboard(out, tmp_path / "board", envs=["PMSMTorque"], actuations=["continuous"], n_cases=1,
-                             reps=50, bounds="analytic", curves=False, jobs=1)
+                             reps=50, bounds="analytic", jobs=1)
+    assert tmp_path / "board" / "curves" / "PMSMTorque.png" in res["files"]     # from the evaluations.csv
     assert sorted(str(r.path) for r in res["runs"]) == folders
     with open(tmp_path / "board" / "results.csv", newline="") as f:
         policies = {r["policy"] for r in csv.DictReader(f)}
