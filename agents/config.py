@@ -8,19 +8,21 @@ norm_reward=False)"``; the algorithm's ``gamma`` is passed on, as rl-zoo3 does),
 ``policy_kwargs`` (a dict or its Python string, e.g. ``"dict(net_arch=[64, 64])"``),
 ``learning_rate``/``clip_range``/``clip_range_vf`` as a number or ``"lin_<initial>"`` (a linear
 decay to 0), ``train_freq`` as a list, ``noise_type`` (``normal`` or ``ornstein-uhlenbeck``) with
-``noise_std``; every other key goes to the algorithm's constructor. The key ``default`` is
-used for ids without an entry (rl-zoo3 does the same). rl-zoo3 keys that ``agents.train`` does
-not implement (wrappers, frame stacking, callbacks) are refused by name.
+``noise_std``, ``vec_env_wrapper`` (rl-zoo3's form: a ``module.Class`` name, a one-key dict
+``{module.Class: kwargs}``, or a list of them; applied in order under ``VecNormalize``, e.g.
+``agents.shaping.DITimeToGo``); every other key goes to the algorithm's constructor. The key
+``default`` is used for ids without an entry (rl-zoo3 does the same). rl-zoo3 keys that
+``agents.train`` does not implement (gym wrappers, frame stacking, callbacks) are refused by name.
 """
 from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 HP_DIR = Path(__file__).with_name("hyperparams")
-UNSUPPORTED = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "replay_buffer_class")
+UNSUPPORTED = ("env_wrapper", "frame_stack", "callback", "replay_buffer_class")
 SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
 
 
@@ -48,6 +50,32 @@ class TrainingConfig:
     env_kwargs: dict[str, Any]
     model_kwargs: dict[str, Any]
     raw: dict[str, Any] = field(default_factory=dict)   # the YAML entry as written, with overrides
+    #: VecEnv wrappers (class, kwargs), applied in order under VecNormalize
+    vec_env_wrappers: list[tuple[Callable, dict[str, Any]]] = field(default_factory=list)
+
+
+def vec_env_wrappers(value: Any) -> list[tuple[Callable, dict[str, Any]]]:
+    """rl-zoo3's ``vec_env_wrapper`` value → [(class, kwargs)] (see the module docstring)."""
+    import importlib
+
+    out = []
+    for item in value if isinstance(value, list) else [value]:
+        if isinstance(item, dict) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+        elif isinstance(item, str):
+            name, kwargs = item, {}
+        else:
+            raise ValueError(f"hyperparameters: vec_env_wrapper: expected 'module.Class' or {{'module.Class': kwargs}}, "
+                             f"got {item!r}")
+        module, _, cls = str(name).rpartition(".")
+        try:
+            wrapper = getattr(importlib.import_module(module), cls) if module else None
+        except (ImportError, AttributeError):
+            wrapper = None
+        if wrapper is None:
+            raise ValueError(f"hyperparameters: vec_env_wrapper: no class {name!r}")
+        out.append((wrapper, dict(kwargs or {})))
+    return out
 
 
 def _python_dict(value: Any, where: str) -> dict[str, Any]:
@@ -143,4 +171,5 @@ def training_config(entry: dict[str, Any], action_dim: int | None = None) -> Tra
         if cls is None:
             raise ValueError(f"hyperparameters: noise_type: expected 'normal' or 'ornstein-uhlenbeck', got {noise_type!r}")
         hp["action_noise"] = cls(mean=np.zeros(action_dim), sigma=float(noise_std) * np.ones(action_dim))
-    return TrainingConfig(n_timesteps, n_envs, policy, norm, env_kwargs, hp, raw)
+    wrappers = vec_env_wrappers(hp.pop("vec_env_wrapper")) if "vec_env_wrapper" in hp else []
+    return TrainingConfig(n_timesteps, n_envs, policy, norm, env_kwargs, hp, raw, wrappers)

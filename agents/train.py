@@ -8,7 +8,8 @@ The configuration is the env's entry in ``agents/hyperparams/<algo>.yml`` (rl-zo
 ``agents.config``; ``--conf`` another file), updated by ``--hp`` (hyperparameters),
 ``--env-kwargs`` (merged into the entry's ``env_kwargs``), ``--timesteps`` and ``--n-envs``.
 The env is the native vector env through the SB3 adapter (``qtoc_envs.sb3``) under
-``VecMonitor`` and, where the entry says ``normalize``, ``VecNormalize``. ``--threads`` sets
+``VecMonitor``, the entry's ``vec_env_wrapper`` (e.g. ``agents.shaping.DITimeToGo``) and, where the entry
+says ``normalize``, ``VecNormalize``. ``--threads`` sets
 ``torch.set_num_threads`` (default 1). Algorithms: ``agents.algos.ALGOS``.
 
 The run folder (``--out``, default ``runs/<Env>/<algo>/seed<S>``; with several seeds
@@ -145,6 +146,8 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     commit = git_commit()                # the code the run starts from
     cpu0, wall0 = _cpu_seconds(), time.perf_counter()
     venv = VecMonitor(make_sb3_vec_env(env_id, n_envs=tc.n_envs, **tc.env_kwargs))
+    for wrapper, kwargs in tc.vec_env_wrappers:       # under VecNormalize, as rl-zoo3 applies them
+        venv = wrapper(venv, **kwargs)
     if tc.normalize is not None:
         venv = VecNormalize(venv, **tc.normalize)
     tb = _tensorboard(tensorboard)

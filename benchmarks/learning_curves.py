@@ -16,7 +16,9 @@ share (bottom) of every agent (colour per algorithm, one line per seed), beside
 
 The reference's ratio uses the bound of each case as the agent's evaluation had it
 (t_target / ratio of a settled evaluation row of that case); cases no evaluation settled on
-get ``benchmarks.episode.case_bound`` (the STPM where the task needs it). The references are
+get ``benchmarks.episode.case_bound`` in the validation's own mode
+(``agents.evaluation.VALIDATION_BOUNDS``, closed forms: the STPM of a position or two-mass start
+can take many minutes), and a case without a bound there is left out. The references are
 cached in ``<out>/reference.json`` by env, actuation, controller and case.
 """
 from __future__ import annotations
@@ -55,13 +57,17 @@ def read_evaluations(path: str | Path) -> dict[int, dict[str, dict[str, Any]]]:
 
 def curve(evals: dict[int, dict[str, dict[str, Any]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(timesteps, median ratio (+∞: never), settled share) per evaluation; cases without a
-    ratio because they have no bound are left out of the median."""
+    ratio because they have no bound are left out of the median, and a run whose settled rows
+    have no ratio at all (validated without bounds, e.g. the position task in closed-form mode)
+    has no ratio curve (NaN)."""
     steps = np.array(sorted(evals), dtype=float)
+    rows_all = [x for per in evals.values() for x in per.values()]
+    unbounded = any(x["settled"] for x in rows_all) and all(math.isnan(x["ratio"]) for x in rows_all)
     med, share = [], []
     for s in sorted(evals):
         rows = evals[s].values()
-        r = [x["ratio"] if x["settled"] else math.inf for x in rows
-             if not x["settled"] or not math.isnan(x["ratio"])]
+        r = [] if unbounded else [x["ratio"] if x["settled"] else math.inf for x in rows
+                                  if not x["settled"] or not math.isnan(x["ratio"])]
         med.append(float(np.median(r)) if r else math.nan)
         share.append(float(np.mean([x["settled"] for x in rows])) if rows else math.nan)
     return steps, np.array(med), np.array(share)
@@ -105,8 +111,9 @@ def reference_ratio(env_id: str, actuation: str, case_names: list[str], known_bo
             row = run_case(case, ctl)
             band = known_bounds.get(name)
             if band is None:
-                b = case_bound(case, "all")
-                band = b["t_min_band"]
+                from agents.evaluation import VALIDATION_BOUNDS
+
+                band = case_bound(case, VALIDATION_BOUNDS)["t_min_band"]
             cache[key] = {"t_target": row.get("t_target"), "t_min_band": band, "status": row["status"]}
         c = cache[key]
         if c["t_min_band"] is None:

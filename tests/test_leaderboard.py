@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -177,3 +178,14 @@ def test_exported_run_follows_its_files(tmp_path):
         obs, _, term, trunc, _ = env.step(a)
         if term or trunc:
             break
+
+
+def test_a_run_validated_without_bounds_has_no_ratio_curve_but_its_settled_share():
+    from benchmarks import learning_curves as lc
+
+    ev = {100: {"seed100000": {"t_target": 0.05, "ratio": math.nan, "settled": True},
+                "seed100001": {"t_target": math.nan, "ratio": math.nan, "settled": False}}}
+    steps, med, share = lc.curve(ev)
+    assert steps.tolist() == [100.0] and math.isnan(med[0]) and share.tolist() == [0.5]
+    ev[100]["seed100000"]["ratio"] = 1.2            # bounded: the unsettled case counts as never
+    assert lc.curve(ev)[1].tolist() == [math.inf]

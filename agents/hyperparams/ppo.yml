@@ -28,29 +28,35 @@ qtoc/PMSMTorque-v0:
   gae_lambda: 0.95
   ent_coef: 0.0
 
-# Double integrator (5.1), continuous u: the agent decides every K = 10 samples (0.46 ms; x_0 moves
-# at most û h K / τ_0 = 12.4 per decision, its soft limit is 9.58), so the 275 ms step is ~600
-# decisions; γ = 0.998 (horizon 1/(1 − γ) = 500 decisions); episode_end "target". reward "time"
-# (−1 per sample outside the band) gave no settling agent in 500k steps (0/3 validation cases);
-# the dense "tracking" reward is used.
+# Double integrator (5.1), continuous u: the agent decides every K = 5 samples (0.23 ms; x_0 moves
+# at most û h K / τ_0 = 6.2 per decision, less than the 9.58 between its soft limit and its trip
+# level), reward "time" (−1 per sample outside the band) with episode_end "target", limit_penalty 20
+# (a sample 1 % over |x_0| ≤ 9.58 costs 0.2, more than the 0.01 samples it can save), and the
+# potential-based shaping of agents.shaping.DITimeToGo: Φ = −t*/h, t* the analytic minimum time
+# (benchmarks.bounds.di_time), γ_s = 1, so each step's shaped reward is minus the time it loses
+# and γ = 0.99 suffices. Without it (ppo.yml's earlier entry: "tracking" or "time" with the |error|
+# potential, K = 2, 5 or 10, γ up to 1) PPO drifted or chattered and did not settle in ≤ 2.5 M steps.
 qtoc/DoubleIntegrator-v0:
-  n_timesteps: 2500000
+  n_timesteps: 2000000
   policy: MlpPolicy
   n_envs: 32
   normalize: "dict(norm_obs=True, norm_reward=True)"
   env_kwargs:
     actuation: continuous
-    reward: tracking
+    reward: time
     episode_end: target
-    decision_interval: 10
+    decision_interval: 5
+    limit_penalty: 20
+  vec_env_wrapper:
+    - agents.shaping.DITimeToGo: {actuation: continuous, gamma: 1.0, weight: 1.0}
   n_steps: 128
   batch_size: 512
   n_epochs: 5
   learning_rate: 0.0003
-  gamma: 0.998
-  gae_lambda: 0.98
+  gamma: 0.99
+  gae_lambda: 0.95
   ent_coef: 0.0
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # PMSM speed (ch 7) through the torque cascade (command "torque": the action is T_e*/T̂_e, tracked
 # by CS-MPC at every sample): K = 10 samples per decision (0.46 ms), the 275 ms step is ~600
@@ -75,3 +81,26 @@ qtoc/PMSMSpeed-v0:
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
+
+# PMSM position (ch 9) through the torque cascade (command "torque": the action is T_e*/T̂_e, tracked
+# by CS-MPC at every sample): K = 10 (0.46 ms), the 76 ms step is ~165 decisions, γ = 0.995
+# (horizon 200 decisions); episode_end "target" with the tracking reward.
+qtoc/PMSMPosition-v0:
+  n_timesteps: 1000000
+  policy: MlpPolicy
+  n_envs: 32
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs:
+    actuation: continuous
+    command: torque
+    reward: tracking
+    episode_end: target
+    decision_interval: 10
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.995
+  gae_lambda: 0.98
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64])"
