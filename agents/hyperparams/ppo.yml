@@ -83,8 +83,9 @@ qtoc/PMSMSpeed-v0:
 
 
 # PMSM position (ch 9) through the torque cascade (command "torque": the action is T_e*/T̂_e, tracked
-# by CS-MPC at every sample): K = 10 (0.46 ms), the 76 ms step is ~165 decisions, γ = 0.995
-# (horizon 200 decisions); episode_end "target" with the tracking reward.
+# by CS-MPC at every sample): K = 10 (0.46 ms), the step (bound 73.65 ms) is ~160 decisions, γ = 0.995
+# (horizon 200 decisions); episode_end "target" with the tracking reward. Seeds 0–2: 1.07, 1.14, 0.96
+# CPU-min; only seed 0 settles on the thesis step (README, Learned agents).
 qtoc/PMSMPosition-v0:
   n_timesteps: 1000000
   policy: MlpPolicy
