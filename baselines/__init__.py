@@ -12,9 +12,9 @@ simulator state.
 """
 from __future__ import annotations
 
-from .registry import EnvModel, Policy, available, combinations, make, register
+from .registry import EnvModel, Policy, available, combinations, make, model_parameters, register
 
-__all__ = ["EnvModel", "Policy", "available", "combinations", "make", "register"]
+__all__ = ["EnvModel", "Policy", "available", "combinations", "make", "model_parameters", "register"]
 
 from . import simple  # noqa: E402,F401  (registers "zero" and "random")
 from . import im  # noqa: E402,F401  (the induction-motor controllers)

@@ -81,7 +81,8 @@ def _full_twin(env):
     base = env.unwrapped
     core = base.core
     return type(base)(actuation=core.actuation, observation="full", reward=core.reward_kind,
-                      sampling_time=core.h, v_dc=core.v_dc, pwm=core.pwm, delay=core.delay)
+                      sampling_time=core.h, v_dc=core.v_dc, pwm=core.pwm, delay=core.delay,
+                      params=core.params, substeps=core.substeps)
 
 
 class MeasuredAdapter(Policy):

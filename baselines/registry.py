@@ -7,14 +7,17 @@ integrators, the delayed action) changes or any compiled code runs.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 from numba import njit
 
 from qtoc_envs.control.inner import CASCADE_TASKS
 from qtoc_envs.core import DriveCore
+from qtoc_envs.physics.params import with_overrides
 from qtoc_envs.tasks import TASKS
 
 
@@ -59,11 +62,19 @@ class EnvModel:
 
     @classmethod
     def of(cls, env) -> "EnvModel":
-        """The model of a qtoc env made with ``gym.make`` (wrappers allowed); see :func:`env_core`."""
+        """The model of a qtoc env made with ``gym.make`` (wrappers allowed); see :func:`env_core`.
+
+        ``params`` are the env's own, or, while a policy is built by ``make(..., model=…)``,
+        the controller's model (:func:`model_parameters`).
+        """
         core = env_core(env)
         u = env.unwrapped
         task = core.task
-        return cls(task.id, core.actuation, core.observation, u.params, u.sampling_time, u.v_dc, u.u_max,
+        own = _MODEL.get()
+        if own is not None and not isinstance(own, type(u.params)):
+            raise TypeError(f"model: expected {type(u.params).__name__} for {task.id}, got {type(own).__name__}")
+        params = u.params if own is None else own
+        return cls(task.id, core.actuation, core.observation, params, u.sampling_time, u.v_dc, u.u_max,
                    u.delay, dict(task.constants), core.observation_names, core.ref_names,
                    core.state_names, core.obs_scale.copy(), core.obs_bound.astype(np.float64), task.plant,
                    task.is_abstract, core.command, dict(core.command_ranges))
@@ -245,20 +256,55 @@ def describe(env) -> dict[str, str]:
             for n, entries in sorted(_REGISTRY.items()) if any(_fits(e, *key) for e in entries)}
 
 
-def make(name: str, env, **kwargs: Any) -> Policy:
+#: The controller's own model while :func:`make` builds a policy with ``model=`` (None: the env's).
+_MODEL: contextvars.ContextVar[Any] = contextvars.ContextVar("qtoc_policy_model", default=None)
+
+
+def model_parameters(env, model: Any = None) -> Any:
+    """The parameter set a controller built with ``model`` uses on ``env``: the env's own
+    parameters (``env.unwrapped.params``, including its ``params=`` overrides) when ``model`` is
+    None, else ``model`` — a parameter dataclass of the env's family or a dict of overrides of
+    the env's parameters (:func:`qtoc_envs.physics.params.with_overrides`, errors naming
+    ``model[field]``). The env's settings (``v_dc``, ``i_max``, ``u_max``, limits) cannot differ."""
+    return with_overrides(env_core(env).params, model, name="model")
+
+
+@contextlib.contextmanager
+def _building_with(params: Any) -> Iterator[None]:
+    token = _MODEL.set(params)
+    try:
+        yield
+    finally:
+        _MODEL.reset(token)
+
+
+def make(name: str, env, *, model: Any = None, **kwargs: Any) -> Policy:
     """A policy ``name`` for ``env`` (made with ``gym.make``, wrappers allowed).
 
+    ``model``: the controller's own plant parameters (default None: the env's, so a controller
+    knows the plant exactly): a parameter dataclass or a dict of overrides of the env's
+    parameters, e.g. ``model={"J_m": 1.2 * env.unwrapped.params.J_m}`` for a controller that
+    believes the inertia 20 % larger than it is (:func:`model_parameters`). Every part of the
+    policy — inner loops, observers, EKFs, predictive models — is built on it
+    (:attr:`EnvModel.params`); the env's settings (h, û, v_dc, limits) stay the env's.
+
     Raises:
-        TypeError: ``name`` is not a str, or ``env`` not a Gymnasium env (:func:`env_core`).
+        TypeError: ``name`` is not a str, or ``env`` not a Gymnasium env (:func:`env_core`), or
+            ``model`` of the wrong type.
         ValueError: the name does not fit this env/actuation/observation (the message lists
-            the names that do), or ``env`` is a vector env or not a qtoc env.
+            the names that do), ``env`` is a vector env or not a qtoc env, or ``model`` names an
+            unknown parameter or a non-physical value.
     """
     key = _key(env)
     if not isinstance(name, str):
         raise TypeError(f"name: expected a policy name (str), got {type(name).__name__} {name!r:.80}; "
                         f"available: {available(env)}")
+    params = None if model is None else model_parameters(env, model)
     for entry in _REGISTRY.get(name, []):
         if _fits(entry, *key):
-            return entry.factory(env, **kwargs)
+            if params is None:
+                return entry.factory(env, **kwargs)
+            with _building_with(params):
+                return entry.factory(env, **kwargs)
     raise ValueError(f"name: policy {name!r} does not fit {key[0]} with actuation={key[1]!r}, "
                      f"observation={key[2]!r}, command={key[3]!r}; available: {available(env)}")

@@ -9,12 +9,13 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .physics import inverter as inv
 from . import checks, kernels
-from .physics.params import H_CONTINUOUS, H_FINITE, V_DC_DEFAULT, u_max
+from .physics.params import H_CONTINUOUS, H_FINITE, V_DC_DEFAULT, u_max, with_overrides
 from .physics.plants import PLANTS
 from .physics.steady_state import top_speed
 from .control import inner as inner_loop
@@ -28,6 +29,12 @@ ENCODER_LINES = {"pmsm": 5000, "two_mass": 5000, "im": 1024}
 RESET_OPTION_KEYS = ("state", "reference", "load", "scenario")
 #: Longest RK4 sub-step of the default ``substeps`` [s].
 MAX_SUBSTEP = 50e-6
+#: The default sub-step is also at most the plant's fastest time constant / 15 (RK4's local
+#: error then stays below 1e-8 of the state; at the thesis parameters 50 µs is the tighter rule).
+SUBSTEPS_PER_TIME_CONSTANT = 15
+#: An explicit ``substeps`` must keep the sub-step within 2 × the fastest time constant (RK4 is
+#: stable to 2.78 on the negative real axis and 2.83 on the imaginary one).
+RK4_STABLE_STEP = 2.0
 #: Friction acts on this state (the load-side speed for the two-mass drive).
 FRICTION_SPEED_STATE = {"pmsm": "omega", "im": "omega", "two_mass": "omega_l"}
 #: Largest ``current_noise`` std [A]: the current limit î; noise beyond it drowns the measurement.
@@ -104,9 +111,11 @@ class DriveCore:
         current_noise: std of Gaussian noise on observed currents [A], at most
             ``CURRENT_NOISE_MAX`` (measured mode).
         substeps: RK4 sub-steps per period (per PWM segment when switched), at most
-            ``checks.MAX_SUBSTEPS`` = 1000; default ⌈h / 50 µs⌉, i.e. 1 at the default periods,
-            where one RK4 step already matches solve_ivp to < 1e-8 over 1,000 random steps
-            (tests/test_physics.py).
+            ``checks.MAX_SUBSTEPS`` = 1000; default the larger of ⌈h / 50 µs⌉ and
+            ⌈15 h / τ⌉ with τ the plant's fastest time constant (``params.fastest_time_constant``),
+            i.e. 1 at the default periods and parameters, where one RK4 step already matches
+            solve_ivp to < 1e-8 over 1,000 random steps (tests/test_physics.py). An explicit value
+            must keep the sub-step ≤ 2τ (RK4's stability), else a ValueError.
         limit_penalty: weight of the limit-excess penalty in the reward.
         max_episode_steps: plant samples after which the episode is truncated (used for the
             trip penalty). Default (None, or the registered number, which ``gym.make_vec``
@@ -123,6 +132,13 @@ class DriveCore:
             potential-based shaping term γΦ(s′) − Φ(s) added to each step's reward (Ng et al.
             1999), Φ = −``shaping_weight``·mean |error|/scale, Φ = 0 at termination.
         shaping_weight: the weight of Φ (default 1.0; only with ``shaping_gamma``).
+        params: the plant's parameters: None (the thesis preset, ``Task.make_params``), the
+            parameter dataclass of the env's family (``qtoc_envs.physics.params``) or a dict of
+            overrides of its fields (SI units, electrical rad; the two-mass ``motor`` a dict of its
+            own), validated by :func:`~qtoc_envs.physics.params.with_overrides`. ``v_dc``,
+            ``i_max``, ``u_max`` and the abstract limits are the env's settings and task, not
+            parameters. Controllers built on the env (``baselines.make``) take these parameters
+            as their model unless given a ``model`` of their own.
         command: ``"voltage"`` (the action is the inverter input) or ``"torque"`` (outer-loop
             tasks, :data:`qtoc_envs.control.inner.CASCADE_TASKS`: the action is the inner
             torque (and flux) reference, tracked at every sample by the thesis's inner loop,
@@ -141,7 +157,7 @@ class DriveCore:
                  max_episode_steps: int | None = None, decision_interval: int = 1,
                  episode_end: str = "time_limit", target_dwell: float | None = None,
                  command: str = "voltage", shaping_gamma: float | None = None,
-                 shaping_weight: float | None = None) -> None:
+                 shaping_weight: float | None = None, params: Any = None) -> None:
         self.task = task
         self.actuation = checks.choice("actuation", actuation, ACTUATIONS)
         self.observation = checks.choice("observation", observation, OBSERVATIONS)
@@ -170,9 +186,21 @@ class DriveCore:
             raise ValueError(f"load_torque/load_step/friction: {task.id} holds its speed and takes no load")
         if self.friction and task.is_abstract:
             raise ValueError("friction: abstract systems take a constant disturbance (load_torque) only")
+        self.params = with_overrides(task.make_params(self.actuation, self.v_dc), params)
+        tau = self.params.fastest_time_constant
         if substeps is None:
-            substeps = max(1, math.ceil(self.h / MAX_SUBSTEP - 1e-9))
+            substeps = max(1, math.ceil(self.h / MAX_SUBSTEP - 1e-9),
+                           math.ceil(SUBSTEPS_PER_TIME_CONSTANT * self.h / tau - 1e-9))
+            if substeps > checks.MAX_SUBSTEPS:
+                raise ValueError(f"params: the plant's fastest time constant {tau:.3g} s needs {substeps} RK4 "
+                                 f"sub-steps of h = {self.h:g} s, more than {checks.MAX_SUBSTEPS}; expected a "
+                                 f"slower plant or a shorter sampling_time")
         self.substeps = checks.integer("substeps", substeps, 1, checks.MAX_SUBSTEPS)
+        if self.h / self.substeps > RK4_STABLE_STEP * tau:
+            raise ValueError(f"substeps: {self.substeps} sub-steps of h = {self.h:g} s are "
+                             f"{self.h / self.substeps:.3g} s, beyond RK4's stable step {RK4_STABLE_STEP:g} × the "
+                             f"plant's fastest time constant {tau:.3g} s; expected substeps ≥ "
+                             f"{math.ceil(self.h / (RK4_STABLE_STEP * tau))}")
         self.limit_penalty = checks.real("limit_penalty", limit_penalty, 0.0)
         steps = (None if max_episode_steps is None
                  else checks.integer("max_episode_steps", max_episode_steps, 1, checks.MAX_EPISODE_STEPS))
@@ -199,7 +227,6 @@ class DriveCore:
             raise ValueError("shaping_weight: only applies with shaping_gamma (the agent's discount)")
         self.shaping_gamma = shaping_gamma
         self.shaping_weight = 1.0 if shaping_weight is None else checks.real("shaping_weight", shaping_weight, 0.0)
-        self.params = task.make_params(self.actuation, self.v_dc)
         self.inner_name: str | None = None
         self.inner_params = np.zeros(1)
         self.command_names: tuple[str, ...] = ()

@@ -18,9 +18,13 @@ are built from a drive by the thesis mappings (7.13), (6.14)/(8.5), (8.8), (9.5)
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import NamedTuple
+from typing import Any, NamedTuple
+
+from .. import checks
 
 SQRT3 = math.sqrt(3.0)
 #: Default dc-link voltage [V]. The thesis never states one; 565 V reproduces its timing
@@ -89,6 +93,11 @@ class PMSMParams:
 
     def kernel(self) -> PMSMKernel:
         return PMSMKernel(float(self.p), self.r_s, self.psi_m, self.L_d, self.L_q, self.J_m)
+
+    @property
+    def fastest_time_constant(self) -> float:
+        """The stator's electrical time constant min(L_d, L_q)/r_s [s] (3.8 ms for Table 2.1)."""
+        return min(self.L_d, self.L_q) / self.r_s
 
     def torque(self, i_d: float, i_q: float) -> float:
         """Electrical torque (2.30) [N m] from dq currents [A]."""
@@ -175,6 +184,11 @@ class IMParams:
     def tau_r(self) -> float:
         return self.L_r / self.r_r
 
+    @property
+    def fastest_time_constant(self) -> float:
+        """The stator transient time constant τ_σ = σL_s/r_σ [s] (3.4 ms for Table 2.2)."""
+        return self.tau_sigma
+
     def kernel(self) -> IMKernel:
         return IMKernel(float(self.p), self.r_s, self.r_r, self.L_s, self.L_r, self.L_m, self.J_m,
                         self.k_r, self.sigma, self.r_sigma, self.tau_sigma, self.tau_r)
@@ -223,6 +237,11 @@ class TwoMassParams:
         """σ = 1 + J_m/J_l (chapter 10's σ, not the IM leakage factor)."""
         return 1.0 + self.J_m / self.J_l
 
+    @property
+    def fastest_time_constant(self) -> float:
+        """The faster of the motor's electrical time constant and the shaft's 1/ω_c [s]."""
+        return min(self.motor.fastest_time_constant, 1.0 / self.omega_c)
+
     def kernel(self) -> TwoMassKernel:
         m = self.motor
         return TwoMassKernel(float(m.p), m.r_s, m.psi_m, m.L_d, m.L_q, self.J_m, self.J_l, self.c)
@@ -257,6 +276,11 @@ class DIParams:
 
     def kernel(self) -> DIKernel:
         return DIKernel(self.tau0, self.tau1)
+
+    @property
+    def fastest_time_constant(self) -> float:
+        """Pure integrators have no time constant to resolve: inf."""
+        return math.inf
 
     @property
     def tau(self) -> float:
@@ -307,6 +331,11 @@ class TIParams:
     def kernel(self) -> TIKernel:
         return TIKernel(self.tau0, self.tau1, self.tau2)
 
+    @property
+    def fastest_time_constant(self) -> float:
+        """Pure integrators have no time constant to resolve: inf."""
+        return math.inf
+
     @classmethod
     def from_pmsm_position(cls, m: PMSMParams, T_max: float, omega_max: float,
                            actuation: str) -> "TIParams":
@@ -342,6 +371,11 @@ class AbstractTwoMassParams:
 
     def __post_init__(self) -> None:
         _check_positive(self, ("tau0", "omega_c", "k_u", "k_d", "tau3", "u_max", "x0_max"))
+
+    @property
+    def fastest_time_constant(self) -> float:
+        """The shaft oscillation's 1/ω_c [s]."""
+        return 1.0 / self.omega_c
 
     def kernel(self) -> AbstractTwoMassKernel:
         return AbstractTwoMassKernel(self.tau0, self.omega_c, self.k_u, self.k_d, self.tau3)
@@ -387,3 +421,70 @@ def abstract_preset(system: str, actuation: str, v_dc: float = V_DC_DEFAULT):
     if system == "two_mass":
         return AbstractTwoMassParams.from_two_mass(TwoMassParams(motor=motor), T_MAX_TWO_MASS, actuation)
     raise ValueError(f"system: expected 'di', 'ti' or 'two_mass', got {system!r}")
+
+
+# ----------------------------------------------------------------------------- overrides
+#: Fields that belong to the env's settings and its task, not to the plant: ``v_dc`` is the
+#: env's ``v_dc`` argument, and ``i_max``, ``u_max``, ``x0_max``, ``x1_max`` are the task's
+#: limits and reference range (its trip and soft limits, the observation bounds). They cannot
+#: be overridden through ``params`` or a controller's ``model``.
+ENV_SETTINGS = ("v_dc", "i_max", "u_max", "x0_max", "x1_max")
+#: Integer fields (pole pairs).
+_INTEGER_FIELDS = ("p",)
+
+
+def with_overrides(base: Any, overrides: Any, name: str = "params") -> Any:
+    """``base`` (a parameter dataclass of this module) with ``overrides`` applied.
+
+    ``overrides``: None (``base`` itself), a dataclass of ``base``'s type (its
+    :data:`ENV_SETTINGS` fields must equal ``base``'s), or a mapping of field names to values
+    in SI units (a nested dataclass field, e.g. the two-mass ``motor``, takes a mapping or a
+    dataclass of its own). Every value is checked: a wrong type is a TypeError, an unknown
+    name, an env setting or a non-physical value (the dataclass's own validation) a ValueError,
+    each naming ``name[field]``.
+    """
+    if overrides is None:
+        return base
+    if isinstance(overrides, type(base)):
+        for f in fields(base):
+            if f.name in ENV_SETTINGS and getattr(overrides, f.name) != getattr(base, f.name):
+                raise ValueError(_setting_message(name, f.name, getattr(overrides, f.name), getattr(base, f.name)))
+            if dataclasses.is_dataclass(getattr(base, f.name)):
+                with_overrides(getattr(base, f.name), getattr(overrides, f.name), f"{name}[{f.name!r}]")
+        return overrides
+    if dataclasses.is_dataclass(overrides) and not isinstance(overrides, type):
+        raise TypeError(f"{name}: expected {type(base).__name__} (or a dict of its fields), "
+                        f"got {type(overrides).__name__}")
+    if not isinstance(overrides, Mapping):
+        raise TypeError(f"{name}: expected {type(base).__name__} or a dict of its fields "
+                        f"{tuple(f.name for f in fields(base))}, got {type(overrides).__name__} {checks.show(overrides)}")
+    known = {f.name: f for f in fields(base)}
+    changes: dict[str, Any] = {}
+    for key, value in overrides.items():
+        where = f"{name}[{key!r}]"
+        if not isinstance(key, str) or key not in known:
+            raise ValueError(f"{where}: unknown parameter of {type(base).__name__}; expected one of "
+                             f"{tuple(n for n in known if n not in ENV_SETTINGS)}")
+        if key in ENV_SETTINGS:
+            raise ValueError(_setting_message(name, key, value, getattr(base, key)))
+        current = getattr(base, key)
+        if dataclasses.is_dataclass(current):
+            if isinstance(base, TwoMassParams) and key == "motor" and isinstance(value, Mapping) and "J_m" in value:
+                raise ValueError(f"{where}['J_m']: the two-mass motor's inertia is {name}['J_m'] "
+                                 f"(the motor's own J_m is not used)")
+            changes[key] = with_overrides(current, value, where)
+        elif key in _INTEGER_FIELDS:
+            changes[key] = checks.integer(where, value, 1, 1000)
+        else:
+            changes[key] = checks.real(where, value)
+    try:
+        return dataclasses.replace(base, **changes)
+    except ValueError as exc:
+        field, sep, rest = str(exc).partition(": ")
+        raise ValueError(f"{name}[{field!r}]: {rest}" if sep and field in known else f"{name}: {exc}") from None
+
+
+def _setting_message(name: str, key: str, value: Any, base: Any) -> str:
+    how = "the env's v_dc argument" if key == "v_dc" else "the task (its limits and reference range)"
+    return (f"{name}[{key!r}]: {key} = {checks.show(value)} is set by {how}, not by {name} "
+            f"(the env has {key} = {base!r})")
