@@ -26,32 +26,16 @@ import qtoc_envs  # noqa: F401
 from baselines.di import BackwardInductionTable
 from baselines.sqtoc import di_minimum_time
 
+from conftest import rollout, settle_index
+
 ENV = "qtoc/DoubleIntegrator-v0"
 W_STEP = 2 * math.pi * 150
 
 
 def episode(env, policy, options, n=None):
     """Run; returns (x (N+1, 2), u (N,), terminated) from the env's info."""
-    obs, info = env.reset(seed=0, options=options)
-    policy.reset()
-    xs, us = [[info["state"]["x0"], info["state"]["x1"]]], []
-    n = env.spec.max_episode_steps if n is None else n
-    for _ in range(n):
-        a, _ = policy.predict(obs)
-        obs, _, term, trunc, info = env.step(a)
-        xs.append([info["state"]["x0"], info["state"]["x1"]])
-        us.append(info["u"])
-        if term:
-            return np.array(xs), np.array(us), True
-    return np.array(xs), np.array(us), False
-
-
-def settle_index(outside: np.ndarray) -> int | None:
-    """First sample after which ``outside`` is False to the end (None: never)."""
-    if outside[-1]:
-        return None
-    bad = np.nonzero(outside)[0]
-    return 0 if bad.size == 0 else int(bad[-1]) + 1
+    r = rollout(env, policy, n, options=options)
+    return r.states, np.array([info["u"] for info in r.infos]), r.terminated
 
 
 @pytest.fixture(scope="module")

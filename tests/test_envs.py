@@ -20,6 +20,8 @@ import qtoc_envs
 from qtoc_envs.physics import params as P
 from qtoc_envs.physics.plants import PLANTS
 
+from conftest import run_actions
+
 DRIVES = ("qtoc/PMSMTorque-v0", "qtoc/PMSMSpeed-v0", "qtoc/PMSMPosition-v0", "qtoc/IMFlux-v0",
           "qtoc/IMSpeed-v0", "qtoc/TwoMassTorsion-v0")
 ABSTRACT = ("qtoc/DoubleIntegrator-v0", "qtoc/TripleIntegrator-v0", "qtoc/AbstractTwoMass-v0")
@@ -56,16 +58,6 @@ def _actions(env, n, seed):
     return [env.action_space.sample() for _ in range(n)]
 
 
-def _run(env, actions):
-    out = []
-    for a in actions:
-        step = env.step(a)
-        out.append(step)
-        if step[2] or step[3]:
-            break
-    return out
-
-
 # ----------------------------------------------------------------------------- per configuration
 @pytest.mark.parametrize("config", CONFIGS, ids=_ids)
 def test_gymnasium_and_sb3_checkers(config):
@@ -87,7 +79,7 @@ def test_seeded_runs_are_bitwise_reproducible_and_in_bounds(config):
     for _ in range(2):
         env = gym.make(eid, **kw)
         first = env.reset(seed=123)
-        runs.append((first, _run(env, _actions(env, 300, seed=7))))
+        runs.append((first, run_actions(env, _actions(env, 300, seed=7))))
     (o1, i1), steps1 = runs[0]
     (o2, i2), steps2 = runs[1]
     assert _same(o1, o2) and _same(i1, i2)
@@ -108,10 +100,10 @@ def test_env_pickles(config):
     eid, act, obs = config
     env = gym.make(eid, actuation=act, observation=obs, **({"current_noise": 0.05} if obs == "measured" else {}))
     env.reset(seed=5)
-    _run(env, _actions(env, 20, seed=1))
+    run_actions(env, _actions(env, 20, seed=1))
     clone = pickle.loads(pickle.dumps(env))
     actions = _actions(env, 50, seed=2)
-    a, b = _run(env, actions), _run(clone, actions)
+    a, b = run_actions(env, actions), run_actions(clone, actions)
     assert len(a) == len(b) and all(_same(x, y) for s, t in zip(a, b) for x, y in zip(s, t))
     assert _same(pickle.loads(pickle.dumps(env)).reset(seed=9), env.reset(seed=9))
 

@@ -29,6 +29,8 @@ from baselines.predict import mtpa_residual
 from baselines.sqtoc import di_minimum_time
 from qtoc_envs.physics.params import DIParams
 
+from conftest import rollout, settle_index
+
 TORQUE, SPEED = "qtoc/PMSMTorque-v0", "qtoc/PMSMSpeed-v0"
 T_REF, W_REF, T_MAX = 10.24, 2 * math.pi * 150, 9.58
 
@@ -36,31 +38,13 @@ T_REF, W_REF, T_MAX = 10.24, 2 * math.pi * 150, 9.58
 def episode(env, policy, options, n=None):
     """Run; returns the plant signals (dict of arrays over the samples after each step) and
     whether it terminated."""
-    obs, info = env.reset(seed=0, options=options)
-    policy.reset()
-    names = env.unwrapped.state_names
-    xs, term = [], False
-    n = env.spec.max_episode_steps if n is None else n
-    for _ in range(n):
-        a, _ = policy.predict(obs)
-        obs, _, term, _, info = env.step(a)
-        xs.append([info["state"][k] for k in names])
-        if term:
-            break
-    core = env.unwrapped.core
-    return core.task.signals(np.array(xs), core.params), term
+    r = rollout(env, policy, n, options=options)
+    return r.signals(env), r.terminated
 
 
 def fs_current_step(env) -> float:
     m, h = env.unwrapped.params, env.unwrapped.sampling_time
     return h * (2 * m.v_dc / 3) / m.L_d
-
-
-def settle_index(outside: np.ndarray) -> int | None:
-    if outside[-1]:
-        return None
-    bad = np.nonzero(outside)[0]
-    return 0 if bad.size == 0 else int(bad[-1]) + 1
 
 
 CASES = [(TORQUE, "finite", "fs_mpc_current"), (TORQUE, "finite", "fs_mpc"), (TORQUE, "continuous", "cs_mpc"),

@@ -26,8 +26,7 @@ from benchmarks import scenarios
 from benchmarks.metrics import settling_index
 from qtoc_envs.core import DriveCore, default_target_dwell
 from qtoc_envs.tasks import TASKS
-from test_envs import _run
-from test_vector import _run_equivalence, assert_same_step
+from conftest import assert_same_step, run_actions, run_equivalence
 
 IDS = tuple(TASKS)
 
@@ -94,9 +93,9 @@ def test_vector_matches_scalar_with_interval_and_target(env_id, kwargs):
     """N = 8 and N = 1 sub-envs = scalar envs, same seeds and actions, through autoresets
     (M = 12-sample episodes: with K = 5 the third step is cut to 2 samples by the budget)."""
     steps = 36 // kwargs.get("decision_interval", 1)
-    _run_equivalence(env_id, 8, steps, **kwargs)
-    _run_equivalence(env_id, 1, steps, **kwargs)
-    _run_equivalence(env_id, 8, steps, mode="same_step", **kwargs)
+    run_equivalence(env_id, 8, steps, **kwargs)
+    run_equivalence(env_id, 1, steps, **kwargs)
+    run_equivalence(env_id, 8, steps, mode="same_step", **kwargs)
 
 
 # ----------------------------------------------------------------------------- interval semantics
@@ -111,7 +110,7 @@ def test_decision_interval_holds_the_action_and_sums_the_rewards(env_id, act):
     rng = np.random.default_rng(0)
     for _ in range(5):
         a = coarse.action_space.sample() if act == "finite" else rng.uniform(-1, 1, coarse.action_space.shape)
-        steps = _run(fine, [a] * k)
+        steps = run_actions(fine, [a] * k)
         obs, rew, term, trunc, info = coarse.step(a)
         assert info["samples"] == k == len(steps)
         np.testing.assert_array_equal(obs, steps[-1][0])
@@ -129,7 +128,7 @@ def test_decision_interval_a_trip_inside_the_interval_ends_the_step():
     coarse = gym.make("qtoc/PMSMSpeed-v0", actuation="finite", decision_interval=50)
     fine.reset(seed=0, options=opts)
     coarse.reset(seed=0, options=opts)
-    steps = _run(fine, [1] * 50)                          # v_1 along +α
+    steps = run_actions(fine, [1] * 50)                          # v_1 along +α
     obs, rew, term, trunc, info = coarse.step(1)
     assert steps[-1][2] and len(steps) < 50
     assert term and not trunc and info["tripped"] == "i_mag" == steps[-1][4]["tripped"]
@@ -280,8 +279,8 @@ def test_torque_command_kernel_matches_numpy_reference(env_id, act):
 @pytest.mark.parametrize("env_id,act", CASCADE)
 def test_torque_command_vector_matches_scalar(env_id, act):
     kwargs = dict(actuation=act, command="torque", decision_interval=2)
-    _run_equivalence(env_id, 8, 18, **kwargs)
-    _run_equivalence(env_id, 1, 18, **kwargs)
+    run_equivalence(env_id, 8, 18, **kwargs)
+    run_equivalence(env_id, 1, 18, **kwargs)
 
 
 REPRO = [("PMSMSpeed", "continuous", {}), ("PMSMPosition", "continuous", {}), ("PMSMPosition", "finite", {}),
@@ -375,7 +374,7 @@ def test_shaping_kernel_matches_numpy_and_vector_matches_scalar():
         assert np.allclose(fast.potential, ref.potential, rtol=1e-12, atol=1e-12)
     for kwargs in (dict(actuation="finite", shaping_gamma=0.9), dict(actuation="finite", shaping_gamma=1.0,
                                                                      episode_end="target", target_dwell=1e-9)):
-        _run_equivalence("qtoc/PMSMTorque-v0", 8, 30, **kwargs)
+        run_equivalence("qtoc/PMSMTorque-v0", 8, 30, **kwargs)
 
 
 def test_shaping_telescopes_to_minus_the_start_potential():

@@ -1,17 +1,14 @@
 """Triple-integrator SQTOC (§9.3): Γ_12 against backward simulation, and the closed loop on
 qtoc/TripleIntegrator-v0 against the STPM minimum time over 20 seeded random resets."""
-import dataclasses
-import math
-
 import numpy as np
-import gymnasium as gym
 import pytest
 
-import baselines
 import qtoc_envs  # noqa: F401
 from baselines import stpm
 from baselines.ti import TIModel
 from qtoc_envs.physics.params import TIParams, abstract_preset
+
+from conftest import lattice_ratios, sqtoc_vs_stpm
 
 SEEDS = range(20)
 
@@ -44,80 +41,6 @@ def test_rollback_crossing_9_22():
         if abs(xr[0]) >= p.x0_max - 1e-9:          # clipped at the limit
             continue
         assert xr[1] == pytest.approx(-np.sign(xr[0]) * m.tau * xr[0] ** 2, abs=1e-6 * max(1, abs(xr[1])))
-
-
-def finite_lattice_limits(core, x0: float) -> tuple[float, float]:
-    """(lo, hi): the extreme x_0 levels x_0 + jδ inside ±x̂_0 that finite steps δ = hû/τ_0 reach."""
-    p = core.params
-    dl = core.h * p.u_max / p.tau0
-    return (x0 - math.floor((p.x0_max + x0) / dl + 1e-9) * dl,
-            x0 + math.floor((p.x0_max - x0) / dl + 1e-9) * dl)
-
-
-def sqtoc_vs_stpm(env_id: str, actuation: str, seeds, index: int, lattice: bool = False):
-    """Closed loop of the registered "sqtoc" over seeded random resets of an abstract env.
-
-    Returns (ratios, changes): the time-to-target (the env's band) over the STPM optimum's
-    band time per reset that starts outside its band, and the sign changes of the actuation
-    after band entry (dead zone 1 % of û).  ``lattice``: the STPM on the finite actuation's
-    own x_0 limits (:func:`finite_lattice_limits`) instead of ±x̂_0.
-    """
-    env = gym.make(env_id, actuation=actuation)
-    core = env.unwrapped.core
-    policy = baselines.make("sqtoc", env)
-    um, name = core.u_max, f"x{index}"
-    ratios, changes = [], []
-    for seed in seeds:
-        obs, info = env.reset(seed=seed)
-        band = info["band"][name]                            # the env's band
-        o = core.decode_observation(obs)
-        if abs(o[name] - o[name + "_ref"]) <= band:
-            continue                                        # starts inside its band
-        limits = finite_lattice_limits(core, float(o["x0"])) if lattice else None
-        res = stpm.solve(core.params, [o[f"x{i}"] for i in range(index + 1)], o[name + "_ref"], o["d"],
-                         x0_limits=limits)
-        t_star = res.band_time(index, o[name + "_ref"], band)
-        policy.reset()
-        n = int(1.3 * res.time / core.h) + 300
-        err, u = [], []
-        for _ in range(n):
-            a = policy.predict(obs)[0]
-            obs, _, term, _, _ = env.step(a)
-            o = core.decode_observation(obs)
-            err.append(o[name] - o[name + "_ref"])
-            u.append(float(a[0]) * um if actuation == "continuous" else (int(a) - 1) * um)
-            assert not term and abs(o["x0"]) <= core.params.x0_max + 1e-6
-        t_sq = stpm.settle_time(core.h * np.arange(1, n + 1), np.array(err), band)
-        ratios.append(t_sq / t_star)
-        lev = np.array(u[int(round(t_sq / core.h)) - 1:] if np.isfinite(t_sq) else [])   # inf: never settled
-        lev = np.sign(lev) * (np.abs(lev) > 0.01 * um)
-        nz = lev[lev != 0]
-        changes.append(int(np.sum(nz[1:] != nz[:-1])))
-    return ratios, changes
-
-
-def lattice_ratios(env_id: str, seed: int, index: int) -> tuple[float, float]:
-    """Finite actuation moves x_0 by δ = hû/τ_0 per step, so from a reset x_0 can only hold the
-    lattice levels x_0 + jδ inside ±x̂_0: lo and hi. Returns two STPM band times over the STPM
-    band time with ±x̂_0, for the env's reset ``seed``:
-
-    * relaxed: the optimistic x̂_0' = max(hi, −lo) on both sides;
-    * lattice: the reachable limits (lo, hi) themselves.
-    """
-    env = gym.make(env_id, actuation="finite")
-    core = env.unwrapped.core
-    p = core.params
-    obs, info = env.reset(seed=seed)
-    o = core.decode_observation(obs)
-    name = f"x{index}"
-    ref, band = o[name + "_ref"], info["band"][name]
-    x = [o[f"x{i}"] for i in range(index + 1)]
-    lo, hi = finite_lattice_limits(core, float(o["x0"]))
-    t_free = stpm.solve(p, x, ref, o["d"]).band_time(index, ref, band)
-    relaxed = stpm.solve(dataclasses.replace(p, x0_max=max(hi, -lo)), x, ref, o["d"])
-    lattice = stpm.solve(p, x, ref, o["d"], x0_limits=(lo, hi))
-    assert relaxed.feasible and lattice.feasible
-    return relaxed.band_time(index, ref, band) / t_free, lattice.band_time(index, ref, band) / t_free
 
 
 @pytest.mark.parametrize("seed, relaxed, lattice", [(18, 1.047, 1.048), (21, 1.051, 1.054)])

@@ -17,7 +17,7 @@ import qtoc_envs  # noqa: F401
 from baselines import stpm
 from baselines.two_mass import TwoMassModel
 from qtoc_envs.physics.params import abstract_preset
-from test_ti_sqtoc import lattice_ratios, sqtoc_vs_stpm
+from conftest import lattice_ratios, sqtoc_vs_stpm
 
 
 @pytest.mark.parametrize("x3_ref,d", [(-3.685, 0.0), (5.0, 1.0), (2.0, -2.0)])

@@ -15,93 +15,26 @@ from gymnasium.vector import AutoresetMode
 
 import qtoc_envs
 from qtoc_envs.core import DriveCore
-from qtoc_envs.env import ENV_CLASSES
 from qtoc_envs.tasks import TASKS
 from qtoc_envs.vector import VECTOR_ENV_CLASSES
 
+from conftest import EQUIVALENCE_STEPS as M
+from conftest import assert_same_step, random_actions, run_equivalence, scalar_env
+
 IDS = tuple(TASKS)
-M = 12          # short episodes, so that every run goes through several autoresets
-
-
-def _actions(space, rng, n):
-    if isinstance(space, gym.spaces.Discrete):
-        return rng.integers(0, space.n, size=n)
-    return rng.uniform(-1.0, 1.0, size=(n,) + space.shape).astype(np.float32)
-
-
-def _scalar(env_id, **kwargs):
-    """The scalar env with the same episode length for truncation and trip penalty."""
-    return gym.wrappers.TimeLimit(ENV_CLASSES[env_id](max_episode_steps=M, **kwargs), M)
-
-
-def _close(a, b):
-    assert np.allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=1e-12, atol=1e-12), (a, b)
-
-
-def _check_info(vinfo, sinfo, i):
-    """Sub-env i's part of a vector info equals the scalar info (keys and values)."""
-    for key, value in sinfo.items():
-        assert vinfo["_" + key][i], key
-        if isinstance(value, dict):
-            _check_info(vinfo[key], value, i)
-        elif value is None or isinstance(value, str):
-            assert vinfo[key][i] == value, key
-        else:
-            _close(vinfo[key][i], value)
-    for key in vinfo:
-        if not key.startswith("_") and key not in ("final_obs", "final_info"):
-            assert vinfo["_" + key][i] == (key in sinfo), key
-
-
-def _run_equivalence(env_id, n, steps, mode="next_step", **kwargs):
-    venv = gym.make_vec(env_id, num_envs=n, max_episode_steps=M, autoreset_mode=mode, **kwargs)
-    envs = [_scalar(env_id, **kwargs) for _ in range(n)]
-    seed = 100
-    vobs, vinfo = venv.reset(seed=seed)
-    for i, env in enumerate(envs):
-        obs, info = env.reset(seed=seed + i)
-        np.testing.assert_array_equal(vobs[i], obs)
-        _check_info(vinfo, info, i)
-    rng = np.random.default_rng(7)
-    pending_reset = np.zeros(n, dtype=bool)
-    resets = 0
-    for _ in range(steps):
-        actions = _actions(venv.single_action_space, rng, n)
-        vobs, vrew, vterm, vtrunc, vinfo = venv.step(actions)
-        for i, env in enumerate(envs):
-            if pending_reset[i]:                      # NEXT_STEP: this step is sub-env i's reset
-                obs, info = env.reset()
-                rew, term, trunc = 0.0, False, False
-                pending_reset[i] = False
-                resets += 1
-            else:
-                obs, rew, term, trunc, info = env.step(actions[i])
-                if mode == "same_step" and (term or trunc):
-                    np.testing.assert_allclose(vinfo["final_obs"][i], obs, rtol=0, atol=1e-6)
-                    _check_info(vinfo["final_info"], info, i)
-                    obs, info = env.reset()
-                    resets += 1
-                elif term or trunc:
-                    pending_reset[i] = True
-            np.testing.assert_allclose(vobs[i], obs, rtol=0, atol=1e-6)
-            _close(vrew[i], rew)
-            assert vterm[i] == term and vtrunc[i] == trunc
-            _check_info(vinfo, info, i)
-    assert resets >= n, "the run should go through autoresets"
-    return venv
 
 
 @pytest.mark.parametrize("actuation", ["finite", "continuous"])
 @pytest.mark.parametrize("env_id", IDS)
 def test_vector_matches_scalar_envs(env_id, actuation):
-    venv = _run_equivalence(env_id, 8, 3 * M, actuation=actuation)
+    venv = run_equivalence(env_id, 8, 3 * M, actuation=actuation)
     assert isinstance(venv, VECTOR_ENV_CLASSES[env_id])
-    _run_equivalence(env_id, 1, 2 * M, actuation=actuation)
+    run_equivalence(env_id, 1, 2 * M, actuation=actuation)
 
 
 @pytest.mark.parametrize("env_id", ["qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/DoubleIntegrator-v0"])
 def test_vector_same_step_autoreset(env_id):
-    venv = _run_equivalence(env_id, 8, 3 * M, mode="same_step", actuation="continuous")
+    venv = run_equivalence(env_id, 8, 3 * M, mode="same_step", actuation="continuous")
     assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
 
 
@@ -110,7 +43,7 @@ def test_vector_same_step_autoreset(env_id):
     dict(actuation="continuous", pwm="switched", reward="time", load_step=(1e-4, 2.0)),
 ])
 def test_vector_options_match_scalar(kwargs):
-    _run_equivalence("qtoc/PMSMSpeed-v0", 8, 3 * M, **kwargs)
+    run_equivalence("qtoc/PMSMSpeed-v0", 8, 3 * M, **kwargs)
 
 
 # ----------------------------------------------------------------------------- the kernel
@@ -144,20 +77,6 @@ def test_kernel_matches_numpy_reference(env_id):
             else:
                 a = ar.uniform(-1.0, 1.0, size=(n, core.action_dim))
             assert_same_step(core.step(fast, a, g1), core.step_numpy(ref, a, g2), fast, ref, cfg)
-
-
-def assert_same_step(o1: dict, o2: dict, fast, ref, cfg) -> None:
-    """The compiled step's outputs ``o1`` and batch ``fast`` equal the NumPy reference's."""
-    assert o1.keys() == o2.keys()
-    for key in o1:
-        if o2[key] is None:
-            assert o1[key] is None, key
-            continue
-        v1 = np.asarray(o1[key], dtype=float)
-        v2 = np.asarray(o2[key], dtype=float).reshape(v1.shape)
-        assert np.allclose(v1, v2, rtol=1e-12, atol=1e-9 if key == "obs" else 1e-12), (cfg, key)
-    for field in ("x", "t", "steps", "pending", "dwell"):
-        assert np.allclose(getattr(fast, field), getattr(ref, field), rtol=1e-12, atol=1e-12), field
 
 
 def test_kernel_signals_match_signals_module():
@@ -244,7 +163,7 @@ def test_sb3_adapter_semantics():
     n = 4
     venv = make_sb3_vec_env("qtoc/PMSMSpeed-v0", n_envs=n, max_episode_steps=M, actuation="continuous",
                             info_keys=("in_band", "tripped"))
-    envs = [_scalar("qtoc/PMSMSpeed-v0", actuation="continuous") for _ in range(n)]
+    envs = [scalar_env("qtoc/PMSMSpeed-v0", actuation="continuous") for _ in range(n)]
     venv.seed(11)
     obs = venv.reset()
     for i, env in enumerate(envs):
@@ -252,7 +171,7 @@ def test_sb3_adapter_semantics():
     rng = np.random.default_rng(2)
     ends = 0
     for _ in range(2 * M + 3):
-        actions = _actions(envs[0].action_space, rng, n)
+        actions = random_actions(envs[0].action_space, rng, n)
         obs, rew, dones, infos = venv.step(actions)
         assert rew.dtype == np.float32 and dones.dtype == np.bool_ and len(infos) == n
         for i, env in enumerate(envs):
@@ -303,7 +222,7 @@ def test_parallel_kernel_matches_serial(monkeypatch):
         venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=64, max_episode_steps=M, actuation="continuous")
         venv.reset(seed=5)
         rng = np.random.default_rng(0)
-        runs.append([venv.step(_actions(venv.single_action_space, rng, 64))[:4] for _ in range(2 * M)])
+        runs.append([venv.step(random_actions(venv.single_action_space, rng, 64))[:4] for _ in range(2 * M)])
     for serial, threaded in zip(*runs):
         for a, b in zip(serial, threaded):
             np.testing.assert_array_equal(a, b)
