@@ -85,6 +85,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from qtoc_envs.physics.formulas import to_dq
 from qtoc_envs.physics.plants import im_rhs_row, pmsm_rhs_row, two_mass_rhs_row
 
 DRIVES = ("pmsm", "im", "two_mass")
@@ -124,8 +125,7 @@ def _pmsm_torque_rate(i_a, i_b, w, th, dia, dib, k):
     """dT_e/dt [N m/s] of (2.30) along the current derivative (dia, dib) [A/s]."""
     c = np.cos(th)
     s = np.sin(th)
-    i_d = c * i_a + s * i_b
-    i_q = -s * i_a + c * i_b
+    i_d, i_q = to_dq(c, s, i_a, i_b)
     did = c * dia + s * dib + w * i_q          # d/dt of T(θ)ᵀ i⃗
     diq = -s * dia + c * dib - w * i_d
     return 1.5 * k.p * (k.psi_m * diq + (k.L_d - k.L_q) * (did * i_q + i_d * diq))

@@ -58,7 +58,7 @@ from typing import Any, Callable
 import numpy as np
 from numba import njit
 
-from qtoc_envs.core import ENCODER_LINES
+from qtoc_envs.core import encoder_step as core_encoder_step
 
 from .ekf import EncoderAngle, ReducedOrderEKF, Tuning
 from .predict import committed_voltage
@@ -70,10 +70,9 @@ _DRIVE = {"pmsm": "pmsm", "pmsm_held": "pmsm", "im": "im", "im_held": "im", "two
 
 
 def encoder_step(model: EnvModel) -> float:
-    """Encoder resolution [electrical rad]: 2π/(4·lines)·p (quadrature decoding)."""
+    """Encoder resolution [electrical rad] of the env's drive (``qtoc_envs.core.encoder_step``)."""
     family = "two_mass" if model.plant == "two_mass" else ("im" if model.plant.startswith("im") else "pmsm")
-    p = model.params.motor.p if family == "two_mass" else model.params.p
-    return 2.0 * math.pi / (4 * ENCODER_LINES[family]) * p
+    return core_encoder_step(family, model.params)
 
 
 def _full_twin(env):

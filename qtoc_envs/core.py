@@ -26,6 +26,13 @@ OBSERVATIONS = ("full", "measured")
 REWARDS = ("tracking", "time")
 PWM_MODES = ("average", "switched")
 ENCODER_LINES = {"pmsm": 5000, "two_mass": 5000, "im": 1024}
+
+
+def encoder_step(family: str, params) -> float:
+    """Resolution [electrical rad] of the quadrature encoder of a drive ``family``:
+    2π/(4·lines)·p (``ENCODER_LINES`` lines, 4 counts a line, p pole pairs of ``params``)."""
+    pole_pairs = params.motor.p if family == "two_mass" else params.p
+    return 2 * math.pi / (4 * ENCODER_LINES[family]) * pole_pairs
 RESET_OPTION_KEYS = ("state", "reference", "load", "scenario")
 #: Longest RK4 sub-step of the default ``substeps`` [s].
 MAX_SUBSTEP = 50e-6
@@ -274,9 +281,7 @@ class DriveCore:
         self._friction_index = (self.state_names.index(FRICTION_SPEED_STATE[task.family])
                                 if self.friction else None)
         if self.observation == "measured":
-            lines = ENCODER_LINES[task.family]
-            pole_pairs = self.params.motor.p if task.family == "two_mass" else self.params.p
-            self._encoder_step = 2 * math.pi / (4 * lines) * pole_pairs   # quadrature, electrical rad
+            self._encoder_step = encoder_step(task.family, self.params)
         self._fused = kernels.StepKernel(self)
 
     def _warn_voltage(self) -> None:

@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from . import checks, kernels
 from .control import inner as inner_loop
-from .core import DriveCore, default_target_dwell, registered_steps
+from .core import ENCODER_LINES, DriveCore, default_target_dwell, registered_steps
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
 from .tasks import TASKS, Task
@@ -234,7 +234,7 @@ def _doc(task: Task) -> str:
     full = ", ".join(f"`{o.name}` (/{o.scale:.4g}" + (f", ±{o.bound:g}" if o.bound != 1.0 else "") + ")"
                      for o in task.observe_full)
     meas = ", ".join(f"`{o.name}`" for o in task.observe_measured) or "not available"
-    lines = {"pmsm": 5000, "two_mass": 5000, "im": 1024}.get(task.family)
+    lines = ENCODER_LINES.get(task.family)
     meas_note = ("." if lines is None else f" (cos/sin of the electrical angle of a quadrature encoder, {lines} "
                  "lines × 4 counts per mechanical turn; optional Gaussian noise `current_noise` [A] on the currents).")
     steps = registered_steps(task)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from numba import get_num_threads, njit, prange
 
+from .physics.formulas import im_torque, pmsm_torque, to_dq
 from .physics.inverter import CLARKE, HEXAGON_ORDER, SWITCH_STATES, VECTORS
 
 _PMSM_SIG = ("i_alpha", "i_beta", "i_mag", "i_d", "i_q", "cos_theta", "sin_theta", "T_e")
@@ -60,8 +61,7 @@ def _pmsm_common(x, m, s):
     """The shared PMSM signals of signals._pmsm: currents, dq currents, cos/sin θ, T_e (2.30)."""
     c = np.cos(x[3])
     sn = np.sin(x[3])
-    i_d = c * x[0] + sn * x[1]
-    i_q = -sn * x[0] + c * x[1]
+    i_d, i_q = to_dq(c, sn, x[0], x[1])
     s[0] = x[0]
     s[1] = x[1]
     s[2] = np.hypot(x[0], x[1])
@@ -69,7 +69,7 @@ def _pmsm_common(x, m, s):
     s[4] = i_q
     s[5] = c
     s[6] = sn
-    s[7] = 1.5 * m.p * (m.psi_m * i_q + (m.L_d - m.L_q) * i_d * i_q)
+    s[7] = pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)
 
 
 @njit(cache=True, inline="always")
@@ -104,7 +104,7 @@ def im_signals_row(x, m, s):
     s[7] = x[5]
     s[8] = np.cos(x[5])
     s[9] = np.sin(x[5])
-    s[10] = 1.5 * m.p * m.k_r * (x[2] * x[1] - x[3] * x[0])
+    s[10] = im_torque(m.p, m.k_r, x[2], x[3], x[0], x[1])
 
 
 @njit(cache=True, inline="always")
@@ -453,8 +453,8 @@ PARALLEL_MIN_ROWS: int | None = None
 
 #: Sources compiled into the cached kernels besides this file (numba only watches this one).
 _DEPENDENCIES = tuple(Path(__file__).parent / f for f in (
-    "physics/plants.py", "physics/inverter.py", "control/inner.py", "control/mpc.py", "control/predict.py",
-    "control/sqtoc.py"))
+    "physics/plants.py", "physics/formulas.py", "physics/inverter.py", "control/inner.py", "control/mpc.py",
+    "control/predict.py", "control/sqtoc.py"))
 _stamp_checked = False
 
 

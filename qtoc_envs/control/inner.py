@@ -34,6 +34,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..physics.formulas import im_torque_constant, pmsm_torque_constant, to_dq
 from ..physics.params import SVM_MARGIN, DIParams, u_max
 from .mpc import argmin_masked, cs_mpc_voltage, fs_torque_step, torque_flux_cost, torque_flux_errors
 from .predict import IM_CANDIDATES, candidate_voltages, pmsm_euler, pmsm_torque_errors
@@ -110,8 +111,7 @@ def im_cs_row(xr, command, p, ip, app) -> None:
     psi_ref = _flux_reference(command, ip)
     L_m, kt = ip[IP_B], ip[IP_C] * psi_ref
     th = math.atan2(xr[3], xr[2])                                   # the rotor-flux frame (B.3)–(B.4)
-    c, s = math.cos(th), math.sin(th)
-    i_d = c * xr[0] + s * xr[1]
+    i_d = to_dq(math.cos(th), math.sin(th), xr[0], xr[1])[0]
     psi_d = math.hypot(xr[2], xr[3])
     i_max = ip[IP_IMAX]
     id_ref = sqtoc_step(i_d, psi_d, psi_ref, psi_ref / L_m, ip[IP_D], ip[IP_E], ip[IP_F], i_max, ip[IP_H],
@@ -164,7 +164,7 @@ def inner_loop(task, params, actuation: str, h: float, v_dc: float) -> tuple[str
     if task.family in ("pmsm", "two_mass"):
         m = params.motor if task.family == "two_mass" else params
         ip[IP_A:IP_E + 1] = (m.r_s, m.psi_m, m.L_d, m.L_q, float(m.p))
-        ip[IP_LAM2] = (1.5 * m.p * m.psi_m) ** 2                     # λ² (4.6)
+        ip[IP_LAM2] = pmsm_torque_constant(m.p, m.psi_m, m.L_d, m.L_q, 0.0) ** 2  # λ² (4.6)
         ip[IP_TMAX] = task.constants["T_max"]
         if task.family == "two_mass":
             ip[IP_IMAX] *= TWO_MASS_FS_CURRENT_MARGIN
@@ -174,7 +174,7 @@ def inner_loop(task, params, actuation: str, h: float, v_dc: float) -> tuple[str
     flux = DIParams.from_im_flux(m, actuation)                        # (6.14)
     ip[IP_A] = h / (m.sigma * m.L_s)                                  # ∂i⃗[n+1]/∂v⃗
     ip[IP_B] = m.L_m
-    ip[IP_C] = 1.5 * m.p * m.k_r                                      # T_e per A of i_q per Wb (2.55)
+    ip[IP_C] = im_torque_constant(m.p, m.k_r, 1.0)                    # T_e per A of i_q per Wb (2.55)
     ip[IP_D], ip[IP_E], ip[IP_F] = flux.tau0, flux.tau1, flux.u_max
     ip[IP_G] = DIParams.from_im_flux(m, "finite").tau                 # τ of (6.21)
     ip[IP_HELD] = 1.0 if task.plant == "im_held" else 0.0

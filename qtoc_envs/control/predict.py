@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..physics.formulas import pmsm_torque, to_alphabeta, to_dq
 from ..physics.inverter import VECTORS
 from ..physics.plants import im_held_rhs_row, im_rhs_row
 
@@ -53,23 +54,21 @@ def pmsm_euler(i_a: float, i_b: float, omega: float, theta: float, v: np.ndarray
     """
     c = np.cos(theta)
     s = np.sin(theta)
-    i_d = c * i_a + s * i_b
-    i_q = -s * i_a + c * i_b
+    i_d, i_q = to_dq(c, s, i_a, i_b)
     ce = np.cos(theta_eval)
     se = np.sin(theta_eval)
     k = v.shape[0]
     out = np.empty((k, 4))
     for j in range(k):
-        v_d = c * v[j, 0] + s * v[j, 1]
-        v_q = -s * v[j, 0] + c * v[j, 1]
+        v_d, v_q = to_dq(c, s, v[j, 0], v[j, 1])
         did = (v_d - r_s * i_d + omega * L_q * i_q) / L_d
         diq = (v_q - r_s * i_q - omega * (L_d * i_d + psi_m)) / L_q
-        na = i_a + h * (c * did - s * diq - omega * i_b)
-        nb = i_b + h * (s * did + c * diq + omega * i_a)
+        da, db = to_alphabeta(c, s, did, diq)
+        na = i_a + h * (da - omega * i_b)
+        nb = i_b + h * (db + omega * i_a)
         out[j, 0] = na
         out[j, 1] = nb
-        out[j, 2] = ce * na + se * nb
-        out[j, 3] = -se * na + ce * nb
+        out[j, 2], out[j, 3] = to_dq(ce, se, na, nb)
     return out
 
 
@@ -92,7 +91,7 @@ def pmsm_torque_errors(pred: np.ndarray, T_ref: float, p: float, psi_m: float, L
     for j in range(k):
         i_d = pred[j, 2]
         i_q = pred[j, 3]
-        e[j, 0] = 1.5 * p * (psi_m * i_q + (L_d - L_q) * i_d * i_q) - T_ref
+        e[j, 0] = pmsm_torque(p, psi_m, L_d, L_q, i_d, i_q) - T_ref
         e[j, 1] = i_d + (L_d - L_q) / psi_m * (i_d * i_d - i_q * i_q)
     return e
 
@@ -126,8 +125,7 @@ def im_candidate_currents(ia0: float, ib0: float, psi_alpha: float, psi_beta: fl
         ib = ib0 + b * v[j, 1]
         out[j, 0] = ia
         out[j, 1] = ib
-        out[j, 2] = c * ia + s * ib
-        out[j, 3] = -s * ia + c * ib
+        out[j, 2], out[j, 3] = to_dq(c, s, ia, ib)
     return out
 
 

@@ -34,10 +34,14 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
+from .formulas import im_torque as _im_torque
+from .formulas import pmsm_torque as _pmsm_torque
+from .formulas import to_alphabeta, to_dq
+
 
 # ----------------------------------------------------------------------------- PMSM
 @njit(cache=True, inline="always")
-def _pmsm_current_derivative(i_a, i_b, w, th, v_a, v_b, r_s, psi_m, L_d, L_q):
+def _pmsm_current_derivative(i_a, i_b, w, th, v_a, v_b, p, r_s, psi_m, L_d, L_q):
     """di⃗/dt of (2.36) via the corrected rotor-frame model (2.28) (thesis-notes §2.2.4, erratum 3).
 
     L_d di_d/dt = v_d − r_s i_d + ω L_q i_q,  L_q di_q/dt = v_q − r_s i_q − ω (L_d i_d + ψ_m),
@@ -45,23 +49,22 @@ def _pmsm_current_derivative(i_a, i_b, w, th, v_a, v_b, r_s, psi_m, L_d, L_q):
     """
     c = np.cos(th)
     s = np.sin(th)
-    i_d = c * i_a + s * i_b
-    i_q = -s * i_a + c * i_b
-    v_d = c * v_a + s * v_b
-    v_q = -s * v_a + c * v_b
+    i_d, i_q = to_dq(c, s, i_a, i_b)
+    v_d, v_q = to_dq(c, s, v_a, v_b)
     did = (v_d - r_s * i_d + w * L_q * i_q) / L_d
     diq = (v_q - r_s * i_q - w * (L_d * i_d + psi_m)) / L_q
-    return c * did - s * diq - w * i_b, s * did + c * diq + w * i_a, psi_m * i_q + (L_d - L_q) * i_d * i_q
+    da, db = to_alphabeta(c, s, did, diq)
+    return da - w * i_b, db + w * i_a, _pmsm_torque(p, psi_m, L_d, L_q, i_d, i_q)
 
 
 @njit(cache=True, inline="always")
 def pmsm_rhs_row(x, u, d, p, out):
     """(2.36): PMSM in αβ with saliency; T_e (2.30), dω/dt = (p/J_m)(T_e − T_l) (2.31)."""
     dia, dib, te = _pmsm_current_derivative(x[0], x[1], x[2], x[3], u[0], u[1],
-                                            p.r_s, p.psi_m, p.L_d, p.L_q)
+                                            p.p, p.r_s, p.psi_m, p.L_d, p.L_q)
     out[0] = dia
     out[1] = dib
-    out[2] = p.p / p.J_m * (1.5 * p.p * te - d)
+    out[2] = p.p / p.J_m * (te - d)
     out[3] = x[2]
 
 
@@ -69,7 +72,7 @@ def pmsm_rhs_row(x, u, d, p, out):
 def pmsm_held_rhs_row(x, u, d, p, out):
     """(2.36) with the speed held constant by the load machine (the torque-control tests)."""
     dia, dib, _ = _pmsm_current_derivative(x[0], x[1], x[2], x[3], u[0], u[1],
-                                           p.r_s, p.psi_m, p.L_d, p.L_q)
+                                           p.p, p.r_s, p.psi_m, p.L_d, p.L_q)
     out[0] = dia
     out[1] = dib
     out[2] = 0.0
@@ -91,7 +94,7 @@ def _im_electrical(x, u, p, out):
     out[1] = (u[1] / p.r_sigma - i_b - g * m_b) / p.tau_sigma
     out[2] = (m_a + p.L_m * i_a) / p.tau_r
     out[3] = (m_b + p.L_m * i_b) / p.tau_r
-    return 1.5 * p.p * p.k_r * (f_a * i_b - f_b * i_a)
+    return _im_torque(p.p, p.k_r, f_a, f_b, i_a, i_b)
 
 
 @njit(cache=True, inline="always")
@@ -117,10 +120,10 @@ def two_mass_rhs_row(x, u, d, p, out):
     dω_m/dt = (p/J_m)(T_e − T_s), dθ_m/dt = ω_m, dT_s/dt = (c/p)(ω_m − ω_l),
     dω_l/dt = (p/J_l)(T_s − T_l)."""
     dia, dib, te = _pmsm_current_derivative(x[0], x[1], x[2], x[3], u[0], u[1],
-                                            p.r_s, p.psi_m, p.L_d, p.L_q)
+                                            p.p, p.r_s, p.psi_m, p.L_d, p.L_q)
     out[0] = dia
     out[1] = dib
-    out[2] = p.p / p.J_m * (1.5 * p.p * te - x[4])
+    out[2] = p.p / p.J_m * (te - x[4])
     out[3] = x[2]
     out[4] = p.c / p.p * (x[2] - x[5])
     out[5] = p.p / p.J_l * (x[4] - d)
@@ -267,17 +270,15 @@ PLANTS: dict[str, Plant] = {
 # ----------------------------------------------------------------------------- derived signals
 def pmsm_dq_currents(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """i_d, i_q [A] of PMSM/two-mass states (N, ≥4): T(θ)ᵀ i⃗."""
-    c, s = np.cos(x[:, 3]), np.sin(x[:, 3])
-    return c * x[:, 0] + s * x[:, 1], -s * x[:, 0] + c * x[:, 1]
+    return to_dq(np.cos(x[:, 3]), np.sin(x[:, 3]), x[:, 0], x[:, 1])
 
 
 def pmsm_torque(x: np.ndarray, m) -> np.ndarray:
     """T_e (2.30) [N m] of PMSM/two-mass states; ``m`` has p, psi_m, L_d, L_q."""
     i_d, i_q = pmsm_dq_currents(x)
-    return 1.5 * m.p * (m.psi_m * i_q + (m.L_d - m.L_q) * i_d * i_q)
+    return _pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)
 
 
 def im_torque(x: np.ndarray, m) -> np.ndarray:
     """T_e (2.57) [N m] of IM states: (3/2) p k_r (ψ⃗_r × i⃗_s)."""
-    k_r = m.L_m / m.L_r
-    return 1.5 * m.p * k_r * (x[:, 2] * x[:, 1] - x[:, 3] * x[:, 0])
+    return _im_torque(m.p, m.L_m / m.L_r, x[:, 2], x[:, 3], x[:, 0], x[:, 1])
