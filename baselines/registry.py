@@ -67,17 +67,16 @@ class EnvModel:
         ``params`` are the env's own, or, while a policy is built by ``make(..., model=…)``,
         the controller's model (:func:`model_parameters`).
         """
-        core = env_core(env)
-        u = env.unwrapped
-        task = core.task
+        env_core(env)                                   # a qtoc env, not a vector env
+        d = env.unwrapped.description
         own = _MODEL.get()
-        if own is not None and not isinstance(own, type(u.params)):
-            raise TypeError(f"model: expected {type(u.params).__name__} for {task.id}, got {type(own).__name__}")
-        params = u.params if own is None else own
-        return cls(task.id, core.actuation, core.observation, params, u.sampling_time, u.v_dc, u.u_max,
-                   u.delay, dict(task.constants), core.observation_names, core.ref_names,
-                   core.state_names, core.obs_scale.copy(), core.obs_bound.astype(np.float64), task.plant,
-                   task.is_abstract, core.command, dict(core.command_ranges))
+        if own is not None and not isinstance(own, type(d.params)):
+            raise TypeError(f"model: expected {type(d.params).__name__} for {d.env_id}, got {type(own).__name__}")
+        params = d.params if own is None else own
+        return cls(d.env_id, d.actuation, d.observation, params, d.h, d.v_dc, d.u_max, d.delay,
+                   dict(d.constants), d.observation_names, d.reference_names, d.state_names,
+                   np.array(d.obs_scale), np.array(d.obs_bound, dtype=np.float64), d.plant,
+                   d.is_abstract, d.command, dict(d.command_ranges))
 
     def decode(self, obs: np.ndarray) -> dict[str, float]:
         """Observation → dict of SI floats keyed by observation name."""

@@ -39,15 +39,9 @@ def make_env(case: Case, observation: str = "full", **kwargs):
 
 
 def load_step(env) -> tuple[float, float] | None:
-    """The episode's scheduled load step (time [s], load after it) or None, after a reset.
-
-    The benchmark's only read of the env's private state: ``info["load"]`` gives the load
-    over the coming period, not a step scheduled for later (a scenario's ``load_step``, the
-    ``load_step`` constructor argument or ``reset(options={"load": {"step_time", "step_to"}})``),
-    so it is read here from the batch ``DriveCore.reset_rows`` filled.
-    """
-    b = env.unwrapped._batch
-    return None if not np.isfinite(b.step_time[0]) else (float(b.step_time[0]), float(b.step_to[0]))
+    """The episode's scheduled load step (time [s], load after it) or None, after a reset
+    (the env's ``scheduled_load_step``)."""
+    return env.unwrapped.scheduled_load_step
 
 
 def _start(env, case: Case) -> tuple[dict, dict, dict, float, tuple[float, float] | None]:

@@ -9,7 +9,8 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Any
+from types import MappingProxyType
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -55,6 +56,53 @@ def default_target_dwell(task: Task) -> float:
     """The default dwell [s] of ``episode_end="target"``: 10 % of the task's episode time (the
     episode covers the slowest transient of the random starts at the time-optimal bound)."""
     return TARGET_DWELL_SHARE * task.episode_time
+
+
+@dataclass(frozen=True)
+class EnvDescription:
+    """What an env is, for the policies, observers, bounds and benchmarks built on it: read it
+    as ``env.unwrapped.description`` (frozen; no simulator state).
+
+    Attributes:
+        env_id: the registered id. actuation, observation, command: the env's modes.
+        params: the plant's parameter dataclass (``qtoc_envs.physics.params``; ``params=``).
+        h: sampling period [s]. v_dc: dc-link voltage [V]. u_max: actuation bound û [V] (abstract: û).
+        delay: the one-sample computation delay (0 or 1, §3.2.2). decision_interval: samples per action.
+        plant, family: the plant (``PLANTS``) and drive family names. is_abstract: an abstract system.
+        state_names, reference_names, observation_names: the env's names.
+        obs_scale, obs_bound: per observation element, its scale (element = signal / scale) and the
+            space's bound (|element| ≤ bound).
+        constants: the task's limits and reference range (T_max, i_max, …).
+        limits: (signal, soft limit or None, trip limit) per limited signal [SI].
+        encoder_step: the quadrature encoder's resolution [electrical rad] (measured mode), else None.
+        command_ranges: per command channel of ``command="torque"``, (centre, half-width) in SI units.
+        load_torque, friction: the constant load [N m] (abstract: d) and the Coulomb friction [N m].
+    """
+
+    env_id: str
+    actuation: str
+    observation: str
+    command: str
+    params: Any
+    h: float
+    v_dc: float
+    u_max: float
+    delay: int
+    decision_interval: int
+    plant: str
+    family: str
+    is_abstract: bool
+    state_names: tuple[str, ...]
+    reference_names: tuple[str, ...]
+    observation_names: tuple[str, ...]
+    obs_scale: tuple[float, ...]
+    obs_bound: tuple[float, ...]
+    constants: Mapping[str, float]
+    limits: tuple[tuple[str, float | None, float], ...]
+    encoder_step: float | None
+    command_ranges: Mapping[str, tuple[float, float]]
+    load_torque: float
+    friction: float
 
 
 @dataclass
@@ -731,6 +779,19 @@ class DriveCore:
         return np.clip(obs, -self.obs_bound, self.obs_bound).astype(np.float32)
 
     # ------------------------------------------------------------------ helpers for policies
+    def description(self) -> EnvDescription:
+        """The env's :class:`EnvDescription` (a new frozen record; cheap)."""
+        task = self.task
+        return EnvDescription(
+            task.id, self.actuation, self.observation, self.command, self.params, self.h, self.v_dc,
+            self.u_max, self.delay, self.decision_interval, task.plant, task.family, task.is_abstract,
+            tuple(self.state_names), tuple(self.ref_names), tuple(self.observation_names),
+            tuple(float(v) for v in self.obs_scale), tuple(float(v) for v in self.obs_bound),
+            MappingProxyType(dict(task.constants)),
+            tuple((lim.signal, lim.soft, lim.trip) for lim in task.limits),
+            getattr(self, "_encoder_step", None), MappingProxyType(dict(self.command_ranges)),
+            self.load_torque, self.friction)
+
     def decode_observation(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Observation (k,) or (N, k) → dict of SI values keyed by observation name."""
         o = np.asarray(obs, dtype=np.float64) * self.obs_scale

@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from . import checks, kernels
 from .control import inner as inner_loop
-from .core import ENCODER_LINES, DriveCore, default_target_dwell, registered_steps
+from .core import ENCODER_LINES, DriveCore, EnvDescription, default_target_dwell, registered_steps
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
 from .tasks import TASKS, Task
@@ -100,6 +100,23 @@ class DriveEnv(gym.Env):
         """With ``decision_interval`` > 1 the env truncates itself after ``max_episode_steps``
         plant samples (Gymnasium's TimeLimit counts agent steps); with K = 1 TimeLimit does."""
         return self.core.decision_interval > 1 and self._batch.steps.item() >= self.core.max_episode_steps
+
+    @property
+    def description(self) -> EnvDescription:
+        """What this env is (parameters, h, û, limits, observation layout and scales, encoder):
+        the frozen :class:`~qtoc_envs.core.EnvDescription` policies and benchmarks are built from."""
+        return self.core.description()
+
+    @property
+    def scheduled_load_step(self) -> tuple[float, float] | None:
+        """The episode's scheduled load step (time [s], load after it [N m]; abstract: d), or None.
+
+        ``info["load"]`` is the load over the coming period; a step scheduled for later (a
+        scenario's ``load_step``, the ``load_step`` argument or ``reset(options={"load":
+        {"step_time", "step_to"}})``) is known to the env from the reset on.
+        """
+        b = self._batch
+        return None if not np.isfinite(b.step_time[0]) else (float(b.step_time[0]), float(b.step_to[0]))
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -93,6 +93,11 @@ class DriveVectorEnv(VectorEnv):
         self._trip_names = np.array([None] + limits, dtype=object)
 
     # ------------------------------------------------------------------ gym API
+    @property
+    def description(self):
+        """What each sub-env is: the :class:`~qtoc_envs.core.EnvDescription` of the scalar env."""
+        return self.core.description()
+
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
         """Reset every sub-env (or those of ``options["reset_mask"]``); see the module docstring.
 

@@ -240,3 +240,30 @@ def test_robustness_rows_and_table():
     assert rows[1]["status"] == "ok" and rows[1]["t_target_ratio"] > 1.5       # 3.68 × measured
     table = R.markdown(rows, (0.8,))
     assert "| continuous | sqtoc | 5.208 ms | " in table and "c ×0.8" in table
+
+
+def test_scheduled_load_step_is_public():
+    env = gym.make("qtoc/PMSMSpeed-v0")
+    env.reset(seed=0, options={"scenario": "load_step"})
+    scenario = qtoc_envs.TASKS["qtoc/PMSMSpeed-v0"].scenarios["load_step"]
+    assert env.unwrapped.scheduled_load_step == scenario.load_step
+    env.reset(seed=0, options={"scenario": "step"})
+    assert env.unwrapped.scheduled_load_step is None
+
+
+@pytest.mark.parametrize("env_id", qtoc_envs.ENV_IDS)
+def test_description_is_what_the_env_is(env_id):
+    """``env.unwrapped.description``: frozen, equal to the env's public attributes and spaces, and
+    what a policy's EnvModel holds (with the policy's own model where it has one)."""
+    env = gym.make(env_id, actuation="continuous")
+    u = env.unwrapped
+    d = u.description
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.h = 1.0
+    assert (d.params, d.h, d.u_max, d.v_dc, d.delay) == (u.params, u.sampling_time, u.u_max, u.v_dc, u.delay)
+    assert d.observation_names == u.observation_names and d.state_names == u.state_names
+    np.testing.assert_array_equal(np.array(d.obs_bound, dtype=np.float32), env.observation_space.high)
+    assert gym.make_vec(env_id, num_envs=2, actuation="continuous").unwrapped.description == d
+    name = next(n for n in baselines.available(env, benchmark=True) if n not in ("zero", "random"))
+    model = baselines.make(name, env).model
+    assert model.params is d.params and model.h == d.h and model.observation_names == d.observation_names
