@@ -34,34 +34,9 @@ the continuous LQR value is sigma-delta modulated onto {−û, 0, +û}:
 x_0^ss is in general not on the lattice, so the settled state dithers between the two lattice
 levels around it (a switching rate, not a rest).
 
-Status (measured; tests/test_two_mass_sqtoc.py asserts it as regression bounds).
-`sqtoc_vs_stpm` of tests/test_ti_sqtoc.py over the env's seeds 0–24 (24 start outside their
-band): continuous actuation is within 3 % of the STPM band time on all of them; finite
-actuation against the STPM with ±x̂_0: median ratio 1.0085, worst 1.059, 20/24 within 3 %
-(seeds 25–49: median 1.012, 21/25).  History: median 1.70, 5/24 while the lower lattice limit
-sat one level inside the last reachable one (Γ_23 assumed a hold at a level the actuation did
-not hold); 1.017, 14/24, worst 2.18 before :attr:`TwoMassModel.finite_near_on_gamma`, when a state
-left just off Γ_23 by the rounded terminal descent expanded to the opposite x_0 limit and ran a
-second full cycle; then :attr:`TwoMassModel.finite_lqr_moving` (seed 44: 3.3 × → 1.00) and
-:meth:`TwoMassModel.hold_exit` (seed 10: 1.50 × → 1.00).  Remaining misses (seeds 0–24): 1, 3,
-5 and 13 (1.035, 1.050, 1.044, 1.059), where the STPM restricted to the lattice (below) is
-itself more than 3 % slower (1.038, 1.051, 1.038, 1.054).  Seeds 25–49: 28 (1.079), 38, 40,
-47 (1.03–1.035); seed 37 (a small step that started inside the finite LQR ellipsoid, 2.9 ×
-before finite_lqr_scale went from 128 to 16) is within 3 % now.
-Against the STPM on the finite actuation's own x_0 limits (the lattice levels lo, hi:
-``stpm.solve(..., x0_limits=(lo, hi))``), finite actuation is within 3 % on every seed: 0.969–
-1.008 on seeds 0–24, 0.977–1.015 on 25–49 (tests/test_two_mass_sqtoc.py).
-The lattice itself bounds what finite actuation can reach: even the optimistic relaxation
-that grants both directions the nearer of the two lattice levels to ±x̂_0 (x̂_0' = max(hi, −lo))
-puts the STPM band time at 1.014 × the STPM's with x̂_0 (median over seeds 0–24), 22/24 within
-3 %, 1.038 on seed 5 and 1.046 on seed 13; the STPM on the lattice's own limits (lo, hi)
-(``stpm.solve(..., x0_limits=(lo, hi))``): median 1.019, 19/24, above 3 % on seeds 1, 3, 5, 13
-and 21 (tests/test_two_mass_sqtoc.py asserts 1, 3, 5, 13).  So "within 3 % of the STPM"
-cannot hold on every seed while |x_0| ≤ x̂_0 is kept strictly.
-Settled state (last 6.1 ms of the 20 ms episode, seeds 0–49): x_0 dithers on the two lattice
-levels around x_0^ss (≤ 1.006 δ from it), x_3 ripple ≤ 0.0016 N m, 0.5–32 sign changes of u
-per ms (the sigma-delta's switching rate, not a rest); no full-amplitude limit cycle since the
-finite LQR ellipsoid was enlarged (see finite_lqr_scale).
+How close it comes to the STPM optimum, seed by seed, and how the finite-actuation pieces
+were arrived at: docs/controller-notes.md ("Abstract two-mass SQTOC");
+tests/test_two_mass_sqtoc.py asserts the figures as regression bounds.
 """
 from __future__ import annotations
 
