@@ -40,7 +40,9 @@ tests/test_two_mass_sqtoc.py asserts the figures as regression bounds.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
@@ -56,6 +58,42 @@ from .registry import register
 LQR_CAP = 0.81
 
 
+@dataclass(frozen=True)
+class TwoMassTuning:
+    """The tuned constants of :class:`TwoMassModel` (our design: the thesis gives no values).
+    How each value was chosen and what the neighbouring values gave: docs/controller-notes.md
+    ("Abstract two-mass SQTOC: tuned constants")."""
+
+    #: |x_3 − Γ_23(x_2)| below this share of one period's x_3 motion counts as on Γ, where the
+    #: contraction law follows Γ instead of the sign logic.
+    on_gamma: float = 0.05
+    #: the LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û.
+    lqr_scale: float = 4.0
+    #: the ellipsoid's cap, zᵀPz ≤ lqr_cap·margin²/(P⁻¹)_00 (margin: x_0^ss to its nearer limit);
+    #: larger caps give a saturating LQR (u and x_0 still clipped).
+    lqr_cap: float = LQR_CAP
+    #: finite actuation: the sigma-delta LQR's ellipsoid, zᵀPz ≤ min(scale·c_u, cap·margin²/(P⁻¹)_00),
+    #: larger than the continuous one so that rounded bang-bang arcs that end off x^ss are caught.
+    finite_lqr_scale: float = 16.0
+    finite_lqr_cap: float = 4.0
+    #: finite: while x_0 holds at a lattice limit, |x_3 − Γ_23| ≤ this [N m] (30 % of the 0.1 N m
+    #: band floor) counts as on Γ, so the contraction law times the leave of the hold.
+    finite_held_on_gamma: float = 0.03
+    #: finite: inside finite_near_scale × the finite LQR ellipsoid, |x_3 − Γ_23| ≤ this [N m]
+    #: counts as on Γ, so the contraction law finishes the terminal arc (no second cycle).
+    finite_near_on_gamma: float = 0.06
+    finite_near_scale: float = 3.0
+    #: …only while the terminal arc still moves, |x_2| > this share of r (10.23).
+    finite_near_moving: float = 0.001
+    #: finite: a state entering the finite LQR ellipsoid with |x_2| > this share of r is left to
+    #: the contraction until inside 1/finite_lqr_inner of the ellipsoid.
+    finite_lqr_moving: float = 0.003
+    finite_lqr_inner: float = 16.0
+    #: finite: the final hold is left where (x_1, x_2) passes closest to the descent's start P*,
+    #: if within this share of r (10.23) (:meth:`TwoMassModel.hold_exit`).
+    finite_exit_window: float = 0.005
+
+
 def _sgn(v: float) -> float:
     return (v > 0) - (v < 0)
 
@@ -63,7 +101,8 @@ def _sgn(v: float) -> float:
 class TwoMassModel:
     """Γ_23, the rollback geometry and the SQTOC decision for (10.11) at sampling period h."""
 
-    def __init__(self, p: AbstractTwoMassParams, u_max: float, h: float, q_scale: float = 400.0) -> None:
+    def __init__(self, p: AbstractTwoMassParams, u_max: float, h: float, q_scale: float = 400.0,
+                 tuning: TwoMassTuning | None = None) -> None:
         self.p, self.u_max, self.h = p, u_max, h
         self.x0_max = p.x0_max
         # plain floats for the decision's hot path (scalar math; tiny NumPy arrays cost µs each)
@@ -73,73 +112,11 @@ class TwoMassModel:
         self.lo, self.hi = -p.x0_max, p.x0_max
         self.r = p.k_u * u_max / p.omega_c                        # (10.23)
         self.q_scale = q_scale
-        #: |x_3 − Γ_23(x_2)| below this share of one period's x_3 motion counts as "on Γ":
-        #: the contraction law (:meth:`contract`) then follows Γ instead of the sign logic.
-        self.on_gamma = 0.05
-        #: the LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û.
-        self.lqr_scale = 4.0
-        #: the cap of that ellipsoid, zᵀPz ≤ lqr_cap·margin²/(P⁻¹)_00 (margin: x_0^ss to its nearer
-        #: limit; default :data:`LQR_CAP`).  Larger caps give a saturating LQR (u and x_0 still
-        #: clipped), which the measured-mode drive needs (baselines.torsion.MEASURED_LQR).
-        self.lqr_cap = LQR_CAP
-        #: finite actuation: the sigma-delta LQR's ellipsoid, zᵀPz ≤ min(scale·c_u, cap·margin²/(P⁻¹)_00)
-        #: (continuous: 4 and 0.81, so that |Kz| ≤ 1.8û and x_0 stays inside its limits on it).
-        #: Much larger for finite: (i) the rounded bang-bang arcs end up to ~0.02 N m off x^ss,
-        #: and a near miss of the ellipsoid costs a second full-torque cycle; (ii) near x^ss the
-        #: bang-bang stages can lock into a full-amplitude limit cycle (x_0 swinging between its
-        #: lattice limits, x_3 within ±0.08 N m; env seeds 4, 11) that only the LQR breaks.  On
-        #: this ellipsoid −Kz saturates and x_0 could cross its limits: the sigma-delta output is
-        #: a level in {−û, 0, +û} anyway, and a step beyond the lattice limits is not allowed.
-        #: Measured (seeds 0–24 | 25–44): 16/0.81: 13/24 within 3 % of the STPM, 4 limit cycles |
-        #: 10/20, 2; 128/4: 13/24, 0 | 12/20, 0; 1000/4: 10/24, 0 (the slow LQR then acts on
-        #: large errors).  With the terminal-phase fixes below (finite_near_on_gamma,
-        #: finite_lqr_moving, hold_exit) the near misses no longer need the large scale, and 128
-        #: left small steps that start inside it to the slow LQR (seed 37: 2.9 × the STPM time):
-        #: 16/4 gives seeds 0–24 | 25–49 20/24 | 21/25 within 3 % (8 and 32 the same, 64 and 128
-        #: miss seed 37), no limit cycle on seeds 0–49 (levels ≤ 1.006 δ, ripple ≤ 0.0016 N m).
-        self.finite_lqr_scale = 16.0
-        self.finite_lqr_cap = 4.0
-        #: finite actuation: while x_0 holds at a lattice limit, |x_3 − Γ_23| ≤ this [N m] (30 %
-        #: of the env's 0.1 N m band floor) counts as on Γ, so the contraction law times the
-        #: leave of the hold instead of the sign logic; the rounded descent before the hold
-        #: ends 0.01–0.02 N m past Γ (the sign logic then held too long).  Measured (seeds
-        #: 0–24 | 25–44): 13 → 14/24 | 12 → 13/20 within 3 % of the STPM, worst 2.45 → 2.18 | 3.34.
-        self.finite_held_on_gamma = 0.03
-        #: finite actuation: near x^ss — inside :attr:`finite_near_scale` times the finite LQR
-        #: ellipsoid — |x_3 − Γ_23| ≤ this [N m] counts as on Γ, so the contraction law
-        #: finishes the terminal arc.  Without it a state left 0.001–0.005 N m off Γ by the
-        #: rounded descent expanded to the opposite x_0 limit and a second cycle followed (env
-        #: seeds 0, 6, 9, 14, 18: 1.75–2.18 × the STPM time).  Measured (seeds 0–24 | 25–49,
-        #: sqtoc_vs_stpm of tests/test_ti_sqtoc.py): 14 → 19/24 | 17 → 19/25 within 3 % of the
-        #: STPM, second cycles 6 → 1 | 4 → 2, median 1.017 → 1.0095 | 1.013 → 1.012.  Tried
-        #: (before the |x_2| gate below): 0.03 fixed fewer (17/24); a scale of 2 or 5 instead of
-        #: 3, 18 and 19/24 with seed 10 worse; applied everywhere instead of near x^ss, 18/24
-        #: with new second cycles.
-        self.finite_near_on_gamma = 0.06
-        self.finite_near_scale = 3.0
-        #: …and only while the terminal arc still moves, |x_2| > this share of r (10.23): at rest
-        #: off x^ss (x_0 on the lattice level next to x_0^ss) the contraction law's u rounds to 0
-        #: and the state stalled there (seed 1: x_3 0.04 N m off for 9 ms) instead of reaching
-        #: the sigma-delta LQR.
-        self.finite_near_moving = 0.001
-        #: finite actuation: a state that enters the finite LQR ellipsoid while the terminal arc
-        #: still moves fast (|x_2| > this share of r) is left to the SQTOC's contraction until
-        #: it is inside 1/:attr:`finite_lqr_inner` of the ellipsoid; once the LQR acts it keeps
-        #: the state.  The large ellipsoid otherwise caught arcs with their kinetic energy
-        #: (x_2 ≈ 1.9 rad/s el.) and the slow LQR let x_3 overshoot (seed 44: 3.3 × the STPM
-        #: time).  Measured: seeds 0–24 unchanged (19/24), 25–49 19 → 20/25; 0.002–0.004 give
-        #: the same, 0.001 breaks seed 13 (2.1 ×), 0.008 misses seed 44 again.
-        self.finite_lqr_moving = 0.003
-        self.finite_lqr_inner = 16.0
-        #: finite actuation, the exit from the final hold (:meth:`hold_exit`): while x_0 holds at
-        #: a lattice limit, descend toward x_0^ss at the sample where the (x_1, x_2) state passes
-        #: closest to the point P* from which the descent ends at x^ss, if it passes within this
-        #: share of r (10.23).  A rounded switch into the hold leaves the state off Γ_23 (≈ 0.045
-        #: N m on seed 10), and the sign logic then left the hold late (x_3 already past x_3*)
-        #: and ran a second cycle (1.50 × the STPM time).  Measured (seeds 0–24 | 25–49): 19 →
-        #: 20/24 | 20 → 20/25 within 3 %, worst 1.50 → 1.059 | 2.9 unchanged (seed 37); the
-        #: same for 0.003–0.007, 0.01 breaks seeds 2 and 40 (1.12, 1.13), 0.02 more.
-        self.finite_exit_window = 0.005
+        self.tuning = TwoMassTuning() if tuning is None else tuning
+        if not isinstance(self.tuning, TwoMassTuning):
+            raise TypeError(f"tuning: expected TwoMassTuning, got {type(self.tuning).__name__}")
+        for f in dataclasses.fields(self.tuning):      # plain attributes for the hot path
+            setattr(self, f.name, float(getattr(self.tuning, f.name)))
         self.reset()
         self._lqr()
 
