@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from qtoc_envs.physics.formulas import to_alphabeta, to_dq
+from qtoc_envs.physics.formulas import PY
 from qtoc_envs.physics.params import IMParams
 
 ROTATIONS = ("exact", "euler")
@@ -92,7 +92,7 @@ class CurrentModelFluxObserver:
         if self.rotation == "exact":
             qa = (1.0 - a) * fa + a * lm * i_alpha
             qb = (1.0 - a) * fb + a * lm * i_beta
-            self.psi_alpha, self.psi_beta = to_alphabeta(math.cos(dtheta), math.sin(dtheta), qa, qb)
+            self.psi_alpha, self.psi_beta = PY.to_alphabeta(math.cos(dtheta), math.sin(dtheta), qa, qb)
         else:   # literal (B.2): ψ̂ += (h/τ_r)((Jωτ_r − I)ψ̂ + L_m i⃗), ω τ_r h/τ_r = Δθ
             self.psi_alpha = fa + a * (lm * i_alpha - fa) - dtheta * fb
             self.psi_beta = fb + a * (lm * i_beta - fb) + dtheta * fa
@@ -111,7 +111,7 @@ class CurrentModelFluxObserver:
     def to_dq(self, x_alpha: float, x_beta: float) -> tuple[float, float]:
         """(B.4)/(B.5): T(θ̃_k)ᵀ x⃗, for currents or voltages."""
         th = self.angle
-        return to_dq(math.cos(th), math.sin(th), x_alpha, x_beta)
+        return PY.to_dq(math.cos(th), math.sin(th), x_alpha, x_beta)
 
 
 class EncoderSpeed:

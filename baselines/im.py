@@ -60,7 +60,7 @@ from numba import njit
 
 # the compiled costs and errors live with the env's inner loop (qtoc_envs.control.mpc)
 from qtoc_envs.control.mpc import clipped_switching_term, torque_flux_cost, torque_flux_errors  # noqa: F401
-from qtoc_envs.physics.formulas import im_torque, im_torque_constant, to_alphabeta, to_dq
+from qtoc_envs.physics.formulas import PY, im_torque_constant
 from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
 
 from .csmpc import cs_mpc_voltage, voltage_to_action
@@ -82,13 +82,13 @@ PSI_REF_MIN = 1e-3
 
 def torque_constant(m, psi_ref: float) -> float:
     """(3pk_r/2)|ψ|* [N m/A]: T_e per ampere of i_q at the reference flux ((6.17), (8.10))."""
-    return im_torque_constant(m.p, m.k_r, psi_ref)
+    return PY.im_torque_constant(m.p, m.k_r, psi_ref)
 
 
 def flux_dq(i_alpha: float, i_beta: float, psi_alpha: float, psi_beta: float) -> tuple[float, float, float]:
     """(B.3)–(B.4): (i_d, i_q) [A] in the frame of ψ⃗ and ψ_d = |ψ⃗| [Wb]."""
     th = math.atan2(psi_beta, psi_alpha)
-    i_d, i_q = to_dq(math.cos(th), math.sin(th), i_alpha, i_beta)
+    i_d, i_q = PY.to_dq(math.cos(th), math.sin(th), i_alpha, i_beta)
     return i_d, i_q, math.hypot(psi_alpha, psi_beta)
 
 
@@ -198,7 +198,7 @@ class IMPolicy(Policy):
         else:
             m = self.m
             # T̂_e (2.57) over the period just ended: ψ̂[n−1] × i⃗[n−1]
-            te = 0.0 if self._i_prev is None else im_torque(m.p, m.k_r, obs_.psi_alpha, obs_.psi_beta,
+            te = 0.0 if self._i_prev is None else PY.im_torque(m.p, m.k_r, obs_.psi_alpha, obs_.psi_beta,
                                                             self._i_prev[0], self._i_prev[1])
             w = enc.update(float(o[c["cos_theta"]]), float(o[c["sin_theta"]]), te)
             dtheta = enc.dtheta
@@ -351,7 +351,7 @@ class IMFOC(IMPolicy):
         ia, ib, fa, fb, w = x
         th = math.atan2(fb, fa)
         c, s = math.cos(th), math.sin(th)
-        i_d, i_q = to_dq(c, s, ia, ib)
+        i_d, i_q = PY.to_dq(c, s, ia, ib)
         psi_d = math.hypot(fa, fb)
         id_ref = self.pi_flux.step(psi_ref - psi_d, psi_ref / m.L_m)
         kt = torque_constant(m, psi_ref)
@@ -365,7 +365,7 @@ class IMFOC(IMPolicy):
         v_d, v_q = limit_vector(self.pi_d.output(e_d, ff_d), self.pi_q.output(e_q, ff_q), self.v_max)
         self.pi_d.update(e_d, v_d, ff_d)
         self.pi_q.update(e_q, v_q, ff_q)
-        va, vb = to_alphabeta(c, s, v_d, v_q)
+        va, vb = PY.to_alphabeta(c, s, v_d, v_q)
         return voltage_to_action(np.array([va, vb]), self.model.v_dc), (va, vb)
 
 
@@ -380,7 +380,7 @@ class IMSpeedFSMPC(IMPolicy):
         psi_ref, w_ref = self._get(o, "psi_ref"), self._get(o, "omega_ref")
         pred, psi_d, _ = self._candidates(x, T_l)
         kt = torque_constant(m, psi_ref)
-        te_now = im_torque(m.p, m.k_r, x[2], x[3], x[0], x[1])                       # (2.57)
+        te_now = PY.im_torque(m.p, m.k_r, x[2], x[3], x[0], x[1])                    # (2.57)
         cost, ok = speed_flux_cost(pred, psi_d, x[4], te_now, w_ref, psi_ref, T_l, kt,
                                    self._di("speed", psi_ref, "finite").tau,          # τ_ω (8.15)
                                    self._di("flux", psi_ref, "finite").tau,           # τ_ψ (8.15)

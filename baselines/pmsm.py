@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from qtoc_envs.physics.formulas import to_alphabeta, to_dq
+from qtoc_envs.physics.formulas import PY
 from qtoc_envs.physics.params import DIParams
 
 from .csmpc import cs_mpc_voltage, voltage_to_action
@@ -100,7 +100,7 @@ class PMSMPolicy(Policy):
 
     @staticmethod
     def _dq(i_a: float, i_b: float, th: float) -> tuple[float, float]:
-        return to_dq(math.cos(th), math.sin(th), i_a, i_b)
+        return PY.to_dq(math.cos(th), math.sin(th), i_a, i_b)
 
     def predictions(self, i_a: float, i_b: float, w: float, th: float) -> np.ndarray:
         """(7, 4) i_α, i_β, i_d, i_q [A] at n + 1 for v_0 … v_6 (3.12)–(3.13)."""
@@ -208,7 +208,7 @@ class FOCTorque(PMSMPolicy):
         v_d, v_q = self.loops.voltage(i_d, i_q, i_d_ref, i_q_ref, w)
         # the voltage is held over the period while the rotor turns by ωh: apply it at mid-period
         th_v = th + 0.5 * w * self.h if self.advance_angle else th
-        return voltage_to_action(np.array(to_alphabeta(math.cos(th_v), math.sin(th_v), v_d, v_q)), self.v_dc)
+        return voltage_to_action(np.array(PY.to_alphabeta(math.cos(th_v), math.sin(th_v), v_d, v_q)), self.v_dc)
 
 
 # ----------------------------------------------------------------------------- PMSM speed

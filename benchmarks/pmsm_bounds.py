@@ -38,7 +38,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import linprog
 
-from qtoc_envs.physics.formulas import pmsm_torque, pmsm_torque_constant
+from qtoc_envs.physics.formulas import PY
 
 from .band_lp import RELAX, least_feasible
 
@@ -85,7 +85,7 @@ def dq_step(m, omega: float, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def torque(m, i_d, i_q):
     """T_e (2.30) [N m]."""
     i_d, i_q = np.asarray(i_d, dtype=float), np.asarray(i_q, dtype=float)
-    return pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)
+    return PY.pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)
 
 
 def band_polygon(m, T_lo: float, T_hi: float, i_max: float, directions: int = DIRECTIONS,
@@ -99,7 +99,7 @@ def band_polygon(m, T_lo: float, T_hi: float, i_max: float, directions: int = DI
     pts = [circ[(t_c >= T_lo) & (t_c <= T_hi)]]
     gap = 2 * i_max * math.sin(math.pi / (samples - 1))
     i_d = np.linspace(-i_max, i_max, samples)
-    den = pmsm_torque_constant(m.p, m.psi_m, m.L_d, m.L_q, i_d)
+    den = PY.pmsm_torque_constant(m.p, m.psi_m, m.L_d, m.L_q, i_d)
     if np.any(den <= 0):
         raise ValueError("band_polygon: ψ_m + (L_d − L_q) i_d changes sign inside the current circle")
     for T_c in (T_lo, T_hi):

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from .physics.formulas import pmsm_torque_constant
+from .physics.formulas import PY
 from matplotlib.figure import Figure
 
 from .physics import params as P
@@ -88,7 +88,7 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
         t_ref = ref.get("T_e", 0.0)
         if t_ref:
             i_dd = np.linspace(-1.2 * i_max, 1.2 * i_max, 400)
-            iq_t = t_ref / pmsm_torque_constant(m.p, m.psi_m, m.L_d, m.L_q, i_dd)
+            iq_t = t_ref / PY.pmsm_torque_constant(m.p, m.psi_m, m.L_d, m.L_q, i_dd)
             ax.plot(i_dd, iq_t, color="tab:green", lw=0.8, label="T_e = T_e* (2.30)")
         lim = 1.25 * i_max
         ax.set(xlim=(-lim, lim), ylim=(-lim, lim), xlabel="i_d [A]", ylabel="i_q [A]", aspect="equal")

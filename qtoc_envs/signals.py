@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .physics.formulas import pmsm_torque
+from .physics.formulas import PY
 from .physics.plants import im_torque, pmsm_dq_currents
 
 
@@ -17,7 +17,7 @@ def _pmsm(x: np.ndarray, m) -> dict[str, np.ndarray]:
         "i_alpha": x[:, 0], "i_beta": x[:, 1], "i_mag": np.hypot(x[:, 0], x[:, 1]),
         "i_d": i_d, "i_q": i_q,
         "cos_theta": np.cos(x[:, 3]), "sin_theta": np.sin(x[:, 3]),
-        "T_e": pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q),
+        "T_e": PY.pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q),
     }
 
 

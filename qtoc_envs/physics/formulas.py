@@ -1,8 +1,9 @@
 """Formulas the plants, the predictive models, the observers, the bounds and the renderer share.
 
 One definition each, compiled (numba) so that the fused step kernel and the controllers' row
-functions inline them, and callable from Python on floats or NumPy arrays alike (element-wise,
-the same operations in the same order, so every caller gets bit-identical results):
+functions inline them; Python code (floats, NumPy arrays, CasADi symbols) calls the same
+definitions as plain Python through :data:`PY` (the same operations in the same order, so every
+caller gets bit-identical results):
 
 * :func:`to_dq`, :func:`to_alphabeta`: the rotation between the stationary αβ frame and a
   frame at angle θ (the rotor frame for a PMSM, the flux frame for an IM), given cos θ, sin θ:
@@ -19,6 +20,8 @@ formula here clear the ``__pycache__`` folders (``make clean`` or ``find . -name
 Angles are electrical [rad]; currents [A], flux linkages [Wb], inductances [H], torque [N m].
 """
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 from numba import njit
 
@@ -57,3 +60,11 @@ def pmsm_torque_constant(p, psi_m, L_d, L_q, i_d):
 def im_torque_constant(p, k_r, psi_d):
     """T_e per A of i_q in the rotor-flux frame: (3/2) p k_r ψ_d (2.55) [N m/A]."""
     return 1.5 * p * k_r * psi_d
+
+
+#: The same functions as plain Python (their ``py_func``), for callers outside compiled code:
+#: Python floats (no dispatch cost), NumPy arrays and symbolic arguments (CasADi, the collocation
+#: bounds), e.g. ``PY.pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)``.
+PY = SimpleNamespace(to_dq=to_dq.py_func, to_alphabeta=to_alphabeta.py_func, pmsm_torque=pmsm_torque.py_func,
+                     im_torque=im_torque.py_func, pmsm_torque_constant=pmsm_torque_constant.py_func,
+                     im_torque_constant=im_torque_constant.py_func)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 from .. import checks
-from .formulas import pmsm_torque
+from .formulas import PY
 
 SQRT3 = math.sqrt(3.0)
 #: Default dc-link voltage [V]. The thesis never states one; 565 V reproduces its timing
@@ -102,7 +102,7 @@ class PMSMParams:
 
     def torque(self, i_d: float, i_q: float) -> float:
         """Electrical torque (2.30) [N m] from dq currents [A]."""
-        return pmsm_torque(self.p, self.psi_m, self.L_d, self.L_q, i_d, i_q)
+        return PY.pmsm_torque(self.p, self.psi_m, self.L_d, self.L_q, i_d, i_q)
 
     def mtpa_currents(self, i_n: float) -> tuple[float, float]:
         """MTPA dq currents [A] for a current magnitude i_n [A]: (4.2)–(4.3).

@@ -34,6 +34,7 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
+from .formulas import PY
 from .formulas import im_torque as _im_torque
 from .formulas import pmsm_torque as _pmsm_torque
 from .formulas import to_alphabeta, to_dq
@@ -270,15 +271,15 @@ PLANTS: dict[str, Plant] = {
 # ----------------------------------------------------------------------------- derived signals
 def pmsm_dq_currents(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """i_d, i_q [A] of PMSM/two-mass states (N, ≥4): T(θ)ᵀ i⃗."""
-    return to_dq(np.cos(x[:, 3]), np.sin(x[:, 3]), x[:, 0], x[:, 1])
+    return PY.to_dq(np.cos(x[:, 3]), np.sin(x[:, 3]), x[:, 0], x[:, 1])
 
 
 def pmsm_torque(x: np.ndarray, m) -> np.ndarray:
     """T_e (2.30) [N m] of PMSM/two-mass states; ``m`` has p, psi_m, L_d, L_q."""
     i_d, i_q = pmsm_dq_currents(x)
-    return _pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)
+    return PY.pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)
 
 
 def im_torque(x: np.ndarray, m) -> np.ndarray:
     """T_e (2.57) [N m] of IM states: (3/2) p k_r (ψ⃗_r × i⃗_s)."""
-    return _im_torque(m.p, m.L_m / m.L_r, x[:, 2], x[:, 3], x[:, 0], x[:, 1])
+    return PY.im_torque(m.p, m.L_m / m.L_r, x[:, 2], x[:, 3], x[:, 0], x[:, 1])

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .formulas import im_torque_constant
+from .formulas import PY
 from .params import IMParams, PMSMParams
 
 
@@ -72,7 +72,7 @@ def im_line(m: IMParams, psi: float, torque: float) -> VoltageLine:
     if not psi > 0:
         raise ValueError(f"psi: expected a positive rotor flux [Wb], got {psi!r}")
     i_d = psi / m.L_m
-    i_q = torque / im_torque_constant(m.p, m.k_r, psi)
+    i_q = torque / PY.im_torque_constant(m.p, m.k_r, psi)
     slip = m.L_m * i_q / (m.tau_r * psi)
     return VoltageLine(m.r_s * i_d, -m.sigma * m.L_s * i_q, m.r_s * i_q, m.L_s * i_d, slip)
 
