@@ -51,7 +51,9 @@ KNOWN = {
         "T_e band (±0.2 N m about 0) decides: while i_d falls from î the FS-MPC's T_e ripple is "
         "±0.35 N m, and with the delay on the observer's ψ̂ the loop chatters between active vectors "
         "(zero vectors 0–6 % of 45–49 ms, against 15–34 % without the delay) with T_e down to −0.50 "
-        "N m until 49.9 ms",
+        "N m until 49.9 ms. When that ripple ends is chaotic: with v_dc = 564–566 V the step's t_target "
+        "is 46.7–52.9 ms (measured, delay 0), and the delay adds −1.2 … +5.1 ms on the observer "
+        "(2 of those 5 miss) against +0.03 … +0.31 ms with the full observation",
     ("AbstractTwoMass", "finite", "full", "sqtoc", "2h"):
         "proven (test_abstract_two_mass_finite_2h_cannot_hold_its_band): at 2h the finite steps move "
         "x_0 by δ = 2hû/τ_0 = 1.84 N m, so from rest |x_0| ≤ x̂_0 = 10.24 leaves the levels up to 5δ = 9.18 "
