@@ -109,7 +109,7 @@ def test_decision_interval_holds_the_action_and_sums_the_rewards(env_id, act):
     coarse.reset(seed=3, options={"scenario": "step"})
     rng = np.random.default_rng(0)
     for _ in range(5):
-        a = coarse.action_space.sample() if act == "finite" else rng.uniform(-1, 1, coarse.action_space.shape)
+        a = int(rng.integers(coarse.action_space.n)) if act == "finite" else rng.uniform(-1, 1, coarse.action_space.shape)
         steps = run_actions(fine, [a] * k)
         obs, rew, term, trunc, info = coarse.step(a)
         assert info["samples"] == k == len(steps)
