@@ -247,6 +247,8 @@ def test_bad_kwargs_name_the_argument(kwargs, error, match):
 @pytest.mark.parametrize("env_id,kwargs", [
     ("qtoc/PMSMSpeed-v0", dict(actuation="finite", decision_interval=10, episode_end="target", reward="time")),
     ("qtoc/DoubleIntegrator-v0", dict(actuation="continuous", decision_interval=4, episode_end="target")),
+    ("qtoc/PMSMSpeed-v0", dict(actuation="finite", command="torque")),
+    ("qtoc/IMSpeed-v0", dict(actuation="continuous", command="torque", decision_interval=5, episode_end="target")),
 ])
 def test_checkers_pass_for_the_new_modes(env_id, kwargs):
     with warnings.catch_warnings(record=True) as caught:
@@ -347,18 +349,6 @@ def test_bad_command_names_the_argument(env_id, kwargs, match):
         gym.make(env_id, **kwargs)
     with pytest.raises(ValueError, match=match):
         gym.make_vec(env_id, num_envs=2, **kwargs)
-
-
-@pytest.mark.parametrize("env_id,kwargs", [
-    ("qtoc/PMSMSpeed-v0", dict(actuation="finite", command="torque")),
-    ("qtoc/IMSpeed-v0", dict(actuation="continuous", command="torque", decision_interval=5, episode_end="target")),
-])
-def test_checkers_pass_for_the_torque_command(env_id, kwargs):
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        gym_check_env(gym.make(env_id, **kwargs).unwrapped, skip_render_check=True)
-        sb3_check_env(gym.make(env_id, **kwargs), warn=True)
-    assert [str(w.message) for w in caught] == []
 
 
 # ----------------------------------------------------------------------------- shaping
