@@ -60,6 +60,7 @@ from numba import njit
 
 # the compiled costs and errors live with the env's inner loop (qtoc_envs.control.mpc)
 from qtoc_envs.control.mpc import clipped_switching_term, torque_flux_cost, torque_flux_errors  # noqa: F401
+from qtoc_envs.checks import real
 from qtoc_envs.physics.formulas import PY, im_torque_constant
 from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
 
@@ -138,13 +139,16 @@ class IMPolicy(Policy):
             is then the observed ω, Δθ = h(ω[n−1] + ω[n])/2); ``None``: the class default
             (``FLUX_OBSERVER_DEFAULT``; the FOC of Fig 3.2 always uses it). Measured mode
             always runs it.
+        T_max: the torque limit T̂_e [N m] of the speed loop and the torque cost (default None:
+            the task's configured 6 N m, ``constants["T_max"]``). The drive's own limit is the
+            current circle: at |ψ_r|* it allows (3pk_r/2)|ψ_r|*·√(î² − (|ψ_r|*/L_m)²).
     """
 
     FLUX_OBSERVER_DEFAULT = False
 
     def __init__(self, env, speed_method: str = "tracking", speed_bandwidth: float = 2 * math.pi * 20,
                  speed_window: int = 32, observer_rotation: str = "exact",
-                 flux_observer: bool | None = None) -> None:
+                 flux_observer: bool | None = None, T_max: float | None = None) -> None:
         super().__init__(env)
         md = self.model
         if md.plant not in IM_PLANTS:
@@ -154,7 +158,10 @@ class IMPolicy(Policy):
         self.pred = IMEulerModel(md.params, md.h, md.plant)
         self.volts = candidate_voltages(md.v_dc)
         self.i_max = float(md.constants["i_max"])
-        self.T_max = float(md.constants["T_max"])
+        if T_max is None:
+            self.T_max = float(md.constants["T_max"])
+        else:
+            self.T_max = real("T_max", T_max, positive=True)
         self._col = {n: j for j, n in enumerate(md.observation_names)}
         self._held = md.plant == "im_held"
         self.observer = self.encoder = None

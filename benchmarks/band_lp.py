@@ -101,6 +101,65 @@ def abstract_case(params, x_init, reference: float, band: float, *, h: float, st
                       n - 1, float(reference), float(band))
 
 
+def implied_bounds(Ad: np.ndarray, Bd: np.ndarray, Ed: np.ndarray, loads: np.ndarray, bounds: np.ndarray,
+                   n: int) -> np.ndarray:
+    """``bounds`` ((m + 1)·n + m, 2) of the stacked LP variables (states ξ_0 … ξ_m, inputs
+    v_0 … v_{m−1}) with every infinite state bound replaced by a finite one that every feasible
+    point satisfies: interval propagation of ξ_{k+1} = Ad ξ_k + Bd v_k + Ed d_k from the box of
+    ξ_k and v_k, intersected with the box itself, widened by 1e-9 relative for rounding. The LP
+    with these bounds has the same feasible set."""
+    out = np.array(bounds, dtype=float)
+    m = len(loads)
+    st = out[:(m + 1) * n].reshape(m + 1, n, 2)
+    v = out[(m + 1) * n:]
+    absA = np.abs(Ad)
+    for k in range(m):
+        c = 0.5 * (st[k, :, 0] + st[k, :, 1])
+        r = 0.5 * (st[k, :, 1] - st[k, :, 0])
+        vc, vr = 0.5 * (v[k, 0] + v[k, 1]), 0.5 * (v[k, 1] - v[k, 0])
+        cn = Ad @ c + Bd * vc + Ed * loads[k]
+        rn = absA @ r + np.abs(Bd) * vr
+        rn = rn + 1e-9 * (np.abs(cn) + rn) + 1e-300
+        st[k + 1, :, 0] = np.maximum(st[k + 1, :, 0], cn - rn)
+        st[k + 1, :, 1] = np.minimum(st[k + 1, :, 1], cn + rn)
+    return out
+
+
+def certifies_infeasible(A: sp.spmatrix, b: np.ndarray, bounds: np.ndarray, y: np.ndarray) -> bool:
+    """Whether ``y`` is a Farkas certificate that {A z = b, lo ≤ z ≤ hi} (``bounds`` (nz, 2),
+    finite) has no solution: for every z in the box yᵀA z ≤ Σ_i max(c_i lo_i, c_i hi_i) with
+    c = Aᵀy, so yᵀb above that maximum (by more than the rounding of the sums) rules every z
+    out."""
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(np.isfinite(y))):
+        return False
+    c = A.T @ y
+    top = np.maximum(c * lo, c * hi)
+    gap = float(y @ b) - float(np.sum(top))
+    scale = float(np.abs(y) @ np.abs(b)) + float(np.sum(np.abs(top)))
+    return gap > 1e-9 * scale
+
+
+def farkas_certificate(A: sp.spmatrix, b: np.ndarray, bounds: np.ndarray) -> np.ndarray | None:
+    """A checked Farkas certificate y (:func:`certifies_infeasible`) that {A z = b, z in the
+    finite box ``bounds``} is infeasible, or None: the dual of the phase-one LP min 1ᵀ(p + q),
+    A z + p − q = b, z in the box, p, q ≥ 0, whose optimum (> 0 iff infeasible) equals
+    yᵀb − max over the box of yᵀA z at its dual solution y, |y| ≤ 1."""
+    nr, nz = A.shape
+    I = sp.identity(nr, format="csc")
+    A1 = sp.hstack([A, I, -I]).tocsc()
+    cost = np.r_[np.zeros(nz), np.ones(2 * nr)]
+    bnd = np.r_[bounds, np.tile([0.0, np.inf], (2 * nr, 1))]
+    for method in ("highs-ipm", "highs"):
+        res = linprog(cost, A_eq=A1, b_eq=b, bounds=bnd, method=method)
+        if res.status == 0 and res.eqlin is not None:
+            y = np.asarray(res.eqlin.marginals, dtype=float)
+            for cand in (y, -y):        # whichever sign convention the solver's duals follow
+                if certifies_infeasible(A, b, bounds, cand):
+                    return cand
+    return None
+
+
 class _LP:
     """The sparse feasibility LP of one case over its first ``horizon`` periods.
 
@@ -126,14 +185,18 @@ class _LP:
         self.solves = 0
         self.seconds = 0.0
         self.cpu_seconds = 0.0
+        #: infeasibility verdicts of the interior-point fallback, and how many got a checked certificate
+        self.ipm_infeasible = 0
+        self.certificates = 0
 
-    def feasible(self, N: int, horizon: int, rest: bool = False, rest_at_end: bool = False) -> bool:
-        """Band at samples N … horizon; ``rest``: an equilibrium at N; ``rest_at_end``: an
-        equilibrium at the horizon (u = 0 then holds the band for ever if the load stays)."""
+    def system(self, N: int, horizon: int, rest: bool = False,
+               rest_at_end: bool = False) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray] | None:
+        """The LP of :meth:`feasible` as (A_eq, b_eq, bounds (nz, 2)) over the stacked scaled
+        states ξ_0 … ξ_m and inputs v_0 … v_{m−1}, or None where the bounds alone contradict."""
         c, s, j, n = self.c, self.s, self.c.index, self.c.A.shape[0]
         m = int(min(max(horizon, N, 1), c.steps))
         if N == 0 and abs(c.x_init[j] - c.reference) > c.band * (1 + RELAX):
-            return False
+            return None
         # rows k = 0 … m−1: ξ_{k+1} − Ads ξ_k − Bds v_k = Eds d_k  (ξ = x/s, v = u/û)
         eye = sp.identity(m * n, format="csr")
         shift = sp.hstack([sp.csr_matrix((m * n, n)), eye])
@@ -156,15 +219,33 @@ class _LP:
         lo[N:, j] = np.maximum(lo[N:, j], (c.reference - w) / s[j])
         hi[N:, j] = np.minimum(hi[N:, j], (c.reference + w) / s[j])
         if np.any(lo > hi):
-            return False
+            return None
         bounds = np.concatenate([np.c_[lo.ravel(), hi.ravel()], np.tile([-1.0, 1.0], (m, 1))])
-        A_eq = sp.vstack(blocks).tocsc()
+        return sp.vstack(blocks).tocsc(), np.concatenate(b_eq), bounds
+
+    def feasible(self, N: int, horizon: int, rest: bool = False, rest_at_end: bool = False) -> bool:
+        """Band at samples N … horizon; ``rest``: an equilibrium at N; ``rest_at_end``: an
+        equilibrium at the horizon (u = 0 then holds the band for ever if the load stays).
+        HiGHS's dual simplex decides; where it stalls (``SIMPLEX_TIME_LIMIT``) its interior-point
+        method does, and an infeasible verdict of that one must come with a Farkas certificate
+        that :func:`certifies_infeasible` checks (else a RuntimeError)."""
+        lp = self.system(N, horizon, rest, rest_at_end)
+        if lp is None:
+            return False
+        A_eq, b, bounds = lp
+        c, n, m = self.c, self.c.A.shape[0], (A_eq.shape[1] - self.c.A.shape[0]) // (self.c.A.shape[0] + 1)
         t0, c0 = time.perf_counter(), time.process_time()
-        for method, options in (("highs", {"time_limit": SIMPLEX_TIME_LIMIT}), ("highs-ipm", {})):
-            res = linprog(np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=np.concatenate(b_eq), bounds=bounds,
-                          method=method, options=options)
-            if res.status in (0, 2):
-                break
+        res = linprog(np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=b, bounds=bounds, method="highs",
+                      options={"time_limit": SIMPLEX_TIME_LIMIT})
+        if res.status not in (0, 2):        # the simplex stalled: the interior-point method decides
+            res = linprog(np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=b, bounds=bounds, method="highs-ipm")
+            if res.status == 2:             # … and its "infeasible" must come with a checked certificate
+                self.ipm_infeasible += 1
+                y = farkas_certificate(A_eq, b, implied_bounds(self.Ads, self.Bds, self.Eds, c.loads[:m], bounds, n))
+                if y is None:
+                    raise RuntimeError(f"band LP (N = {N}): the interior-point method calls it infeasible "
+                                       "but no Farkas certificate checks out")
+                self.certificates += 1
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         self.solves += 1

@@ -419,17 +419,26 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
                  lp_solves=solves, **extra)
 
 
-def _pmsm_torque_bound(m, start: dict, T_ref: float, band: float, h: float, steps: int, t_min: float,
-                       t_band: float, source: str, extra: dict) -> Bound:
-    """PMSMTorque: the full-model relaxation (certified, the headline) and its nonlinear upper
-    estimate (:mod:`benchmarks.pmsm_bounds`); the simple-integrator band time stays as the
-    closed-form figure."""
+def pmsm_torque_model(m, start: dict, T_ref: float, band: float, h: float, steps: int,
+                      guess: float | None = None) -> tuple:
+    """PMSMTorque's full dq model at the held speed (:mod:`benchmarks.pmsm_bounds`): the convex
+    relaxation's result (certified lower bound) and the nonlinear upper estimate started from
+    it, for the plant ``m`` from the signals ``start`` to T* ``T_ref`` [N m] within ``band``
+    over ``steps`` periods h [s]; ``guess``: a band time [s] to start the search from."""
     from . import pmsm_bounds
 
     c = pmsm_bounds.TorqueCase(m, start["omega"], start["theta"], (start["i_alpha"], start["i_beta"]), h, steps,
                                T_ref, band)
-    lo = pmsm_bounds.lower_bound(c, None if t_band is None else int(t_band / h))
-    up = pmsm_bounds.upper_estimate(c, lo)
+    lo = pmsm_bounds.lower_bound(c, None if guess is None else int(guess / h))
+    return lo, pmsm_bounds.upper_estimate(c, lo)
+
+
+def _pmsm_torque_bound(m, start: dict, T_ref: float, band: float, h: float, steps: int, t_min: float,
+                       t_band: float, source: str, extra: dict) -> Bound:
+    """PMSMTorque: the full-model relaxation (certified, the headline) and its nonlinear upper
+    estimate (:func:`pmsm_torque_model`); the simple-integrator band time stays as the
+    closed-form figure."""
+    lo, up = pmsm_torque_model(m, start, T_ref, band, h, steps, t_band)
     extra = dict(extra, t_min_band_analytic=t_band, t_min_model=lo.time, t_min_model_upper=up.time)
     wall, solves = lo.seconds + up.seconds, lo.solves + up.solves
     if lo.time is None:

@@ -6,18 +6,23 @@ every sample N … n. Here the plant is the env's own discrete model: its compil
 side (:mod:`qtoc_envs.physics.plants`) evaluated symbolically (:func:`symbolic_rhs` runs the
 same Python source with CasADi symbols; ``tests/test_collocation.py`` checks it against the
 compiled one to 1e-9) and advanced by the env's own RK4 step with its sub-steps, one shooting
-node per sample. So the discretisation is the env's and there is no mesh error to refine.
+node per sample (or per block of samples with one held input, :class:`BandNLP`'s ``block``).
+So the discretisation is the env's, ZOH inputs at its h; :func:`refinement` measures how far
+the band time moves with twice the RK4 sub-steps in each hold interval and with the env at
+h/2 (``python -m benchmarks.collocation --refine ENV …``).
 
 Constraints per sample: the input set as linear inequalities G u ≤ g (the voltage hexagon,
 corners 2v_dc/3: the convex hull of the eight switching states and the set the continuous
 action reaches; |u| ≤ û for the abstract systems), every soft limit of the task
 (``Task.limits``: the current circle, the position task's speed limit, the abstract state
-limits) at samples k ≥ 1, the band at samples N … m. Feasibility of a given N is asked as
+limits; the trip level where a signal has no soft limit, e.g. the IM flux's 2 Wb) at samples
+k ≥ 1, the band at samples N … m. Feasibility of a given N is asked as
 the least band widening s ≥ 0 that makes the NLP feasible (minimised by IPOPT): N counts as
 feasible when s ≤ ``band_lp.RELAX`` · band, the same widening as the band LP. Feasibility is
 monotone in N, so a bracket search and bisection (:func:`benchmarks.band_lp.least_feasible`)
-find the least N; the band pattern is a parameter of one NLP built once per case, each solve
-warm-started from the nearest solved N (the first from a reference controller's trajectory).
+find the least N; the band pattern is a parameter of one NLP built once per case, and every
+solve starts from a reference controller's trajectory (IPOPT with a monotone barrier from
+μ = ``MU_INIT``).
 
 Kinds. On a linear model with a convex input set the NLP is convex and IPOPT's answer is the
 LP's (``tests/test_collocation.py``: the TI and two-mass band bounds within 0.5 %). On a drive
@@ -45,7 +50,11 @@ from .band_lp import RELAX, least_feasible
 TAIL = 400
 #: IPOPT iterations per solve; a solve that has not converged counts as infeasible (so the
 #: least N found stays a feasible one).
-MAX_ITER = 500
+MAX_ITER = 150
+#: IPOPT's first barrier parameter, decreased monotonically: the warm start is near a solution.
+#: (The adaptive strategy drove μ to 1e-11 at once and then crept: the PMSMPosition step at
+#: N = 1652 did not converge in 500 iterations, where this takes 26.)
+MU_INIT = 1e-3
 #: Signals that are constant at an equilibrium, per plant family (besides the controlled ones).
 REST_SIGNALS = {"pmsm": ("i_d", "i_q", "omega"), "two_mass": ("i_d", "i_q", "omega_m", "T_s", "omega_l"),
                 "im": ("i_mag", "psi", "T_e", "omega")}
@@ -99,6 +108,31 @@ def step_function(plant, kernel, h: float, n_sub: int = 1):
     return ca.Function("F", [x, u, d], [xr])
 
 
+def block_function(plant, kernel, h: float, n_sub: int, K: int):
+    """CasADi function B(x, u, d) → the states (n, K) after each of K periods h [s] with the
+    input u held and the loads d (K,): K steps of :func:`step_function`."""
+    ca = _casadi()
+    F = step_function(plant, kernel, h, n_sub)
+    x, u, d = ca.SX.sym("x", plant.n_state), ca.SX.sym("u", plant.input_dim), ca.SX.sym("d", K)
+    out, xr = [], x
+    for j in range(K):
+        xr = F(xr, u, d[j])
+        out.append(xr)
+    return ca.Function("B", [x, u, d], [ca.horzcat(*out)])
+
+
+def simulate(c: "ShootingCase", inputs: np.ndarray) -> np.ndarray:
+    """States (n, m + 1) of the case's plant from ``c.x_init`` under ``inputs`` (nu, m): the
+    env's RK4 step, one period per input."""
+    F = step_function(c.plant, c.kernel, c.h, c.n_sub)
+    m = inputs.shape[1]
+    X = np.zeros((c.plant.n_state, m + 1))
+    X[:, 0] = c.x_init
+    for k in range(m):
+        X[:, k + 1] = np.asarray(F(X[:, k], inputs[:, k], c.loads[k])).ravel()
+    return X
+
+
 def signal_function(task, params, names: tuple[str, ...], n_state: int):
     """CasADi function y(x) → the task's signals ``names`` of one state (``Task.signals``)."""
     ca = _casadi()
@@ -115,8 +149,8 @@ class ShootingCase:
         task: the env's ``Task``; params: its plant parameters; kernel: ``params.kernel()``;
         plant: the ``Plant``; h [s], n_sub: the env's period and RK4 sub-steps; steps: the
         case's last sample index n. x_init: the state at t_0 (SI). loads: d_k per period.
-        G, g: input set G u ≤ g (rows × input_dim). limits: (signal, bound) soft limits |y| ≤
-        bound at samples k ≥ 1. bands: (signal, reference, half-width) per controlled channel.
+        G, g: input set G u ≤ g (rows × input_dim). limits: (signal, bound) limits |y| ≤
+        bound at samples k ≥ 1 (the soft limit, or the trip level of a signal without one). bands: (signal, reference, half-width) per controlled channel.
         rest: signals to be constant over the last period of the horizon (empty: none).
     """
 
@@ -146,8 +180,6 @@ class Solution:
     inputs: np.ndarray
     status: str
     iterations: int = 0
-    #: IPOPT's multipliers (constraints, variables): the next solve's warm start
-    multipliers: tuple | None = None
 
 
 @dataclass
@@ -169,32 +201,41 @@ class BandNLP:
     solutions: dict = field(default_factory=dict)
     #: a callable taking one progress line per solve, or None
     log: Callable[[str], None] | None = None
+    #: samples per input block (the input is held for K samples; a shooting node per block)
+    block: int = 1
+    #: IPOPT iterations per solve
+    max_iter: int = MAX_ITER
+    #: further CasADi/IPOPT options (``"ipopt.NAME": value``), over the defaults
+    options: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         ca = _casadi()
-        c, m = self.case, self.horizon
-        n, nu = c.plant.n_state, c.plant.input_dim
-        F = step_function(c.plant, c.kernel, c.h, c.n_sub).map(m)
+        c, m, K = self.case, self.horizon, self.block
+        if not (isinstance(K, int) and K >= 1 and m % K == 0):
+            raise ValueError(f"block: expected a positive integer dividing the horizon {m}, got {K!r}")
+        n, nu, mb = c.plant.n_state, c.plant.input_dim, m // K
         sx, su = self.x_scale, self.u_scale
-        Xs = ca.MX.sym("X", n, m)
-        Us = ca.MX.sym("U", nu, m)
+        Xs = ca.MX.sym("X", n, mb)          # the states at the block ends (samples K, 2K, …, m)
+        Us = ca.MX.sym("U", nu, mb)         # one input per block, held for its K samples
         s = ca.MX.sym("s")
         w = ca.MX.sym("w", 1, m)           # 1 where sample k = 1 … m must be in the band
         X = ca.horzcat(ca.DM(c.x_init), Xs * ca.DM(sx))
         U = Us * ca.DM(su)
-        D = ca.DM(c.loads[:m]).T
+        D = ca.DM(c.loads[:m].reshape((mb, K)).T)          # (K, mb): the loads of each block's samples
+        B = block_function(c.plant, c.kernel, c.h, c.n_sub, K).map(mb)(X[:, :mb], U, D)   # (n, m): samples 1 … m
+        dyn = (X[:, 1:] - B[:, K - 1::K]) / ca.DM(sx)
+        S = X[:, 1:] if K == 1 else B       # every sample's state: a node (K = 1) or inside a block
         g, lbg, ubg = [], [], []
-        dyn = (X[:, 1:] - F(X[:, :m], U, D)) / ca.DM(sx)
         g.append(ca.vec(dyn))
-        lbg.append(np.zeros(n * m))
-        ubg.append(np.zeros(n * m))
+        lbg.append(np.zeros(n * mb))
+        ubg.append(np.zeros(n * mb))
         GU = ca.mtimes(ca.DM(c.G), U)
         g.append(ca.vec(GU / ca.DM(np.abs(c.g))))
         lbg.append(np.full(GU.numel(), -np.inf))
-        ubg.append(np.tile(c.g / np.abs(c.g), m))
+        ubg.append(np.tile(c.g / np.abs(c.g), mb))
         names = tuple(dict.fromkeys([k for k, _ in c.limits] + [k for k, _, _ in c.bands] + list(c.rest)
                                     + (["i_alpha", "i_beta"] if any(k == "i_mag" for k, _ in c.limits) else [])))
-        ys = signal_function(c.task, c.params, names, n).map(m + 1)(X)
+        ys = ca.horzcat(ca.DM.zeros(len(names), 1), signal_function(c.task, c.params, names, n).map(m)(S))
         idx = {k: j for j, k in enumerate(names)}
         for k, bound in c.limits:
             if k == "i_mag":        # the circle, smooth at i = 0
@@ -219,11 +260,22 @@ class BandNLP:
         z = ca.vertcat(ca.vec(Xs), ca.vec(Us), s)
         nlp = {"x": z, "p": ca.vec(w), "f": s, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-9,
-                "ipopt.max_iter": MAX_ITER, "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes", "expand": True}
+                "ipopt.max_iter": self.max_iter, "ipopt.mu_strategy": "monotone", "ipopt.mu_init": MU_INIT,
+                "ipopt.sb": "yes", "expand": True, **self.options}
         self.solver = ca.nlpsol("band", "ipopt", nlp, opts)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self.lbx = np.concatenate([np.full(n * m + nu * m, -np.inf), [0.0]])
-        self.ubx = np.concatenate([np.full(n * m + nu * m, np.inf), [np.inf]])
+        self.lbx = np.concatenate([np.full(n * mb + nu * mb, -np.inf), [0.0]])
+        self.ubx = np.concatenate([np.full(n * mb + nu * mb, np.inf), [np.inf]])
+
+    def start_slack(self, N: int, states: np.ndarray) -> float:
+        """The band widening [band units] that makes ``states`` (n, ≥ m + 1) meet the band at
+        samples N … m, plus 1e-3: the slack's starting value, inside its bound s ≥ 0."""
+        c = self.case
+        y = np.asarray(signal_function(c.task, c.params, tuple(k for k, _, _ in c.bands), c.plant.n_state)
+                       .map(self.horizon)(states[:, 1:self.horizon + 1]))
+        e = max((float(np.max(np.abs(y[j, N - 1:] - ref))) / band for j, (_, ref, band) in enumerate(c.bands)),
+                default=0.0)
+        return max(e - 1.0, 0.0) + 1e-3
 
     def _signal_scale(self, k: str) -> float:
         for name, bound in self.case.limits:
@@ -234,17 +286,18 @@ class BandNLP:
                 return max(abs(ref), band)
         return 1.0
 
-    def solve(self, N: int, init: tuple[np.ndarray, np.ndarray], multipliers: tuple | None = None) -> Solution:
+    def solve(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> Solution:
         """Least band widening with the band at samples N … horizon, from ``init`` = (states
-        (n, m + 1), inputs (nu, m)) and, if given, a previous solve's ``multipliers``."""
-        m = self.horizon
+        (n, m + 1), inputs (nu, m))."""
+        m, K = self.horizon, self.block
+        mb = m // K
         w = (np.arange(1, m + 1) >= N).astype(float)
         X0, U0 = init
-        z0 = np.concatenate([(X0[:, 1:] / self.x_scale[:, None]).ravel(order="F"),
-                             (U0 / self.u_scale[:, None]).ravel(order="F"), [0.0]])
-        kw = {} if multipliers is None else {"lam_g0": multipliers[0], "lam_x0": multipliers[1]}
+        Ub0 = np.asarray(U0)[:, :m].reshape((-1, mb, K)).mean(axis=2)
+        z0 = np.concatenate([(X0[:, K:m + 1:K] / self.x_scale[:, None]).ravel(order="F"),
+                             (Ub0 / self.u_scale[:, None]).ravel(order="F"), [self.start_slack(N, X0)]])
         t0, c0 = time.perf_counter(), time.process_time()
-        r = self.solver(x0=z0, p=w, lbg=self.lbg, ubg=self.ubg, lbx=self.lbx, ubx=self.ubx, **kw)
+        r = self.solver(x0=z0, p=w, lbg=self.lbg, ubg=self.ubg, lbx=self.lbx, ubx=self.ubx)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         self.solves += 1
@@ -253,12 +306,14 @@ class BandNLP:
         z = np.asarray(r["x"]).ravel()
         c = self.case
         n, nu = c.plant.n_state, c.plant.input_dim
-        Xs = z[:n * m].reshape((n, m), order="F") * self.x_scale[:, None]
-        Us = z[n * m:n * m + nu * m].reshape((nu, m), order="F") * self.u_scale[:, None]
-        states = np.c_[c.x_init, Xs]
+        Ub = z[n * mb:n * mb + nu * mb].reshape((nu, mb), order="F") * self.u_scale[:, None]
+        Us = np.repeat(Ub, K, axis=1)
+        if K == 1:
+            states = np.c_[c.x_init, z[:n * m].reshape((n, m), order="F") * self.x_scale[:, None]]
+        else:           # every sample's state: the block ends are variables, the samples between them not
+            states = simulate(c, Us)
         ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        sol = Solution(float(z[-1]) if ok else math.inf, states, Us, status, int(stats.get("iter_count", 0)),
-                       (np.asarray(r["lam_g"]).ravel(), np.asarray(r["lam_x"]).ravel()))
+        sol = Solution(float(z[-1]) if ok else math.inf, states, Us, status, int(stats.get("iter_count", 0)))
         self.solutions[N] = sol
         if self.log is not None:
             self.log(f"N = {N}: slack {sol.slack:.3g}, {status}, {sol.iterations} iterations, "
@@ -266,13 +321,12 @@ class BandNLP:
         return sol
 
     def feasible(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> bool:
-        """Whether N is feasible (slack ≤ ``RELAX``), warm-started from the nearest N solved."""
-        lam = None
-        good = {k: v for k, v in self.solutions.items() if math.isfinite(v.slack)}
-        if good:
-            near = min(good, key=lambda k: (abs(k - N), -k))
-            init, lam = (good[near].states, good[near].inputs), good[near].multipliers
-        return self.solve(N, init, lam).slack <= RELAX
+        """Whether N is feasible (slack ≤ ``RELAX``), started from ``init`` (the reference
+        controller's trajectory: inside its band and limits with a margin, where a solved N's
+        trajectory sits on its constraints, and the PMSMPosition step at N = 1652 started from
+        the N = 1655 solution did not converge in 80 CPU-s, where it takes 26 iterations from
+        the SQTOC trajectory)."""
+        return self.solve(N, init).slack <= RELAX
 
 
 @dataclass(frozen=True)
@@ -289,21 +343,28 @@ class ShootingResult:
 
 
 def least_band_sample(c: ShootingCase, init: tuple[np.ndarray, np.ndarray], guess: int | None, *,
-                      horizon: int | None = None, step: int = 1,
-                      log: Callable[[str], None] | None = None) -> ShootingResult:
+                      horizon: int | None = None, step: int = 1, block: int = 1, resolution: int = 1,
+                      max_iter: int = MAX_ITER, log: Callable[[str], None] | None = None) -> ShootingResult:
     """The least N at which the NLP of ``c`` over ``horizon`` samples (default: the case's)
     holds the band from N to the horizon; ``init`` (states (n, ≥ horizon + 1), inputs
     (nu, ≥ horizon)): the first warm start; ``guess``, ``step``: the bracket's start and step;
-    ``log``: called with one line per solve."""
+    ``block``: samples per held input (:class:`BandNLP`; it must divide the horizon);
+    ``resolution``: search N on multiples of it only (the N returned is feasible and
+    N − resolution was not); ``max_iter``: IPOPT's iterations per solve; ``log``: called with
+    one line per solve."""
     m = c.steps if horizon is None else int(horizon)
+    r = int(resolution)
+    if r < 1:
+        raise ValueError(f"resolution: expected a positive integer, got {resolution!r}")
     X0, U0 = np.asarray(init[0])[:, :m + 1], np.asarray(init[1])[:, :m]
     x_scale = np.maximum(np.max(np.abs(X0), axis=1), 1e-3)
     u_scale = np.maximum(np.max(np.abs(c.g)) / np.max(np.abs(c.G)), 1e-12) * np.ones(c.plant.input_dim)
-    nlp = BandNLP(c, m, x_scale, u_scale, log=log)
-    feasible: Callable[[int], bool] = lambda N: nlp.feasible(N, (X0, U0))   # noqa: E731
-    N = least_feasible(feasible, m, guess, step)
-    if N is None:
+    nlp = BandNLP(c, m, x_scale, u_scale, log=log, block=block, max_iter=max_iter)
+    feasible: Callable[[int], bool] = lambda j: nlp.feasible(min(r * j, m), (X0, U0))   # noqa: E731
+    j = least_feasible(feasible, -(-m // r), None if guess is None else -(-int(guess) // r), max(1, step // r))
+    if j is None:
         return ShootingResult(None, None, None, nlp.solves, nlp.seconds, nlp.cpu_seconds)
+    N = min(r * j, m)
     sol = nlp.solutions.get(N) or nlp.solve(N, (X0, U0))
     return ShootingResult(N, N * c.h, sol, nlp.solves, nlp.seconds, nlp.cpu_seconds)
 
@@ -333,7 +394,8 @@ def from_env(env, reset_kwargs: dict, steps: int, *, rest: bool = False) -> Shoo
     else:
         from .pmsm_bounds import hexagon
         G, g = hexagon(core.v_dc)
-    limits = tuple((lim.signal, float(lim.soft)) for lim in task.limits if lim.soft is not None)
+    # the soft limit where the task has one, else the trip level (beyond it the episode ends)
+    limits = tuple((lim.signal, float(lim.trip if lim.soft is None else lim.soft)) for lim in task.limits)
     bands = tuple((c.signal, float(info["reference"][name]), float(info["band"][name]))
                   for name, c in task.controlled.items())
     rest_names: tuple[str, ...] = ()
@@ -372,10 +434,42 @@ def trajectory(env, reset_kwargs: dict, policy, steps: int) -> tuple[np.ndarray,
     return X, U
 
 
-#: The drives with a full-model NLP estimate, and the continuous reference controller whose
-#: trajectory warm-starts the NLP and which holds the band after the replayed voltages.
-DRIVES = {"PMSMSpeed-v0": "sqtoc", "PMSMPosition-v0": "sqtoc", "TwoMassTorsion-v0": "sqtoc",
-          "IMFlux-v0": "sqtoc", "IMSpeed-v0": "sqtoc"}
+@dataclass(frozen=True)
+class DriveSetup:
+    """How a drive's full-model NLP is set up: the continuous reference controller whose
+    trajectory warm-starts it and which holds the band after the replayed voltages, that
+    controller's keyword arguments (a function of the env reset to the case), the NLP's input
+    ``block`` and search ``resolution`` (:func:`least_band_sample`), and the bracket's first
+    step as a fraction of the warm start's band sample."""
+
+    policy: str = "sqtoc"
+    policy_kwargs: Callable[[object, dict], dict] = lambda env, info: {}   # noqa: E731
+    block: int = 1
+    resolution: int = 1
+    first_step: float = 0.002
+
+
+def im_circle_torque(env, info: dict) -> dict:
+    """``{"T_max": T}``: the torque the current circle allows at the case's flux reference,
+    T = (3pk_r/2)|ψ_r|*·√(î² − (|ψ_r|*/L_m)²) (2.55) [N m] with i_d = |ψ_r|*/L_m at rest: the
+    IM speed SQTOC's torque limit for a warm start that uses the drive's current, not the task's
+    configured 6 N m."""
+    from qtoc_envs.physics.formulas import PY
+
+    core = env.unwrapped.core
+    m, i_max, psi = core.params, float(core.task.constants["i_max"]), float(info["reference"]["psi"])
+    i_d = psi / m.L_m
+    return {"T_max": PY.im_torque_constant(m.p, m.k_r, psi) * math.sqrt(max(i_max ** 2 - i_d ** 2, 0.0))}
+
+
+#: The drives with a full-model NLP estimate and their setup. IMSpeed: the thesis SQTOC's
+#: 6 N m is a configured limit far inside the current circle (8.65 N m at 0.6 Wb), so its
+#: warm start is the SQTOC with the circle's torque, and its horizon (≈ 6000 samples of a
+#: six-state plant) is shot in blocks of 4 samples with one held input each: a restriction of
+#: the input set, so the N found is still a feasible upper estimate (and it is replayed).
+DRIVES = {"PMSMSpeed-v0": DriveSetup(), "PMSMPosition-v0": DriveSetup(), "TwoMassTorsion-v0": DriveSetup(),
+          "IMFlux-v0": DriveSetup(), "IMSpeed-v0": DriveSetup(policy_kwargs=im_circle_torque, block=4, resolution=4,
+                                   first_step=0.01)}
 
 
 class ReplayThenHold:
@@ -401,9 +495,10 @@ class ReplayThenHold:
         return self.hold.predict(obs, deterministic=deterministic)
 
 
-def replay(case, inputs: np.ndarray, hold_name: str) -> dict:
+def replay(case, inputs: np.ndarray, hold_name: str, hold_kwargs: dict | None = None) -> dict:
     """Metrics row (``benchmarks.episode.run_policy``) of the continuous env of ``case`` driven
-    by ``inputs`` (2, m) [V] and then by the registered policy ``hold_name``."""
+    by ``inputs`` (2, m) [V] and then by the registered policy ``hold_name`` (built with
+    ``hold_kwargs``)."""
     import gymnasium as gym
 
     import baselines
@@ -411,59 +506,150 @@ def replay(case, inputs: np.ndarray, hold_name: str) -> dict:
 
     env = gym.make(case.env_id, actuation="continuous")
     try:
-        hold = baselines.make(hold_name, env)
+        hold = baselines.make(hold_name, env, **(hold_kwargs or {}))
         v_dc = env.unwrapped.core.v_dc
     finally:
         env.close()
     return run_policy(case, ReplayThenHold(inputs, v_dc, hold))
 
 
-def model_bound(case, guess: float | None = None, *, tail: int = TAIL,
-                log: Callable[[str], None] | None = None) -> dict | None:
-    """The full-model upper estimate of a continuous-actuation drive case (None: not a drive
-    of :data:`DRIVES`, another actuation, or a load-step case).
+@dataclass(frozen=True)
+class DriveSolve:
+    """One drive case's NLP search (:func:`solve_drive`): the setup, the warm-start controller's
+    keyword arguments and t_target [s], the sampling period h [s] and the search's result."""
 
-    Returns ``t_min_model`` [s]: the t_target measured by :func:`replay` of the NLP's least
-    band sample found (``t_min_model_nlp`` = N·h), kind ``upper estimate``; the warm start's
-    own t_target (``t_min_model_start``), the replay's soft-limit violations, the solves and
-    their wall/CPU seconds. ``guess``: a band time [s] to start the bracket from (the
-    abstract model's)."""
+    setup: DriveSetup
+    policy_kwargs: dict
+    t_start: float
+    h: float
+    result: ShootingResult
+
+
+def solve_drive(case, *, env_kwargs: dict | None = None, substep_factor: int = 1, tail: int = TAIL,
+                log: Callable[[str], None] | None = None) -> DriveSolve | None:
+    """The least band sample the NLP finds for a continuous-actuation drive case of
+    :data:`DRIVES` (None: another env or actuation, a load-step case, or a warm start that never
+    settles). The warm start is the drive's reference controller (:class:`DriveSetup`); the
+    search starts at its band sample (feasible: that trajectory is one) and brackets downwards,
+    each solve started from that trajectory. ``env_kwargs``: constructor arguments of
+    the env (e.g. ``sampling_time``); ``substep_factor``: the NLP integrates each period with
+    that many times the env's RK4 sub-steps (a refinement study: the env itself keeps its own);
+    ``tail``: samples of the horizon after the warm start's band sample; ``log``: called with
+    one line per solve."""
+    import dataclasses as dc
+
     import gymnasium as gym
 
     import baselines
-    from .bounds import UPPER
     from .episode import case_steps, load_step, run_policy
 
     name = case.env_id.split("/")[-1]
     if name not in DRIVES or case.actuation != "continuous":
         return None
-    env = gym.make(case.env_id, actuation="continuous")
+    if not (isinstance(substep_factor, int) and substep_factor >= 1):
+        raise ValueError(f"substep_factor: expected a positive integer, got {substep_factor!r}")
+    setup = DRIVES[name]
+    env = gym.make(case.env_id, actuation="continuous", **(env_kwargs or {}))
     try:
-        env.unwrapped.reset(**case.reset_kwargs())
+        _, info = env.unwrapped.reset(**case.reset_kwargs())
         if load_step(env) is not None:
             return None
-        steps = case_steps(case, env.unwrapped.core.h)
         h = env.unwrapped.core.h
-        start = run_policy(case, baselines.make(DRIVES[name], env))
+        steps = case_steps(case, h)
+        kwargs = setup.policy_kwargs(env, info)
+        start = run_policy(case, baselines.make(setup.policy, env, **kwargs), env_kwargs=env_kwargs)
         t_ws = start["t_target"]
         if t_ws is None or not math.isfinite(t_ws):
             return None
         n_ws = int(round(t_ws / h))
-        horizon = min(steps, n_ws + tail)
+        K = setup.block
+        horizon = min(K * -(-(n_ws + tail) // K), K * (steps // K))
         c = from_env(env, case.reset_kwargs(), horizon, rest=horizon < steps)
-        X, U = trajectory(env, case.reset_kwargs(), baselines.make(DRIVES[name], env), horizon)
+        c = dc.replace(c, n_sub=c.n_sub * substep_factor)
+        X, U = trajectory(env, case.reset_kwargs(), baselines.make(setup.policy, env, **kwargs), horizon)
     finally:
         env.close()
-    g = n_ws if guess is None or not math.isfinite(guess) else min(n_ws, int(math.ceil(guess / h)))
-    g = min(max(g, 1), horizon - 1)
-    res = least_band_sample(c, (X, U), g, step=max(1, int(0.002 * g)), log=log)
-    out = {"t_min_model_start": t_ws, "model_solves": res.solves, "model_solve_s": res.seconds,
-           "model_solve_cpu_s": res.cpu_seconds, "model_source": f"multiple shooting, {DRIVES[name]} warm start"}
+    g = min(max(n_ws, 1), horizon - 1)
+    res = least_band_sample(c, (X, U), g, step=max(1, int(setup.first_step * g)), block=K,
+                            resolution=setup.resolution, log=log)
+    return DriveSolve(setup, kwargs, t_ws, h, res)
+
+
+def model_bound(case, *, tail: int = TAIL, log: Callable[[str], None] | None = None) -> dict | None:
+    """The full-model upper estimate of a continuous-actuation drive case (None: not a drive
+    of :data:`DRIVES`, another actuation, or a load-step case): :func:`solve_drive`, then
+    :func:`replay`.
+
+    Returns ``t_min_model`` [s]: the t_target measured by :func:`replay` of the NLP's least
+    band sample found (``t_min_model_nlp`` = N·h), kind ``upper estimate``; the warm start's
+    own t_target (``t_min_model_start``), the replay's soft-limit violations, the solves and
+    their wall/CPU seconds."""
+    from .bounds import UPPER
+
+    d = solve_drive(case, tail=tail, log=log)
+    if d is None:
+        return None
+    res, setup, kwargs = d.result, d.setup, d.policy_kwargs
+    source = f"multiple shooting, {setup.policy} warm start" + (
+        f" ({', '.join(f'{k} = {v:.4g}' for k, v in kwargs.items())})" if kwargs else "") + (
+        f", inputs held {setup.block} samples" if setup.block > 1 else "")
+    out = {"t_min_model_start": d.t_start, "model_solves": res.solves, "model_solve_s": res.seconds,
+           "model_solve_cpu_s": res.cpu_seconds, "model_source": source}
     if res.samples is None:
         return {**out, "t_min_model": None, "model_kind": None, "t_min_model_nlp": None}
-    row = replay(case, res.solution.inputs, DRIVES[name])
+    row = replay(case, res.solution.inputs, setup.policy, kwargs)
     t = row["t_target"]
     ok = t is not None and math.isfinite(t) and not row.get("tripped")
     return {**out, "t_min_model": t if ok else None, "model_kind": UPPER if ok else None,
             "t_min_model_nlp": res.time, "model_violations": row.get("violations"),
             "model_worst_excess_pct": row.get("worst_excess_pct")}
+
+
+def refinement(env_name: str, *, log: Callable[[str], None] | None = None) -> list[dict]:
+    """The mesh study of one drive's continuous thesis step: the NLP's band time at the env's h
+    with its RK4 sub-steps, with twice the sub-steps in each hold interval, and of the env at
+    h/2 (its own sub-steps), each with the solves' CPU seconds."""
+    from .scenarios import cases
+
+    (case,) = [c for c in cases("thesis", [env_name], ["continuous"]) if c.name == "step"]
+    rows = []
+    for label, kw, f in (("h, RK4 sub-steps as the env", None, 1), ("h, 2 × the RK4 sub-steps", None, 2),
+                         ("h/2 (the env at sampling_time = h/2)", "half", 1)):
+        env_kwargs = None
+        if kw == "half":
+            import gymnasium as gym
+
+            e = gym.make(case.env_id, actuation="continuous")
+            env_kwargs = {"sampling_time": e.unwrapped.core.h / 2}
+            e.close()
+        d = solve_drive(case, env_kwargs=env_kwargs, substep_factor=f, log=log)
+        r = d.result
+        rows.append({"env": env_name, "variant": label, "h": d.h, "samples": r.samples, "time": r.time,
+                     "solves": r.solves, "cpu_s": r.cpu_seconds})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m benchmarks.collocation --refine ENV …``: the mesh study (:func:`refinement`)
+    as a markdown table."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.collocation", description=main.__doc__)
+    ap.add_argument("--refine", nargs="+", required=True, metavar="ENV",
+                    help="drives whose continuous thesis step to study (e.g. TwoMassTorsion IMFlux PMSMPosition)")
+    ap.add_argument("--verbose", action="store_true", help="one line per NLP solve")
+    args = ap.parse_args(argv)
+    print("| env | NLP model | h [µs] | N | band time [ms] | change against h [%] | solves | CPU-s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in args.refine:
+        rows = refinement(name, log=print if args.verbose else None)
+        base = rows[0]["time"]
+        for r in rows:
+            ch = "—" if r is rows[0] or base is None or r["time"] is None else f"{100 * (r['time'] / base - 1):+.3f}"
+            t = "—" if r["time"] is None else f"{r['time'] * 1e3:.4f}"
+            print(f"| {name} | {r['variant']} | {r['h'] * 1e6:.4f} | {r['samples']} | {t} | {ch} | {r['solves']} | "
+                  f"{r['cpu_s']:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -68,6 +68,10 @@ def case_steps(case: Case, h: float) -> int:
     return max(1, int(math.floor(case.duration / h + 1e-9)))
 
 
+#: The model kind of a case without ``t_min_model`` when its NLP was not asked for.
+NOT_COMPUTED = "not computed (run --bounds model)"
+
+
 def case_bound(case: Case, mode: str = "all") -> dict:
     """The case's time-optimal bounds (``benchmarks.bounds``) as a JSON-able dict.
 
@@ -78,7 +82,9 @@ def case_bound(case: Case, mode: str = "all") -> dict:
     Read from and written to the on-disk cache (``benchmarks.bound_cache``): ``solve_s`` and
     ``solve_cpu_s`` are the wall and CPU seconds of the solve that made it. The full-model
     figure (``t_min_model`` and its ``model_kind``) is cached apart and merged in every mode
-    where the cache has it; only ``"model"`` solves it.
+    where the cache has it; PMSMTorque's relaxation (< 1 CPU-s a case) is solved in every
+    mode, the other drives' NLPs only in ``"model"``. A case without the figure says why in
+    ``model_kind`` (:func:`model_absence`).
     """
     base = "all" if mode == "model" else mode
     out, inputs = _base_bound(case, base)
@@ -87,18 +93,64 @@ def case_bound(case: Case, mode: str = "all") -> dict:
     model_inputs = {**inputs, "mode": "model"}
     stem = bound_cache.key(model_inputs, bounds.VERSION)
     model = bound_cache.get(stem)
-    if model is None and mode == "model" and out.get("t_min_model") is None:
-        from . import collocation
+    if model is None and out.get("t_min_model") is None:
+        if case.env_id == TORQUE_ID:
+            model = _torque_model(case)
+        elif mode == "model":
+            from . import collocation
 
-        model = collocation.model_bound(case, out.get("t_min_band"))
+            model = collocation.model_bound(case)
         if model is not None:       # None: no full-model NLP for this case (nothing to cache)
             model = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in model.items()}
             bound_cache.put(stem, model_inputs, model)
     if model is not None and model.get("t_min_model") is not None:
         out.update(model)
+    if out.get("t_min_model") is None:
+        out["model_kind"] = model_absence(case, inputs, mode, model)
     if mode == "model":
         out["mode"] = "model"
     return out
+
+
+TORQUE_ID = "qtoc/PMSMTorque-v0"
+
+
+def _torque_model(case: Case) -> dict:
+    """PMSMTorque's full-model figures (``bounds.pmsm_torque_model``: the relaxation, certified,
+    and the upper estimate) of ``case`` with their wall/CPU seconds."""
+    env = make_env(case)
+    core = env.unwrapped.core
+    sig, ref, bands, _, _ = _start(env, case)
+    steps = case_steps(case, core.h)
+    env.close()
+    (name, T_ref), = ref.items()
+    t0, c0 = time.perf_counter(), time.process_time()
+    lo, up = bounds.pmsm_torque_model(core.params, sig, T_ref, bands[name], core.h, steps)
+    return {"t_min_model": lo.time, "t_min_model_upper": up.time,
+            "model_kind": None if lo.time is None else bounds.CERTIFIED,
+            "model_source": "dq model, hexagon, current circle (relaxation)", "model_solves": lo.solves + up.solves,
+            "model_solve_s": time.perf_counter() - t0, "model_solve_cpu_s": time.process_time() - c0}
+
+
+def model_absence(case: Case, inputs: dict, mode: str, model: dict | None) -> str:
+    """Why ``case`` has no ``t_min_model`` (the table's model kind): an abstract env (its band
+    bound is its own model's), finite actuation or a load step (no full-model NLP), a solve
+    that found nothing, or an NLP not asked for (:data:`NOT_COMPUTED`)."""
+    from qtoc_envs.tasks import TASKS
+
+    from .collocation import DRIVES
+
+    if TASKS[case.env_id].is_abstract:
+        return "none (abstract env)"
+    if model is not None:
+        return "none (no solution found)"
+    if case.env_id.split("/")[-1] not in DRIVES:
+        return "none"
+    if case.actuation != "continuous":
+        return "none (finite actuation)"
+    if inputs.get("load_step") is not None:
+        return "none (load step)"
+    return NOT_COMPUTED
 
 
 def _base_bound(case: Case, mode: str) -> tuple[dict, dict]:

@@ -55,9 +55,15 @@ BOUND_FIELDS = ("band_kind", "t_min_kind", "t_min_rest", "t_min_band_stpm", "t_m
                 "t_min_model_upper", "model_kind", "t_min_model_nlp", "solve_s")
 
 
-def _kind(rs: list[dict], field: str = "band_kind") -> str:
+def _kind(rs: list[dict], field: str = "band_kind", counts: bool = False) -> str:
+    """The kinds of ``field`` in the rows ``rs``; ``counts``: each with its number of rows when
+    they are more than one (a pooled random suite: "upper estimate 12/50, …")."""
     kinds = sorted({r.get(field) for r in rs if r.get(field)})
-    return ", ".join(kinds) if kinds else "—"
+    if not kinds:
+        return "—"
+    if counts and len(rs) > 1:
+        return ", ".join(f"{k} {sum(r.get(field) == k for r in rs)}/{len(rs)}" for k in kinds)
+    return ", ".join(kinds)
 
 
 def joined(rows: dict, bounds_: dict) -> list[dict]:
@@ -165,7 +171,7 @@ def summary_rows(rows: list[dict]) -> dict[str, list[list[str]]]:
             _fmt(_median_inf(tt) * 1e3, ".4g"),
             _fmt(float(np.max(np.where(np.isnan(tt), np.inf, tt))) * 1e3, ".4g"),
             _fmt(_nanmedian(_num(rs, "t_min_band")) * 1e3, ".4g"), _kind(rs),
-            _fmt(_nanmedian(_num(rs, "t_min_model")) * 1e3, ".4g"), _kind(rs, "model_kind"),
+            _fmt(_nanmedian(_num(rs, "t_min_model")) * 1e3, ".4g"), _kind(rs, "model_kind", counts=True),
             _fmt(_median_inf(rb_valid) if rb_valid.size else math.nan, ".3f"),
             _fmt(_median_inf(rt_valid) if rt_valid.size else math.nan, ".3f"),
             _fmt(_nanmax(_num(rs, "overshoot_pct")), ".2f"),

@@ -139,3 +139,41 @@ def test_no_policy_beats_the_certified_bound_fast(actuation):
 def test_no_policy_beats_the_certified_bound_sweep(env, max_time, actuation):
     """≥ 20 seeded random cases per env and actuation, every registered policy and random."""
     assert _no_policy_beats_the_bound(env, actuation, range(0, 20), max_time) >= 20
+
+
+def test_interior_point_infeasibility_comes_with_a_checked_farkas_certificate(monkeypatch):
+    """AbstractTwoMass thesis step 0 → 7 N m (band 0.14 N m) at the finite h, with the simplex
+    given no time (as when it stalls): the interior-point method decides, N = 163 (the certified
+    minimum, 5.008 ms) stays feasible, and its verdict on N = 162 and N = 150 is "infeasible"
+    only with a Farkas certificate that ``certifies_infeasible`` checks. The check itself: the
+    certificate with its sign flipped, or zero, proves nothing, and the feasible LP has none."""
+    tm = P.abstract_preset("two_mass", "finite")
+    c = band_lp.abstract_case(tm, [0.0, 0.0, 0.0, 0.0], 7.0, 0.14, h=H, steps=650)
+    lp = band_lp._LP(c)
+    assert lp.feasible(163, 650) and not lp.feasible(162, 650)      # the simplex's verdicts
+    monkeypatch.setattr(band_lp, "SIMPLEX_TIME_LIMIT", 0.0)
+    assert lp.feasible(163, 650)
+    assert not lp.feasible(162, 650) and not lp.feasible(150, 650)
+    assert lp.ipm_infeasible == 2 and lp.certificates == 2
+    A, b, bounds = lp.system(162, 650)
+    n = c.A.shape[0]
+    box = band_lp.implied_bounds(lp.Ads, lp.Bds, lp.Eds, c.loads[:650], bounds, n)
+    assert np.all(np.isfinite(box)) and np.all(box[:, 0] >= bounds[:, 0]) and np.all(box[:, 1] <= bounds[:, 1])
+    y = band_lp.farkas_certificate(A, b, box)
+    assert y is not None and band_lp.certifies_infeasible(A, b, box, y)
+    assert not band_lp.certifies_infeasible(A, b, box, -y)
+    assert not band_lp.certifies_infeasible(A, b, box, np.zeros_like(y))
+    A, b, bounds = lp.system(163, 650)
+    assert band_lp.farkas_certificate(A, b, band_lp.implied_bounds(lp.Ads, lp.Bds, lp.Eds, c.loads[:650],
+                                                                   bounds, n)) is None
+
+
+def test_an_interior_point_verdict_without_a_certificate_is_an_error(monkeypatch):
+    """If no certificate checks out, the LP raises instead of reporting "infeasible"."""
+    tm = P.abstract_preset("two_mass", "finite")
+    c = band_lp.abstract_case(tm, [0.0, 0.0, 0.0, 0.0], 7.0, 0.14, h=H, steps=650)
+    lp = band_lp._LP(c)
+    monkeypatch.setattr(band_lp, "SIMPLEX_TIME_LIMIT", 0.0)
+    monkeypatch.setattr(band_lp, "farkas_certificate", lambda A, b, box: None)
+    with pytest.raises(RuntimeError, match="certificate"):
+        lp.feasible(162, 650)

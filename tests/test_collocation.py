@@ -110,3 +110,51 @@ def test_two_mass_torsion_model_bound_is_replayed_in_the_env():
                               "status": "ok", "t_target": 1.1 * b["t_min_band"], "primary": "T_s"}}
     head = headline(joined(rows, {case.key: b}))
     assert "| t_min model [ms] | model kind |" in head[0] and f"| {b['t_min_model'] * 1e3:.4g} | upper estimate |" in head[2]
+
+
+@pytest.mark.slow
+def test_doubling_the_rk4_substeps_moves_the_two_mass_band_time_less_than_half_a_percent():
+    """Mesh refinement inside each hold interval: the TwoMassTorsion continuous thesis step's
+    NLP band time with twice the env's RK4 sub-steps per period is within 0.5 % of the one with
+    the env's own (the issue's criterion; ``python -m benchmarks.collocation --refine``)."""
+    from benchmarks.scenarios import cases
+
+    (case,) = [c for c in cases("thesis", ["TwoMassTorsion"], ["continuous"]) if c.name == "step"]
+    base = collocation.solve_drive(case)
+    fine = collocation.solve_drive(case, substep_factor=2)
+    assert base.result.time is not None and fine.result.time is not None
+    assert abs(fine.result.time / base.result.time - 1) < 0.005, (base.result.samples, fine.result.samples)
+
+
+def test_bad_substep_factor_names_the_argument():
+    from benchmarks.scenarios import cases
+
+    (case,) = [c for c in cases("thesis", ["TwoMassTorsion"], ["continuous"]) if c.name == "step"]
+    with pytest.raises(ValueError, match="substep_factor"):
+        collocation.solve_drive(case, substep_factor=0)
+
+
+def test_every_case_says_its_model_kind_or_why_it_has_none():
+    """The model column is never a silent blank: in the random suite's default mode
+    (``analytic``) PMSMTorque's relaxation is solved (certified, ≤ the upper estimate beside it);
+    a continuous drive case without an NLP says ``not computed (run --bounds model)``, a finite
+    one ``none (finite actuation)``, an abstract env ``none (abstract env)``, a load step
+    ``none (load step)``."""
+    from benchmarks.bounds import CERTIFIED
+    from benchmarks.episode import NOT_COMPUTED, case_bound
+    from benchmarks.scenarios import cases
+
+    for act in ("finite", "continuous"):
+        (torque,) = cases("random", ["PMSMTorque"], [act], n_random=1)
+        b = case_bound(torque, "analytic")
+        assert b["model_kind"] == CERTIFIED and 0 < b["t_min_model"] <= b["t_min_model_upper"]
+    (speed_c,) = cases("random", ["PMSMSpeed"], ["continuous"], n_random=1)
+    (speed_f,) = cases("random", ["PMSMSpeed"], ["finite"], n_random=1)
+    (di,) = cases("random", ["DoubleIntegrator"], ["continuous"], n_random=1)
+    (load,) = [c for c in cases("thesis", ["PMSMSpeed"], ["continuous"]) if c.name == "load_step"]
+    assert case_bound(speed_c, "analytic")["model_kind"] == NOT_COMPUTED
+    assert case_bound(speed_f, "analytic")["model_kind"] == "none (finite actuation)"
+    assert case_bound(di, "analytic")["model_kind"] == "none (abstract env)"
+    assert case_bound(load, "analytic")["model_kind"] == "none (load step)"
+    for b in (case_bound(speed_c, "analytic"), case_bound(di, "analytic")):
+        assert b.get("t_min_model") is None

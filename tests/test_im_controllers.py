@@ -238,3 +238,16 @@ def test_speed_step_pi_over_torque_flux_controller(actuation, name, observation)
     assert w.max() <= W_REF * 1.01
     assert abs(w[t > t[-1] - 0.05].mean() - W_REF) <= 0.3
     assert np.all(np.abs(r["psi"] - PSI_REF) <= 0.006)
+
+
+def test_t_max_option_sets_the_speed_loops_torque_limit_and_checks_it():
+    """``T_max`` replaces the task's configured 6 N m (the full-model NLP's IMSpeed warm start
+    uses the current circle's torque); a non-number or a non-positive one is refused."""
+    env = gym.make("qtoc/IMSpeed-v0", actuation="continuous")
+    assert make("sqtoc", env).T_max == 6.0
+    assert make("sqtoc", env, T_max=8.5).T_max == 8.5
+    with pytest.raises(ValueError, match="T_max"):
+        make("sqtoc", env, T_max=0.0)
+    with pytest.raises(TypeError, match="T_max"):
+        make("sqtoc", env, T_max="8")
+    env.close()
