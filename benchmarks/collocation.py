@@ -344,14 +344,15 @@ class ShootingResult:
 
 def least_band_sample(c: ShootingCase, init: tuple[np.ndarray, np.ndarray], guess: int | None, *,
                       horizon: int | None = None, step: int = 1, block: int = 1, resolution: int = 1,
-                      max_iter: int = MAX_ITER, log: Callable[[str], None] | None = None) -> ShootingResult:
+                      max_iter: int = MAX_ITER, options: dict | None = None,
+                      log: Callable[[str], None] | None = None) -> ShootingResult:
     """The least N at which the NLP of ``c`` over ``horizon`` samples (default: the case's)
     holds the band from N to the horizon; ``init`` (states (n, ≥ horizon + 1), inputs
     (nu, ≥ horizon)): the first warm start; ``guess``, ``step``: the bracket's start and step;
     ``block``: samples per held input (:class:`BandNLP`; it must divide the horizon);
     ``resolution``: search N on multiples of it only (the N returned is feasible and
-    N − resolution was not); ``max_iter``: IPOPT's iterations per solve; ``log``: called with
-    one line per solve."""
+    N − resolution was not); ``max_iter``: IPOPT's iterations per solve; ``options``: further
+    IPOPT options (:class:`BandNLP`); ``log``: called with one line per solve."""
     m = c.steps if horizon is None else int(horizon)
     r = int(resolution)
     if r < 1:
@@ -359,7 +360,7 @@ def least_band_sample(c: ShootingCase, init: tuple[np.ndarray, np.ndarray], gues
     X0, U0 = np.asarray(init[0])[:, :m + 1], np.asarray(init[1])[:, :m]
     x_scale = np.maximum(np.max(np.abs(X0), axis=1), 1e-3)
     u_scale = np.maximum(np.max(np.abs(c.g)) / np.max(np.abs(c.G)), 1e-12) * np.ones(c.plant.input_dim)
-    nlp = BandNLP(c, m, x_scale, u_scale, log=log, block=block, max_iter=max_iter)
+    nlp = BandNLP(c, m, x_scale, u_scale, log=log, block=block, max_iter=max_iter, options=dict(options or {}))
     feasible: Callable[[int], bool] = lambda j: nlp.feasible(min(r * j, m), (X0, U0))   # noqa: E731
     j = least_feasible(feasible, -(-m // r), None if guess is None else -(-int(guess) // r), max(1, step // r))
     if j is None:
@@ -439,14 +440,17 @@ class DriveSetup:
     """How a drive's full-model NLP is set up: the continuous reference controller whose
     trajectory warm-starts it and which holds the band after the replayed voltages, that
     controller's keyword arguments (a function of the env reset to the case), the NLP's input
-    ``block`` and search ``resolution`` (:func:`least_band_sample`), and the bracket's first
-    step as a fraction of the warm start's band sample."""
+    ``block`` and search ``resolution`` (:func:`least_band_sample`), the bracket's first
+    step as a fraction of the warm start's band sample, and IPOPT's iterations and options."""
 
     policy: str = "sqtoc"
     policy_kwargs: Callable[[object, dict], dict] = lambda env, info: {}   # noqa: E731
     block: int = 1
     resolution: int = 1
     first_step: float = 0.002
+    #: IPOPT iterations per solve and further IPOPT options (:class:`BandNLP`)
+    max_iter: int = MAX_ITER
+    options: dict = field(default_factory=dict)
 
 
 def im_circle_torque(env, info: dict) -> dict:
@@ -466,10 +470,12 @@ def im_circle_torque(env, info: dict) -> dict:
 #: 6 N m is a configured limit far inside the current circle (8.65 N m at 0.6 Wb), so its
 #: warm start is the SQTOC with the circle's torque, and its horizon (≈ 6000 samples of a
 #: six-state plant) is shot in blocks of 4 samples with one held input each: a restriction of
-#: the input set, so the N found is still a feasible upper estimate (and it is replayed).
+#: the input set, so the N found is still a feasible upper estimate (and it is replayed); its
+#: solves use IPOPT's adaptive barrier (the monotone one from μ = 1e-3 did not converge at the
+#: warm start's own N in 150 iterations, the adaptive one takes 20) and up to 300 iterations.
 DRIVES = {"PMSMSpeed-v0": DriveSetup(), "PMSMPosition-v0": DriveSetup(), "TwoMassTorsion-v0": DriveSetup(),
           "IMFlux-v0": DriveSetup(), "IMSpeed-v0": DriveSetup(policy_kwargs=im_circle_torque, block=4, resolution=4,
-                                   first_step=0.01)}
+                                   first_step=0.01, max_iter=300, options={"ipopt.mu_strategy": "adaptive"})}
 
 
 class ReplayThenHold:
@@ -571,7 +577,7 @@ def solve_drive(case, *, env_kwargs: dict | None = None, substep_factor: int = 1
         env.close()
     g = min(max(n_ws, 1), horizon - 1)
     res = least_band_sample(c, (X, U), g, step=max(1, int(setup.first_step * g)), block=K,
-                            resolution=setup.resolution, log=log)
+                            resolution=setup.resolution, max_iter=setup.max_iter, options=setup.options, log=log)
     return DriveSolve(setup, kwargs, t_ws, h, res)
 
 
