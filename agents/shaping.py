@@ -3,7 +3,7 @@
 With ``reward="time"`` (−1 per sample outside the band) and ``episode_end="target"`` the return
 of an episode is −t_target/h: the time-optimal problem. Its value function is known in closed
 form for the double integrator (5.1): the minimum time t*(e_0, e_1) of the constrained DI to the
-target, :func:`benchmarks.bounds.di_time`. :class:`DITimeToGo` adds the potential-based shaping
+target, :func:`qtoc_envs.physics.minimum_time.di_time` (the benchmark's bound). :class:`DITimeToGo` adds the potential-based shaping
 term F = γ_s Φ(s′) − Φ(s) (Ng, Harada & Russell 1999) with Φ = −``weight``·t*/h [samples] to each
 agent step's reward, Φ(s′) = 0 when the episode terminates (trip or target), Φ of the last
 observation on truncation. With γ_s = 1 a terminated episode's shaping terms sum to −Φ(s_0), so
@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from benchmarks.bounds import di_time
+from qtoc_envs.physics.minimum_time import di_time
 
 #: The env this shaping applies to (its bound is analytic).
 ENV_ID = "qtoc/DoubleIntegrator-v0"
@@ -69,7 +69,7 @@ class DITimeToGo(VecEnvWrapper):
             lo, hi = -self.x0_max - d[i], self.x0_max - d[i]
             p = x0[i] - d[i]
             pc = min(max(p, lo), hi)
-            out[i] = float(di_time(pc, x1[i] - ref[i], 0.0, 0.0, k=self.k, tau1=self.tau1, lo=lo, hi=hi)) \
+            out[i] = di_time(pc, x1[i] - ref[i], 0.0, 0.0, self.k, self.tau1, lo, hi) \
                 + 2.0 * abs(p - pc) / self.k
         return out
 

@@ -5,11 +5,10 @@ These are deliberately a *different* code path from the plant integrator
 the equations. A controller that predicted with the plant integrator would hide the
 model error the thesis's controllers live with.
 
-* PMSM currents, (3.12)–(3.13): forward Euler (N = 1 in (2.58)) of the current equation
-  of (2.36), written through the corrected rotor-frame model (2.28) (thesis-notes §2.2.2,
-  erratum 3): ``di⃗/dt = T(θ) di̊/dt + ω J i⃗`` with
-  ``L_d di_d/dt = v_d − r_s i_d + ω L_q i_q``, ``L_q di_q/dt = v_q − r_s i_q − ω(L_d i_d + ψ_m)``.
-  ω and θ are frozen over the step (3.13). The same function predicts the currents of
+* PMSM currents, (3.12)–(3.13): forward Euler (N = 1 in (2.58)) of the plant's own current
+  equation of (2.36) (``qtoc_envs.physics.plants.pmsm_current_derivative``, the corrected
+  rotor-frame model (2.28), thesis-notes §2.2.2, erratum 3). ω and θ are frozen over the
+  step (3.13). The same function predicts the currents of
   the two-mass drive (10.2), whose electrics are the PMSM's with ω = ω_m, θ = θ_m.
 * Speed, N = 2 (2.58): u reaches ω through dT_e/dt, so
   ``ω[n+1] = ω + h (p/J_m)(T_e[n] − T_l) + (h²/2)(p/J_m) dT_e/dt``; with

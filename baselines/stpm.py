@@ -35,6 +35,9 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import linprog, minimize
 
+from qtoc_envs.physics import exact_response
+from qtoc_envs.physics import steady_state as physics_steady_state
+from qtoc_envs.physics.minimum_time import di_minimum_time
 from qtoc_envs.physics.params import AbstractTwoMassParams, DIParams, TIParams, abstract_preset
 
 SYSTEMS = ("di", "ti", "two_mass")
@@ -60,21 +63,14 @@ def chain_response(x: np.ndarray, u: float, t, d: float, p) -> np.ndarray:
 
 
 def two_mass_response(x: np.ndarray, u: float, t, d: float, p: AbstractTwoMassParams) -> np.ndarray:
-    """Exact response of (10.11) to a constant ``u`` over times ``t``: (10.16)–(10.20).
-
-    x_1 = A cos ω_ct + B sin ω_ct − k_d d/ω_c, x_2 = A sin ω_ct − B cos ω_ct + k_u u/ω_c with
-    A = k_d d/ω_c + x_1(0), B = k_u u/ω_c − x_2(0); x_3 is the integral of x_2/τ_3 (so the
-    result does not lean on the invariant x_1 = k_1(x_0 − σx_3)).
-    """
+    """Exact response of (10.11) to a constant ``u`` over times ``t`` (scalar or array):
+    :func:`qtoc_envs.physics.exact_response.two_mass_response`, (10.16)–(10.20).
+    Returns shape (4,) for scalar t, (len(t), 4) otherwise."""
     t = np.asarray(t, dtype=np.float64)
     w = p.omega_c
-    a = p.k_d * d / w + x[1]
-    b = p.k_u * u / w - x[2]
-    c, s = np.cos(w * t), np.sin(w * t)
-    x1 = a * c + b * s - p.k_d * d / w
-    x2 = a * s - b * c + p.k_u * u / w
-    x3 = x[3] + (a * (1 - c) / w - b * s / w + p.k_u * u * t / w) / p.tau3
-    return np.stack([x[0] + u * t / p.tau0, x1, x2, x3], axis=-1)
+    out = exact_response.PY.two_mass_response(x[0], x[1], x[2], x[3], u, t, np.cos(w * t), np.sin(w * t), d,
+                                              p.tau0, p.tau3, w, p.k_u, p.k_d)
+    return np.stack(out, axis=-1)
 
 
 # ----------------------------------------------------------------------------- problem description
@@ -142,8 +138,7 @@ def steady_state(system: str, params, reference: float, d: float = 0.0) -> np.nd
         return np.array([d, reference])
     if system == "ti":
         return np.array([d, 0.0, reference])
-    s = params.sigma
-    return np.array([s * reference - (s - 1) * d, -params.k_d * d / params.omega_c, 0.0, reference])
+    return np.array(physics_steady_state.PY.two_mass_steady_state(params.sigma, params.k_d, params.omega_c, reference, d))
 
 
 def make_problem(system, x0, target, d: float = 0.0, x0_limits: tuple[float, float] | None = None) -> Problem:
@@ -491,29 +486,6 @@ def minimum_time(system, x0, target, d: float = 0.0) -> float:
     x0t = tuple(float(v) for v in np.asarray(x0, dtype=np.float64).reshape(-1))
     tg = tuple(float(v) for v in np.asarray(target, dtype=np.float64).reshape(-1))
     return _cached_time(key_sys, x0t, tg, float(d))
-
-
-# ----------------------------------------------------------------------------- analytic DI
-def di_minimum_time(p: DIParams, x0, x1_ref: float, d: float = 0.0) -> float:
-    """Analytic minimum time of the DI (5.11) to (d, x_1*) with |x_0| ≤ x̂_0 (bang–hold–bang).
-
-    In error coordinates e_0 = x_0 − d, e_1' = τ_1(x_1 − x_1*), the switching curve is
-    e_1' = −sgn(e_0) e_0²/(2a), a = û/τ_0 ((5.8)).  Requires |x_0(0)| ≤ x̂_0.
-    """
-    a = p.u_max / p.tau0
-    e0 = float(x0[0]) - d
-    e1 = p.tau1 * (float(x0[1]) - x1_ref)
-    lo, hi = -p.x0_max - d, p.x0_max - d
-    curve = -math.copysign(e0 * e0 / (2 * a), e0)
-    if e1 < curve or (e1 == curve and e0 < 0):       # mirror: first apply +û
-        e0, e1, lo, hi = -e0, -e1, -hi, -lo
-    # now apply −û first, then +û along the final arc (with a hold at lo if needed)
-    s2 = a * e1 + e0 * e0 / 2
-    s = math.sqrt(max(s2, 0.0))
-    if -s >= lo:
-        return (e0 + s) / a + s / a
-    hold = (e1 + (e0 * e0 - 2 * lo * lo) / (2 * a)) / (-lo)
-    return (e0 - lo) / a + hold + (-lo) / a
 
 
 # ----------------------------------------------------------------------------- LP cross-check

@@ -44,6 +44,8 @@ import math
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from qtoc_envs.physics import switching_curves
+
 from .abstract import AbstractPolicy
 from .registry import register
 from .sqtoc import switching_curve_intersection
@@ -65,29 +67,19 @@ class TIModel:
         self.tau0, self.tau1, self.tau2 = tau0, tau1, tau2
         self.u_max, self.x0_max, self.x1_max, self.h = u_max, x0_max, x1_max, h
         self.tau = tau0 / (2 * tau1 * u_max)
-        self.kappa = math.sqrt(2 * tau1 * tau0 / u_max) / (3 * tau2)
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_12 (9.15) corrected
     def gamma12(self, e1: float, lo: float, hi: float) -> float:
-        """Γ_12(e_1) (9.15, erratum 24) with x_0⁺ = hi = x̂_0 − d, x_0⁻ = lo = −x̂_0 − d.
+        """Γ_12(e_1) (9.15, erratum 24; :func:`qtoc_envs.physics.switching_curves.gamma12`) with
+        x_0⁺ = hi = x̂_0 − d, x_0⁻ = lo = −x̂_0 − d.
 
         At |d| = x̂_0 (the edge of the env's load range) one margin is zero and the arc on
         that side degenerates (its curvature is 1/margin); Γ_12 is then taken at the margin
         :data:`GAMMA_MIN_MARGIN`·x̂_0, the limit of the curve as the margin goes to zero.
         """
-        tau, t1, t2 = self.tau, self.tau1, self.tau2
         m = GAMMA_MIN_MARGIN * self.x0_max
-        lo, hi = min(lo, -m), max(hi, m)
-        c3 = tau * self.tau0 / (3 * t2 * self.u_max)
-        x1p, x1m = -tau * hi * hi, tau * lo * lo
-        if e1 < x1p:
-            k2, k1, x2p = t1 / (2 * t2 * hi), t1 * tau * hi / t2, c3 * hi ** 3
-            return k2 * (e1 - x1p) ** 2 - k1 * (e1 - x1p) + x2p
-        if e1 > x1m:
-            k2, k1, x2m = t1 / (2 * t2 * lo), -t1 * tau * lo / t2, c3 * lo ** 3
-            return k2 * (e1 - x1m) ** 2 - k1 * (e1 - x1m) + x2m
-        return -self.kappa * e1 * math.sqrt(abs(e1))
+        return switching_curves.PY.gamma12(e1, self.tau0, self.tau1, self.tau2, self.u_max, min(lo, -m), max(hi, m))
 
     # ------------------------------------------------------------------ predictions
     def response(self, e, u: float, t: float) -> tuple[float, float, float]:

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
+from qtoc_envs.physics import exact_response, steady_state
 from qtoc_envs.physics.params import AbstractTwoMassParams
 
 from .abstract import AbstractPolicy
@@ -134,8 +135,7 @@ class TwoMassModel:
         """Steady state (10.14) and the Γ corner points (10.24)–(10.26), corrected."""
         um, r = self.u_max, self.r
         s, w = self._sig, self._w
-        x0ss = s * x3_ref - (s - 1) * d
-        x1ss = -self._kd * d / w
+        x0ss, x1ss, _, _ = steady_state.PY.two_mass_steady_state(s, self._kd, w, x3_ref, d)
         th_p = w * self._t0 * (self.hi - x0ss) / um
         th_m = w * self._t0 * (x0ss - self.lo) / um
         x2p = r * (math.cos(th_p) - 1)
@@ -168,15 +168,11 @@ class TwoMassModel:
 
     # ------------------------------------------------------------------ predictions
     def response(self, x, u: float, t: float, d: float) -> tuple[float, float, float, float]:
-        """S(t, x, u): the exact response (10.16)–(10.20) for one scalar t, on plain floats —
-        the same formulas as :func:`baselines.stpm.two_mass_response` (checked against it in
-        tests/test_two_mass_sqtoc.py), without its array overhead."""
-        w, ku, kd = self._w, self._ku, self._kd
-        a = kd * d / w + x[1]
-        b = ku * u / w - x[2]
-        c, s = math.cos(w * t), math.sin(w * t)
-        return (x[0] + u * t / self._t0, a * c + b * s - kd * d / w, a * s - b * c + ku * u / w,
-                x[3] + (a * (1 - c) / w - b * s / w + ku * u * t / w) / self._t3)
+        """S(t, x, u): the exact response (10.16)–(10.20) for one scalar t, on plain floats
+        (:func:`qtoc_envs.physics.exact_response.two_mass_response`)."""
+        w = self._w
+        return exact_response.PY.two_mass_response(x[0], x[1], x[2], x[3], u, t, math.cos(w * t), math.sin(w * t),
+                                                   d, self._t0, self._t3, w, self._ku, self._kd)
 
     def step(self, x, u: float, d: float) -> tuple[float, float, float, float]:
         return self.response(x, u, self.h, d)

@@ -49,7 +49,7 @@ Which bound each task uses
 ``DoubleIntegrator-v0``    the env's DI (5.11) itself: t_min_band the band LP at the env's h
                            (:mod:`benchmarks.band_lp`, certified), the analytic
                            :func:`di_band_time` beside it (continuous time, within a sample).
-                           For every DI-type task t_min is :func:`di_time`; the drives'
+                           For every DI-type task t_min is ``di_time``; the drives'
                            t_min_band is :func:`di_band_time` (abstract model).
 ``PMSMPosition-v0``,       triple integrator (9.5)/(9.1) and abstract two-mass system
 ``TripleIntegrator-v0``,   (10.12)–(10.13)/(10.11): t_min_band the band LP at the env's h
@@ -78,18 +78,10 @@ schedule as its affine term directly). The ratio then compares the
 recovery, (t_target − t_s)/(t_min − t_s), and is undefined ("—") when the optimum never
 leaves the band (``t_min_band`` = 0).
 
-Analytic DI minimum time (derived here, checked against breadth-first search of the
-exactly discretised DI in ``tests/test_metrics.py``): in error coordinates
-e_0 = x_0 − d, e_1 = x_1 − x_1*, ė_0 = u/τ_0, ė_1 = e_0/τ_1, |u| ≤ û, e_0 ∈ [lo, hi] =
-[−x̂_0 − d, x̂_0 − d]. With k = û/τ_0 and K = kτ_1, an arc at u = ±û from e_0 = v_1 to v_2
-moves e_1 by ±(v_2² − v_1²)/(2K) and takes |v_2 − v_1|/k; a coast at e_0 = V for T moves
-it by VT/τ_1. The optimum from (p, q) to (a, c) is "+û then −û" with peak
-v_m = √(K(c − q) + (p² + a²)/2) ≥ max(p, a), time (2v_m − p − a)/k, or its mirror
-"−û then +û" with v_m = −√(K(q − c) + (p² + a²)/2) ≤ min(p, a); if the peak is beyond
-hi (lo) the middle becomes a coast at the limit for τ_1(c − q − (2hi² − p² − a²)/(2K))/hi
-(and mirrored). The shortest valid candidate wins (Pontryagin: bang-bang with at most one
-switch, or bang-coast-bang on the state constraint). The stopping parabola from e_0 is
-Δe_1 = sgn(e_0) τ e_0² with τ = τ_0/(2τ_1û) — the switching curve (5.8).
+Analytic DI minimum time: :func:`qtoc_envs.physics.minimum_time.di_time` (derived there,
+checked against breadth-first search of the exactly discretised DI in ``tests/test_metrics.py``
+and against the sampled LP in ``tests/test_formula_sources.py``). The stopping parabola from
+e_0 is Δe_1 = sgn(e_0) τ e_0² with τ = τ_0/(2τ_1û) — the switching curve (5.8).
 """
 from __future__ import annotations
 
@@ -100,6 +92,8 @@ from functools import lru_cache
 import numpy as np
 
 from qtoc_envs.physics import params as P
+from qtoc_envs.physics import steady_state
+from qtoc_envs.physics.minimum_time import di_time, di_times
 
 
 #: Stored with each case's bound: a results folder whose bounds carry another version has
@@ -153,38 +147,6 @@ class Bound:
 
 
 # ----------------------------------------------------------------------------- analytic DI
-def di_time(p, q, a, c, *, k: float, tau1: float, lo: float, hi: float) -> np.ndarray:
-    """Minimum time [s] of the constrained DI from (e_0, e_1) = (p, q) to (a, c).
-
-    Vectorised over the target arrays ``a``, ``c`` (and scalars ``p``, ``q``). ``k = û/τ_0``
-    is the slope of e_0, ``tau1`` the integrator constant, ``[lo, hi]`` the e_0 limits
-    (lo < 0 < hi). Returns ``inf`` where no candidate is valid (a target outside the limits).
-    """
-    a = np.asarray(a, dtype=float)
-    c = np.asarray(c, dtype=float)
-    K = k * tau1
-    eps = 1e-12 * max(1.0, abs(hi), abs(lo))
-    best = np.full(np.broadcast(a, c).shape, np.inf)
-    for sign in (1.0, -1.0):
-        # sign = +1: "+û then −û" (peak above); sign = −1: its mirror
-        s2 = sign * K * (c - q) + 0.5 * (p * p + a * a)
-        ok_real = s2 >= -eps
-        root = np.sqrt(np.maximum(s2, 0.0))
-        limit = hi if sign > 0 else lo
-        for r in (root, -root):
-            peak = sign * r                       # the extreme e_0 of the move
-            ext = np.maximum(p, a) if sign > 0 else np.minimum(p, a)
-            valid = ok_real & (sign * (peak - ext) >= -eps)
-            within = sign * (peak - limit) <= eps
-            t_plain = sign * (2 * peak - p - a) / k
-            dist = (c - q) - sign * (2 * limit * limit - p * p - a * a) / (2 * K)
-            coast = tau1 * dist / limit
-            t_coast = sign * (2 * limit - p - a) / k + coast
-            t = np.where(within, t_plain, np.where(coast >= -eps, t_coast, np.inf))
-            best = np.where(valid & (t < best), t, best)
-    return np.maximum(best, 0.0)
-
-
 def di_viable(e0, e1, band: float, tau: float) -> np.ndarray:
     """True where the DI can stay inside |e_1| ≤ band for ever from (e_0, e_1)."""
     e0 = np.asarray(e0, dtype=float)
@@ -211,7 +173,7 @@ def di_band_time(p: float, q: float, band: float, *, k: float, tau1: float, lo: 
     a = np.concatenate([up, up, dn, dn])
     c = np.concatenate([np.full(points, -band), band - tau * up * up,
                         np.full(points, band), -band + tau * dn * dn])
-    return float(np.min(di_time(p, q, a, c, k=k, tau1=tau1, lo=lo, hi=hi)))
+    return float(np.min(di_times(p, q, a, c, k, tau1, lo, hi)))
 
 
 @dataclass(frozen=True)
@@ -227,7 +189,7 @@ class _DI:
         if not (lo - 1e-9 <= x0 - d <= hi + 1e-9):
             return math.nan, None
         p, q = x0 - d, x1 - x1_ref
-        t = float(di_time(p, q, 0.0, 0.0, k=k, tau1=self.tau1, lo=lo, hi=hi))
+        t = di_time(p, q, 0.0, 0.0, k, self.tau1, lo, hi)
         tb = None if band is None else di_band_time(p, q, band, k=k, tau1=self.tau1, lo=lo, hi=hi)
         return t, tb
 
@@ -464,16 +426,14 @@ def _di_rest_time(abstract, x: list[float], ref_value: float, d: float, band: fl
     p, q = x[0] - d, x[1] - ref_value
     if abs(p) < 1e-12 and abs(q) <= band:
         return 0.0
-    t = di_time(p, q, np.zeros(2), np.array([-band, band]), k=k, tau1=di.tau1, lo=-di.x0_max - d,
-                hi=di.x0_max - d)
+    t = di_times(p, q, np.zeros(2), np.array([-band, band]), k, di.tau1, -di.x0_max - d, di.x0_max - d)
     return float(np.min(t))
 
 
 def _steady(abstract, ref_value: float, d: float) -> list[float]:
     if isinstance(abstract, P.TIParams):
         return [d, 0.0, ref_value]
-    s = abstract.sigma
-    return [s * ref_value - (s - 1) * d, -abstract.k_d * d / abstract.omega_c, 0.0, ref_value]
+    return list(steady_state.PY.two_mass_steady_state(abstract.sigma, abstract.k_d, abstract.omega_c, ref_value, d))
 
 
 def ratio(t_target: float, bound: float | None, offset: float = 0.0,

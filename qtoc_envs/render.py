@@ -25,6 +25,7 @@ from .physics.formulas import PY
 from matplotlib.figure import Figure
 
 from .physics import params as P
+from .physics import switching_curves
 
 #: Most points drawn per line (longer histories are decimated evenly).
 MAX_POINTS = 4000
@@ -50,19 +51,9 @@ def _switching_curve(ax, tau: float, x0_target: float, x1_target: float, x0_span
 
 
 def _gamma12(x1: np.ndarray, ti: P.TIParams, x0_max: float) -> np.ndarray:
-    """Γ_12 (9.15) as corrected in thesis-notes §9 (no load): x_2 on the curve for each x_1."""
-    u = ti.u_max
-    tau = ti.tau0 / (2 * ti.tau1 * u)
-    x0p, x0m = x0_max, -x0_max
-    x1p, x1m = -tau * x0p ** 2, tau * x0m ** 2
-    c3 = tau * ti.tau0 / (3 * ti.tau2 * u)
-    x2p, x2m = c3 * x0p ** 3, c3 * x0m ** 3
-    kappa = math.sqrt(2 * ti.tau1 * ti.tau0 / u) / (3 * ti.tau2)
-    k2p, k2m = ti.tau1 / (2 * ti.tau2 * x0p), ti.tau1 / (2 * ti.tau2 * x0m)
-    k1p, k1m = ti.tau1 * tau * x0p / ti.tau2, -ti.tau1 * tau * x0m / ti.tau2
-    return np.where(x1 < x1p, k2p * (x1 - x1p) ** 2 - k1p * (x1 - x1p) + x2p,
-                    np.where(x1 > x1m, k2m * (x1 - x1m) ** 2 - k1m * (x1 - x1m) + x2m,
-                             -kappa * x1 * np.sqrt(np.abs(x1))))
+    """Γ_12 (9.15) as corrected in thesis-notes erratum 24 (no load): x_2 on the curve for each x_1."""
+    return np.array([switching_curves.PY.gamma12(float(v), ti.tau0, ti.tau1, ti.tau2, ti.u_max, -x0_max, x0_max)
+                     for v in x1])
 
 
 def _phase_plane(ax, env, history: list[dict]) -> None:

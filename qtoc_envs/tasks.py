@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from .physics import params as P
+from .physics import steady_state
 from .physics.steady_state import VoltageLine, im_line, pmsm_line
 from .signals import abstract_signals, im_signals, pmsm_signals, two_mass_signals
 
@@ -388,8 +389,7 @@ TRIPLE_INTEGRATOR = Task(
 
 def _tms_steady(x3: float, d: float, p: P.AbstractTwoMassParams) -> dict[str, float]:
     """(10.14): x^ss = [σx_3 − (σ−1)d, −k_d d/ω_c, 0, x_3]."""
-    s = p.sigma
-    return {"x0": s * x3 - (s - 1) * d, "x1": -p.k_d * d / p.omega_c, "x2": 0.0, "x3": x3}
+    return dict(zip(("x0", "x1", "x2", "x3"), steady_state.PY.two_mass_steady_state(p.sigma, p.k_d, p.omega_c, x3, d)))
 
 
 def _tms_complete(state: dict[str, float], p: P.AbstractTwoMassParams) -> dict[str, float]:

@@ -5,7 +5,7 @@
   up to 7 steps, and against episodes in the env that land exactly on the origin in that
   many steps (the env's RK4 is exact for the DI, so the lattice holds to round-off, 1e-9).
 * SQTOC (5.19)–(5.27): settles (|e_1| ≤ 1e-4·|step|, |e_0| ≤ 1 % of x̂_0) within 1 % of the
-  continuous-time minimum time (:func:`baselines.sqtoc.di_minimum_time`, itself checked
+  continuous-time minimum time (:func:`qtoc_envs.physics.minimum_time.di_minimum_time`, itself checked
   against an optimiser in test_fsmpc_csmpc), and then does not chatter (|u| ≤ 1e-3 û).
 * FS cost (5.15): after it settles the error stays inside (5.17)–(5.18),
   |e_0| ≤ (h/τ_0)û and |e_1| ≤ (h²/(τ_0τ_1))û, within 6 % of the minimum time (the
@@ -24,7 +24,7 @@ import pytest
 import baselines
 import qtoc_envs  # noqa: F401
 from baselines.di import BackwardInductionTable
-from baselines.sqtoc import di_minimum_time
+from qtoc_envs.physics.minimum_time import di_minimum_time
 
 from conftest import rollout, settle_index
 

@@ -29,7 +29,7 @@ from baselines.measured import MeasuredAdapter, encoder_step
 from baselines.predict import committed_voltage
 from baselines.registry import EnvModel
 from baselines import stpm
-from baselines.sqtoc import di_minimum_time
+from qtoc_envs.physics.minimum_time import di_minimum_time
 from qtoc_envs.physics.params import (H_CONTINUOUS, OMEGA_MAX_POSITION, T_MAX_PMSM_SPEED, DIParams, IMParams,
                                       PMSMParams, TIParams, TwoMassParams)
 from qtoc_envs.physics.plants import PLANTS

@@ -12,6 +12,7 @@ import pytest
 
 from baselines import csmpc, fsmpc, predict, sqtoc
 from qtoc_envs.physics.inverter import VECTORS, project_to_hexagon
+from qtoc_envs.physics.minimum_time import di_minimum_time
 from qtoc_envs.physics.params import PMSM_TABLE_2_1, DIParams, abstract_preset
 from qtoc_envs.physics.plants import PLANTS
 
@@ -238,13 +239,13 @@ def test_sqtoc_respects_the_limits():
 def test_di_minimum_time_rest_to_rest_closed_forms():
     """Rest to rest over X: 2√(Xτ_0τ_1/û) without reaching x̂_0, τ_0x̂_0/û + Xτ_1/x̂_0 with it."""
     p = DIParams(tau0=1.0, tau1=1.0, u_max=1.0, x0_max=1.0)
-    assert sqtoc.di_minimum_time(p, (0.0, 0.0), 0.5) == pytest.approx(2 * math.sqrt(0.5))
-    assert sqtoc.di_minimum_time(p, (0.0, 0.0), -0.5) == pytest.approx(2 * math.sqrt(0.5))
-    assert sqtoc.di_minimum_time(p, (0.0, 0.0), 5.0) == pytest.approx(1.0 + 5.0)
+    assert di_minimum_time(p, (0.0, 0.0), 0.5) == pytest.approx(2 * math.sqrt(0.5))
+    assert di_minimum_time(p, (0.0, 0.0), -0.5) == pytest.approx(2 * math.sqrt(0.5))
+    assert di_minimum_time(p, (0.0, 0.0), 5.0) == pytest.approx(1.0 + 5.0)
     # with a load d the window is asymmetric: accelerating against d=0.5 uses x_0 − d ≤ 0.5
-    assert sqtoc.di_minimum_time(p, (0.5, 0.0), (0.5, 5.0), d=0.5) == pytest.approx(0.5 + 5.0 / 0.5)
+    assert di_minimum_time(p, (0.5, 0.0), (0.5, 5.0), d=0.5) == pytest.approx(0.5 + 5.0 / 0.5)
     # PMSM speed DI (7.13), û_CS: thesis-notes §5.2 gives 281.1 ms
-    assert sqtoc.di_minimum_time(P, (0.0, 0.0), 2 * math.pi * 150) == pytest.approx(0.2811, abs=1e-4)
+    assert di_minimum_time(P, (0.0, 0.0), 2 * math.pi * 150) == pytest.approx(0.2811, abs=1e-4)
 
 
 def _min_time_by_optimiser(p, s, target):
@@ -280,16 +281,16 @@ def test_di_minimum_time_matches_a_numerical_optimiser():
     rng = np.random.default_rng(3)
     for _ in range(6):
         s = (rng.uniform(-0.9, 0.9), rng.uniform(-3, 3))
-        T = sqtoc.di_minimum_time(p, s, 0.0)
+        T = di_minimum_time(p, s, 0.0)
         assert T == pytest.approx(_min_time_by_optimiser(p, s, 0.0), rel=1e-5)
 
 
 def test_di_minimum_time_rejects_bad_inputs():
     p = DIParams(tau0=1.0, tau1=1.0, u_max=1.0, x0_max=1.0)
     with pytest.raises(ValueError, match="x0"):
-        sqtoc.di_minimum_time(p, (2.0, 0.0), 1.0)
+        di_minimum_time(p, (2.0, 0.0), 1.0)
     with pytest.raises(ValueError, match="target"):
-        sqtoc.di_minimum_time(p, (0.0, 0.0), (0.3, 1.0))
+        di_minimum_time(p, (0.0, 0.0), (0.3, 1.0))
 
 
 def test_fused_fs_torque_step_equals_its_parts():

@@ -18,7 +18,7 @@ Tolerances (documented here, measured values in brackets for the default v_dc = 
 * IM speed step (Figs 8.3, 8.6): T_e at its limit (6 N m) while accelerating — mean within
   1 %, every 10-sample mean within 10 % (FS) or every sample within 0.5 % (CS); settling
   (|ω − ω*| ≤ 0.3 rad/s, 0.1 % of the step, until the end) within 10 % of the DI minimum
-  time from τ_0, τ_1 of (8.8) (:func:`baselines.sqtoc.di_minimum_time`, 394.55 ms)
+  time from τ_0, τ_1 of (8.8) (:func:`qtoc_envs.physics.minimum_time.di_minimum_time`, 394.55 ms)
   [FS 393.99 ms, CS 394.10 ms]; T_e leaves its limit at most 1 ms from that settling
   ("together") [0.18 ms]; final 100 ms: |mean ω − ω*| ≤ 0.05 rad/s, |mean T_e| ≤ 0.1 N m; |ψ| within
   1 % of 0.6 Wb throughout.
@@ -36,7 +36,7 @@ import qtoc_envs  # noqa: F401  (registers the envs)
 from baselines.im import IMFluxFSMPC, clipped_switching_term, flux_dq
 from baselines.predict import speed_next
 from baselines.predict_im import IMEulerModel
-from baselines.sqtoc import di_minimum_time
+from qtoc_envs.physics.minimum_time import di_minimum_time
 from qtoc_envs.physics.params import DIParams, IMParams
 from baselines.registry import available, make
 from qtoc_envs.physics.plants import PLANTS

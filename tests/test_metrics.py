@@ -187,7 +187,8 @@ def test_bad_input_names_the_argument():
 # ----------------------------------------------------------------------------- time-optimal bounds
 from collections import deque  # noqa: E402
 
-from benchmarks.bounds import case_bound, di_band_time, di_time, di_viable, ratio  # noqa: E402
+from benchmarks.bounds import case_bound, di_band_time, di_viable, ratio  # noqa: E402
+from qtoc_envs.physics.minimum_time import di_time, di_times  # noqa: E402
 from qtoc_envs.physics.params import DIParams, abstract_preset  # noqa: E402
 
 
@@ -225,7 +226,7 @@ def test_di_minimum_time_against_breadth_first_search(lo, hi):
         p = int(rng.integers(lo, hi + 1))
         q2 = int(rng.integers(-400, 400))
         steps = _bfs_steps(p, q2, lo, hi, lambda a, b: a == 0 and abs(b) <= 1)
-        t = float(np.min(di_time(p, q2 / 2, np.zeros_like(targets_c), targets_c, k=1.0, tau1=1.0, lo=lo, hi=hi)))
+        t = float(np.min(di_times(float(p), q2 / 2, np.zeros_like(targets_c), targets_c, 1.0, 1.0, float(lo), float(hi))))
         assert -1e-9 <= steps - t <= 1.5, (p, q2, steps, t)
 
 

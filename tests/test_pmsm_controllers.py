@@ -26,7 +26,7 @@ import pytest
 import baselines
 import qtoc_envs  # noqa: F401
 from baselines.predict import mtpa_residual
-from baselines.sqtoc import di_minimum_time
+from qtoc_envs.physics.minimum_time import di_minimum_time
 from qtoc_envs.physics.params import DIParams
 
 from conftest import rollout, settle_index

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from baselines import stpm
+from qtoc_envs.physics.minimum_time import di_minimum_time
 from qtoc_envs.physics.params import DIParams, TIParams, abstract_preset
 
 
@@ -14,7 +15,7 @@ def test_di_matches_analytic(x0, ref, d):
     p = DIParams(1.0, 1.0, 1.0, 1.0)
     res = stpm.solve(p, x0, ref, d)
     assert res.feasible
-    assert res.time == pytest.approx(stpm.di_minimum_time(p, x0, ref, d), rel=2e-4)
+    assert res.time == pytest.approx(di_minimum_time(p, x0, ref, d), rel=2e-4)
 
 
 def test_ti_thesis_notes_case_13():

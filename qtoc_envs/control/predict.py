@@ -6,10 +6,9 @@ code path from the plant integrator (``qtoc_envs.physics.plants``, RK4 with sub-
 share only the parameters and the equations; a controller that predicted with the plant
 integrator would hide the model error the thesis's controllers live with.
 
-* PMSM currents, (3.12)–(3.13): forward Euler (N = 1 in (2.58)) of the current equation
-  of (2.36), written through the corrected rotor-frame model (2.28) (thesis-notes §2.2.2,
-  erratum 3): ``di⃗/dt = T(θ) di̊/dt + ω J i⃗`` with
-  ``L_d di_d/dt = v_d − r_s i_d + ω L_q i_q``, ``L_q di_q/dt = v_q − r_s i_q − ω(L_d i_d + ψ_m)``.
+* PMSM currents, (3.12)–(3.13): forward Euler (N = 1 in (2.58)) of the plant's own current
+  equation of (2.36) (``qtoc_envs.physics.plants.pmsm_current_derivative``: the corrected
+  rotor-frame model (2.28), thesis-notes §2.2.2, erratum 3), ``i⃗[n+1] = i⃗ + h di⃗/dt``.
   ω and θ are frozen over the step (3.13). The same function predicts the currents of
   the two-mass drive (10.2), whose electrics are the PMSM's with ω = ω_m, θ = θ_m.
 * Induction motor, (2.56): one Euler step of the plant's own right-hand side row
@@ -24,9 +23,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..physics.formulas import pmsm_torque, to_alphabeta, to_dq
+from ..physics.formulas import pmsm_torque, to_dq
 from ..physics.inverter import VECTORS
-from ..physics.plants import im_held_rhs_row, im_rhs_row
+from ..physics.plants import im_held_rhs_row, im_rhs_row, pmsm_current_derivative
 
 
 def candidate_voltages(v_dc: float) -> np.ndarray:
@@ -54,18 +53,14 @@ def pmsm_euler(i_a: float, i_b: float, omega: float, theta: float, v: np.ndarray
     """
     c = np.cos(theta)
     s = np.sin(theta)
-    i_d, i_q = to_dq(c, s, i_a, i_b)
     ce = np.cos(theta_eval)
     se = np.sin(theta_eval)
     k = v.shape[0]
     out = np.empty((k, 4))
     for j in range(k):
-        v_d, v_q = to_dq(c, s, v[j, 0], v[j, 1])
-        did = (v_d - r_s * i_d + omega * L_q * i_q) / L_d
-        diq = (v_q - r_s * i_q - omega * (L_d * i_d + psi_m)) / L_q
-        da, db = to_alphabeta(c, s, did, diq)
-        na = i_a + h * (da - omega * i_b)
-        nb = i_b + h * (db + omega * i_a)
+        dia, dib, _, _ = pmsm_current_derivative(c, s, i_a, i_b, omega, v[j, 0], v[j, 1], r_s, psi_m, L_d, L_q)
+        na = i_a + h * dia
+        nb = i_b + h * dib
         out[j, 0] = na
         out[j, 1] = nb
         out[j, 2], out[j, 3] = to_dq(ce, se, na, nb)

@@ -42,20 +42,27 @@ from .formulas import to_alphabeta, to_dq
 
 # ----------------------------------------------------------------------------- PMSM
 @njit(cache=True, inline="always")
-def _pmsm_current_derivative(i_a, i_b, w, th, v_a, v_b, p, r_s, psi_m, L_d, L_q):
+def pmsm_current_derivative(c, s, i_a, i_b, w, v_a, v_b, r_s, psi_m, L_d, L_q):
     """di⃗/dt of (2.36) via the corrected rotor-frame model (2.28) (thesis-notes §2.2.4, erratum 3).
 
     L_d di_d/dt = v_d − r_s i_d + ω L_q i_q,  L_q di_q/dt = v_q − r_s i_q − ω (L_d i_d + ψ_m),
-    then di⃗/dt = T(θ) di̊/dt + ω J i⃗.  Returns (di_α/dt, di_β/dt, T_e).
+    then di⃗/dt = T(θ) di̊/dt + ω J i⃗, with c = cos θ, s = sin θ, αβ currents i_a, i_b [A] and
+    voltages v_a, v_b [V], ω [rad/s el.]. Returns (di_α/dt, di_β/dt [A/s], i_d, i_q [A]).
+    The plants below and the controllers' Euler prediction (``qtoc_envs.control.predict``) call it.
     """
-    c = np.cos(th)
-    s = np.sin(th)
     i_d, i_q = to_dq(c, s, i_a, i_b)
     v_d, v_q = to_dq(c, s, v_a, v_b)
     did = (v_d - r_s * i_d + w * L_q * i_q) / L_d
     diq = (v_q - r_s * i_q - w * (L_d * i_d + psi_m)) / L_q
     da, db = to_alphabeta(c, s, did, diq)
-    return da - w * i_b, db + w * i_a, _pmsm_torque(p, psi_m, L_d, L_q, i_d, i_q)
+    return da - w * i_b, db + w * i_a, i_d, i_q
+
+
+@njit(cache=True, inline="always")
+def _pmsm_current_derivative(i_a, i_b, w, th, v_a, v_b, p, r_s, psi_m, L_d, L_q):
+    """:func:`pmsm_current_derivative` at the angle θ = ``th``, with T_e (2.30): (di_α/dt, di_β/dt, T_e)."""
+    dia, dib, i_d, i_q = pmsm_current_derivative(np.cos(th), np.sin(th), i_a, i_b, w, v_a, v_b, r_s, psi_m, L_d, L_q)
+    return dia, dib, _pmsm_torque(p, psi_m, L_d, L_q, i_d, i_q)
 
 
 @njit(cache=True, inline="always")

@@ -1,4 +1,4 @@
-"""Steady-state stator voltage of the drives: what |v⃗| an operating point needs.
+"""Steady states: the drives' stator voltage at an operating point, the abstract two-mass state.
 
 At constant dq currents (d/dt = 0 in the rotor or flux frame) the stator voltage is a
 straight line in the frame's electrical speed ω_k [rad/s]:
@@ -13,14 +13,22 @@ straight line in the frame's electrical speed ω_k [rad/s]:
 
 A reference needs ``|v⃗| ≤ û`` to be held; :func:`top_speed` solves the quadratic
 |v⃗(ω_k)|² = û² for the highest speed û reaches at that torque (and flux).
+The abstract two-mass system (10.11) at rest in its controlled output x_3 = x_3* under the
+load d is :func:`two_mass_steady_state`, (10.14): x^ss = [σx_3* − (σ−1)d, −k_d d/ω_c, 0, x_3*]
+(the whole drive accelerating uniformly, x_2 = ω_m − ω_l = 0); compiled, and as plain Python in
+:data:`PY` for the SQTOC, the STPM, the task's start states and the bounds.
+
 Speeds electrical (rad/s), SI units.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
-from .formulas import PY
+from numba import njit
+
+from . import formulas
 from .params import IMParams, PMSMParams
 
 
@@ -72,7 +80,7 @@ def im_line(m: IMParams, psi: float, torque: float) -> VoltageLine:
     if not psi > 0:
         raise ValueError(f"psi: expected a positive rotor flux [Wb], got {psi!r}")
     i_d = psi / m.L_m
-    i_q = torque / PY.im_torque_constant(m.p, m.k_r, psi)
+    i_q = torque / formulas.PY.im_torque_constant(m.p, m.k_r, psi)
     slip = m.L_m * i_q / (m.tau_r * psi)
     return VoltageLine(m.r_s * i_d, -m.sigma * m.L_s * i_q, m.r_s * i_q, m.L_s * i_d, slip)
 
@@ -88,3 +96,14 @@ def top_speed(line: VoltageLine, u_max: float) -> float:
         return -math.inf
     w = (-b + math.sqrt(disc)) / (2.0 * a) - line.slip
     return w if w >= 0.0 else -math.inf
+
+
+@njit(cache=True)
+def two_mass_steady_state(sigma: float, k_d: float, omega_c: float, x3: float, d: float):
+    """(x_0, x_1, x_2, x_3) of (10.14) at the reference x_3 and load d (module docstring):
+    σ = ``sigma``, k_d, ω_c of (10.11)–(10.13)."""
+    return sigma * x3 - (sigma - 1) * d, -k_d * d / omega_c, 0.0, x3
+
+
+#: The compiled formulas as plain Python (their ``py_func``) for callers outside compiled code.
+PY = SimpleNamespace(two_mass_steady_state=two_mass_steady_state.py_func)
