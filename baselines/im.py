@@ -54,6 +54,7 @@ thesis's bench behaved as if v_dc ≈ 384–427 V. The CS-MPC keeps |v⃗*| ≤ 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -312,6 +313,30 @@ class IMFluxSQTOC(_TorqueFluxCS):
         return self._torque_flux_cs(x, self._get(o, "T_e_ref"), self._get(o, "psi_ref"), T_l)
 
 
+@dataclass(frozen=True)
+class IMFOCTuning:
+    """The tuned constants of :class:`IMFOC` (Fig 3.2; the thesis gives no values)."""
+
+    #: current-loop bandwidth [rad/s]: 2π·300 (300 Hz), 1/36 of the Nyquist frequency 1/(2h) = 10.8 kHz
+    #: of the continuous default h, so the sampled PI keeps its continuous-time poles.
+    current_bandwidth: float = 2 * math.pi * 300
+    #: flux-loop bandwidth [rad/s]: 2π·20, 15 times below the current loop (the cascade separates).
+    flux_bandwidth: float = 2 * math.pi * 20
+    #: the slip ω_k − ω_r = L_m i_q/(τ_r ψ_d) (2.54) takes ψ_d at least this share of |ψ|*, so the
+    #: decoupling feed-forward stays finite while the flux builds from zero.
+    slip_flux_floor: float = 0.05
+
+
+@dataclass(frozen=True)
+class IMSpeedPITuning:
+    """The tuned constants of :class:`IMSpeedPI` (Fig 6.5): the speed loop's poles for 1/((J_m/p) s)."""
+
+    #: natural frequency [rad/s]: 2π·10, well below the inner torque loop's few-sample response.
+    omega_n: float = 2 * math.pi * 10
+    #: damping: 1/√2, the maximally flat (Butterworth) second-order closed loop.
+    zeta: float = 1 / math.sqrt(2)
+
+
 class IMFOC(IMPolicy):
     """Field-oriented control of flux and torque (§3.1, Fig 3.2).
 
@@ -325,19 +350,21 @@ class IMFOC(IMPolicy):
     ω_k = ω_r + L_m i_q/(τ_r ψ_d) (2.54); |v| ≤ û_CS (6.5), then SVM.
 
     Args:
-        current_bandwidth [rad/s] (default 2π·300), flux_bandwidth [rad/s] (default 2π·20).
+        tuning: the bandwidths and the slip's flux floor (default :class:`IMFOCTuning`).
     """
 
     name = "foc"
     FLUX_OBSERVER_DEFAULT = True
 
-    def __init__(self, env, current_bandwidth: float = 2 * math.pi * 300,
-                 flux_bandwidth: float = 2 * math.pi * 20, **kwargs) -> None:
+    def __init__(self, env, tuning: IMFOCTuning | None = None, **kwargs) -> None:
         super().__init__(env, **kwargs)
-        m, h = self.m, self.model.h
-        self.pi_flux = PI(*pi_current_gains(m.tau_r / m.L_m, 1.0 / m.L_m, flux_bandwidth), h, self.i_max)
-        self.pi_d = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, current_bandwidth), h)
-        self.pi_q = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, current_bandwidth), h)
+        self.tuning = IMFOCTuning() if tuning is None else tuning
+        if not isinstance(self.tuning, IMFOCTuning):
+            raise TypeError(f"tuning: expected IMFOCTuning, got {type(self.tuning).__name__}")
+        m, h, t = self.m, self.model.h, self.tuning
+        self.pi_flux = PI(*pi_current_gains(m.tau_r / m.L_m, 1.0 / m.L_m, t.flux_bandwidth), h, self.i_max)
+        self.pi_d = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, t.current_bandwidth), h)
+        self.pi_q = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, t.current_bandwidth), h)
         self.v_max = SVM_MARGIN * u_max_of(self.model.v_dc, "finite")      # û_CS (6.5)
 
     def reset(self) -> None:
@@ -357,7 +384,7 @@ class IMFOC(IMPolicy):
         kt = torque_constant(m, psi_ref)
         iq_max = math.sqrt(max(self.i_max ** 2 - id_ref ** 2, 0.0))
         iq_ref = min(max(T_ref / kt, -iq_max), iq_max)
-        w_k = w + m.L_m * i_q / (m.tau_r * max(psi_d, 0.05 * psi_ref))
+        w_k = w + m.L_m * i_q / (m.tau_r * max(psi_d, self.tuning.slip_flux_floor * psi_ref))
         sls = m.sigma * m.L_s
         ff_d = -sls * w_k * i_q - m.k_r / m.tau_r * psi_d
         ff_q = sls * w_k * i_d + m.k_r * w * psi_d
@@ -410,18 +437,20 @@ class IMSpeedPI(_TorqueFluxFS, _TorqueFluxCS):
     """PI speed control over the torque/flux controller (Fig 6.5; module docstring).
 
     Args:
-        omega_n [rad/s] (default 2π·10), zeta (default 1/√2): the speed loop's poles for
-        the plant 1/((J_m/p) s).
+        tuning: the speed loop's poles (default :class:`IMSpeedPITuning`).
     """
 
     name = "pi_cs_mpc"
 
-    def __init__(self, env, omega_n: float = 2 * math.pi * 10, zeta: float = 1 / math.sqrt(2),
-                 **kwargs) -> None:
+    def __init__(self, env, tuning: IMSpeedPITuning | None = None, **kwargs) -> None:
         super().__init__(env, **kwargs)
+        self.tuning = IMSpeedPITuning() if tuning is None else tuning
+        if not isinstance(self.tuning, IMSpeedPITuning):
+            raise TypeError(f"tuning: expected IMSpeedPITuning, got {type(self.tuning).__name__}")
         m = self.m
         self.name = "pi_fs_mpc" if self.model.actuation == "finite" else "pi_cs_mpc"
-        self.pi_speed = PI(*pi_pole_placement(m.J_m / m.p, omega_n, zeta), self.model.h, self.T_max)
+        self.pi_speed = PI(*pi_pole_placement(m.J_m / m.p, self.tuning.omega_n, self.tuning.zeta), self.model.h,
+                           self.T_max)
 
     def reset(self) -> None:
         super().reset()

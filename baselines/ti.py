@@ -40,6 +40,7 @@ tests/test_ti_sqtoc.py).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
@@ -51,8 +52,24 @@ from .registry import register
 from .sqtoc import switching_curve_intersection
 
 
-#: Γ_12's smallest x_0 margin, a share of x̂_0 (:meth:`TIModel.gamma12` at |d| = x̂_0).
-GAMMA_MIN_MARGIN = 1e-9
+@dataclass(frozen=True)
+class TITuning:
+    """The tuned constants of the TI SQTOC (:class:`TIModel`; also the PMSMPosition SQTOC, which
+    runs it). Our design: the thesis tuned its LQR empirically and gives no values."""
+
+    #: Γ_12's smallest x_0 margin, a share of x̂_0: at |d| = x̂_0 one margin is zero and its arc's
+    #: curvature 1/margin infinite; 1e-9 is the curve's limit to rounding (:meth:`TIModel.gamma12`).
+    gamma_min_margin: float = 1e-9
+    #: the LQR's state scales s_1 = x̂_0 T_f/τ_1, s_2 = x̂_0 T_f²/(τ_1τ_2) with T_f = this many
+    #: samples: slow enough that the LQR does not saturate on the ellipsoid it is handed.
+    lqr_horizon: float = 24.0
+    #: the LQR ellipsoid keeps |Ke| ≤ this share of û, so the unconstrained LQR is what acts.
+    lqr_input_share: float = 0.9
+    #: …and e_0 within √(this) = 0.9 of its margin to the nearer limit over the whole ellipsoid.
+    lqr_margin_cap: float = 0.81
+    #: finite actuation: |e_2| below which the state at rest (e_0 = e_1 = 0 on the lattice) is left
+    #: alone [units of x_2; rad for PMSMPosition]: 2 % of the env's 0.05 rad band floor.
+    finite_rest_band: float = 1e-3
 
 
 class TIModel:
@@ -60,12 +77,16 @@ class TIModel:
 
     Args:
         tau0, tau1, tau2: time constants. u_max: û. x0_max: x̂_0. x1_max: x̂_1. h: sampling period [s].
+        tuning: the tuned constants (default :class:`TITuning`).
     """
 
     def __init__(self, tau0: float, tau1: float, tau2: float, u_max: float, x0_max: float,
-                 x1_max: float, h: float) -> None:
+                 x1_max: float, h: float, tuning: TITuning | None = None) -> None:
         self.tau0, self.tau1, self.tau2 = tau0, tau1, tau2
         self.u_max, self.x0_max, self.x1_max, self.h = u_max, x0_max, x1_max, h
+        self.tuning = TITuning() if tuning is None else tuning
+        if not isinstance(self.tuning, TITuning):
+            raise TypeError(f"tuning: expected TITuning, got {type(self.tuning).__name__}")
         self.tau = tau0 / (2 * tau1 * u_max)
         self._lqr()
 
@@ -76,9 +97,9 @@ class TIModel:
 
         At |d| = x̂_0 (the edge of the env's load range) one margin is zero and the arc on
         that side degenerates (its curvature is 1/margin); Γ_12 is then taken at the margin
-        :data:`GAMMA_MIN_MARGIN`·x̂_0, the limit of the curve as the margin goes to zero.
+        ``tuning.gamma_min_margin``·x̂_0, the limit of the curve as the margin goes to zero.
         """
-        m = GAMMA_MIN_MARGIN * self.x0_max
+        m = self.tuning.gamma_min_margin * self.x0_max
         return switching_curves.PY.gamma12(e1, self.tau0, self.tau1, self.tau2, self.u_max, min(lo, -m), max(hi, m))
 
     # ------------------------------------------------------------------ predictions
@@ -141,7 +162,7 @@ class TIModel:
         h, t0, t1, t2 = self.h, self.tau0, self.tau1, self.tau2
         A = np.array([[1, 0, 0], [h / t1, 1, 0], [h * h / (2 * t1 * t2), h / t2, 1]])
         B = np.array([[h / t0], [h * h / (2 * t0 * t1)], [h ** 3 / (6 * t0 * t1 * t2)]])
-        Tf = 24 * h
+        Tf = self.tuning.lqr_horizon * h
         s = np.array([self.x0_max, self.x0_max * Tf / t1, self.x0_max * Tf * Tf / (t1 * t2)])
         Q = np.diag(1 / s ** 2)
         R = np.array([[1 / self.u_max ** 2]])
@@ -151,12 +172,12 @@ class TIModel:
         self._p = tuple(float(v) for v in P.reshape(-1))
         self.P, self.A, self.B, self.R = P, A, B[:, 0], R[0, 0]
         Pi = np.linalg.inv(P)
-        self._c_u = (0.9 * self.u_max) ** 2 / float(self.K @ Pi @ self.K)
+        self._c_u = (self.tuning.lqr_input_share * self.u_max) ** 2 / float(self.K @ Pi @ self.K)
         self._pi00 = Pi[0, 0]
 
     def lqr_region(self, e: np.ndarray, lo: float, hi: float) -> bool:
-        """eᵀPe ≤ c: |Ke| ≤ 0.9û and e_0 within [lo, hi] on the whole (invariant) ellipsoid."""
-        c = min(self._c_u, min(hi, -lo) ** 2 * 0.81 / self._pi00)
+        """eᵀPe ≤ c: |Ke| ≤ 0.9û and e_0 within [lo, hi] on the whole (invariant) ellipsoid (:class:`TITuning`)."""
+        c = min(self._c_u, min(hi, -lo) ** 2 * self.tuning.lqr_margin_cap / self._pi00)
         p, a, b, d = self._p, e[0], e[1], e[2]
         v = (p[0] * a * a + p[4] * b * b + p[8] * d * d
              + 2 * (p[1] * a * b + p[2] * a * d + p[5] * b * d))
@@ -230,18 +251,16 @@ class TISQTOC(AbstractPolicy):
     """SQTOC for ``qtoc/TripleIntegrator-v0`` (§9.3), continuous or finite actuation.
 
     Observes x_0, x_1, x_2, x_2*, d; acts with u/û (continuous) or the index of {−û, 0, +û}.
+    ``tuning``: the tuned constants (default :class:`TITuning`).
     """
 
     name = "sqtoc"
 
-    def __init__(self, env) -> None:
+    def __init__(self, env, tuning: TITuning | None = None) -> None:
         super().__init__(env)
         p, m = self.model.params, self.model
-        self.ti = TIModel(p.tau0, p.tau1, p.tau2, m.u_max, p.x0_max, p.x1_max, m.h)
+        self.ti = TIModel(p.tau0, p.tau1, p.tau2, m.u_max, p.x0_max, p.x1_max, m.h, tuning)
         self.last_stage = ""
-        #: finite actuation: |e_2| [rad] below which the state at rest (e_0 = e_1 = 0 on the
-        #: lattice) is left alone: 2 % of the env's smallest band (the 0.05 rad floor).
-        self.e2_dead = 1e-3
 
     def error(self, obs) -> tuple[np.ndarray, float, float]:
         o = self.model.decode(obs)
@@ -259,7 +278,7 @@ class TISQTOC(AbstractPolicy):
     def decide(self, x):
         e, lo, hi = x
         if self.model.actuation == "finite":
-            k, self.last_stage = self.ti.finite(e, lo, hi, self.e2_dead)
+            k, self.last_stage = self.ti.finite(e, lo, hi, self.ti.tuning.finite_rest_band)
             return k
         u, self.last_stage = self.ti.control(e, lo, hi)
         return np.array([u / self.ti.u_max], dtype=np.float32)

@@ -1,0 +1,49 @@
+"""The controllers' tuned constants: one frozen dataclass each, the default the controller's own
+behaviour, another value a different closed loop, a wrong type a TypeError naming ``tuning``."""
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import baselines
+import qtoc_envs  # noqa: F401
+from baselines.im import IMFOCTuning, IMSpeedPITuning
+from baselines.ti import TITuning
+
+CASES = [
+    # (policy, env id, actuation, tuning class, a changed field)
+    ("sqtoc", "qtoc/TripleIntegrator-v0", "continuous", TITuning, {"lqr_horizon": 6.0}),
+    ("foc", "qtoc/IMFlux-v0", "continuous", IMFOCTuning, {"flux_bandwidth": 2 * np.pi * 5}),
+    ("pi_cs_mpc", "qtoc/IMSpeed-v0", "continuous", IMSpeedPITuning, {"omega_n": 2 * np.pi * 3}),
+]
+
+
+def _actions(name, env_id, actuation, **kwargs):
+    """The actions of the thesis step's whole episode."""
+    env = gym.make(env_id, actuation=actuation)
+    policy = baselines.make(name, env, **kwargs)
+    obs, _ = env.reset(seed=0, options={"scenario": "step"})
+    out = []
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        out.append(np.array(action, dtype=np.float64).copy())
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name,env_id,actuation,cls,change", CASES, ids=[c[3].__name__ for c in CASES])
+def test_tuning_dataclass_is_the_controllers_own(name, env_id, actuation, cls, change):
+    default = _actions(name, env_id, actuation)
+    assert np.array_equal(_actions(name, env_id, actuation, tuning=cls()), default)
+    changed = _actions(name, env_id, actuation, tuning=dataclasses.replace(cls(), **change))
+    assert changed.shape == default.shape and not np.array_equal(changed, default)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(cls(), next(iter(change)), 1.0)
+    with pytest.raises(TypeError, match="tuning"):
+        baselines.make(name, gym.make(env_id, actuation=actuation), tuning={"omega_n": 1.0})
+
