@@ -9,56 +9,38 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-from dataclasses import dataclass, field
+from dataclasses import dataclass, fields
 from typing import Any, Callable, Iterator
 
 import numpy as np
 from numba import njit
 
 from qtoc_envs.control.inner import CASCADE_TASKS
-from qtoc_envs.core import DriveCore
+from qtoc_envs.core import DriveCore, EnvDescription
 from qtoc_envs.physics.params import with_overrides
 from qtoc_envs.tasks import TASKS
 
 
 @dataclass(frozen=True)
-class EnvModel:
+class EnvModel(EnvDescription):
     """What a policy may know about its env: the model, not the simulator's state.
 
-    Attributes:
-        env_id: the registered id. actuation, observation: the env's modes.
-        params: the plant parameters (``qtoc_envs.physics.params``).
-        h: sampling period [s]. v_dc: dc-link voltage [V]. u_max: actuation bound û [V]
-            (or abstract û). delay: 0 or 1, the env's one-sample computation delay (its public
-            ``delay`` attribute): with 1 the thesis controllers predict one sample ahead under
-            the action they committed before (§3.2.2). constants: the task's limits (T_max, i_max, …).
-        observation_names, reference_names, state_names: the env's names.
-        obs_scale: the normalisation of each observation element.
-        obs_bound: the observation space's bound of each element (|element| ≤ bound).
-        plant: the plant name (``qtoc_envs.physics.plants.PLANTS``).
-        command: ``"voltage"`` or ``"torque"`` (the env's action: the inverter input or the
-            inner torque/flux reference). command_ranges: per command channel (centre,
-            half-width) in SI units, reference = centre + half-width · action.
+    The env's :class:`~qtoc_envs.core.EnvDescription` (``env.unwrapped.description``: the same
+    fields, documented there), with two differences for the policy's arithmetic:
+
+    * ``params`` is the controller's model: the env's own, or the ``model=`` of
+      :func:`make` (:func:`model_parameters`);
+    * ``obs_scale`` and ``obs_bound`` are float64 arrays, ``constants`` and ``command_ranges`` dicts.
+
+    ``delay`` (0 or 1, the env's one-sample computation delay): with 1 the thesis controllers
+    predict one sample ahead under the action they committed before (§3.2.2).
     """
 
-    env_id: str
-    actuation: str
-    observation: str
-    params: Any
-    h: float
-    v_dc: float
-    u_max: float
-    delay: int
-    constants: dict
-    observation_names: tuple[str, ...]
-    reference_names: tuple[str, ...]
-    state_names: tuple[str, ...]
-    obs_scale: np.ndarray
-    obs_bound: np.ndarray
-    plant: str
-    is_abstract: bool
-    command: str = "voltage"
-    command_ranges: dict = field(default_factory=dict)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "obs_scale", np.array(self.obs_scale, dtype=np.float64))
+        object.__setattr__(self, "obs_bound", np.array(self.obs_bound, dtype=np.float64))
+        object.__setattr__(self, "constants", dict(self.constants))
+        object.__setattr__(self, "command_ranges", dict(self.command_ranges))
 
     @classmethod
     def of(cls, env) -> "EnvModel":
@@ -72,11 +54,8 @@ class EnvModel:
         own = _MODEL.get()
         if own is not None and not isinstance(own, type(d.params)):
             raise TypeError(f"model: expected {type(d.params).__name__} for {d.env_id}, got {type(own).__name__}")
-        params = d.params if own is None else own
-        return cls(d.env_id, d.actuation, d.observation, params, d.h, d.v_dc, d.u_max, d.delay,
-                   dict(d.constants), d.observation_names, d.reference_names, d.state_names,
-                   np.array(d.obs_scale), np.array(d.obs_bound, dtype=np.float64), d.plant,
-                   d.is_abstract, d.command, dict(d.command_ranges))
+        described = {f.name: getattr(d, f.name) for f in fields(EnvDescription)}
+        return cls(**{**described, "params": d.params if own is None else own})
 
     def decode(self, obs: np.ndarray) -> dict[str, float]:
         """Observation → dict of SI floats keyed by observation name."""
