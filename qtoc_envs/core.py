@@ -16,7 +16,8 @@ import numpy as np
 
 from .physics import inverter as inv
 from . import checks, kernels
-from .physics.params import H_CONTINUOUS, H_FINITE, V_DC_DEFAULT, u_max, with_overrides
+from .physics.params import (H_CONTINUOUS, H_FINITE, V_DC_DEFAULT, ParamsRange, params_range as make_params_range,
+                             stack, u_max, with_overrides)
 from .physics.plants import PLANTS
 from .physics.steady_state import top_speed
 from .control import inner as inner_loop
@@ -77,6 +78,8 @@ class EnvDescription:
         encoder_step: the quadrature encoder's resolution [electrical rad] (measured mode), else None.
         command_ranges: per command channel of ``command="torque"``, (centre, half-width) in SI units.
         load_torque, friction: the constant load [N m] (abstract: d) and the Coulomb friction [N m].
+        params_range: the relative ranges ``params_range=`` draws the plant's parameters from per
+            episode (name → (low, high) factors on ``params``; empty without randomisation).
     """
 
     env_id: str
@@ -103,6 +106,7 @@ class EnvDescription:
     command_ranges: Mapping[str, tuple[float, float]]
     load_torque: float
     friction: float
+    params_range: Mapping[str, tuple[float, float]]
 
 
 @dataclass
@@ -120,6 +124,11 @@ class Batch:
     pending: np.ndarray      # (N, a) action waiting for the one-sample delay
     dwell: np.ndarray        # (N,) consecutive samples with every error in its band (episode_end="target")
     potential: np.ndarray    # (N,) the shaping potential Φ of the current state (weighted)
+    params: np.ndarray       # (N,) object: the episode's parameter dataclass (``params_range``: its draw)
+    kernel: np.ndarray       # (N, k) the episode's plant kernel tuple (``params_range``; else k = 0)
+    inner: np.ndarray        # (N, q) the episode's inner-loop parameters (``params_range`` and
+                             # ``command="torque"``; else q = 0)
+    drawn: np.ndarray        # (N, d) the drawn values of the ``params_range`` names (else d = 0)
 
     def copy(self) -> "Batch":
         return Batch(**{k: v.copy() for k, v in self.__dict__.items()})
@@ -198,6 +207,14 @@ class DriveCore:
             tasks, :data:`qtoc_envs.control.inner.CASCADE_TASKS`: the action is the inner
             torque (and flux) reference, tracked at every sample by the thesis's inner loop,
             :mod:`qtoc_envs.control.inner`).
+        params_range: None (default) or ``{name: (low, high)}``: every reset draws each named
+            parameter as its ``params`` value × a factor ~ U(low, high) from the env's generator,
+            before the episode's start case (:meth:`draw_params`;
+            :func:`~qtoc_envs.physics.params.params_range` validates it, names as
+            :func:`~qtoc_envs.physics.params.range_names`, ``"motor.L_q"`` for the two-mass
+            motor). The episode's plant (and the inner loop of ``command="torque"``) runs on the
+            draw; ``params``, the description and the controllers' default model stay nominal.
+            The default ``substeps`` follow the fastest time constant over the ranges' corners.
 
     A value of the wrong type is a TypeError, one out of range a ValueError, each naming the
     argument (:mod:`qtoc_envs.checks`); ``load_torque``, ``load_step`` and ``friction`` are also
@@ -212,7 +229,7 @@ class DriveCore:
                  max_episode_steps: int | None = None, decision_interval: int = 1,
                  episode_end: str = "time_limit", target_dwell: float | None = None,
                  command: str = "voltage", shaping_gamma: float | None = None,
-                 shaping_weight: float | None = None, params: Any = None) -> None:
+                 shaping_weight: float | None = None, params: Any = None, params_range: Any = None) -> None:
         self.task = task
         self.actuation = checks.choice("actuation", actuation, ACTUATIONS)
         self.observation = checks.choice("observation", observation, OBSERVATIONS)
@@ -242,12 +259,13 @@ class DriveCore:
         if self.friction and task.is_abstract:
             raise ValueError("friction: abstract systems take a constant disturbance (load_torque) only")
         self.params = with_overrides(task.make_params(self.actuation, self.v_dc), params)
-        tau = self.params.fastest_time_constant
+        self.params_range: ParamsRange | None = make_params_range(self.params, params_range)
+        tau = self._fastest_time_constant()
         if substeps is None:
             substeps = max(1, math.ceil(self.h / MAX_SUBSTEP - 1e-9),
                            math.ceil(SUBSTEPS_PER_TIME_CONSTANT * self.h / tau - 1e-9))
             if substeps > checks.MAX_SUBSTEPS:
-                raise ValueError(f"params: the plant's fastest time constant {tau:.3g} s needs {substeps} RK4 "
+                raise ValueError(f"{'params_range' if self.params_range else 'params'}: the plant's fastest time constant {tau:.3g} s needs {substeps} RK4 "
                                  f"sub-steps of h = {self.h:g} s, more than {checks.MAX_SUBSTEPS}; expected a "
                                  f"slower plant or a shorter sampling_time")
         self.substeps = checks.integer("substeps", substeps, 1, checks.MAX_SUBSTEPS)
@@ -332,6 +350,37 @@ class DriveCore:
             self._encoder_step = encoder_step(task.family, self.params)
         self._fused = kernels.StepKernel(self)
 
+    def _fastest_time_constant(self) -> float:
+        """The plant's fastest time constant τ [s]; with ``params_range`` the least over the corners
+        of its box (each plant's τ is monotone in each parameter, so no draw is faster; every draw
+        is checked again, :meth:`draw_params`)."""
+        if self.params_range is None:
+            return self.params.fastest_time_constant
+        return min(p.fastest_time_constant for _, p in self.params_range.corners())
+
+    def draw_params(self, rng: np.random.Generator) -> tuple[Any, tuple[float, ...]]:
+        """The parameters of a new episode and the drawn values of the ``params_range`` names:
+        ``(params, ())`` without a range; else one draw from ``rng``
+        (:meth:`~qtoc_envs.physics.params.ParamsRange.draw`), made before the start case."""
+        if self.params_range is None:
+            return self.params, ()
+        params, values = self.params_range.draw(rng)
+        tau = params.fastest_time_constant
+        if self.h / self.substeps > RK4_STABLE_STEP * tau:
+            raise ValueError(f"params_range: the draw {values} has the time constant {tau:.3g} s, beyond RK4's "
+                             f"stable step with {self.substeps} sub-steps of h = {self.h:g} s")
+        return params, tuple(values.values())
+
+    def signals(self, batch: Batch) -> dict[str, np.ndarray]:
+        """The task's signals of ``batch``'s rows, each on its episode's parameters."""
+        return self.task.signals(batch.x, self.signal_params(batch.params))
+
+    def signal_params(self, rows: np.ndarray) -> Any:
+        """The parameters ``Task.signals`` takes for rows whose parameter dataclasses are ``rows``:
+        the env's ``params``, or with ``params_range`` the rows' sets as arrays
+        (:func:`~qtoc_envs.physics.params.stack`)."""
+        return self.params if self.params_range is None else stack(rows)
+
     def _warn_voltage(self) -> None:
         """UserWarning when û cannot hold the reference range's most demanding steady point
         (``Task.steady_point``, the steady-state voltage of ``qtoc_envs.physics.steady_state``)."""
@@ -382,17 +431,38 @@ class DriveCore:
         return Batch(x=np.zeros((n, self.plant.n_state)), ref=np.zeros((n, r)), load=np.zeros(n),
                      step_time=np.full(n, np.inf), step_to=np.zeros(n), band=np.ones((n, r)),
                      t=np.zeros(n), steps=np.zeros(n, dtype=np.int64),
-                     pending=self._zero_action(n), dwell=np.zeros(n, dtype=np.int64), potential=np.zeros(n))
+                     pending=self._zero_action(n), dwell=np.zeros(n, dtype=np.int64), potential=np.zeros(n),
+                     params=np.full(n, self.params, dtype=object), **self._row_parameters(n, self.params, ()))
+
+    def _row_parameters(self, n: int, params: Any, drawn: tuple[float, ...]) -> dict[str, np.ndarray]:
+        """The ``kernel``, ``inner`` and ``drawn`` arrays of n rows of ``params`` (width 0 without
+        ``params_range``, where the compiled step takes the env's own kernel tuple)."""
+        if self.params_range is None:
+            return {"kernel": np.zeros((n, 0)), "inner": np.zeros((n, 0)), "drawn": np.zeros((n, 0))}
+        inner = (inner_loop.inner_loop(self.task, params, self.actuation, self.h, self.v_dc)[1]
+                 if self.command == "torque" else np.zeros(0))
+        if not drawn:                             # a new batch: the nominal values
+            drawn = tuple(self.params_range.apply([1.0] * len(self.params_range.names))[1].values())
+        return {"kernel": np.tile(np.array(params.kernel(), dtype=np.float64), (n, 1)),
+                "inner": np.tile(inner, (n, 1)), "drawn": np.tile(np.array(drawn, dtype=np.float64), (n, 1))}
 
     def _zero_action(self, n: int) -> np.ndarray:
         if self.actuation == "finite":
             return np.full((n, 1), 0 if not self.task.is_abstract else 1, dtype=np.float64)
         return np.zeros((n, self.input_dim))
 
-    def scenario_for(self, rng: np.random.Generator, options: dict | None) -> Scenario:
-        """The episode's starting case: a named scenario or a random sample, then overrides."""
+    def episode_start(self, rng: np.random.Generator, options: dict | None) -> tuple[Scenario, tuple]:
+        """A new episode's (start case, (parameters, drawn values)): :meth:`draw_params`, then
+        :meth:`scenario_for` on those parameters, both from ``rng``."""
+        draw = self.draw_params(rng)
+        return self.scenario_for(rng, options, draw[0]), draw
+
+    def scenario_for(self, rng: np.random.Generator, options: dict | None, params: Any = None) -> Scenario:
+        """The episode's starting case: a named scenario or a random sample (the task's sampler on
+        ``params``, default the env's), then overrides."""
+        params = self.params if params is None else params
         if not options and isinstance(options, (dict, type(None))):
-            return self.task.sample(rng, self.params)       # the common (autoreset) case
+            return self.task.sample(rng, params)            # the common (autoreset) case
         options = {} if options is None else options
         if not isinstance(options, dict):
             raise TypeError(f"options: expected a dict, got {type(options).__name__} {checks.show(options)}")
@@ -409,7 +479,7 @@ class DriveCore:
                 raise ValueError(f"scenario: unknown {name!r}; {self.task.id} has {names}")
             base = self.task.scenarios[name]
         else:
-            base = self.task.sample(rng, self.params)
+            base = self.task.sample(rng, params)
         state = dict(base.state)
         if "state" in options:
             state = self._names("state", options["state"], self.state_names)
@@ -435,9 +505,11 @@ class DriveCore:
             out[key] = checks.real(f"{what}[{key!r}]", value)
         return out
 
-    def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario]) -> dict[str, np.ndarray]:
-        """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row); returns
-        the signals of those rows' starting states.
+    def reset_rows(self, batch: Batch, rows: np.ndarray, scenarios: list[Scenario],
+                   draws: list[tuple] | None = None) -> dict[str, np.ndarray]:
+        """Start the episodes ``rows`` of ``batch`` from ``scenarios`` (one per row) on ``draws``
+        (one :meth:`draw_params` result per row; None: the env's ``params``); returns the signals
+        of those rows' starting states.
 
         The rows are filled together, then checked and given their target bands (one signal
         evaluation for all of them).
@@ -446,8 +518,10 @@ class DriveCore:
         complete = self.task.extras.get("complete_state")
         state_index = {name: j for j, name in enumerate(self.state_names)}
         xs, refs, loads, step_times, step_tos = [], [], [], [], []
-        for sc in scenarios:
-            state = sc.state if complete is None else complete(dict(sc.state), self.params)
+        if draws is None:
+            draws = [(self.params, ())] * len(scenarios)
+        for sc, (params, _) in zip(scenarios, draws):
+            state = sc.state if complete is None else complete(dict(sc.state), params)
             x = [0.0] * self.plant.n_state
             for name, value in state.items():
                 x[state_index[name]] = value
@@ -461,14 +535,16 @@ class DriveCore:
             loads.append(load)
             step_times.append(np.inf if step is None else step[0])
             step_tos.append(load if step is None else step[1] + self.load_torque)
-        if len(xs) != len(rows):
-            raise ValueError(f"scenarios: expected one per row ({len(rows)}), got {len(xs)}")
+        if len(scenarios) != len(rows) or len(draws) != len(rows):
+            raise ValueError(f"scenarios, draws: expected one per row ({len(rows)}), got {len(scenarios)}, {len(draws)}")
         n = len(rows)
         x = np.array(xs, dtype=np.float64).reshape(n, self.plant.n_state)
         ref = np.array(refs, dtype=np.float64).reshape(n, len(self.ref_names))
         load = np.array(loads, dtype=np.float64)
         step_to = np.array(step_tos, dtype=np.float64)
-        sig = self.task.signals(x, self.params)
+        row_params = np.empty(n, dtype=object)
+        row_params[:] = [params for params, _ in draws]
+        sig = self.task.signals(x, self.signal_params(row_params))
         self._validate_rows(ref, load, step_to, sig)
         band = np.empty_like(ref)
         for name, j in self._ref_index.items():
@@ -483,6 +559,11 @@ class DriveCore:
         batch.steps[rows] = 0
         batch.pending[rows] = self._zero_action(1)[0]
         batch.band[rows] = band
+        batch.params[rows] = row_params
+        if self.params_range is not None:
+            for k, (params, drawn) in zip(rows, draws):
+                for key, value in self._row_parameters(1, params, drawn).items():
+                    getattr(batch, key)[k] = value[0]
         view = Batch(**{k: v[rows] for k, v in batch.__dict__.items()})
         batch.dwell[rows] = self.in_band(view, sig).astype(np.int64)     # the start sample counts
         batch.potential[rows] = self.shaping_weight * self.potential(view, sig)
@@ -670,7 +751,7 @@ class DriveCore:
             if not active.any():
                 break
         reward = np.nan_to_num(total, nan=-1e6, posinf=-1e6, neginf=-1e6)
-        sig = self.task.signals(batch.x, self.params)
+        sig = self.signals(batch)
         obs = self.observe(batch, sig, rng)
         terminated = res["terminated"] | res["reached"]
         phi = self.potential(batch, sig)
@@ -684,7 +765,7 @@ class DriveCore:
     def sample_numpy(self, batch: Batch, a: np.ndarray) -> dict:
         """One plant sample of every row of ``batch`` with validated actions ``a``."""
         if self.command == "torque":
-            applied = self.inner_inputs(batch.x, a)
+            applied = self.inner_inputs(batch.x, a, batch)
         elif self.delay:
             applied = batch.pending
             batch.pending = a.copy()
@@ -692,14 +773,19 @@ class DriveCore:
             applied = a
         u, frac, duty, mean = self.inputs(applied)
         d = self.load_now(batch)
-        x_new = self.plant.integrate(batch.x, u, d, self.kernel, self.h, self.substeps, frac)
+        if self.params_range is None:
+            x_new = self.plant.integrate(batch.x, u, d, self.kernel, self.h, self.substeps, frac)
+        else:                                     # each row on its episode's parameters
+            x_new = np.concatenate([self.plant.integrate(
+                batch.x[r:r + 1], u[r:r + 1], d[r:r + 1], batch.params[r].kernel(), self.h, self.substeps,
+                None if frac is None else frac[r:r + 1]) for r in range(batch.x.shape[0])])
         blowup = ~np.all(np.isfinite(x_new), axis=1)
         if np.any(blowup):
             x_new[blowup] = np.nan_to_num(x_new[blowup], nan=0.0, posinf=1e300, neginf=-1e300)
         batch.x = x_new
         batch.t = batch.t + self.h
         batch.steps = batch.steps + 1
-        sig = self.task.signals(batch.x, self.params)
+        sig = self.signals(batch)
         tripped = np.full(batch.x.shape[0], -1)
         for k, (name, trip) in enumerate(self._limits):
             tripped = np.where((tripped < 0) & (np.abs(sig[name]) > trip), k, tripped)
@@ -714,14 +800,18 @@ class DriveCore:
         return {"reward": reward, "terminated": terminated, "blowup": blowup, "tripped": tripped,
                 "applied": applied, "u": mean, "duty": duty, "load": d, "reached": reached}
 
-    def inner_inputs(self, x: np.ndarray, commands: np.ndarray) -> np.ndarray:
+    def inner_inputs(self, x: np.ndarray, commands: np.ndarray, batch: Batch | None = None) -> np.ndarray:
         """``command="torque"``: the inner loop's plant inputs (N, 1) switching states or (N, 2)
-        normalised voltages for the states ``x`` (N, n) and commands (N, c) in [−1, 1]."""
+        normalised voltages for the states ``x`` (N, n) and commands (N, c) in [−1, 1]; with
+        ``params_range``, on each row's parameters (of ``batch``, whose rows ``x`` are)."""
         row = inner_loop.INNER_ROWS[self.inner_name]
         out = np.zeros((x.shape[0], 1 if self.actuation == "finite" else self.input_dim))
+        per_row = self.params_range is not None and batch is not None
         for r in range(x.shape[0]):
-            row(np.ascontiguousarray(x[r]), np.ascontiguousarray(commands[r], dtype=np.float64), self.kernel,
-                self.inner_params, out[r])
+            kernel, inner = ((batch.params[r].kernel(), np.ascontiguousarray(batch.inner[r])) if per_row
+                             else (self.kernel, self.inner_params))
+            row(np.ascontiguousarray(x[r]), np.ascontiguousarray(commands[r], dtype=np.float64), kernel,
+                inner, out[r])
         return out
 
     def potential(self, batch: Batch, sig: dict) -> np.ndarray:
@@ -755,7 +845,7 @@ class DriveCore:
     def observe(self, batch: Batch, sig: dict | None = None, rng: np.random.Generator | None = None) -> np.ndarray:
         """(N, k) float32 normalised observation, inside the declared bounds."""
         if sig is None:
-            sig = self.task.signals(batch.x, self.params)
+            sig = self.signals(batch)
         if self.observation == "measured":
             theta = sig["theta"]
             q = np.floor(theta / self._encoder_step) * self._encoder_step
@@ -790,7 +880,9 @@ class DriveCore:
             MappingProxyType(dict(task.constants)),
             tuple((lim.signal, lim.soft, lim.trip) for lim in task.limits),
             getattr(self, "_encoder_step", None), MappingProxyType(dict(self.command_ranges)),
-            self.load_torque, self.friction)
+            self.load_torque, self.friction,
+            MappingProxyType({} if self.params_range is None else dict(zip(
+                self.params_range.names, zip(self.params_range.low, self.params_range.high)))))
 
     def decode_observation(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Observation (k,) or (N, k) → dict of SI values keyed by observation name."""

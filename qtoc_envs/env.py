@@ -72,8 +72,8 @@ class DriveEnv(gym.Env):
         rng_state = None if rng is None else rng.bit_generator.state
         try:
             super().reset(seed=seed)
-            scenario = self.core.scenario_for(self.np_random, options)
-            self.core.reset_rows(self._batch, np.array([0]), [scenario])
+            scenario, draw = self.core.episode_start(self.np_random, options)
+            self.core.reset_rows(self._batch, np.array([0]), [scenario], [draw])
         except Exception:
             self._np_random, self._np_random_seed = rng, rng_seed
             if rng is not None:
@@ -108,6 +108,14 @@ class DriveEnv(gym.Env):
         return self.core.description()
 
     @property
+    def episode_params(self) -> Any:
+        """The plant parameters of the current episode (a dataclass of
+        ``qtoc_envs.physics.params``): the env's ``params``, or with ``params_range`` this episode's
+        draw (``gym.make(id, params=env.unwrapped.episode_params)`` builds that plant; pass it as
+        ``baselines.make(name, env, model=...)`` for a controller that knows the draw)."""
+        return self._batch.params[0]
+
+    @property
     def scheduled_load_step(self) -> tuple[float, float] | None:
         """The episode's scheduled load step (time [s], load after it [N m]; abstract: d), or None.
 
@@ -127,7 +135,7 @@ class DriveEnv(gym.Env):
     # ------------------------------------------------------------------ info
     def _info(self, out: dict | None) -> dict:
         b, core = self._batch, self.core
-        sig = core.task.signals(b.x, core.params)
+        sig = core.signals(b)
         info: dict[str, Any] = {
             "state": {n: float(v) for n, v in zip(core.state_names, b.x[0])},
             "reference": {n: float(v) for n, v in zip(core.ref_names, b.ref[0])},
@@ -148,7 +156,13 @@ class DriveEnv(gym.Env):
             k = int(out["tripped"][0])
             info["tripped"] = core.task.limits[k].signal if k >= 0 else None
             info["numerical_blowup"] = bool(out["blowup"][0])
+        if core.params_range is not None:
+            info["params"] = self._params_info()
         return info
+
+    def _params_info(self) -> dict[str, float]:
+        """``info["params"]``: the episode's drawn values of the ``params_range`` names [SI]."""
+        return dict(zip(self.core.params_range.names, self._batch.drawn[0].tolist()))
 
     def _step_info(self, row: list, out: np.ndarray) -> dict:
         """:meth:`_info` after a step, from the kernel's output row (plain floats, no signals)."""
@@ -177,10 +191,12 @@ class DriveEnv(gym.Env):
             info["samples"] = int(row[kernels.SAMPLES])
         if core.episode_end == "target":
             info["target_reached"] = row[kernels.REACHED] > 0
+        if core.params_range is not None:
+            info["params"] = self._params_info()
         return info
 
     def _record(self, info: dict) -> dict:
-        sig = self.core.task.signals(self._batch.x, self.core.params)
+        sig = self.core.signals(self._batch)
         return {"time": info["time"], "signals": {k: float(v[0]) for k, v in sig.items()},
                 "reference": dict(info["reference"]), "load": info["load"][self.core.load_name]}
 

@@ -184,12 +184,14 @@ def pwm_row(duty, v_dc, frac, volts):
 
 
 # ----------------------------------------------------------------------------- the fused step
-def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell, a, noise, p, ip, ci, cf,
-                obs, out, n_chunks):
+def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell, a, noise, p, ip, rows_p, rows_ip,
+                ci, cf, obs, out, n_chunks):
     """The fused batch step; a template compiled once per plant by :func:`compiled_step`, with
     the globals ``_INTEGRATE_ROW`` (the plant's RK4 row step, ``Plant.integrate_row``),
-    ``_SIGNALS_ROW`` (its family's signal row) and ``_INNER_ROW`` (the inner torque loop of
-    ``command="torque"``, :mod:`qtoc_envs.control.inner`; parameters ``ip``) bound.
+    ``_SIGNALS_ROW`` (its family's signal row), ``_INNER_ROW`` (the inner torque loop of
+    ``command="torque"``, :mod:`qtoc_envs.control.inner`; parameters ``ip``) and ``_ROW_PARAMS``,
+    ``_ROW_INNER`` (each row's plant kernel tuple and inner-loop parameters: ``p`` and ``ip``
+    themselves, or with ``params_range`` built from the row's line of ``rows_p``, ``rows_ip``) bound.
 
     One call is one agent step: ``ci[_INTERVAL]`` = K plant samples per row with the row's
     action held (with ``command="torque"`` the inner loop turns it into a plant input at every
@@ -259,6 +261,8 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell
         tmp = np.empty(n)
         for r in range(lo, hi):
             xr = x[r]
+            pr = _ROW_PARAMS(rows_p, r, p)
+            ipr = _ROW_INNER(rows_ip, r, ip)
             rw_sum = 0.0
             blow = False
             tripped = -1
@@ -270,7 +274,7 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell
             for _s in range(n_interval):
                 # ---- the applied action (inner loop, or the one-sample delay) and the plant input
                 if cascade:
-                    _INNER_ROW(xr, a[r], p, ip, app)
+                    _INNER_ROW(xr, a[r], pr, ipr, app)
                 else:
                     for j in range(na):
                         v = a[r, j]
@@ -312,7 +316,7 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell
                 if fi >= 0:
                     d = d + friction * np.sign(xr[fi])
                 out[r, LOAD_PERIOD] = d
-                _INTEGRATE_ROW(xr, u_seg[:n_seg], frac[:n_seg], d, p, h, ci[_SUB], k1, k2, k3, k4, tmp)
+                _INTEGRATE_ROW(xr, u_seg[:n_seg], frac[:n_seg], d, pr, h, ci[_SUB], k1, k2, k3, k4, tmp)
                 for j in range(n):
                     if not np.isfinite(xr[j]):
                         blow = True
@@ -329,7 +333,7 @@ def _fused_step(x, ref, load, step_time, step_to, band, t, steps, pending, dwell
                 steps[r] = steps[r] + 1
                 n_done += 1
                 # ---- signals, trips, reward
-                _SIGNALS_ROW(xr, p, sg)
+                _SIGNALS_ROW(xr, pr, sg)
                 for k in range(n_lim):
                     if tripped < 0 and abs(sg[ci[o_lim + k]]) > cf[f_trip + k]:
                         tripped = k
@@ -418,28 +422,61 @@ def no_inner_row(xr, command, p, ip, app):
     """The inner loop of ``command="voltage"``: none (the kernel applies the action itself)."""
 
 
-def compiled_step(plant, family: str, parallel: bool = False, inner: str | None = None):
+@njit(cache=True, inline="always")
+def shared_row_parameters(rows, r, own):
+    """Every row on the env's own parameters (no ``params_range``): ``own`` itself."""
+    return own
+
+
+@njit(cache=True, inline="always")
+def inner_row_parameters(rows, r, own):
+    """Row r's inner-loop parameters with ``params_range``: its line of ``rows``."""
+    return rows[r]
+
+
+_KERNEL_MAKERS: dict = {}
+
+
+def kernel_row_parameters(kernel_type):
+    """A compiled ``(rows, r, own) -> kernel_type(*rows[r])``: row r's plant kernel tuple with
+    ``params_range`` (``rows`` (N, fields) floats; ``own``, the env's tuple, unused)."""
+    if kernel_type not in _KERNEL_MAKERS:
+        n = len(kernel_type._fields)
+        src = (f"def {kernel_type.__name__}_row(rows, r, own):\n    v = rows[r]\n"
+               f"    return _K({', '.join(f'v[{j}]' for j in range(n))})\n")
+        scope = {"_K": kernel_type}
+        exec(src, scope)
+        _KERNEL_MAKERS[kernel_type] = njit(inline="always")(scope[f"{kernel_type.__name__}_row"])
+    return _KERNEL_MAKERS[kernel_type]
+
+
+def compiled_step(plant, family: str, parallel: bool = False, inner: str | None = None, row_kernel=None):
     """The compiled fused step of ``plant`` (a ``Plant``) and signal ``family``; ``parallel``:
     the multi-threaded build (``prange`` over row blocks), compiled on first use; ``inner``:
     the name of the inner torque loop of ``command="torque"`` (``qtoc_envs.control.inner.INNER_ROWS``),
-    None for ``command="voltage"``.
+    None for ``command="voltage"``; ``row_kernel``: None (every row on the env's parameters) or,
+    with ``params_range``, the plant's kernel ``NamedTuple`` type, each row then on its own line of
+    the per-row parameter arrays.
 
     The template's source is compiled per plant (and inner loop) under its own name and file
     position, so numba's on-disk cache (``cache=True``) keeps one entry per build across processes.
     """
-    key = (plant.name, family, parallel, inner)
+    key = (plant.name, family, parallel, inner, row_kernel)
     if key not in _KERNELS:
         _check_dependency_stamp()
         name = (f"_fused_step_{_plant_key(plant.name)}_{family}" + ("" if inner is None else f"_{inner}")
-                + ("_parallel" if parallel else ""))
+                + ("" if row_kernel is None else "_rows") + ("_parallel" if parallel else ""))
         src = "\n" * (_TEMPLATE_LINE - 1) + _TEMPLATE.replace("def _fused_step(", f"def {name}(", 1)
         if inner is None:
             inner_row = no_inner_row
         else:
             from .control.inner import INNER_ROWS
             inner_row = INNER_ROWS[inner]
+        per_row = row_kernel is not None
         scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=SIGNAL_ROWS[family],
-                     _INNER_ROW=inner_row)
+                     _INNER_ROW=inner_row,
+                     _ROW_PARAMS=kernel_row_parameters(row_kernel) if per_row else shared_row_parameters,
+                     _ROW_INNER=inner_row_parameters if per_row else shared_row_parameters)
         exec(compile(src, __file__, "exec"), scope)
         _KERNELS[key] = njit(cache=True, parallel=parallel)(scope[name])
     return _KERNELS[key]
@@ -485,7 +522,9 @@ class StepKernel:
         task = core.task
         self.core = core
         self.inner = core.inner_name
-        self.kernel = compiled_step(core.plant, task.family, inner=self.inner)
+        #: the kernel tuple type when each row has its own parameters (``params_range``), else None
+        self.row_kernel = None if core.params_range is None else type(core.kernel)
+        self.kernel = compiled_step(core.plant, task.family, inner=self.inner, row_kernel=self.row_kernel)
         self._parallel_kernel = None
         names = signal_names(task.family, core.plant.n_state)
         slot = {nm: j for j, nm in enumerate(names)}
@@ -529,6 +568,9 @@ class StepKernel:
                            + [tr for _, tr in core._limits] + [s for _, s in core._limit_soft]
                            + [c.scale for c in ctrl], dtype=np.float64)
         self._work: dict[int, tuple] = {}
+        #: the env's kernel tuple (with ``params_range`` unused by the kernel: its floats, so one build
+        #: serves every env of the plant)
+        self._own_kernel = core.kernel if self.row_kernel is None else self.row_kernel(*map(float, core.kernel))
 
     def work(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(action (N, a), noise (N, 2), obs (N, k) float32, out (N, width)) buffers for N rows."""
@@ -548,8 +590,8 @@ class StepKernel:
         if threads > 1:
             if self._parallel_kernel is None:
                 self._parallel_kernel = compiled_step(self.core.plant, self.core.task.family, parallel=True,
-                                                      inner=self.inner)
+                                                      inner=self.inner, row_kernel=self.row_kernel)
             kernel = self._parallel_kernel
         return kernel(batch.x, batch.ref, batch.load, batch.step_time, batch.step_to, batch.band,
-                      batch.t, batch.steps, batch.pending, batch.dwell, a, noise, self.core.kernel,
-                      self.core.inner_params, self.ci, self.cf, obs, out, threads)
+                      batch.t, batch.steps, batch.pending, batch.dwell, a, noise, self._own_kernel,
+                      self.core.inner_params, batch.kernel, batch.inner, self.ci, self.cf, obs, out, threads)

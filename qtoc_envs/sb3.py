@@ -12,7 +12,7 @@ observation, ``dones = terminated | truncated`` and, for those sub-envs,
 terminated); their ``infos[i]`` is the ending step's info (the reset's goes to
 ``reset_infos``), as in ``DummyVecEnv``. Rewards are float32, as in ``DummyVecEnv``. To keep a step cheap at large N,
 ``infos`` carry only those keys unless ``info_keys`` names scalar-info keys to copy per
-sub-env (e.g. ``("in_band", "tripped")``). Requires stable-baselines3 (the ``rl`` extra).
+sub-env (e.g. ``("in_band", "tripped")``; a dict entry such as ``"params"`` of ``params_range`` comes as a dict). Requires stable-baselines3 (the ``rl`` extra).
 """
 from __future__ import annotations
 
@@ -110,8 +110,16 @@ class QtocSB3VecEnv(VecEnv):
                 continue
             values, mask = info[key], info["_" + key]
             for i in np.flatnonzero(mask & rows):
-                v = values[i]
-                infos[i][key] = v.item() if isinstance(v, np.generic) else v
+                infos[i][key] = _entry(values, i)
+
+
+def _entry(values: Any, i: int) -> Any:
+    """Sub-env i's value of a vector info entry: a plain scalar, or for a nested dict (e.g.
+    ``"params"``, ``"state"``) a dict of its entries whose ``"_name"`` mask is set."""
+    if isinstance(values, dict):
+        return {k: _entry(v, i) for k, v in values.items() if not k.startswith("_") and values["_" + k][i]}
+    v = values[i]
+    return v.item() if isinstance(v, np.generic) else v
 
 
 def make_sb3_vec_env(env_id: str, n_envs: int = 1, info_keys: Sequence[str] = (), **kwargs: Any) -> QtocSB3VecEnv:

@@ -94,6 +94,12 @@ class DriveVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ gym API
     @property
+    def episode_params(self) -> tuple:
+        """Each sub-env's plant parameters of its current episode (the scalar env's
+        ``episode_params``): the env's ``params``, or with ``params_range`` the sub-env's draw."""
+        return tuple(self._batch.params)
+
+    @property
     def description(self):
         """What each sub-env is: the :class:`~qtoc_envs.core.EnvDescription` of the scalar env."""
         return self.core.description()
@@ -212,8 +218,8 @@ class DriveVectorEnv(VectorEnv):
         returns (rows, in_band, load) of the new episodes for the infos."""
         core, b = self.core, self._batch
         rows = np.asarray(rows, dtype=np.int64)
-        scenarios = [core.scenario_for(self._rngs[i], options) for i in rows]
-        sig = core.reset_rows(b, rows, scenarios)
+        starts = [core.episode_start(self._rngs[i], options) for i in rows]
+        sig = core.reset_rows(b, rows, [sc for sc, _ in starts], [draw for _, draw in starts])
         view = type(b)(**{k: v[rows] for k, v in b.__dict__.items()})
         if self._noisy:
             for j, i in enumerate(rows):
@@ -244,11 +250,14 @@ class DriveVectorEnv(VectorEnv):
                 d[name], d["_" + name] = matrix[:, j], valid
             return d
 
-        return {"state": group(core.state_names, b.x.T.copy().T), "_state": valid,
-                "reference": group(core.ref_names, b.ref.T.copy().T), "_reference": valid,
-                "load": {core.load_name: load, "_" + core.load_name: valid}, "_load": valid,
-                "time": b.t.copy(), "_time": valid, "in_band": in_band, "_in_band": valid,
-                "band": group(core.ref_names, b.band.T.copy().T), "_band": valid}
+        infos = {"state": group(core.state_names, b.x.T.copy().T), "_state": valid,
+                 "reference": group(core.ref_names, b.ref.T.copy().T), "_reference": valid,
+                 "load": {core.load_name: load, "_" + core.load_name: valid}, "_load": valid,
+                 "time": b.t.copy(), "_time": valid, "in_band": in_band, "_in_band": valid,
+                 "band": group(core.ref_names, b.band.T.copy().T), "_band": valid}
+        if core.params_range is not None:
+            infos["params"], infos["_params"] = group(core.params_range.names, b.drawn.T.copy().T), valid
+        return infos
 
     def _step_info(self, infos: dict, out: np.ndarray, stepped: np.ndarray) -> None:
         """Add the per-step keys (inputs, applied action, trips) for the ``stepped`` sub-envs."""

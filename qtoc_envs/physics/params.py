@@ -19,10 +19,14 @@ are built from a drive by the thesis mappings (7.13), (6.14)/(8.5), (8.8), (9.5)
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from types import SimpleNamespace
 from typing import Any, NamedTuple
+
+import numpy as np
 
 from .. import checks
 from .formulas import PY
@@ -489,3 +493,140 @@ def _setting_message(name: str, key: str, value: Any, base: Any) -> str:
     how = "the env's v_dc argument" if key == "v_dc" else "the task (its limits and reference range)"
     return (f"{name}[{key!r}]: {key} = {checks.show(value)} is set by {how}, not by {name} "
             f"(the env has {key} = {base!r})")
+
+
+# ----------------------------------------------------------------------------- randomisation
+#: The separator of a nested field in a ``params_range`` name: ``"motor.L_q"`` is the two-mass
+#: motor's q inductance.
+NESTED = "."
+
+
+def range_names(base: Any) -> tuple[str, ...]:
+    """The names ``params_range`` takes for the parameter dataclass ``base``, in the order they
+    are drawn: its real-valued plant fields (not :data:`ENV_SETTINGS`, not the integer pole
+    pairs), a nested dataclass field's own as ``"motor.NAME"`` (not the two-mass motor's unused
+    ``J_m``)."""
+    out: list[str] = []
+    for f in fields(base):
+        value = getattr(base, f.name)
+        if f.name in ENV_SETTINGS or f.name in _INTEGER_FIELDS:
+            continue
+        if dataclasses.is_dataclass(value):
+            unused = ("J_m",) if isinstance(base, TwoMassParams) else ()
+            out += [f"{f.name}{NESTED}{n}" for n in range_names(value) if n not in unused]
+        else:
+            out.append(f.name)
+    return tuple(out)
+
+
+def _nominal(base: Any, name: str) -> float:
+    head, _, tail = name.partition(NESTED)
+    return float(getattr(getattr(base, head), tail) if tail else getattr(base, head))
+
+
+def _nested(values: Mapping[str, float]) -> dict[str, Any]:
+    """``{"motor.L_q": v, "J_l": w}`` → ``{"motor": {"L_q": v}, "J_l": w}`` (``with_overrides``' form)."""
+    out: dict[str, Any] = {}
+    for name, value in values.items():
+        head, _, tail = name.partition(NESTED)
+        if tail:
+            out.setdefault(head, {})[tail] = value
+        else:
+            out[head] = value
+    return out
+
+
+@dataclass(frozen=True)
+class ParamsRange:
+    """Relative ranges of plant parameters, drawn per episode (``params_range=`` of the envs).
+
+    Attributes:
+        base: the nominal parameters (the env's ``params``). names: the drawn names
+            (:func:`range_names` order). low, high: the relative factors per name.
+    """
+
+    base: Any
+    names: tuple[str, ...]
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    def apply(self, factors: Any) -> tuple[Any, dict[str, float]]:
+        """(the parameter dataclass, ``{name: value}``) with each name's value its nominal value
+        × its factor; the dataclass is :func:`with_overrides` of ``base`` with those values, so
+        ``params=`` that dict gives the same dataclass. A non-physical result is a ValueError
+        naming ``params_range[...]``."""
+        values = {n: _nominal(self.base, n) * float(f) for n, f in zip(self.names, factors)}
+        return with_overrides(self.base, _nested(values), "params_range"), values
+
+    def draw(self, rng: Any) -> tuple[Any, dict[str, float]]:
+        """:meth:`apply` of factors drawn from ``rng`` (a ``numpy.random.Generator``): one
+        ``rng.random(len(names))`` call, factor = low + (high − low)·u per name."""
+        u = rng.random(len(self.names))
+        return self.apply(lo + (hi - lo) * float(v) for lo, hi, v in zip(self.low, self.high, u))
+
+    def corners(self):
+        """Every corner of the box of factors (2^k of them), as :meth:`apply` results."""
+        for corner in itertools.product(*zip(self.low, self.high)):
+            yield corner, self.apply(corner)[0]
+
+
+def params_range(base: Any, spec: Any, name: str = "params_range") -> ParamsRange | None:
+    """The validated :class:`ParamsRange` of ``spec`` (None or ``{}``: no randomisation) around
+    ``base``: a mapping of :func:`range_names` names to ``(low, high)`` relative factors (a tuple,
+    or a list of two as YAML/JSON configurations give), finite, 0 < low ≤ high. Every corner
+    of the box must be a valid plant (the dataclass's own checks, e.g. ``L_m < L_s``), so every
+    draw is. Wrong types are a TypeError, the rest a ValueError, each naming ``name[key]``."""
+    if spec is None:
+        return None
+    if not isinstance(spec, Mapping):
+        raise TypeError(f"{name}: expected a dict of parameter name: (low, high) relative factors, got "
+                        f"{type(spec).__name__} {checks.show(spec)}")
+    choices = range_names(base)
+    ranges: dict[str, tuple[float, float]] = {}
+    for key, value in spec.items():
+        where = f"{name}[{key!r}]"
+        if not isinstance(key, str):
+            raise TypeError(f"{name}: expected parameter names (str) as keys, got {type(key).__name__} "
+                            f"{checks.show(key)}; the names are {choices}")
+        field_name = key.rpartition(NESTED)[2]
+        if key not in choices:
+            if field_name in ENV_SETTINGS:
+                why = "an env setting (the env's v_dc argument, the task's limits), not a plant parameter"
+            elif field_name in _INTEGER_FIELDS:
+                why = "the integer pole-pair number, not drawn from a relative range"
+            elif isinstance(base, TwoMassParams) and key == f"motor{NESTED}J_m":
+                why = f"the two-mass motor's inertia is {name}['J_m'] (the motor's own J_m is not used)"
+            else:
+                why = f"unknown parameter of {type(base).__name__}"
+            raise ValueError(f"{where}: {why}; expected one of {choices}")
+        if not isinstance(value, (tuple, list)) or len(value) != 2:
+            raise TypeError(f"{where}: expected (low, high) relative factors, got {checks.show(value)}")
+        lo = checks.real(f"{where}[0]", value[0], positive=True)
+        hi = checks.real(f"{where}[1]", value[1], positive=True)
+        if lo > hi:
+            raise ValueError(f"{where}: expected low ≤ high, got ({lo!r}, {hi!r})")
+        ranges[key] = (lo, hi)
+    if not ranges:
+        return None
+    names = tuple(n for n in choices if n in ranges)
+    result = ParamsRange(base, names, tuple(ranges[n][0] for n in names), tuple(ranges[n][1] for n in names))
+    for corner in itertools.product(*zip(result.low, result.high)):
+        try:
+            result.apply(corner)
+        except ValueError as exc:
+            factors = ", ".join(f"{n} × {f:g}" for n, f in zip(names, corner))
+            raise ValueError(f"{exc} (at the corner {factors} of {name}: every draw must be a valid "
+                             f"plant)") from None
+    return result
+
+
+def stack(sets: Any) -> SimpleNamespace:
+    """Parameter dataclasses of one type (a sequence or (N,) object array) as one object whose
+    fields are (N,) float arrays (a nested dataclass field likewise), so the NumPy signals of N
+    rows run each row on its own set (fields only, not the derived properties)."""
+    sets = list(sets)
+    out = {}
+    for f in fields(sets[0]):
+        values = [getattr(s, f.name) for s in sets]
+        out[f.name] = stack(values) if dataclasses.is_dataclass(values[0]) else np.array(values, dtype=np.float64)
+    return SimpleNamespace(**out)
