@@ -8,6 +8,9 @@ Prints, as medians of several repeats (the machine is shared and noisy):
 3b. the cascade mode ``command="torque"`` (the thesis's inner torque loop inside the kernel at
    every sample) of the outer-loop envs at N = 64, beside the same env with ``command="voltage"``
    (``--cascade-only``: this table alone);
+3c. ``params_range`` (a new plant drawn per reset, each row of the kernel on its own
+   parameters) at N = 64 and in the scalar env, beside the same env without it
+   (``--params-range-only``: this table alone);
 4. gym-electric-motor 3.0.3 (the ``gem`` extra), when importable here or through
    ``--gem-python`` (another interpreter, e.g. a separate venv): Finite-SC-PMSM-v0,
    Cont-SC-PMSM-v0, Cont-SC-SCIM-v0, measured in the same run, with the ratios
@@ -127,6 +130,37 @@ def bench_cascade(env_steps: int, repeats: int) -> None:
                   f"{t[1] / v[1]:6.2f}")
 
 
+#: The ranges of the ``params_range`` table: ±20 % on every real plant parameter of the family that
+#: keeps each corner physical (the IM's L_s, L_r, L_m stay nominal: L_m is within 2 % of them).
+PARAMS_RANGE_IDS = {"qtoc/PMSMSpeed-v0": ("r_s", "psi_m", "L_d", "L_q", "J_m"),
+                    "qtoc/IMSpeed-v0": ("r_s", "r_r", "J_m"),
+                    "qtoc/TwoMassTorsion-v0": ("motor.r_s", "motor.psi_m", "motor.L_d", "motor.L_q", "J_m", "J_l", "c"),
+                    "qtoc/DoubleIntegrator-v0": ("tau0", "tau1")}
+
+
+def bench_params_range(steps: int, env_steps: int, repeats: int) -> None:
+    """Print the table of ``params_range`` (±20 %) against the same env without it."""
+    import gymnasium as gym
+    import qtoc_envs  # noqa: F401
+    print("## params_range ±20 % (a plant drawn per reset) against none: scalar env (steps/s) and vector env N=64 "
+          "(env-steps/s), wall | per CPU-s")
+    print(f"{'env':28s} {'actuation':11s} {'scalar, range':>21s} {'scalar, none':>21s} {'N=64, range':>21s} "
+          f"{'N=64, none':>21s}")
+    for env_id, names in PARAMS_RANGE_IDS.items():
+        spec = {n: (0.8, 1.2) for n in names}
+        for act in ("finite", "continuous"):
+            cells = []
+            for kwargs in ({"params_range": spec}, {}):
+                env = gym.make(env_id, actuation=act, **kwargs)
+                env.reset(seed=0)
+                actions = _actions(env.action_space, steps, seed=1)
+                _drive(env, actions[:200])()
+                cells.append(_timed(_drive(env, actions), repeats))
+            cells += [bench_vector(env_id, act, 64, env_steps, repeats, params_range=spec),
+                      bench_vector(env_id, act, 64, env_steps, repeats)]
+            print(f"{env_id:28s} {act:11s} " + " ".join(f"{_fmt(w):>10s} |{_fmt(c):>10s}" for w, c in cells))
+
+
 # ----------------------------------------------------------------------------- GEM
 def bench_gem(steps: int, repeats: int) -> dict:
     """GEM's envs in this process: {key: (wall, cpu) steps/s}."""
@@ -226,6 +260,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--gem-only", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--no-controllers", action="store_true", help="skip the decision-time table")
     ap.add_argument("--cascade-only", action="store_true", help="only the command='torque' table (N = 64)")
+    ap.add_argument("--params-range-only", action="store_true", help="only the params_range table")
     args = ap.parse_args(argv)
     steps = args.steps or (3000 if args.quick else 20000)
     repeats = args.repeats or (3 if args.quick else 5)
@@ -245,6 +280,9 @@ def main(argv: list[str] | None = None) -> None:
     print("# rates: wall-clock steps/s | steps per CPU-second of this process; single thread\n")
     if args.cascade_only:
         bench_cascade(env_steps, repeats)
+        return
+    if args.params_range_only:
+        bench_params_range(steps, env_steps, repeats)
         return
 
     # Controllers first, in a fresh interpreter state: after the threaded vector section (and
@@ -292,6 +330,8 @@ def main(argv: list[str] | None = None) -> None:
 
     print()
     bench_cascade(env_steps, repeats)
+    print()
+    bench_params_range(steps, env_steps, repeats)
 
     print(f"\n## gym-electric-motor 3.0.3: {gem_src}")
     if gem is not None:

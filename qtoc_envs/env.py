@@ -229,6 +229,13 @@ _ARGUMENTS = """\
 * `command`: `"voltage"` (default) or `"torque"` (the outer-loop envs; see Action Space).
 * `shaping_gamma`: None (default) or the agent's discount γ ∈ (0, 1]; `shaping_weight` ≥ 0 (default 1):
   potential-based shaping (see Rewards).
+* `params`: the plant's parameters, the family's dataclass of `qtoc_envs.physics.params` or a dict
+  of overrides of its fields (SI units; default the thesis preset).
+* `params_range`: None (default) or a dict of those names (the two-mass motor's as `"motor.L_q"`) to
+  `(low, high)` relative factors, 0 < low ≤ high: each reset draws every named parameter as its
+  `params` value × U(low, high) from the env's generator, before the start case; `info["params"]`
+  holds the drawn values, `env.unwrapped.episode_params` the drawn dataclass. `params`, the
+  description and the controllers' default model stay nominal.
 * `render_mode`: `None` or `"rgb_array"`.
 
 Numbers are `int` or `float` (NumPy scalars too); a bool, string, complex number, `None` or
@@ -313,7 +320,8 @@ bound only occurs on the terminating step of a trip, and is clipped to the Box t
 half-width per reference name, SI units: max(2 % of the initial error, the floor), set at reset
 by `DriveCore.reset_rows`, fixed for the episode), and after a step the applied
 input ({applied}), `tripped` (the signal whose trip limit ended the episode, or None) and
-`numerical_blowup`.
+`numerical_blowup`. With `params_range`, `params` (the episode's drawn values, name → float, SI
+units) at the reset and every step.
 
 ## Rewards
 `reward="tracking"`: −mean |error|/scale over the controlled quantities. `reward="time"`: −1 per sample
