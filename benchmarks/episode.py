@@ -135,14 +135,15 @@ def _applied_key(core) -> str | None:
     return None if core.task.is_abstract else "duty_cycles"
 
 
-def _physics_terms(core, sig: dict) -> tuple:
+def _physics_terms(core, sig: dict, params) -> tuple:
+    """The MTPA residual's and the copper losses' terms of the episode's plant ``params``."""
     fam = core.task.family
     if fam in ("pmsm", "two_mass"):
-        m = core.params if fam == "pmsm" else core.params.motor
+        m = params if fam == "pmsm" else params.motor
         k = (m.L_d - m.L_q) / m.psi_m
         return (sig["i_d"], sig["i_q"], k), ((m.r_s, sig["i_mag"] ** 2),)
     if fam == "im":
-        m = core.params
+        m = params
         i_ra = (sig["psi_alpha"] - m.L_m * sig["i_alpha"]) / m.L_r
         i_rb = (sig["psi_beta"] - m.L_m * sig["i_beta"]) / m.L_r
         return None, ((m.r_s, sig["i_mag"] ** 2), (m.r_r, i_ra ** 2 + i_rb ** 2))
@@ -241,10 +242,11 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
             break
     states = states[:m + 1]
     t = np.arange(m + 1) * core.h
-    sig = task.signals(states, core.params)
+    plant = u.episode_params                # the env's params, or the episode's draw of its params_range
+    sig = task.signals(states, plant)
     channels = tuple(Channel(name, sig[c.signal], ref[name], band[name]) for name, c in task.controlled.items())
     limits = tuple(LimitTrace(lim.signal, sig[lim.signal], lim.soft) for lim in task.limits if lim.soft is not None)
-    mtpa, copper = _physics_terms(core, sig)
+    mtpa, copper = _physics_terms(core, sig, plant)
     applied = applied[:m]
     levels = (applied - 1.0) * core.u_max if key == "action_index" else None
     tr = Trajectory(t, core.h, channels, limits,

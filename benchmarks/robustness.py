@@ -21,6 +21,17 @@ Usage::
 
 writes ``results.csv`` (one row per env × actuation × controller × mismatch) and
 ``robustness.md`` (the table) into ``--out``.
+
+Drawn plants instead (``params_range``)::
+
+    python -m benchmarks.robustness --params-range J_m=0.8,1.2 psi_m=0.8,1.2 [--draws 8] …
+
+runs each controller's thesis step on ``--draws`` plants drawn by the env's ``params_range``
+(the reset seeds 0, 1, …: one plant per seed), each twice: with the nominal model (the
+default of ``baselines.make``: the thesis parameters) and with the draw as its model. It writes
+``draws.csv`` (one row per env × actuation × controller × draw × model, the drawn values
+included) and ``draws.md`` (per controller: t_target of the nominal over the matched model,
+median and worst over the draws, the draws that never settle, the largest overshoot).
 """
 from __future__ import annotations
 
@@ -30,6 +41,7 @@ import dataclasses
 import math
 import multiprocessing
 import os
+import statistics
 import sys
 import time
 from typing import Any
@@ -168,25 +180,133 @@ def markdown(rows: list[dict], factors=FACTORS) -> str:
     return "\n".join(out)
 
 
+DRAW_COLUMNS = ("env", "actuation", "policy", "draw", "model", "params", "status", "settled", "t_target_ms",
+                "overshoot_pct", "violations", "tripped", "error")
+
+
+def draw_jobs(env_ids, spec: dict, draws: int) -> list[tuple]:
+    """(case at reset seed k, policy, spec, model kind) for every controller, draw k and model."""
+    out = []
+    for case in _step_cases(env_ids):
+        env = gym.make(case.env_id, actuation=case.actuation)
+        names = [n for n in baselines.available(env, benchmark=True) if n not in NOT_CONTROLLERS]
+        env.close()
+        out += [(dataclasses.replace(case, seed=k), name, spec, model) for name in names for k in range(draws)
+                for model in ("nominal", "matched")]
+    return out
+
+
+def run_draw(job: tuple) -> dict:
+    """One controller's thesis step on the plant that ``params_range=spec`` draws at the case's
+    reset seed, with the nominal model or with the draw as its model; a row of :data:`DRAW_COLUMNS`."""
+    case, name, spec, model = job
+    row = {"env": case.env_id.split("/")[1], "actuation": case.actuation, "policy": name, "draw": case.seed,
+           "model": model}
+    try:
+        env = gym.make(case.env_id, actuation=case.actuation, params_range=spec)
+        info = env.reset(**case.reset_kwargs())[1]          # the episode's draw (run_policy resets alike)
+        row["params"] = " ".join(f"{k}={v:.6g}" for k, v in info["params"].items())
+        policy = baselines.make(name, env, model=env.unwrapped.episode_params if model == "matched" else None)
+        r = run_policy(case, policy, env_kwargs={"params_range": spec})
+        env.close()
+    except (ValueError, TypeError) as exc:
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}")
+        return row
+    row.update(status="ok", settled=bool(r["settled"]) and not r["tripped"], t_target_ms=1e3 * r["t_target"],
+               overshoot_pct=r["overshoot_pct"], violations=r["violations"], tripped=r["tripped"] or "")
+    return row
+
+
+def draws_markdown(rows: list[dict], spec: dict) -> str:
+    """One row per (env, actuation, controller): over the draws, t_target with the nominal model
+    over t_target with the matched one (median, worst), draws not settled per model, the
+    largest overshoot per model and the summed limit violations per model."""
+    ranges = ", ".join(f"{n} × [{lo:g}, {hi:g}]" for n, (lo, hi) in spec.items())
+    head = ["env", "actuation", "controller", "draws", "t_target matched: median [ms]",
+            "nominal / matched: median", "worst", "not settled (nominal, matched)",
+            "max overshoot % (nominal, matched)", "violations (nominal, matched)"]
+    out = [f"Plants drawn from params_range: {ranges}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key in dict.fromkeys((r["env"], r["actuation"], r["policy"]) for r in rows):
+        mine = [r for r in rows if (r["env"], r["actuation"], r["policy"]) == key]
+        by = {(r["draw"], r["model"]): r for r in mine}
+        ks = sorted({r["draw"] for r in mine})
+        ok = lambda r: r["status"] == "ok" and r["settled"]            # noqa: E731
+        ratios = [by[k, "nominal"]["t_target_ms"] / by[k, "matched"]["t_target_ms"] for k in ks
+                  if ok(by[k, "nominal"]) and ok(by[k, "matched"])]
+        matched = [by[k, "matched"]["t_target_ms"] for k in ks if ok(by[k, "matched"])]
+        unsettled = tuple(sum(not ok(by[k, m]) for k in ks) for m in ("nominal", "matched"))
+        over = tuple(max((by[k, m].get("overshoot_pct") or 0.0 for k in ks if by[k, m]["status"] == "ok"), default=math.nan)
+                     for m in ("nominal", "matched"))
+        viol = tuple(sum(by[k, m].get("violations") or 0 for k in ks) for m in ("nominal", "matched"))
+        med = lambda v: statistics.median(v) if v else math.nan        # noqa: E731
+        out.append("| " + " | ".join([*key, str(len(ks)), f"{med(matched):.4g}", f"{med(ratios):.3f}",
+                                      f"{max(ratios, default=math.nan):.3f}", f"{unsettled[0]}, {unsettled[1]}",
+                                      f"{over[0]:.2f}, {over[1]:.2f}", f"{viol[0]}, {viol[1]}"]) + " |")
+    return "\n".join(out)
+
+
+def parse_range(items: list[str]) -> dict[str, tuple[float, float]]:
+    """``["J_m=0.8,1.2", …]`` → ``{"J_m": (0.8, 1.2), …}`` (the env validates the names and factors)."""
+    spec = {}
+    for item in items:
+        name, sep, rest = item.partition("=")
+        lo, comma, hi = rest.partition(",")
+        try:
+            spec[name] = (float(lo), float(hi))
+        except ValueError:
+            raise ValueError(f"--params-range: expected NAME=LOW,HIGH, got {item!r}") from None
+        if not (sep and comma):
+            raise ValueError(f"--params-range: expected NAME=LOW,HIGH, got {item!r}")
+    return spec
+
+
+def _run(fn, todo: list, n_jobs: int) -> list[dict]:
+    if n_jobs > 1:
+        with multiprocessing.get_context("spawn").Pool(n_jobs) as pool:
+            return pool.map(fn, todo, chunksize=1)
+    return [fn(j) for j in todo]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.robustness", description=__doc__.split("\n")[0])
     ap.add_argument("--env", nargs="+", default=None, help="env short names or ids (default: the four outer-loop drives)")
     ap.add_argument("--factors", nargs="+", type=float, default=list(FACTORS))
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--out", default="results/robustness")
+    ap.add_argument("--params-range", nargs="+", default=None, metavar="NAME=LOW,HIGH",
+                    help="drawn plants instead of scaled models: params_range factors per name")
+    ap.add_argument("--draws", type=int, default=8, help="plants drawn per controller (with --params-range)")
     args = ap.parse_args(argv)
     ids = ENVS if args.env is None else [resolve_env(e) for e in args.env]
+    if args.params_range is not None:
+        try:
+            spec = parse_range(args.params_range)
+            for env_id in ids:                          # the env's own validation, before any run
+                gym.make(env_id, params_range=spec).close()
+        except (ValueError, TypeError) as exc:
+            ap.error(str(exc))
+        if args.draws < 1:
+            ap.error(f"--draws: expected a positive integer, got {args.draws}")
+        wall, cpu = time.perf_counter(), time.process_time()
+        rows = _run(run_draw, draw_jobs(ids, spec, args.draws), args.jobs)
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "draws.csv"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=DRAW_COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+        text = draws_markdown(rows, spec)
+        with open(os.path.join(args.out, "draws.md"), "w") as fh:
+            fh.write(text + "\n")
+        print(text)
+        print(f"{len(rows)} runs in {time.perf_counter() - wall:.0f} s wall "
+              f"(this process {time.process_time() - cpu:.0f} s CPU) → {args.out}", file=sys.stderr)
+        return 0
     for f in args.factors:
         if not (math.isfinite(f) and f > 0):
             ap.error(f"--factors: expected positive numbers, got {f}")
     todo = jobs(ids, tuple(args.factors))
     wall, cpu = time.perf_counter(), time.process_time()
-    if args.jobs > 1:
-        with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
-            rows = pool.map(run_one, todo, chunksize=1)
-    else:
-        rows = [run_one(j) for j in todo]
-    rows = with_ratios(rows)
+    rows = with_ratios(_run(run_one, todo, args.jobs))
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "results.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")

@@ -284,3 +284,54 @@ def test_draw_order_is_the_dataclass_order():
     assert a.reset(seed=9)[1]["params"] == b.reset(seed=9)[1]["params"]
     assert a.unwrapped.core.params_range.names == ("r_s", "L_q")
     assert dataclasses.is_dataclass(a.unwrapped.episode_params)
+
+
+def _two_mass_step(seed: int):
+    from benchmarks.scenarios import cases
+    case = next(c for c in cases("thesis", ["qtoc/TwoMassTorsion-v0"]) if c.scenario == "step"
+                and c.actuation == "continuous")
+    return dataclasses.replace(case, seed=seed)
+
+
+def test_benchmark_episode_metrics_use_the_episode_plant():
+    """benchmarks.episode on a randomised env: the episode's signals (and the copper losses) are
+    those of its draw, the same row as the env made with params=<the draw>."""
+    from benchmarks.episode import run_policy
+    spec = {"motor.r_s": (1.5, 2.0), "c": (0.7, 0.9)}
+    case = _two_mass_step(2)
+    env = gym.make(case.env_id, actuation=case.actuation, params_range=spec)
+    env.reset(**case.reset_kwargs())
+    draw = env.unwrapped.episode_params
+    policy = baselines.make("sqtoc", env)
+    drawn = run_policy(case, policy, env_kwargs={"params_range": spec})
+    fixed = run_policy(case, policy, env_kwargs={"params": draw})
+    nominal = run_policy(case, policy)
+    keys = [k for k in fixed if not k.startswith("decision") and k not in ("rtf",)]
+    assert {k: drawn[k] for k in keys} == {k: fixed[k] for k in keys}
+    assert drawn["copper_j"] != nominal["copper_j"]
+
+
+def test_robustness_over_drawn_plants():
+    """benchmarks.robustness --params-range: per draw a nominal-model and a matched-model run on
+    the same drawn plant (the matched run is the run on gym.make(params=<draw>) with that model),
+    and the table summarises them."""
+    from benchmarks import robustness as R
+    from benchmarks.episode import run_policy
+    spec = {"J_m": (0.8, 1.2), "c": (0.8, 1.2)}
+    jobs = R.draw_jobs(["qtoc/TwoMassTorsion-v0"], spec, 2)
+    assert len(jobs) == 2 * 2 * 2 and {j[3] for j in jobs} == {"nominal", "matched"}
+    case = _two_mass_step(1)
+    rows = [R.run_draw((case, "sqtoc", spec, m)) for m in ("nominal", "matched")]
+    env = gym.make(case.env_id, actuation=case.actuation, params_range=spec)
+    env.reset(**case.reset_kwargs())
+    draw = env.unwrapped.episode_params
+    assert rows[0]["params"] == rows[1]["params"] == f"J_m={draw.J_m:.6g} c={draw.c:.6g}"
+    plain = gym.make(case.env_id, actuation=case.actuation, params=draw)
+    for row, model in zip(rows, (env.unwrapped.params, draw)):        # the nominal model, the draw
+        r = run_policy(case, baselines.make("sqtoc", plain, model=model), env_kwargs={"params": draw})
+        assert row["status"] == "ok" and row["t_target_ms"] == 1e3 * r["t_target"]
+    table = R.draws_markdown(rows, spec)
+    assert "J_m × [0.8, 1.2], c × [0.8, 1.2]" in table and "| TwoMassTorsion-v0 | continuous | sqtoc | 1 |" in table
+    assert R.parse_range(["J_m=0.8,1.2"]) == {"J_m": (0.8, 1.2)}
+    with pytest.raises(ValueError, match="NAME=LOW,HIGH"):
+        R.parse_range(["J_m=0.8"])
