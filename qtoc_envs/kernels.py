@@ -8,7 +8,9 @@ It computes exactly what :meth:`DriveCore.step_numpy` (the readable NumPy path, 
 reference) computes, operation for operation; ``tests/test_vector.py`` checks the two
 agree to 1e-12. The task's configuration (observation sources, limits, scales) is data,
 packed into two arrays by :class:`StepKernel`, so one compiled kernel serves every task
-of a plant.
+of a plant. An env with ``params_range`` runs a second build of the same template in which
+every row takes its own plant kernel tuple (and inner-loop parameters) from the batch's
+per-row arrays (``Batch.kernel``, ``Batch.inner``): the episode's draw.
 
 Signals are the compiled per-row form of :mod:`qtoc_envs.signals` (same formulas, same
 operation order); :data:`SIGNAL_NAMES` lists each family's slots, the drives' last slot
