@@ -7,6 +7,9 @@ here. For evaluation they fall into three groups (:func:`evaluation_kwargs`):
 * **episode and reward** (:data:`EPISODE_KWARGS`): how the training episode is scored and ended;
   they change neither what the policy sees nor how the plant responds, so a benchmark case
   (which records its own fixed-length episode and its own metrics) ignores them;
+* **training distribution** (:data:`TRAINING_KWARGS`): ``params_range`` draws the training
+  plants around the nominal parameters (``params``, the case's own when not given); a case
+  evaluates the policy on the nominal plant, so it ignores them too;
 * **interface** (:data:`INTERFACE_KWARGS`): what the action and observation are; ``actuation``
   and ``observation`` must be the case's, ``command`` builds the case's env, and
   ``decision_interval`` K is applied by the policy holding each action for K samples;
@@ -26,6 +29,8 @@ from qtoc_envs.core import DriveCore
 #: Kwargs that change only the reward and the episode's end during training.
 EPISODE_KWARGS = ("reward", "limit_penalty", "episode_end", "target_dwell", "shaping_gamma",
                   "shaping_weight", "max_episode_steps")
+#: Kwargs that set the distribution of training plants around the nominal one (dropped for evaluation).
+TRAINING_KWARGS = ("params_range",)
 #: Kwargs that set the action/observation interface.
 INTERFACE_KWARGS = ("actuation", "observation", "command", "decision_interval")
 _NOT_KWARGS = ("self", "task")
@@ -67,11 +72,11 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
 def evaluation_kwargs(env_kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """Split a run's env kwargs into (interface kwargs, plant/scenario kwargs) for evaluation.
 
-    The episode/reward kwargs are dropped (see the module docstring).
+    The episode/reward kwargs and the training distribution are dropped (see the module docstring).
     """
     interface, plant = {}, {}
     for k, v in check_env_kwargs(env_kwargs).items():
-        if k in EPISODE_KWARGS:
+        if k in EPISODE_KWARGS or k in TRAINING_KWARGS:
             continue
         (interface if k in INTERFACE_KWARGS else plant)[k] = v
     return interface, plant

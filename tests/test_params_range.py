@@ -335,3 +335,13 @@ def test_robustness_over_drawn_plants():
     assert R.parse_range(["J_m=0.8,1.2"]) == {"J_m": (0.8, 1.2)}
     with pytest.raises(ValueError, match="NAME=LOW,HIGH"):
         R.parse_range(["J_m=0.8"])
+
+
+def test_a_model_trained_on_drawn_plants_fits_the_nominal_cases():
+    """agents: params_range is the training distribution; the benchmark's cases evaluate on the
+    nominal plant, so it is no plant mismatch (params= still is)."""
+    from agents.envs import evaluation_kwargs, plant_mismatches
+    interface, plant = evaluation_kwargs({"actuation": "continuous", "params_range": {"J_m": (0.8, 1.2)}})
+    assert interface == {"actuation": "continuous"} and plant == {} and plant_mismatches(plant) == []
+    _, plant = evaluation_kwargs({"params": {"J_m": 0.01}, "params_range": {"J_m": (0.8, 1.2)}})
+    assert plant_mismatches(plant) == ["params={'J_m': 0.01} (the case uses None)"]
