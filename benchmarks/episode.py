@@ -204,6 +204,15 @@ def run_policy(case: Case, policy, observation: str = "full", env_kwargs: dict |
         env.close()
 
 
+def decision_every(policy) -> int:
+    """K of a policy that decides on samples 0, K, 2K, … and holds the action in between (its
+    ``decision_interval`` attribute, as ``agents.run_folder.RunPolicy`` has); 1 otherwise."""
+    k = getattr(policy, "decision_interval", 1)
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"policy.decision_interval: expected a positive integer, got {k!r}")
+    return int(k)
+
+
 def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     u = env.unwrapped
     core = u.core
@@ -240,6 +249,7 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
             tripped = info.get("tripped") or ("numerical_blowup" if info.get("numerical_blowup") else None)
             break
     states = states[:m + 1]
+    every = decision_every(policy)
     t = np.arange(m + 1) * core.h
     sig = task.signals(states, core.params)
     channels = tuple(Channel(name, sig[c.signal], ref[name], band[name]) for name, c in task.controlled.items())
@@ -250,7 +260,8 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     tr = Trajectory(t, core.h, channels, limits,
                     switching=applied.astype(np.int64) if key == "switching_state" else None,
                     duty=applied if key == "duty_cycles" else None, levels=levels, mtpa=mtpa, copper=copper,
-                    decision_s=decision[:m], load_step_time=None if scheduled is None else scheduled[0],
+                    decision_s=decision[:m:every], decision_period=every * core.h,
+                    load_step_time=None if scheduled is None else scheduled[0],
                     terminated=terminated)
     met = compute(tr)
     out = {"h": core.h, "steps": m, "tripped": tripped, "primary": next(iter(task.controlled))}

@@ -35,8 +35,11 @@ Definitions
 * **Copper losses** [W]: mean over the episode of ``(3/2) Σ r |i|²`` (amplitude-invariant
   Clarke; stator, and rotor for the IM), and the energy [J].
 * **Decision time** [µs]: median and 99th percentile of the time spent in one
-  ``predict`` call; **real-time factor** ``rtf = h / median decision time`` (> 1: the
-  policy decides faster than the sampling period on this machine).
+  ``predict`` call that decides; **real-time factor** ``rtf = decision period / median
+  decision time`` (> 1: the policy decides faster than its period on this machine). A policy
+  with a ``decision_interval`` K > 1 (a learned agent that holds each action for K samples)
+  decides on samples 0, K, 2K, …: only those calls are timed (the holding calls return the
+  held action) and its decision period is K·h; every other policy decides on every sample, h.
 """
 from __future__ import annotations
 
@@ -87,7 +90,9 @@ class Trajectory:
         levels: applied input levels (N,) (finite abstract systems: −û, 0, +û).
         mtpa: (i_d (N+1,), i_q (N+1,), (L_d − L_q)/ψ_m) for PMSM drives.
         copper: ((r [Ω], |i|² (N+1,) [A²]), …) per winding.
-        decision_s: wall time of each policy decision (N,) [s].
+        decision_s: wall time of each policy decision [s] (one per sample, or one per K samples
+            for a policy that decides every K samples).
+        decision_period: the time between decisions [s] (None: h).
         load_step_time: time of the load step [s], or None.
         terminated: the episode ended on a trip or a numerical blow-up.
     """
@@ -102,6 +107,7 @@ class Trajectory:
     mtpa: tuple[np.ndarray, np.ndarray, float] | None = None
     copper: tuple[tuple[float, np.ndarray], ...] = ()
     decision_s: np.ndarray | None = None
+    decision_period: float | None = None
     load_step_time: float | None = None
     terminated: bool = False
     extra: dict = field(default_factory=dict)
@@ -245,7 +251,8 @@ def compute(tr: Trajectory) -> dict:
         med = float(np.median(ds))
         out["decision_us_median"] = 1e6 * med
         out["decision_us_p99"] = 1e6 * float(np.percentile(ds, 99))
-        out["rtf"] = tr.h / med if med > 0 else math.inf
+        period = tr.h if tr.decision_period is None else tr.decision_period
+        out["rtf"] = period / med if med > 0 else math.inf
     else:
         out["decision_us_median"] = out["decision_us_p99"] = out["rtf"] = math.nan
     return out

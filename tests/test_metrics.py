@@ -334,3 +334,45 @@ def test_every_stpm_task_gets_a_band_bound_and_the_headline_ratio_is_band_to_ban
     assert r["ratio"] == pytest.approx(1.1) and r["ratio_exact"] == pytest.approx(1.1 * b["t_min_band"] / b["t_min"])
     head = headline([r])
     assert "| ratio | t_min exact [ms] | ratio exact |" in head[0] and "| 1.100 |" in head[2]
+
+
+def test_decision_period_sets_the_real_time_factor():
+    t = _t(100)
+    ds = np.full(20, 10e-6)
+    m = compute(Trajectory(t, H, (Channel("y", np.ones(101), 1.0, 0.1),), decision_s=ds, decision_period=5 * H))
+    assert m["decision_us_median"] == pytest.approx(10.0)
+    assert m["rtf"] == pytest.approx(5 * H / 10e-6)
+
+
+def test_an_agent_holding_its_action_is_timed_on_its_decisions_only():
+    """A policy with ``decision_interval`` K decides on samples 0, K, 2K, …: the benchmark times
+    those calls alone (the holding calls cost nothing) and its RTF is K h / decision time."""
+    import time
+
+    from benchmarks.episode import decision_every, run_policy
+    from benchmarks.scenarios import cases
+
+    class Holding:
+        decision_interval = 4
+
+        def __init__(self):
+            self.k = 0
+
+        def reset(self):
+            self.k = 0
+
+        def predict(self, obs, deterministic=True):
+            if self.k % self.decision_interval == 0:
+                t0 = time.perf_counter()
+                while time.perf_counter() - t0 < 200e-6:   # a slow decision
+                    pass
+            self.k += 1
+            return np.zeros(1, dtype=np.float32), None
+
+    case = cases("thesis", ["qtoc/DoubleIntegrator-v0"], ["continuous"])[0]
+    row = run_policy(case, Holding())
+    assert row["decision_us_median"] >= 200.0          # per-sample timing would give the holding calls' ~0
+    assert row["rtf"] == pytest.approx(4 * row["h"] / (row["decision_us_median"] * 1e-6))
+    assert decision_every(object()) == 1
+    with pytest.raises(ValueError, match="decision_interval"):
+        decision_every(type("P", (), {"decision_interval": 0})())
