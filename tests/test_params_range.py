@@ -345,3 +345,22 @@ def test_a_model_trained_on_drawn_plants_fits_the_nominal_cases():
     assert interface == {"actuation": "continuous"} and plant == {} and plant_mismatches(plant) == []
     _, plant = evaluation_kwargs({"params": {"J_m": 0.01}, "params_range": {"J_m": (0.8, 1.2)}})
     assert plant_mismatches(plant) == ["params={'J_m': 0.01} (the case uses None)"]
+
+
+def test_vector_reset_mask_draws_only_the_reset_sub_envs():
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=3, params_range={"L_q": (0.5, 1.5)})
+    venv.reset(seed=0)
+    before = venv.unwrapped.episode_params
+    _, info = venv.reset(options={"reset_mask": np.array([False, True, False])})
+    after = venv.unwrapped.episode_params
+    assert (before[0], before[2]) == (after[0], after[2]) and before[1] != after[1]
+    assert info["_params"].tolist() == [False, True, False] and info["params"]["L_q"][1] == after[1].L_q
+
+
+def test_the_start_case_is_drawn_on_the_draw():
+    """The parameters are drawn before the start case, which uses them: the IM's random start is
+    magnetised to 0.6 Wb on the drawn L_m (i_α = 0.6 Wb / L_m)."""
+    env = gym.make("qtoc/IMSpeed-v0", params_range={"L_m": (0.9, 1.0)})
+    for seed in range(3):
+        info = env.reset(seed=seed)[1]
+        assert info["state"]["i_alpha"] == 0.6 / info["params"]["L_m"] != 0.6 / env.unwrapped.params.L_m
