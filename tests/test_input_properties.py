@@ -78,6 +78,13 @@ KWARGS = st.fixed_dictionaries({}, optional={
     "decision_interval": _number(st.integers(1, 6)),
     "episode_end": _name(("time_limit", "target")),
     "target_dwell": _number(_log_uniform(1e-7, 1e-2)),
+    # names of every family (the others' are errors), factors valid or not, and no dict at all
+    "params_range": st.one_of(
+        st.dictionaries(st.sampled_from(("L_q", "J_m", "r_s", "L_m", "tau0", "c", "motor.L_q", "omega_c")),
+                        st.tuples(_number(st.floats(0.5, 1.0)), _number(st.floats(1.0, 1.5))), max_size=2),
+        st.dictionaries(st.text(max_size=3), st.tuples(st.floats(0.5, 1.5), st.floats(0.5, 1.5)), max_size=1),
+        st.sampled_from([((0.8, 1.2),), {"L_q": 1.2}, {"J_m": (1.2, 0.8)}, {"J_m": [0.8, 1.2, 1.3]}]),
+        NOT_A_NUMBER),
 })
 #: The vector env's own kwargs, beside the scalar env's: short episodes exercise truncation.
 VECTOR_KWARGS = st.fixed_dictionaries({}, optional={
