@@ -265,7 +265,8 @@ class DriveCore:
             substeps = max(1, math.ceil(self.h / MAX_SUBSTEP - 1e-9),
                            math.ceil(SUBSTEPS_PER_TIME_CONSTANT * self.h / tau - 1e-9))
             if substeps > checks.MAX_SUBSTEPS:
-                raise ValueError(f"{'params_range' if self.params_range else 'params'}: the plant's fastest time constant {tau:.3g} s needs {substeps} RK4 "
+                which = "params_range" if self.params_range else "params"
+                raise ValueError(f"{which}: the plant's fastest time constant {tau:.3g} s needs {substeps} RK4 "
                                  f"sub-steps of h = {self.h:g} s, more than {checks.MAX_SUBSTEPS}; expected a "
                                  f"slower plant or a shorter sampling_time")
         self.substeps = checks.integer("substeps", substeps, 1, checks.MAX_SUBSTEPS)
@@ -550,6 +551,8 @@ class DriveCore:
         for name, j in self._ref_index.items():
             c = self.task.controlled[name]
             band[:, j] = np.maximum(0.02 * np.abs(ref[:, j] - sig[c.signal]), self.band_floors[name])
+        per_row = ([] if self.params_range is None
+                   else [self._row_parameters(1, params, drawn) for params, drawn in draws])
         batch.x[rows] = x                      # checked: now change the batch
         batch.ref[rows] = ref
         batch.load[rows] = load
@@ -560,10 +563,9 @@ class DriveCore:
         batch.pending[rows] = self._zero_action(1)[0]
         batch.band[rows] = band
         batch.params[rows] = row_params
-        if self.params_range is not None:
-            for k, (params, drawn) in zip(rows, draws):
-                for key, value in self._row_parameters(1, params, drawn).items():
-                    getattr(batch, key)[k] = value[0]
+        for k, arrays in zip(rows, per_row):
+            for key, value in arrays.items():
+                getattr(batch, key)[k] = value[0]
         view = Batch(**{k: v[rows] for k, v in batch.__dict__.items()})
         batch.dwell[rows] = self.in_band(view, sig).astype(np.int64)     # the start sample counts
         batch.potential[rows] = self.shaping_weight * self.potential(view, sig)
