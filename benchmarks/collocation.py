@@ -48,8 +48,9 @@ from .band_lp import RELAX, least_feasible
 
 #: Samples after N over which a drive's NLP asks for the band, ending at rest.
 TAIL = 400
-#: IPOPT iterations per solve; a solve that has not converged counts as infeasible (so the
-#: least N found stays a feasible one).
+#: IPOPT iterations per solve; a solve that has not converged counts as infeasible unless its
+#: last iterate meets every constraint (:meth:`BandNLP.meets`), so the least N found stays a
+#: feasible one.
 MAX_ITER = 150
 #: IPOPT's first barrier parameter, decreased monotonically: the warm start is near a solution.
 #: (The adaptive strategy drove μ to 1e-11 at once and then crept: the PMSMPosition step at
@@ -263,9 +264,17 @@ class BandNLP:
                 "ipopt.max_iter": self.max_iter, "ipopt.mu_strategy": "monotone", "ipopt.mu_init": MU_INIT,
                 "ipopt.sb": "yes", "expand": True, **self.options}
         self.solver = ca.nlpsol("band", "ipopt", nlp, opts)
+        self.constraints = ca.Function("g", [z, ca.vec(w)], [nlp["g"]])
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.lbx = np.concatenate([np.full(n * mb + nu * mb, -np.inf), [0.0]])
         self.ubx = np.concatenate([np.full(n * mb + nu * mb, np.inf), [np.inf]])
+
+    def meets(self, z: np.ndarray, w: np.ndarray, tol: float = 1e-8) -> bool:
+        """Whether the scaled point ``z`` (states, inputs, slack) with the band pattern ``w``
+        satisfies every constraint of the NLP to ``tol`` (rows scaled to order one) with its
+        slack ≤ ``RELAX``: a feasible point, whatever IPOPT said about it."""
+        gv = np.asarray(self.constraints(z, w)).ravel()
+        return bool(z[-1] <= RELAX and np.all(gv >= self.lbg - tol) and np.all(gv <= self.ubg + tol))
 
     def start_slack(self, N: int, states: np.ndarray) -> float:
         """The band widening [band units] that makes ``states`` (n, ≥ m + 1) meet the band at
@@ -296,6 +305,14 @@ class BandNLP:
         Ub0 = np.asarray(U0)[:, :m].reshape((-1, mb, K)).mean(axis=2)
         z0 = np.concatenate([(X0[:, K:m + 1:K] / self.x_scale[:, None]).ravel(order="F"),
                              (Ub0 / self.u_scale[:, None]).ravel(order="F"), [self.start_slack(N, X0)]])
+        c = self.case
+        zs = np.r_[z0[:-1], 0.0]
+        if self.meets(zs, w):       # the start itself holds the band from N: feasible, no solve
+            sol = Solution(0.0, np.asarray(X0)[:, :m + 1], np.asarray(U0)[:, :m], "start meets the band")
+            self.solutions[N] = sol
+            if self.log is not None:
+                self.log(f"N = {N}: the start meets the band")
+            return sol
         t0, c0 = time.perf_counter(), time.process_time()
         r = self.solver(x0=z0, p=w, lbg=self.lbg, ubg=self.ubg, lbx=self.lbx, ubx=self.ubx)
         self.seconds += time.perf_counter() - t0
@@ -304,7 +321,6 @@ class BandNLP:
         stats = self.solver.stats()
         status = stats["return_status"]
         z = np.asarray(r["x"]).ravel()
-        c = self.case
         n, nu = c.plant.n_state, c.plant.input_dim
         Ub = z[n * mb:n * mb + nu * mb].reshape((nu, mb), order="F") * self.u_scale[:, None]
         Us = np.repeat(Ub, K, axis=1)
@@ -313,6 +329,8 @@ class BandNLP:
         else:           # every sample's state: the block ends are variables, the samples between them not
             states = simulate(c, Us)
         ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        if not ok and self.meets(z, w):     # stopped early at a feasible iterate: that is an answer
+            ok, status = True, status + " (iterate feasible)"
         sol = Solution(float(z[-1]) if ok else math.inf, states, Us, status, int(stats.get("iter_count", 0)))
         self.solutions[N] = sol
         if self.log is not None:
@@ -611,24 +629,33 @@ def model_bound(case, *, tail: int = TAIL, log: Callable[[str], None] | None = N
             "model_worst_excess_pct": row.get("worst_excess_pct")}
 
 
-def refinement(env_name: str, *, log: Callable[[str], None] | None = None) -> list[dict]:
+#: The variants of :func:`refinement`: (label, env at h/2, RK4 sub-step factor).
+REFINEMENTS = {"base": ("h, RK4 sub-steps as the env", False, 1), "substeps": ("h, 2 × the RK4 sub-steps", False, 2),
+               "half": ("h/2 (the env at sampling_time = h/2)", True, 1)}
+
+
+def refinement(env_name: str, variants: tuple[str, ...] = tuple(REFINEMENTS), *,
+               log: Callable[[str], None] | None = None) -> list[dict]:
     """The mesh study of one drive's continuous thesis step: the NLP's band time at the env's h
-    with its RK4 sub-steps, with twice the sub-steps in each hold interval, and of the env at
-    h/2 (its own sub-steps), each with the solves' CPU seconds."""
+    with its RK4 sub-steps (``"base"``), with twice the sub-steps in each hold interval
+    (``"substeps"``), and of the env at h/2 with its own sub-steps (``"half"``), each with the
+    solves' CPU seconds (``time`` None: no feasible N found)."""
     from .scenarios import cases
 
+    bad = [v for v in variants if v not in REFINEMENTS]
+    if bad:
+        raise ValueError(f"variants: expected names of {tuple(REFINEMENTS)}, got {bad}")
     (case,) = [c for c in cases("thesis", [env_name], ["continuous"]) if c.name == "step"]
     rows = []
-    for label, kw, f in (("h, RK4 sub-steps as the env", None, 1), ("h, 2 × the RK4 sub-steps", None, 2),
-                         ("h/2 (the env at sampling_time = h/2)", "half", 1)):
-        env_kwargs = None
-        if kw == "half":
-            import gymnasium as gym
+    import gymnasium as gym
 
-            e = gym.make(case.env_id, actuation="continuous")
-            env_kwargs = {"sampling_time": e.unwrapped.core.h / 2}
-            e.close()
-        d = solve_drive(case, env_kwargs=env_kwargs, substep_factor=f, log=log)
+    e = gym.make(case.env_id, actuation="continuous")
+    h = e.unwrapped.core.h
+    e.close()
+    for label, half, f in (REFINEMENTS[v] for v in variants):
+        env_kwargs = {"sampling_time": h / 2} if half else None
+        # the same horizon in seconds: the tail in samples doubles at h/2
+        d = solve_drive(case, env_kwargs=env_kwargs, substep_factor=f, tail=TAIL * (2 if half else 1), log=log)
         r = d.result
         rows.append({"env": env_name, "variant": label, "h": d.h, "samples": r.samples, "time": r.time,
                      "solves": r.solves, "cpu_s": r.cpu_seconds})
@@ -643,12 +670,14 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.collocation", description=main.__doc__)
     ap.add_argument("--refine", nargs="+", required=True, metavar="ENV",
                     help="drives whose continuous thesis step to study (e.g. TwoMassTorsion IMFlux PMSMPosition)")
+    ap.add_argument("--variants", nargs="+", choices=tuple(REFINEMENTS), default=list(REFINEMENTS),
+                    help="which NLPs: the env's own (base), twice the RK4 sub-steps (substeps), the env at h/2 (half)")
     ap.add_argument("--verbose", action="store_true", help="one line per NLP solve")
     args = ap.parse_args(argv)
     print("| env | NLP model | h [µs] | N | band time [ms] | change against h [%] | solves | CPU-s |")
     print("|---|---|---|---|---|---|---|---|")
     for name in args.refine:
-        rows = refinement(name, log=print if args.verbose else None)
+        rows = refinement(name, tuple(args.variants), log=print if args.verbose else None)
         base = rows[0]["time"]
         for r in rows:
             ch = "—" if r is rows[0] or base is None or r["time"] is None else f"{100 * (r['time'] / base - 1):+.3f}"
