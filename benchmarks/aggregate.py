@@ -244,7 +244,8 @@ def aggregate_group(rows: list[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, 
 def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, seed: int = 0,
               tolerance_pct: float | None = None) -> list[dict[str, Any]]:
     """One aggregate per env × actuation × scope × family, ranked within each env × actuation ×
-    scope: families admissible on every run × case first, then by headline IQM, median."""
+    scope: families admissible on every run × case first, then by headline IQM, median, then (where
+    the cases have no bound, so no ratio) by the settled-and-admissible share, highest first."""
     groups: dict[tuple, list] = {}
     for r in rows:
         if r.get("status") == "n/a":
@@ -260,7 +261,7 @@ def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, se
     def rank_key(a):
         nan_last = lambda x: math.inf if math.isnan(x) else x     # noqa: E731
         return (a["env"], a["actuation"], a["scope"] != "random", a["scope"], a["admissible"] < 1.0,
-                nan_last(a["ratio_iqm"]), nan_last(a["ratio_median"]), a["family"])
+                nan_last(a["ratio_iqm"]), nan_last(a["ratio_median"]), -a["settled"], a["family"])
 
     out.sort(key=rank_key)
     rank, last = 0, None

@@ -170,6 +170,17 @@ def test_aggregate_ranks_admissible_families_first():
     assert out[0]["runs"] == 2
 
 
+def test_aggregate_ranks_on_the_settled_share_where_no_case_has_a_bound():
+    rows = []
+    for j in range(4):
+        for policy, settled in (("z_thesis", True), ("zoo/E/ppo/seed0", j < 2), ("b_thesis", j < 3)):
+            rows.append(_row(policy=policy, case=f"seed{j}", ratio=math.nan, settled=settled, t_min_band=None,
+                             t_target=1.0 if settled else None))
+    out = ag.aggregate(rows, reps=100)
+    assert [a["family"] for a in out] == ["z_thesis", "b_thesis", "zoo/E/ppo"]   # not alphabetical
+    assert [a["settled"] for a in out] == pytest.approx([1.0, 0.75, 0.5])
+
+
 def test_family_and_run():
     assert ag.family_and_run("agents/zoo/PMSMTorque/ppo/seed2") == ("agents/zoo/PMSMTorque/ppo", "seed2")
     assert ag.family_and_run("cs_mpc") == ("cs_mpc", "-")

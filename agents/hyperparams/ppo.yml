@@ -105,3 +105,60 @@ qtoc/PMSMPosition-v0:
   gae_lambda: 0.98
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64])"
+
+# IM rotor flux (ch 9) through the cascade (command "torque": a_0 = T_e*/T̂_e, a_1 sets |ψ_r|* =
+# 0.6 + 0.55 a_1 Wb, tracked by the inner loop at every sample): K = 10 samples per decision (0.46
+# ms), the thesis step is ~100 decisions. Reward "time" (−1 per sample outside the bands) with
+# the env's tracking-potential shaping (γ_s = 0.99, weight 200: the T_e band is ±0.2 N m, 2 % of
+# T̂_e, so the mean |error|/scale potential is the only gradient near it) and a small initial
+# action noise (log σ = −2); with the tracking reward alone no validation case settled in 0.5 M
+# steps (the command wanders ±0.05 about T_e*/T̂_e).
+qtoc/IMFlux-v0:
+  n_timesteps: 5000000
+  policy: MlpPolicy
+  n_envs: 16
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs:
+    actuation: continuous
+    command: torque
+    reward: time
+    episode_end: target
+    decision_interval: 10
+    shaping_gamma: 0.99
+    shaping_weight: 200
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
+
+# Two-mass shaft torque (ch 10) through the cascade (command "torque": a_0 = T_e*/T̂_e, tracked by
+# the CS-MPC torque loop on the motor): the thesis step settles in ~5 ms (108 samples); K = 5 (0.23
+# ms per decision), reward "time" with the tracking-potential shaping as IMFlux, and the whole 20 ms
+# episode (episode_end "time_limit"): with "target" the agent learned to reach the band and not to
+# hold T_s while both masses accelerate, and its validation share fell from 4–5/5 to 0–1/5 within
+# 0.5 M steps (K = 2 at learning rate 3e-4, K = 5 at 1e-4). γ = 0.98 (≈ 50 decisions).
+qtoc/TwoMassTorsion-v0:
+  n_timesteps: 2000000
+  policy: MlpPolicy
+  n_envs: 16
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs:
+    actuation: continuous
+    command: torque
+    reward: time
+    episode_end: time_limit
+    decision_interval: 5
+    shaping_gamma: 0.99
+    shaping_weight: 200
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 0.0001
+  gamma: 0.98
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
