@@ -41,7 +41,7 @@ Together these are the predictor-form EKF ``p̂[n+1|n+1] = g(p̂[n|n]) + H (z[n]
 enters the estimate of sample n+1, as in the thesis.
 
 Tuning (Q, R and P_0 are not given in the thesis, which tuned them by trial; thesis-notes §11).
-They are chosen here per drive as standard deviations (:data:`TUNINGS`):
+They are chosen here per drive as standard deviations (the ``tuning`` of :data:`OBSERVER_MODELS`):
 
 * R: θ — the encoder's quantisation, step/√12 (the half-step bias of the floor quantiser
   is removed from the measurement by :class:`EncoderAngle`), times ``Tuning.angle_noise``
@@ -82,6 +82,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -89,15 +90,6 @@ from numba import njit
 from qtoc_envs.physics.formulas import to_dq
 from qtoc_envs.physics.plants import im_rhs_row, pmsm_rhs_row, two_mass_rhs_row
 
-DRIVES = ("pmsm", "im", "two_mass")
-#: Reduced-state names per drive (A.6)/(A.7).
-P_NAMES = {
-    "pmsm": ("omega", "theta", "T_l"),
-    "im": ("psi_alpha", "psi_beta", "omega", "theta", "T_l"),
-    "two_mass": ("omega_m", "theta_m", "T_s", "omega_l", "T_l"),
-}
-#: Index of θ in each reduced state.
-THETA_INDEX = {"pmsm": 1, "im": 3, "two_mass": 1}
 _EPS = 1e-20          # complex-step size
 
 
@@ -206,9 +198,6 @@ def two_mass_model(X, y2, v, k, h, G, Z):
         g[3] = pr[3] + h * f[5] + h2 * wl_dd + h3 * wl_ddd + h * h * h * h / 24.0 * wl_dddd
         g[4] = pr[4]
         _output(z, pr[1], y2, f, h)
-
-
-MODELS = {"pmsm": pmsm_model, "im": im_model, "two_mass": two_mass_model}
 
 
 @njit(cache=True)
@@ -328,26 +317,23 @@ def _predict_two_mass(p, y1, y2, v, P, Q, R, k, h, p_pred, q, H2):
     return _gain_update(G, Z, y1, P, Q, R, p_pred, q, H2)
 
 
-_PREDICT = {"pmsm": _predict_pmsm, "im": _predict_im, "two_mass": _predict_two_mass}
-
-
 def linearise(drive: str, p: np.ndarray, y2, v, kernel, h: float):
     """g(p), c(p) and the Jacobians A = ∂g/∂p (A.15), C = ∂c/∂p (A.16) by the complex step.
 
     For tests and analysis; the filter computes the same inside its compiled step.
 
     Raises:
-        ValueError: an unknown drive, or p, y2, v not of the drive's lengths (p: P_NAMES[drive]; 2, 2).
+        ValueError: an unknown drive, or p, y2, v not of the drive's lengths (p: its ``names``; 2, 2).
     """
-    if drive not in MODELS:
-        raise ValueError(f"drive: expected one of {DRIVES}, got {drive!r}")
+    if drive not in OBSERVER_MODELS:
+        raise ValueError(f"drive: expected one of {tuple(OBSERVER_MODELS)}, got {drive!r}")
     p = np.asarray(p, dtype=np.float64)
     y2, v = np.asarray(y2, dtype=np.float64), np.asarray(v, dtype=np.float64)
-    for name, a, n in (("p", p, len(P_NAMES[drive])), ("y2", y2, 2), ("v", v, 2)):
+    for name, a, n in (("p", p, len(OBSERVER_MODELS[drive].names)), ("y2", y2, 2), ("v", v, 2)):
         if a.shape != (n,):
             raise ValueError(f"{name}: expected shape ({n},) for drive {drive!r}, got {a.shape}")
     X, G, Z = _complex_step_points(p)
-    MODELS[drive](X, y2, v, kernel, h, G, Z)
+    OBSERVER_MODELS[drive].model(X, y2, v, kernel, h, G, Z)
     return G[0].real.copy(), Z[0].real.copy(), G[1:].imag.T / _EPS, Z[1:].imag.T / _EPS
 
 
@@ -376,14 +362,32 @@ class Tuning:
             raise ValueError(f"angle_noise: expected a positive finite multiple of step/√12, got {self.angle_noise!r}")
 
 
-#: Per-drive tuning, chosen by simulation (see the module docstring and tests/test_ekf.py).
-TUNINGS = {
-    "pmsm": Tuning(q=(0.05, 1e-6, 0.05), current_error=0.02,
-                   p0=(2 * math.pi * 10, 1e-3, 2.0)),
-    "im": Tuning(q=(2e-5, 2e-5, 0.05, 1e-6, 0.05), current_error=0.02,
-                 p0=(0.6, 0.6, 2 * math.pi * 100, 2e-3, 6.0)),
-    "two_mass": Tuning(q=(0.005, 1e-6, 0.005, 0.005, 0.01), current_error=0.02,
-                       p0=(2 * math.pi * 10, 1e-3, 1.0, 2 * math.pi * 10, 3.0)),
+# ----------------------------------------------------------------------------- one record per drive family
+@dataclass(frozen=True)
+class ObserverModel:
+    """The reduced-order EKF's model of one drive family (``qtoc_envs.families``; App. A)."""
+
+    #: the reduced state p (A.6)/(A.7).
+    names: tuple[str, ...]
+    #: the index of θ in p.
+    theta_index: int
+    #: g(p), c(p) (A.11)–(A.13), compiled, over complex-step points.
+    model: Callable
+    #: the compiled prediction and gain step (A.15)–(A.21).
+    predict: Callable
+    #: the default Q/R/P_0, chosen by simulation (the module docstring and tests/test_ekf.py).
+    tuning: Tuning
+
+
+OBSERVER_MODELS: dict[str, ObserverModel] = {
+    "pmsm": ObserverModel(("omega", "theta", "T_l"), 1, pmsm_model, _predict_pmsm,
+                          Tuning(q=(0.05, 1e-6, 0.05), current_error=0.02, p0=(2 * math.pi * 10, 1e-3, 2.0))),
+    "im": ObserverModel(("psi_alpha", "psi_beta", "omega", "theta", "T_l"), 3, im_model, _predict_im,
+                        Tuning(q=(2e-5, 2e-5, 0.05, 1e-6, 0.05), current_error=0.02,
+                               p0=(0.6, 0.6, 2 * math.pi * 100, 2e-3, 6.0))),
+    "two_mass": ObserverModel(("omega_m", "theta_m", "T_s", "omega_l", "T_l"), 1, two_mass_model, _predict_two_mass,
+                              Tuning(q=(0.005, 1e-6, 0.005, 0.005, 0.01), current_error=0.02,
+                                     p0=(2 * math.pi * 10, 1e-3, 1.0, 2 * math.pi * 10, 3.0))),
 }
 
 
@@ -434,13 +438,14 @@ class ReducedOrderEKF:
         h: sampling period [s].
         encoder_step: encoder resolution [electrical rad] (R of θ = (angle_noise · step)²/12).
         current_noise: std σ_i [A] of the current measurement noise assumed in R.
-        tuning: Q/R/P_0 (default :data:`TUNINGS` [drive]).
+        tuning: Q/R/P_0 (default the drive's ``OBSERVER_MODELS[drive].tuning``).
     """
 
     def __init__(self, drive: str, kernel, h: float, *, encoder_step: float, current_noise: float = 0.05,
                  tuning: Tuning | None = None) -> None:
-        if drive not in DRIVES:
-            raise ValueError(f"drive: expected one of {DRIVES}, got {drive!r}")
+        if drive not in OBSERVER_MODELS:
+            raise ValueError(f"drive: expected one of {tuple(OBSERVER_MODELS)}, got {drive!r}")
+        record = OBSERVER_MODELS[drive]
         if not (isinstance(h, (int, float)) and h > 0 and math.isfinite(h)):
             raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
         if not (encoder_step > 0):
@@ -448,19 +453,19 @@ class ReducedOrderEKF:
         if not (current_noise >= 0):
             raise ValueError(f"current_noise: expected a non-negative std [A], got {current_noise!r}")
         self.drive = drive
-        self.names = P_NAMES[drive]
+        self.names = record.names
         self.kernel = kernel
         self.h = float(h)
-        self.tuning = TUNINGS[drive] if tuning is None else tuning
+        self.tuning = record.tuning if tuning is None else tuning
         n = len(self.names)
         if len(self.tuning.q) != n or len(self.tuning.p0) != n:
             raise ValueError(f"tuning: expected q and p0 of length {n} for {drive} ({self.names})")
-        self._predict = _PREDICT[drive]
+        self._predict = record.predict
         self.Q = np.diag(np.square(np.asarray(self.tuning.q, dtype=np.float64)))
         r_i = 2.0 * current_noise**2 + self.tuning.current_error**2
         self.R = np.diag([(self.tuning.angle_noise * encoder_step)**2 / 12.0, r_i, r_i])
         self.P0 = np.diag(np.square(np.asarray(self.tuning.p0, dtype=np.float64)))
-        self._theta = THETA_INDEX[drive]
+        self._theta = record.theta_index
         self.reset(np.zeros(n))
 
     def reset(self, p0: np.ndarray) -> None:

@@ -27,7 +27,7 @@ keeps their names); TwoMassTorsion ``sqtoc`` and ``pi_sqtoc`` (both actuations).
 TwoMassTorsion: T_s, ω_l and T_l are four integrators from the motor's encoder. Three choices
 make its controllers settle on the estimate (tests/test_ekf.py, σ_i = 0.05 A):
 
-* the EKF's T_s random walk is 0.005 N m per sample (:data:`baselines.ekf.TUNINGS`; with
+* the EKF's T_s random walk is 0.005 N m per sample (``baselines.ekf.OBSERVER_MODELS``' tuning; with
   0.05, T̂_s followed the encoder's quantisation);
 * the SQTOC's LQR region is large and saturating (:data:`baselines.torsion.MEASURED_LQR`:
   scale 64, cap 16 instead of 8 and 0.81). With the full-state region the estimate rarely
@@ -63,7 +63,7 @@ load-speed PI (Fig 10.8) shows no sustained f_c oscillation (0.007 / 0.001 N m a
 
 The adapter knows what a drive engineer knows: the model parameters, the inverter
 (:func:`baselines.predict.committed_voltage`), the encoder's line count
-(``qtoc_envs.core.ENCODER_LINES``) and an assumed current-sensor noise level. It never
+(``qtoc_envs.families.FAMILIES``) and an assumed current-sensor noise level. It never
 reads the simulator's state.
 """
 from __future__ import annotations
@@ -75,21 +75,17 @@ from typing import Any, Callable
 import numpy as np
 from numba import njit
 
-from qtoc_envs.core import encoder_step as core_encoder_step
+from qtoc_envs.families import FAMILIES
 
-from .ekf import TUNINGS, EncoderAngle, ReducedOrderEKF, Tuning
+from .ekf import OBSERVER_MODELS, EncoderAngle, ReducedOrderEKF, Tuning
 from .predict import committed_voltage
 from .registry import EnvModel, Policy, check_observation, make, register
 from .torsion import MEASURED_LQR, TWO_MASS_TORSION
 
-#: Plant of each measured-capable family → its EKF model (held-speed plants use the free one).
-_DRIVE = {"pmsm": "pmsm", "pmsm_held": "pmsm", "im": "im", "im_held": "im", "two_mass": "two_mass"}
-
-
 def encoder_step(model: EnvModel) -> float:
-    """Encoder resolution [electrical rad] of the env's drive (``qtoc_envs.core.encoder_step``)."""
-    family = "two_mass" if model.plant == "two_mass" else ("im" if model.plant.startswith("im") else "pmsm")
-    return core_encoder_step(family, model.params)
+    """Encoder resolution [electrical rad] of the env's drive family on the model's parameters
+    (``qtoc_envs.families.Family.encoder_step``)."""
+    return FAMILIES[model.family].encoder_step(model.params)
 
 
 def _full_twin(env):
@@ -108,7 +104,7 @@ class MeasuredAdapter(Policy):
         env: a drive env made with ``observation="measured"``.
         inner: the full-mode policy: a registered name or a factory ``f(env, **kwargs)``.
         current_noise: current-sensor noise std [A] the EKF's R assumes (default 0.05 A).
-        tuning: EKF Q/R/P_0 (default :data:`baselines.ekf.TUNINGS`).
+        tuning: EKF Q/R/P_0 (default the family's ``baselines.ekf.OBSERVER_MODELS`` tuning).
         **inner_kwargs: passed to the inner policy.
     """
 
@@ -120,9 +116,9 @@ class MeasuredAdapter(Policy):
         md = self.model
         if md.observation != "measured":
             raise ValueError(f"env: MeasuredAdapter needs observation='measured', got {md.observation!r}")
-        if md.plant not in _DRIVE:
-            raise ValueError(f"env: no EKF model for plant {md.plant!r}; expected one of {tuple(_DRIVE)}")
-        self.drive = _DRIVE[md.plant]
+        if md.family not in OBSERVER_MODELS:
+            raise ValueError(f"env: no EKF model for the {md.family!r} family; expected one of {tuple(OBSERVER_MODELS)}")
+        self.drive = md.family
         self.twin = _full_twin(env)
         self.inner = make(inner, self.twin, **inner_kwargs) if isinstance(inner, str) \
             else inner(self.twin, **inner_kwargs)
@@ -275,9 +271,9 @@ for _name, _envs, _act in (("fs_mpc_current", _PMSM_TORQUE, "finite"), ("fs_mpc"
                            ("pi_cs_mpc", _PMSM_SPEED, "continuous")):
     with_ekf(_name, envs=_envs, actuations=(_act,))
 with_ekf("sqtoc", envs=("qtoc/PMSMPosition-v0",), actuations=("finite", "continuous"))
-#: The TwoMassTorsion closed loops' EKF tuning: :data:`baselines.ekf.TUNINGS` with the encoder
+#: The TwoMassTorsion closed loops' EKF tuning: the two-mass ``baselines.ekf.OBSERVER_MODELS`` tuning with the encoder
 #: angle's error in R at 15 × the quantisation's step/√12 (this module's docstring).
-TWO_MASS_CLOSED_LOOP_TUNING = dataclasses.replace(TUNINGS["two_mass"], angle_noise=15.0)
+TWO_MASS_CLOSED_LOOP_TUNING = dataclasses.replace(OBSERVER_MODELS["two_mass"].tuning, angle_noise=15.0)
 # The TwoMassTorsion controllers (baselines/torsion.py) on the EKF, with the large saturating
 # LQR region of torsion.MEASURED_LQR and TWO_MASS_CLOSED_LOOP_TUNING (this module's docstring).
 for _name in ("sqtoc", "pi_sqtoc"):

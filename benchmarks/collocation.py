@@ -39,6 +39,8 @@ from typing import Callable
 
 import numpy as np
 
+from qtoc_envs.families import FAMILIES
+
 from .band_lp import RELAX, least_feasible
 
 #: Samples after N over which a drive's NLP asks for the band, ending at rest.
@@ -46,9 +48,6 @@ TAIL = 400
 #: IPOPT iterations per solve; a solve that has not converged counts as infeasible (so the
 #: least N found stays a feasible one).
 MAX_ITER = 500
-#: Signals that are constant at an equilibrium, per plant family (besides the controlled ones).
-REST_SIGNALS = {"pmsm": ("i_d", "i_q", "omega"), "two_mass": ("i_d", "i_q", "omega_m", "T_s", "omega_l"),
-                "im": ("i_mag", "psi", "T_e", "omega")}
 
 
 def _casadi():
@@ -311,7 +310,7 @@ def least_band_sample(c: ShootingCase, init: tuple[np.ndarray, np.ndarray], gues
 def from_env(env, reset_kwargs: dict, steps: int, *, rest: bool = False) -> ShootingCase:
     """The :class:`ShootingCase` of ``env`` (a qtoc env, wrappers allowed) reset with
     ``reset_kwargs`` over ``steps`` periods; ``rest``: ask for an equilibrium at the end of
-    the horizon (:data:`REST_SIGNALS` and the controlled signals constant)."""
+    the horizon (the family record's ``rest_signals`` and the controlled signals constant)."""
     from .episode import load_step
 
     if not (isinstance(steps, (int, np.integer)) and steps >= 1):
@@ -338,7 +337,7 @@ def from_env(env, reset_kwargs: dict, steps: int, *, rest: bool = False) -> Shoo
                   for name, c in task.controlled.items())
     rest_names: tuple[str, ...] = ()
     if rest:
-        fam = REST_SIGNALS.get(task.family, tuple(core.state_names))
+        fam = FAMILIES[task.family].rest_signals or tuple(core.state_names)
         rest_names = tuple(dict.fromkeys(list(fam) + [b[0] for b in bands]))
     return ShootingCase(task, core.params, core.kernel, core.plant, float(core.h), int(core.substeps), int(steps),
                         x, loads, np.asarray(G, float), np.asarray(g, float), limits, bands, rest_names)

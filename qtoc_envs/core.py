@@ -16,6 +16,7 @@ import numpy as np
 
 from .physics import inverter as inv
 from . import checks, kernels
+from .families import FAMILIES
 from .physics.params import (H_CONTINUOUS, H_FINITE, V_DC_DEFAULT, ParamsRange, params_range as make_params_range,
                              stack, u_max, with_overrides)
 from .physics.plants import PLANTS
@@ -27,14 +28,6 @@ ACTUATIONS = ("finite", "continuous")
 OBSERVATIONS = ("full", "measured")
 REWARDS = ("tracking", "time")
 PWM_MODES = ("average", "switched")
-ENCODER_LINES = {"pmsm": 5000, "two_mass": 5000, "im": 1024}
-
-
-def encoder_step(family: str, params) -> float:
-    """Resolution [electrical rad] of the quadrature encoder of a drive ``family``:
-    2π/(4·lines)·p (``ENCODER_LINES`` lines, 4 counts a line, p pole pairs of ``params``)."""
-    pole_pairs = params.motor.p if family == "two_mass" else params.p
-    return 2 * math.pi / (4 * ENCODER_LINES[family]) * pole_pairs
 RESET_OPTION_KEYS = ("state", "reference", "load", "scenario")
 #: Longest RK4 sub-step of the default ``substeps`` [s].
 MAX_SUBSTEP = 50e-6
@@ -44,8 +37,6 @@ SUBSTEPS_PER_TIME_CONSTANT = 15
 #: An explicit ``substeps`` must keep the sub-step within 2 × the fastest time constant (RK4 is
 #: stable to 2.78 on the negative real axis and 2.83 on the imaginary one).
 RK4_STABLE_STEP = 2.0
-#: Friction acts on this state (the load-side speed for the two-mass drive).
-FRICTION_SPEED_STATE = {"pmsm": "omega", "im": "omega", "two_mass": "omega_l"}
 #: Largest ``current_noise`` std [A]: the current limit î; noise beyond it drowns the measurement.
 CURRENT_NOISE_MAX = I_MAX
 EPISODE_ENDS = ("time_limit", "target")
@@ -345,10 +336,10 @@ class DriveCore:
         self.discrete_action = self.actuation == "finite" and self.command == "voltage"
         self.action_dim = (1 if self.discrete_action else
                            len(self.command_names) if self.command == "torque" else self.input_dim)
-        self._friction_index = (self.state_names.index(FRICTION_SPEED_STATE[task.family])
-                                if self.friction else None)
+        family = FAMILIES[task.family]
+        self._friction_index = (self.state_names.index(family.friction_speed_state) if self.friction else None)
         if self.observation == "measured":
-            self._encoder_step = encoder_step(task.family, self.params)
+            self._encoder_step = family.encoder_step(self.params)
         self._fused = kernels.StepKernel(self)
 
     def _fastest_time_constant(self) -> float:

@@ -15,7 +15,8 @@ from gymnasium import spaces
 
 from . import checks, kernels
 from .control import inner as inner_loop
-from .core import ENCODER_LINES, DriveCore, EnvDescription, default_target_dwell, registered_steps
+from .core import DriveCore, EnvDescription, default_target_dwell, registered_steps
+from .families import FAMILIES
 from .physics.params import H_CONTINUOUS, H_FINITE
 from .physics.plants import PLANTS
 from .tasks import TASKS, Task
@@ -274,7 +275,7 @@ def _doc(task: Task) -> str:
     full = ", ".join(f"`{o.name}` (/{o.scale:.4g}" + (f", ±{o.bound:g}" if o.bound != 1.0 else "") + ")"
                      for o in task.observe_full)
     meas = ", ".join(f"`{o.name}`" for o in task.observe_measured) or "not available"
-    lines = ENCODER_LINES.get(task.family)
+    lines = FAMILIES[task.family].encoder_lines
     meas_note = ("." if lines is None else f" (cos/sin of the electrical angle of a quadrature encoder, {lines} "
                  "lines × 4 counts per mechanical turn; optional Gaussian noise `current_noise` [A] on the currents).")
     steps = registered_steps(task)

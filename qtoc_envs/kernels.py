@@ -13,8 +13,8 @@ every row takes its own plant kernel tuple (and inner-loop parameters) from the 
 per-row arrays (``Batch.kernel``, ``Batch.inner``): the episode's draw.
 
 Signals are the compiled per-row form of :mod:`qtoc_envs.signals` (same formulas, same
-operation order); :data:`SIGNAL_NAMES` lists each family's slots, the drives' last slot
-being the encoder angle of the measured mode.
+operation order), the family record's ``signal_row`` and ``slots`` (:mod:`qtoc_envs.families`),
+the drives' last slot being the encoder angle of the measured mode.
 """
 from __future__ import annotations
 
@@ -26,16 +26,8 @@ from pathlib import Path
 import numpy as np
 from numba import get_num_threads, njit, prange
 
-from .physics.formulas import im_torque, pmsm_torque, to_dq
+from .families import FAMILIES
 from .physics.inverter import CLARKE, HEXAGON_ORDER, SWITCH_STATES, VECTORS
-
-_PMSM_SIG = ("i_alpha", "i_beta", "i_mag", "i_d", "i_q", "cos_theta", "sin_theta", "T_e")
-SIGNAL_NAMES: dict[str, tuple[str, ...]] = {
-    "pmsm": _PMSM_SIG + ("omega", "theta", "theta_encoder"),
-    "two_mass": _PMSM_SIG + ("omega_m", "theta_m", "theta", "T_s", "omega_l", "theta_encoder"),
-    "im": ("i_alpha", "i_beta", "i_mag", "psi_alpha", "psi_beta", "psi", "omega", "theta",
-           "cos_theta", "sin_theta", "T_e", "theta_encoder"),
-}
 
 _HEX = np.array(HEXAGON_ORDER, dtype=np.int64)
 _SW = SWITCH_STATES.copy()
@@ -55,76 +47,6 @@ REWARD, TERMINATED, BLOWUP, TRIPPED, IN_BAND, LOAD_PERIOD, LOAD_AFTER, REACHED, 
 _IHEAD = 23
 (_H, _VDC, _UMAX, _FRICTION, _LPEN, _MAXSTEPS, _ENC) = range(7)
 _FHEAD = 7
-
-
-# ----------------------------------------------------------------------------- signals per row
-@njit(cache=True, inline="always")
-def _pmsm_common(x, m, s):
-    """The shared PMSM signals of signals._pmsm: currents, dq currents, cos/sin θ, T_e (2.30)."""
-    c = np.cos(x[3])
-    sn = np.sin(x[3])
-    i_d, i_q = to_dq(c, sn, x[0], x[1])
-    s[0] = x[0]
-    s[1] = x[1]
-    s[2] = np.hypot(x[0], x[1])
-    s[3] = i_d
-    s[4] = i_q
-    s[5] = c
-    s[6] = sn
-    s[7] = pmsm_torque(m.p, m.psi_m, m.L_d, m.L_q, i_d, i_q)
-
-
-@njit(cache=True, inline="always")
-def pmsm_signals_row(x, m, s):
-    """signals.pmsm_signals for one row into ``s`` (slots of SIGNAL_NAMES['pmsm'])."""
-    _pmsm_common(x, m, s)
-    s[8] = x[2]
-    s[9] = x[3]
-
-
-@njit(cache=True, inline="always")
-def two_mass_signals_row(x, m, s):
-    """signals.two_mass_signals for one row (``m``: the two-mass kernel, motor fields)."""
-    _pmsm_common(x, m, s)
-    s[8] = x[2]
-    s[9] = x[3]
-    s[10] = x[3]
-    s[11] = x[4]
-    s[12] = x[5]
-
-
-@njit(cache=True, inline="always")
-def im_signals_row(x, m, s):
-    """signals.im_signals for one row; T_e (2.57) = (3/2) p k_r (ψ⃗_r × i⃗_s)."""
-    s[0] = x[0]
-    s[1] = x[1]
-    s[2] = np.hypot(x[0], x[1])
-    s[3] = x[2]
-    s[4] = x[3]
-    s[5] = np.hypot(x[2], x[3])
-    s[6] = x[4]
-    s[7] = x[5]
-    s[8] = np.cos(x[5])
-    s[9] = np.sin(x[5])
-    s[10] = im_torque(m.p, m.k_r, x[2], x[3], x[0], x[1])
-
-
-@njit(cache=True, inline="always")
-def abstract_signals_row(x, m, s):
-    """signals.abstract_signals: the states themselves."""
-    for j in range(x.shape[0]):
-        s[j] = x[j]
-
-
-SIGNAL_ROWS = {"pmsm": pmsm_signals_row, "two_mass": two_mass_signals_row, "im": im_signals_row,
-               "abstract": abstract_signals_row}
-
-
-def signal_names(family: str, n_state: int) -> tuple[str, ...]:
-    """Slot names of the compiled signal row of ``family``."""
-    if family == "abstract":
-        return tuple(f"x{j}" for j in range(n_state))
-    return SIGNAL_NAMES[family]
 
 
 # ----------------------------------------------------------------------------- inverter per row
@@ -475,7 +397,7 @@ def compiled_step(plant, family: str, parallel: bool = False, inner: str | None 
             from .control.inner import INNER_ROWS
             inner_row = INNER_ROWS[inner]
         per_row = row_kernel is not None
-        scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=SIGNAL_ROWS[family],
+        scope = dict(globals(), _INTEGRATE_ROW=plant.integrate_row, _SIGNALS_ROW=FAMILIES[family].signal_row,
                      _INNER_ROW=inner_row,
                      _ROW_PARAMS=kernel_row_parameters(row_kernel) if per_row else shared_row_parameters,
                      _ROW_INNER=inner_row_parameters if per_row else shared_row_parameters)
@@ -493,7 +415,7 @@ PARALLEL_MIN_ROWS: int | None = None
 #: Sources compiled into the cached kernels besides this file (numba only watches this one).
 _DEPENDENCIES = tuple(Path(__file__).parent / f for f in (
     "physics/plants.py", "physics/formulas.py", "physics/inverter.py", "control/inner.py", "control/mpc.py",
-    "control/predict.py", "control/sqtoc.py"))
+    "control/predict.py", "control/sqtoc.py", "signals.py"))
 _stamp_checked = False
 
 
@@ -528,7 +450,7 @@ class StepKernel:
         self.row_kernel = None if core.params_range is None else type(core.kernel)
         self.kernel = compiled_step(core.plant, task.family, inner=self.inner, row_kernel=self.row_kernel)
         self._parallel_kernel = None
-        names = signal_names(task.family, core.plant.n_state)
+        names = FAMILIES[task.family].slots(core.plant.n_state)
         slot = {nm: j for j, nm in enumerate(names)}
         if core.task.is_abstract:
             self.mode = FINITE_ABSTRACT if core.actuation == "finite" else CONT_ABSTRACT

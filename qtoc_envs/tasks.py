@@ -16,7 +16,7 @@ import numpy as np
 from .physics import params as P
 from .physics import steady_state
 from .physics.steady_state import VoltageLine, im_line, pmsm_line
-from .signals import abstract_signals, im_signals, pmsm_signals, two_mass_signals
+from .families import FAMILIES
 
 TWO_PI = 2.0 * math.pi
 
@@ -120,11 +120,7 @@ class Task:
         return _task_by_id, (self.id,)
 
     def signals(self, x: np.ndarray, params) -> dict[str, np.ndarray]:
-        return SIGNALS[self.family](x, params)
-
-
-SIGNALS = {"pmsm": pmsm_signals, "im": im_signals, "two_mass": two_mass_signals,
-           "abstract": abstract_signals}
+        return FAMILIES[self.family].signals(x, params)
 
 I_MAX = 10.0
 I_TRIP = 2.0 * I_MAX                  # |i_s| beyond twice the limit ends the episode

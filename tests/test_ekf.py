@@ -24,7 +24,7 @@ from scipy.integrate import solve_ivp
 
 import baselines
 import qtoc_envs  # noqa: F401
-from baselines.ekf import P_NAMES, THETA_INDEX, TUNINGS, EncoderAngle, ReducedOrderEKF, linearise
+from baselines.ekf import OBSERVER_MODELS, EncoderAngle, ReducedOrderEKF, linearise
 from baselines.measured import MeasuredAdapter, encoder_step
 from baselines.predict import committed_voltage
 from baselines.registry import EnvModel
@@ -76,14 +76,14 @@ def test_model_matches_the_plant_to_its_taylor_order(drive):
         g, z, _, _ = linearise(drive, p, i, v, k, h)
         x1 = _exact_step(drive, x0, v, p[-1], k, h)
         assert g[-1] == p[-1]                                   # (A.1)
-        assert z[0] == p[THETA_INDEX[drive]]                    # (A.13): θ[n]
+        assert z[0] == p[OBSERVER_MODELS[drive].theta_index]                    # (A.13): θ[n]
         errors.append(np.abs(np.concatenate([g[:-1] - x1[2:], z[1:] - x1[:2]])))
     ratio = errors[0] / errors[1]
     orders = np.array(ORDERS[drive] + (1, 1))
     assert np.all(ratio > 0.6 * 2.0 ** (orders + 1)), (ratio, orders)
     # at h = 46 µs: θ to 2e-9 rad, the Euler current within the 0.02 A of model error R assumes
-    assert errors[0][THETA_INDEX[drive]] < 2e-9
-    assert np.max(errors[0][-2:]) < TUNINGS[drive].current_error
+    assert errors[0][OBSERVER_MODELS[drive].theta_index] < 2e-9
+    assert np.max(errors[0][-2:]) < OBSERVER_MODELS[drive].tuning.current_error
 
 
 @pytest.mark.parametrize("drive", ["pmsm", "im", "two_mass"])
@@ -111,7 +111,7 @@ def test_costate_form_equals_the_predictor_form_ekf(drive):
     i, p, v = POINTS[drive]
     ekf = ReducedOrderEKF(drive, KERNELS[drive], H_CONTINUOUS, encoder_step=1e-3)
     ekf.reset(p)
-    th = THETA_INDEX[drive]
+    th = OBSERVER_MODELS[drive].theta_index
     ref_p, ref_P = p.copy(), ekf.P0.copy()
     y2 = i.copy()
     for _ in range(25):

@@ -15,6 +15,7 @@ from gymnasium.vector import AutoresetMode
 
 import qtoc_envs
 from qtoc_envs.core import DriveCore
+from qtoc_envs.families import FAMILIES
 from qtoc_envs.tasks import TASKS
 from qtoc_envs.vector import VECTOR_ENV_CLASSES
 
@@ -80,23 +81,41 @@ def test_kernel_matches_numpy_reference(env_id):
 
 
 def test_kernel_signals_match_signals_module():
-    from qtoc_envs import kernels
     from qtoc_envs.physics.plants import PLANTS
     rng = np.random.default_rng(0)
     for env_id in ("qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/TwoMassTorsion-v0", "qtoc/TripleIntegrator-v0"):
         task = TASKS[env_id]
         core = DriveCore(task)
         n = PLANTS[task.plant].n_state
-        names = kernels.signal_names(task.family, n)
+        family = FAMILIES[task.family]
+        names = family.slots(n)
         x = rng.normal(size=(20, n)) * 10
         ref = task.signals(x, core.params)
         s = np.empty(16)
         for row in range(20):
-            kernels.SIGNAL_ROWS[task.family](x[row], core.kernel, s)
+            family.signal_row(x[row], core.kernel, s)
             for j, name in enumerate(names):
                 if name != "theta_encoder":
                     assert s[j] == pytest.approx(ref[name][row], rel=1e-14, abs=1e-14), name
         assert set(ref) <= set(names)
+
+
+def test_every_task_has_its_family_records():
+    """Each task's family has a record (``qtoc_envs.families``); a family with a measured mode has an
+    encoder, an observer record (``baselines.ekf``) and an EKF state that names θ where its record says."""
+    import math
+
+    from baselines.ekf import OBSERVER_MODELS
+    for task in TASKS.values():
+        family = FAMILIES[task.family]
+        assert family.name == task.family
+        if task.observe_measured:
+            obs_model = OBSERVER_MODELS[task.family]
+            assert obs_model.names[obs_model.theta_index] in ("theta", "theta_m")
+            assert len(obs_model.tuning.q) == len(obs_model.names)
+            core = DriveCore(task, observation="measured")
+            motor = core.params if family.motor_field is None else getattr(core.params, family.motor_field)
+            assert core.description().encoder_step == pytest.approx(2 * math.pi / (4 * family.encoder_lines) * motor.p)
 
 
 def test_scalar_step_rejects_bad_actions():
