@@ -20,6 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
+from qtoc_envs.physics import switching_curves
+
 from .abstract import AbstractPolicy
 from .fsmpc import fs_mpc_select
 from .predict import di_next
@@ -148,7 +150,7 @@ class DIPolicy(AbstractPolicy):
         super().__init__(env)
         p = self.model.params
         self.tau0, self.tau1, self.u_max, self.x0_max = p.tau0, p.tau1, self.model.u_max, p.x0_max
-        self.tau = self.tau0 / (2.0 * self.tau1 * self.u_max)
+        self.tau = switching_curves.PY.di_tau(self.tau0, self.tau1, self.u_max)
         self.h = self.model.h
         self._names = self.model.observation_names
         self._scale = self.model.obs_scale

@@ -87,7 +87,7 @@ class TIModel:
         self.tuning = TITuning() if tuning is None else tuning
         if not isinstance(self.tuning, TITuning):
             raise TypeError(f"tuning: expected TITuning, got {type(self.tuning).__name__}")
-        self.tau = tau0 / (2 * tau1 * u_max)
+        self.tau = switching_curves.PY.di_tau(tau0, tau1, u_max)
         self._lqr()
 
     # ------------------------------------------------------------------ Γ_12 (9.15) corrected

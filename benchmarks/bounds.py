@@ -92,7 +92,7 @@ from functools import lru_cache
 import numpy as np
 
 from qtoc_envs.physics import params as P
-from qtoc_envs.physics import steady_state
+from qtoc_envs.physics import steady_state, switching_curves
 from qtoc_envs.physics.minimum_time import di_time, di_times
 
 
@@ -164,7 +164,7 @@ def di_band_time(p: float, q: float, band: float, *, k: float, tau1: float, lo: 
     stopping parabolas e_1 = ±b ∓ τ e_0²; the minimum over V of :func:`di_time` lies on
     that boundary, sampled at ``points`` points per piece.
     """
-    tau = 1.0 / (2.0 * k * tau1)
+    tau = switching_curves.PY.di_tau(1.0, tau1, k)      # (5.8) in the units of k = û/τ_0
     if di_viable(p, q, band, tau):
         return 0.0
     reach = math.sqrt(2.0 * band / tau)

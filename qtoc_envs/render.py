@@ -38,11 +38,6 @@ def _series(history: list[dict], key: str, name: str) -> np.ndarray:
     return np.array([h[key].get(name, np.nan) for h in history], dtype=float)
 
 
-def _di_tau(tau0: float, tau1: float, u_hat: float) -> float:
-    """τ = τ_0/(2τ_1û) of the switching curve (5.8)."""
-    return tau0 / (2.0 * tau1 * u_hat)
-
-
 def _switching_curve(ax, tau: float, x0_target: float, x1_target: float, x0_span: float) -> None:
     """(5.8) about the target: x_1 − x_1* = −sgn(e_0) τ e_0², e_0 = x_0 − x_0*."""
     e0 = np.linspace(-x0_span, x0_span, 401)
@@ -95,7 +90,7 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
             x0n, x1n = "T_e", "omega"
         x1_ref = ref.get(x1n, 0.0)
         ax.plot(sig(x0n), sig(x1n), color="tab:blue", lw=0.8, label="trajectory")
-        _switching_curve(ax, _di_tau(di.tau0, di.tau1, u_hat), load, x1_ref, 1.5 * t_max)
+        _switching_curve(ax, switching_curves.PY.di_tau(di.tau0, di.tau1, u_hat), load, x1_ref, 1.5 * t_max)
         for s in (-1, 1):
             ax.axvline(s * t_max, color="k", ls="--", lw=0.8)
         ax.plot([load], [x1_ref], "k*", ms=9, label="target")
@@ -110,7 +105,7 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
         ax.plot(i_d, psi, color="tab:blue", lw=0.8, label="trajectory")
         di = P.DIParams.from_im_flux(m, core.actuation)
         psi_ref = ref.get("psi", P.IM_TABLE_2_2.L_m)
-        _switching_curve(ax, _di_tau(di.tau0, di.tau1, u_hat), psi_ref / m.L_m, psi_ref, const["i_max"])
+        _switching_curve(ax, switching_curves.PY.di_tau(di.tau0, di.tau1, u_hat), psi_ref / m.L_m, psi_ref, const["i_max"])
         ax.axvline(const["i_max"], color="k", ls="--", lw=0.8, label="i_max")
         ax.plot([psi_ref / m.L_m], [psi_ref], "k*", ms=9, label="target")
         ax.set(xlabel="i_d [A] (flux frame)", ylabel="ψ_d = |ψ_r| [Wb]", ylim=(-0.05, 1.3 * max(psi_ref, 0.1)))

@@ -30,6 +30,7 @@ import numpy as np
 
 from .. import checks
 from .formulas import PY
+from .switching_curves import PY as SWITCHING
 
 SQRT3 = math.sqrt(3.0)
 #: Default dc-link voltage [V]. The thesis never states one; 565 V reproduces its timing
@@ -290,7 +291,7 @@ class DIParams:
     @property
     def tau(self) -> float:
         """Switching-curve constant τ = τ_0/(2 τ_1 û) of (5.8)."""
-        return self.tau0 / (2.0 * self.tau1 * self.u_max)
+        return SWITCHING.di_tau(self.tau0, self.tau1, self.u_max)
 
     @classmethod
     def from_pmsm_speed(cls, m: PMSMParams, T_max: float, actuation: str) -> "DIParams":
