@@ -45,20 +45,14 @@ SYSTEMS = ("di", "ti", "two_mass")
 
 # ----------------------------------------------------------------------------- exact step responses
 def chain_response(x: np.ndarray, u: float, t, d: float, p) -> np.ndarray:
-    """Exact response of the DI/TI chain to a constant ``u`` over times ``t`` (scalar or array).
-
-    (5.3)/(5.5) corrected (erratum 10) and (9.14) corrected (erratum 23), with the load:
-    e_0 = x_0 − d, x_0(t) = x_0 + ut/τ_0, x_1(t) = x_1 + e_0t/τ_1 + ut²/(2τ_0τ_1),
-    x_2(t) = x_2 + x_1t/τ_2 + e_0t²/(2τ_1τ_2) + ut³/(6τ_0τ_1τ_2).
-    Returns shape (n,) for scalar t, (len(t), n) otherwise.
+    """Exact response of the DI/TI chain to a constant ``u`` over times ``t`` (scalar or array):
+    :func:`qtoc_envs.physics.exact_response.chain_response`, (5.3)/(5.5) and (9.14) corrected
+    (errata 10 and 23), with the load d. Returns shape (n,) for scalar t, (len(t), n) otherwise.
     """
     t = np.asarray(t, dtype=np.float64)
-    e0 = x[0] - d
-    out = [x[0] + u * t / p.tau0,
-           x[1] + e0 * t / p.tau1 + u * t * t / (2 * p.tau0 * p.tau1)]
-    if len(x) == 3:
-        out.append(x[2] + x[1] * t / p.tau2 + e0 * t * t / (2 * p.tau1 * p.tau2)
-                   + u * t ** 3 / (6 * p.tau0 * p.tau1 * p.tau2))
+    ti = len(x) == 3
+    out = exact_response.PY.chain_response(x[0], x[1], x[2] if ti else None, u, t, d, p.tau0, p.tau1,
+                                           p.tau2 if ti else None)
     return np.stack(out, axis=-1)
 
 

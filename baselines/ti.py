@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from qtoc_envs.physics import switching_curves
+from qtoc_envs.physics import exact_response, switching_curves
 
 from .abstract import AbstractPolicy
 from .registry import register
@@ -104,13 +104,11 @@ class TIModel:
 
     # ------------------------------------------------------------------ predictions
     def response(self, e, u: float, t: float) -> tuple[float, float, float]:
-        """S(t, e, u) of (9.14) corrected (erratum 23) for one scalar t: the same polynomial as
-        :func:`baselines.stpm.chain_response`, on plain floats (the decision's hot path)."""
-        t0, t1, t2 = self.tau0, self.tau1, self.tau2
-        e0, e1, e2 = float(e[0]), float(e[1]), float(e[2])
-        return (e0 + u * t / t0,
-                e1 + e0 * t / t1 + u * t * t / (2 * t0 * t1),
-                e2 + e1 * t / t2 + e0 * t * t / (2 * t1 * t2) + u * t ** 3 / (6 * t0 * t1 * t2))
+        """S(t, e, u) of (9.14) corrected (erratum 23) for one scalar t in error coordinates
+        (no load): :func:`qtoc_envs.physics.exact_response.chain_response` on plain floats (the
+        decision's hot path)."""
+        return exact_response.PY.chain_response(float(e[0]), float(e[1]), float(e[2]), u, t, 0.0,
+                                                self.tau0, self.tau1, self.tau2)
 
     def step(self, e, u: float) -> tuple[float, float, float]:
         """(9.18): one exact ZOH step in error coordinates."""

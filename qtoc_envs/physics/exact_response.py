@@ -1,5 +1,10 @@
 """Exact responses of the abstract systems to a constant input, one definition for every caller.
 
+* :func:`chain_response`: the DI/TI integrator chain (5.3)/(5.5) corrected (thesis-notes
+  erratum 10) and (9.14) corrected (erratum 23), with the load d:
+  e_0 = x_0 − d, x_0(t) = x_0 + ut/τ_0, x_1(t) = x_1 + e_0t/τ_1 + ut²/(2τ_0τ_1),
+  x_2(t) = x_2 + x_1t/τ_2 + e_0t²/(2τ_1τ_2) + ut³/(6τ_0τ_1τ_2). Plain Python on floats (the TI
+  SQTOC's hot path) or NumPy arrays of t (the STPM); no compiled caller.
 * :func:`two_mass_response`: the abstract two-mass system (10.11) under a constant u and load
   d over a time t, (10.16)–(10.20): x_1 = A cos ω_ct + B sin ω_ct − k_d d/ω_c,
   x_2 = A sin ω_ct − B cos ω_ct + k_u u/ω_c with A = k_d d/ω_c + x_1(0), B = k_u u/ω_c − x_2(0);
@@ -31,5 +36,17 @@ def two_mass_response(x0: float, x1: float, x2: float, x3: float, u: float, t: f
             x3 + (a * (1 - c) / w - b * s / w + k_u * u * t / w) / tau3)
 
 
+def chain_response(x0, x1, x2, u, t, d: float, tau0: float, tau1: float, tau2: float | None):
+    """(x_0, x_1, x_2) at t of the TI chain from (x0, x1, x2) under constant u and load d, or
+    (x_0, x_1) of the DI when ``x2`` and ``tau2`` are None (module docstring); t a float or a
+    NumPy array [s]."""
+    e0 = x0 - d
+    out = (x0 + u * t / tau0,
+           x1 + e0 * t / tau1 + u * t * t / (2 * tau0 * tau1))
+    if x2 is None:
+        return out
+    return out + (x2 + x1 * t / tau2 + e0 * t * t / (2 * tau1 * tau2) + u * t ** 3 / (6 * tau0 * tau1 * tau2),)
+
+
 #: The same function as plain Python (its ``py_func``): floats or NumPy arrays of t, c, s.
-PY = SimpleNamespace(two_mass_response=two_mass_response.py_func)
+PY = SimpleNamespace(chain_response=chain_response, two_mass_response=two_mass_response.py_func)
