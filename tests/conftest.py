@@ -93,6 +93,20 @@ def settle_index(outside: np.ndarray) -> int | None:
     return 0 if bad.size == 0 else int(bad[-1]) + 1
 
 
+#: Shaft resonance f_c of Table 10.1 [Hz] (the two-mass drive's oscillation to look for).
+TWO_MASS_F_C = 52.642
+
+
+def fc_amplitude(y: np.ndarray, h: float, t0: float, t1: float) -> float:
+    """Largest Hann-windowed FFT amplitude of y over [t0, t1) [s] in 0.8–1.2 f_c (units of y)."""
+    seg = y[int(round(t0 / h)):int(round(t1 / h))]
+    seg = seg - seg.mean()
+    w = np.hanning(seg.size)
+    amp = np.abs(np.fft.rfft(seg * w)) * 2 / w.sum()
+    f = np.fft.rfftfreq(seg.size, h)
+    return float(amp[(f > 0.8 * TWO_MASS_F_C) & (f < 1.2 * TWO_MASS_F_C)].max())
+
+
 # ----------------------------------------------------------------------------- vector equivalence
 #: Episode length of the equivalence runs: short, so every run goes through several autoresets.
 EQUIVALENCE_STEPS = 12

@@ -28,7 +28,9 @@ from baselines.ekf import OBSERVER_MODELS, EncoderAngle, ReducedOrderEKF, linear
 from baselines.measured import MeasuredAdapter, encoder_step
 from baselines.predict import committed_voltage
 from baselines.registry import EnvModel
+from baselines.torsion import OMEGA_L_REF
 from baselines import stpm
+from conftest import fc_amplitude
 from qtoc_envs.physics.minimum_time import di_minimum_time
 from qtoc_envs.physics.params import (H_CONTINUOUS, OMEGA_MAX_POSITION, T_MAX_PMSM_SPEED, DIParams, IMParams,
                                       PMSMParams, TIParams, TwoMassParams)
@@ -572,7 +574,6 @@ def test_two_mass_load_speed_pi_in_measured_mode(actuation):
     ω_l overshoot ≤ 5 % (measured 2.2 %), within 1 % at 0.35 s (0.007 / 0.009 %), T_s amplitude in
     0.8–1.2 f_c over the last 50 ms ≤ 0.01 N m and ≤ 0.1 × the start-up's (measured 0.0068 vs
     0.21 N m continuous, 0.0012 vs 0.160 N m finite)."""
-    from test_torsion import OMEGA_L_REF, _fc_amplitude
     T_end, t_load = 0.35, 0.2
     env = gym.make("qtoc/TwoMassTorsion-v0", actuation=actuation, observation="measured",
                    current_noise=NOISE, load_step=(t_load, 5.0), max_episode_steps=10**6)
@@ -589,5 +590,5 @@ def test_two_mass_load_speed_pi_in_measured_mode(actuation):
     w_l, T_s = np.array(w_l), np.array(T_s)
     assert w_l[:int(t_load / h)].max() <= 1.05 * OMEGA_L_REF
     assert abs(w_l[-1] - OMEGA_L_REF) <= 0.01 * OMEGA_L_REF
-    transient, last = _fc_amplitude(T_s, h, 0.10, 0.15), _fc_amplitude(T_s, h, T_end - 0.05, T_end)
+    transient, last = fc_amplitude(T_s, h, 0.10, 0.15), fc_amplitude(T_s, h, T_end - 0.05, T_end)
     assert last <= 0.01 and last <= 0.1 * transient, (last, transient)

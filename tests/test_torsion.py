@@ -39,10 +39,11 @@ import qtoc_envs  # noqa: F401
 from baselines import stpm
 from baselines.torsion import OMEGA_L_REF, TwoMassPISpeed, TwoMassSQTOC
 from benchmarks.metrics import settling_index
+from conftest import fc_amplitude
 from qtoc_envs.physics.params import AbstractTwoMassParams
 
 ENV = "qtoc/TwoMassTorsion-v0"
-T_S_REF, I_MAX, F_C = 7.0, 10.0, 52.642
+T_S_REF, I_MAX = 7.0, 10.0
 
 
 def run(env, policy, n: int, seed: int = 0, options=None):
@@ -181,16 +182,6 @@ def test_delay_compensation_step():
     assert sig["i_mag"].max() <= I_MAX * 1.005
 
 
-def _fc_amplitude(y: np.ndarray, h: float, t0: float, t1: float) -> float:
-    """Largest Hann-windowed FFT amplitude of y over [t0, t1) in 0.8–1.2 f_c."""
-    seg = y[int(round(t0 / h)):int(round(t1 / h))]
-    seg = seg - seg.mean()
-    w = np.hanning(seg.size)
-    amp = np.abs(np.fft.rfft(seg * w)) * 2 / w.sum()
-    f = np.fft.rfftfreq(seg.size, h)
-    return float(amp[(f > 0.8 * F_C) & (f < 1.2 * F_C)].max())
-
-
 @pytest.mark.parametrize("actuation", ["continuous", "finite"])
 def test_load_speed_pi(actuation):
     """Fig 10.8: ω_l 0 → 2π·50 rad/s el. and a 5 N m load impact, no sustained f_c oscillation."""
@@ -208,8 +199,8 @@ def test_load_speed_pi(actuation):
     assert rec["T_s_ref"][:int(t_load / h)].max() <= hi + 1e-12 and rec["T_s_ref"].min() >= lo - 1e-12
     tol = 0.005 if actuation == "continuous" else 0.05
     assert sig["i_mag"].max() <= I_MAX * (1 + tol)
-    transient = _fc_amplitude(T_s, h, 0.10, 0.15)
-    last = _fc_amplitude(T_s, h, T_end - 0.05, T_end)
+    transient = fc_amplitude(T_s, h, 0.10, 0.15)
+    last = fc_amplitude(T_s, h, T_end - 0.05, T_end)
     assert last <= 0.01 and last <= 0.1 * transient, (last, transient)
 
 
