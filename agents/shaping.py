@@ -48,16 +48,16 @@ class DITimeToGo(VecEnvWrapper):
             raise ValueError(f"weight: expected a finite number ≥ 0, got {weight!r}")
         super().__init__(venv)
         probe = gym.make(ENV_ID, actuation=actuation)
-        core = probe.unwrapped.core
+        desc = probe.unwrapped.description
         probe.close()
-        names = [o.name for o in core.task.observe_full]
+        names = list(desc.observation_names)
         if venv.observation_space.shape != (len(names),):
             raise ValueError(f"venv: expected the {ENV_ID} observation {names}, got the space {venv.observation_space}")
-        scales = {o.name: o.scale for o in core.task.observe_full}
+        scales = dict(zip(names, desc.obs_scale))
         self._cols = [names.index(n) for n in ("x0", "x1", "x1_ref", "d")]
         self._scales = np.array([scales[n] for n in ("x0", "x1", "x1_ref", "d")])
-        p = core.params
-        self.k, self.tau1, self.x0_max, self.h = p.u_max / p.tau0, p.tau1, p.x0_max, core.h
+        p = desc.params
+        self.k, self.tau1, self.x0_max, self.h = p.u_max / p.tau0, p.tau1, p.x0_max, desc.h
         self.gamma, self.weight = float(gamma), float(weight)
         self._phi = np.zeros(venv.num_envs)
 

@@ -133,7 +133,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     _positive("threads", threads)
     probe = gym.make(env_id, **entry["env_kwargs"])
     action_space = probe.action_space
-    actuation = probe.unwrapped.core.actuation
+    actuation = probe.unwrapped.description.actuation
     probe.close()
     check_action_space(spec, action_space, f"{env_id} with env kwargs {entry['env_kwargs']}")
     tc = training_config(entry, action_space.shape[0] if isinstance(action_space, gym.spaces.Box) else None)

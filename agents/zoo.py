@@ -51,7 +51,7 @@ def thesis_step(folder: str | Path) -> dict[str, Any]:
         raise ValueError(f"{folder}: {run.env_id} ({actuation}) has no single thesis 'step' case")
     case = step[0]
     env = make_env(case, observation, **case_env_kwargs(run))
-    h = float(env.unwrapped.core.h)
+    h = float(env.unwrapped.description.h)
     env.close()
     row = run_policy(case, RunPolicy(run), observation, case_env_kwargs(run))
     t = row["t_target"]
