@@ -21,6 +21,7 @@ Angles and speeds are electrical (rad, rad/s).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -76,6 +77,17 @@ def pi_pole_placement(J: float, omega_n: float, zeta: float) -> tuple[float, flo
     if not (J > 0 and omega_n > 0 and zeta > 0):
         raise ValueError(f"J, omega_n, zeta: expected positive values, got {J!r}, {omega_n!r}, {zeta!r}")
     return 2.0 * zeta * omega_n * J, omega_n * omega_n * J
+
+
+@dataclass(frozen=True)
+class SpeedPITuning:
+    """The tuned constants of a PI speed loop over a torque controller (the PMSM's Fig 4.8, the
+    IM's Fig 6.5; the thesis gives no values): the poles of 1/((J_m/p) s), :func:`pi_pole_placement`."""
+
+    #: natural frequency [rad/s]: 2π·10, well below the inner torque loop's few-sample response.
+    omega_n: float = 2 * math.pi * 10
+    #: damping: 1/√2, the maximally flat (Butterworth) second-order closed loop.
+    zeta: float = 1 / math.sqrt(2)
 
 
 def pi_current_gains(L: float, r: float, bandwidth: float) -> tuple[float, float]:

@@ -66,11 +66,11 @@ from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
 
 from .csmpc import cs_mpc_voltage, voltage_to_action
 from .flux_observer import CurrentModelFluxObserver, EncoderSpeed
-from .foc import PI, limit_vector, pi_current_gains, pi_pole_placement
+from .foc import PI, SpeedPITuning, limit_vector, pi_current_gains, pi_pole_placement
 from .fsmpc import argmin_feasible
 from .predict import candidate_voltages, speed_next
 from .predict_im import IM_PLANTS, IMEulerModel
-from .registry import Policy, register
+from .registry import Policy, own_tuning, register
 from .sqtoc import sqtoc_di
 
 IM_FLUX = "qtoc/IMFlux-v0"
@@ -327,16 +327,6 @@ class IMFOCTuning:
     slip_flux_floor: float = 0.05
 
 
-@dataclass(frozen=True)
-class IMSpeedPITuning:
-    """The tuned constants of :class:`IMSpeedPI` (Fig 6.5): the speed loop's poles for 1/((J_m/p) s)."""
-
-    #: natural frequency [rad/s]: 2π·10, well below the inner torque loop's few-sample response.
-    omega_n: float = 2 * math.pi * 10
-    #: damping: 1/√2, the maximally flat (Butterworth) second-order closed loop.
-    zeta: float = 1 / math.sqrt(2)
-
-
 class IMFOC(IMPolicy):
     """Field-oriented control of flux and torque (§3.1, Fig 3.2).
 
@@ -358,9 +348,7 @@ class IMFOC(IMPolicy):
 
     def __init__(self, env, tuning: IMFOCTuning | None = None, **kwargs) -> None:
         super().__init__(env, **kwargs)
-        self.tuning = IMFOCTuning() if tuning is None else tuning
-        if not isinstance(self.tuning, IMFOCTuning):
-            raise TypeError(f"tuning: expected IMFOCTuning, got {type(self.tuning).__name__}")
+        self.tuning = own_tuning(tuning, IMFOCTuning)
         m, h, t = self.m, self.model.h, self.tuning
         self.pi_flux = PI(*pi_current_gains(m.tau_r / m.L_m, 1.0 / m.L_m, t.flux_bandwidth), h, self.i_max)
         self.pi_d = PI(*pi_current_gains(m.sigma * m.L_s, m.r_sigma, t.current_bandwidth), h)
@@ -437,16 +425,14 @@ class IMSpeedPI(_TorqueFluxFS, _TorqueFluxCS):
     """PI speed control over the torque/flux controller (Fig 6.5; module docstring).
 
     Args:
-        tuning: the speed loop's poles (default :class:`IMSpeedPITuning`).
+        tuning: the speed loop's poles (default :class:`baselines.foc.SpeedPITuning`).
     """
 
     name = "pi_cs_mpc"
 
-    def __init__(self, env, tuning: IMSpeedPITuning | None = None, **kwargs) -> None:
+    def __init__(self, env, tuning: SpeedPITuning | None = None, **kwargs) -> None:
         super().__init__(env, **kwargs)
-        self.tuning = IMSpeedPITuning() if tuning is None else tuning
-        if not isinstance(self.tuning, IMSpeedPITuning):
-            raise TypeError(f"tuning: expected IMSpeedPITuning, got {type(self.tuning).__name__}")
+        self.tuning = own_tuning(tuning, SpeedPITuning)
         m = self.m
         self.name = "pi_fs_mpc" if self.model.actuation == "finite" else "pi_cs_mpc"
         self.pi_speed = PI(*pi_pole_placement(m.J_m / m.p, self.tuning.omega_n, self.tuning.zeta), self.model.h,

@@ -29,7 +29,7 @@ make its controllers settle on the estimate (tests/test_ekf.py, σ_i = 0.05 A):
 
 * the EKF's T_s random walk is 0.005 N m per sample (``baselines.ekf.OBSERVER_MODELS``' tuning; with
   0.05, T̂_s followed the encoder's quantisation);
-* the SQTOC's LQR region is large and saturating (:data:`baselines.torsion.MEASURED_LQR`:
+* the SQTOC's LQR region is large and saturating (:data:`baselines.torsion.MEASURED_TUNING`:
   scale 64, cap 16 instead of 8 and 0.81). With the full-state region the estimate rarely
   entered it: the region is capped by the x_0 margin, and at T_s* = 7 N m x_0^ss = σT_s* =
   9.6 N m lies 0.64 N m from T̂_e, while T̂_l errs during the transient (moving x_0^ss by
@@ -80,7 +80,7 @@ from qtoc_envs.families import FAMILIES
 from .ekf import OBSERVER_MODELS, EncoderAngle, ReducedOrderEKF, Tuning
 from .predict import committed_voltage
 from .registry import EnvModel, Policy, check_observation, make, register
-from .torsion import MEASURED_LQR, TWO_MASS_TORSION
+from .torsion import MEASURED_TUNING, TWO_MASS_TORSION
 
 def encoder_step(model: EnvModel) -> float:
     """Encoder resolution [electrical rad] of the env's drive family on the model's parameters
@@ -105,14 +105,17 @@ class MeasuredAdapter(Policy):
         inner: the full-mode policy: a registered name or a factory ``f(env, **kwargs)``.
         current_noise: current-sensor noise std [A] the EKF's R assumes (default 0.05 A).
         tuning: EKF Q/R/P_0 (default the family's ``baselines.ekf.OBSERVER_MODELS`` tuning).
+        inner_tuning: the inner policy's own ``tuning=`` (default: its defaults).
         **inner_kwargs: passed to the inner policy.
     """
 
     name = "measured"
 
     def __init__(self, env, inner: str | Callable[..., Policy], *, current_noise: float = 0.05,
-                 tuning: Tuning | None = None, **inner_kwargs: Any) -> None:
+                 tuning: Tuning | None = None, inner_tuning: Any = None, **inner_kwargs: Any) -> None:
         super().__init__(env)
+        if inner_tuning is not None:
+            inner_kwargs = {**inner_kwargs, "tuning": inner_tuning}
         md = self.model
         if md.observation != "measured":
             raise ValueError(f"env: MeasuredAdapter needs observation='measured', got {md.observation!r}")
@@ -275,12 +278,14 @@ with_ekf("sqtoc", envs=("qtoc/PMSMPosition-v0",), actuations=("finite", "continu
 #: angle's error in R at 15 × the quantisation's step/√12 (this module's docstring).
 TWO_MASS_CLOSED_LOOP_TUNING = dataclasses.replace(OBSERVER_MODELS["two_mass"].tuning, angle_noise=15.0)
 # The TwoMassTorsion controllers (baselines/torsion.py) on the EKF, with the large saturating
-# LQR region of torsion.MEASURED_LQR and TWO_MASS_CLOSED_LOOP_TUNING (this module's docstring).
+# LQR region of torsion.MEASURED_TUNING and TWO_MASS_CLOSED_LOOP_TUNING (this module's docstring).
 for _name in ("sqtoc", "pi_sqtoc"):
-    with_ekf(_name, envs=TWO_MASS_TORSION, defaults={**MEASURED_LQR, "tuning": TWO_MASS_CLOSED_LOOP_TUNING},
+    _lqr = MEASURED_TUNING[_name]
+    with_ekf(_name, envs=TWO_MASS_TORSION, defaults={"inner_tuning": _lqr, "tuning": TWO_MASS_CLOSED_LOOP_TUNING},
              benchmark=_name == "sqtoc",
-             description=f"{_name} (TwoMassTorsion) on the reduced-order EKF (App. A), "
-                         f"LQR region {MEASURED_LQR}, angle noise {TWO_MASS_CLOSED_LOOP_TUNING.angle_noise:g} steps/√12")
+             description=f"{_name} (TwoMassTorsion) on the reduced-order EKF (App. A), LQR region scale "
+                         f"{_lqr.lqr_scale:g}, cap {_lqr.lqr_cap:g}, angle noise "
+                         f"{TWO_MASS_CLOSED_LOOP_TUNING.angle_noise:g} steps/√12")
 
 # The induction-motor controllers (baselines/im.py) run their own App. B flux observer and
 # encoder speed in measured mode; these "_ekf" variants run them on the EKF's ψ̂, ω̂, T̂_l.

@@ -32,6 +32,7 @@ These are registered for ``observation="full"``; ``baselines.measured`` register
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -41,10 +42,10 @@ from qtoc_envs.physics.params import DIParams
 
 from .csmpc import cs_mpc_voltage, voltage_to_action
 from .di import fs_cost
-from .foc import PI, MTPATable, PMSMCurrentLoops, pi_pole_placement
+from .foc import PI, MTPATable, PMSMCurrentLoops, SpeedPITuning, pi_pole_placement
 from .fsmpc import argmin_feasible, fs_torque_step
 from .predict import candidate_voltages, committed_voltage, current_within, pmsm_euler, pmsm_torque_errors
-from .registry import Policy, register
+from .registry import Policy, own_tuning, register
 from .sqtoc import K_LINEAR, sqtoc_di
 
 PMSM_TORQUE = ("qtoc/PMSMTorque-v0",)
@@ -182,20 +183,29 @@ class CSMPCTorque(PMSMPolicy):
         return self.cs_mpc_action(self._state(o), o[self._index["T_e_ref"]])
 
 
+@dataclass(frozen=True)
+class PMSMFOCTuning:
+    """The tuned constants of :class:`FOCTorque` (§3.1; the thesis gives no values)."""
+
+    #: current-loop bandwidth ω_c [rad/s]: 2π·600 (600 Hz), about 1/36 of the sampling rate
+    #: 1/h = 21.7 kHz at h = 46.088 µs, so the sampled PI keeps its continuous-time poles.
+    current_bandwidth: float = 2 * math.pi * 600
+
+
 class FOCTorque(PMSMPolicy):
     """FOC (§3.1): MTPA references (4.2)–(4.3) for T_e*, dq PI current loops with decoupling.
 
     Args:
-        bandwidth: current-loop bandwidth ω_c [rad/s] (default 2π·600 rad/s, about 1/36 of
-            the sampling rate at h = 46.088 µs).
+        tuning: the current-loop bandwidth (default :class:`PMSMFOCTuning`).
     """
 
     name = "foc"
 
-    def __init__(self, env, advance_angle: bool = True, bandwidth: float = 2 * math.pi * 600) -> None:
+    def __init__(self, env, advance_angle: bool = True, tuning: PMSMFOCTuning | None = None) -> None:
         super().__init__(env, advance_angle)
+        self.tuning = own_tuning(tuning, PMSMFOCTuning)
         self.mtpa = MTPATable(self.m, self.i_max)
-        self.loops = PMSMCurrentLoops(self.m, self.h, self.model.u_max, bandwidth)
+        self.loops = PMSMCurrentLoops(self.m, self.h, self.model.u_max, self.tuning.current_bandwidth)
 
     def reset(self) -> None:
         super().reset()
@@ -300,15 +310,15 @@ class PISpeed(PMSMPolicy):
     clipped to ±T̂_e with conditional-integration anti-windup.
 
     Args:
-        omega_n: closed-loop natural frequency [rad/s] (2π·10). zeta: damping (1/√2).
+        tuning: the speed loop's poles (default :class:`baselines.foc.SpeedPITuning`).
     """
 
     name = "pi_cs_mpc"
 
-    def __init__(self, env, advance_angle: bool = True, omega_n: float = 2 * math.pi * 10,
-                 zeta: float = 1 / math.sqrt(2)) -> None:
+    def __init__(self, env, advance_angle: bool = True, tuning: SpeedPITuning | None = None) -> None:
         super().__init__(env, advance_angle)
-        kp, ki = pi_pole_placement(self.m.J_m / self.m.p, omega_n, zeta)
+        self.tuning = own_tuning(tuning, SpeedPITuning)
+        kp, ki = pi_pole_placement(self.m.J_m / self.m.p, self.tuning.omega_n, self.tuning.zeta)
         self.pi = PI(kp, ki, self.h, limit=self.T_max)
 
     def reset(self) -> None:

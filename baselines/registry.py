@@ -18,6 +18,16 @@ from numba import njit
 from qtoc_envs.control.inner import CASCADE_TASKS
 from qtoc_envs.core import DriveCore, EnvDescription
 from qtoc_envs.physics.params import with_overrides
+
+
+def own_tuning(tuning, cls: type):
+    """A controller's ``tuning=`` argument: ``cls()`` (its defaults) for None, else an instance
+    of the frozen dataclass ``cls``; anything else a TypeError naming ``tuning``."""
+    if tuning is None:
+        return cls()
+    if not isinstance(tuning, cls):
+        raise TypeError(f"tuning: expected {cls.__name__}, got {type(tuning).__name__}")
+    return tuning
 from qtoc_envs.tasks import TASKS
 
 

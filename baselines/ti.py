@@ -48,7 +48,7 @@ from scipy.linalg import solve_discrete_are
 from qtoc_envs.physics import exact_response, switching_curves
 
 from .abstract import AbstractPolicy
-from .registry import register
+from .registry import own_tuning, register
 from .sqtoc import switching_curve_intersection
 
 
@@ -84,9 +84,7 @@ class TIModel:
                  x1_max: float, h: float, tuning: TITuning | None = None) -> None:
         self.tau0, self.tau1, self.tau2 = tau0, tau1, tau2
         self.u_max, self.x0_max, self.x1_max, self.h = u_max, x0_max, x1_max, h
-        self.tuning = TITuning() if tuning is None else tuning
-        if not isinstance(self.tuning, TITuning):
-            raise TypeError(f"tuning: expected TITuning, got {type(self.tuning).__name__}")
+        self.tuning = own_tuning(tuning, TITuning)
         self.tau = switching_curves.PY.di_tau(tau0, tau1, u_max)
         self._lqr()
 

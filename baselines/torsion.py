@@ -38,7 +38,7 @@ Composition (Fig 10.1, thesis-notes §10.5 decision notes):
 LQR hand-over hysteresis (both actuations; the thesis's remark after Fig 10.8 asks for a way
 to keep the LQR from chattering across its region's frontier): once the SQTOC has handed
 over to its LQR (:meth:`TwoMassModel.control`, region zᵀPz ≤ c), the LQR keeps acting while
-zᵀPz ≤ ``LQR_EXIT``·c = 4c (twice the radius); only beyond that does the SQTOC decide again.
+zᵀPz ≤ ``lqr_exit``·c = 4c (twice the radius); only beyond that does the SQTOC decide again.
 With FS actuation the torque ripple otherwise kicks z across the frontier (55 LQR exits
 after settling on the 7 N m step, T_s peak-to-peak 0.01 N m; with the hysteresis: 0 exits,
 0.001 N m, over the step and 20 random cases). With continuous actuation nothing changes
@@ -83,11 +83,16 @@ predicted with the committed action: the currents by the Euler step (3.12)–(3.
 ω_mh, and the mechanics (10.2) by one Euler step.
 
 ``observation="measured"``: both run on the reduced-order EKF (:mod:`baselines.measured`)
-with the large saturating LQR region :data:`MEASURED_LQR`; see there for why and the figures.
+with the large saturating LQR region of :data:`MEASURED_TUNING`; see there for why and the figures.
+
+Tuned constants: :class:`TwoMassDriveTuning` (``sqtoc``) and :class:`TwoMassPISpeedTuning`
+(``pi_sqtoc``), the ``tuning=`` argument.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 
 from qtoc_envs.control.inner import TWO_MASS_FS_CURRENT_MARGIN
 from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
@@ -95,24 +100,49 @@ from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
 from .foc import PI, pi_pole_placement
 from .pmsm import PMSMPolicy
 from .predict import committed_voltage, pmsm_euler
-from .registry import register
+from .registry import own_tuning, register
 from .two_mass import LQR_CAP, TwoMassModel
 
 TWO_MASS_TORSION = ("qtoc/TwoMassTorsion-v0",)
 #: FS-MPC skips candidates predicted beyond this multiple of î (module docstring; the env's
 #: ``command="torque"`` inner loop uses the same margin).
 FS_CURRENT_MARGIN = TWO_MASS_FS_CURRENT_MARGIN
-#: LQR hand-over hysteresis: the LQR, once acting, keeps the state until zᵀPz exceeds this
-#: multiple of the entry level of :meth:`TwoMassModel.lqr_action` (module docstring).
-LQR_EXIT = 4.0
-#: The drive's LQR ellipsoid scale (TwoMassModel.lqr_scale; the abstract SQTOC uses 4).
-LQR_SCALE = 8.0
-#: Measured mode (on the EKF): a large, saturating LQR region (why: baselines.measured docstring).
-MEASURED_LQR = {"lqr_scale": 64.0, "lqr_cap": 16.0}
-#: Outer PI natural frequency of Fig 10.8 [rad/s] (8.67 Hz, "6 times slower" than f_c).
-OMEGA_N_LOAD_SPEED = 2 * math.pi * 8.67
 #: ω_l reference of the Fig 10.8 start-up [rad/s el.] (1000 rpm mechanical at p = 3).
 OMEGA_L_REF = 2 * math.pi * 50
+
+
+@dataclass(frozen=True)
+class TwoMassDriveTuning:
+    """The tuned constants of :class:`TwoMassSQTOC` (our design; the thesis gives no values)."""
+
+    #: LQR hand-over hysteresis: the LQR, once acting, keeps the state until zᵀPz exceeds this
+    #: multiple of the entry level of :meth:`TwoMassModel.lqr_action`: 4 (twice the radius) stops
+    #: the FS torque ripple from kicking z across the frontier (module docstring).
+    lqr_exit: float = 4.0
+    #: the SQTOC's LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û: 8, twice the
+    #: abstract SQTOC's 4, so the drive's terminal arc, a little off x^ss, still ends in it
+    #: (module docstring).
+    lqr_scale: float = 8.0
+    #: the ellipsoid's cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`): the abstract SQTOC's.
+    lqr_cap: float = LQR_CAP
+
+
+@dataclass(frozen=True)
+class TwoMassPISpeedTuning(TwoMassDriveTuning):
+    """The tuned constants of :class:`TwoMassPISpeed`: the SQTOC's and the load-speed PI's (Fig 10.8)."""
+
+    #: PI natural frequency [rad/s]: 2π·8.67 (8.67 Hz), "6 times slower" than f_c (thesis-notes §1.6).
+    omega_n: float = 2 * math.pi * 8.67
+    #: damping: 1/√2 (not given in the thesis; as Fig 4.8).
+    zeta: float = 1 / math.sqrt(2)
+    #: share of T̂_e the accelerating steady state may use: 0.95, so x_0^ss stays inside its limit
+    #: and the Γ curve (10.24) is not degenerate (module docstring).
+    pi_margin: float = 0.95
+
+
+#: Measured mode (on the EKF): a large, saturating LQR region (why: baselines.measured docstring).
+MEASURED_TUNING = {"sqtoc": TwoMassDriveTuning(lqr_scale=64.0, lqr_cap=16.0),
+                   "pi_sqtoc": TwoMassPISpeedTuning(lqr_scale=64.0, lqr_cap=16.0)}
 
 
 class TwoMassDrivePolicy(PMSMPolicy):
@@ -123,18 +153,20 @@ class TwoMassDrivePolicy(PMSMPolicy):
             predictions to dq at θ + ω_mh (default) or θ (see :mod:`baselines.pmsm`).
         sigma_delta: finite actuation: error feedback of the FS torque quantisation while
             the LQR acts (module docstring); False gives the plain FS-MPC torque loop.
-        lqr_scale: the SQTOC's LQR ellipsoid as a multiple of the one on which |Kz| ≤ 0.9û
-            (:class:`TwoMassModel`; 8 here, module docstring).
-        lqr_cap: the ellipsoid's cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`, default
-            :data:`baselines.two_mass.LQR_CAP`); the measured-mode variant uses :data:`MEASURED_LQR`.
+        tuning: the LQR hand-over constants (default :class:`TwoMassDriveTuning`); the
+            measured-mode variant uses :data:`MEASURED_TUNING`.
     """
 
+    TUNING = TwoMassDriveTuning
+
     def __init__(self, env, advance_angle: bool = True, sigma_delta: bool = True,
-                 lqr_scale: float = LQR_SCALE, lqr_cap: float = LQR_CAP) -> None:
+                 tuning: TwoMassDriveTuning | None = None) -> None:
         super().__init__(env, advance_angle)
-        for name, value in (("lqr_scale", lqr_scale), ("lqr_cap", lqr_cap)):
+        self.tuning = own_tuning(tuning, self.TUNING)
+        for f in dataclasses.fields(TwoMassDriveTuning):
+            value = getattr(self.tuning, f.name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
+                raise ValueError(f"tuning.{f.name}: expected a positive finite number, got {value!r}")
         md = self.model
         if not isinstance(md.params, TwoMassParams):
             raise ValueError(f"env: expected a two-mass drive (TwoMassParams), got {type(md.params).__name__}")
@@ -142,15 +174,15 @@ class TwoMassDrivePolicy(PMSMPolicy):
         self.m = self.tms.motor                           # the PMSM electrics for the inner loop
         self.abstract = AbstractTwoMassParams.from_two_mass(self.tms, self.T_max, md.actuation)
         self.sqtoc = TwoMassModel(self.abstract, self.abstract.u_max, self.h)
-        self.sqtoc.lqr_scale = float(lqr_scale)
-        self.sqtoc.lqr_cap = float(lqr_cap)
+        self.sqtoc.lqr_scale = float(self.tuning.lqr_scale)
+        self.sqtoc.lqr_cap = float(self.tuning.lqr_cap)
         self.lam2 = (1.5 * self.m.p * self.m.psi_m) ** 2  # FS-MPC MTPA weight λ² (4.6)
         self.last_stage = ""
         self.last_T_ref = 0.0
         self.last_u = 0.0
         self.i_fs_max = FS_CURRENT_MARGIN * self.i_max
         self.fs_sigma_delta = bool(sigma_delta)
-        self.lqr_exit = LQR_EXIT
+        self.lqr_exit = self.tuning.lqr_exit
         self.fs_step = self.h * self.abstract.u_max / self.abstract.tau0
         self.fs_carry = 0.0
 
@@ -244,25 +276,23 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
     """Load-speed control (Fig 10.8): PI on ω_l → T_s* → two-mass SQTOC → inner torque loop.
 
     Args:
-        env: a ``qtoc/TwoMassTorsion-v0`` env. advance_angle, sigma_delta, lqr_scale: see
+        env: a ``qtoc/TwoMassTorsion-v0`` env. advance_angle, sigma_delta: see
             :class:`TwoMassDrivePolicy`.
         omega_l_ref: the load-speed reference [rad/s el.] (default 2π·50 = 1000 rpm).
-        omega_n: PI closed-loop natural frequency [rad/s] (2π·8.67). zeta: damping (1/√2).
-        pi_margin: share of T̂_e the accelerating steady state may use (0.95), see the
-            module docstring.
+        tuning: the SQTOC's and the PI's constants (default :class:`TwoMassPISpeedTuning`).
     """
 
     name = "pi_sqtoc"
+    TUNING = TwoMassPISpeedTuning
 
     def __init__(self, env, advance_angle: bool = True, sigma_delta: bool = True,
-                 lqr_scale: float = LQR_SCALE, omega_l_ref: float = OMEGA_L_REF,
-                 omega_n: float = OMEGA_N_LOAD_SPEED, zeta: float = 1 / math.sqrt(2),
-                 pi_margin: float = 0.95, lqr_cap: float = LQR_CAP) -> None:
-        super().__init__(env, advance_angle, sigma_delta, lqr_scale, lqr_cap)
+                 omega_l_ref: float = OMEGA_L_REF, tuning: TwoMassPISpeedTuning | None = None) -> None:
+        super().__init__(env, advance_angle, sigma_delta, tuning)
+        pi_margin = self.tuning.pi_margin
         if not (isinstance(pi_margin, (int, float)) and 0 < pi_margin <= 1):
-            raise ValueError(f"pi_margin: expected a share of T̂_e in (0, 1], got {pi_margin!r}")
+            raise ValueError(f"tuning.pi_margin: expected a share of T̂_e in (0, 1], got {pi_margin!r}")
         self.set_reference(omega_l_ref)
-        kp, ki = pi_pole_placement(self.tms.J_l / self.m.p, omega_n, zeta)
+        kp, ki = pi_pole_placement(self.tms.J_l / self.m.p, self.tuning.omega_n, self.tuning.zeta)
         self.pi = PI(kp, ki, self.h)
         self.pi_margin = float(pi_margin)
         self.last_T_s_ref = 0.0

@@ -51,7 +51,7 @@ from qtoc_envs.physics import exact_response, steady_state
 from qtoc_envs.physics.params import AbstractTwoMassParams
 
 from .abstract import AbstractPolicy
-from .registry import register
+from .registry import own_tuning, register
 
 
 #: The LQR ellipsoid's default cap by the x_0 margin (:attr:`TwoMassModel.lqr_cap`): on
@@ -113,9 +113,7 @@ class TwoMassModel:
         self.lo, self.hi = -p.x0_max, p.x0_max
         self.r = p.k_u * u_max / p.omega_c                        # (10.23)
         self.q_scale = q_scale
-        self.tuning = TwoMassTuning() if tuning is None else tuning
-        if not isinstance(self.tuning, TwoMassTuning):
-            raise TypeError(f"tuning: expected TwoMassTuning, got {type(self.tuning).__name__}")
+        self.tuning = own_tuning(tuning, TwoMassTuning)
         for f in dataclasses.fields(self.tuning):      # plain attributes for the hot path
             setattr(self, f.name, float(getattr(self.tuning, f.name)))
         self.reset()

@@ -555,7 +555,7 @@ def test_two_mass_shaft_torque_in_measured_mode(actuation):
     or 32 ms (finite; 4.9–15.6 ms), and stays within 0.1 N m over the last 10 ms (measured
     ≤ 0.014 / 0.017 N m); |i_s| ≤ 1.03 î continuous (measured 1.014), 1.08 î finite (measured
     1.061: the FS candidates are checked against 1.05 î on the noisy measured current).
-    Before the measured-mode LQR region (baselines.torsion.MEASURED_LQR) and the slower T_s
+    Before the measured-mode LQR region (baselines.torsion.MEASURED_TUNING) and the slower T_s
     random walk of the EKF, 8 of 9 cases still swung by 0.4–1.0 N m (the angle noise of
     baselines.measured.TWO_MASS_CLOSED_LOOP_TUNING: see there).
     """

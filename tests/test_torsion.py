@@ -37,7 +37,7 @@ import pytest
 import baselines
 import qtoc_envs  # noqa: F401
 from baselines import stpm
-from baselines.torsion import OMEGA_L_REF, TwoMassPISpeed, TwoMassSQTOC
+from baselines.torsion import OMEGA_L_REF, TwoMassDriveTuning, TwoMassPISpeed, TwoMassPISpeedTuning, TwoMassSQTOC
 from benchmarks.metrics import settling_index
 from conftest import fc_amplitude
 from qtoc_envs.physics.params import AbstractTwoMassParams
@@ -221,11 +221,13 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="omega_l_ref"):
         baselines.make("pi_sqtoc", env, omega_l_ref=math.nan)
     with pytest.raises(ValueError, match="pi_margin"):
-        baselines.make("pi_sqtoc", env, pi_margin=1.5)
+        baselines.make("pi_sqtoc", env, tuning=TwoMassPISpeedTuning(pi_margin=1.5))
     with pytest.raises(ValueError, match="lqr_scale"):
-        baselines.make("sqtoc", env, lqr_scale=0.0)
+        baselines.make("sqtoc", env, tuning=TwoMassDriveTuning(lqr_scale=0.0))
     with pytest.raises(ValueError, match="lqr_cap"):
-        baselines.make("sqtoc", env, lqr_cap=math.inf)
+        baselines.make("sqtoc", env, tuning=TwoMassDriveTuning(lqr_cap=math.inf))
+    with pytest.raises(ValueError, match="lqr_exit"):
+        baselines.make("sqtoc", env, tuning=TwoMassDriveTuning(lqr_exit=-1.0))
     with pytest.raises(TypeError, match="omega_l_ref"):
         baselines.make("sqtoc", env, omega_l_ref=1.0)
     pmsm = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")

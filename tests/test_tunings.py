@@ -10,14 +10,21 @@ import pytest
 
 import baselines
 import qtoc_envs  # noqa: F401
-from baselines.im import IMFOCTuning, IMSpeedPITuning
+from baselines.foc import SpeedPITuning
+from baselines.im import IMFOCTuning
+from baselines.pmsm import PMSMFOCTuning
 from baselines.ti import TITuning
+from baselines.torsion import TwoMassDriveTuning, TwoMassPISpeedTuning
 
 CASES = [
     # (policy, env id, actuation, tuning class, a changed field)
     ("sqtoc", "qtoc/TripleIntegrator-v0", "continuous", TITuning, {"lqr_horizon": 6.0}),
     ("foc", "qtoc/IMFlux-v0", "continuous", IMFOCTuning, {"flux_bandwidth": 2 * np.pi * 5}),
-    ("pi_cs_mpc", "qtoc/IMSpeed-v0", "continuous", IMSpeedPITuning, {"omega_n": 2 * np.pi * 3}),
+    ("pi_cs_mpc", "qtoc/IMSpeed-v0", "continuous", SpeedPITuning, {"omega_n": 2 * np.pi * 3}),
+    ("foc", "qtoc/PMSMTorque-v0", "continuous", PMSMFOCTuning, {"current_bandwidth": 2 * np.pi * 200}),
+    ("pi_cs_mpc", "qtoc/PMSMSpeed-v0", "continuous", SpeedPITuning, {"omega_n": 2 * np.pi * 3}),
+    ("sqtoc", "qtoc/TwoMassTorsion-v0", "continuous", TwoMassDriveTuning, {"lqr_scale": 4.0}),
+    ("pi_sqtoc", "qtoc/TwoMassTorsion-v0", "finite", TwoMassPISpeedTuning, {"omega_n": 2 * np.pi * 4}),
 ]
 
 
@@ -36,7 +43,7 @@ def _actions(name, env_id, actuation, **kwargs):
     return np.array(out)
 
 
-@pytest.mark.parametrize("name,env_id,actuation,cls,change", CASES, ids=[c[3].__name__ for c in CASES])
+@pytest.mark.parametrize("name,env_id,actuation,cls,change", CASES, ids=[f"{c[1].split('/')[1]}-{c[0]}" for c in CASES])
 def test_tuning_dataclass_is_the_controllers_own(name, env_id, actuation, cls, change):
     default = _actions(name, env_id, actuation)
     assert np.array_equal(_actions(name, env_id, actuation, tuning=cls()), default)
