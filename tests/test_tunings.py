@@ -23,8 +23,8 @@ CASES = [
     ("pi_cs_mpc", "qtoc/IMSpeed-v0", "continuous", SpeedPITuning, {"omega_n": 2 * np.pi * 3}),
     ("foc", "qtoc/PMSMTorque-v0", "continuous", PMSMFOCTuning, {"current_bandwidth": 2 * np.pi * 200}),
     ("pi_cs_mpc", "qtoc/PMSMSpeed-v0", "continuous", SpeedPITuning, {"omega_n": 2 * np.pi * 3}),
-    ("sqtoc", "qtoc/TwoMassTorsion-v0", "continuous", TwoMassDriveTuning, {"lqr_scale": 4.0}),
-    ("pi_sqtoc", "qtoc/TwoMassTorsion-v0", "finite", TwoMassPISpeedTuning, {"omega_n": 2 * np.pi * 4}),
+    ("sqtoc", "qtoc/TwoMassTorsion-v0", "finite", TwoMassDriveTuning, {"lqr_exit": 1.0}),
+    ("pi_sqtoc", "qtoc/TwoMassTorsion-v0", "finite", TwoMassPISpeedTuning, {"pi_margin": 0.5}),
 ]
 
 
