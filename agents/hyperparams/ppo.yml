@@ -162,3 +162,29 @@ qtoc/TwoMassTorsion-v0:
   gae_lambda: 0.95
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
+
+# Abstract two-mass system (10.12), continuous u (ẋ_0 = u/τ_0): the TwoMassTorsion entry's recipe on the
+# abstract model (K = 5, reward "time" with the tracking potential, the whole episode, learning rate
+# 1e-4, γ = 0.98) and limit_penalty 20 as the DI's: with the default 1 the agent rode x_0 past its soft
+# limit x̂_0 (75 samples on the thesis step) and beat the band bound, which holds |x_0| ≤ x̂_0.
+qtoc/AbstractTwoMass-v0:
+  n_timesteps: 2000000
+  policy: MlpPolicy
+  n_envs: 16
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_kwargs:
+    actuation: continuous
+    reward: time
+    episode_end: time_limit
+    decision_interval: 5
+    limit_penalty: 20
+    shaping_gamma: 0.99
+    shaping_weight: 200
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  learning_rate: 0.0001
+  gamma: 0.98
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
