@@ -202,6 +202,8 @@ def aggregate_group(rows: list[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, 
     out: dict[str, Any] = {"runs": len(runs), "cases": len(cases), "admissible": float(adm.mean())}
     p, lo, hi = bootstrap(settled, _mean, reps=reps, seed=seed)
     out.update(settled=p[0], settled_lo=lo[0], settled_hi=hi[0])
+    times = [_num(e.row.get("t_target")) if e.admissible and e.settled else math.inf for e in flat]
+    out["t_target_median"] = float(np.median(times))
     with_bound = [j for j, c in enumerate(cases) if not math.isnan(grid[0][j].ratio)]
     out["ratio_cases"] = len(with_bound)
     if with_bound:
@@ -245,7 +247,8 @@ def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, se
               tolerance_pct: float | None = None) -> list[dict[str, Any]]:
     """One aggregate per env × actuation × scope × family, ranked within each env × actuation ×
     scope: families admissible on every run × case first, then by headline IQM, median, then (where
-    the cases have no bound, so no ratio) by the settled-and-admissible share, highest first."""
+    the cases have no bound, so no ratio) by the settled-and-admissible share, highest first, and the
+    median t_target over runs × cases (an unsettled or inadmissible run counts as never)."""
     groups: dict[tuple, list] = {}
     for r in rows:
         if r.get("status") == "n/a":
@@ -261,7 +264,8 @@ def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, se
     def rank_key(a):
         nan_last = lambda x: math.inf if math.isnan(x) else x     # noqa: E731
         return (a["env"], a["actuation"], a["scope"] != "random", a["scope"], a["admissible"] < 1.0,
-                nan_last(a["ratio_iqm"]), nan_last(a["ratio_median"]), -a["settled"], a["family"])
+                nan_last(a["ratio_iqm"]), nan_last(a["ratio_median"]), -a["settled"],
+                nan_last(a["t_target_median"]), a["family"])
 
     out.sort(key=rank_key)
     rank, last = 0, None

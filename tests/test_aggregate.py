@@ -181,6 +181,16 @@ def test_aggregate_ranks_on_the_settled_share_where_no_case_has_a_bound():
     assert [a["settled"] for a in out] == pytest.approx([1.0, 0.75, 0.5])
 
 
+def test_aggregate_ranks_on_t_target_where_no_case_has_a_bound_and_both_settle():
+    rows = []
+    for j in range(4):
+        for policy, t in (("a_thesis", 4.0 + j), ("zoo/E/ppo/seed0", 3.0 + j)):
+            rows.append(_row(policy=policy, case=f"seed{j}", ratio=math.nan, t_min_band=None, t_target=t))
+    out = ag.aggregate(rows, reps=100)
+    assert [a["family"] for a in out] == ["zoo/E/ppo", "a_thesis"]          # faster first, not alphabetical
+    assert [a["t_target_median"] for a in out] == pytest.approx([4.5, 5.5])
+
+
 def test_family_and_run():
     assert ag.family_and_run("agents/zoo/PMSMTorque/ppo/seed2") == ("agents/zoo/PMSMTorque/ppo", "seed2")
     assert ag.family_and_run("cs_mpc") == ("cs_mpc", "-")
