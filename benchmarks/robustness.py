@@ -289,17 +289,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--draws: expected a positive integer, got {args.draws}")
         wall, cpu = time.perf_counter(), time.process_time()
         rows = _run(run_draw, draw_jobs(ids, spec, args.draws), args.jobs)
-        os.makedirs(args.out, exist_ok=True)
-        with open(os.path.join(args.out, "draws.csv"), "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=DRAW_COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-        text = draws_markdown(rows, spec)
-        with open(os.path.join(args.out, "draws.md"), "w") as fh:
-            fh.write(text + "\n")
-        print(text)
-        print(f"{len(rows)} runs in {time.perf_counter() - wall:.0f} s wall "
-              f"(this process {time.process_time() - cpu:.0f} s CPU) → {args.out}", file=sys.stderr)
+        _write(args.out, "draws", DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
         return 0
     for f in args.factors:
         if not (math.isfinite(f) and f > 0):
@@ -307,18 +297,24 @@ def main(argv: list[str] | None = None) -> int:
     todo = jobs(ids, tuple(args.factors))
     wall, cpu = time.perf_counter(), time.process_time()
     rows = with_ratios(_run(run_one, todo, args.jobs))
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "results.csv"), "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+    _write(args.out, ("results", "robustness"), COLUMNS, rows, markdown(rows, tuple(args.factors)), wall, cpu)
+    return 0
+
+
+def _write(out: str, names, columns, rows: list[dict], text: str, wall: float, cpu: float) -> None:
+    """Write ``rows`` to ``out/<csv name>.csv`` and ``text`` to ``out/<md name>.md`` (``names``: one
+    name for both or a (csv, md) pair), print the table and the run's wall and CPU seconds."""
+    csv_name, md_name = (names, names) if isinstance(names, str) else names
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, f"{csv_name}.csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
-    text = markdown(rows, tuple(args.factors))
-    with open(os.path.join(args.out, "robustness.md"), "w") as fh:
+    with open(os.path.join(out, f"{md_name}.md"), "w") as fh:
         fh.write(text + "\n")
     print(text)
     print(f"{len(rows)} runs in {time.perf_counter() - wall:.0f} s wall "
-          f"(this process {time.process_time() - cpu:.0f} s CPU) → {args.out}", file=sys.stderr)
-    return 0
+          f"(this process {time.process_time() - cpu:.0f} s CPU) → {out}", file=sys.stderr)
 
 
 if __name__ == "__main__":
