@@ -243,6 +243,8 @@ def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = Non
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .train import add_run_options
+
     ap = argparse.ArgumentParser(prog="python -m agents.sweep", description=__doc__.split("\n\n")[0])
     ap.add_argument("--env", nargs="+", required=True, help="env ids (PMSMTorque, PMSMTorque-v0 or qtoc/PMSMTorque-v0)")
     ap.add_argument("--algo", nargs="+", required=True, help="algorithms (agents.algos.ALGOS)")
@@ -253,12 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--env-kwargs", nargs="*", default=[], metavar="K=V", help="env keyword arguments of every trial")
     ap.add_argument("--timesteps", type=int, default=None, help="default: each entry's n_timesteps")
     ap.add_argument("--n-envs", type=int, default=None, help="default: each entry's n_envs")
-    ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
-    ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
-    ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
-    ap.add_argument("--eval-bounds", default="analytic", choices=("analytic", "lp", "all"),
-                    help="validation bounds (as agents.train --eval-bounds)")
-    ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
+    add_run_options(ap)
     ap.add_argument("--cpus-per-trial", type=int, default=1, help="Ray CPUs and torch threads per trial")
     ap.add_argument("--out", default="agents/sweep", help="the zoo-layout folder of the run folders")
     ap.add_argument("--address", default=None, help="Ray cluster: auto, HOST:PORT or ray://HOST:10001; default "

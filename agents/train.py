@@ -178,6 +178,17 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     return out
 
 
+def add_run_options(ap: argparse.ArgumentParser) -> None:
+    """The options a training run shares with ``agents.sweep``: its hyperparameter file, validation
+    and checkpoints."""
+    ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
+    ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
+    ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
+    ap.add_argument("--eval-bounds", default="analytic", choices=("analytic", "lp", "all"),
+                    help="validation bounds: closed forms (default), + band LP, + STPM (agents.evaluation)")
+    ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
     ap.add_argument("env_id", help="qtoc env id (qtoc/PMSMTorque-v0, PMSMTorque-v0 or PMSMTorque)")
@@ -189,12 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-envs", type=int, default=None, help="default: the entry's n_envs")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--out", default=None, help="run folder (default runs/<Env>/<algo>/seed<S>)")
-    ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
-    ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
-    ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
-    ap.add_argument("--eval-bounds", default="analytic", choices=("analytic", "lp", "all"),
-                    help="validation bounds: closed forms (default), + band LP, + STPM (agents.evaluation)")
-    ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
+    add_run_options(ap)
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None)
     ap.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: episode statistics)")
