@@ -19,6 +19,12 @@ Per group (:func:`aggregate_group`):
   (``rliable.metrics.aggregate_median``: the median over cases of the mean over runs) and
   **interquartile mean** (``aggregate_iqm``: the 25 % trimmed mean over all runs × cases),
   and the **worst case** (max). ``ratio_all``: the median with admissibility ignored.
+* **ratio model**: t_target / t_min model (the full drive model's band time, ``tables.joined``),
+  its median as the headline's (rliable's; inadmissible or unsettled: +∞), over the
+  cases that have one (``ratio_model_cases``), the **least** over the settled admissible runs
+  (``ratio_model_least``), and the model kinds of those cases (``model_kinds``: below 1 against
+  a ``certified lower bound`` is a bug, against an ``upper estimate`` a policy faster than the
+  NLP found).
 * 95 % **stratified-bootstrap intervals** of settled, median and IQM:
   ``rliable.library.StratifiedBootstrap`` resamples the runs within each case and, where a
   group has at least :data:`TASK_BOOTSTRAP_MIN_CASES` cases (the random scope), the cases
@@ -217,6 +223,17 @@ def aggregate_group(rows: list[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, 
         for k in ("ratio_median", "ratio_median_lo", "ratio_median_hi", "ratio_iqm", "ratio_iqm_lo", "ratio_iqm_hi",
                   "ratio_worst", "ratio_all_median"):
             out[k] = math.nan
+    model = [j for j, c in enumerate(cases) if _num(grid[0][j].row.get("t_min_model")) > 0]
+    out["ratio_model_cases"] = len(model)
+    out["model_kinds"] = "; ".join(sorted({str(grid[0][j].row.get("model_kind")) for j in model}))
+    if model:
+        rm = np.array([[_num(line[j].row.get("ratio_model")) if line[j].admissible and line[j].settled else math.inf
+                        for j in model] for line in grid])
+        out["ratio_model_median"] = float(_median_iqm(rm)[0])
+        fin = rm[np.isfinite(rm)]
+        out["ratio_model_least"] = float(np.min(fin)) if fin.size else math.inf
+    else:
+        out["ratio_model_median"] = out["ratio_model_least"] = math.nan
     ok = [e.row for e in flat if e.row.get("status") == "ok"]
     viol = np.array([_num(r.get("violations")) for r in ok])
     out["violations"] = int(np.nansum(viol)) if viol.size else 0

@@ -161,9 +161,19 @@ def _ci(a: dict, key: str, spec: str = ".3f") -> str:
     return f"{_fmt(a[key], spec)} [{_fmt(a[key + '_lo'], spec)}, {_fmt(a[key + '_hi'], spec)}]"
 
 
+def _model_ratio(a: dict) -> str:
+    """``median (least)`` of t_target / t_min model over the cases with a full-model bound, with
+    their count where some cases have none; "—" where none has one."""
+    n = a.get("ratio_model_cases", 0)
+    if not n:
+        return "—"
+    part = "" if n == a["cases"] else f", {n} of {a['cases']} cases"
+    return f"{_fmt(a['ratio_model_median'], '.3f')} ({_fmt(a['ratio_model_least'], '.3f')}{part})"
+
+
 COLUMNS = ("rank", "policy", "scope", "runs × cases", "admissible", "settled [95 % CI]", "ratio median [95 % CI]",
-           "ratio IQM [95 % CI]", "ratio worst", "violations (runs)", "worst excess [%]", "MTPA residual [A]",
-           "decision median [µs]", "RTF", "inadmissible")
+           "ratio IQM [95 % CI]", "ratio worst", "ratio model median (least)", "violations (runs)",
+           "worst excess [%]", "MTPA residual [A]", "decision median [µs]", "RTF", "inadmissible")
 
 
 def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str]], meta: dict,
@@ -195,6 +205,9 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
                       ""]
         src = ", ".join(sorted(bound_sources.get((env_id, act), ()))) or "none (no bound for these cases)"
         lines += [f"Bound: {src}.", ""]
+        kinds = sorted({k for a in by_key.get((env_id, act), []) for k in a.get("model_kinds", "").split("; ") if k})
+        if kinds:
+            lines += [f"Full-model bound (ratio model = t_target / t_min model): {', '.join(kinds)}.", ""]
         rows = by_key.get((env_id, act), [])
         if not rows:
             lines += ["No finished runs yet.", ""]
@@ -205,7 +218,7 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
             lines.append("| " + " | ".join([
                 str(a["rank"]), family_label(a["family"]), a["scope"], f"{a['runs']} × {a['cases']}",
                 f"{100 * a['admissible']:.0f} %", _ci(a, "settled", ".2f"), _ci(a, "ratio_median"), _ci(a, "ratio_iqm"),
-                _fmt(a["ratio_worst"], ".3f"), f"{a['violations']} ({a['runs_with_violations']})",
+                _fmt(a["ratio_worst"], ".3f"), _model_ratio(a), f"{a['violations']} ({a['runs_with_violations']})",
                 _fmt(a["worst_excess_pct"], ".2g"), _fmt(a["mtpa_rms"], ".3g"), _fmt(a["decision_us_median"], ".3g"),
                 _fmt(a["rtf"], ".3g"), a["inadmissible"] or "—"]) + " |")
         lines.append("")

@@ -84,6 +84,8 @@ def joined(rows: dict, bounds_: dict) -> list[dict]:
         # the headline ratio is band to band; the exact-arrival one is secondary (bounds.py)
         r["ratio"] = ratio(t, r["t_min_band"], off)
         r["ratio_exact"] = ratio(t, r["t_min"], off, r["t_min_band"])
+        # against the full drive model's band time (of kind model_kind), where the case has one
+        r["ratio_model"] = ratio(t, r.get("t_min_model"), off)
         out.append(r)
     return out
 

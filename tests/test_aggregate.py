@@ -157,6 +157,22 @@ def test_unsettled_is_never_and_cases_without_bound_are_left_out():
     assert a["ratio_median"] == INF and a["ratio_worst"] == INF    # median of (1.2, inf) reads 'never'
 
 
+def test_model_ratio_over_the_cases_with_a_full_model_bound():
+    """ratio model: t_target / t_min model on the cases that have one (the others left out), an
+    unsettled run counted as never in the median and left out of the least; the kinds listed."""
+    up = "upper estimate"
+    rows = [_row(case="seed0", ratio=1.2, t_min_model=1.1, ratio_model=1.2 / 1.1, model_kind=up),
+            _row(case="seed1", ratio=1.05, t_min_model=1.0, ratio_model=1.05, model_kind=up),
+            _row(case="seed2", settled=False, t_min_model=1.0, ratio_model=None, model_kind=up),
+            _row(case="seed3", ratio=1.3, model_kind="not computed (run --bounds model)")]
+    a = ag.aggregate_group(rows, reps=100)
+    assert a["ratio_model_cases"] == 3 and a["model_kinds"] == up
+    assert a["ratio_model_median"] == pytest.approx(1.2 / 1.1)       # median of (1.05, 1.09, inf)
+    assert a["ratio_model_least"] == pytest.approx(1.05)
+    none = ag.aggregate_group([_row(case="seed0")], reps=100)
+    assert none["ratio_model_cases"] == 0 and math.isnan(none["ratio_model_median"]) and none["model_kinds"] == ""
+
+
 def test_aggregate_ranks_admissible_families_first():
     rows = []
     for j in range(4):
