@@ -294,9 +294,9 @@ class BandNLP:
                 return max(abs(ref), band)
         return 1.0
 
-    def solve(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> Solution:
-        """Least band widening with the band at samples N … horizon, from ``init`` = (states
-        (n, m + 1), inputs (nu, m))."""
+    def _start(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """(the scaled starting point z0 of ``init`` = (states (n, m + 1), inputs (nu, m)), the
+        band pattern w of N)."""
         m, K = self.horizon, self.block
         mb = m // K
         w = (np.arange(1, m + 1) >= N).astype(float)
@@ -304,6 +304,21 @@ class BandNLP:
         Ub0 = np.asarray(U0)[:, :m].reshape((-1, mb, K)).mean(axis=2)
         z0 = np.concatenate([(X0[:, K:m + 1:K] / self.x_scale[:, None]).ravel(order="F"),
                              (Ub0 / self.u_scale[:, None]).ravel(order="F"), [self.start_slack(N, X0)]])
+        return z0, w
+
+    def start_meets(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> bool:
+        """Whether ``init`` itself (states, inputs) holds the band from N and meets every
+        constraint (:meth:`meets`, no band widening): N is then feasible without a solve."""
+        z0, w = self._start(N, init)
+        return self.meets(np.r_[z0[:-1], 0.0], w)
+
+    def solve(self, N: int, init: tuple[np.ndarray, np.ndarray]) -> Solution:
+        """Least band widening with the band at samples N … horizon, from ``init`` = (states
+        (n, m + 1), inputs (nu, m))."""
+        m, K = self.horizon, self.block
+        mb = m // K
+        X0, U0 = init
+        z0, w = self._start(N, init)
         c = self.case
         zs = np.r_[z0[:-1], 0.0]
         if self.meets(zs, w):       # the start itself holds the band from N: feasible, no solve
@@ -385,6 +400,35 @@ def least_band_sample(c: ShootingCase, init: tuple[np.ndarray, np.ndarray], gues
     N = min(r * j, m)
     sol = nlp.solutions.get(N) or nlp.solve(N, (X0, U0))
     return ShootingResult(N, N * c.h, sol, nlp.solves, nlp.seconds, nlp.cpu_seconds)
+
+
+def check_band_samples(c: ShootingCase, init: tuple[np.ndarray, np.ndarray], points: tuple[int, ...], *,
+                       witness: tuple[np.ndarray, np.ndarray] | None = None, block: int = 1,
+                       max_iter: int = MAX_ITER, options: dict | None = None,
+                       log: Callable[[str], None] | None = None) -> tuple[ShootingResult, list[dict]]:
+    """Feasibility of the NLP of ``c`` (over the case's samples) at the band samples ``points``
+    only, not a search: each N counts as feasible when ``witness`` (states, inputs) itself meets
+    it (no solve) or a solve from ``init`` (a reference controller's trajectory) does. Returns
+    the :class:`ShootingResult` of the least feasible point (None: none) and one record per
+    point (``N``, ``feasible``, ``status``, ``iterations``)."""
+    m = c.steps
+    X0, U0 = np.asarray(init[0])[:, :m + 1], np.asarray(init[1])[:, :m]
+    x_scale = np.maximum(np.max(np.abs(X0), axis=1), 1e-3)
+    u_scale = np.maximum(np.max(np.abs(c.g)) / np.max(np.abs(c.G)), 1e-12) * np.ones(c.plant.input_dim)
+    nlp = BandNLP(c, m, x_scale, u_scale, log=log, block=block, max_iter=max_iter, options=dict(options or {}))
+    records, best = [], None
+    for N in sorted(set(int(p) for p in points), reverse=True):
+        if witness is not None and nlp.start_meets(N, witness):
+            sol = nlp.solve(N, witness)
+        else:
+            sol = nlp.solve(N, (X0, U0))
+        ok = sol.slack <= RELAX
+        records.append({"N": N, "feasible": ok, "status": sol.status, "iterations": sol.iterations})
+        if ok:
+            best = (N, sol)
+    res = ShootingResult(None, None, None, nlp.solves, nlp.seconds, nlp.cpu_seconds) if best is None else \
+        ShootingResult(best[0], best[0] * c.h, best[1], nlp.solves, nlp.seconds, nlp.cpu_seconds)
+    return res, records
 
 
 def from_env(env, reset_kwargs: dict, steps: int, *, rest: bool = False) -> ShootingCase:
@@ -546,9 +590,12 @@ class DriveSolve:
     t_start: float
     h: float
     result: ShootingResult
+    #: the points asked for instead of a search (``coarse``: :func:`check_band_samples`), else empty
+    checks: list = field(default_factory=list)
 
 
 def solve_drive(case, *, env_kwargs: dict | None = None, substep_factor: int = 1, tail: int = TAIL,
+                coarse: DriveSolve | None = None, tolerance: float = 0.005, max_iter: int | None = None,
                 log: Callable[[str], None] | None = None) -> DriveSolve | None:
     """The least band sample the NLP finds for a continuous-actuation drive case of
     :data:`DRIVES` (None: another env or actuation, a load-step case, or a warm start that never
@@ -557,8 +604,15 @@ def solve_drive(case, *, env_kwargs: dict | None = None, substep_factor: int = 1
     each solve started from that trajectory. ``env_kwargs``: constructor arguments of
     the env (e.g. ``sampling_time``); ``substep_factor``: the NLP integrates each period with
     that many times the env's RK4 sub-steps (a refinement study: the env itself keeps its own);
-    ``tail``: samples of the horizon after the warm start's band sample; ``log``: called with
-    one line per solve."""
+    ``tail``: samples of the horizon after the warm start's band sample; ``coarse``: a solve of
+    the same case at a period h_c that is a whole multiple r of this env's h (r = 1: the
+    sub-step refinement): then the horizon is r times the coarse one (the same seconds) and,
+    instead of a search, :func:`check_band_samples` asks only for r·N_c and
+    r·N_c − ⌈``tolerance``·r·N_c⌉ (N_c the coarse band sample), with the coarse solution
+    resampled (each coarse input held over its r periods: the same zero-order-hold signal,
+    simulated by this NLP's own step) as the witness and the controller's trajectory as the
+    start; ``max_iter``: IPOPT's iterations per solve (default: the setup's); ``log``: called
+    with one line per solve."""
     import dataclasses as dc
 
     import gymnasium as gym
@@ -586,16 +640,39 @@ def solve_drive(case, *, env_kwargs: dict | None = None, substep_factor: int = 1
             return None
         n_ws = int(round(t_ws / h))
         K = setup.block
-        horizon = min(K * -(-(n_ws + tail) // K), K * (steps // K))
+        if coarse is None:
+            horizon = min(K * -(-(n_ws + tail) // K), K * (steps // K))
+        else:
+            r = coarse_ratio(coarse, h)
+            if coarse.result.solution is None:
+                raise ValueError("coarse: expected a solve that found a band sample, got one without a solution")
+            horizon = min(K * (r * coarse.result.solution.inputs.shape[1] // K), K * (steps // K))
         c = from_env(env, case.reset_kwargs(), horizon, rest=horizon < steps)
         c = dc.replace(c, n_sub=c.n_sub * substep_factor)
         X, U = trajectory(env, case.reset_kwargs(), baselines.make(setup.policy, env, **kwargs), horizon)
     finally:
         env.close()
-    g = min(max(n_ws, 1), horizon - 1)
-    res = least_band_sample(c, (X, U), g, step=max(1, int(setup.first_step * g)), block=K,
-                            resolution=setup.resolution, max_iter=setup.max_iter, options=setup.options, log=log)
-    return DriveSolve(setup, kwargs, t_ws, h, res)
+    iters = setup.max_iter if max_iter is None else int(max_iter)
+    if coarse is None:
+        g = min(max(n_ws, 1), horizon - 1)
+        res = least_band_sample(c, (X, U), g, step=max(1, int(setup.first_step * g)), block=K,
+                                resolution=setup.resolution, max_iter=iters, options=setup.options, log=log)
+        return DriveSolve(setup, kwargs, t_ws, h, res)
+    Uw = np.repeat(coarse.result.solution.inputs, r, axis=1)[:, :horizon]
+    g = r * coarse.result.samples
+    points = (g, g - math.ceil(tolerance * g))
+    res, checks = check_band_samples(c, (X, U), points, witness=(simulate(c, Uw), Uw), block=K, max_iter=iters,
+                                     options=setup.options, log=log)
+    return DriveSolve(setup, kwargs, t_ws, h, res, checks)
+
+
+def coarse_ratio(coarse: DriveSolve, h: float) -> int:
+    """The whole number r = h_c/h of periods h [s] in the period h_c of ``coarse`` (ValueError
+    when h_c is not a whole multiple of h to 1e-9)."""
+    r = round(coarse.h / h)
+    if r < 1 or abs(coarse.h - r * h) > 1e-9 * coarse.h:
+        raise ValueError(f"coarse: expected a solve at a whole multiple of h = {h!r} s, got h = {coarse.h!r} s")
+    return int(r)
 
 
 def model_bound(case, *, tail: int = TAIL, log: Callable[[str], None] | None = None) -> dict | None:
@@ -633,17 +710,35 @@ REFINEMENTS = {"base": ("h, RK4 sub-steps as the env", False, 1), "substeps": ("
                "half": ("h/2 (the env at sampling_time = h/2)", True, 1)}
 
 
-def refinement(env_name: str, variants: tuple[str, ...] = tuple(REFINEMENTS), *,
+#: How :func:`refinement` asks the refined NLPs.
+REFINEMENT_STARTS = ("coarse", "controller")
+
+
+def refinement(env_name: str, variants: tuple[str, ...] = tuple(REFINEMENTS), *, start: str = "coarse",
+               tolerance: float = 0.005, max_iter: int | None = None,
                log: Callable[[str], None] | None = None) -> list[dict]:
     """The mesh study of one drive's continuous thesis step: the NLP's band time at the env's h
     with its RK4 sub-steps (``"base"``), with twice the sub-steps in each hold interval
     (``"substeps"``), and of the env at h/2 with its own sub-steps (``"half"``), each with the
-    solves' CPU seconds (``time`` None: no feasible N found)."""
+    solves' CPU seconds (``time`` None: no feasible N found).
+
+    ``start``: ``"coarse"`` (the default) solves the base first (its search, as
+    :func:`model_bound`) and then asks each refined NLP only whether the base's band time and
+    the time ``tolerance`` earlier are feasible (:func:`solve_drive`'s ``coarse``: the base
+    solution resampled as the witness, the refined model's own controller trajectory as the
+    start; ``checks`` in the row); ``"controller"`` runs the full search on every variant from
+    its own controller trajectory. ``max_iter``: IPOPT's iterations per solve of the refined
+    NLPs (default: the drive's setup)."""
     from .scenarios import cases
 
     bad = [v for v in variants if v not in REFINEMENTS]
     if bad:
         raise ValueError(f"variants: expected names of {tuple(REFINEMENTS)}, got {bad}")
+    if start not in REFINEMENT_STARTS:
+        raise ValueError(f"start: expected one of {REFINEMENT_STARTS}, got {start!r}")
+    if start == "coarse" and "base" not in variants:
+        variants = ("base", *variants)
+    variants = tuple(sorted(variants, key=lambda v: v != "base"))
     (case,) = [c for c in cases("thesis", [env_name], ["continuous"]) if c.name == "step"]
     rows = []
     import gymnasium as gym
@@ -651,13 +746,21 @@ def refinement(env_name: str, variants: tuple[str, ...] = tuple(REFINEMENTS), *,
     e = gym.make(case.env_id, actuation="continuous")
     h = e.unwrapped.core.h
     e.close()
-    for label, half, f in (REFINEMENTS[v] for v in variants):
+    base = None
+    for v in variants:
+        label, half, f = REFINEMENTS[v]
         env_kwargs = {"sampling_time": h / 2} if half else None
+        coarse = base if start == "coarse" and v != "base" else None
+        if coarse is not None and coarse.result.solution is None:
+            raise RuntimeError(f"{env_name}: the base NLP found no band sample to check the refined ones at")
         # the same horizon in seconds: the tail in samples doubles at h/2
-        d = solve_drive(case, env_kwargs=env_kwargs, substep_factor=f, tail=TAIL * (2 if half else 1), log=log)
+        d = solve_drive(case, env_kwargs=env_kwargs, substep_factor=f, tail=TAIL * (2 if half else 1),
+                        coarse=coarse, tolerance=tolerance, max_iter=None if v == "base" else max_iter, log=log)
+        if v == "base":
+            base = d
         r = d.result
         rows.append({"env": env_name, "variant": label, "h": d.h, "samples": r.samples, "time": r.time,
-                     "solves": r.solves, "cpu_s": r.cpu_seconds})
+                     "solves": r.solves, "cpu_s": r.cpu_seconds, "checks": d.checks})
     return rows
 
 
@@ -671,18 +774,25 @@ def main(argv: list[str] | None = None) -> None:
                     help="drives whose continuous thesis step to study (e.g. TwoMassTorsion IMFlux PMSMPosition)")
     ap.add_argument("--variants", nargs="+", choices=tuple(REFINEMENTS), default=list(REFINEMENTS),
                     help="which NLPs: the env's own (base), twice the RK4 sub-steps (substeps), the env at h/2 (half)")
+    ap.add_argument("--start", choices=REFINEMENT_STARTS, default="coarse",
+                    help="coarse (the default): solve the base, then ask each refined NLP only at the base's band "
+                         "time and 0.5 %% earlier; controller: the full search on every variant")
+    ap.add_argument("--max-iter", type=int, default=None, help="IPOPT iterations per solve of the refined NLPs")
     ap.add_argument("--verbose", action="store_true", help="one line per NLP solve")
     args = ap.parse_args(argv)
-    print("| env | NLP model | h [µs] | N | band time [ms] | change against h [%] | solves | CPU-s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| env | NLP model | h [µs] | N | band time [ms] | change against h [%] | N asked (feasible?) | solves | "
+          "CPU-s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in args.refine:
-        rows = refinement(name, tuple(args.variants), log=print if args.verbose else None)
+        rows = refinement(name, tuple(args.variants), start=args.start, max_iter=args.max_iter,
+                          log=print if args.verbose else None)
         base = rows[0]["time"]
         for r in rows:
             ch = "—" if r is rows[0] or base is None or r["time"] is None else f"{100 * (r['time'] / base - 1):+.3f}"
             t = "—" if r["time"] is None else f"{r['time'] * 1e3:.4f}"
-            print(f"| {name} | {r['variant']} | {r['h'] * 1e6:.4f} | {r['samples']} | {t} | {ch} | {r['solves']} | "
-                  f"{r['cpu_s']:.1f} |", flush=True)
+            asked = ", ".join(f"{k['N']} ({'yes' if k['feasible'] else 'no: ' + k['status']})" for k in r["checks"])
+            print(f"| {name} | {r['variant']} | {r['h'] * 1e6:.4f} | {r['samples']} | {t} | {ch} | {asked or 'search'} | "
+                  f"{r['solves']} | {r['cpu_s']:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

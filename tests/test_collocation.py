@@ -1,5 +1,7 @@
 """The multiple-shooting NLP of benchmarks.collocation: its symbolic plant is the env's compiled
 one, and on the abstract linear models (convex) it reproduces the certified band LP."""
+import math
+
 import numpy as np
 import pytest
 import gymnasium as gym
@@ -124,6 +126,28 @@ def test_doubling_the_rk4_substeps_moves_the_two_mass_band_time_less_than_half_a
     fine = collocation.solve_drive(case, substep_factor=2)
     assert base.result.time is not None and fine.result.time is not None
     assert abs(fine.result.time / base.result.time - 1) < 0.005, (base.result.samples, fine.result.samples)
+
+
+@pytest.mark.slow
+def test_the_base_solution_is_a_witness_for_twice_the_substeps():
+    """The mesh study as ``python -m benchmarks.collocation --refine TwoMassTorsion --variants
+    substeps`` runs it: the base's band sample N_c (109), resampled, meets the NLP with twice the
+    RK4 sub-steps without a solve, and N_c − ⌈0.005 N_c⌉ is infeasible there: the sub-step
+    refinement moves the best-found band time by less than 0.5 %."""
+    rows = collocation.refinement("TwoMassTorsion", ("substeps",))
+    assert [r["variant"] for r in rows] == [collocation.REFINEMENTS[v][0] for v in ("base", "substeps")]
+    base, fine = rows
+    g = base["samples"]
+    assert fine["checks"][0] == {"N": g, "feasible": True, "status": "start meets the band", "iterations": 0}
+    assert [(k["N"], k["feasible"]) for k in fine["checks"]] == [(g, True), (g - math.ceil(0.005 * g), False)]
+    assert fine["time"] == base["time"]
+
+
+def test_bad_refinement_arguments_name_the_argument():
+    with pytest.raises(ValueError, match="start"):
+        collocation.refinement("TwoMassTorsion", ("substeps",), start="sqtoc")
+    with pytest.raises(ValueError, match="variants"):
+        collocation.refinement("TwoMassTorsion", ("quarter",))
 
 
 def test_bad_substep_factor_names_the_argument():
