@@ -246,6 +246,141 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
     return row
 
 
+def batchable(cases: list[Case]) -> bool:
+    """Whether :func:`run_cases` runs ``cases`` as one batch: at least two cases of one env,
+    actuation and suite, of one duration and all random resets (no scenario: one reset option
+    for all, and no traces, which only the thesis step writes)."""
+    c0 = cases[0] if cases else None
+    return len(cases) > 1 and all(
+        c.scenario is None and (c.env_id, c.actuation, c.suite, c.duration) == (c0.env_id, c0.actuation, c0.suite,
+                                                                                c0.duration) for c in cases)
+
+
+def run_cases(cases: list[Case], spec: str, observation: str = "full", trace_dir: str | None = None,
+              env_kwargs: dict | None = None) -> list[dict]:
+    """The rows of :func:`run_case` for each of ``cases``, the same numbers; a :func:`batchable`
+    list runs as one batch: the cases' plants in one vector env (``qtoc_envs.vector``, whose
+    sub-env i reproduces the scalar env reset with the same seed), stepped by one compiled call
+    per sample, each case with its own policy object whose ``predict`` is called, and timed,
+    on that case's observation alone, as in the scalar episode. Rows whose policy raises are
+    error rows, as in :func:`run_case`; anything the batch cannot reproduce (a step that
+    raises, e.g. on an invalid action, an episode longer than the vector env's truncation)
+    runs the cases one by one instead. ``wall_s`` of a batched row is the batch's wall time
+    divided among its cases.
+
+    KeyboardInterrupt propagates.
+    """
+    if not batchable(cases):
+        return [run_case(c, spec, observation, trace_dir, env_kwargs) for c in cases]
+    try:
+        rows = _run_batch(cases, spec, observation, {**policies.env_kwargs(spec), **(env_kwargs or {})})
+    except _Unbatchable:
+        rows = None
+    return rows if rows is not None else [run_case(c, spec, observation, trace_dir, env_kwargs) for c in cases]
+
+
+class _Unbatchable(Exception):
+    """The batch cannot reproduce the scalar episodes; :func:`run_cases` runs them one by one."""
+
+
+def _run_batch(cases: list[Case], spec: str, observation: str, kwargs: dict) -> list[dict]:
+    wall = time.perf_counter()
+    c0 = cases[0]
+    n_cases = len(cases)
+    try:
+        env = make_env(c0, observation, **kwargs)
+        made = [policies.build(spec, env) for _ in cases]
+        env.close()
+        vec = gym.make_vec(c0.env_id, num_envs=n_cases, vectorization_mode="vector_entry_point",
+                           actuation=c0.actuation, observation=observation, **kwargs)
+    except Exception as exc:          # noqa: BLE001 - run_case makes the same error (or n/a) rows
+        raise _Unbatchable from exc
+    if made[0] is None or len({id(p) for p in made}) < n_cases:
+        raise _Unbatchable           # n/a, or one object for every case (a module:attr instance)
+    u = vec.unwrapped
+    core = u.core
+    n = case_steps(c0, core.h)
+    if n > u.max_episode_steps or core.decision_interval != 1:
+        vec.close()
+        raise _Unbatchable           # the vector env would truncate and reset mid-case
+    obs, info = vec.reset(seed=[c.seed for c in cases], options=None)
+    ref0 = {name: v.copy() for name, v in info["reference"].items() if not name.startswith("_")}
+    band0 = {name: v.copy() for name, v in info["band"].items() if not name.startswith("_")}
+    load0 = info["load"][core.load_name].copy()
+    for p in made:
+        policies.reset(p)
+    names = core.state_names
+    n_state = len(names)
+    states = np.empty((n + 1, n_cases, n_state))
+    for j, name in enumerate(names):
+        states[0, :, j] = info["state"][name]
+    key = _applied_key(core)
+    applied = np.empty((n, n_cases, 3)) if key == "duty_cycles" else np.empty((n, n_cases))
+    decision = np.empty((n, n_cases))
+    actions = np.zeros((n_cases,) + u.single_action_space.shape)     # float64, as step_raw's buffer
+    m = [n] * n_cases
+    terminated = [False] * n_cases
+    tripped: list[str | None] = [None] * n_cases
+    errors: dict[int, dict] = {}
+    active = list(range(n_cases))
+    clock = time.perf_counter
+    for k in range(n):
+        for i in active:
+            try:
+                t0 = clock()
+                action, _ = made[i].predict(obs[i], deterministic=True)
+                decision[k, i] = clock() - t0
+            except Exception as exc:          # noqa: BLE001 - as run_case: the case's error row
+                errors[i] = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=6)}
+                continue
+            actions[i] = action
+        if errors:
+            active = [i for i in active if i not in errors]
+            if not active:
+                break
+        try:
+            obs, states[k + 1], info = u.step_arrays(actions)
+        except Exception as exc:          # noqa: BLE001 - e.g. an invalid action: run_case's own error rows
+            vec.close()
+            raise _Unbatchable from exc
+        if key is not None:
+            applied[k] = info[key]
+        term = info["terminated"]
+        if term.any():
+            for i in np.flatnonzero(term):
+                if i in active:
+                    m[i] = k + 1
+                    terminated[i] = True
+                    tripped[i] = info["tripped"][i] or ("numerical_blowup" if info["numerical_blowup"][i] else None)
+            active = [i for i in active if not terminated[i]]
+            if not active:
+                break
+    every = decision_every(made[0])
+    plants = u.episode_params
+    loads = u.scheduled_load_steps
+    rows = []
+    for i, case in enumerate(cases):
+        row = {"key": f"{case.key}|{spec}", "env": case.env_id, "actuation": case.actuation, "suite": case.suite,
+               "case": case.name, "seed": case.seed, "policy": spec, "duration": case.duration}
+        if i in errors:
+            row["status"] = "error"
+            row.update(errors[i])
+        else:
+            ref = {name: float(v[i]) for name, v in ref0.items()}
+            band = {name: float(v[i]) for name, v in band0.items()}
+            row.update(_episode_row(core, case, spec, None, states[:m[i] + 1, i], applied[:m[i], i],
+                                    decision[:m[i], i], every, terminated[i], tripped[i], plants[i], ref, band,
+                                    float(load0[i]), loads[i]))
+            row["status"] = "ok"
+        rows.append(row)
+    vec.close()
+    share = (time.perf_counter() - wall) / n_cases
+    for row in rows:
+        row["wall_s"] = share
+        row["finished_at"] = time.time()
+    return rows
+
+
 def run_policy(case: Case, policy, observation: str = "full", env_kwargs: dict | None = None) -> dict:
     """The metrics of one episode of ``policy`` (an object with ``predict``) on ``case``: the
     row :func:`run_case` records, without the trace (``env_kwargs``: interface kwargs of the
@@ -269,7 +404,6 @@ def decision_every(policy) -> int:
 def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     u = env.unwrapped
     core = u.core
-    task = core.task
     obs, info = u.reset(**case.reset_kwargs())
     policies.reset(policy)
     band = dict(info["band"])
@@ -301,20 +435,30 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
             terminated = True
             tripped = info.get("tripped") or ("numerical_blowup" if info.get("numerical_blowup") else None)
             break
-    states = states[:m + 1]
-    every = decision_every(policy)
+    return _episode_row(core, case, spec, trace_dir, states[:m + 1], applied[:m], decision[:m],
+                        decision_every(policy), terminated, tripped, u.episode_params, ref, band, load0, scheduled)
+
+
+def _episode_row(core, case: Case, spec: str, trace_dir: str | None, states: np.ndarray, applied: np.ndarray,
+                 decision: np.ndarray, every: int, terminated: bool, tripped: str | None, plant, ref: dict,
+                 band: dict, load0: float, scheduled: tuple[float, float] | None) -> dict:
+    """The row of one recorded episode: ``states`` (m + 1, n_state) from the start, ``applied``
+    (m,) or (m, 3) (:func:`_applied_key`), ``decision`` (m,) [s] the time of every ``predict``
+    call (those on samples 0, K, 2K, … decide: ``every`` = K), ``plant`` the episode's
+    parameters, ``ref``/``band``/``load0``/``scheduled`` from its reset."""
+    task = core.task
+    m = states.shape[0] - 1
     t = np.arange(m + 1) * core.h
-    plant = u.episode_params                # the env's params, or the episode's draw of its params_range
     sig = task.signals(states, plant)
     channels = tuple(Channel(name, sig[c.signal], ref[name], band[name]) for name, c in task.controlled.items())
     limits = tuple(LimitTrace(lim.signal, sig[lim.signal], lim.soft) for lim in task.limits if lim.soft is not None)
     mtpa, copper = _physics_terms(core, sig, plant)
-    applied = applied[:m]
+    key = _applied_key(core)
     levels = (applied - 1.0) * core.u_max if key == "action_index" else None
     tr = Trajectory(t, core.h, channels, limits,
                     switching=applied.astype(np.int64) if key == "switching_state" else None,
                     duty=applied if key == "duty_cycles" else None, levels=levels, mtpa=mtpa, copper=copper,
-                    decision_s=decision[:m:every], decision_period=every * core.h,
+                    decision_s=decision[::every], decision_period=every * core.h,
                     load_step_time=None if scheduled is None else scheduled[0],
                     terminated=terminated)
     met = compute(tr)

@@ -19,6 +19,9 @@ measured with another band than the env now sets, are rerun; bounds of another
 ``bounds.VERSION`` are recomputed). The thesis suite also writes the per-env plots to ``DIR/plots``.
 Cases run in ``--jobs`` worker processes (default: up to 2), the longest first; each
 case's time-optimal bound (``benchmarks.bounds``) is computed once per case, not per policy.
+A random suite's cases of one env and actuation run each policy in batches of up to
+:data:`BATCH` cases (``benchmarks.episode.run_cases``: one vector env, one policy object per
+case, the same rows as one by one, each decision still timed on its own).
 ``--backend ray`` runs the same tasks (:func:`run_task`) as Ray tasks instead, on a local Ray
 instance or the cluster at ``--address`` (``benchmarks.ray_backend``: a task whose worker dies
 is retried), and this process writes their results into the same files as they arrive.
@@ -51,7 +54,7 @@ from typing import Callable
 
 from . import policies
 from .bounds import VERSION as BOUNDS_VERSION
-from .episode import case_bands, case_bound, make_env, run_case
+from .episode import batchable, case_bands, case_bound, case_steps, make_env, run_case, run_cases
 from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
 from .tables import joined, markdown, write_csv, write_json, atomic_write
 from .workers import stop_workers, worker_pool
@@ -63,6 +66,9 @@ HEARTBEAT_S = 1.0
 MODES = ("analytic", "lp", "all", "model")
 #: Where the tasks run: this machine's processes, or Ray tasks (``benchmarks.ray_backend``).
 BACKENDS = ("local", "ray")
+#: Most cases of one batched task (``benchmarks.episode.run_cases``): its recorded states take
+#: about 2 MB per case of 35,800 samples (IMSpeed finite), and the workers' loads stay even.
+BATCH = 50
 
 
 class _Progress:
@@ -104,10 +110,16 @@ def _policy_specs(case: Case, requested: list[str] | None, seen: set[str]) -> li
 
 
 def run_task(task: tuple) -> tuple:
-    """One task of a run: ``("bound", case, mode)`` → ``("bound", case key, bound dict)`` or
-    ``("row", case, spec, observation, trace_dir)`` → ``("row", row key, row)``; the function
-    every backend runs (in this process, a ``--jobs`` worker or a Ray task)."""
+    """One task of a run: ``("bound", case, mode)`` → ``("bound", case key, bound dict)``,
+    ``("row", case, spec, observation, trace_dir)`` → ``("row", row key, row)`` or
+    ``("rows", cases, spec, observation, trace_dir)`` → ``("rows", row keys, rows)`` (one batch,
+    ``benchmarks.episode.run_cases``); the function every backend runs (in this process, a
+    ``--jobs`` worker or a Ray task)."""
     kind = task[0]
+    if kind == "rows":
+        _, batch, spec, observation, trace_dir = task
+        rows = run_cases(batch, spec, observation, trace_dir)
+        return "rows", [r["key"] for r in rows], rows
     if kind == "bound":
         case, mode = task[1], task[2]
         try:
@@ -240,6 +252,11 @@ class Store:
         (self.bounds if kind == "bound" else self.rows)[key] = value
         self.save()
 
+    def add_rows(self, rows: dict[str, dict]) -> None:
+        """Several finished rows (a batch) at once, saved once."""
+        self.rows.update(rows)
+        self.save()
+
     def save(self) -> None:
         self._beat()
         write_json(self.path, self.meta, self.rows, self.bounds, backup=self.backup)
@@ -255,6 +272,33 @@ class Store:
         if not self._lock.closed:
             fcntl.flock(self._lock, fcntl.LOCK_UN)
             self._lock.close()
+
+
+def _batched(tasks: list[tuple]) -> list[tuple]:
+    """``tasks`` with the row tasks of one policy spec on batchable cases (one env, actuation,
+    suite and duration, random resets: ``benchmarks.episode.batchable``) joined into
+    ``("rows", cases, spec, observation, trace_dir)`` tasks of at most :data:`BATCH` cases."""
+    groups: dict[tuple, list[Case]] = {}
+    out = []
+    for t in tasks:
+        if t[0] == "row" and t[1].scenario is None:
+            c = t[1]
+            groups.setdefault((c.env_id, c.actuation, c.suite, c.duration, t[2], t[3], t[4]), []).append(c)
+        else:
+            out.append(t)
+    for (*_, spec, observation, trace_dir), group in groups.items():
+        for i in range(0, len(group), BATCH):
+            chunk = group[i:i + BATCH]
+            out += ([("rows", chunk, spec, observation, trace_dir)] if batchable(chunk)
+                    else [("row", c, spec, observation, trace_dir) for c in chunk])
+    return out
+
+
+def _task_samples(task: tuple) -> float:
+    """A task's plant samples (its cost, roughly): a row's case length, a batch's in all."""
+    if task[0] == "rows":
+        return len(task[1]) * case_steps(task[1][0], 46e-6 if task[1][0].actuation == "continuous" else 30e-6)
+    return case_steps(task[1], 46e-6 if task[1].actuation == "continuous" else 30e-6)
 
 
 def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, observation: str, trace_dir: str,
@@ -278,23 +322,36 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
     if unknown:
         raise ValueError(f"--policy: {unknown} fit none of the selected envs/actuations; registered names that "
                          f"do: {sorted(fitting)}")
+    tasks = _batched(tasks)
     # the bounds and the longest episodes first: better use of the workers
-    tasks.sort(key=lambda t: (t[0] != "bound", -t[1].duration / (46e-6 if t[1].actuation == "continuous" else 30e-6)))
-    n_rows = sum(1 for t in tasks if t[0] == "row")
+    tasks.sort(key=lambda t: (t[0] != "bound", -_task_samples(t)))
+    n_rows = sum(1 if t[0] == "row" else len(t[1]) for t in tasks if t[0] != "bound")
     workers = "on Ray" if backend == "ray" else f"{jobs} worker(s)"
     print(f"{suite}: {len(todo_cases)} cases, {n_rows} policy runs to do "
           f"({sum(1 for r in store.rows.values() if r.get('status') in ('ok', 'n/a'))} done before), "
           f"{workers} → {store.out}", file=sys.stderr)
-    bar = _Progress(len(tasks))
+    bar = _Progress(len(tasks) - sum(1 for t in tasks if t[0] == "rows") + sum(len(t[1]) for t in tasks
+                                                                               if t[0] == "rows"))
 
     def done(result: tuple) -> None:
         kind, key, value = result
+        if kind == "rows":
+            store.add_rows(dict(zip(key, value)))
+            for k, v in zip(key, value):
+                _report(k, v)
+            return
         store.add(kind, key, value)
-        label = key if kind == "row" else f"bound {key}"
-        if kind == "row" and value.get("status") == "error":
+        if kind == "row":
+            _report(key, value)
+        else:
+            bar.update(f"bound {key}")
+
+    def _report(key: str, value: dict) -> None:
+        label = key
+        if value.get("status") == "error":
             label += f" ERROR {value.get('error')}"
         bar.update(label)
-        if after_each is not None and kind == "row":
+        if after_each is not None:
             after_each(key, value)
 
     try:

@@ -100,6 +100,13 @@ class DriveVectorEnv(VectorEnv):
         return tuple(self._batch.params)
 
     @property
+    def scheduled_load_steps(self) -> list[tuple[float, float] | None]:
+        """Each sub-env's scheduled load step of its current episode (time [s], load after it
+        [N m]; abstract: d), or None: the scalar env's ``scheduled_load_step``."""
+        b = self._batch
+        return [None if not np.isfinite(t) else (float(t), float(to)) for t, to in zip(b.step_time, b.step_to)]
+
+    @property
     def description(self):
         """What each sub-env is: the :class:`~qtoc_envs.core.EnvDescription` of the scalar env."""
         return self.core.description()
@@ -212,6 +219,51 @@ class DriveVectorEnv(VectorEnv):
             self._autoreset = done
         return self._obs.copy(), reward, terminated, truncated, infos
 
+    def step_arrays(self, actions) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """One step of every sub-env without rewards' bookkeeping, infos, truncation or autoreset,
+        for a caller that records whole episodes and itself stops using a sub-env whose episode
+        ended (the benchmark's batched episodes, ``benchmarks.episode.run_cases``): the same
+        plant step as :meth:`step`, so a sub-env's samples up to its episode's end are those of
+        :meth:`step` (and of the scalar env); after its end it is stepped on from where it ended.
+
+        Returns (observations (N, k) float32, states (N, n_state) in ``state_names`` order [SI],
+        arrays): ``terminated`` (bool), ``tripped`` (object: the limit's signal or None),
+        ``numerical_blowup`` (bool) and, as the step's infos name it, the applied action
+        (``switching_state`` / ``action_index`` int64, or ``duty_cycles`` (N, 3)); all fresh arrays.
+
+        Raises:
+            RuntimeError: before the first reset, or while a sub-env waits for its autoreset
+                (:meth:`step` ended its episode).
+        """
+        if self._needs_reset or self._autoreset.any():
+            raise RuntimeError("step_arrays: call reset() first (no sub-env may be waiting for its autoreset)")
+        core, f = self.core, self.core._fused
+        obs, out = core.step_raw(self._batch, actions, list(self._rngs) if self._noisy else None)
+        self._obs[:] = obs
+        terminated = out[:, kernels.TERMINATED] > 0      # a trip ends the episode
+        arrays = {"terminated": terminated, "numerical_blowup": out[:, kernels.BLOWUP] > 0,
+                  "tripped": self._tripped(out) if terminated.any() else np.full(self.num_envs, None, dtype=object)}
+        key = self._applied_key()
+        if key == "duty_cycles":
+            arrays[key] = out[:, f.duty0:f.applied0].copy()
+        elif key is not None:
+            arrays[key] = out[:, f.applied0].astype(np.int64)
+        return self._obs.copy(), self._batch.x.copy(), arrays
+
+    def _applied_key(self) -> str | None:
+        """The infos' key of the applied action: switching state, input level index, duty cycles, or None."""
+        core = self.core
+        if core.actuation == "finite":
+            return "switching_state" if not core.task.is_abstract else "action_index"
+        return "duty_cycles" if core._fused.mode != kernels.CONT_ABSTRACT else None
+
+    def _tripped(self, out: np.ndarray) -> np.ndarray:
+        """Per sub-env the signal of the limit that tripped in the step of ``out``, or None (object)."""
+        tripped = np.full(self.num_envs, None, dtype=object)
+        k = np.flatnonzero(out[:, kernels.TRIPPED] >= 0)
+        tripped[k] = self._trip_names[out[k, kernels.TRIPPED].astype(np.int64) + 1]
+        return tripped
+
     # ------------------------------------------------------------------ internals
     def _reset_rows(self, rows: np.ndarray, options: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reset sub-envs ``rows`` from their generators, as the scalar env's ``reset``;
@@ -268,17 +320,14 @@ class DriveVectorEnv(VectorEnv):
         else:
             infos["v_alpha"], infos["v_beta"] = out[:, kernels.U0].copy(), out[:, kernels.U0 + 1].copy()
             keys = ["v_alpha", "v_beta"]
-        if core.actuation == "finite":
-            key = "switching_state" if not core.task.is_abstract else "action_index"
+        key = self._applied_key()
+        if key == "duty_cycles":
+            infos[key] = out[:, f.duty0:f.applied0].copy()
+            keys.append(key)
+        elif key is not None:
             infos[key] = out[:, f.applied0].astype(np.int64)
             keys.append(key)
-        elif f.mode != kernels.CONT_ABSTRACT:
-            infos["duty_cycles"] = out[:, f.duty0:f.applied0].copy()
-            keys.append("duty_cycles")
-        tripped = np.full(self.num_envs, None, dtype=object)
-        k = np.flatnonzero(out[:, kernels.TRIPPED] >= 0)
-        tripped[k] = self._trip_names[out[k, kernels.TRIPPED].astype(np.int64) + 1]
-        infos["tripped"] = tripped
+        infos["tripped"] = self._tripped(out)
         infos["numerical_blowup"] = out[:, kernels.BLOWUP] > 0
         keys += ["tripped", "numerical_blowup"]
         if core.decision_interval > 1:

@@ -324,3 +324,130 @@ def test_rows_measured_with_another_band_are_rerun(tmp_path):
     data, again, after = _run_edit_rerun(tmp_path, halve)
     key = next(iter(data["rows"]))
     assert again == [key] and after["rows"][key]["x1.band"] == 2 * data["rows"][key]["x1.band"]
+
+
+# ----------------------------------------------------------------------------- batched cases
+_TIMED = ("decision_us_median", "decision_us_p99", "rtf", "wall_s", "finished_at", "traceback")
+
+
+def _untimed(row: dict) -> list:
+    """A row's items without the timing fields, NaN as a string (so that rows compare with ==)."""
+    return [(k, "nan" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items() if k not in _TIMED]
+
+
+def _batched_equals_scalar(monkeypatch, cs, spec) -> list[dict]:
+    """run_cases(cs, spec) as one batch (run_case, the fallback, refused while it runs) equals
+    run_case on each case: the same fields in the same order, every non-timing value equal."""
+    import benchmarks.episode as episode
+
+    from benchmarks.episode import batchable, run_cases
+
+    assert batchable(cs)
+    scalar = [run_case(c, spec) for c in cs]
+    with monkeypatch.context() as m:
+        m.setattr(episode, "run_case", lambda *a, **k: pytest.fail("run_cases fell back to run_case"))
+        batch = run_cases(cs, spec)
+    assert [r["key"] for r in batch] == [r["key"] for r in scalar]
+    for s, b in zip(scalar, batch):
+        assert list(s) == list(b) and _untimed(s) == _untimed(b), s["key"]
+        assert (s["status"] == "ok") == (b.get("decision_us_median", 0) > 0)
+    return batch
+
+
+@pytest.mark.parametrize("env_id, actuation, spec", [
+    ("DoubleIntegrator", "continuous", "export:agents/zoo/DoubleIntegrator/ppo/seed0"),   # holds actions (K = 5)
+    ("DoubleIntegrator", "finite", "export:agents/zoo/DoubleIntegrator/ppo_finite/seed0"),
+    ("AbstractTwoMass", "finite", "sqtoc"),
+    ("PMSMTorque", "continuous", "cs_mpc"),                  # duty cycles
+    ("PMSMSpeed", "finite", "fs_mpc"),                       # switching states
+    ("PMSMPosition", "continuous", "sqtoc"),
+    ("PMSMSpeed", "continuous", "random"),                   # the 4th case trips on |i|
+    ("IMFlux", "finite", "fs_mpc"),
+    ("TwoMassTorsion", "continuous", "export:agents/zoo/TwoMassTorsion/ppo/seed0"),  # command="torque"
+])
+def test_batched_cases_equal_the_scalar_runs(monkeypatch, env_id, actuation, spec):
+    """The leaderboard's batched path (one vector env, one policy object per case) gives every
+    non-timing column of the scalar path, for controllers and zoo agents, both actuations, a trip."""
+    cs = cases("random", [env_id], [actuation], 4, 1000, MAX_TIME)
+    rows = _batched_equals_scalar(monkeypatch, cs, spec)
+    assert all(r["status"] == "ok" for r in rows)
+    if spec == "random":
+        assert [r["tripped"] for r in rows] == [None, None, None, "i_mag"] and rows[3]["steps"] < rows[0]["steps"]
+
+
+@pytest.fixture()
+def batch_helpers(tmp_path, monkeypatch):
+    """Factories of policies that fail: one raises inside the episode of some cases, one returns
+    an invalid action; and one shared policy object."""
+    (tmp_path / "batch_helpers.py").write_text(textwrap.dedent("""
+        import numpy as np
+
+        def flaky(env):
+            class Flaky:
+                '''The middle action; raises at its 10th decision on cases that start with x0 > 0.'''
+                def reset(self):
+                    self.calls, self.first = 0, None
+                def predict(self, obs, deterministic=True):
+                    self.first = obs[0] if self.first is None else self.first
+                    self.calls += 1
+                    if self.calls == 10 and self.first > 0:
+                        raise ValueError(f"flaky at x0 = {self.first:.3f}")
+                    return 1, None
+            return Flaky()
+
+        def invalid(env):
+            class Invalid:
+                def predict(self, obs, deterministic=True):
+                    return 7, None
+            return Invalid()
+
+        class Pulse:
+            '''The top action for its first 5 decisions of a case, then the bottom one.'''
+            def reset(self):
+                self.k = 0
+            def predict(self, obs, deterministic=True):
+                self.k += 1
+                return (2 if self.k <= 5 else 0), None
+
+        SHARED = Pulse()
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+    import sys
+    sys.modules.pop("batch_helpers", None)
+    return importlib.import_module("batch_helpers")
+
+
+def test_batched_cases_keep_error_rows_and_fall_back_where_they_cannot_batch(monkeypatch, batch_helpers):
+    """A policy that raises in some cases gives those cases' error rows, the others run on; an
+    invalid action (the vector step raises) and one policy object shared by every case (its
+    state would mix the cases) run the cases one by one: the scalar rows in every case."""
+    from benchmarks.episode import run_cases
+
+    cs = cases("random", ["DoubleIntegrator"], ["finite"], 6, 1000, MAX_TIME)
+    rows = _batched_equals_scalar(monkeypatch, cs, "batch_helpers:flaky")
+    status = [r["status"] for r in rows]
+    assert "error" in status and "ok" in status
+    assert all(r["error"].startswith("ValueError: flaky at x0 = ") for r in rows if r["status"] == "error")
+    for spec in ("batch_helpers:invalid", "batch_helpers:SHARED"):
+        scalar = [run_case(c, spec) for c in cs]
+        batch = run_cases(cs, spec)
+        assert [_untimed(r) for r in batch] == [_untimed(r) for r in scalar]
+    assert {r["status"] for r in batch} == {"ok"} and {r["status"] for r in scalar} == {"ok"}
+    assert {run_case(c, "batch_helpers:invalid")["status"] for c in cs} == {"error"}
+
+
+def test_random_suite_runs_its_policies_in_batches(tmp_path, monkeypatch):
+    """The runner joins a random suite's cases of one env, actuation and policy into batches of
+    at most BATCH cases (the thesis cases run one by one), and writes every row."""
+    import benchmarks.run as run
+
+    sizes = []
+    real = run.run_cases
+    monkeypatch.setattr(run, "BATCH", 3)
+    monkeypatch.setattr(run, "run_cases", lambda cs, *a: sizes.append(len(cs)) or real(cs, *a))
+    store = run_suite("random", envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"],
+                      out=tmp_path / "r", n_cases=5, max_time=MAX_TIME, plots=False)
+    assert sorted(sizes) == [2, 3]
+    assert sorted(r["case"] for r in store.rows.values()) == [f"seed{k}" for k in range(5)]
+    assert {r["status"] for r in store.rows.values()} == {"ok"}

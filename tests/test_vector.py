@@ -175,6 +175,44 @@ def test_vector_reset_mask_resets_only_those():
     np.testing.assert_array_equal(info["_state"], mask)
 
 
+@pytest.mark.parametrize("env_id, actuation", [("qtoc/PMSMSpeed-v0", "continuous"), ("qtoc/PMSMTorque-v0", "finite"),
+                                                ("qtoc/DoubleIntegrator-v0", "finite"),
+                                                ("qtoc/AbstractTwoMass-v0", "continuous")])
+def test_step_arrays_is_step_without_infos(env_id, actuation):
+    """step_arrays: the observations, states, ends, trips and applied actions of step (its
+    infos' values) until a sub-env's episode ends, and no autoreset after it; refused before a
+    reset and while step() left an autoreset pending."""
+    kw = {"actuation": actuation, "max_episode_steps": 40}
+    a, b = gym.make_vec(env_id, num_envs=5, **kw), gym.make_vec(env_id, num_envs=5, **kw)
+    with pytest.raises(RuntimeError, match="reset"):
+        b.unwrapped.step_arrays(b.action_space.sample())
+    a.reset(seed=11)
+    b.reset(seed=11)
+    rng = np.random.default_rng(3)
+    ended = np.zeros(5, dtype=bool)
+    names = a.unwrapped.state_names
+    for k in range(40):
+        actions = random_actions(a.single_action_space, rng, 5)
+        obs, _, term, trunc, info = a.step(actions)
+        obs2, x, arrays = b.unwrapped.step_arrays(actions)
+        live = ~ended
+        np.testing.assert_array_equal(obs2[live], obs[live])
+        np.testing.assert_array_equal(x[live], np.stack([info["state"][n] for n in names], axis=1)[live])
+        np.testing.assert_array_equal(arrays["terminated"][live], term[live])
+        assert list(arrays["tripped"][live]) == list(info["tripped"][live])
+        np.testing.assert_array_equal(arrays["numerical_blowup"][live], info["numerical_blowup"][live])
+        assert set(arrays) - {"terminated", "tripped", "numerical_blowup"} == {
+            key for key in ("switching_state", "action_index", "duty_cycles") if key in info}
+        for key in set(arrays) - {"terminated", "tripped", "numerical_blowup"}:
+            np.testing.assert_array_equal(arrays[key][live], info[key][live])
+        ended |= term | trunc
+        if ended.all():
+            break
+    assert b.unwrapped._batch.steps.max() == k + 1      # no sub-env was reset
+    with pytest.raises(RuntimeError, match="autoreset"):
+        a.unwrapped.step_arrays(actions)
+
+
 # ----------------------------------------------------------------------------- SB3 adapter
 def test_sb3_adapter_semantics():
     from stable_baselines3.common.env_checker import check_env  # noqa: F401  (SB3 importable)
