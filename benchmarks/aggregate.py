@@ -27,7 +27,9 @@ Per group (:func:`aggregate_group`):
   interpolate correctly (numpy's interpolation gives NaN between two infinities). A thesis
   controller on one case has a zero-width interval. rliable draws its indices from numpy's
   global generator, so :func:`bootstrap` seeds it (and restores it): a fixed ``seed``
-  reproduces every interval.
+  reproduces every interval. The settled share, median and IQM are evaluated on all
+  replications at once (:func:`_stacked_apply`: rliable's resamples, drawn by the same calls,
+  and the same values, some 30 times faster than its loop).
 * **violations** (samples beyond a soft limit, summed), the runs with any, and the **worst
   excess** [% of the limit]; the **MTPA residual** (median of the runs' RMS, A; PMSM drives
   only); **decision** time (median of the runs' medians, µs; max p99) and **RTF** (median).
@@ -122,8 +124,11 @@ def bootstrap(scores: np.ndarray, func: Callable[[np.ndarray], np.ndarray], *, r
         return point, point.copy(), point.copy()
     with _numpy_global_seed(seed), np.errstate(invalid="ignore"):
         # rliable draws the resampling indices from numpy's global generator (seeded above)
-        bs = StratifiedBootstrap(s, task_bootstrap=task_bootstrap)
-        values = np.asarray(bs.apply(func, reps), dtype=float).reshape(reps, -1)
+        if func in _STACKED:
+            values = _stacked_apply(s, _STACKED[func], reps, task_bootstrap)
+        else:
+            bs = StratifiedBootstrap(s, task_bootstrap=task_bootstrap)
+            values = np.asarray(bs.apply(func, reps), dtype=float).reshape(reps, -1)
     alpha = 100.0 * (1.0 - confidence) / 2.0
     lower = np.array([percentile(values[:, j], alpha) for j in range(values.shape[1])])
     upper = np.array([percentile(values[:, j], 100.0 - alpha) for j in range(values.shape[1])])
@@ -139,6 +144,55 @@ def _median_iqm(scores: np.ndarray) -> np.ndarray:
 
 def _mean(scores: np.ndarray) -> np.ndarray:
     return np.array([float(np.mean(scores))])
+
+
+def _median_iqm_stacked(stack: np.ndarray) -> np.ndarray:
+    """:func:`_median_iqm` of each (runs, cases) matrix of ``stack`` (reps, runs, cases) at once,
+    by the same numpy operations along the matrix axes (rliable's median of the means over runs;
+    scipy's ``trim_mean(·, 0.25, axis=None)``: a partition of the flattened matrix and the mean
+    of its middle): (reps, 2), equal to the matrix-by-matrix values (tests/test_aggregate.py)."""
+    reps = stack.shape[0]
+    flat = stack.reshape(reps, -1)
+    n = flat.shape[1]
+    lo = int(0.25 * n)
+    part = np.partition(flat, (lo, n - lo - 1), axis=1)
+    return np.stack([np.median(np.mean(stack, axis=1), axis=1), np.mean(part[:, lo:n - lo], axis=1)], axis=1)
+
+
+def _mean_stacked(stack: np.ndarray) -> np.ndarray:
+    """:func:`_mean` of each matrix of ``stack`` (reps, runs, cases): (reps, 1)."""
+    return np.mean(stack.reshape(stack.shape[0], -1), axis=1)[:, None]
+
+
+#: The statistics :func:`bootstrap` evaluates on all resamples at once, and how.
+_STACKED: dict[Callable, Callable[[np.ndarray], np.ndarray]] = {_mean: _mean_stacked,
+                                                                _median_iqm: _median_iqm_stacked}
+#: Resampled matrices held at once by :func:`_stacked_apply` (elements).
+_STACK_ELEMENTS = 2 ** 22
+
+
+def _stacked_apply(s: np.ndarray, stacked: Callable[[np.ndarray], np.ndarray], reps: int,
+                   task_bootstrap: bool) -> np.ndarray:
+    """``StratifiedBootstrap(s, task_bootstrap=…).apply(func, reps)`` for a ``func`` with a
+    stacked form (:data:`_STACKED`): the same resamples, drawn from numpy's global generator by
+    the same calls in the same order (per replication the run indices (runs, cases), then with
+    ``task_bootstrap`` the case indices (1, cases)), evaluated in stacks of replications."""
+    runs, cases = s.shape
+    strata = np.arange(cases)[None, :]
+    per = max(1, min(reps, _STACK_ELEMENTS // s.size))
+    out = []
+    for start in range(0, reps, per):
+        n = min(per, reps - start)
+        if task_bootstrap:
+            stack = np.empty((n, runs, cases))
+            for r in range(n):
+                # np.random.choice(k, shape, replace=True) is np.random.randint(0, k, shape)
+                rows = np.random.randint(0, runs, (runs, cases))
+                stack[r] = s[rows, np.random.randint(0, cases, (1, cases))]
+        else:       # one draw for the stack: the same integers as one draw per replication
+            stack = s[np.random.randint(0, runs, (n, runs, cases)), strata[None]]
+        out.append(stacked(stack))
+    return np.concatenate(out, axis=0)
 
 
 def _num(v: Any) -> float:

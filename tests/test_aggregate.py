@@ -59,6 +59,26 @@ def test_bootstrap_equals_rliable_interval_estimates_on_finite_scores():
     np.testing.assert_allclose(hi, ci_ref["x"][1], rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("runs, cases", [(1, 2), (3, 1), (3, 5), (2, 10), (5, 50)])
+@pytest.mark.parametrize("task_bootstrap", [False, True])
+def test_stacked_bootstrap_is_rliables_resampling_value_for_value(runs, cases, task_bootstrap):
+    """bootstrap's stacked evaluation of the settled share and of median and IQM: every
+    replication's value equal (not close) to rliable's StratifiedBootstrap.apply from the same
+    seed, with +inf scores and ties, so the intervals are rliable's."""
+    from rliable.library import StratifiedBootstrap
+
+    rng = np.random.default_rng(runs * 100 + cases)
+    s = np.round(rng.lognormal(0.0, 0.3, (runs, cases)), 2)
+    s[rng.random((runs, cases)) < 0.2] = np.inf
+    for func, stacked in ag._STACKED.items():
+        with ag._numpy_global_seed(7), np.errstate(invalid="ignore"):
+            want = np.asarray(StratifiedBootstrap(s, task_bootstrap=task_bootstrap).apply(func, 400),
+                              dtype=float).reshape(400, -1)
+        with ag._numpy_global_seed(7), np.errstate(invalid="ignore"):
+            got = ag._stacked_apply(s, stacked, 400, task_bootstrap)
+        np.testing.assert_array_equal(got, want)
+
+
 def test_one_run_one_case_has_a_zero_width_interval():
     point, lo, hi = ag.bootstrap(np.array([[1.25]]), ag._median_iqm, reps=50)
     assert np.all(point == 1.25) and np.all(lo == 1.25) and np.all(hi == 1.25)
