@@ -179,7 +179,13 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
              "(median over cases of the mean over seeds; 25 % trimmed mean over seeds × cases) with 95 % "
              "stratified-bootstrap intervals; entries admissible on every run × case rank first. Zoo agents "
              "decide through their exported forward pass (`agents.export`); on the thesis step the same agents "
-             "through SB3's `predict` are listed too (`SB3 predict`), for the decision time.", ""]
+             "through SB3's `predict` are listed too (`SB3 predict`), for the decision time.", "",
+             f"## Summary ({meta['cases']} random cases per env and actuation)", "",
+             "Per env × actuation the best-ranked thesis controller and the best-ranked learned agent family "
+             "(all seeds pooled); settled = settled and admissible; t_target median over runs × cases, an "
+             "unsettled or inadmissible run counting as never; the last column is the leaderboard target "
+             "(a learned agent settling on ≥ 90 % of the random cases).", "",
+             summary(aggs, env_acts), ""]
     by_key: dict[tuple[str, str], list[dict]] = {}
     for a in aggs:
         by_key.setdefault((a["env"], a["actuation"]), []).append(a)
@@ -209,6 +215,49 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
                 _fmt(a["worst_excess_pct"], ".2g"), _fmt(a["mtpa_rms"], ".3g"), _fmt(a["decision_us_median"], ".3g"),
                 _fmt(a["rtf"], ".3g"), a["inadmissible"] or "—"]) + " |")
         lines.append("")
+    return "\n".join(lines)
+
+
+SUMMARY_COLUMNS = ("env", "actuation", "thesis controller (best)", "settled", "ratio median", "t_target median [ms]",
+                   "learned agent (best)", "seeds", "settled [95 % CI]", "ratio median [95 % CI]",
+                   "t_target median [ms]", "agent ÷ controller t_target", "≥ 90 % settled")
+
+
+def _is_zoo(family: str) -> bool:
+    return family.startswith(EXPORT)
+
+
+def summary(aggs: list[dict], env_acts: list[tuple[str, str]], scope_name: str = "random") -> str:
+    """One line per env × actuation on the ``scope_name`` cases: the best-ranked thesis controller
+    beside the best-ranked learned family (exported zoo agents), with the settled-and-admissible
+    share, the headline ratio's median, the median t_target (an unsettled or inadmissible run counts
+    as never) and the agent's median t_target over the controller's; "≥ 90 % settled" is the
+    leaderboard target for the agent (yes / no / no agent)."""
+    lines = ["| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "|".join("---" for _ in SUMMARY_COLUMNS) + "|"]
+    for env_id, act in env_acts:
+        here = sorted((a for a in aggs if a["env"] == env_id and a["actuation"] == act and a["scope"] == scope_name),
+                      key=lambda a: a["rank"])
+        ctrl = next((a for a in here if not _is_zoo(a["family"]) and "/" not in a["family"]), None)
+        agent = next((a for a in here if _is_zoo(a["family"])), None)
+        if ctrl is None and agent is None:
+            continue
+        cells = [env_id.split("/")[1].removesuffix("-v0"), act]
+        if ctrl is None:
+            cells += ["—"] * 4
+        else:
+            cells += [f"`{ctrl['family']}`", f"{100 * ctrl['settled']:.0f} %", _fmt(ctrl["ratio_median"], ".3f"),
+                      _fmt(1e3 * ctrl["t_target_median"], ".4g")]
+        if agent is None:
+            cells += ["none in the zoo"] + ["—"] * 5 + ["no agent"]
+        else:
+            rel = math.nan
+            if ctrl is not None and math.isfinite(ctrl["t_target_median"]):
+                rel = agent["t_target_median"] / ctrl["t_target_median"]
+            cells += [family_label(agent["family"]), str(agent["runs"]),
+                      f"{100 * agent['settled']:.0f} % [{100 * agent['settled_lo']:.0f}, {100 * agent['settled_hi']:.0f}]",
+                      _ci(agent, "ratio_median"), _fmt(1e3 * agent["t_target_median"], ".4g"), _fmt(rel, ".3f"),
+                      "yes" if agent["settled"] >= 0.9 else "no"]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -114,6 +114,8 @@ def test_leaderboard_rows_tables_and_figures(board, zoo):
     text = (out / "leaderboard.md").read_text()
     assert "No trained agents in the zoo for qtoc/PMSMTorque-v0 with finite actuation: thesis controllers only." in text
     assert "Zoo: ppo (2 seeds)." in text and "ppo (zoo)" in text and "cs_mpc (thesis)" in text
+    assert "## Summary (3 random cases per env and actuation)" in text
+    assert "| PMSMTorque | continuous | " in text and "| PMSMTorque | finite | " in text and "none in the zoo" in text
     assert (out / "aggregate.csv").is_file() and (out / "curves" / "PMSMTorque.png").is_file()
 
 
@@ -189,3 +191,28 @@ def test_a_run_validated_without_bounds_has_no_ratio_curve_but_its_settled_share
     assert steps.tolist() == [100.0] and math.isnan(med[0]) and share.tolist() == [0.5]
     ev[100]["seed100000"]["ratio"] = 1.2            # bounded: the unsettled case counts as never
     assert lc.curve(ev)[1].tolist() == [math.inf]
+
+
+def _agg(family, rank, settled, ratio, t, runs=1):
+    return {"env": "qtoc/PMSMTorque-v0", "actuation": "continuous", "scope": "random", "family": family,
+            "rank": rank, "runs": runs, "settled": settled, "settled_lo": settled - 0.1, "settled_hi": min(settled + 0.05, 1),
+            "ratio_median": ratio, "ratio_median_lo": ratio - 0.1, "ratio_median_hi": ratio + 0.1, "t_target_median": t}
+
+
+def test_summary_pairs_the_best_controller_with_the_best_agent():
+    aggs = [_agg("cs_mpc", 1, 1.0, 1.2, 0.5e-3), _agg("foc", 3, 1.0, 2.6, 1.0e-3),
+            _agg("export:agents/zoo/PMSMTorque/ppo", 2, 0.92, 1.25, 0.45e-3, runs=3),
+            _agg("export:agents/zoo/PMSMTorque/sac", 4, 0.5, math.inf, math.inf, runs=3),
+            _agg("agents/zoo/PMSMTorque/ppo", 5, 0.92, 1.25, 0.45e-3, runs=3)]
+    text = lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous"), ("qtoc/PMSMTorque-v0", "finite")])
+    lines = text.splitlines()
+    assert len(lines) == 3                     # header, rule, one row (no finite aggregates)
+    cells = [c.strip() for c in lines[2].strip("|").split("|")]
+    assert cells[:6] == ["PMSMTorque", "continuous", "`cs_mpc`", "100 %", "1.200", "0.5"]
+    assert cells[6:9] == ["ppo (zoo)", "3", "92 % [82, 97]"]
+    assert cells[9] == "1.250 [1.150, 1.350]" and cells[10] == "0.45"
+    assert cells[11] == "0.900" and cells[12] == "yes"
+    # an agent family that never settles
+    aggs[2]["settled"], aggs[2]["t_target_median"] = 0.5, math.inf
+    cells = [c.strip() for c in lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous")]).splitlines()[2].strip("|").split("|")]
+    assert cells[10] == "never" and cells[11] == "never" and cells[12] == "no"

@@ -188,3 +188,52 @@ qtoc/AbstractTwoMass-v0:
   gae_lambda: 0.95
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.5)"
+
+# Triple integrator (9.5), continuous u: the position step (band bound 73.65 ms) is ~160 decisions at
+# K = 10; reward "time" with the tracking potential (γ_s = 0.995, weight 200), episode_end "target",
+# limit_penalty 20 as the DI (the speed x_1 and torque x_0 have soft limits), γ = 0.995.
+qtoc/TripleIntegrator-v0:
+  n_timesteps: 2000000
+  n_envs: 32
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  ent_coef: 0.0
+  env_kwargs:
+    actuation: continuous
+    reward: time
+    episode_end: target
+    decision_interval: 10
+    limit_penalty: 20
+    shaping_gamma: 0.995
+    shaping_weight: 200
+  learning_rate: 0.0003
+  gamma: 0.995
+  gae_lambda: 0.98
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
+
+# IM speed (ch 9) through the cascade (command "torque": a_0 = T_e*/T̂_e, a_1 the flux command, the
+# inner torque + flux loop at every sample): K = 40 samples per decision (1.8 ms; the thesis step takes
+# 386 ms, ~210 decisions), PMSMSpeed's tracking reward with episode_end "target", γ = 0.99. An earlier
+# try at K = 10 with reward "time" and the tracking potential (γ = 0.998, 1.5 M steps) settled nothing.
+qtoc/IMSpeed-v0:
+  n_timesteps: 1000000
+  n_envs: 16
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 5
+  ent_coef: 0.0
+  env_kwargs:
+    actuation: continuous
+    command: torque
+    reward: tracking
+    episode_end: target
+    decision_interval: 40
+  learning_rate: 0.0003
+  gamma: 0.99
+  gae_lambda: 0.95
+  policy_kwargs: "dict(net_arch=[64, 64])"
