@@ -2,6 +2,7 @@
 
     python -m agents.zoo record [FOLDER ...]    # (re)write FOLDER/thesis_step.json
     python -m agents.zoo check [FOLDER ...]     # rerun each and compare with its record
+    python -m agents.zoo table [FOLDER ...]     # the zoo as a markdown table, with its CPU total
 
 FOLDER defaults to every run folder of ``agents/zoo`` (``<Env>/<algo>/seed<k>/``, the layout
 ``benchmarks.leaderboard`` reads). ``thesis_step.json`` holds what the leaderboard measures for
@@ -90,12 +91,53 @@ def check(folder: str | Path) -> list[str]:
     return differences(json.loads(path.read_text()), thesis_step(folder))
 
 
+TABLE_COLUMNS = ("env", "actuation", "command", "agent", "seed", "steps [M]", "CPU-min", "model",
+                 "thesis step t_target [ms]", "overshoot [%]", "violations")
+
+
+def table(todo: list[Path] | None = None) -> str:
+    """The zoo's agents, one line each, from each run folder's ``config.json`` (env kwargs,
+    timesteps, ``cpu_seconds`` of the training process) and ``thesis_step.json`` (the recorded
+    thesis step, "never" where it does not settle), and the total training CPU time.
+
+    Raises:
+        ValueError: a folder has no ``config.json`` or no ``thesis_step.json``.
+    """
+    lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "|".join("---" for _ in TABLE_COLUMNS) + "|"]
+    total = 0.0
+    for f in todo if todo is not None else folders():
+        f = Path(f)
+        cfg_path, rec_path = f / "config.json", f / RECORD
+        for q in (cfg_path, rec_path):
+            if not q.is_file():
+                raise ValueError(f"{f}: no {q.name}" + (f" (python -m agents.zoo record {f})" if q == rec_path else ""))
+        cfg, rec = json.loads(cfg_path.read_text()), json.loads(rec_path.read_text())
+        kw = cfg.get("env_kwargs", {})
+        cpu = float(cfg["cpu_seconds"])
+        total += cpu
+        t = rec["t_target"]
+        lines.append("| " + " | ".join([
+            cfg["env_id"].split("/")[1].removesuffix("-v0"), kw.get("actuation", "finite"), kw.get("command", "voltage"),
+            f.parent.name, str(cfg["seed"]), f"{cfg['timesteps'] / 1e6:.2g}", f"{cpu / 60:.2f}", rec["model"],
+            "never" if t is None else f"{1e3 * t:.4g}", f"{rec['overshoot_pct']:.2f}",
+            str(rec["violations"]) + (f", tripped ({rec['tripped']})" if rec.get("tripped") else "")]) + " |")
+    n = len(lines) - 2
+    return "\n".join(lines) + f"\n\n{n} agents, {total / 60:.1f} CPU-min of training in total.\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.zoo", description=__doc__.split("\n\n")[0])
-    ap.add_argument("action", choices=("record", "check"))
+    ap.add_argument("action", choices=("record", "check", "table"))
     ap.add_argument("folders", nargs="*", help=f"zoo run folders (default: all under {ZOO})")
     args = ap.parse_args(argv)
     todo = [Path(f) for f in args.folders] or folders()
+    if args.action == "table":
+        try:
+            print(table(todo), end="")
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return 0
     bad = 0
     for f in todo:
         try:

@@ -45,3 +45,15 @@ def test_differences_flags_a_moved_arrival_and_a_lost_settle():
 def test_check_without_a_record_names_the_command(tmp_path):
     with pytest.raises(ValueError, match="agents.zoo record"):
         zoo.check(tmp_path)
+
+
+def test_table_lists_every_agent_and_the_cpu_total(tmp_path):
+    todo = zoo.folders()
+    text = zoo.table(todo)
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and not ln.startswith("| env")]
+    assert len(rows) == len(todo)
+    total = sum(json.loads((f / "config.json").read_text())["cpu_seconds"] for f in todo) / 60
+    assert text.rstrip().endswith(f"{len(todo)} agents, {total:.1f} CPU-min of training in total.")
+    (tmp_path / "config.json").write_text((todo[0] / "config.json").read_text())
+    with pytest.raises(ValueError, match="no thesis_step.json"):
+        zoo.table([tmp_path])
