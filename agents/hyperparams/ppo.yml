@@ -219,7 +219,7 @@ qtoc/TripleIntegrator-v0:
 # 386 ms, ~210 decisions), PMSMSpeed's tracking reward with episode_end "target", γ = 0.99. An earlier
 # try at K = 10 with reward "time" and the tracking potential (γ = 0.998, 1.5 M steps) settled nothing.
 qtoc/IMSpeed-v0:
-  n_timesteps: 1000000
+  n_timesteps: 500000
   n_envs: 16
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True)"

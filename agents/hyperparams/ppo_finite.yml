@@ -178,7 +178,7 @@ qtoc/IMFlux-v0:
 
 # IM speed (ch 9), finite actuation through the cascade: ppo.yml's continuous entry.
 qtoc/IMSpeed-v0:
-  n_timesteps: 1000000
+  n_timesteps: 500000
   n_envs: 16
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True)"
