@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 # It is installed first, so the extras (rl-zoo3, sb3-contrib need torch>=2.3) keep it.
 TORCH ?= torch==2.13.0
 
-.PHONY: demo test install bench throughput leaderboard clean
+.PHONY: demo test install bench throughput leaderboard zoo clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -28,6 +28,10 @@ bench: demo
 # the zoo (agents/zoo/<Env>/<algo>/seed<k>) against the thesis controllers and the bound
 leaderboard: install
 	$(BIN)/python -m benchmarks.leaderboard --out results/leaderboard
+
+# train every zoo agent again from its recorded recipe into runs/zoo/ (hours; --out agents/zoo replaces the zoo)
+zoo: install
+	OMP_NUM_THREADS=1 nice -n 10 $(BIN)/python -m agents.zoo retrain --out runs/zoo
 
 throughput: install
 	$(BIN)/python -m benchmarks.throughput

@@ -3,6 +3,7 @@
     python -m agents.zoo record [FOLDER ...]    # (re)write FOLDER/thesis_step.json
     python -m agents.zoo check [FOLDER ...]     # rerun each and compare with its record
     python -m agents.zoo table [FOLDER ...]     # the zoo as a markdown table, with its CPU total
+    python -m agents.zoo retrain [FOLDER ...] [--out DIR]   # train every agent again (hours)
 
 FOLDER defaults to every run folder of ``agents/zoo`` (``<Env>/<algo>/seed<k>/``, the layout
 ``benchmarks.leaderboard`` reads). ``thesis_step.json`` holds what the leaderboard measures for
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -125,12 +127,58 @@ def table(todo: list[Path] | None = None) -> str:
     return "\n".join(lines) + f"\n\n{n} agents, {total / 60:.1f} CPU-min of training in total.\n"
 
 
+def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None,
+            progress_bar: bool = False) -> Path:
+    """Train the agent of ``folder`` again from its ``config.json`` (env id, algorithm, the whole
+    hyperparameter entry it was trained with, env kwargs, seed, timesteps) into the run folder
+    ``out``, and record its thesis step there (:func:`record`). ``timesteps`` overrides the
+    recorded number (a short check of the recipe; the record then no longer reproduces the zoo).
+
+    Raises:
+        ValueError: ``folder`` has no ``config.json``; what :func:`agents.train.train` raises.
+    """
+    import tempfile
+
+    import yaml
+
+    from .train import train
+
+    cfg_path = Path(folder) / "config.json"
+    if not cfg_path.is_file():
+        raise ValueError(f"{folder}: no config.json (not a run folder)")
+    cfg = json.loads(cfg_path.read_text())
+    entry = dict(cfg["hyperparams"], env_kwargs=cfg["env_kwargs"])
+    with tempfile.TemporaryDirectory() as tmp:
+        conf = Path(tmp) / f"{cfg['algo']}.yml"
+        conf.write_text(yaml.safe_dump({cfg["env_id"]: entry}))
+        path = train(cfg["env_id"], cfg["algo"], seed=int(cfg["seed"]),
+                     timesteps=int(cfg["timesteps"]) if timesteps is None else timesteps,
+                     out=out, conf=conf, progress_bar=progress_bar, tensorboard=False)
+    for junk in ("checkpoints", "tb"):                  # keep a zoo folder at a few hundred kB
+        shutil.rmtree(path / junk, ignore_errors=True)
+    record(path)
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.zoo", description=__doc__.split("\n\n")[0])
-    ap.add_argument("action", choices=("record", "check", "table"))
+    ap.add_argument("action", choices=("record", "check", "table", "retrain"))
     ap.add_argument("folders", nargs="*", help=f"zoo run folders (default: all under {ZOO})")
+    ap.add_argument("--out", default="runs/zoo",
+                    help="retrain: the folder that gets <Env>/<algo>/seed<k>/ (default runs/zoo; agents/zoo replaces the zoo)")
+    ap.add_argument("--timesteps", type=int, default=None, help="retrain: override the recorded timesteps (a quick check)")
     args = ap.parse_args(argv)
     todo = [Path(f) for f in args.folders] or folders()
+    if args.action == "retrain":
+        for f in todo:
+            try:
+                path = retrain(f, Path(args.out) / f.parent.parent.name / f.parent.name / f.name, timesteps=args.timesteps)
+            except (ValueError, TypeError) as exc:
+                print(f"error: {f}: {exc}", file=sys.stderr)
+                return 2
+            cfg, rec = json.loads((path / "config.json").read_text()), json.loads((path / RECORD).read_text())
+            print(f"{path}: {cfg['cpu_seconds'] / 60:.2f} CPU-min; thesis step t_target {rec['t_target']} s")
+        return 0
     if args.action == "table":
         try:
             print(table(todo), end="")

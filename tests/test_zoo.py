@@ -57,3 +57,18 @@ def test_table_lists_every_agent_and_the_cpu_total(tmp_path):
     (tmp_path / "config.json").write_text((todo[0] / "config.json").read_text())
     with pytest.raises(ValueError, match="no thesis_step.json"):
         zoo.table([tmp_path])
+
+
+def test_retrain_reruns_the_recorded_recipe(tmp_path):
+    src = zoo.ZOO / "PMSMTorque" / "ppo" / "seed0"
+    out = zoo.retrain(src, tmp_path / "seed0", timesteps=512)
+    old, new = (json.loads((f / "config.json").read_text()) for f in (src, out))
+    for key in ("env_id", "env_kwargs", "algo", "seed", "n_envs", "normalize"):
+        assert new[key] == old[key], key
+    assert {k: v for k, v in new["hyperparams"].items() if k != "n_timesteps"} == \
+        {k: v for k, v in old["hyperparams"].items() if k != "n_timesteps"}
+    assert new["timesteps"] == 512 and (out / "model.zip").is_file() and not (out / "checkpoints").exists()
+    rec = json.loads((out / zoo.RECORD).read_text())
+    assert rec["case"] == "step" and set(zoo.FIELDS) <= set(rec)
+    with pytest.raises(ValueError, match="no config.json"):
+        zoo.retrain(tmp_path / "nothing", tmp_path / "x")
