@@ -153,9 +153,9 @@ qtoc/PMSMPosition-v0:
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # IM rotor flux (ch 9), finite actuation through the cascade (the FS-MPC torque + flux loop (6.16)–(6.22)):
-# ppo.yml's continuous entry, 3 M steps (the continuous seeds first settled validation cases at 0.9 M).
+# ppo.yml's continuous entry, 2 M steps (the continuous seeds first settled validation cases at 0.9 M).
 qtoc/IMFlux-v0:
-  n_timesteps: 3000000
+  n_timesteps: 2000000
   n_envs: 16
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True)"
