@@ -83,19 +83,23 @@ class CurrentModelFluxObserver:
         (16 mWb at σ = 0.05 A), which decays with τ_r = 207 ms like any other."""
         self.reset(self.params.L_m * i_alpha, self.params.L_m * i_beta)
 
-    def update(self, i_alpha: float, i_beta: float, dtheta: float) -> tuple[float, float]:
-        """Advance ψ̂ from sample n to n+1 with the current i⃗_s[n] [A] and the rotor-angle
-        increment Δθ = θ[n+1] − θ[n] = ω h [rad el.]; returns ψ̂[n+1] (α, β) [Wb]."""
+    def peek(self, i_alpha: float, i_beta: float, dtheta: float) -> tuple[float, float]:
+        """The estimate ψ̂[n+1] (α, β) [Wb] that :meth:`update` with these arguments would give,
+        without taking the step (the delay compensation's flux one sample ahead, §3.2.2)."""
         a = self._a
         fa, fb = self.psi_alpha, self.psi_beta
         lm = self.params.L_m
         if self.rotation == "exact":
             qa = (1.0 - a) * fa + a * lm * i_alpha
             qb = (1.0 - a) * fb + a * lm * i_beta
-            self.psi_alpha, self.psi_beta = PY.to_alphabeta(math.cos(dtheta), math.sin(dtheta), qa, qb)
-        else:   # literal (B.2): ψ̂ += (h/τ_r)((Jωτ_r − I)ψ̂ + L_m i⃗), ω τ_r h/τ_r = Δθ
-            self.psi_alpha = fa + a * (lm * i_alpha - fa) - dtheta * fb
-            self.psi_beta = fb + a * (lm * i_beta - fb) + dtheta * fa
+            return PY.to_alphabeta(math.cos(dtheta), math.sin(dtheta), qa, qb)
+        # literal (B.2): ψ̂ += (h/τ_r)((Jωτ_r − I)ψ̂ + L_m i⃗), ω τ_r h/τ_r = Δθ
+        return fa + a * (lm * i_alpha - fa) - dtheta * fb, fb + a * (lm * i_beta - fb) + dtheta * fa
+
+    def update(self, i_alpha: float, i_beta: float, dtheta: float) -> tuple[float, float]:
+        """Advance ψ̂ from sample n to n+1 with the current i⃗_s[n] [A] and the rotor-angle
+        increment Δθ = θ[n+1] − θ[n] = ω h [rad el.]; returns ψ̂[n+1] (α, β) [Wb]."""
+        self.psi_alpha, self.psi_beta = self.peek(i_alpha, i_beta, dtheta)
         return self.psi_alpha, self.psi_beta
 
     @property

@@ -13,7 +13,10 @@ and the encoder cos/sin θ, and the controllers run the App. B current-model flu
 speed/load observer (:mod:`baselines.flux_observer`; its docstring says why the plain
 difference quotient of Fig 6.3 is too coarse for these costs). Delay (§3.2.2): with
 ``delay=1`` the state is first advanced one period with the already committed voltage
-(``IMEulerModel.ahead``: the model's right-hand side by one RK4 step). The flux reference |ψ|* must be positive (it scales τ_0 of (8.8) and the costs).
+(``IMEulerModel.ahead``: the model's right-hand side by one RK4 step); with the observer
+running, the flux one period ahead is the observer's own next step (``peek``), the estimate
+the controller will next see. The flux reference |ψ|* must be positive (it scales τ_0 of (8.8)
+and the costs).
 
 Controllers (thesis-notes §6, §8; errata cited where used):
 
@@ -231,10 +234,20 @@ class IMPolicy(Policy):
         x = self._state(o)
         T_l = self._load(o)
         if self.model.delay:
-            x = self.pred.ahead(*x, *self._v_pending, T_l)
+            x = self._ahead(x, T_l)
         action, v = self._decide(x, o, T_l)
         self._v_pending = v
         return action
+
+    def _ahead(self, x, T_l: float) -> tuple[float, float, float, float, float]:
+        """x̂[n+1] under the committed voltage (§3.2.2): currents and speed by
+        :meth:`IMEulerModel.ahead`; with the App. B observer running, the flux is the estimate
+        the observer itself will hold at n+1 (its own step from i⃗[n], Δθ = h(ω[n] + ω̂[n+1])/2),
+        so the optimisation starts from the state it will next be measured against."""
+        ia, ib, fa, fb, w = self.pred.ahead(*x, *self._v_pending, T_l)
+        if self.observer is not None:
+            fa, fb = self.observer.peek(x[0], x[1], 0.5 * (x[4] + w) * self.model.h)
+        return ia, ib, fa, fb, w
 
     def _decide(self, x, o: np.ndarray, T_l: float):
         """(action, the αβ voltage [V] it applies) for the state x."""

@@ -37,23 +37,14 @@ DELAY_FACTOR = 1.05
 #: (env short name, actuation, observation, policy, setting) that cannot meet the criterion.
 KNOWN = {
     ("PMSMTorque", "finite", "full", "fs_mpc_current", "delay"):
-        "the 12-sample step (0.369 ms, the certified bound) becomes 14 samples (0.430 ms > 0.418 ms): "
-        "the delayed loop applies the delay-0 switching sequence one sample late, after the pending v_0 "
-        "of the first period has lost 0.12 N m to the back-emf; the (3.15) cost's v_2/v_3 alternation "
-        "(i_d held near 0) gains 0.778 N m per sample where 0.787 are needed, and lands at 9.217 N m, "
-        "0.105 N m short of the band edge, at sample 13 (a two-step horizon of (3.15) takes 14 too); "
-        "the torque FS-MPC (fs_mpc) reaches 9.441 N m there",
+        "the 12-sample step (0.369 ms, the certified bound) becomes 14 samples (0.430 ms > 0.418 ms). "
+        "The compensation is exact (test_current_fs_mpc_delayed_is_its_delay0_loop_from_x1): the delayed "
+        "loop is the delay-0 loop started from x[1], the state after the pending v_0 of the first period, "
+        "which has lost 0.12 N m to the back-emf; from there (3.15) itself takes 13 samples: its v_2/v_3 "
+        "alternation (i_d held near 0) lands at 9.217 N m, 0.105 N m short of the band edge, at sample 13 "
+        "(a two-step horizon of (3.15) takes 14 too), where the torque FS-MPC (fs_mpc) reaches 9.441 N m",
     ("PMSMTorque", "finite", "measured", "fs_mpc_current", "delay"):
         "as with the full observation (the same 12 → 14 samples on the EKF)",
-    ("IMFlux", "finite", "measured", "fs_mpc", "delay"):
-        "on the App. B flux observer: 49.93 ms against 1.05 × 46.67 + h = 49.04 ms (with the full "
-        "observation 47.10 against 47.07 ms). The flux is in its band from 43.6 ms either way; the "
-        "T_e band (±0.2 N m about 0) decides: while i_d falls from î the FS-MPC's T_e ripple is "
-        "±0.35 N m, and with the delay on the observer's ψ̂ the loop chatters between active vectors "
-        "(zero vectors 0–6 % of 45–49 ms, against 15–34 % without the delay) with T_e down to −0.50 "
-        "N m until 49.9 ms. When that ripple ends is chaotic: with v_dc = 564–566 V the step's t_target "
-        "is 46.7–52.9 ms (measured, delay 0), and the delay adds −1.2 … +5.1 ms on the observer "
-        "(2 of those 5 miss) against +0.03 … +0.31 ms with the full observation",
     ("AbstractTwoMass", "finite", "full", "sqtoc", "2h"):
         "proven (test_abstract_two_mass_finite_2h_cannot_hold_its_band): at 2h the finite steps move "
         "x_0 by δ = 2hû/τ_0 = 1.84 N m, so from rest |x_0| ≤ x̂_0 = 10.24 leaves the levels up to 5δ = 9.18 "
@@ -161,6 +152,97 @@ def test_policies_read_the_delay_from_the_env_model():
     assert env.unwrapped.delay == 1
     assert baselines.EnvModel.of(env).delay == 1
     assert baselines.EnvModel.of(gym.make("qtoc/AbstractTwoMass-v0")).delay == 0
+
+
+# ----------------------------------------------------------------------------- what the delay costs
+def _step_case(env_id: str, actuation: str):
+    return next(c for c in cases("thesis", [env_id]) if c.scenario == "step" and c.actuation == actuation)
+
+
+def _one_sample_late(observation: str, v_dc: float) -> tuple[float, float, float]:
+    """(delay-0 t_target, delay-1 t_target, h) [s] of the IMFlux finite ``fs_mpc`` step at v_dc [V]."""
+    case = _step_case("qtoc/IMFlux-v0", "finite")
+    rows = []
+    for delay in (0, 1):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            rows.append(run_case(case, "fs_mpc", observation, None, {"v_dc": v_dc, "delay": delay}))
+        assert rows[-1]["status"] == "ok", rows[-1].get("error")
+        assert rows[-1]["settled"]
+    return rows[0]["t_target"], rows[1]["t_target"], rows[0]["h"]
+
+
+@pytest.mark.parametrize("v_dc", [pytest.param(565.0, id="565V"),
+                                  *(pytest.param(v, id=f"{v:g}V", marks=pytest.mark.slow)
+                                    for v in (564.0, 564.5, 565.5, 566.0))])
+def test_im_flux_measured_fs_mpc_delay_costs_one_sample(v_dc):
+    """On the App. B observer the delayed IMFlux FS-MPC step is its delay-0 step one sample later
+    (46.702 against 46.671 ms at 565 V; over v_dc = 564 … 566 V, where the delay-0 t_target itself
+    spans 46.7–52.9 ms, the delay added −1.2 … +5.1 ms while the compensation advanced the observer's
+    flux by the plant model's RK4 step instead of the observer's own step)."""
+    t0, t1, h = _one_sample_late("measured", v_dc)
+    assert t1 == pytest.approx(t0 + h, rel=0, abs=1e-3 * h)
+
+
+def test_im_compensation_starts_from_the_observers_next_estimate():
+    """With the App. B observer the compensated state's flux is the estimate the observer holds at
+    the next sample (standstill, IMFlux: the predicted and the encoder's Δθ are both 0, so exactly)."""
+    env = gym.make("qtoc/IMFlux-v0", actuation="finite", observation="measured", delay=1)
+    pol = baselines.make("fs_mpc", env)
+    ahead = []
+    own = pol._ahead
+    pol._ahead = lambda x, T_l: ahead.append(own(x, T_l)) or ahead[-1]
+    obs, _ = env.reset(seed=0, options={"scenario": "step"})
+    pol.reset()
+    held = []
+    for _ in range(400):
+        action, _ = pol.predict(obs, deterministic=True)
+        held.append((pol.observer.psi_alpha, pol.observer.psi_beta))
+        obs, *_ = env.step(action)
+    assert len(ahead) == len(held) == 400
+    assert max(abs(a[2]) + abs(a[3]) for a in ahead) > 0.1            # the flux is building
+    for k in range(len(held) - 1):
+        assert (ahead[k][2], ahead[k][3]) == held[k + 1], k
+
+
+def _pmsm_loop(policy: str, delay: int, state: dict | None, n: int) -> tuple[list[int], np.ndarray]:
+    """The applied switching states and the plant states of n samples of the PMSMTorque finite step."""
+    env = gym.make("qtoc/PMSMTorque-v0", actuation="finite", delay=delay)
+    pol = baselines.make(policy, env)
+    options = {"scenario": "step"} if state is None else {"scenario": "step", "state": state}
+    obs, _ = env.reset(seed=0, options=options)
+    pol.reset()
+    applied, states = [], []
+    for _ in range(n):
+        action, _ = pol.predict(obs, deterministic=True)
+        obs, _, _, _, info = env.step(action)
+        applied.append(int(info["switching_state"]))
+        states.append(list(info["state"].values()))
+    return applied, np.array(states)
+
+
+def test_current_fs_mpc_delayed_is_its_delay0_loop_from_x1():
+    """The reason behind the PMSMTorque ``fs_mpc_current`` exception of :data:`KNOWN`: the delay
+    compensation is exact, the delayed loop applies the pending v_0, then exactly the switching
+    sequence the delay-0 loop applies from x[1] (the state after that v_0), and reaches the same
+    states one sample later. The extra second sample is (3.15)'s own from x[1] (13 samples there);
+    the torque FS-MPC recovers the first period within one sample (12 from x[1], 13 delayed)."""
+    env = gym.make("qtoc/PMSMTorque-v0", actuation="finite")
+    env.reset(seed=0, options={"scenario": "step"})
+    x1 = {k: float(v) for k, v in env.step(0)[4]["state"].items()}
+    assert x1["i_beta"] < -0.1                         # the back-emf at ω = 188.5 rad/s under v_0
+    n = 30
+    seq1, states1 = _pmsm_loop("fs_mpc_current", 1, None, n + 1)
+    seq0, states0 = _pmsm_loop("fs_mpc_current", 0, x1, n)
+    assert seq1[0] == 0 and seq1[1:] == seq0
+    assert states1[0] == pytest.approx(list(x1.values()), rel=1e-12)
+    assert states1[1:] == pytest.approx(states0, rel=1e-9, abs=1e-12)
+    case = _step_case("qtoc/PMSMTorque-v0", "finite")
+    steps = {name: (_row(case, "full", name)["t_target"] / _row(case, "full", name)["h"],
+                    _row(case, "full", name, delay=1)["t_target"] / _row(case, "full", name)["h"])
+             for name in ("fs_mpc_current", "fs_mpc")}
+    assert steps["fs_mpc_current"] == pytest.approx((12, 14))
+    assert steps["fs_mpc"] == pytest.approx((12, 13))
 
 
 # ----------------------------------------------------------------------------- AbstractTwoMass at 2h

@@ -162,3 +162,20 @@ def test_frame_helpers_and_bad_arguments():
         EncoderSpeed(M, H_FINITE, "difference", window=0)
     with pytest.raises(ValueError, match="bandwidth"):
         EncoderSpeed(M, H_FINITE, bandwidth=1e6)
+
+
+@pytest.mark.parametrize("rotation", ["exact", "euler"])
+def test_peek_is_the_next_update_without_taking_it(rotation):
+    """``peek`` (the delay compensation's ψ̂[n+1]) returns what ``update`` then gives, and leaves
+    the estimate where it was; the reference is the closed form of the rotor-frame Euler step
+    ψ̂⁺ = e^{jΔθ}((1 − a)ψ̂ + aL_m i⃗) (complex phasors) for ``exact``."""
+    obs = CurrentModelFluxObserver(M, H_FINITE, rotation)
+    obs.reset(0.31, -0.12)
+    i_a, i_b, dth = 7.5, 2.25, W50 * H_FINITE
+    got = obs.peek(i_a, i_b, dth)
+    assert (obs.psi_alpha, obs.psi_beta) == (0.31, -0.12)
+    if rotation == "exact":
+        a = H_FINITE / M.tau_r
+        ref = cmath.exp(1j * dth) * ((1 - a) * complex(0.31, -0.12) + a * M.L_m * complex(i_a, i_b))
+        assert got == pytest.approx((ref.real, ref.imag), rel=1e-12)
+    assert obs.update(i_a, i_b, dth) == got
