@@ -44,7 +44,8 @@ KNOWN = {
         "alternation (i_d held near 0) lands at 9.217 N m, 0.105 N m short of the band edge, at sample 13 "
         "(a two-step horizon of (3.15) takes 14 too), where the torque FS-MPC (fs_mpc) reaches 9.441 N m",
     ("PMSMTorque", "finite", "measured", "fs_mpc_current", "delay"):
-        "as with the full observation (the same 12 → 14 samples on the EKF)",
+        "as with the full observation: on the EKF the same 12 → 14 samples, and the delayed loop's switching "
+        "sequence is again the delay-0 loop's from x[1] (13 samples there)",
     ("AbstractTwoMass", "finite", "full", "sqtoc", "2h"):
         "proven (test_abstract_two_mass_finite_2h_cannot_hold_its_band): at 2h the finite steps move "
         "x_0 by δ = 2hû/τ_0 = 1.84 N m, so from rest |x_0| ≤ x̂_0 = 10.24 leaves the levels up to 5δ = 9.18 "
