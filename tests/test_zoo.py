@@ -45,3 +45,30 @@ def test_differences_flags_a_moved_arrival_and_a_lost_settle():
 def test_check_without_a_record_names_the_command(tmp_path):
     with pytest.raises(ValueError, match="agents.zoo record"):
         zoo.check(tmp_path)
+
+
+def test_table_lists_every_agent_and_the_cpu_total(tmp_path):
+    todo = zoo.folders()
+    text = zoo.table(todo)
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and not ln.startswith("| env")]
+    assert len(rows) == len(todo)
+    total = sum(json.loads((f / "config.json").read_text())["cpu_seconds"] for f in todo) / 60
+    assert text.rstrip().endswith(f"{len(todo)} agents, {total:.1f} CPU-min of training in total.")
+    (tmp_path / "config.json").write_text((todo[0] / "config.json").read_text())
+    with pytest.raises(ValueError, match="no thesis_step.json"):
+        zoo.table([tmp_path])
+
+
+def test_retrain_reruns_the_recorded_recipe(tmp_path):
+    src = zoo.ZOO / "PMSMTorque" / "ppo" / "seed0"
+    out = zoo.retrain(src, tmp_path / "seed0", timesteps=512)
+    old, new = (json.loads((f / "config.json").read_text()) for f in (src, out))
+    for key in ("env_id", "env_kwargs", "algo", "seed", "n_envs", "normalize"):
+        assert new[key] == old[key], key
+    assert {k: v for k, v in new["hyperparams"].items() if k != "n_timesteps"} == \
+        {k: v for k, v in old["hyperparams"].items() if k != "n_timesteps"}
+    assert new["timesteps"] == 512 and (out / "model.zip").is_file() and not (out / "checkpoints").exists()
+    rec = json.loads((out / zoo.RECORD).read_text())
+    assert rec["case"] == "step" and set(zoo.FIELDS) <= set(rec)
+    with pytest.raises(ValueError, match="no config.json"):
+        zoo.retrain(tmp_path / "nothing", tmp_path / "x")
