@@ -109,24 +109,30 @@ def _policy_specs(case: Case, requested: list[str] | None, seen: set[str]) -> li
         env.close()
 
 
+def _bound(case: Case, mode: str) -> dict:
+    """The case's bound dict (``benchmarks.episode.case_bound``), or one that says why there is none."""
+    try:
+        return case_bound(case, mode)
+    except Exception as exc:          # noqa: BLE001 - no bound is a result, not a crash
+        return {"t_min": None, "t_min_band": None, "bound": None, "error": f"{type(exc).__name__}: {exc}"}
+
+
 def run_task(task: tuple) -> tuple:
     """One task of a run: ``("bound", case, mode)`` → ``("bound", case key, bound dict)``,
     ``("row", case, spec, observation, trace_dir)`` → ``("row", row key, row)`` or
     ``("rows", cases, spec, observation, trace_dir)`` → ``("rows", row keys, rows)`` (one batch,
-    ``benchmarks.episode.run_cases``); the function every backend runs (in this process, a
-    ``--jobs`` worker or a Ray task)."""
+    ``benchmarks.episode.run_cases``) or ``("bounds", cases, mode)`` → ``("bounds", case keys,
+    bound dicts)``; the function every backend runs (in this process, a ``--jobs`` worker or a
+    Ray task)."""
     kind = task[0]
     if kind == "rows":
         _, batch, spec, observation, trace_dir = task
         rows = run_cases(batch, spec, observation, trace_dir)
         return "rows", [r["key"] for r in rows], rows
+    if kind == "bounds":
+        return "bounds", [c.key for c in task[1]], [_bound(c, task[2]) for c in task[1]]
     if kind == "bound":
-        case, mode = task[1], task[2]
-        try:
-            return "bound", case.key, case_bound(case, mode)
-        except Exception as exc:          # noqa: BLE001 - no bound is a result, not a crash
-            return "bound", case.key, {"t_min": None, "t_min_band": None, "bound": None,
-                                       "error": f"{type(exc).__name__}: {exc}"}
+        return "bound", task[1].key, _bound(task[1], task[2])
     _, case, spec, observation, trace_dir = task
     row = run_case(case, spec, observation, trace_dir)
     return "row", row["key"], row
@@ -252,9 +258,9 @@ class Store:
         (self.bounds if kind == "bound" else self.rows)[key] = value
         self.save()
 
-    def add_rows(self, rows: dict[str, dict]) -> None:
-        """Several finished rows (a batch) at once, saved once."""
-        self.rows.update(rows)
+    def add_many(self, kind: str, values: dict[str, dict]) -> None:
+        """Several finished rows or bounds (a batch) at once, saved once."""
+        (self.bounds if kind == "bounds" else self.rows).update(values)
         self.save()
 
     def save(self) -> None:
@@ -277,15 +283,22 @@ class Store:
 def _batched(tasks: list[tuple]) -> list[tuple]:
     """``tasks`` with the row tasks of one policy spec on batchable cases (one env, actuation,
     suite and duration, random resets: ``benchmarks.episode.batchable``) joined into
-    ``("rows", cases, spec, observation, trace_dir)`` tasks of at most :data:`BATCH` cases."""
+    ``("rows", cases, spec, observation, trace_dir)`` tasks of at most :data:`BATCH` cases, and
+    those cases' bound tasks into ``("bounds", cases, mode)`` tasks (saved once per task)."""
     groups: dict[tuple, list[Case]] = {}
+    bound_groups: dict[tuple, list[Case]] = {}
     out = []
     for t in tasks:
         if t[0] == "row" and t[1].scenario is None:
             c = t[1]
             groups.setdefault((c.env_id, c.actuation, c.suite, c.duration, t[2], t[3], t[4]), []).append(c)
+        elif t[0] == "bound" and t[1].scenario is None:
+            c = t[1]
+            bound_groups.setdefault((c.env_id, c.actuation, c.suite, t[2]), []).append(c)
         else:
             out.append(t)
+    for (*_, mode), group in bound_groups.items():
+        out += [("bounds", group[i:i + BATCH], mode) for i in range(0, len(group), BATCH)]
     for (*_, spec, observation, trace_dir), group in groups.items():
         for i in range(0, len(group), BATCH):
             chunk = group[i:i + BATCH]
@@ -296,7 +309,7 @@ def _batched(tasks: list[tuple]) -> list[tuple]:
 
 def _task_samples(task: tuple) -> float:
     """A task's plant samples (its cost, roughly): a row's case length, a batch's in all."""
-    if task[0] == "rows":
+    if task[0] in ("rows", "bounds"):
         return len(task[1]) * case_steps(task[1][0], 46e-6 if task[1][0].actuation == "continuous" else 30e-6)
     return case_steps(task[1], 46e-6 if task[1].actuation == "continuous" else 30e-6)
 
@@ -324,21 +337,23 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
                          f"do: {sorted(fitting)}")
     tasks = _batched(tasks)
     # the bounds and the longest episodes first: better use of the workers
-    tasks.sort(key=lambda t: (t[0] != "bound", -_task_samples(t)))
-    n_rows = sum(1 if t[0] == "row" else len(t[1]) for t in tasks if t[0] != "bound")
+    tasks.sort(key=lambda t: (t[0] not in ("bound", "bounds"), -_task_samples(t)))
+    n_rows = sum(1 if t[0] == "row" else len(t[1]) for t in tasks if t[0] in ("row", "rows"))
     workers = "on Ray" if backend == "ray" else f"{jobs} worker(s)"
     print(f"{suite}: {len(todo_cases)} cases, {n_rows} policy runs to do "
           f"({sum(1 for r in store.rows.values() if r.get('status') in ('ok', 'n/a'))} done before), "
           f"{workers} → {store.out}", file=sys.stderr)
-    bar = _Progress(len(tasks) - sum(1 for t in tasks if t[0] == "rows") + sum(len(t[1]) for t in tasks
-                                                                               if t[0] == "rows"))
+    bar = _Progress(sum(len(t[1]) if t[0] in ("rows", "bounds") else 1 for t in tasks))
 
     def done(result: tuple) -> None:
         kind, key, value = result
-        if kind == "rows":
-            store.add_rows(dict(zip(key, value)))
+        if kind in ("rows", "bounds"):
+            store.add_many(kind, dict(zip(key, value)))
             for k, v in zip(key, value):
-                _report(k, v)
+                if kind == "rows":
+                    _report(k, v)
+                else:
+                    bar.update(f"bound {k}")
             return
         store.add(kind, key, value)
         if kind == "row":

@@ -439,7 +439,8 @@ def test_batched_cases_keep_error_rows_and_fall_back_where_they_cannot_batch(mon
 
 def test_random_suite_runs_its_policies_in_batches(tmp_path, monkeypatch):
     """The runner joins a random suite's cases of one env, actuation and policy into batches of
-    at most BATCH cases (the thesis cases run one by one), and writes every row."""
+    at most BATCH cases (the thesis cases run one by one), their bounds likewise, and writes
+    every row and bound."""
     import benchmarks.run as run
 
     sizes = []
@@ -451,3 +452,5 @@ def test_random_suite_runs_its_policies_in_batches(tmp_path, monkeypatch):
     assert sorted(sizes) == [2, 3]
     assert sorted(r["case"] for r in store.rows.values()) == [f"seed{k}" for k in range(5)]
     assert {r["status"] for r in store.rows.values()} == {"ok"}
+    assert len(store.bounds) == 5 and all(b.get("t_min_band") for b in store.bounds.values())
+    assert set(_rows(tmp_path / "r")) == set(store.rows)
