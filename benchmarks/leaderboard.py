@@ -264,7 +264,7 @@ def summary(aggs: list[dict], env_acts: list[tuple[str, str]], scope_name: str =
             cells += ["none in the zoo"] + ["—"] * 5 + ["no agent"]
         else:
             rel = math.nan
-            if ctrl is not None and math.isfinite(ctrl["t_target_median"]):
+            if ctrl is not None and math.isfinite(ctrl["t_target_median"]) and ctrl["t_target_median"] > 0:
                 rel = agent["t_target_median"] / ctrl["t_target_median"]
             cells += [family_label(agent["family"]), str(agent["runs"]),
                       f"{100 * agent['settled']:.0f} % [{100 * agent['settled_lo']:.0f}, {100 * agent['settled_hi']:.0f}]",

@@ -216,3 +216,7 @@ def test_summary_pairs_the_best_controller_with_the_best_agent():
     aggs[2]["settled"], aggs[2]["t_target_median"] = 0.5, math.inf
     cells = [c.strip() for c in lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous")]).splitlines()[2].strip("|").split("|")]
     assert cells[10] == "never" and cells[11] == "never" and cells[12] == "no"
+    # a controller whose cases start in their band (t_target 0): no quotient
+    aggs[0]["t_target_median"] = 0.0
+    cells = [c.strip() for c in lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous")]).splitlines()[2].strip("|").split("|")]
+    assert cells[5] == "0" and cells[11] == "—"
