@@ -314,6 +314,26 @@ def aggregate_group(rows: list[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, 
     return out
 
 
+def relative_t_target(rows: Iterable[Mapping[str, Any]], family: str, reference: str,
+                      tolerance_pct: float | None = None) -> list[float]:
+    """Case by case, each run of ``family`` against the one run of ``reference`` on the same case:
+    t_target / the reference's t_target, over the cases where the reference settles admissibly with
+    t_target > 0; a run of ``family`` that does not (unsettled or inadmissible) reads +inf. ``rows``:
+    one env × actuation × scope."""
+    ents = _entries([r for r in rows if family_and_run(r["policy"])[0] in (family, reference)], tolerance_pct)
+    ref = {e.case: e for e in ents if family_and_run(e.row["policy"])[0] == reference}
+    out = []
+    for e in ents:
+        if family_and_run(e.row["policy"])[0] != family or e.case not in ref:
+            continue
+        r = ref[e.case]
+        t_ref = _num(r.row.get("t_target"))
+        if not (r.admissible and r.settled) or not t_ref > 0:
+            continue
+        out.append(_num(e.row.get("t_target")) / t_ref if e.admissible and e.settled else math.inf)
+    return out
+
+
 def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, seed: int = 0,
               tolerance_pct: float | None = None) -> list[dict[str, Any]]:
     """One aggregate per env × actuation × scope × family, ranked within each env × actuation ×

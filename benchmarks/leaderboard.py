@@ -51,6 +51,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from .policies import EXPORT_PREFIX as EXPORT
 from .scenarios import ACTUATIONS, resolve_env
 
@@ -177,7 +179,7 @@ COLUMNS = ("rank", "policy", "scope", "runs × cases", "admissible", "settled [9
 
 
 def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str]], meta: dict,
-             bound_sources: dict[tuple[str, str], set[str]]) -> str:
+             bound_sources: dict[tuple[str, str], set[str]], rows: list[dict] | None = None) -> str:
     """The leaderboard tables, one per env × actuation."""
     lines = ["# Leaderboard: learned agents, thesis controllers and the time-optimal bound", "",
              f"Command: `{meta['command']}`", "",
@@ -193,9 +195,11 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
              f"## Summary ({meta['cases']} random cases per env and actuation)", "",
              "Per env × actuation the best-ranked thesis controller and the best-ranked learned agent family "
              "(all seeds pooled); settled = settled and admissible; t_target median over runs × cases, an "
-             "unsettled or inadmissible run counting as never; the last column is the leaderboard target "
-             "(a learned agent settling on ≥ 90 % of the random cases).", "",
-             summary(aggs, env_acts), ""]
+             "unsettled or inadmissible run counting as never; agent ÷ controller: each agent run's t_target "
+             "over the controller's on the same case (cases the controller settles), the median over runs × "
+             "cases; the last column is the leaderboard target (a learned agent settling on ≥ 90 % of the "
+             "random cases).", "",
+             summary(aggs, env_acts, rows), ""]
     by_key: dict[tuple[str, str], list[dict]] = {}
     for a in aggs:
         by_key.setdefault((a["env"], a["actuation"]), []).append(a)
@@ -233,19 +237,23 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
 
 SUMMARY_COLUMNS = ("env", "actuation", "thesis controller (best)", "settled", "ratio median", "t_target median [ms]",
                    "learned agent (best)", "seeds", "settled [95 % CI]", "ratio median [95 % CI]",
-                   "t_target median [ms]", "agent ÷ controller t_target", "≥ 90 % settled")
+                   "t_target median [ms]", "agent ÷ controller t_target, median over cases", "≥ 90 % settled")
 
 
 def _is_zoo(family: str) -> bool:
     return family.startswith(EXPORT)
 
 
-def summary(aggs: list[dict], env_acts: list[tuple[str, str]], scope_name: str = "random") -> str:
+def summary(aggs: list[dict], env_acts: list[tuple[str, str]], rows: list[dict] | None = None,
+            scope_name: str = "random") -> str:
     """One line per env × actuation on the ``scope_name`` cases: the best-ranked thesis controller
     beside the best-ranked learned family (exported zoo agents), with the settled-and-admissible
     share, the headline ratio's median, the median t_target (an unsettled or inadmissible run counts
-    as never) and the agent's median t_target over the controller's; "≥ 90 % settled" is the
-    leaderboard target for the agent (yes / no / no agent)."""
+    as never) and, from ``rows`` (the joined result rows; without them "—"), the median over runs ×
+    cases of the agent's t_target over the controller's on the same case
+    (:func:`benchmarks.aggregate.relative_t_target`: an unsettled or inadmissible agent run reads
+    never); "≥ 90 % settled" is the leaderboard target for the agent (yes / no / no agent)."""
+    from .aggregate import relative_t_target, scope
     lines = ["| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "|".join("---" for _ in SUMMARY_COLUMNS) + "|"]
     for env_id, act in env_acts:
         here = sorted((a for a in aggs if a["env"] == env_id and a["actuation"] == act and a["scope"] == scope_name),
@@ -264,8 +272,11 @@ def summary(aggs: list[dict], env_acts: list[tuple[str, str]], scope_name: str =
             cells += ["none in the zoo"] + ["—"] * 5 + ["no agent"]
         else:
             rel = math.nan
-            if ctrl is not None and math.isfinite(ctrl["t_target_median"]) and ctrl["t_target_median"] > 0:
-                rel = agent["t_target_median"] / ctrl["t_target_median"]
+            if ctrl is not None and rows is not None:
+                here_rows = [r for r in rows if r["env"] == env_id and r["actuation"] == act
+                             and scope(r) == scope_name and r.get("status") != "n/a"]
+                vals = relative_t_target(here_rows, agent["family"], ctrl["family"])
+                rel = float(np.median(vals)) if vals else math.nan
             cells += [family_label(agent["family"]), str(agent["runs"]),
                       f"{100 * agent['settled']:.0f} % [{100 * agent['settled_lo']:.0f}, {100 * agent['settled_hi']:.0f}]",
                       _ci(agent, "ratio_median"), _fmt(1e3 * agent["t_target_median"], ".4g"), _fmt(rel, ".3f"),
@@ -325,7 +336,7 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
             bound_sources.setdefault((r["env"], r["actuation"]), set()).add(r["bound"])
     meta = {"command": command, "cases": n_cases}
     atomic_write(out / "leaderboard.md", markdown(aggs, runs, [(e, a) for e in env_ids for a in acts], meta,
-                                                  bound_sources))
+                                                  bound_sources, rows))
     files = [out / "results.csv", out / "aggregate.csv", out / "leaderboard.md"]
     if curves and runs:
         from .learning_curves import plot_all

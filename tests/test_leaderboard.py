@@ -23,6 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 
 import qtoc_envs  # noqa: E402,F401
 from benchmarks import learning_curves as lc  # noqa: E402
+from benchmarks import aggregate as ag  # noqa: E402
 from benchmarks import leaderboard as lb  # noqa: E402
 
 ENV = "qtoc/PMSMTorque-v0"
@@ -211,12 +212,29 @@ def test_summary_pairs_the_best_controller_with_the_best_agent():
     assert cells[:6] == ["PMSMTorque", "continuous", "`cs_mpc`", "100 %", "1.200", "0.5"]
     assert cells[6:9] == ["ppo (zoo)", "3", "92 % [82, 97]"]
     assert cells[9] == "1.250 [1.150, 1.350]" and cells[10] == "0.45"
-    assert cells[11] == "0.900" and cells[12] == "yes"
+    assert cells[11] == "—" and cells[12] == "yes"          # no rows: no case-by-case quotient
     # an agent family that never settles
     aggs[2]["settled"], aggs[2]["t_target_median"] = 0.5, math.inf
     cells = [c.strip() for c in lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous")]).splitlines()[2].strip("|").split("|")]
-    assert cells[10] == "never" and cells[11] == "never" and cells[12] == "no"
-    # a controller whose cases start in their band (t_target 0): no quotient
-    aggs[0]["t_target_median"] = 0.0
-    cells = [c.strip() for c in lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous")]).splitlines()[2].strip("|").split("|")]
-    assert cells[5] == "0" and cells[11] == "—"
+    assert cells[10] == "never" and cells[11] == "—" and cells[12] == "no"
+
+
+def _row(policy, case, t, settled=True):
+    return {"env": "qtoc/PMSMTorque-v0", "actuation": "continuous", "suite": "random", "case": case, "policy": policy,
+            "status": "ok", "settled": settled, "t_target": t if settled else math.inf, "tripped": "",
+            "violations": 0, "worst_excess_pct": 0.0, "t_min_band": 1e-4, "ratio": t / 1e-4}
+
+
+def test_relative_t_target_is_case_by_case():
+    fam = "export:agents/zoo/PMSMTorque/ppo"
+    rows = [_row("cs_mpc", "c0", 1e-3), _row("cs_mpc", "c1", 2e-3), _row("cs_mpc", "c2", 4e-3, settled=False),
+            _row("cs_mpc", "c3", 0.0),
+            _row(fam + "/seed0", "c0", 0.5e-3), _row(fam + "/seed0", "c1", 3e-3), _row(fam + "/seed0", "c2", 1e-3),
+            _row(fam + "/seed0", "c3", 1e-3),
+            _row(fam + "/seed1", "c0", 1e-3, settled=False), _row(fam + "/seed1", "c1", 2e-3)]
+    # c2: the controller does not settle; c3: it starts in its band (t_target 0): neither counts
+    assert sorted(ag.relative_t_target(rows, fam, "cs_mpc")) == [0.5, 1.0, 1.5, math.inf]
+    aggs = [_agg("cs_mpc", 1, 0.75, 1.2, 1.5e-3), _agg(fam, 2, 0.75, 1.25, 1.5e-3, runs=2)]
+    cells = [c.strip() for c in lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous")], rows).splitlines()[2]
+             .strip("|").split("|")]
+    assert cells[11] == "1.250"                   # the median of 0.5, 1.0, 1.5, never
