@@ -181,12 +181,6 @@ def _base_bound(case: Case, mode: str) -> tuple[dict, dict]:
     return out, inputs
 
 
-def _applied_key(core) -> str | None:
-    if core.actuation == "finite":
-        return "action_index" if core.task.is_abstract else "switching_state"
-    return None if core.task.is_abstract else "duty_cycles"
-
-
 def _physics_terms(core, sig: dict, params) -> tuple:
     """The MTPA residual's and the copper losses' terms of the episode's plant ``params``."""
     fam = core.task.family
@@ -314,7 +308,7 @@ def _run_batch(cases: list[Case], spec: str, observation: str, kwargs: dict) -> 
     states = np.empty((n + 1, n_cases, n_state))
     for j, name in enumerate(names):
         states[0, :, j] = info["state"][name]
-    key = _applied_key(core)
+    key = core.applied_key
     applied = np.empty((n, n_cases, 3)) if key == "duty_cycles" else np.empty((n, n_cases))
     decision = np.empty((n, n_cases))
     actions = np.zeros((n_cases,) + u.single_action_space.shape)     # float64, as step_raw's buffer
@@ -414,7 +408,7 @@ def _episode(env, case: Case, policy, spec: str, trace_dir: str | None) -> dict:
     n_state = len(core.state_names)
     states = np.empty((n + 1, n_state))
     states[0] = np.fromiter(info["state"].values(), float, n_state)
-    key = _applied_key(core)
+    key = core.applied_key
     applied = np.empty((n, 3)) if key == "duty_cycles" else np.empty(n)
     decision = np.empty(n)
     clock = time.perf_counter
@@ -443,7 +437,7 @@ def _episode_row(core, case: Case, spec: str, trace_dir: str | None, states: np.
                  decision: np.ndarray, every: int, terminated: bool, tripped: str | None, plant, ref: dict,
                  band: dict, load0: float, scheduled: tuple[float, float] | None) -> dict:
     """The row of one recorded episode: ``states`` (m + 1, n_state) from the start, ``applied``
-    (m,) or (m, 3) (:func:`_applied_key`), ``decision`` (m,) [s] the time of every ``predict``
+    (m,) or (m, 3) (``core.applied_key``), ``decision`` (m,) [s] the time of every ``predict``
     call (those on samples 0, K, 2K, … decide: ``every`` = K), ``plant`` the episode's
     parameters, ``ref``/``band``/``load0``/``scheduled`` from its reset."""
     task = core.task
@@ -453,7 +447,7 @@ def _episode_row(core, case: Case, spec: str, trace_dir: str | None, states: np.
     channels = tuple(Channel(name, sig[c.signal], ref[name], band[name]) for name, c in task.controlled.items())
     limits = tuple(LimitTrace(lim.signal, sig[lim.signal], lim.soft) for lim in task.limits if lim.soft is not None)
     mtpa, copper = _physics_terms(core, sig, plant)
-    key = _applied_key(core)
+    key = core.applied_key
     levels = (applied - 1.0) * core.u_max if key == "action_index" else None
     tr = Trajectory(t, core.h, channels, limits,
                     switching=applied.astype(np.int64) if key == "switching_state" else None,

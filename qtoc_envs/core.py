@@ -363,6 +363,15 @@ class DriveCore:
                              f"stable step with {self.substeps} sub-steps of h = {self.h:g} s")
         return params, tuple(values.values())
 
+    @property
+    def applied_key(self) -> str | None:
+        """The step infos' key of the applied plant input: ``"switching_state"`` (finite drive),
+        ``"action_index"`` (finite abstract system: the level index of {−û, 0, +û}),
+        ``"duty_cycles"`` (continuous drive), None (continuous abstract system: the action is u)."""
+        if self.actuation == "finite":
+            return "action_index" if self.task.is_abstract else "switching_state"
+        return None if self.task.is_abstract else "duty_cycles"
+
     def signals(self, batch: Batch) -> dict[str, np.ndarray]:
         """The task's signals of ``batch``'s rows, each on its episode's parameters."""
         return self.task.signals(batch.x, self.signal_params(batch.params))

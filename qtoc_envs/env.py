@@ -151,7 +151,7 @@ class DriveEnv(gym.Env):
             else:
                 info["v_alpha"], info["v_beta"] = float(out["u"][0, 0]), float(out["u"][0, 1])
             if core.actuation == "finite":
-                info["switching_state" if not core.task.is_abstract else "action_index"] = int(out["applied"][0, 0])
+                info[core.applied_key] = int(out["applied"][0, 0])
             elif out["duty"] is not None:
                 info["duty_cycles"] = out["duty"][0].copy()
             k = int(out["tripped"][0])
@@ -182,7 +182,7 @@ class DriveEnv(gym.Env):
         else:
             info["v_alpha"], info["v_beta"] = row[kernels.U0], row[kernels.U0 + 1]
         if core.actuation == "finite":
-            info["switching_state" if not core.task.is_abstract else "action_index"] = int(row[f.applied0])
+            info[core.applied_key] = int(row[f.applied0])
         elif f.mode != kernels.CONT_ABSTRACT:
             info["duty_cycles"] = out[0, f.duty0:f.applied0].copy()
         k = int(row[kernels.TRIPPED])

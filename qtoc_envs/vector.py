@@ -243,19 +243,12 @@ class DriveVectorEnv(VectorEnv):
         terminated = out[:, kernels.TERMINATED] > 0      # a trip ends the episode
         arrays = {"terminated": terminated, "numerical_blowup": out[:, kernels.BLOWUP] > 0,
                   "tripped": self._tripped(out) if terminated.any() else np.full(self.num_envs, None, dtype=object)}
-        key = self._applied_key()
+        key = self.core.applied_key
         if key == "duty_cycles":
             arrays[key] = out[:, f.duty0:f.applied0].copy()
         elif key is not None:
             arrays[key] = out[:, f.applied0].astype(np.int64)
         return self._obs.copy(), self._batch.x.copy(), arrays
-
-    def _applied_key(self) -> str | None:
-        """The infos' key of the applied action: switching state, input level index, duty cycles, or None."""
-        core = self.core
-        if core.actuation == "finite":
-            return "switching_state" if not core.task.is_abstract else "action_index"
-        return "duty_cycles" if core._fused.mode != kernels.CONT_ABSTRACT else None
 
     def _tripped(self, out: np.ndarray) -> np.ndarray:
         """Per sub-env the signal of the limit that tripped in the step of ``out``, or None (object)."""
@@ -320,7 +313,7 @@ class DriveVectorEnv(VectorEnv):
         else:
             infos["v_alpha"], infos["v_beta"] = out[:, kernels.U0].copy(), out[:, kernels.U0 + 1].copy()
             keys = ["v_alpha", "v_beta"]
-        key = self._applied_key()
+        key = self.core.applied_key
         if key == "duty_cycles":
             infos[key] = out[:, f.duty0:f.applied0].copy()
             keys.append(key)
