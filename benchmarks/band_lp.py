@@ -185,9 +185,11 @@ class _LP:
         self.solves = 0
         self.seconds = 0.0
         self.cpu_seconds = 0.0
-        #: infeasibility verdicts of the interior-point fallback, and how many got a checked certificate
+        #: infeasibility verdicts of the interior-point fallback: how many got a checked Farkas
+        #: certificate, and how many were proved by interval propagation alone (:func:`implied_bounds`)
         self.ipm_infeasible = 0
         self.certificates = 0
+        self.interval_proofs = 0
 
     def system(self, N: int, horizon: int, rest: bool = False,
                rest_at_end: bool = False) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray] | None:
@@ -227,8 +229,10 @@ class _LP:
         """Band at samples N … horizon; ``rest``: an equilibrium at N; ``rest_at_end``: an
         equilibrium at the horizon (u = 0 then holds the band for ever if the load stays).
         HiGHS's dual simplex decides; where it stalls (``SIMPLEX_TIME_LIMIT``) its interior-point
-        method does, and an infeasible verdict of that one must come with a Farkas certificate
-        that :func:`certifies_infeasible` checks (else a RuntimeError)."""
+        method does, and an infeasible verdict of that one must come with a proof (else a
+        RuntimeError): a Farkas certificate that :func:`certifies_infeasible` checks, or, where
+        interval propagation of the dynamics (:func:`implied_bounds`) leaves some variable an empty
+        interval, that propagation itself."""
         lp = self.system(N, horizon, rest, rest_at_end)
         if lp is None:
             return False
@@ -239,13 +243,20 @@ class _LP:
                       options={"time_limit": SIMPLEX_TIME_LIMIT})
         if res.status not in (0, 2):        # the simplex stalled: the interior-point method decides
             res = linprog(np.zeros(A_eq.shape[1]), A_eq=A_eq, b_eq=b, bounds=bounds, method="highs-ipm")
-            if res.status == 2:             # … and its "infeasible" must come with a checked certificate
+            if res.status == 2:             # … and its "infeasible" must come with a checked proof
                 self.ipm_infeasible += 1
-                y = farkas_certificate(A_eq, b, implied_bounds(self.Ads, self.Bds, self.Eds, c.loads[:m], bounds, n))
-                if y is None:
-                    raise RuntimeError(f"band LP (N = {N}): the interior-point method calls it infeasible "
-                                       "but no Farkas certificate checks out")
-                self.certificates += 1
+                box = implied_bounds(self.Ads, self.Bds, self.Eds, c.loads[:m], bounds, n)
+                if np.any(box[:, 0] > box[:, 1]):
+                    # the reachable interval of some state misses its box (the band out of reach by
+                    # sample N): no point satisfies the dynamics, and the phase-one LP of a Farkas
+                    # certificate has an empty box, so this is the proof
+                    self.interval_proofs += 1
+                else:
+                    y = farkas_certificate(A_eq, b, box)
+                    if y is None:
+                        raise RuntimeError(f"band LP (N = {N}): the interior-point method calls it infeasible "
+                                           "but no Farkas certificate checks out")
+                    self.certificates += 1
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         self.solves += 1

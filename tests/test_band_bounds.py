@@ -177,3 +177,38 @@ def test_an_interior_point_verdict_without_a_certificate_is_an_error(monkeypatch
     monkeypatch.setattr(band_lp, "farkas_certificate", lambda A, b, box: None)
     with pytest.raises(RuntimeError, match="certificate"):
         lp.feasible(162, 650)
+
+
+def _ti_fastest_descent(ti, x2_0: float, d: float, t: float) -> float:
+    """The least x_2(t) [rad] any input |u| ≤ û can reach from rest (x_0 = d, x_1 = 0, x_2 = x2_0)
+    in continuous time: u = −û until x_0 = −x̂_0, then held there (x_1's limit ignored, so it is
+    no higher than the sampled model's least). With k = û/τ_0, a = x̂_0 + d, t_a = a/k ≤ t:
+    x_2 = x2_0 − a/(τ_1 τ_2)·(t²/2 − t_a t/2 + t_a²/6)."""
+    k, a = ti.u_max / ti.tau0, ti.x0_max + d
+    ta = a / k
+    assert ta <= t
+    return x2_0 - a / (ti.tau1 * ti.tau2) * (t ** 2 / 2 - ta * t / 2 + ta ** 2 / 6)
+
+
+def test_an_out_of_reach_band_is_proved_by_interval_propagation(monkeypatch):
+    """TripleIntegrator continuous random seed 7 (x_2: 2.496 → 1.732 rad, band 0.05 rad, load
+    0.599, h = 46.088 µs): at N = 317 the simplex gave up (HiGHS "unknown") and the interior-point
+    method's "infeasible" had no Farkas certificate, because interval propagation of the dynamics
+    already leaves x_2 at sample 317 above the band (the phase-one LP's box is empty): that
+    propagation is the proof. Checked against the closed-form fastest descent, which misses the
+    band at 317 h too; the certified minimum N = 509 stays feasible on the interior-point path."""
+    ti = P.abstract_preset("ti", "continuous")
+    d, x2_0, ref, band = 0.5992072850363548, 2.49576792, 1.7321842783482628, 0.05
+    c = band_lp.abstract_case(ti, [d, 0.0, x2_0], ref, band, h=P.H_CONTINUOUS, steps=4339, load=d)
+    assert _ti_fastest_descent(ti, x2_0, d, 317 * c.h) > ref + band * (1 + band_lp.RELAX) + 0.3
+    lp = band_lp._LP(c)
+    A, b, bounds = lp.system(317, 917)
+    box = band_lp.implied_bounds(lp.Ads, lp.Bds, lp.Eds, c.loads[:917], bounds, 3)
+    empty = np.nonzero(box[:, 0] > box[:, 1])[0]
+    assert len(empty) and empty[0] == 317 * 3 + 2         # x_2 at sample 317: the band's first sample
+    assert box[empty[0], 0] * lp.s[2] <= _ti_fastest_descent(ti, x2_0, d, 317 * c.h)   # an outer bound
+    assert not lp.feasible(317, 917)                      # the sweep's LP: no RuntimeError any more
+    monkeypatch.setattr(band_lp, "SIMPLEX_TIME_LIMIT", 0.0)
+    ipm = band_lp._LP(c)
+    assert not ipm.feasible(317, 917) and ipm.interval_proofs == 1 and ipm.certificates == 0
+    assert ipm.feasible(509, 1109)
