@@ -323,6 +323,14 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
                                 out=out / "random", n_cases=n_cases, seed=TEST_SEED, jobs=jobs, max_time=max_time,
                                 plots=False, command=command, bounds=bounds, backend=backend, address=address),
         }
+    # the learning curves need the zoo alone: drawn in a worker while this process aggregates
+    curves_job = None
+    if curves and runs:
+        from .learning_curves import plot_all
+        from .workers import worker_pool
+
+        curves_pool = worker_pool(1)
+        curves_job = curves_pool.submit(plot_all, zoo, out / "curves")
     rows = []
     for st in stores.values():
         rows += joined(st.rows, st.bounds)
@@ -338,10 +346,11 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
     atomic_write(out / "leaderboard.md", markdown(aggs, runs, [(e, a) for e in env_ids for a in acts], meta,
                                                   bound_sources, rows))
     files = [out / "results.csv", out / "aggregate.csv", out / "leaderboard.md"]
-    if curves and runs:
-        from .learning_curves import plot_all
-
-        files += plot_all(zoo, out / "curves")
+    if curves_job is not None:
+        try:
+            files += curves_job.result()
+        finally:
+            curves_pool.shutdown()
     return {"aggregates": aggs, "runs": runs, "files": files}
 
 

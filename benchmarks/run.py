@@ -11,13 +11,17 @@ benchmark=True)`` lists for each env and actuation: the registered policies that
 the env's own task; e.g. ``pi_sqtoc``, which tracks its own load-speed reference, runs only
 when named) takes registered names, ``module:attr`` objects or
 factories with ``predict``, and saved SB3 models (``path.zip`` or ``algo:path``); see
-``benchmarks.policies``. Each finished case is written at once to ``DIR/results.json``,
+``benchmarks.policies``. Finished cases are written to ``DIR/results.json``,
 ``results.csv`` and ``results.md`` (temporary file + ``os.replace``; the previous
-``results.json`` is kept as ``results.json.bak``); running again with the same ``--out``
-skips the finished cases, so an interrupted run loses nothing (cases that raised, and rows
+``results.json`` is kept as ``results.json.bak``): with ``--jobs 1`` after each case, with
+workers every :data:`SAVE_MIN_S` seconds or so (:meth:`Store.save_due`), and at the end or on
+an interrupt; running again with the same ``--out`` skips the finished cases, so an
+interrupted run loses nothing and a killed one the cases of its last seconds (cases that raised, and rows
 measured with another band than the env now sets, are rerun; bounds of another
 ``bounds.VERSION`` are recomputed). The thesis suite also writes the per-env plots to ``DIR/plots``.
-Cases run in ``--jobs`` worker processes (default: up to 2), the longest first; each
+Cases run in ``--jobs`` worker processes (default: up to 2), the longest first, and a case
+waits while a worker compiles the kernels of its env variant for another (:func:`next_task`:
+the second worker then reads them from numba's on-disk cache instead of building them too); each
 case's time-optimal bound (``benchmarks.bounds``) is computed once per case, not per policy.
 A random suite's cases of one env and actuation run each policy in batches of up to
 :data:`BATCH` cases (``benchmarks.episode.run_cases``: one vector env, one policy object per
@@ -42,6 +46,7 @@ from __future__ import annotations
 import argparse
 import fcntl
 import json
+import math
 import os
 import shlex
 import signal
@@ -66,6 +71,12 @@ HEARTBEAT_S = 1.0
 MODES = ("analytic", "lp", "all", "model")
 #: Where the tasks run: this machine's processes, or Ray tasks (``benchmarks.ray_backend``).
 BACKENDS = ("local", "ray")
+#: Finished cases are written at most this often [s] (and at the end of the run, and when it
+#: is interrupted): a killed run loses the cases of its last few seconds, which its rerun redoes.
+SAVE_MIN_S = 2.0
+#: … and at most this share of the run's time goes to writing (a write of a few thousand rows
+#: takes most of a second).
+SAVE_SHARE = 0.1
 #: Most cases of one batched task (``benchmarks.episode.run_cases``): its recorded states take
 #: about 2 MB per case of 35,800 samples (IMSpeed finite), and the workers' loads stay even.
 BATCH = 50
@@ -162,6 +173,9 @@ class Store:
         self.bounds: dict = {}
         self.meta = dict(meta)
         self._clock = time.perf_counter()
+        self._dirty = False
+        self._saved_at = -math.inf
+        self._save_s = 0.0
         try:
             self._load(meta)
         except BaseException:
@@ -241,8 +255,10 @@ class Store:
         self._lock.flush()
 
     def heartbeat(self) -> None:
-        """Record this run's wall time so far (the next run counts it if this one is killed)."""
+        """Record this run's wall time so far (the next run counts it if this one is killed), and
+        write the files if cases finished since the last write and it is due (:meth:`save_due`)."""
         self._beat()
+        self.save_due()
 
     def finished(self, key: str, bands: dict[str, float] | None = None) -> bool:
         """A row is finished if it ran (or does not apply) and, given the case's current
@@ -255,20 +271,35 @@ class Store:
             for n, b in bands.items())
 
     def add(self, kind: str, key: str, value: dict) -> None:
+        """A finished row or bound (written by the next :meth:`save` or due :meth:`save_due`)."""
         (self.bounds if kind == "bound" else self.rows)[key] = value
-        self.save()
+        self._dirty = True
+        self._beat()
 
     def add_many(self, kind: str, values: dict[str, dict]) -> None:
-        """Several finished rows or bounds (a batch) at once, saved once."""
+        """Several finished rows or bounds (a batch) at once."""
         (self.bounds if kind == "bounds" else self.rows).update(values)
-        self.save()
+        self._dirty = True
+        self._beat()
+
+    def save_due(self) -> None:
+        """Write the files if something is unwritten and the last write is at least
+        :data:`SAVE_MIN_S` s, and :data:`SAVE_SHARE`⁻¹ times its own duration, ago: a run spends
+        at most that share of its time writing, however many rows it holds."""
+        if self._dirty and time.perf_counter() - self._saved_at >= max(SAVE_MIN_S, self._save_s / SAVE_SHARE):
+            self.save()
 
     def save(self) -> None:
+        """Write results.json (the previous one kept as results.json.bak), results.csv and results.md."""
+        t0 = time.perf_counter()
         self._beat()
         write_json(self.path, self.meta, self.rows, self.bounds, backup=self.backup)
         rows = joined(self.rows, self.bounds)
         write_csv(self.out / "results.csv", rows)
         atomic_write(self.out / "results.md", markdown(rows, self.meta))
+        self._dirty = False
+        self._saved_at = time.perf_counter()
+        self._save_s = self._saved_at - t0
 
     def markdown(self) -> str:
         return markdown(joined(self.rows, self.bounds), self.meta)
@@ -314,17 +345,47 @@ def _task_samples(task: tuple) -> float:
     return case_steps(task[1], 46e-6 if task[1].actuation == "continuous" else 30e-6)
 
 
+def warm_key(task: tuple) -> tuple | None:
+    """What a task compiles on its first run in a worker: a row task's env variant (env id,
+    actuation, observation and the policy's interface kwargs, ``policies.env_kwargs``), whose
+    numba kernels (plant, inner loop, and mostly the policy's own) are cached on disk once built;
+    None for a bound task."""
+    if task[0] not in ("row", "rows"):
+        return None
+    case = task[1][0] if task[0] == "rows" else task[1]
+    kwargs = tuple(sorted((k, repr(v)) for k, v in policies.env_kwargs(task[2]).items()))
+    return case.env_id, case.actuation, task[3], kwargs
+
+
+def next_task(queue: list[tuple[tuple | None, tuple]], running, warm: set) -> int:
+    """The index in ``queue`` ((warm key, task) pairs, in priority order) of the task to start
+    next: the first whose key is None, warm (a task of that key has finished: its compiled code
+    is in numba's on-disk cache) or not being built by a running task (``running``: the keys of
+    the running tasks); else the first, when every queued task waits on a running one's build.
+    So two workers do not compile the same kernels side by side."""
+    busy = {k for k in running if k is not None and k not in warm}
+    for i, (key, _) in enumerate(queue):
+        if key is None or key in warm or key not in busy:
+            return i
+    return 0
+
+
 def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, observation: str, trace_dir: str,
              jobs: int, after_each, suite: str, backend: str = "local", address: str | None = None) -> None:
     tasks = []
     fitting: set[str] = set()
+    # a case's env depends on its env id and actuation alone (make_env), so do the specs that fit it
+    specs_of: dict[tuple[str, str], list[str]] = {}
     for case in todo_cases:
         old = store.bounds.get(case.key)
         if (old is None or old.get("version") != BOUNDS_VERSION
                 or MODES.index(mode) > MODES.index(old.get("mode", "analytic"))):
             tasks.append(("bound", case, mode))
         bands = case_bands(case)
-        for spec in _policy_specs(case, policy_specs, fitting):
+        here = (case.env_id, case.actuation)
+        if here not in specs_of:
+            specs_of[here] = _policy_specs(case, policy_specs, fitting)
+        for spec in specs_of[here]:
             if not store.finished(f"{case.key}|{spec}", bands):
                 tasks.append(("row", case, spec, observation, trace_dir))
     for s in policy_specs or ():
@@ -378,14 +439,27 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
         if jobs <= 1:
             for t in tasks:
                 done(run_task(t))
+                store.save()
             return
         pool = worker_pool(jobs, close_fds=(store.lock_fd,))
         try:
-            pending = {pool.submit(run_task, t) for t in tasks}
-            while pending:
-                finished, pending = wait(pending, timeout=HEARTBEAT_S, return_when=FIRST_COMPLETED)
+            queue = [(warm_key(t), t) for t in tasks]
+            running: dict = {}                 # future → its task's warm key
+            warm: set = set()
+            while queue or running:
+                while queue and len(running) < jobs:
+                    key, t = queue.pop(next_task(queue, running.values(), warm))
+                    running[pool.submit(run_task, t)] = key
+                finished, _ = wait(running, timeout=HEARTBEAT_S, return_when=FIRST_COMPLETED)
+                results = []
                 for f in finished:
-                    done(f.result())
+                    warm.add(running.pop(f))
+                    results.append(f.result())
+                while queue and len(running) < jobs:       # the workers first, then the bookkeeping
+                    key, t = queue.pop(next_task(queue, running.values(), warm))
+                    running[pool.submit(run_task, t)] = key
+                for r in results:
+                    done(r)
                 store.heartbeat()
         except BaseException:
             stop_workers(pool)                  # now, not after the running cases

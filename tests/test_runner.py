@@ -454,3 +454,51 @@ def test_random_suite_runs_its_policies_in_batches(tmp_path, monkeypatch):
     assert {r["status"] for r in store.rows.values()} == {"ok"}
     assert len(store.bounds) == 5 and all(b.get("t_min_band") for b in store.bounds.values())
     assert set(_rows(tmp_path / "r")) == set(store.rows)
+
+
+def test_next_task_lets_no_two_workers_build_one_env_variant():
+    from benchmarks.run import next_task
+
+    a, b = ("A", "finite", "full", ()), ("B", "finite", "full", ())
+    queue = [(a, "t1"), (a, "t2"), (None, "bound"), (b, "t3")]
+    assert next_task(queue, [a], set()) == 2                     # a bound task never waits
+    assert next_task([(a, "t1"), (b, "t3")], [a], set()) == 1    # a is being built: b's leader goes
+    assert next_task([(a, "t1"), (b, "t3")], [a], {a}) == 0      # a is built: its cases go in order
+    assert next_task([(a, "t1"), (a, "t2")], [a], set()) == 0    # nothing else: no idle worker
+    assert next_task([(a, "t1")], [], set()) == 0
+
+
+def test_warm_key_is_the_env_variant(tmp_path):
+    from benchmarks.run import warm_key
+
+    c = cases("thesis", ["TripleIntegrator"])[0]
+    assert warm_key(("bound", c, "all")) is None
+    k = warm_key(("row", c, "sqtoc", "full", str(tmp_path)))
+    assert k == (c.env_id, c.actuation, "full", ())
+    assert warm_key(("rows", [c, c], "zero", "full", str(tmp_path))) == k
+    assert warm_key(("row", c, "sqtoc", "measured", str(tmp_path))) != k
+
+
+def test_store_writes_when_due(tmp_path, monkeypatch):
+    import benchmarks.run as run
+
+    meta = {"suite": "random", "max_time": None, "observation": "full", "seed": 0, "command": ""}
+    c1, c2 = cases("random", ["TripleIntegrator"], ["finite"], 2, max_time=2e-3)
+    r1, r2 = run_case(c1, "zero"), run_case(c2, "zero")
+    store = run.Store(tmp_path, meta)
+    try:
+        store.add("row", "k1", r1)
+        store.save_due()                                     # the first write is due at once
+        assert set(json.loads((tmp_path / "results.json").read_text())["rows"]) == {"k1"}
+        store.add("row", "k2", r2)
+        store.save_due()                                     # not yet: SAVE_MIN_S since the last
+        assert set(json.loads((tmp_path / "results.json").read_text())["rows"]) == {"k1"}
+        monkeypatch.setattr(run, "SAVE_MIN_S", 0.0)
+        store._save_s = 0.0
+        store.heartbeat()                                    # the workers' wait loop writes it
+        assert set(json.loads((tmp_path / "results.json").read_text())["rows"]) == {"k1", "k2"}
+        mtime = (tmp_path / "results.json").stat().st_mtime_ns
+        store.save_due()                                     # nothing new: nothing written
+        assert (tmp_path / "results.json").stat().st_mtime_ns == mtime
+    finally:
+        store.close()
