@@ -80,6 +80,20 @@ def _custom_objects() -> dict[str, Any]:
     return {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
 
 
+def _load_model(cls, model_path: Path, device: str):
+    """``cls.load`` on one torch thread: loading builds the network and initialises its weights
+    (orthogonal, a QR per layer) before it reads them, and torch's thread pool spinning beside
+    other busy processes (a benchmark's workers) makes that 10× slower on a 2-core machine."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return cls.load(model_path, device=device, custom_objects=_custom_objects())
+    finally:
+        torch.set_num_threads(threads)
+
+
 def _load_vecnormalize(path: Path, model) -> Any | None:
     if not path.is_file():
         return None
@@ -184,7 +198,7 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
                   "normalize": hp.get("normalize", False)}
     if not model_path.is_file():
         raise ValueError(f"run {str(folder)!r}: no model file {model_path.name}")
-    model = algo.cls().load(model_path, device=device, custom_objects=_custom_objects())
+    model = _load_model(algo.cls(), model_path, device)
     vn = _load_vecnormalize(vn_path, model)
     if vn is None and config.get("normalize"):
         raise ValueError(f"run {str(folder)!r} was trained with normalize={config['normalize']!r} but has no "
