@@ -36,8 +36,9 @@ qtoc/PMSMTorque-v0:
 # (benchmarks.bounds.di_time), γ_s = 1, so each step's shaped reward is minus the time it loses
 # and γ = 0.99 suffices. Without it (ppo.yml's earlier entry: "tracking" or "time" with the |error|
 # potential, K = 2, 5 or 10, γ up to 1) PPO drifted or chattered and did not settle in ≤ 2.5 M steps.
+# 5 M steps (was 2 M: the validation ratio still fell at 2 M, 1.10–1.11 on the three seeds).
 qtoc/DoubleIntegrator-v0:
-  n_timesteps: 2000000
+  n_timesteps: 5000000
   policy: MlpPolicy
   n_envs: 32
   normalize: "dict(norm_obs=True, norm_reward=True)"
