@@ -61,9 +61,10 @@ qtoc/DoubleIntegrator-v0:
 
 # PMSM speed (ch 7) through the torque cascade (command "torque": the action is T_e*/T̂_e, tracked
 # by CS-MPC at every sample): K = 10 samples per decision (0.46 ms), the 275 ms step is ~600
-# decisions, γ = 0.998; episode_end "target" with the tracking reward.
+# decisions, γ = 0.998; episode_end "target" with the tracking reward. 5 M steps (was 1 M: the
+# validation settled share was still rising at 1 M).
 qtoc/PMSMSpeed-v0:
-  n_timesteps: 1000000
+  n_timesteps: 5000000
   policy: MlpPolicy
   n_envs: 32
   normalize: "dict(norm_obs=True, norm_reward=True)"
@@ -85,10 +86,10 @@ qtoc/PMSMSpeed-v0:
 
 # PMSM position (ch 9) through the torque cascade (command "torque": the action is T_e*/T̂_e, tracked
 # by CS-MPC at every sample): K = 10 (0.46 ms), the step (bound 73.65 ms) is ~160 decisions, γ = 0.995
-# (horizon 200 decisions); episode_end "target" with the tracking reward. Seeds 0–2: 1.07, 1.14, 0.96
-# CPU-min; only seed 0 settles on the thesis step (README, Learned agents).
+# (horizon 200 decisions); episode_end "target" with the tracking reward. 5 M steps (was 1 M, 0.96–1.14
+# CPU-min, only seed 0 settling on the thesis step: the validation settled share was still rising).
 qtoc/PMSMPosition-v0:
-  n_timesteps: 1000000
+  n_timesteps: 5000000
   policy: MlpPolicy
   n_envs: 32
   normalize: "dict(norm_obs=True, norm_reward=True)"
