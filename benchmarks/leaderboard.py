@@ -324,33 +324,30 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
                                 plots=False, command=command, bounds=bounds, backend=backend, address=address),
         }
     # the learning curves need the zoo alone: drawn in a worker while this process aggregates
-    curves_job = None
-    if curves and runs:
-        from .learning_curves import plot_all
-        from .workers import worker_pool
+    with contextlib.ExitStack() as stack:
+        curves_job = None
+        if curves and runs:
+            from .learning_curves import plot_all
+            from .workers import worker_pool
 
-        curves_pool = worker_pool(1)
-        curves_job = curves_pool.submit(plot_all, zoo, out / "curves")
-    rows = []
-    for st in stores.values():
-        rows += joined(st.rows, st.bounds)
-    # a zoo run listed on SB3 predict runs on the thesis cases only (decision time, not ranking)
-    write_csv(out / "results.csv", rows)
-    aggs = ag.aggregate(rows, **({} if reps is None else {"reps": reps}))
-    ag.write_csv(out / "aggregate.csv", aggs)
-    bound_sources: dict[tuple[str, str], set[str]] = {}
-    for r in rows:
-        if r.get("bound"):
-            bound_sources.setdefault((r["env"], r["actuation"]), set()).add(r["bound"])
-    meta = {"command": command, "cases": n_cases}
-    atomic_write(out / "leaderboard.md", markdown(aggs, runs, [(e, a) for e in env_ids for a in acts], meta,
-                                                  bound_sources, rows))
-    files = [out / "results.csv", out / "aggregate.csv", out / "leaderboard.md"]
-    if curves_job is not None:
-        try:
+            curves_job = stack.enter_context(worker_pool(1)).submit(plot_all, zoo, out / "curves")
+        rows = []
+        for st in stores.values():
+            rows += joined(st.rows, st.bounds)
+        # a zoo run listed on SB3 predict runs on the thesis cases only (decision time, not ranking)
+        write_csv(out / "results.csv", rows)
+        aggs = ag.aggregate(rows, **({} if reps is None else {"reps": reps}))
+        ag.write_csv(out / "aggregate.csv", aggs)
+        bound_sources: dict[tuple[str, str], set[str]] = {}
+        for r in rows:
+            if r.get("bound"):
+                bound_sources.setdefault((r["env"], r["actuation"]), set()).add(r["bound"])
+        meta = {"command": command, "cases": n_cases}
+        atomic_write(out / "leaderboard.md", markdown(aggs, runs, [(e, a) for e in env_ids for a in acts], meta,
+                                                      bound_sources, rows))
+        files = [out / "results.csv", out / "aggregate.csv", out / "leaderboard.md"]
+        if curves_job is not None:
             files += curves_job.result()
-        finally:
-            curves_pool.shutdown()
     return {"aggregates": aggs, "runs": runs, "files": files}
 
 

@@ -446,18 +446,20 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
             queue = [(warm_key(t), t) for t in tasks]
             running: dict = {}                 # future → its task's warm key
             warm: set = set()
-            while queue or running:
+
+            def fill() -> None:
                 while queue and len(running) < jobs:
                     key, t = queue.pop(next_task(queue, running.values(), warm))
                     running[pool.submit(run_task, t)] = key
+
+            fill()
+            while running:
                 finished, _ = wait(running, timeout=HEARTBEAT_S, return_when=FIRST_COMPLETED)
                 results = []
                 for f in finished:
                     warm.add(running.pop(f))
                     results.append(f.result())
-                while queue and len(running) < jobs:       # the workers first, then the bookkeeping
-                    key, t = queue.pop(next_task(queue, running.values(), warm))
-                    running[pool.submit(run_task, t)] = key
+                fill()                          # the workers first, then the bookkeeping
                 for r in results:
                     done(r)
                 store.heartbeat()
