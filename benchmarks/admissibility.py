@@ -6,20 +6,32 @@ A run (one policy on one case) is **inadmissible** when
 * the episode ended on a trip or a numerical blow-up (``tripped`` / ``terminated``: the
   drive's hard limits, ``qtoc_envs.tasks.Limit.trip``), or
 * a soft operating limit (``Limit.soft``: |i| ≤ I_max, |ω| ≤ ω_max of the position drive,
-  |x_0| ≤ x̂_0 of the abstract systems, …) was exceeded by more than
-  :data:`EXCESS_TOLERANCE_PCT` of the limit on any sample (``worst_excess_pct``, from
+  |x_0| ≤ x̂_0 of the abstract systems, …) was exceeded by more than the tolerance
+  (:func:`tolerance`, % of the limit) on any sample (``worst_excess_pct``, from
   ``benchmarks.metrics``).
 
-The tolerance (:data:`EXCESS_TOLERANCE_PCT`, per actuation, % of the limit) is the excess a
-controller that respects the limit at its decisions cannot avoid:
+The tolerance is the excess a controller that respects the limit at its decisions cannot avoid:
 
-* ``continuous``: 2 %. The averaged SVM voltage lets a controller hold the current on its
-  limit; the thesis's continuous controllers stay within 0.03 % of it on their thesis steps.
-* ``finite``: 10 %. One switching state held for one period moves the PMSM current by about
-  (2/3) v_dc h / L_d = (2/3 · 565 V · 30.7 µs) / 8.4 mH ≈ 1.4 A, 14 % of î = 10 A, so a
-  controller that bounds the current it predicts still lands past the limit by part of that
-  step: the thesis FS-MPC measures 5.2 % (torque + MTPA) and 6.1 % (current control) on the
-  PMSM torque step, the two-mass SQTOC over FS-MPC 4.8 % on its T_s step.
+* **Drives** (:data:`EXCESS_TOLERANCE_PCT`, per actuation):
+
+  * ``continuous``: 2 %. The averaged SVM voltage lets a controller hold the current on its
+    limit; the thesis's continuous controllers stay within 0.03 % of it on their thesis steps.
+  * ``finite``: 10 %. One switching state held for one period moves the PMSM current by about
+    (2/3) v_dc h / L_d = (2/3 · 565 V · 30.7 µs) / 8.4 mH ≈ 1.4 A, 14 % of î = 10 A, so a
+    controller that bounds the current it predicts still lands past the limit by part of that
+    step: the thesis FS-MPC measures 5.2 % (torque + MTPA) and 6.1 % (current control) on the
+    PMSM torque step, the two-mass SQTOC over FS-MPC 4.8 % on its T_s step.
+
+* **Abstract systems** (double and triple integrator, abstract two-mass system): none beyond
+  rounding, :data:`EXACT_TOLERANCE_PCT` (the metric's own ``LIMIT_TOLERANCE``, 1e-4 %). Their
+  limited states follow the model exactly (x_0 integrates the input, ẋ_0 = u/τ_0, and a finite
+  step moves it by exactly hû/τ_0), so a controller that keeps its predictions within the
+  limits keeps the env within them; the thesis controllers exceed none on any case.
+
+The certified bounds cover every admissible run: the band LP of the abstract systems holds
+their limits widened by ``band_lp.RELAX`` (1e-6 ≥ the rounding share), and the PMSMTorque
+relaxation (``benchmarks.pmsm_bounds``) holds the current circle widened by the drive
+tolerance of the actuation, so no admissible run can come out below a certified bound.
 
 Every policy, thesis controller or learned agent, is held to this one rule. The leaderboard
 ranks admissible entries before inadmissible ones and computes its headline ratio with every
@@ -30,15 +42,31 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-#: Largest tolerated excess over a soft limit per actuation, % of the limit (module docstring).
+from qtoc_envs.tasks import TASKS
+
+from .metrics import LIMIT_TOLERANCE
+
+#: Largest tolerated excess over a soft limit of a drive per actuation, % of the limit (module docstring).
 EXCESS_TOLERANCE_PCT = {"continuous": 2.0, "finite": 10.0}
+#: The tolerated excess over a soft limit of an abstract system, % of the limit: rounding only
+#: (``benchmarks.metrics.LIMIT_TOLERANCE``; module docstring).
+EXACT_TOLERANCE_PCT = 100.0 * LIMIT_TOLERANCE
 
 
-def tolerance(actuation: str) -> float:
-    """The tolerated soft-limit excess [% of the limit] of ``actuation``."""
+def tolerance(actuation: str, env_id: str) -> float:
+    """The tolerated soft-limit excess [% of the limit] of a run of ``env_id`` (a registered
+    qtoc id) with ``actuation``: :data:`EXACT_TOLERANCE_PCT` on the abstract systems, else
+    :data:`EXCESS_TOLERANCE_PCT` of the actuation.
+
+    Raises:
+        ValueError: ``actuation`` or ``env_id`` unknown.
+    """
     if actuation not in EXCESS_TOLERANCE_PCT:
         raise ValueError(f"actuation: expected one of {sorted(EXCESS_TOLERANCE_PCT)}, got {actuation!r}")
-    return EXCESS_TOLERANCE_PCT[actuation]
+    task = TASKS.get(env_id) if isinstance(env_id, str) else None
+    if task is None:
+        raise ValueError(f"env_id: expected a registered qtoc id ({', '.join(TASKS)}), got {env_id!r}")
+    return EXACT_TOLERANCE_PCT if task.is_abstract else EXCESS_TOLERANCE_PCT[actuation]
 
 
 def _number(row: Mapping[str, Any], field: str) -> float:
@@ -66,14 +94,14 @@ def reason(row: Mapping[str, Any], tolerance_pct: float | None = None) -> str | 
     """Why ``row`` (a benchmark result row) is inadmissible, or None if it is admissible.
 
     ``tolerance_pct``: the tolerated excess [% of the limit]; default :func:`tolerance` of the
-    row's actuation.
+    row's actuation and env.
 
     Raises:
-        ValueError: ``tolerance_pct`` is negative or not finite, the row's actuation unknown,
-            or a row field is not a number.
+        ValueError: ``tolerance_pct`` is negative or not finite, the row's actuation or env
+            unknown, or a row field is not a number.
     """
     if tolerance_pct is None:
-        tolerance_pct = tolerance(row.get("actuation"))
+        tolerance_pct = tolerance(row.get("actuation"), row.get("env"))
     if not (isinstance(tolerance_pct, (int, float)) and math.isfinite(tolerance_pct) and tolerance_pct >= 0):
         raise ValueError(f"tolerance_pct: expected a finite number >= 0, got {tolerance_pct!r}")
     status = row.get("status")

@@ -19,9 +19,10 @@ Per case (:class:`Bound`), each stored with its kind (:data:`KINDS`):
   replayed in the env (:mod:`benchmarks.collocation`, an upper estimate, cached apart and merged
   by ``benchmarks.episode.case_bound``); ``model_kind`` says which.
 
-Kinds: :data:`CERTIFIED` — no trajectory of the env's own model within its soft limits and
-with inputs in the convex hull of its actuation set meets the band earlier, so a ratio below 1
-against it is a bug (the tests assert it); :data:`ABSTRACT` — the same for the task's abstract
+Kinds: :data:`CERTIFIED` — no trajectory of the env's own model within its soft limits as
+``benchmarks.admissibility`` reads them (every admissible run) and with inputs in the convex
+hull of its actuation set meets the band earlier, so a ratio below 1 against it is a bug (the
+tests assert it); :data:`ABSTRACT` — the same for the task's abstract
 model, which the drive is not (hexagon corners beyond û, back-emf, the i_d = 0 approximation),
 so a drive can come out a little below it; :data:`UPPER` — a feasible trajectory's time;
 :data:`ESTIMATE` — neither.
@@ -30,7 +31,8 @@ Which bound each task uses
 --------------------------
 =========================  ======================================================================
 ``PMSMTorque-v0``          t_min_band: the dq model at the held speed with the voltage hexagon
-                           and the current circle, torque band relaxed to its convex hull
+                           and the current circle an admissible run may reach (the soft
+                           limit widened by the tolerance), torque band relaxed to its convex hull
                            (certified; :mod:`benchmarks.pmsm_bounds`), with the sequential-LP
                            upper estimate beside it. Closed form kept as ``t_min_band_analytic``
                            and ``t_min``: simple integrator (4.7), τ_0 = 2L_q/(3pψ_m), |u| ≤ û,
@@ -86,7 +88,7 @@ e_0 is Δe_1 = sgn(e_0) τ e_0² with τ = τ_0/(2τ_1û) — the switching curv
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -98,11 +100,12 @@ from qtoc_envs.physics.minimum_time import di_time, di_times
 
 #: Stored with each case's bound: a results folder whose bounds carry another version has
 #: them recomputed (the finished policy rows are kept); the on-disk cache is per version too.
-VERSION = 3
+VERSION = 4
 
 #: Kinds of bound (stored with each one and shown in the tables).
-#: No trajectory of the env's own model within its soft limits, with inputs in the convex hull
-#: of its actuation set, meets the criterion earlier: a policy scoring below 1 is a bug.
+#: No trajectory of the env's own model within its soft limits (widened by the admissibility
+#: tolerance, ``benchmarks.admissibility``: so every admissible run), with inputs in the convex
+#: hull of its actuation set, meets the criterion earlier: a policy scoring below 1 is a bug.
 CERTIFIED = "certified lower bound"
 #: The certified bound of the task's abstract model: the drive is not that model (hexagon
 #: corners beyond û, back-emf, current limits), so a drive can come out slightly below it.
@@ -349,7 +352,8 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
     t_min, t_band, t_offset = base
     extra: dict = {"t_min_kind": t_kind, "band_kind": b_kind}
     if name == "PMSMTorque-v0" and solver and band is not None and h is not None and steps is not None:
-        return _pmsm_torque_bound(params, start, ref_value, band, h, steps, t_min, t_band, source, extra)
+        return _pmsm_torque_bound(params, start, ref_value, band, h, steps, actuation, t_min, t_band, source,
+                                  extra)
     use_lp = solver and band is not None and h is not None and steps is not None and (
         kind == "stpm" or name == "DoubleIntegrator-v0")
     if not use_lp:
@@ -381,26 +385,30 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
                  lp_solves=solves, **extra)
 
 
-def pmsm_torque_model(m, start: dict, T_ref: float, band: float, h: float, steps: int,
+def pmsm_torque_model(m, start: dict, T_ref: float, band: float, h: float, steps: int, actuation: str,
                       guess: float | None = None) -> tuple:
     """PMSMTorque's full dq model at the held speed (:mod:`benchmarks.pmsm_bounds`): the convex
-    relaxation's result (certified lower bound) and the nonlinear upper estimate started from
+    relaxation's result (certified lower bound of the admissible runs: the current circle widened
+    by the admissibility tolerance of ``actuation``) and the nonlinear upper estimate started from
     it, for the plant ``m`` from the signals ``start`` to T* ``T_ref`` [N m] within ``band``
     over ``steps`` periods h [s]; ``guess``: a band time [s] to start the search from."""
     from . import pmsm_bounds
+    from .admissibility import tolerance
 
     c = pmsm_bounds.TorqueCase(m, start["omega"], start["theta"], (start["i_alpha"], start["i_beta"]), h, steps,
-                               T_ref, band)
+                               T_ref, band, tolerance(actuation, "qtoc/PMSMTorque-v0"))
     lo = pmsm_bounds.lower_bound(c, None if guess is None else int(guess / h))
-    return lo, pmsm_bounds.upper_estimate(c, lo)
+    # the upper estimate keeps |i| ≤ i_max, so it starts from the relaxation within i_max itself
+    within = lo if c.excess_pct == 0 else pmsm_bounds.lower_bound(replace(c, excess_pct=0.0), lo.samples)
+    return lo, pmsm_bounds.upper_estimate(c, within)
 
 
-def _pmsm_torque_bound(m, start: dict, T_ref: float, band: float, h: float, steps: int, t_min: float,
-                       t_band: float, source: str, extra: dict) -> Bound:
+def _pmsm_torque_bound(m, start: dict, T_ref: float, band: float, h: float, steps: int, actuation: str,
+                       t_min: float, t_band: float, source: str, extra: dict) -> Bound:
     """PMSMTorque: the full-model relaxation (certified, the headline) and its nonlinear upper
     estimate (:func:`pmsm_torque_model`); the simple-integrator band time stays as the
     closed-form figure."""
-    lo, up = pmsm_torque_model(m, start, T_ref, band, h, steps, t_band)
+    lo, up = pmsm_torque_model(m, start, T_ref, band, h, steps, actuation, t_band)
     extra = dict(extra, t_min_band_analytic=t_band, t_min_model=lo.time, t_min_model_upper=up.time)
     wall, solves = lo.seconds + up.seconds, lo.solves + up.solves
     if lo.time is None:

@@ -125,7 +125,7 @@ def _torque_model(case: Case) -> dict:
     env.close()
     (name, T_ref), = ref.items()
     t0, c0 = time.perf_counter(), time.process_time()
-    lo, up = bounds.pmsm_torque_model(core.params, sig, T_ref, bands[name], core.h, steps)
+    lo, up = bounds.pmsm_torque_model(core.params, sig, T_ref, bands[name], core.h, steps, case.actuation)
     return {"t_min_model": lo.time, "t_min_model_upper": up.time,
             "model_kind": None if lo.time is None else bounds.CERTIFIED,
             "model_source": "dq model, hexagon, current circle (relaxation)", "model_solves": lo.solves + up.solves,

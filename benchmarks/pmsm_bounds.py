@@ -9,7 +9,9 @@ and its matrix exponential gives the exact step i_{k+1} = Φ i_k + Γ R(−θ_k)
 inputs v_k lie in the hexagon with corners at 2v_dc/3 (the convex hull of the eight switching
 states, and the set the continuous action is projected into), |n_j·v| ≤ v_dc/√3 for the edge
 normals n_j at 30°, 90°, 150°; the currents in the circle |i| ≤ i_max (the soft limit) at
-every sample k ≥ 1. The env integrates each period with RK4 (one sub-step), which differs
+every sample k ≥ 1 — for the lower bound, the soft limit widened by the admissibility tolerance
+of the actuation (``TorqueCase.excess_pct``, ``benchmarks.admissibility``: 10 % finite, 2 %
+continuous), so that it bounds every admissible run, not only those within i_max. The env integrates each period with RK4 (one sub-step), which differs
 from the exponential by O((h/τ)⁵) ≈ 1e-10 of the current; band and limits are widened by
 ``band_lp.RELAX`` to absorb it.
 
@@ -52,7 +54,8 @@ SAMPLES = 20001
 class TorqueCase:
     """One PMSMTorque case. ``m``: PMSMParams; ``omega`` [rad/s el.] held; ``theta0`` [rad el.];
     ``i0`` = (i_α, i_β) [A] at t_0; ``h`` [s]; ``steps`` the last sample index; ``T_ref`` and
-    ``band`` [N m]."""
+    ``band`` [N m]; ``excess_pct``: the current-limit excess [% of i_max] an admissible run may
+    have (``benchmarks.admissibility.tolerance``), which :func:`lower_bound` admits."""
 
     m: object
     omega: float
@@ -62,6 +65,12 @@ class TorqueCase:
     steps: int
     T_ref: float
     band: float
+    excess_pct: float
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.excess_pct, (int, float)) and math.isfinite(self.excess_pct)
+                and self.excess_pct >= 0):
+            raise ValueError(f"excess_pct: expected a finite number >= 0 [% of i_max], got {self.excess_pct!r}")
 
 
 def _rot(a: float) -> np.ndarray:
@@ -200,10 +209,11 @@ def _band_edges(c: TorqueCase) -> tuple[float, float]:
 
 def lower_bound(c: TorqueCase, guess: int | None = None) -> TorqueBound:
     """Certified least N·h at which the currents can enter the torque band and hold it to
-    the end of the case (the convex relaxation of the module docstring)."""
+    the end of the case with |i| ≤ i_max·(1 + ``c.excess_pct``/100) (the convex relaxation of
+    the module docstring)."""
     lp = _TorqueLP(c)
     m = c.m
-    i_max = m.i_max * (1 + RELAX)
+    i_max = m.i_max * (1 + c.excess_pct / 100) * (1 + RELAX)
     T_lo, T_hi = _band_edges(c)
     poly = band_polygon(m, T_lo, T_hi, i_max)
     i0 = _rot(-c.theta0) @ np.asarray(c.i0, dtype=float)
@@ -235,7 +245,8 @@ def upper_estimate(c: TorqueCase, start: TorqueBound, *, radii: tuple[float, ...
     """Least N found (from ``start.samples`` upwards) at which a sequential LP of the module
     docstring finds currents inside the true band S from N to the end: a time the model
     reaches. Each LP linearises T_e about the last trajectory found (first the relaxation's)
-    inside a box of half-width ρ ∈ ``radii`` [A]."""
+    inside a box of half-width ρ ∈ ``radii`` [A], with |i| ≤ i_max itself (a time a run within
+    the soft limit reaches, so no less than the least time of the admissible runs)."""
     if start.samples is None or start.currents is None:
         return TorqueBound(None, None, 0, 0.0)
     lp = _TorqueLP(c)

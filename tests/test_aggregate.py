@@ -103,7 +103,7 @@ def test_bootstrap_bad_input():
 
 # --- admissibility ----------------------------------------------------------------------------------------------
 
-def _row(policy="p", case="seed0", ratio=1.1, settled=True, excess=0.0, tripped=None, status="ok", env="E",
+def _row(policy="p", case="seed0", ratio=1.1, settled=True, excess=0.0, tripped=None, status="ok", env="qtoc/PMSMTorque-v0",
          suite="random", violations=None, **extra):
     r = {"key": f"{env}|a|{case}|{policy}", "env": env, "actuation": "continuous", "suite": suite, "case": case,
          "policy": policy, "status": status, "t_target": 1.0 * ratio if settled else None, "t_min_band": 1.0,
@@ -133,11 +133,29 @@ def test_admissibility_rule():
     assert not adm.admissible({**csv_row, "terminated": "True"})
 
 
+def test_abstract_systems_tolerate_rounding_only():
+    """On the abstract systems the limited states follow the model exactly, so any excess beyond
+    rounding is avoidable and inadmissible, with either actuation; the certified band LP's own
+    widening of the limits covers that rounding, so every admissible run is within its bound."""
+    from benchmarks.band_lp import RELAX
+    for env in ("qtoc/DoubleIntegrator-v0", "qtoc/TripleIntegrator-v0", "qtoc/AbstractTwoMass-v0"):
+        for act in ("finite", "continuous"):
+            assert adm.tolerance(act, env) == adm.EXACT_TOLERANCE_PCT
+            assert adm.admissible(_row(env=env, actuation=act, excess=0.5e-4))
+            assert "exceeded by 0.5 %" in adm.reason(_row(env=env, actuation=act, excess=0.5))
+    assert adm.EXACT_TOLERANCE_PCT / 100 <= RELAX
+    assert adm.tolerance("finite", "qtoc/TwoMassTorsion-v0") == 10.0        # a drive: one switching step
+
+
 def test_admissibility_bad_input():
     with pytest.raises(ValueError, match="tolerance_pct"):
         adm.reason(_row(), tolerance_pct=-1)
     with pytest.raises(ValueError, match="actuation"):
         adm.reason(_row(actuation="pwm"))
+    with pytest.raises(ValueError, match="env_id"):
+        adm.reason(_row(env="E"))
+    with pytest.raises(ValueError, match="env_id"):
+        adm.tolerance("finite", None)
     r = _row()
     del r["worst_excess_pct"]
     with pytest.raises(ValueError, match="worst_excess_pct"):

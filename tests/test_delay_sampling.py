@@ -37,7 +37,7 @@ DELAY_FACTOR = 1.05
 #: (env short name, actuation, observation, policy, setting) that cannot meet the criterion.
 KNOWN = {
     ("PMSMTorque", "finite", "full", "fs_mpc_current", "delay"):
-        "the 12-sample step (0.369 ms, the certified bound) becomes 14 samples (0.430 ms > 0.418 ms). "
+        "the 12-sample step (0.369 ms, the least time within |i| ≤ 10 A) becomes 14 samples (0.430 ms > 0.418 ms). "
         "The compensation is exact (test_current_fs_mpc_delayed_is_its_delay0_loop_from_x1): the delayed "
         "loop is the delay-0 loop started from x[1], the state after the pending v_0 of the first period, "
         "which has lost 0.12 N m to the back-emf; from there (3.15) itself takes 13 samples: its v_2/v_3 "

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks import pmsm_bounds as pb
+from benchmarks.admissibility import tolerance
 from benchmarks.bounds import CERTIFIED
 from benchmarks.episode import _start, case_bound, case_steps, make_env, run_case
 from benchmarks.scenarios import cases
@@ -14,13 +15,32 @@ from benchmarks.scenarios import cases
 POLICIES = {"finite": ("fs_mpc", "fs_mpc_current", "random"), "continuous": ("cs_mpc", "foc", "random")}
 
 
-def _torque_case(case) -> pb.TorqueCase:
+def _torque_case(case, excess_pct: float | None = None) -> pb.TorqueCase:
+    """The relaxation's case of ``case``; ``excess_pct`` default: the admissibility tolerance."""
     env = make_env(case)
     core = env.unwrapped.core
     sig, ref, bands, _, _ = _start(env, case)
     env.close()
+    if excess_pct is None:
+        excess_pct = tolerance(case.actuation, case.env_id)
     return pb.TorqueCase(core.params, sig["omega"], sig["theta"], (sig["i_alpha"], sig["i_beta"]), core.h,
-                         case_steps(case, core.h), ref["T_e"], bands["T_e"])
+                         case_steps(case, core.h), ref["T_e"], bands["T_e"], excess_pct)
+
+
+def test_the_lower_bound_admits_the_admissible_current_excess():
+    """The relaxation bounds every admissible run: on the thesis finite step, with the current
+    circle widened by the finite tolerance (10 %, a run of FS-MPC lands up to 6.1 % past î) the
+    band can be entered in 11 samples; within î itself it takes 12, the time fs_mpc_current
+    reaches. The bound never rises with the admitted excess, and it is the figure the benchmark
+    uses."""
+    (case,) = cases("thesis", ["PMSMTorque"], ["finite"])
+    assert tolerance("finite", case.env_id) == 10.0
+    strict, admitted = pb.lower_bound(_torque_case(case, 0.0)), pb.lower_bound(_torque_case(case))
+    assert (strict.samples, admitted.samples) == (12, 11)
+    assert case_bound(case, "lp")["t_min_band"] == pytest.approx(admitted.time, rel=1e-12)
+    assert pb.lower_bound(_torque_case(case, 2.0)).samples in (11, 12)
+    with pytest.raises(ValueError, match="excess_pct"):
+        _torque_case(case, -1.0)
 
 
 def test_dq_step_matches_the_env_integrator():
