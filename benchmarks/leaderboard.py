@@ -53,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import admissibility
 from .policies import EXPORT_PREFIX as EXPORT
 from .scenarios import ACTUATIONS, resolve_env
 
@@ -186,8 +187,10 @@ def markdown(aggs: list[dict], runs: list[ZooRun], env_acts: list[tuple[str, str
              f"Cases: the thesis scenarios and {meta['cases']} random cases per env and actuation (seeds "
              f"{TEST_SEED}–{TEST_SEED + meta['cases'] - 1}, disjoint from every training and validation seed). "
              "ratio = t_target / t_min band (1 = the time-optimal bound, `benchmarks.bounds`); an inadmissible run "
-             "(a trip, or a soft limit exceeded beyond the tolerance of `benchmarks.admissibility`: "
-             "2 % continuous, 10 % finite) or an unsettled one counts as never. Median and IQM are rliable's "
+             "(a trip, or a soft limit exceeded beyond the tolerance of `benchmarks.admissibility`: on the drives "
+             f"{admissibility.EXCESS_TOLERANCE_PCT['continuous']:g} % continuous, "
+             f"{admissibility.EXCESS_TOLERANCE_PCT['finite']:g} % finite; on the abstract systems rounding only, "
+             f"{admissibility.EXACT_TOLERANCE_PCT:g} %) or an unsettled one counts as never. Median and IQM are rliable's "
              "(median over cases of the mean over seeds; 25 % trimmed mean over seeds × cases) with 95 % "
              "stratified-bootstrap intervals; entries admissible on every run × case rank first. Zoo agents "
              "decide through their exported forward pass (`agents.export`); on the thesis step the same agents "
