@@ -50,7 +50,8 @@ KNOWN = {
         "proven (test_abstract_two_mass_finite_2h_cannot_hold_its_band): at 2h the finite steps move "
         "x_0 by δ = 2hû/τ_0 = 1.84 N m, so from rest |x_0| ≤ x̂_0 = 10.24 leaves the levels up to 5δ = 9.18 "
         "(6δ = 11.02) below x_0^ss = σx_3* = 9.59; there x_3 can only pass through its band, and no "
-        "admissible input sequence keeps it inside for more than 118 samples (7.25 ms, LP relaxation)",
+        "admissible input sequence (the abstract systems tolerate no excess over x̂_0 beyond rounding, "
+        "benchmarks.admissibility) keeps it inside for more than 118 samples (7.25 ms, LP relaxation)",
 }
 
 
@@ -283,7 +284,8 @@ def test_abstract_two_mass_finite_2h_cannot_hold_its_band():
     (i) x_0 obeys ẋ_0 = u/τ_0 with no coupling (the ZOH model's first row is e_0ᵀ, and the env's
     own step agrees with the model), so finite steps keep x_0 on the lattice x_0[0] + δℤ,
     δ = hû/τ_0 = 1.84 N m at 2h: from rest the admissible levels are |x_0| ≤ 5δ = 9.18 N m
-    (6δ = 11.02 > x̂_0 = 10.24). (ii) With x_0 ≤ 5δ and x_3 ≥ x_3* − band, the invariant gives
+    (6δ = 11.02 > x̂_0 = 10.24; ``benchmarks.admissibility`` tolerates rounding only on the
+    abstract systems, so a run at 6δ is inadmissible). (ii) With x_0 ≤ 5δ and x_3 ≥ x_3* − band, the invariant gives
     ẍ_3 = (ω_c²/σ)(x_0 − σx_3) < 0 throughout the band: x_3 can pass through it, never stay.
     The LP relaxation (continuous u, x_0 within ±5δ at every sample, any start state) bounds
     the longest stay: at most 118 samples (7.25 ms, bisection of this LP); none holds it for 120
@@ -308,6 +310,9 @@ def test_abstract_two_mass_finite_2h_cannot_hold_its_band():
         assert abs(got[0] / delta - round(got[0] / delta)) < 1e-9
     top = math.floor(p.x0_max / delta) * delta
     assert top == pytest.approx(5 * delta) and 6 * delta > p.x0_max
+    # the admissibility rule tolerates rounding only here, so the level 6δ is inadmissible too
+    from benchmarks.admissibility import tolerance
+    assert 6 * delta > p.x0_max * (1 + tolerance("finite", "qtoc/AbstractTwoMass-v0") / 100)
     assert p.sigma * (ref - band) > top          # ẍ_3 < 0 everywhere in the band
     assert _band_hold_lp(phi, gam, p, top, ref, band, 100)          # the LP is not vacuous
     assert not _band_hold_lp(phi, gam, p, top, ref, band, 119)
