@@ -70,11 +70,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"{run.path} ({run.layout}, {run.algo}, {run.model_path.name}) on {run.env_id} {run.env_kwargs}")
-    print("| case | t_target [ms] | bound: t_min band [ms] | ratio | overshoot [%] | violations | tripped |")
-    print("|---|---|---|---|---|---|---|")
+    print("| case | t_target [ms] | bound: t_min band [ms] | ratio | overshoot [%] | violations | worst excess [%] "
+          "| tripped | admissible |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['case']} | {_fmt(r['t_target'], 1e3)} | {_fmt(r['t_min_band'], 1e3)} | {_fmt(r['ratio'], 1, '.3f')} "
-              f"| {_fmt(r['overshoot_pct'], 1, '.2f')} | {r['violations']} | {r['tripped'] or '—'} |")
+              f"| {_fmt(r['overshoot_pct'], 1, '.2f')} | {r['violations']} | {_fmt(r['worst_excess_pct'], 1, '.3g')} "
+              f"| {r['tripped'] or '—'} | {'yes' if r['admissible'] else 'no'} |")
     return 0
 
 

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from benchmarks.admissibility import admissible, tolerance
 from benchmarks.bounds import ratio
 from benchmarks.episode import case_bound, run_policy
 from benchmarks.scenarios import Case, cases
@@ -65,24 +66,50 @@ def freeze(vecnormalize) -> tuple[Any | None, bytes | None]:
 
 
 def evaluate_case(run: Run, case: Case, bound: dict | None = None) -> dict[str, Any]:
-    """One benchmark episode of ``run`` on ``case``: t_target [s], ratio, settled, overshoot [%],
-    limit violations (samples), tripped; ``bound``: the case's :func:`case_bound` (computed if None)."""
+    """One benchmark episode of ``run`` on ``case``: t_target [s], ratio, settled, admissible
+    (``benchmarks.admissibility``, the leaderboard's rule), overshoot [%], limit violations
+    (samples), worst excess [% of the limit], tripped; ``bound``: the case's :func:`case_bound`
+    (computed if None)."""
     b = case_bound(case, "all") if bound is None else bound
     row = run_policy(case, RunPolicy(run), run.env_kwargs.get("observation", "full"), case_env_kwargs(run))
     t = row["t_target"]
     return {"case": case.name, "t_target": t, "t_min_band": b["t_min_band"],
             "ratio": ratio(t, b["t_min_band"], b.get("t_offset") or 0.0), "settled": bool(row["settled"]),
-            "overshoot_pct": row["overshoot_pct"], "violations": row["violations"], "tripped": row["tripped"]}
+            "admissible": admissible(row, tolerance(case.actuation, case.env_id)), "overshoot_pct": row["overshoot_pct"], "violations": row["violations"],
+            "worst_excess_pct": row["worst_excess_pct"], "tripped": row["tripped"]}
+
+
+def validation_summary(rows: list[dict]) -> tuple[int, float, float]:
+    """(the number of :func:`evaluate_case` rows settled and admissible, their median ratio (NaN:
+    none has one), their median t_target [ms] (NaN: none))."""
+    ok = [r for r in rows if r["settled"] and r["admissible"]]
+    ratios = [r["ratio"] for r in ok if math.isfinite(r["ratio"])]
+    med_ratio = float(np.median(ratios)) if ratios else math.nan
+    med_t = float(np.median([r["t_target"] for r in ok])) * 1e3 if ok else math.nan
+    return len(ok), med_ratio, med_t
+
+
+def selection_score(rows: list[dict], by_ratio: bool, episode_return: float) -> tuple[int, float, float]:
+    """The best-model key of one validation (higher is better): the number of cases settled and
+    admissible, then the negated median ratio (``by_ratio``) or median t_target of those, then the
+    mean training-episode return ``episode_return``."""
+    n, med_ratio, med_t = validation_summary(rows)
+    if by_ratio:
+        second = -med_ratio if math.isfinite(med_ratio) else -math.inf
+    else:
+        second = -med_t if n else -math.inf
+    return n, second, float(episode_return)
 
 
 class BenchmarkEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps (timesteps), run the validation cases with the current
     model and its current normalisation statistics (frozen copy); append the rows to
     ``evaluations.csv`` (:data:`~agents.run_folder.EVALUATION_COLUMNS`), log ``eval/settled``
-    (share), ``eval/ratio_median`` and ``eval/t_target_ms_median`` (of the settled cases), and
-    save ``best_model.zip`` (+ ``best_vecnormalize.pkl``) when the evaluation is the best so far:
-    most cases settled, then the lowest median ratio (the lowest median t_target where a case has
-    no bound), then (nothing settled) the highest mean training-episode return."""
+    (the share settled and admissible, as the leaderboard counts it: ``benchmarks.admissibility``),
+    ``eval/ratio_median`` and ``eval/t_target_ms_median`` (of those cases), and save
+    ``best_model.zip`` (+ ``best_vecnormalize.pkl``) when the evaluation is the best so far: most
+    cases settled and admissible, then the lowest median ratio (the lowest median t_target where a
+    case has no bound), then (none) the highest mean training-episode return."""
 
     def __init__(self, run_template: Run, val_cases: list[Case], bounds: list[dict], eval_freq: int,
                  out: Path, verbose: int = 1) -> None:
@@ -122,18 +149,15 @@ class BenchmarkEvalCallback(BaseCallback):
         with open(self.csv, "a", newline="") as f:
             w = csv.writer(f)
             for r in rows:
-                w.writerow([self.num_timesteps, r["case"], r["t_target"], r["ratio"], int(r["settled"])])
-        settled = [r for r in rows if r["settled"]]
-        ratios = [r["ratio"] for r in settled if math.isfinite(r["ratio"])]
-        med_ratio = float(np.median(ratios)) if ratios else math.nan
-        med_t = float(np.median([r["t_target"] for r in settled])) * 1e3 if settled else math.nan
-        self.logger.record("eval/settled", len(settled) / len(rows))
+                w.writerow([self.num_timesteps, r["case"], r["t_target"], r["ratio"], int(r["settled"]),
+                            int(r["admissible"])])
+        n, med_ratio, med_t = validation_summary(rows)
+        self.logger.record("eval/settled", n / len(rows))
         self.logger.record("eval/ratio_median", med_ratio)
         self.logger.record("eval/t_target_ms_median", med_t)
         ep = [e["r"] for e in self.model.ep_info_buffer] if self.model.ep_info_buffer else []
         ret = float(np.mean(ep)) if ep else -math.inf
-        second = (-med_ratio if ratios else -math.inf) if self.by_ratio else (-med_t if settled else -math.inf)
-        score = (len(settled), second, ret)
+        score = selection_score(rows, self.by_ratio, ret)
         new_best = self.best is None or score > self.best
         if new_best:
             self.best = score
@@ -141,5 +165,6 @@ class BenchmarkEvalCallback(BaseCallback):
             if blob is not None:
                 (self.out / "best_vecnormalize.pkl").write_bytes(blob)
         if self.verbose:
-            print(f"eval @ {self.num_timesteps}: settled {len(settled)}/{len(rows)}, median ratio {med_ratio:.3f}, "
+            print(f"eval @ {self.num_timesteps}: settled and admissible {n}/{len(rows)}, "
+                  f"median ratio {med_ratio:.3f}, "
                   f"median t_target {med_t:.4g} ms{' (best)' if new_best else ''}", flush=True)

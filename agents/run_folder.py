@@ -37,7 +37,7 @@ from .envs import evaluation_kwargs, kwarg_defaults, plant_mismatches
 
 CONFIG_KEYS = ("env_id", "env_kwargs", "algo", "hyperparams", "seed", "n_envs", "timesteps", "normalize",
                "versions", "git_commit", "cpu_seconds", "wall_seconds")
-EVALUATION_COLUMNS = ("timesteps", "case", "t_target", "ratio", "settled")
+EVALUATION_COLUMNS = ("timesteps", "case", "t_target", "ratio", "settled", "admissible")
 WHICH = ("auto", "final", "best")
 
 

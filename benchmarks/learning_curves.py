@@ -3,9 +3,11 @@
     python -m benchmarks.learning_curves [--zoo agents/zoo] [--out results/leaderboard/curves]
 
 Each run folder's ``evaluations.csv`` (``agents.run_folder``: timesteps, case, t_target,
-ratio, settled; one row per validation case per evaluation) gives, per evaluation, the
-**median ratio over the validation cases** (a case not settled counts as never, +∞) and the
-**settled share**. One figure per env (``<Env>.png``), one column per actuation: the ratio
+ratio, settled, and admissible in the runs trained since that column was added; one row per
+validation case per evaluation) gives, per evaluation, the **median ratio over the validation
+cases** (a case not settled counts as never, +∞) and the **settled share** (the ``settled``
+column, which every zoo run has; the best model was chosen on settled and admissible where
+the column is there). One figure per env (``<Env>.png``), one column per actuation: the ratio
 (top, log scale; a median that reads never is drawn at the top edge with ×) and the settled
 share (bottom) of every agent (colour per algorithm, one line per seed), beside
 

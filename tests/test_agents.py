@@ -80,7 +80,7 @@ def test_smoke_train_save_load_evaluate(tmp_path, algo):
     rows = evaluate(run)
     assert [r["case"] for r in rows] == [c.name for c in cases("thesis", [TORQUE], [SMOKE[algo][0]["actuation"]])]
     r = rows[0]
-    assert r["t_min_band"] > 0 and isinstance(r["settled"], bool)
+    assert r["t_min_band"] > 0 and isinstance(r["settled"], bool) and isinstance(r["admissible"], bool)
     assert math.isnan(r["ratio"]) != r["settled"]          # a ratio exactly when it settles
 
 
@@ -258,3 +258,20 @@ def test_validation_bounds_are_closed_forms_by_default_and_a_bad_mode_is_named()
     assert pos[0]["t_min_band"] is None
     with pytest.raises(ValueError, match="eval_bounds.*analytic"):
         validation_bounds(di, "exact")
+
+
+def test_the_best_model_is_chosen_on_settled_and_admissible_cases():
+    """A validation whose cases settle by breaking a soft limit beyond its tolerance scores below
+    one that settles fewer within it, as the leaderboard ranks them."""
+    from agents.evaluation import selection_score, validation_summary
+
+    def row(settled, admissible, ratio, t):
+        return {"settled": settled, "admissible": admissible, "ratio": ratio if settled else math.nan,
+                "t_target": t if settled else None}
+
+    fast_over = [row(True, False, 1.01, 0.1)] * 3 + [row(False, True, 0, 0)]
+    slow_within = [row(True, True, 1.5, 0.2)] * 2 + [row(False, True, 0, 0)] * 2
+    assert validation_summary(fast_over)[0] == 0 and validation_summary(slow_within) == (2, 1.5, 200.0)
+    assert selection_score(slow_within, True, -5.0) > selection_score(fast_over, True, 0.0)
+    assert selection_score(slow_within, False, 0.0) == (2, -200.0, 0.0)
+    assert selection_score(fast_over, True, 3.0) == (0, -math.inf, 3.0)
