@@ -36,7 +36,10 @@ from .algos import get_algo
 from .envs import evaluation_kwargs, kwarg_defaults, plant_mismatches
 
 CONFIG_KEYS = ("env_id", "env_kwargs", "algo", "hyperparams", "seed", "n_envs", "timesteps", "normalize",
-               "versions", "git_commit", "cpu_seconds", "wall_seconds")
+               "validation", "versions", "git_commit", "cpu_seconds", "wall_seconds")
+#: The keys of config.json's ``validation``: the evaluation period (timesteps; 0: none), the
+#: number of validation cases and their bounds' ``case_bound`` mode (``agents.train.train``).
+VALIDATION_KEYS = ("freq", "cases", "bounds")
 EVALUATION_COLUMNS = ("timesteps", "case", "t_target", "ratio", "settled", "admissible")
 WHICH = ("auto", "final", "best")
 

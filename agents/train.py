@@ -171,7 +171,8 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     venv.close()
     config = {"env_id": env_id, "env_kwargs": tc.env_kwargs, "algo": spec.name, "hyperparams": tc.raw,
               "seed": seed, "n_envs": tc.n_envs, "timesteps": tc.n_timesteps,
-              "normalize": tc.normalize if tc.normalize is not None else False, "versions": versions(),
+              "normalize": tc.normalize if tc.normalize is not None else False,
+              "validation": {"freq": every, "cases": eval_cases, "bounds": eval_bounds}, "versions": versions(),
               "git_commit": commit, "cpu_seconds": round(_cpu_seconds() - cpu0, 2),
               "wall_seconds": round(time.perf_counter() - wall0, 2)}
     (out / "config.json").write_text(json.dumps(config, indent=2, default=repr) + "\n")

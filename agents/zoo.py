@@ -26,6 +26,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .run_folder import VALIDATION_KEYS
+
 ZOO = Path(__file__).with_name("zoo")
 RECORD = "thesis_step.json"
 FIELDS = ("t_target", "settled", "overshoot_pct", "violations", "tripped")
@@ -130,12 +132,14 @@ def table(todo: list[Path] | None = None) -> str:
 def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None,
             progress_bar: bool = False) -> Path:
     """Train the agent of ``folder`` again from its ``config.json`` (env id, algorithm, the whole
-    hyperparameter entry it was trained with, env kwargs, seed, timesteps) into the run folder
-    ``out``, and record its thesis step there (:func:`record`). ``timesteps`` overrides the
-    recorded number (a short check of the recipe; the record then no longer reproduces the zoo).
+    hyperparameter entry it was trained with, env kwargs, seed, timesteps, and the validation
+    that chose its best model: period, cases, bounds mode) into the run folder ``out``, and
+    record its thesis step there (:func:`record`). ``timesteps`` overrides the recorded number
+    (a short check of the recipe; the record then no longer reproduces the zoo).
 
     Raises:
-        ValueError: ``folder`` has no ``config.json``; what :func:`agents.train.train` raises.
+        ValueError: ``folder`` has no ``config.json``, or one without a complete ``validation``
+            entry; what :func:`agents.train.train` raises.
     """
     import tempfile
 
@@ -147,13 +151,18 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     if not cfg_path.is_file():
         raise ValueError(f"{folder}: no config.json (not a run folder)")
     cfg = json.loads(cfg_path.read_text())
+    val = cfg.get("validation")
+    if not (isinstance(val, dict) and set(val) == set(VALIDATION_KEYS)):
+        raise ValueError(f"{cfg_path}: validation: expected {{{', '.join(VALIDATION_KEYS)}}} (the evaluation "
+                         f"that chose the best model), got {val!r}")
     entry = dict(cfg["hyperparams"], env_kwargs=cfg["env_kwargs"])
     with tempfile.TemporaryDirectory() as tmp:
         conf = Path(tmp) / f"{cfg['algo']}.yml"
         conf.write_text(yaml.safe_dump({cfg["env_id"]: entry}))
         path = train(cfg["env_id"], cfg["algo"], seed=int(cfg["seed"]),
                      timesteps=int(cfg["timesteps"]) if timesteps is None else timesteps,
-                     out=out, conf=conf, progress_bar=progress_bar, tensorboard=False)
+                     out=out, conf=conf, progress_bar=progress_bar, tensorboard=False,
+                     eval_freq=int(val["freq"]), eval_cases=int(val["cases"]), eval_bounds=str(val["bounds"]))
     for junk in ("checkpoints", "tb"):                  # keep a zoo folder at a few hundred kB
         shutil.rmtree(path / junk, ignore_errors=True)
     record(path)

@@ -60,10 +60,15 @@ def test_table_lists_every_agent_and_the_cpu_total(tmp_path):
 
 
 def test_retrain_reruns_the_recorded_recipe(tmp_path):
-    src = zoo.ZOO / "PMSMTorque" / "ppo" / "seed0"
+    """The recipe includes the validation that chose the best model (here 5 cases every 250,000
+    steps, not train's default of 3 every tenth of the run)."""
+    src = zoo.ZOO / "AbstractTwoMass" / "ppo" / "seed0"
     out = zoo.retrain(src, tmp_path / "seed0", timesteps=512)
     old, new = (json.loads((f / "config.json").read_text()) for f in (src, out))
-    for key in ("env_id", "env_kwargs", "algo", "seed", "n_envs", "normalize"):
+    assert old["validation"] == {"freq": 250000, "cases": 5, "bounds": "analytic"}
+    with open(out / "evaluations.csv") as f:
+        assert len(f.read().strip().splitlines()) == 1 + 5          # the end-of-training evaluation
+    for key in ("env_id", "env_kwargs", "algo", "seed", "n_envs", "normalize", "validation"):
         assert new[key] == old[key], key
     assert {k: v for k, v in new["hyperparams"].items() if k != "n_timesteps"} == \
         {k: v for k, v in old["hyperparams"].items() if k != "n_timesteps"}
@@ -72,3 +77,8 @@ def test_retrain_reruns_the_recorded_recipe(tmp_path):
     assert rec["case"] == "step" and set(zoo.FIELDS) <= set(rec)
     with pytest.raises(ValueError, match="no config.json"):
         zoo.retrain(tmp_path / "nothing", tmp_path / "x")
+    old.pop("validation")
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "config.json").write_text(json.dumps(old))
+    with pytest.raises(ValueError, match="validation"):
+        zoo.retrain(tmp_path / "old", tmp_path / "y")
