@@ -65,6 +65,14 @@ def freeze(vecnormalize) -> tuple[Any | None, bytes | None]:
     return vn, blob
 
 
+def episode_admissible(row: dict[str, Any], case: Case) -> bool:
+    """Whether the finished episode ``row`` of :func:`benchmarks.episode.run_policy` on ``case`` is
+    admissible by the leaderboard's rule (``benchmarks.admissibility``). ``run_policy`` returns
+    only when the episode ran to its end, which is the rule's status "ok" (the runner's rows carry
+    it; these do not)."""
+    return admissible(dict(row, status="ok"), tolerance(case.actuation, case.env_id))
+
+
 def evaluate_case(run: Run, case: Case, bound: dict | None = None) -> dict[str, Any]:
     """One benchmark episode of ``run`` on ``case``: t_target [s], ratio, settled, admissible
     (``benchmarks.admissibility``, the leaderboard's rule), overshoot [%], limit violations
@@ -75,7 +83,7 @@ def evaluate_case(run: Run, case: Case, bound: dict | None = None) -> dict[str, 
     t = row["t_target"]
     return {"case": case.name, "t_target": t, "t_min_band": b["t_min_band"],
             "ratio": ratio(t, b["t_min_band"], b.get("t_offset") or 0.0), "settled": bool(row["settled"]),
-            "admissible": admissible(row, tolerance(case.actuation, case.env_id)), "overshoot_pct": row["overshoot_pct"], "violations": row["violations"],
+            "admissible": episode_admissible(row, case), "overshoot_pct": row["overshoot_pct"], "violations": row["violations"],
             "worst_excess_pct": row["worst_excess_pct"], "tripped": row["tripped"]}
 
 

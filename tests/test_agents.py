@@ -275,3 +275,19 @@ def test_the_best_model_is_chosen_on_settled_and_admissible_cases():
     assert selection_score(slow_within, True, -5.0) > selection_score(fast_over, True, 0.0)
     assert selection_score(slow_within, False, 0.0) == (2, -200.0, 0.0)
     assert selection_score(fast_over, True, 3.0) == (0, -math.inf, 3.0)
+
+
+def test_a_finished_episode_within_its_limits_is_admissible():
+    """The validation's admissibility reads run_policy's rows (which carry no runner status): a
+    clean episode is admissible, one over |x_0| <= x_0^ of an abstract system or tripped is not."""
+    from agents.evaluation import episode_admissible
+    from benchmarks.episode import run_policy
+    import baselines
+
+    (case,) = [c for c in cases("thesis", ["AbstractTwoMass"], ["continuous"])]
+    env = gym.make(case.env_id, actuation="continuous")
+    row = run_policy(case, baselines.make("sqtoc", env), "full", {})
+    assert "status" not in row and row["worst_excess_pct"] == 0.0
+    assert episode_admissible(row, case)
+    assert not episode_admissible(dict(row, worst_excess_pct=0.5), case)
+    assert not episode_admissible(dict(row, tripped="x0"), case)
