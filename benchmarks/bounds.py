@@ -399,8 +399,11 @@ def pmsm_torque_model(m, start: dict, T_ref: float, band: float, h: float, steps
                                T_ref, band, tolerance(actuation, "qtoc/PMSMTorque-v0"))
     lo = pmsm_bounds.lower_bound(c, None if guess is None else int(guess / h))
     # the upper estimate keeps |i| ≤ i_max, so it starts from the relaxation within i_max itself
-    within = lo if c.excess_pct == 0 else pmsm_bounds.lower_bound(replace(c, excess_pct=0.0), lo.samples)
-    return lo, pmsm_bounds.upper_estimate(c, within)
+    if c.excess_pct == 0:
+        return lo, pmsm_bounds.upper_estimate(c, lo)
+    within = pmsm_bounds.lower_bound(replace(c, excess_pct=0.0), lo.samples)
+    up = pmsm_bounds.upper_estimate(c, within)
+    return lo, replace(up, solves=up.solves + within.solves, seconds=up.seconds + within.seconds)
 
 
 def _pmsm_torque_bound(m, start: dict, T_ref: float, band: float, h: float, steps: int, actuation: str,
