@@ -220,7 +220,8 @@ class ExportedPolicy:
         """SB3's ``predict`` for one observation: (action, None). Deterministic only.
 
         Raises:
-            ValueError: ``observation`` is not of the exported shape, or ``deterministic`` is False.
+            ValueError: ``observation`` is not a real array of the exported shape with finite
+                elements, or ``deterministic`` is False.
         """
         if not deterministic:
             raise ValueError("deterministic: the exported policy is the deterministic decision; got False")
@@ -228,6 +229,9 @@ class ExportedPolicy:
         if obs.shape != self.obs_shape or obs.dtype.kind not in "fiu":
             raise ValueError(f"observation: expected a numeric array of shape {self.obs_shape}, got "
                              f"{obs.dtype} {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            bad = [j for j in range(obs.shape[0]) if not np.isfinite(obs[j])]
+            raise ValueError(f"observation: expected finite elements, got {', '.join(f'[{j}] = {obs[j]!r}' for j in bad)}")
         out = _forward(obs.astype(np.float64).reshape(self._n_in), self._mean, self._scale, float(self.clip_obs),
                        self._norm, self._weights, self._biases, self._acts, self._act_params, self._head,
                        self._low, self._high)

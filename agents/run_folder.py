@@ -28,9 +28,11 @@ import json
 import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
+
+from baselines.registry import check_observation_within
 
 from .algos import get_algo
 from .envs import evaluation_kwargs, kwarg_defaults, plant_mismatches
@@ -211,17 +213,36 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
 
 
 class RunPolicy:
-    """A run as a benchmark policy: ``predict(obs)`` normalises with the frozen statistics, keeps a
-    recurrent model's state between calls, and with ``decision_interval`` K decides every K-th
-    sample and holds that action in between (the env's ``decision_interval`` semantics);
-    ``reset()`` starts a new episode."""
+    """A run as a benchmark policy: ``predict(obs)`` checks the observation against the run's
+    observation space (every call, held or not: ``baselines.registry.check_observation_within``,
+    the reference policies' check), normalises with the frozen statistics, keeps a recurrent
+    model's state between calls, and with ``decision_interval`` K decides every K-th sample and
+    holds that action in between (the env's ``decision_interval`` semantics); ``reset()``
+    starts a new episode. A rejected observation leaves the policy as it was.
 
-    def __init__(self, run: Run) -> None:
+    Args:
+        run: the loaded run (:func:`load_run`, or ``agents.export.exported_run`` of one).
+        observation_names: the names of the observation elements, for the error messages
+            (default ``observation[j]``; ``benchmarks.policies`` passes the env's).
+
+    Raises:
+        ValueError: the run's ``decision_interval`` is not a positive integer, or its
+            observation space is not a 1-D Box symmetric about 0 with finite bounds (every qtoc
+            env's), or ``observation_names`` does not name each element once.
+    """
+
+    def __init__(self, run: Run, observation_names: Sequence[str] | None = None) -> None:
         self.run = run
         k = run.env_kwargs.get("decision_interval", 1)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
             raise ValueError(f"run {run.path}: decision_interval: expected a positive integer, got {k!r}")
         self.decision_interval = int(k)
+        self._bound = _symmetric_bound(run)
+        n = self._bound.shape[0]
+        names = [f"observation[{j}]" for j in range(n)] if observation_names is None else list(observation_names)
+        if len(names) != n or not all(isinstance(x, str) for x in names):
+            raise ValueError(f"observation_names: expected {n} names (str), got {observation_names!r}")
+        self._names = tuple(names)
         self.reset()
 
     def reset(self) -> None:
@@ -231,8 +252,15 @@ class RunPolicy:
         self._action = None
 
     def predict(self, obs: np.ndarray, deterministic: bool = True):
+        """SB3-style ``(action, None)``; the held action between decisions.
+
+        Raises:
+            ValueError, TypeError: a bad observation (another shape, not real, NaN, ±inf or
+                outside the observation space); the policy is as it was before the call.
+        """
+        o = check_observation_within(obs, self._bound, self._names)
         if self._k % self.decision_interval == 0:
-            x = self.run.normalize_obs(np.asarray(obs, dtype=np.float32))
+            x = self.run.normalize_obs(np.asarray(o, dtype=np.float32))
             if self.run.recurrent:
                 self._action, self._state = self.run.model.predict(x, state=self._state, episode_start=self._start,
                                                                    deterministic=deterministic)
@@ -241,6 +269,20 @@ class RunPolicy:
                 self._action, _ = self.run.model.predict(x, deterministic=deterministic)
         self._k += 1
         return self._action, None
+
+
+def _symmetric_bound(run: Run) -> np.ndarray:
+    """The run's observation bound |o_j| ≤ b_j (float64), from its 1-D symmetric finite Box."""
+    from gymnasium import spaces
+
+    space = run.observation_space
+    if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+        raise ValueError(f"run {run.path}: expected a 1-D Box observation space, got {space!r}")
+    low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
+    if not (np.all(np.isfinite(high)) and np.array_equal(low, -high)):
+        raise ValueError(f"run {run.path}: expected an observation Box symmetric about 0 with finite bounds "
+                         f"(a qtoc env's), got {space!r}")
+    return high
 
 
 def case_env_kwargs(run: Run) -> dict[str, Any]:

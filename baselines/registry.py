@@ -112,13 +112,27 @@ def check_observation(observation, model: EnvModel) -> np.ndarray:
     Accepted: a real numeric array (or sequence) of the env's observation shape whose every
     element is finite and inside the observation space (|element| ≤ ``model.obs_bound``) —
     what the env's ``reset`` and ``step`` return. float32/float64 arrays are passed on as
-    they are; other real dtypes as float64.
+    they are; other real dtypes as float64 (:func:`check_observation_within`).
 
     Raises:
         TypeError: not a real numeric array (bool, complex, strings, objects).
         ValueError: another shape, or an element that is NaN, ±inf or outside the bound.
     """
-    bound = model.obs_bound
+    return check_observation_within(observation, model.obs_bound, model.observation_names)
+
+
+def check_observation_within(observation, bound: np.ndarray, names) -> np.ndarray:
+    """``observation`` checked against a symmetric box: a real numeric array of ``bound``'s
+    shape with every element finite and |element| ≤ ``bound[j]``; float32/float64 arrays are
+    returned as they are, other real dtypes as float64. ``names`` name the elements in the
+    error (one per element of ``bound``). The one observation check of the reference
+    policies (:func:`check_observation`) and of the learned agents
+    (``agents.run_folder.RunPolicy``).
+
+    Raises:
+        TypeError: not a real numeric array (bool, complex, strings, objects).
+        ValueError: another shape, or an element that is NaN, ±inf or outside the bound.
+    """
     try:
         o = np.asarray(observation)
     except (TypeError, ValueError) as exc:
@@ -129,14 +143,14 @@ def check_observation(observation, model: EnvModel) -> np.ndarray:
         raise TypeError(f"observation: expected a real numeric array (the env's float32 observation), "
                         f"got dtype {o.dtype}")
     if o.shape != bound.shape:
-        raise ValueError(f"observation: expected shape {bound.shape} ({', '.join(model.observation_names)}), "
+        raise ValueError(f"observation: expected shape {bound.shape} ({', '.join(names)}), "
                          f"got shape {o.shape}")
     if o.dtype != np.float32 and o.dtype != np.float64:
         o = o.astype(np.float64)
     if not _inside(o, bound):
         bad = [j for j in range(o.shape[0]) if not abs(float(o[j])) <= bound[j]]
         raise ValueError("observation: expected finite elements inside the observation space; "
-                         + ", ".join(f"{model.observation_names[j]} = {float(o[j])!r} (|·| ≤ {bound[j]:g})"
+                         + ", ".join(f"{names[j]} = {float(o[j])!r} (|·| ≤ {bound[j]:g})"
                                      for j in bad))
     return o
 

@@ -185,7 +185,7 @@ def build(spec: str, env):
         wrong = mismatches(run, u.task.id, u.core.actuation, u.core.observation) + space_mismatches(run, u)
         if wrong:
             raise ValueError(f"--policy {spec!r} does not fit this case: {'; '.join(wrong)}")
-        return RunPolicy(run)
+        return RunPolicy(run, u.observation_names)
     if k == "sb3":
         model = _sb3_model(spec)
         return model if spaces_match(model, env.unwrapped) else None

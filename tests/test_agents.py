@@ -213,6 +213,8 @@ def test_run_policy_decides_every_decision_interval_samples_and_holds():
             Counting.calls += 1
             return np.array([float(Counting.calls)]), None
 
+        observation_space = gym.spaces.Box(-1.0, 1.0, (6,))
+
     run = Run(Path("."), "agents", Path("model.zip"), Counting(), None, TORQUE, {"decision_interval": 3}, "ppo")
     policy = RunPolicy(run)
     actions = [float(policy.predict(np.zeros(6, np.float32))[0][0]) for _ in range(7)]

@@ -75,6 +75,10 @@ def _is_good(obs, bound: np.ndarray) -> bool:
 
 def _assert_valid_action(env, action) -> None:
     space = env.action_space
+    if isinstance(space, gym.spaces.Discrete) and isinstance(action, np.ndarray):
+        # SB3's predict (and the export) answer one observation with a 0-d integer array
+        assert action.shape == () and action.dtype.kind in "iu", (action.dtype, action.shape)
+        action = action[()]
     if isinstance(space, gym.spaces.Discrete):
         assert isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)), action
         assert space.contains(action), action
@@ -122,12 +126,15 @@ def _observations(bound: np.ndarray, resets: list[np.ndarray], uniform: bool):
 def _contract(config, max_examples: int, derandomize: bool) -> None:
     env_id, act, mode, command, name = config
     env = _env(env_id, act, mode, command)
-    policy = baselines.make(name, env)
-    bound = env.unwrapped.core.obs_bound.astype(np.float64)
-    resets = _reset_observations(env)
     # optimal_bi builds its backward-induction table per (error, load): up to seconds and
     # ~0.7 GB for errors far from the env's own; the default run feeds it the env's observations
-    uniform = name != "optimal_bi" or not derandomize
+    _check_contract(env, baselines.make(name, env), max_examples, derandomize,
+                    uniform=name != "optimal_bi" or not derandomize)
+
+
+def _check_contract(env, policy, max_examples: int, derandomize: bool, uniform: bool = True) -> None:
+    bound = env.unwrapped.core.obs_bound.astype(np.float64)
+    resets = _reset_observations(env)
 
     @settings(max_examples=max_examples, deadline=None, derandomize=derandomize, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -171,13 +178,9 @@ _BAD = (lambda o: np.where(np.arange(o.size) == 0, np.nan, o),
         lambda o: o.astype(np.complex128))
 
 
-@pytest.mark.parametrize("config", CONFIGS, ids=_id)
-def test_a_rejected_observation_leaves_the_policy_as_it_was(config):
-    """After rejected NaN / inf / wrong-length / complex samples, continuing with good samples
-    gives the same actions as never having sent them (EKF, observers, integrators, delay)."""
-    env_id, act, mode, command, name = config
-    env = gym.make(env_id, actuation=act, observation=mode, command=command)
-    clean, probed = baselines.make(name, env), baselines.make(name, env)
+def _assert_rejections_change_nothing(env, clean, probed) -> None:
+    """Plays 40 samples with ``clean`` and ``probed`` side by side, sending ``probed`` the bad
+    variants of every 7th observation first: each is rejected and the actions stay equal."""
     obs, _ = env.reset(seed=3)
     for n in range(40):
         if n % 7 == 3:
@@ -190,6 +193,16 @@ def test_a_rejected_observation_leaves_the_policy_as_it_was(config):
         obs, _, term, trunc, _ = env.step(a)
         if term or trunc:
             break
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=_id)
+def test_a_rejected_observation_leaves_the_policy_as_it_was(config):
+    """After rejected NaN / inf / wrong-length / complex samples, continuing with good samples
+    gives the same actions as never having sent them (EKF, observers, integrators, delay)."""
+    env_id, act, mode, command, name = config
+    env = gym.make(env_id, actuation=act, observation=mode, command=command)
+    clean, probed = baselines.make(name, env), baselines.make(name, env)
+    _assert_rejections_change_nothing(env, clean, probed)
 
 
 # ----------------------------------------------------------------------------- the issue's reproductions
@@ -306,3 +319,97 @@ def test_triple_integrator_sqtoc_at_the_load_limit_and_outside_the_x0_window():
     env = gym.make("qtoc/PMSMPosition-v0", actuation="continuous")
     p = baselines.make("sqtoc", env)
     _assert_valid_action(env, p.predict(np.array([-2, 0, -1, 0, 0, 0, -1, 1], dtype=np.float32))[0])
+
+
+# ----------------------------------------------------------------------------- learned agents
+def _zoo_specs() -> list[str]:
+    """Seed 0 of every zoo entry, on SB3's predict (the run folder) and on its export."""
+    from pathlib import Path
+
+    zoo = Path(__file__).resolve().parents[1] / "agents" / "zoo"
+    folders = sorted(str(p.parent) for p in zoo.glob("*/*/seed0/config.json"))
+    return [spec for f in folders for spec in (f, "export:" + f)]
+
+
+AGENT_SPECS = _zoo_specs()
+
+
+def _agent(spec: str):
+    """(env, policy) of a zoo run spec, the env built as the benchmark builds the case's."""
+    from benchmarks import policies
+
+    run = policies._run(spec)
+    env = gym.make(run.env_id, actuation=run.env_kwargs.get("actuation", "finite"), **policies.env_kwargs(spec))
+    return env, policies.build(spec, env)
+
+
+def _agent_id(spec: str) -> str:
+    parts = spec.removeprefix("export:").split("/")
+    return "-".join(parts[-3:-1]) + ("-export" if spec.startswith("export:") else "-sb3")
+
+
+def test_the_zoo_specs_cover_every_entry_on_both_paths():
+    assert len(AGENT_SPECS) == 2 * 18 and len({_agent_id(s) for s in AGENT_SPECS}) == len(AGENT_SPECS)
+
+
+@pytest.mark.parametrize("spec", AGENT_SPECS, ids=_agent_id)
+def test_every_learned_agent_answers_any_observation_with_an_action_or_a_clear_error(spec):
+    """The reference policies' contract for the zoo's agents, on both decision paths: the
+    observation is checked at every call, the decided and the held ones alike."""
+    env, policy = _agent(spec)
+    _check_contract(env, policy, max_examples=30, derandomize=True)
+
+
+@pytest.mark.parametrize("spec", [s for s in AGENT_SPECS if "/DoubleIntegrator/ppo/" in s or "/PMSMSpeed/ppo_finite/" in s],
+                         ids=_agent_id)
+def test_a_rejected_observation_leaves_a_learned_agent_as_it_was(spec):
+    """Rejected samples do not count towards the decision interval K (5 and 10 here): the
+    probed agent decides on the same samples as a clean one."""
+    from benchmarks import policies
+
+    env, clean = _agent(spec)
+    probed = policies.build(spec, env)
+    assert clean.decision_interval > 1
+    _assert_rejections_change_nothing(env, clean, probed)
+
+
+def test_a_learned_agent_checks_the_held_samples_too():
+    """The reproduction: a DoubleIntegrator agent (K = 5) took a shorter observation and a NaN
+    one between its decisions (and answered NaN with torch's distribution error on a decision)."""
+    for spec in ("agents/zoo/DoubleIntegrator/ppo/seed0", "export:agents/zoo/DoubleIntegrator/ppo/seed0"):
+        env, policy = _agent(spec)
+        obs, _ = env.reset(seed=0)
+        policy.predict(obs)
+        with pytest.raises(ValueError, match=r"^observation: expected shape \(4,\) \(x0, x1, x1_ref, d\)"):
+            policy.predict(obs[:-1])
+        with pytest.raises(ValueError, match=r"^observation: expected finite elements .*= nan"):
+            policy.predict(obs * np.nan)
+        policy.reset()
+        with pytest.raises(ValueError, match=r"^observation: expected finite elements .*= inf"):
+            policy.predict(obs * np.inf)
+
+
+def test_the_exported_forward_pass_rejects_non_finite_observations():
+    from agents.export import exported_run
+    from agents.run_folder import load_run
+
+    model = exported_run(load_run("agents/zoo/DoubleIntegrator/ppo/seed0"), save=False).model
+    obs = np.zeros(model.observation_space.shape, np.float32)
+    model.predict(obs)
+    with pytest.raises(ValueError, match=r"^observation: expected finite elements, got \[2\] = "):
+        model.predict(np.where(np.arange(obs.size) == 2, np.nan, obs))
+
+
+def test_a_run_without_a_symmetric_box_observation_is_refused():
+    from pathlib import Path
+
+    from agents.run_folder import Run, RunPolicy
+
+    class Model:
+        observation_space = gym.spaces.Box(0.0, 1.0, (3,))
+
+    with pytest.raises(ValueError, match="symmetric about 0"):
+        RunPolicy(Run(Path("."), "agents", Path("m.zip"), Model(), None, "qtoc/PMSMTorque-v0", {}, "ppo"))
+    Model.observation_space = gym.spaces.Discrete(3)
+    with pytest.raises(ValueError, match="1-D Box"):
+        RunPolicy(Run(Path("."), "agents", Path("m.zip"), Model(), None, "qtoc/PMSMTorque-v0", {}, "ppo"))
