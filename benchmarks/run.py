@@ -57,12 +57,17 @@ from itertools import zip_longest
 from pathlib import Path
 from typing import Callable
 
+from qtoc_envs import checks
+
 from . import policies
 from .bounds import VERSION as BOUNDS_VERSION
 from .episode import batchable, case_bands, case_bound, case_steps, make_env, run_case, run_cases
 from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
 from .tables import joined, markdown, write_csv, write_json, atomic_write
 from .workers import stop_workers, worker_pool
+
+#: The most worker processes ``--jobs`` takes.
+MAX_JOBS = 256
 
 RESULTS = ("results.json", "results.csv", "results.md")
 #: While it waits for its workers, a run rewrites its wall-time entry in DIR/.lock this often [s].
@@ -471,6 +476,22 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
         bar.close()
 
 
+def check_jobs(jobs: object) -> int:
+    """``--jobs`` as an int in 1 … :data:`MAX_JOBS`, or a ValueError/TypeError naming ``jobs``."""
+    return checks.integer("jobs", jobs, 1, MAX_JOBS)
+
+
+def output_folder(out: str | Path) -> Path:
+    """``out`` as a folder that exists (made with its parents), or a ValueError naming ``out``
+    (a file in the way, no permission, a read-only file system)."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"out: cannot make the output folder {str(out)!r}: {exc.strerror or exc}") from None
+    return out
+
+
 def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_specs: list[str] | None = None,
               actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int = DEFAULT_CASES,
               seed: int = 0, jobs: int = 1, max_time: float | None = None, observation: str = "full",
@@ -490,8 +511,8 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
 
     ``after_each(key, row)`` is called after each case is written (a hook for tests).
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    jobs = check_jobs(jobs)
+    out = output_folder(out)
     trace_dir = out / "traces"
     trace_dir.mkdir(exist_ok=True)
     meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}

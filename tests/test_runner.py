@@ -216,6 +216,26 @@ def test_one_run_per_output_folder(tmp_path):
     Store(tmp_path, meta).close()
 
 
+@pytest.mark.parametrize("argv,message", [
+    (["--jobs", "0"], "jobs: expected an integer in [1, 256], got 0"),
+    (["--jobs", "-3"], "jobs: expected an integer in [1, 256], got -3"),
+    (["--out", "{file}/sub"], "out: cannot make the output folder"),
+])
+def test_cli_refuses_bad_jobs_and_an_output_folder_it_cannot_make(tmp_path, capsys, argv, message):
+    """--jobs 0 and --jobs -3 ran the whole suite in this process; an --out below a file was a
+    FileExistsError/NotADirectoryError traceback. Both are now a named error, rc 2, before any case."""
+    from benchmarks.leaderboard import main as leaderboard_main
+    from benchmarks.run import main
+
+    (tmp_path / "file").write_text("")
+    argv = [a.replace("{file}", str(tmp_path / "file")) for a in argv]
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "out")]
+    for entry in (main, leaderboard_main):
+        assert entry(["--env", "DoubleIntegrator", "--max-time", str(MAX_TIME), *out, *argv]) == 2
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_unknown_policy_name_is_an_error(tmp_path):
     with pytest.raises(ValueError, match="fit none"):
         run_suite("thesis", envs=["DoubleIntegrator"], policy_specs=["no_such_controller"], out=tmp_path,
