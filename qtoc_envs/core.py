@@ -592,23 +592,33 @@ class DriveCore:
                     raise ValueError(f"load: |{self.load_name}| = {worst[bad[0]]:.6g} exceeds ±{self._load_limit:.6g}")
 
     # ------------------------------------------------------------------ actions
-    def check_actions(self, action, n: int) -> np.ndarray:
+    def action_shape(self, n: int | None) -> tuple[int, ...]:
+        """The shape of the scalar env's action (``n`` None: () for a switching state, (m,) for
+        a Box) or of a vector env's ``n`` actions ((n,) or (n, m)): the action space's shape."""
+        one = () if self.discrete_action else (self.action_dim,)
+        return one if n is None else (n,) + one
+
+    def check_actions(self, action, n: int, scalar: bool = False) -> np.ndarray:
         """Validate a batch of actions; returns (N, 1) state indices or (N, m) floats.
 
-        Anything outside the action space is a ValueError naming ``action``: besides wrong shapes
-        and values, bools, strings, complex and object arrays, and masked arrays (whose mask
-        would be ignored). Integral floats are accepted as state indices.
+        Anything outside the action space is a ValueError naming ``action``: besides wrong
+        values, any other shape than the space's (:meth:`action_shape`; ``scalar``: the scalar
+        env's, else ``n`` sub-envs'), also one of the right size (a transposed batch), bools,
+        strings, complex and object arrays, and masked arrays (whose mask would be ignored).
+        Integral floats are accepted as state indices.
         """
         if isinstance(action, np.ma.MaskedArray):
             raise ValueError(f"action: expected a plain number or array, got a masked array {checks.show(action)}")
         a = np.asarray(action)
+        shape = self.action_shape(None if scalar else n)
         if self.discrete_action:
             if a.dtype.kind not in "iu" and not (a.dtype.kind == "f" and np.all(np.isfinite(a))
                                                  and np.all(a == np.round(a))):
                 raise ValueError(f"action: expected integer switching-state indices in [0, {self.n_actions}), "
                                  f"got {checks.show(action)}")
-            if a.size != n:
-                raise ValueError(f"action: expected {n} integer(s) in [0, {self.n_actions}), got shape {a.shape}")
+            if a.shape != shape:
+                what = "one integer" if scalar else f"{n} integer(s) of shape {shape}"
+                raise ValueError(f"action: expected {what} in [0, {self.n_actions}), got shape {a.shape}")
             a = a.reshape(n, 1).astype(np.float64)
             if np.any(a < 0) or np.any(a >= self.n_actions):
                 raise ValueError(f"action: expected integers in [0, {self.n_actions}), got {checks.show(action)}")
@@ -616,8 +626,9 @@ class DriveCore:
         if a.dtype.kind not in "iuf":
             raise ValueError(f"action: expected a float array of shape ({self.action_dim},), got "
                              f"{a.dtype} {checks.show(action)}")
-        if a.size != n * self.action_dim:
-            raise ValueError(f"action: expected shape ({self.action_dim},) per env, got {np.shape(action)}")
+        if a.shape != shape:
+            what = "" if scalar else f" per env, i.e. {shape}"
+            raise ValueError(f"action: expected shape ({self.action_dim},){what}, got {a.shape}")
         a = a.reshape(n, self.action_dim).astype(np.float64)
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action: expected finite values in [-1, 1], got {checks.show(action)}")
@@ -666,7 +677,7 @@ class DriveCore:
         potential (Φ at the last sample); per-period entries are of the last period. Runs the compiled kernel
         (:mod:`qtoc_envs.kernels`); :meth:`step_numpy` is the same step in NumPy.
         """
-        obs, out = self.step_raw(batch, a, rng)
+        obs, out = self.step_raw(batch, np.asarray(a).reshape(self.action_shape(batch.x.shape[0])), rng)
         f = self._fused
         return {"obs": obs.copy(), "reward": out[:, kernels.REWARD].copy(),
                 "terminated": out[:, kernels.TERMINATED] > 0, "blowup": out[:, kernels.BLOWUP] > 0,
@@ -676,7 +687,7 @@ class DriveCore:
                 else None, "load": out[:, kernels.LOAD_PERIOD].copy(), "reached": out[:, kernels.REACHED] > 0,
                 "samples": out[:, kernels.SAMPLES].astype(np.int64), "potential": out[:, kernels.POTENTIAL].copy()}
 
-    def step_raw(self, batch: Batch, action, rng=None) -> tuple[np.ndarray, np.ndarray]:
+    def step_raw(self, batch: Batch, action, rng=None, scalar: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """The fast step: raw ``action`` (N actions, checked here) → (obs (N, k) float32,
         out (N, width)), both work buffers overwritten by the next call of this batch size.
 
@@ -689,15 +700,13 @@ class DriveCore:
         n = batch.x.shape[0]
         a, noise, obs, out = f.work(n)
         t = type(action)
-        if t is int or t is np.int64:
-            if n != 1 or not self.discrete_action or not 0 <= action < self.n_actions:
-                self.check_actions(action, n)          # raises, except for a valid Box action
+        if (t is int or t is np.int64) and scalar and self.discrete_action and 0 <= action < self.n_actions:
             a[0, 0] = action
         elif (t is np.ndarray or t is list or t is tuple) and \
-                (arr := np.asarray(action)).dtype.kind in "iuf" and arr.size == a.size:
+                (arr := np.asarray(action)).dtype.kind in "iuf" and arr.shape == self.action_shape(None if scalar else n):
             a.reshape(-1)[:] = arr.reshape(-1)         # values: checked by the kernel
         else:
-            a.reshape(-1)[:] = self.check_actions(action, n).reshape(-1)
+            a.reshape(-1)[:] = self.check_actions(action, n, scalar).reshape(-1)
         if f.noisy and rng is not None:
             if isinstance(rng, np.random.Generator):
                 noise[:] = rng.normal(0.0, self.current_noise, size=(n, 2))
@@ -707,7 +716,7 @@ class DriveCore:
         elif f.noisy:
             noise[:] = 0.0
         if f.run(batch, a, noise, obs, out):
-            self.check_actions(action, n)
+            self.check_actions(action, n, scalar)
             raise ValueError(f"action: invalid {checks.show(action)}")
         if self.shaping_gamma is not None:
             out[:, kernels.REWARD] += self.shape(batch, out[:, kernels.POTENTIAL], out[:, kernels.TERMINATED] > 0)

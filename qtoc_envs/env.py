@@ -88,7 +88,7 @@ class DriveEnv(gym.Env):
         return obs, info
 
     def step(self, action):
-        obs_buf, out = self.core.step_raw(self._batch, action, self.np_random)
+        obs_buf, out = self.core.step_raw(self._batch, action, self.np_random, scalar=True)
         obs = obs_buf[0].copy()
         self._last_obs = obs
         row = out[0].tolist()

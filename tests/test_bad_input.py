@@ -23,7 +23,7 @@ def _env(eid="qtoc/PMSMSpeed-v0", **kw):
 
 # ----------------------------------------------------------------------------- actions
 FINITE_BAD = [np.array([1, 2]), [0, 1, 2], np.nan, np.inf, -np.inf, 8, -1, 2.5, np.float64(1.5), "3", None,
-              np.array([[1, 2]])]
+              np.array([[1, 2]]), np.array([3]), [3], np.array([[3]])]
 
 
 @pytest.mark.parametrize("action", FINITE_BAD, ids=repr)
@@ -41,7 +41,7 @@ def test_finite_abstract_rejects_actions_outside_discrete3(action):
 
 
 CONT_BAD = [np.zeros(3), np.zeros(1), np.zeros((2, 2)), np.array([np.nan, 0.0]), np.array([0.0, np.inf]),
-            np.array([1.5, 0.0]), np.array([0.0, -1.01]), "ab", None]
+            np.array([1.5, 0.0]), np.array([0.0, -1.01]), "ab", None, np.zeros((1, 2)), np.zeros((2, 1)), [[0.1, 0.2]]]
 
 
 @pytest.mark.parametrize("action", CONT_BAD, ids=repr)
@@ -51,11 +51,42 @@ def test_continuous_drive_rejects_actions_outside_the_box(action):
         env.step(action)
 
 
-@pytest.mark.parametrize("action", [np.zeros(2), np.array([np.nan]), np.array([2.0]), np.array([-1.5])], ids=repr)
+@pytest.mark.parametrize("action", [np.zeros(2), np.array([np.nan]), np.array([2.0]), np.array([-1.5]), 0.5,
+                                    np.float64(0.5), np.zeros((1, 1))], ids=repr)
 def test_continuous_abstract_rejects_actions_outside_the_box(action):
     env = _env("qtoc/TripleIntegrator-v0", actuation="continuous")
     with pytest.raises(ValueError, match=r"action: expected"):
         env.step(action)
+
+
+def test_an_action_of_the_right_size_but_another_shape_is_rejected():
+    """Actions were read by their number of elements: a (3, 1) batch for three switching
+    states, a (1, 2) voltage for the scalar env, and a transposed (2, 3) batch for three
+    sub-envs' (3, 2) voltages were taken (the last one scrambled across sub-envs)."""
+    vec = gym.make_vec("qtoc/PMSMTorque-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action: expected 3 integer\(s\) of shape \(3,\) in \[0, 8\), got shape \(3, 1\)"):
+        vec.step(np.zeros((3, 1), np.int64))
+    with pytest.raises(ValueError, match="got shape"):
+        vec.step(3)                                  # an int is the scalar env's action
+    vec.step(np.array([0, 3, 7]))
+    vc = gym.make_vec("qtoc/PMSMTorque-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                      actuation="continuous")
+    vc.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action: expected shape \(2,\) per env, i.e. \(3, 2\), got \(2, 3\)"):
+        vc.step(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"got \(6,\)"):
+        vc.step(np.zeros(6))
+    vc.step(np.zeros((3, 2)))
+    env = _env(actuation="continuous")
+    with pytest.raises(ValueError, match=r"action: expected shape \(2,\), got \(1, 2\)"):
+        env.step(np.zeros((1, 2)))
+    env.step(np.zeros(2))
+    env = _env()
+    with pytest.raises(ValueError, match=r"action: expected one integer in \[0, 8\), got shape \(1,\)"):
+        env.step(np.array([3]))
+    env.step(np.array(3))
+    env.step(np.int32(3))
 
 
 def test_rejected_action_leaves_the_episode_untouched():

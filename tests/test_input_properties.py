@@ -136,14 +136,16 @@ def _action(core, n: int | None) -> st.SearchStrategy:
         valid = st.integers(0, k - 1) if n is None else st.lists(st.integers(0, k - 1), min_size=n, max_size=n).map(np.array)
         wrong = st.one_of(st.integers(-2 ** 1100, 2 ** 1100), st.sampled_from([k, -1, 2 ** 63, 2 ** 64]),
                           st.floats(allow_nan=True, allow_infinity=True),
-                          st.just(np.zeros(2 if n is None else n + 1, dtype=np.int64)))
+                          st.just(np.zeros(2 if n is None else n + 1, dtype=np.int64)),
+                          st.just(np.zeros((1,) if n is None else (n, 1), dtype=np.int64)))
     else:
         size = int(np.prod(shape))
         valid = st.lists(st.floats(-1.0, 1.0), min_size=size, max_size=size).map(lambda v: np.array(v).reshape(shape))
         wrong = st.one_of(
             st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=size, max_size=size)
             .map(lambda v: np.array(v).reshape(shape)),
-            st.just(np.zeros(size + 1)), st.just(np.zeros(shape, dtype=np.bool_)),
+            st.just(np.zeros(size + 1)), st.just(np.zeros((1,) + shape)), st.just(np.zeros(shape[::-1] + (1,))),
+            st.just(np.zeros(shape, dtype=np.bool_)),
             st.just(np.zeros(shape, dtype=np.complex128)), st.just(np.full(shape, "0.1")),
             st.just(np.ma.masked_array(np.zeros(shape), mask=np.ones(shape, dtype=bool))),
             st.integers(-2 ** 1100, 2 ** 1100))
@@ -229,6 +231,7 @@ def _contract(eid: str, kwargs: dict, data, n: int | None) -> None:
                 assert str(err).startswith("action"), f"{action!r}: {err}"
                 assert _same_snapshot(before, _snapshot(env)), "a rejected action changed the env"
                 continue
+            assert np.shape(action) == env.action_space.shape, f"accepted {action!r} of another shape"
             assert env.observation_space.contains(obs)
             _finite(obs, "obs")
             _finite(np.asarray(reward, dtype=np.float64), "reward")
