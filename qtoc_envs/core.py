@@ -324,8 +324,8 @@ class DriveCore:
         self._limits = [(lim.signal, lim.trip) for lim in task.limits]
         #: Bound [N m] (abstract: of d) of the load observation, None where the load is not observed.
         self._load_limit = next((o.bound * o.scale for o in spec if o.source == "load"), None)
-        self._check_constant_loads()
         self.load_name = "d" if task.is_abstract else "T_l"
+        self._check_constant_loads()
         if task.is_abstract:
             self.input_dim = 1
             self.n_actions = 3
@@ -411,14 +411,18 @@ class DriveCore:
 
     def _check_constant_loads(self) -> None:
         """``load_torque``, ``load_step`` and ``friction`` within the load observation's bound, the
-        check every reset makes (:meth:`_validate_rows`) for a scenario without load of its own."""
+        check every reset makes (:meth:`_validate_rows`), for every draw of the random starts
+        (whose loads reach ±``Task.random_load``, offset by ``load_torque``): the default reset
+        then works for every seed. A named scenario's own load is checked when it is reset."""
         limit = self._load_limit
         if limit is None:
             return
         given = [n for n, v in (("load_torque", self.load_torque), ("friction", self.friction)) if v] or ["load_torque"]
-        base = abs(self.load_torque) + self.friction
+        drawn = self.task.random_load
+        base = abs(self.load_torque) + self.friction + drawn
         if base > limit:
-            raise ValueError(f"{' + '.join(given)}: |load_torque| + friction = {base:.6g} exceeds the load "
+            what = f" + the random starts' largest |{self.load_name}| {drawn:.6g}" if drawn else ""
+            raise ValueError(f"{' + '.join(given)}: |load_torque| + friction{what} = {base:.6g} exceeds the load "
                              f"observation's bound ±{limit:.6g}")
         if self.load_step is not None:
             after = abs(self.load_step[1] + self.load_torque) + self.friction

@@ -110,6 +110,9 @@ class Task:
     #: warns when û cannot hold it (``DriveCore``). The extra load is what the env's
     #: ``load_torque``, ``load_step`` and ``friction`` add to the random cases' largest load.
     steady_point: Callable[[object, float], SteadyPoint] | None = None
+    #: The largest |load| [N m] (abstract: |d|) that ``sample`` draws; the env's ``load_torque``
+    #: and ``friction`` add to it (``DriveCore`` checks the sum at construction).
+    random_load: float = 0.0
 
     @property
     def is_abstract(self) -> bool:
@@ -181,6 +184,10 @@ T_PT = P.T_MAX_PMSM_TORQUE
 T_PS = P.T_MAX_PMSM_SPEED
 T_IM = P.T_MAX_IM
 T_TM = P.T_MAX_TWO_MASS
+#: The largest |load| [N m] (abstract: |d|) of the random starts: U(±T̂/4) on the PMSM speed and
+#: position drives and their DI/TI abstractions, and on the IM speed drive (``Task.random_load``).
+PMSM_RANDOM_LOAD = 0.25 * T_PS
+IM_RANDOM_LOAD = 0.25 * T_IM
 _pmsm_current_limit = Limit("i_mag", I_MAX, I_TRIP)
 _PMSM = P.PMSMParams()
 #: [N m] The PMSMTorque band floor: the torque one finite-set sample can move, hû_FS/τ_0 with
@@ -228,11 +235,12 @@ PMSM_SPEED = Task(
     sample=lambda rng, p: Scenario({"omega": _u(rng, -TWO_PI * 150, TWO_PI * 150),
                                     "theta": _u(rng, -math.pi, math.pi)},
                                    {"omega": _u(rng, -TWO_PI * 150, TWO_PI * 150)},
-                                   _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
+                                   _u(rng, -PMSM_RANDOM_LOAD, PMSM_RANDOM_LOAD)),
     random_description="i = 0; ω, ω* ~ U(±2π·150) rad/s; θ ~ U(±π); T_l ~ U(±2.4) N m",
+    random_load=PMSM_RANDOM_LOAD,
     episode_time=0.8, constants={"T_max": T_PS, "i_max": I_MAX},
-    steady_point=lambda p, load: _pmsm_point(p, TWO_PI * 150, 0.25 * T_PS + load,
-                                             f"ω* = 2π·150 rad/s with T_l = {0.25 * T_PS + load:.3g} N m"),
+    steady_point=lambda p, load: _pmsm_point(p, TWO_PI * 150, PMSM_RANDOM_LOAD + load,
+                                             f"ω* = 2π·150 rad/s with T_l = {PMSM_RANDOM_LOAD + load:.3g} N m"),
     description="PMSM speed control; T_e limited to 9.58 N m.",
 )
 
@@ -255,12 +263,13 @@ PMSM_POSITION = Task(
     },
     sample=lambda rng, p: Scenario({"theta": _u(rng, -math.pi, math.pi)},
                                    {"theta": _u(rng, -math.pi, math.pi)},
-                                   _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
+                                   _u(rng, -PMSM_RANDOM_LOAD, PMSM_RANDOM_LOAD)),
     random_description="i = 0, ω = 0; θ, θ* ~ U(±π) rad; T_l ~ U(±2.4) N m",
+    random_load=PMSM_RANDOM_LOAD,
     episode_time=0.2, constants={"T_max": T_PS, "i_max": I_MAX, "omega_max": P.OMEGA_MAX_POSITION},
-    steady_point=lambda p, load: _pmsm_point(p, P.OMEGA_MAX_POSITION, 0.25 * T_PS + load,
+    steady_point=lambda p, load: _pmsm_point(p, P.OMEGA_MAX_POSITION, PMSM_RANDOM_LOAD + load,
                                              f"the speed limit |ω_r| = 2π·120 rad/s the position moves at, with "
-                                             f"T_l = {0.25 * T_PS + load:.3g} N m"),
+                                             f"T_l = {PMSM_RANDOM_LOAD + load:.3g} N m"),
     description="PMSM position control with |ω_r| ≤ 2π·120 rad/s and T_e ≤ 9.58 N m.",
 )
 
@@ -310,11 +319,12 @@ IM_SPEED = Task(
     sample=lambda rng, p: Scenario(dict(_im_magnetised(PSI_REF, p), omega=_u(rng, -TWO_PI * 50, TWO_PI * 50),
                                         theta=_u(rng, -math.pi, math.pi)),
                                    {"omega": _u(rng, -TWO_PI * 50, TWO_PI * 50), "psi": PSI_REF},
-                                   _u(rng, -0.25 * T_IM, 0.25 * T_IM)),
+                                   _u(rng, -IM_RANDOM_LOAD, IM_RANDOM_LOAD)),
     random_description="magnetised to 0.6 Wb; ω, ω* ~ U(±2π·50) rad/s; T_l ~ U(±1.5) N m",
+    random_load=IM_RANDOM_LOAD,
     episode_time=1.1, constants={"T_max": T_IM, "i_max": I_MAX, "psi_ref": PSI_REF},
-    steady_point=lambda p, load: _im_point(p, TWO_PI * 50, PSI_REF, 0.25 * T_IM + load,
-                                           f"ω* = 2π·50 rad/s with T_l = {0.25 * T_IM + load:.3g} N m"),
+    steady_point=lambda p, load: _im_point(p, TWO_PI * 50, PSI_REF, IM_RANDOM_LOAD + load,
+                                           f"ω* = 2π·50 rad/s with T_l = {IM_RANDOM_LOAD + load:.3g} N m"),
     description="Induction-motor speed control with the rotor flux held at |ψ|*; T_e ≤ 6 N m.",
 )
 
@@ -358,8 +368,9 @@ DOUBLE_INTEGRATOR = Task(
                                 description="x 0 → (0, 2π·150): the PMSM speed step as a DI (7.13)")},
     sample=lambda rng, p: (lambda d: Scenario({"x0": d, "x1": _u(rng, -TWO_PI * 150, TWO_PI * 150)},
                                               {"x1": _u(rng, -TWO_PI * 150, TWO_PI * 150)}, d))(
-        _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
+        _u(rng, -PMSM_RANDOM_LOAD, PMSM_RANDOM_LOAD)),
     random_description="x_0 = d ~ U(±2.4); x_1, x_1* ~ U(±2π·150)",
+    random_load=PMSM_RANDOM_LOAD,
     episode_time=0.8,
     description="Abstract double integrator (5.1) with the PMSM-speed τ's of (7.13): x_0 = T_e, x_1 = ω_r.",
 )
@@ -376,8 +387,9 @@ TRIPLE_INTEGRATOR = Task(
                                 description="x_2 −3 → 3: the PMSM position step as a TI (9.5)")},
     sample=lambda rng, p: (lambda d: Scenario({"x0": d, "x2": _u(rng, -math.pi, math.pi)},
                                               {"x2": _u(rng, -math.pi, math.pi)}, d))(
-        _u(rng, -0.25 * T_PS, 0.25 * T_PS)),
+        _u(rng, -PMSM_RANDOM_LOAD, PMSM_RANDOM_LOAD)),
     random_description="x_0 = d ~ U(±2.4), x_1 = 0; x_2, x_2* ~ U(±π)",
+    random_load=PMSM_RANDOM_LOAD,
     episode_time=0.2,
     description="Abstract triple integrator (9.1) with the PMSM-position τ's of (9.5).",
 )

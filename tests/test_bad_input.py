@@ -427,7 +427,24 @@ def test_b7_loads_within_the_bound_reset_every_time():
     env = gym.make("qtoc/PMSMSpeed-v0", load_torque=4.0, friction=0.8, load_step=(1e-3, -8.0))
     for seed in range(20):
         env.reset(seed=seed, options={"scenario": "step"})
-    env.reset(seed=0)
+        env.reset(seed=seed)
+
+
+@pytest.mark.parametrize("eid", [t.id for t in qtoc_envs.TASKS.values() if t.random_load > 0])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_b7_the_random_starts_loads_count_at_construction(eid, sign):
+    """The random starts draw loads up to ±Task.random_load, offset by load_torque: an env whose
+    load_torque left them room for only some draws was made, and then its default reset failed
+    on about half the seeds, naming load (found by test_input_properties: PMSMPosition,
+    load_torque = −9.01). Now it is refused at construction; within the room every seed resets."""
+    task = qtoc_envs.TASKS[eid]
+    core = gym.make(eid).unwrapped.core
+    room = core._load_limit - task.random_load
+    with pytest.raises(ValueError, match=r"^load_torque: .*the random starts' largest .* exceeds the load observation"):
+        gym.make(eid, load_torque=sign * room * 1.001)
+    env = gym.make(eid, load_torque=sign * room * 0.999)
+    for seed in range(100):
+        env.reset(seed=seed)
 
 
 # ----------------------------------------------------------------------------- lenient inputs, decided

@@ -234,7 +234,7 @@ def test_sb3_adapter_carries_params():
     venv.seed(0)
     venv.reset()
     assert [set(i["params"]) for i in venv.reset_infos] == [{"L_q"}, {"L_q"}]
-    _, _, _, infos = venv.step(np.zeros((2, 1), dtype=np.int64))
+    _, _, _, infos = venv.step(np.zeros(2, dtype=np.int64))
     assert [i["params"] for i in infos] == [{"L_q": p.L_q} for p in venv.venv.episode_params]
 
 

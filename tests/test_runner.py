@@ -24,7 +24,8 @@ def helper_module(tmp_path, monkeypatch):
         import numpy as np
 
         class Counting:
-            '''Always the middle action; counts the cases (resets) it was run on.'''
+            '''Always the middle switching state 1 (u = 0) of the abstract systems' finite
+            actuation, Discrete(3); counts the cases (resets) it was run on.'''
             def __init__(self):
                 self.resets = 0
             def reset(self):
@@ -122,7 +123,7 @@ def test_module_attr_policy_runs_and_matches_the_registered_zero(helper_module, 
 def test_interrupted_run_resumes_without_repeating_or_losing_cases(helper_module, tmp_path):
     out = tmp_path / "res"
     specs = ["zero", "bench_helpers:COUNTING"]
-    all_keys = {f"{c.key}|{s}" for c in cases("thesis", ENVS, max_time=MAX_TIME) for s in specs}
+    all_keys = {f"{c.key}|{s}" for c in cases("thesis", ENVS, ["finite"], max_time=MAX_TIME) for s in specs}
     seen = []
 
     def stop_after_three(key, row):
@@ -131,14 +132,14 @@ def test_interrupted_run_resumes_without_repeating_or_losing_cases(helper_module
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_suite("thesis", envs=ENVS, policy_specs=specs, out=out, max_time=MAX_TIME, plots=False,
-                  after_each=stop_after_three)
+        run_suite("thesis", envs=ENVS, policy_specs=specs, actuations=["finite"], out=out, max_time=MAX_TIME,
+                  plots=False, after_each=stop_after_three)
     first = _rows(out)
     assert set(first) == set(seen) and len(first) == 3           # written case by case
     stamps = {k: r["finished_at"] for k, r in first.items()}
     again = []
-    run_suite("thesis", envs=ENVS, policy_specs=specs, out=out, max_time=MAX_TIME, plots=False,
-              after_each=lambda k, r: again.append(k))
+    run_suite("thesis", envs=ENVS, policy_specs=specs, actuations=["finite"], out=out, max_time=MAX_TIME,
+              plots=False, after_each=lambda k, r: again.append(k))
     final = _rows(out)
     assert set(final) == all_keys                                 # nothing lost
     assert set(again) == all_keys - set(seen)                     # nothing repeated
@@ -150,8 +151,8 @@ def test_interrupted_run_resumes_without_repeating_or_losing_cases(helper_module
     assert len(csv_lines) == 1 + len(all_keys)
     # a third run has nothing left to do
     third = []
-    run_suite("thesis", envs=ENVS, policy_specs=specs, out=out, max_time=MAX_TIME, plots=False,
-              after_each=lambda k, r: third.append(k))
+    run_suite("thesis", envs=ENVS, policy_specs=specs, actuations=["finite"], out=out, max_time=MAX_TIME,
+              plots=False, after_each=lambda k, r: third.append(k))
     assert third == []
 
 
