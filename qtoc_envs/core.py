@@ -692,8 +692,9 @@ class DriveCore:
                 "samples": out[:, kernels.SAMPLES].astype(np.int64), "potential": out[:, kernels.POTENTIAL].copy()}
 
     def step_raw(self, batch: Batch, action, rng=None, scalar: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """The fast step: raw ``action`` (N actions, checked here) → (obs (N, k) float32,
-        out (N, width)), both work buffers overwritten by the next call of this batch size.
+        """The fast step: raw ``action`` (N actions of the shape :meth:`action_shape` gives, checked
+        here; ``scalar``: the scalar env's one action, N = 1) → (obs (N, k) float32, out (N,
+        width)), both work buffers overwritten by the next call of this batch size.
 
         ``out`` columns: ``kernels.REWARD, TERMINATED, BLOWUP, TRIPPED, IN_BAND, LOAD_PERIOD,
         LOAD_AFTER``, then the period-average input, duty cycles (drives) and the applied
