@@ -217,11 +217,16 @@ qtoc/TripleIntegrator-v0:
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # IM speed (ch 9) through the cascade (command "torque": a_0 = T_e*/T̂_e, a_1 the flux command, the
-# inner torque + flux loop at every sample): K = 40 samples per decision (1.8 ms; the thesis step takes
-# 386 ms, ~210 decisions), PMSMSpeed's tracking reward with episode_end "target", γ = 0.99. An earlier
-# try at K = 10 with reward "time" and the tracking potential (γ = 0.998, 1.5 M steps) settled nothing.
+# inner torque + flux loop at every sample): K = 20 samples per decision (0.92 ms; the thesis step takes
+# 386 ms, ~420 decisions), PMSMSpeed's tracking reward with episode_end "target", γ = 0.995, λ = 0.98,
+# log_std_init −1 (σ ≈ 0.37: the initial exploration does not swing the flux command across its range),
+# 5 M steps, validation every 250,000 steps (3 cases); 11.9–13.0 CPU-min a seed. The three seeds settle on
+# 3, 3 and 2 of their 3 validation cases at their best evaluation (which swings between 0 and 3 from
+# 1.5 M steps on). Tried before: K = 40, γ = 0.99, 0.5 M steps (no validation case, any seed); K = 20
+# with this recipe for 2 M steps (1 of 3 at best); K = 20 with reward "time" and the tracking potential
+# (γ_s = 0.995, weight 200; none of 3 up to 1.75 M steps); K = 10, "time", γ = 0.998, 1.5 M (none).
 qtoc/IMSpeed-v0:
-  n_timesteps: 500000
+  n_timesteps: 5000000
   n_envs: 16
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True)"
@@ -234,8 +239,8 @@ qtoc/IMSpeed-v0:
     command: torque
     reward: tracking
     episode_end: target
-    decision_interval: 40
+    decision_interval: 20
   learning_rate: 0.0003
-  gamma: 0.99
-  gae_lambda: 0.95
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  gamma: 0.995
+  gae_lambda: 0.98
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
