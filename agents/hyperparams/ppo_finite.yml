@@ -176,9 +176,11 @@ qtoc/IMFlux-v0:
   gae_lambda: 0.95
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-2.0)"
 
-# IM speed (ch 9), finite actuation through the cascade: ppo.yml's continuous entry.
+# IM speed (ch 9), finite actuation through the cascade: ppo.yml's continuous entry (K = 20, γ = 0.995,
+# λ = 0.98, log_std_init −1, 5 M steps, validation every 250,000 steps). Before it, the K = 40, 0.5 M-step
+# entry settled no validation case on any seed.
 qtoc/IMSpeed-v0:
-  n_timesteps: 500000
+  n_timesteps: 5000000
   n_envs: 16
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True)"
@@ -191,11 +193,11 @@ qtoc/IMSpeed-v0:
     command: torque
     reward: tracking
     episode_end: target
-    decision_interval: 40
+    decision_interval: 20
   learning_rate: 0.0003
-  gamma: 0.99
-  gae_lambda: 0.95
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  gamma: 0.995
+  gae_lambda: 0.98
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
 
 # PMSM torque (ch 3–4), finite actuation: the switching state itself (Discrete(8)), ppo.yml's entry
 # (the 98-sample episode, tracking reward).
