@@ -34,7 +34,7 @@ class QtocSB3VecEnv(VecEnv):
         if venv.metadata.get("autoreset_mode") != gym.vector.AutoresetMode.SAME_STEP:
             raise ValueError("venv: expected autoreset_mode='same_step' (SB3 resets in the same step)")
         self.venv = venv
-        self.info_keys = tuple(info_keys)
+        self.info_keys = _info_keys(info_keys, venv)
         self._actions: np.ndarray | None = None
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
 
@@ -111,6 +111,19 @@ class QtocSB3VecEnv(VecEnv):
             values, mask = info[key], info["_" + key]
             for i in np.flatnonzero(mask & rows):
                 infos[i][key] = _entry(values, i)
+
+
+def _info_keys(info_keys: Sequence[str], venv: DriveVectorEnv) -> tuple[str, ...]:
+    """``info_keys`` as a tuple of names the env's infos carry (``DriveVectorEnv.info_names``),
+    or a TypeError/ValueError naming ``info_keys``."""
+    if isinstance(info_keys, (str, bytes)) or not isinstance(info_keys, (tuple, list)):
+        raise TypeError(f"info_keys: expected a tuple or list of info key names, got {type(info_keys).__name__} "
+                        f"{info_keys!r}")
+    allowed = venv.info_names()
+    bad = [k for k in info_keys if not isinstance(k, str) or k not in allowed]
+    if bad:
+        raise ValueError(f"info_keys: {bad!r} not among this env's info keys {allowed}")
+    return tuple(info_keys)
 
 
 def _entry(values: Any, i: int) -> Any:

@@ -304,33 +304,48 @@ class DriveVectorEnv(VectorEnv):
             infos["params"], infos["_params"] = group(core.params_range.names, b.drawn.T.copy().T), valid
         return infos
 
+    def info_names(self) -> tuple[str, ...]:
+        """Every key the infos of :meth:`reset` and :meth:`step` carry for this env's settings
+        (without their ``"_name"`` masks and an autoreset's ``final_obs``/``final_info``): the
+        reset's (state, reference, load, time, in_band, band; params with ``params_range``), then
+        the step's (:meth:`_step_names`)."""
+        base = ("state", "reference", "load", "time", "in_band", "band")
+        return base + (("params",) if self.core.params_range is not None else ()) + self._step_names()
+
+    def _step_names(self) -> tuple[str, ...]:
+        """The per-step info keys: the input, the applied action, trips; samples with
+        ``decision_interval`` > 1, target_reached with ``episode_end="target"``."""
+        core = self.core
+        keys = ["u"] if core.task.is_abstract else ["v_alpha", "v_beta"]
+        if core.applied_key is not None:
+            keys.append(core.applied_key)
+        keys += ["tripped", "numerical_blowup"]
+        if core.decision_interval > 1:
+            keys.append("samples")
+        if core.episode_end == "target":
+            keys.append("target_reached")
+        return tuple(keys)
+
     def _step_info(self, infos: dict, out: np.ndarray, stepped: np.ndarray) -> None:
         """Add the per-step keys (inputs, applied action, trips) for the ``stepped`` sub-envs."""
         core, f = self.core, self.core._fused
         if core.task.is_abstract:
             infos["u"] = out[:, kernels.U0].copy()
-            keys = ["u"]
         else:
             infos["v_alpha"], infos["v_beta"] = out[:, kernels.U0].copy(), out[:, kernels.U0 + 1].copy()
-            keys = ["v_alpha", "v_beta"]
         key = self.core.applied_key
         if key == "duty_cycles":
             infos[key] = out[:, f.duty0:f.applied0].copy()
-            keys.append(key)
         elif key is not None:
             infos[key] = out[:, f.applied0].astype(np.int64)
-            keys.append(key)
         infos["tripped"] = self._tripped(out)
         infos["numerical_blowup"] = out[:, kernels.BLOWUP] > 0
-        keys += ["tripped", "numerical_blowup"]
         if core.decision_interval > 1:
             infos["samples"] = out[:, kernels.SAMPLES].astype(np.int64)
-            keys.append("samples")
         if core.episode_end == "target":
             infos["target_reached"] = out[:, kernels.REACHED] > 0
-            keys.append("target_reached")
         mask = stepped.copy()
-        for key in keys:
+        for key in self._step_names():
             infos["_" + key] = mask
 
     @staticmethod

@@ -251,6 +251,33 @@ def test_sb3_adapter_semantics():
         QtocSB3VecEnv(gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2))
 
 
+@pytest.mark.parametrize("eid,kw", [("qtoc/PMSMSpeed-v0", {}), ("qtoc/PMSMSpeed-v0", {"actuation": "continuous"}),
+                                    ("qtoc/DoubleIntegrator-v0", {"decision_interval": 3, "episode_end": "target"}),
+                                    ("qtoc/IMFlux-v0", {"params_range": {"r_s": (0.9, 1.1)}, "command": "torque"})])
+def test_info_names_are_the_keys_the_infos_carry(eid, kw):
+    venv = gym.make_vec(eid, num_envs=2, **kw)
+    _, info = venv.reset(seed=0)
+    seen = {k for k in info if not k.startswith("_")}
+    _, _, _, _, info = venv.step(venv.action_space.sample())
+    seen |= {k for k in info if not k.startswith("_") and k not in ("final_obs", "final_info")}
+    assert set(venv.unwrapped.info_names()) == seen and len(set(venv.unwrapped.info_names())) == len(seen)
+
+
+def test_sb3_adapter_refuses_info_keys_the_env_does_not_carry():
+    """An unknown key, or a string (iterated letter by letter), was taken and copied nothing."""
+    from qtoc_envs.sb3 import make_sb3_vec_env
+    with pytest.raises(ValueError, match=r"^info_keys: \['nope'\] not among this env's info keys \('state', "):
+        make_sb3_vec_env("qtoc/PMSMSpeed-v0", n_envs=2, info_keys=("in_band", "nope"))
+    with pytest.raises(TypeError, match="^info_keys: expected a tuple or list"):
+        make_sb3_vec_env("qtoc/PMSMSpeed-v0", n_envs=2, info_keys="state")
+    with pytest.raises(ValueError, match="^info_keys: "):
+        make_sb3_vec_env("qtoc/PMSMSpeed-v0", n_envs=2, info_keys=("samples",))   # decision_interval 1: none
+    venv = make_sb3_vec_env("qtoc/PMSMSpeed-v0", n_envs=2, info_keys=["switching_state"])
+    venv.reset()
+    _, _, _, infos = venv.step(np.array([3, 5]))
+    assert [i["switching_state"] for i in infos] == [3, 5]
+
+
 def test_sb3_ppo_trains_on_the_native_vector_env():
     """A few thousand PPO steps on 16 native sub-envs: runs, and the policy's return is finite."""
     import torch
