@@ -24,6 +24,10 @@ from typing import Any, Callable
 HP_DIR = Path(__file__).with_name("hyperparams")
 UNSUPPORTED = ("env_wrapper", "frame_stack", "callback", "replay_buffer_class")
 SCHEDULES = ("learning_rate", "clip_range", "clip_range_vf")
+#: Hyperparameters that must be positive integers (SB3 asserts on some, misbehaves on others).
+POSITIVE_INTS = ("n_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "buffer_size")
+#: Hyperparameters that must lie in (0, 1] (discount and GAE factors, the soft-update rate).
+UNIT_INTERVAL = ("gamma", "gae_lambda", "tau")
 
 
 class LinearSchedule:
@@ -124,6 +128,28 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     return out
 
 
+def _check_numbers(hp: dict[str, Any]) -> None:
+    """The counts of :data:`POSITIVE_INTS` positive integers (also written 1e6: a float, or for
+    ``n_timesteps`` the string YAML makes of it) and the factors of :data:`UNIT_INTERVAL` in (0, 1]; a ValueError
+    naming the key."""
+    import math
+
+    for key in POSITIVE_INTS:
+        if key in hp:
+            v = hp[key]
+            try:        # YAML reads 1e6 as the string "1e6"; training_config converts n_timesteps
+                n = math.nan if isinstance(v, bool) or (isinstance(v, str) and key != "n_timesteps") else float(v)
+            except (TypeError, ValueError):
+                n = math.nan
+            if not (n >= 1 and n == int(n)):
+                raise ValueError(f"hyperparameters: {key}: expected a positive integer, got {v!r}")
+    for key in UNIT_INTERVAL:
+        if key in hp:
+            v = hp[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= 1:
+                raise ValueError(f"hyperparameters: {key}: expected a number in (0, 1], got {v!r}")
+
+
 def training_config(entry: dict[str, Any], action_dim: int | None = None) -> TrainingConfig:
     """rl-zoo3's preprocessing of one entry (see the module docstring).
 
@@ -136,6 +162,7 @@ def training_config(entry: dict[str, Any], action_dim: int | None = None) -> Tra
         raise ValueError(f"hyperparameters: agents.train does not implement {bad}; remove them or use rl_zoo3.train")
     if "n_timesteps" not in hp:
         raise ValueError("hyperparameters: the entry needs n_timesteps (or pass --timesteps)")
+    _check_numbers(hp)
     n_timesteps = int(float(hp.pop("n_timesteps")))
     n_envs = int(hp.pop("n_envs", 1))
     policy = hp.pop("policy", "MlpPolicy")

@@ -41,6 +41,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from qtoc_envs import checks
+
 from .algos import get_algo
 from .config import parse_overrides
 from .envs import resolve_env_id
@@ -212,8 +214,7 @@ def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = Non
     """
     from benchmarks.ray_backend import MAX_RETRIES, TasksFailed, map_unordered
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = checks.output_folder("out", out)
     entries = {t.folder: {**asdict(t), "status": "done before" if finished(t.folder) else "pending"}
                for t in trial_list}
     todo = [t for t in trial_list if entries[t.folder]["status"] == "pending"]

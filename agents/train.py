@@ -37,6 +37,7 @@ from typing import Any
 import gymnasium as gym
 
 import qtoc_envs  # noqa: F401  (registers the ids)
+from qtoc_envs import checks
 
 from .algos import ALGOS, check_action_space, get_algo
 from .config import parse_overrides, read_entry, training_config
@@ -131,6 +132,9 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     if n_envs is not None:
         entry["n_envs"] = _positive("n_envs", n_envs)
     _positive("threads", threads)
+    for name, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
+        if value is not None:
+            checks.integer(name, value, 0, 10 ** 12)
     probe = gym.make(env_id, **entry["env_kwargs"])
     action_space = probe.action_space
     actuation = probe.unwrapped.description.actuation
@@ -138,7 +142,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     check_action_space(spec, action_space, f"{env_id} with env kwargs {entry['env_kwargs']}")
     tc = training_config(entry, action_space.shape[0] if isinstance(action_space, gym.spaces.Box) else None)
     out = Path(out) if out is not None else Path("runs") / env_id.split("/")[1].split("-")[0] / spec.name / f"seed{seed}"
-    out.mkdir(parents=True, exist_ok=True)
+    out = checks.output_folder("out", out)
     if key == "default":
         print(f"note: {spec.name}.yml has no entry for {env_id}; using its 'default' entry", file=sys.stderr)
 

@@ -298,14 +298,15 @@ def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/l
     ``backend``, ``address``: where the cases run (``benchmarks.run.run_suite``: ``"local"``, or
     ``"ray"`` on the Ray cluster at ``address``)."""
     from . import aggregate as ag
-    from .run import check_jobs, output_folder, run_suite
+    from .run import check_jobs, run_suite
     from .tables import joined, write_csv, atomic_write
+    from qtoc_envs import checks
     from qtoc_envs.tasks import TASKS
 
     if isinstance(n_cases, bool) or not isinstance(n_cases, int) or not 1 <= n_cases <= MAX_CASES:
         raise ValueError(f"cases: expected an integer in 1…{MAX_CASES}, got {n_cases!r}")
     check_jobs(jobs)
-    out = output_folder(out)
+    out = checks.output_folder("out", out)
     env_ids = list(TASKS) if not envs else [resolve_env(e) for e in envs]
     acts = list(actuations or ACTUATIONS)
     runs = zoo_runs(zoo, env_ids, acts)

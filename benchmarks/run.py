@@ -481,17 +481,6 @@ def check_jobs(jobs: object) -> int:
     return checks.integer("jobs", jobs, 1, MAX_JOBS)
 
 
-def output_folder(out: str | Path) -> Path:
-    """``out`` as a folder that exists (made with its parents), or a ValueError naming ``out``
-    (a file in the way, no permission, a read-only file system)."""
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"out: cannot make the output folder {str(out)!r}: {exc.strerror or exc}") from None
-    return out
-
-
 def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_specs: list[str] | None = None,
               actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int = DEFAULT_CASES,
               seed: int = 0, jobs: int = 1, max_time: float | None = None, observation: str = "full",
@@ -512,7 +501,7 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     ``after_each(key, row)`` is called after each case is written (a hook for tests).
     """
     jobs = check_jobs(jobs)
-    out = output_folder(out)
+    out = checks.output_folder("out", out)
     trace_dir = out / "traces"
     trace_dir.mkdir(exist_ok=True)
     meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}

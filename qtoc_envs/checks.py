@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from pathlib import Path
 
 import numpy as np
 
@@ -98,3 +99,15 @@ def seed(name: str, value: object) -> int | None:
     if value < 0:
         raise ValueError(f"{name}: expected None or a non-negative integer, got {show(value)}")
     return int(value)
+
+
+def output_folder(name: str, path: str | Path) -> Path:
+    """``path`` as a folder that exists (made with its parents), or a ValueError naming ``name``
+    (a file in the way, no permission, a read-only file system): the output folders of the
+    benchmark runner, the leaderboard and ``agents.train``."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: {exc.strerror or exc}") from None
+    return out

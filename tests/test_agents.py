@@ -174,6 +174,33 @@ def test_an_env_kwarg_the_env_does_not_take(tmp_path):
         train(TORQUE, "ppo", env_kwargs={"no_such": 1}, out=tmp_path, timesteps=10)
 
 
+@pytest.mark.parametrize("argv,message", [
+    (["--hp", "n_steps=0"], "hyperparameters: n_steps: expected a positive integer, got 0"),
+    (["--hp", "batch_size=-1"], "hyperparameters: batch_size: expected a positive integer, got -1"),
+    (["--hp", "n_epochs=2.5"], "hyperparameters: n_epochs: expected a positive integer, got 2.5"),
+    (["--hp", "gamma=1.5"], "hyperparameters: gamma: expected a number in (0, 1], got 1.5"),
+    (["--eval-freq", "-5"], "eval_freq: expected an integer in [0, 1000000000000], got -5"),
+    (["--checkpoint-freq", "-1"], "checkpoint_freq: expected an integer in [0, 1000000000000], got -1"),
+    (["--out", "{file}/run"], "out: cannot make the output folder"),
+])
+def test_bad_training_arguments_are_named_before_training(tmp_path, capsys, argv, message):
+    """n_steps=0 was SB3's AssertionError traceback, a negative --eval-freq meant no validation
+    without a word, and an --out below a file a NotADirectoryError traceback."""
+    (tmp_path / "file").write_text("")
+    argv = [a.replace("{file}", str(tmp_path / "file")) for a in argv]
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "run")]
+    assert train_main(["DoubleIntegrator", "--timesteps", "64", "--n-envs", "2", "--no-progress", *out, *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_n_timesteps_may_be_written_1e6():
+    """YAML reads 1e6 as the string "1e6" (rl-zoo3's files write it so); it stays a count."""
+    assert training_config({"n_timesteps": "1e6"}).n_timesteps == 1_000_000
+    with pytest.raises(ValueError, match="n_steps: expected a positive integer, got '1e3'"):
+        training_config({"n_timesteps": 10, "n_steps": "1e3"})
+
+
 def test_a_model_for_another_env_is_refused(tmp_path, capsys):
     out = _train(tmp_path, "dqn", timesteps=300)
     run = load_run(out)
