@@ -137,10 +137,13 @@ def _check_numbers(hp: dict[str, Any]) -> None:
     for key in POSITIVE_INTS:
         if key in hp:
             v = hp[key]
-            try:        # YAML reads 1e6 as the string "1e6"; training_config converts n_timesteps
-                n = math.nan if isinstance(v, bool) or (isinstance(v, str) and key != "n_timesteps") else float(v)
-            except (TypeError, ValueError):
-                n = math.nan
+            n = math.nan
+            # YAML reads 1e6 as the string "1e6"; training_config converts it for n_timesteps only
+            if not isinstance(v, bool) and (not isinstance(v, str) or key == "n_timesteps"):
+                try:
+                    n = float(v)
+                except (TypeError, ValueError):
+                    pass
             if not (n >= 1 and n == int(n)):
                 raise ValueError(f"hyperparameters: {key}: expected a positive integer, got {v!r}")
     for key in UNIT_INTERVAL:

@@ -336,6 +336,8 @@ class DriveCore:
         self.discrete_action = self.actuation == "finite" and self.command == "voltage"
         self.action_dim = (1 if self.discrete_action else
                            len(self.command_names) if self.command == "torque" else self.input_dim)
+        #: the shape of one action (the scalar env's): () for a switching state, (action_dim,) for a Box
+        self._one_action = () if self.discrete_action else (self.action_dim,)
         family = FAMILIES[task.family]
         self._friction_index = (self.state_names.index(family.friction_speed_state) if self.friction else None)
         if self.observation == "measured":
@@ -599,8 +601,7 @@ class DriveCore:
     def action_shape(self, n: int | None) -> tuple[int, ...]:
         """The shape of the scalar env's action (``n`` None: () for a switching state, (m,) for
         a Box) or of a vector env's ``n`` actions ((n,) or (n, m)): the action space's shape."""
-        one = () if self.discrete_action else (self.action_dim,)
-        return one if n is None else (n,) + one
+        return self._one_action if n is None else (n,) + self._one_action
 
     def check_actions(self, action, n: int, scalar: bool = False) -> np.ndarray:
         """Validate a batch of actions; returns (N, 1) state indices or (N, m) floats.
@@ -708,7 +709,8 @@ class DriveCore:
         if (t is int or t is np.int64) and scalar and self.discrete_action and 0 <= action < self.n_actions:
             a[0, 0] = action
         elif (t is np.ndarray or t is list or t is tuple) and \
-                (arr := np.asarray(action)).dtype.kind in "iuf" and arr.shape == self.action_shape(None if scalar else n):
+                (arr := np.asarray(action)).dtype.kind in "iuf" and \
+                arr.shape == (self._one_action if scalar else (n,) + self._one_action):
             a.reshape(-1)[:] = arr.reshape(-1)         # values: checked by the kernel
         else:
             a.reshape(-1)[:] = self.check_actions(action, n, scalar).reshape(-1)

@@ -78,6 +78,7 @@ class DriveVectorEnv(VectorEnv):
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.core = core = DriveCore(self.task, max_episode_steps=max_episode_steps, **kwargs)
         self.max_episode_steps = core.max_episode_steps
+        self._step_keys = self._step_names()     # the settings are fixed: one list for every step
         expose_model(self, core)
         self.single_observation_space, self.single_action_space = single_spaces(core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -310,7 +311,7 @@ class DriveVectorEnv(VectorEnv):
         reset's (state, reference, load, time, in_band, band; params with ``params_range``), then
         the step's (:meth:`_step_names`)."""
         base = ("state", "reference", "load", "time", "in_band", "band")
-        return base + (("params",) if self.core.params_range is not None else ()) + self._step_names()
+        return base + (("params",) if self.core.params_range is not None else ()) + self._step_keys
 
     def _step_names(self) -> tuple[str, ...]:
         """The per-step info keys: the input, the applied action, trips; samples with
@@ -345,7 +346,7 @@ class DriveVectorEnv(VectorEnv):
         if core.episode_end == "target":
             infos["target_reached"] = out[:, kernels.REACHED] > 0
         mask = stepped.copy()
-        for key in self._step_names():
+        for key in self._step_keys:
             infos["_" + key] = mask
 
     @staticmethod
