@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from types import MappingProxyType
 from typing import Any, Mapping
 
@@ -98,6 +98,17 @@ class EnvDescription:
     load_torque: float
     friction: float
     params_range: Mapping[str, tuple[float, float]]
+
+    def __getstate__(self) -> tuple[dict[str, Any], tuple[str, ...]]:
+        # read-only mappings (MappingProxyType) do not pickle: copied as dicts, re-wrapped on load
+        state = {f.name: getattr(self, f.name) for f in fields(self)}
+        proxied = tuple(k for k, v in state.items() if isinstance(v, MappingProxyType))
+        return {k: dict(v) if k in proxied else v for k, v in state.items()}, proxied
+
+    def __setstate__(self, saved: tuple[dict[str, Any], tuple[str, ...]]) -> None:
+        state, proxied = saved
+        for k, v in state.items():
+            object.__setattr__(self, k, MappingProxyType(v) if k in proxied else v)
 
 
 @dataclass

@@ -1,0 +1,82 @@
+"""The envs' and policies' Python API at its edges: copies and pickles, SB3's ``predict``
+arguments, settings the reference policies do not cover, attributes a user may set."""
+from __future__ import annotations
+
+import copy
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import baselines
+import qtoc_envs  # noqa: F401  (registers the ids)
+
+
+def _episode(policy, env, n: int, seed: int = 0) -> np.ndarray:
+    obs, _ = env.reset(seed=seed, options={"scenario": "step"})
+    out = []
+    for _ in range(n):
+        action, _ = policy.predict(obs)
+        obs, *_ = env.step(action)
+        out.append(obs)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("env_id,kwargs,name", [
+    ("qtoc/PMSMSpeed-v0", {"actuation": "continuous", "params_range": {"J_m": (0.5, 2.0)}}, "sqtoc"),
+    ("qtoc/PMSMSpeed-v0", {"actuation": "continuous", "observation": "measured"}, "sqtoc"),
+    ("qtoc/IMFlux-v0", {"observation": "measured"}, "fs_mpc"),
+    ("qtoc/AbstractTwoMass-v0", {"actuation": "continuous", "delay": 1}, "sqtoc"),
+])
+def test_policies_and_descriptions_copy_and_pickle(env_id, kwargs, name):
+    """A policy (and the env's description, with its read-only mappings) deep-copies and
+    pickles; a copy taken mid-episode goes on exactly as the original and shares no state."""
+    env = gym.make(env_id, **kwargs)
+    d = env.unwrapped.description
+    assert pickle.loads(pickle.dumps(d)) == d
+    assert copy.deepcopy(d) == d
+    policy = baselines.make(name, env)
+    _episode(policy, env, 30)
+    twins = [copy.deepcopy(policy), pickle.loads(pickle.dumps(policy))]
+    assert type(twins[1].model.params_range) is type(d.params_range)
+    runs = [_episode(p, gym.make(env_id, **kwargs), 40, seed=1) for p in [policy, *twins]]
+    np.testing.assert_array_equal(runs[0], runs[1])
+    np.testing.assert_array_equal(runs[0], runs[2])
+
+
+@pytest.mark.parametrize("env_id,kwargs,name", [
+    ("qtoc/PMSMSpeed-v0", {"actuation": "continuous", "observation": "measured"}, "sqtoc"),
+    ("qtoc/PMSMTorque-v0", {"actuation": "continuous"}, "foc"),
+    ("qtoc/AbstractTwoMass-v0", {"actuation": "continuous", "delay": 1}, "sqtoc"),
+])
+def test_episode_start_resets_the_policy(env_id, kwargs, name):
+    """SB3's ``episode_start=True`` (``evaluate_policy`` passes it on each episode's first
+    observation) starts a new episode: a policy driven through two episodes without
+    ``reset()`` acts in the second as a fresh one."""
+    env = gym.make(env_id, **kwargs)
+    used = baselines.make(name, env)
+    _episode(used, env, 50)
+    obs, _ = env.reset(seed=1, options={"scenario": "step"})
+    first = used.predict(obs, episode_start=np.ones((1,), dtype=bool))[0]
+    fresh = baselines.make(name, env)
+    np.testing.assert_array_equal(first, fresh.predict(obs)[0])
+    nxt = env.step(first)[0]
+    np.testing.assert_array_equal(used.predict(nxt, episode_start=np.zeros((1,), dtype=bool))[0],
+                                  fresh.predict(nxt, episode_start=False)[0])
+
+
+def test_bad_predict_arguments_name_themselves():
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", observation="measured")
+    policy = baselines.make("sqtoc", env)
+    obs, _ = env.reset(seed=0)
+    for kwargs, error, text in [
+        ({"state": np.zeros(3)}, ValueError, "state: expected None"),
+        ({"episode_start": "yes"}, TypeError, "episode_start: expected None, a bool"),
+        ({"episode_start": np.array([1])}, TypeError, "episode_start"),
+        ({"episode_start": np.ones(2, dtype=bool)}, ValueError, "episode_start: expected one element"),
+        ({"deterministic": "no"}, TypeError, "deterministic: expected a bool"),
+    ]:
+        with pytest.raises(error, match=text):
+            policy.predict(obs, **kwargs)
+    policy.predict(obs, state=None, episode_start=np.True_, deterministic=np.False_)
