@@ -46,6 +46,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from baselines.registry import check_predict_arguments
+
 #: Format version of the .npz; a file of another version is refused by :func:`load`.
 FORMAT_VERSION = 1
 #: Activation codes of the compiled forward pass, and their names.
@@ -219,10 +221,15 @@ class ExportedPolicy:
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
         """SB3's ``predict`` for one observation: (action, None). Deterministic only.
 
+        ``episode_start`` is checked (``baselines.registry.check_predict_arguments``); the
+        forward pass keeps no state, so a new episode changes nothing.
+
         Raises:
             ValueError: ``observation`` is not a real array of the exported shape with finite
-                elements, or ``deterministic`` is False.
+                elements, ``deterministic`` is False or ``state`` not None.
+            TypeError: ``deterministic`` or ``episode_start`` of another type.
         """
+        check_predict_arguments(state, episode_start, deterministic)
         if not deterministic:
             raise ValueError("deterministic: the exported policy is the deterministic decision; got False")
         obs = np.asarray(observation)
@@ -511,7 +518,7 @@ class ExportedModel:
         self.policy, self.observation_space, self.action_space = policy, observation_space, action_space
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        return self.policy.predict(observation, deterministic=deterministic)
+        return self.policy.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
 def exported_run(run, save: bool = True):

@@ -32,7 +32,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from baselines.registry import check_observation_within
+from baselines.registry import check_observation_within, check_predict_arguments
 
 from .algos import get_algo
 from .envs import evaluation_kwargs, kwarg_defaults, plant_mismatches
@@ -251,14 +251,18 @@ class RunPolicy:
         self._start = np.ones((1,), dtype=bool)
         self._action = None
 
-    def predict(self, obs: np.ndarray, deterministic: bool = True):
-        """SB3-style ``(action, None)``; the held action between decisions.
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[Any, None]:
+        """SB3-style ``(action, None)``; the held action between decisions. ``episode_start``
+        true starts a new episode first, as :meth:`reset` (``baselines.registry.check_predict_arguments``).
 
         Raises:
             ValueError, TypeError: a bad observation (another shape, not real, NaN, ±inf or
-                outside the observation space); the policy is as it was before the call.
+                outside the observation space) or argument; the policy is as it was before the call.
         """
         o = check_observation_within(obs, self._bound, self._names)
+        if check_predict_arguments(state, episode_start, deterministic):
+            self.reset()
         if self._k % self.decision_interval == 0:
             x = self.run.normalize_obs(np.asarray(o, dtype=np.float32))
             if self.run.recurrent:

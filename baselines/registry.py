@@ -18,6 +18,7 @@ from numba import njit
 from qtoc_envs.control.inner import CASCADE_TASKS
 from qtoc_envs.core import DriveCore, EnvDescription
 from qtoc_envs.physics.params import with_overrides
+from qtoc_envs.tasks import TASKS
 
 
 def own_tuning(tuning, cls: type):
@@ -28,7 +29,6 @@ def own_tuning(tuning, cls: type):
     if not isinstance(tuning, cls):
         raise TypeError(f"tuning: expected {cls.__name__}, got {type(tuning).__name__}")
     return tuning
-from qtoc_envs.tasks import TASKS
 
 
 @dataclass(frozen=True)
@@ -155,6 +155,34 @@ def check_observation_within(observation, bound: np.ndarray, names) -> np.ndarra
     return o
 
 
+def check_predict_arguments(state: Any, episode_start: Any, deterministic: Any) -> bool:
+    """The SB3 ``predict`` arguments of a policy of one episode, checked: whether
+    ``episode_start`` says a new episode starts with this observation.
+
+    ``state`` must be None (the policies keep their state themselves; SB3 passes None to a
+    policy without recurrent state), ``episode_start`` None, a bool or a bool array of one
+    element (SB3's ``np.ones((1,), dtype=bool)``), ``deterministic`` a bool.
+
+    Raises:
+        TypeError: ``episode_start`` or ``deterministic`` of another type.
+        ValueError: ``state`` not None, or ``episode_start`` an array of another size.
+    """
+    if state is not None:
+        raise ValueError(f"state: expected None (the policy keeps its own state between calls), "
+                         f"got {type(state).__name__}")
+    if not isinstance(deterministic, (bool, np.bool_)):
+        raise TypeError(f"deterministic: expected a bool, got {type(deterministic).__name__} {deterministic!r:.40}")
+    if episode_start is None or isinstance(episode_start, (bool, np.bool_)):
+        return bool(episode_start)
+    if not isinstance(episode_start, np.ndarray) or episode_start.dtype != np.bool_:
+        raise TypeError(f"episode_start: expected None, a bool or a bool array of one element, got "
+                        f"{type(episode_start).__name__} {episode_start!r:.40}")
+    if episode_start.size != 1:
+        raise ValueError(f"episode_start: expected one element (a policy acts on one episode), got shape "
+                         f"{episode_start.shape}")
+    return bool(episode_start.reshape(()))
+
+
 class Policy:
     """Base class of reference policies. Subclasses implement :meth:`act`.
 
@@ -176,14 +204,23 @@ class Policy:
     def act(self, obs: np.ndarray):
         raise NotImplementedError
 
-    def predict(self, observation: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[Any, None]:
         """SB3-style: ``(action, None)`` for one observation of the env.
 
+        ``episode_start`` true (as SB3's ``evaluate_policy`` passes it on an episode's first
+        observation) forgets the policy's state first, as :meth:`reset`. ``deterministic`` is
+        accepted for SB3's signature: the thesis controllers are deterministic, and ``random``
+        samples its seeded generator either way (:func:`check_predict_arguments`).
+
         Raises:
-            ValueError, TypeError: a bad observation (:func:`check_observation`); the
-                policy's state is as it was before the call.
+            ValueError, TypeError: a bad observation (:func:`check_observation`) or argument;
+                the policy's state is as it was before the call.
         """
-        return self.act(check_observation(observation, self.model)), None
+        obs = check_observation(observation, self.model)
+        if check_predict_arguments(state, episode_start, deterministic):
+            self.reset()
+        return self.act(obs), None
 
 
 @dataclass(frozen=True)

@@ -413,3 +413,24 @@ def test_a_run_without_a_symmetric_box_observation_is_refused():
     Model.observation_space = gym.spaces.Discrete(3)
     with pytest.raises(ValueError, match="1-D Box"):
         RunPolicy(Run(Path("."), "agents", Path("m.zip"), Model(), None, "qtoc/PMSMTorque-v0", {}, "ppo"))
+
+
+def test_a_learned_agent_takes_sb3s_predict_arguments():
+    """``episode_start`` true restarts a K = 5 agent's decision interval (it decides on that
+    sample, as a fresh one); bad ``state``/``episode_start``/``deterministic`` name themselves."""
+    for spec in ("agents/zoo/DoubleIntegrator/ppo/seed0", "export:agents/zoo/DoubleIntegrator/ppo/seed0"):
+        env, used = _agent(spec)
+        obs, _ = env.reset(seed=0)
+        for _ in range(3):
+            obs = env.step(used.predict(obs)[0])[0]
+        _, fresh = _agent(spec)
+        np.testing.assert_array_equal(used.predict(obs, episode_start=np.ones((1,), dtype=bool))[0],
+                                      fresh.predict(obs)[0])
+        assert used._k == fresh._k == 1
+        with pytest.raises(ValueError, match="^state: expected None"):
+            used.predict(obs, state=(np.zeros(2),))
+        with pytest.raises(TypeError, match="^episode_start: expected None, a bool"):
+            used.predict(obs, episode_start=[True])
+        with pytest.raises(TypeError, match="^deterministic: expected a bool"):
+            used.predict(obs, deterministic=None)
+        assert used._k == 1
