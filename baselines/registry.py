@@ -232,6 +232,7 @@ class _Entry:
     description: str
     benchmark: bool = True                 # in the default benchmark set
     commands: tuple[str, ...] = ("voltage",)
+    any_interval: bool = False             # fits envs with decision_interval K > 1 too
 
 
 _REGISTRY: dict[str, list[_Entry]] = {}
@@ -240,7 +241,8 @@ _REGISTRY: dict[str, list[_Entry]] = {}
 def register(name: str, factory: Callable[..., Policy], *, envs: tuple[str, ...] | None = None,
              actuations: tuple[str, ...] = ("finite", "continuous"),
              observations: tuple[str, ...] = ("full",), description: str = "",
-             benchmark: bool = True, commands: tuple[str, ...] = ("voltage",)) -> None:
+             benchmark: bool = True, commands: tuple[str, ...] = ("voltage",),
+             any_decision_interval: bool = False) -> None:
     """Register ``factory(env, **kwargs)`` under ``name`` for these envs/actuations/observations
     and env commands (``"voltage"``: the inverter input; ``"torque"``: an outer loop acting
     on the inner reference of ``command="torque"``).
@@ -249,19 +251,26 @@ def register(name: str, factory: Callable[..., Policy], *, envs: tuple[str, ...]
     keeps the entry out of the default benchmark set (``available(env, benchmark=True)``):
     for a policy that does not control the env's own task (e.g. one that tracks a
     reference of its constructor instead of the env's); it still runs when named.
+    ``any_decision_interval=True``: the policy also fits envs with ``decision_interval`` K > 1
+    (one action held for K samples); without it only K = 1, for controllers that decide at
+    every sample (the thesis's: their predictions, observers and delay compensation step one
+    sample per decision).
     """
     _REGISTRY.setdefault(name, []).append(_Entry(factory, envs, tuple(actuations), tuple(observations),
-                                                 description, bool(benchmark), tuple(commands)))
+                                                 description, bool(benchmark), tuple(commands),
+                                                 bool(any_decision_interval)))
 
 
-def _fits(entry: _Entry, env_id: str, actuation: str, observation: str, command: str) -> bool:
+def _fits(entry: _Entry, env_id: str, actuation: str, observation: str, command: str,
+          decision_interval: int = 1) -> bool:
     return ((entry.envs is None or env_id in entry.envs) and actuation in entry.actuations
-            and observation in entry.observations and command in entry.commands)
+            and observation in entry.observations and command in entry.commands
+            and (decision_interval == 1 or entry.any_interval))
 
 
-def _key(env) -> tuple[str, str, str, str]:
+def _key(env) -> tuple[str, str, str, str, int]:
     core = env_core(env)
-    return core.task.id, core.actuation, core.observation, core.command
+    return core.task.id, core.actuation, core.observation, core.command, core.decision_interval
 
 
 def available(env, *, benchmark: bool = False) -> list[str]:
@@ -277,7 +286,8 @@ def available(env, *, benchmark: bool = False) -> list[str]:
 
 def combinations() -> list[tuple[str, str, str, str, str]]:
     """Every (env id, actuation, observation mode, command, policy name) that :func:`make`
-    accepts, sorted; the same names as :func:`available` on each such env, without making envs."""
+    accepts on envs with ``decision_interval=1``, sorted; the same names as :func:`available`
+    on each such env, without making envs."""
     out = set()
     for env_id, task in TASKS.items():
         for actuation in ("finite", "continuous"):
@@ -345,5 +355,9 @@ def make(name: str, env, *, model: Any = None, **kwargs: Any) -> Policy:
                 return entry.factory(env, **kwargs)
             with _building_with(params):
                 return entry.factory(env, **kwargs)
+    if key[4] != 1 and any(_fits(e, *key[:4]) for e in _REGISTRY.get(name, [])):
+        raise ValueError(f"env: decision_interval={key[4]}: policy {name!r} decides at every sample (its "
+                         "predictions, observers and delay compensation step one sample per decision); make it "
+                         f"for the env with decision_interval=1; available here: {available(env)}")
     raise ValueError(f"name: policy {name!r} does not fit {key[0]} with actuation={key[1]!r}, "
                      f"observation={key[2]!r}, command={key[3]!r}; available: {available(env)}")

@@ -43,6 +43,6 @@ class RandomPolicy(Policy):
 
 
 register("zero", ZeroPolicy, observations=("full", "measured"), commands=("voltage", "torque"),
-         description="zero voltage (v_0 or u = 0), or the zero command")
+         description="zero voltage (v_0 or u = 0), or the zero command", any_decision_interval=True)
 register("random", RandomPolicy, observations=("full", "measured"), commands=("voltage", "torque"),
-         description="uniform random actions (seeded)")
+         description="uniform random actions (seeded)", any_decision_interval=True)

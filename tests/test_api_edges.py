@@ -80,3 +80,25 @@ def test_bad_predict_arguments_name_themselves():
         with pytest.raises(error, match=text):
             policy.predict(obs, **kwargs)
     policy.predict(obs, state=None, episode_start=np.True_, deterministic=np.False_)
+
+
+@pytest.mark.parametrize("env_id,kwargs", [
+    ("qtoc/PMSMSpeed-v0", {"actuation": "continuous", "observation": "measured"}),
+    ("qtoc/DoubleIntegrator-v0", {"actuation": "continuous"}),
+    ("qtoc/PMSMSpeed-v0", {"actuation": "continuous", "command": "torque"}),
+])
+def test_controllers_that_decide_every_sample_refuse_a_decision_interval(env_id, kwargs):
+    """The reproduction: sqtoc on PMSMSpeed with decision_interval=2 was built and ended its
+    step at 475 rad/s of 942 (its observers and predictions step one sample per decision).
+    With K > 1 only the policies that hold for any K fit; the error names the argument."""
+    one = gym.make(env_id, **kwargs)
+    k5 = gym.make(env_id, decision_interval=5, **kwargs)
+    assert "sqtoc" in baselines.available(one)
+    assert baselines.available(k5) == ["random", "zero"]
+    with pytest.raises(ValueError, match=r"^env: decision_interval=5: policy 'sqtoc' decides at every sample"):
+        baselines.make("sqtoc", k5)
+    with pytest.raises(ValueError, match=r"^name: policy 'nosuch' does not fit"):
+        baselines.make("nosuch", k5)
+    obs, _ = k5.reset(seed=0)
+    for name in ("zero", "random"):
+        k5.step(baselines.make(name, k5).predict(obs)[0])
