@@ -166,12 +166,24 @@ class DIPolicy(AbstractPolicy):
         return float(x0n), float(x1n), x1_ref, d
 
 
+#: The largest backward-induction table :class:`OptimalBI` builds [cells; 5 bytes each, about
+#: 0.4 s of compiled search per 10⁷]: the thesis step at the default h takes 9.6·10⁶ cells. The
+#: table grows as 1/h³ (and with τ_0³/û³): h = 10 µs would take 2.8 GB for that step.
+MAX_TABLE_CELLS = 10 ** 8
+
+
 class OptimalBI(DIPolicy):
     """The time-optimal policy of the finite DI by backward induction (§3.3.1, Figs 5.1–5.3).
 
     The table is built on first use (and rebuilt when the load changes or the state leaves
     it) for the x_0 window of the current load. Off-lattice states act as their nearest
-    lattice point (:meth:`BackwardInductionTable.key`).
+    lattice point (:meth:`BackwardInductionTable.key`). Its size is bounded by
+    :data:`MAX_TABLE_CELLS`.
+
+    Raises:
+        ValueError: (at construction) the settings (h, û, the model's τ_0, τ_1, x̂_0) leave no
+            table within :data:`MAX_TABLE_CELLS` for any error; (in ``predict``) the error
+            |x_1 − x_1*| of the observation needs a larger table than that.
     """
 
     name = "optimal_bi"
@@ -179,15 +191,24 @@ class OptimalBI(DIPolicy):
     def __init__(self, env) -> None:
         super().__init__(env)
         self.table: BackwardInductionTable | None = None
+        self._span = int(math.ceil(2 * self.x0_max / (self.h * self.u_max / self.tau0))) + 1
+        self._q1 = self.h ** 2 * self.u_max / (2 * self.tau0 * self.tau1)
+        self._check_size(10 + 2 * self._span ** 2, "sampling_time, v_dc or model")
+
+    def _check_size(self, k_max: int, what: str) -> None:
+        cells = (self._span + 1) * (2 * k_max + 1)
+        if cells > MAX_TABLE_CELLS:
+            raise ValueError(f"{what}: optimal_bi's backward-induction table would take {cells:.3g} cells "
+                             f"(> MAX_TABLE_CELLS = {MAX_TABLE_CELLS:.0e}) at h = {self.h:.4g} s, û = {self.u_max:.4g}, "
+                             f"τ_0 = {self.tau0:.4g} s, τ_1 = {self.tau1:.4g} s, x̂_0 = {self.x0_max:.4g}: it grows as "
+                             "1/h³; expected a longer sampling_time, a larger û or a smaller error")
 
     def table_for(self, e1: float, d: float) -> BackwardInductionTable:
         t = self.table
-        span = int(math.ceil(2 * self.x0_max / (self.h * self.u_max / self.tau0))) + 1
         if t is None or t.d != d or abs(e1) / t.q1 > t.trusted_k:
-            q1 = self.h ** 2 * self.u_max / (2 * self.tau0 * self.tau1)
-            need = int(1.2 * abs(e1) / q1) + 10
-            self.table = t = BackwardInductionTable(self.tau0, self.tau1, self.u_max, self.x0_max, self.h, d,
-                                                    need + 2 * span ** 2)
+            k_max = int(1.2 * abs(e1) / self._q1) + 10 + 2 * self._span ** 2
+            self._check_size(k_max, f"observation: |x_1 − x_1*| = {abs(e1):.4g}")
+            self.table = t = BackwardInductionTable(self.tau0, self.tau1, self.u_max, self.x0_max, self.h, d, k_max)
         return t
 
     def decide(self, x):

@@ -102,3 +102,25 @@ def test_controllers_that_decide_every_sample_refuse_a_decision_interval(env_id,
     obs, _ = k5.reset(seed=0)
     for name in ("zero", "random"):
         k5.step(baselines.make(name, k5).predict(obs)[0])
+
+
+def test_optimal_bi_refuses_a_table_beyond_its_size_bound():
+    """The reproduction: optimal_bi at sampling_time=1e-6 ran out of memory (MemoryError) and
+    with a model τ_0 × 10 took 12.4 GB; its table grows as 1/h³. Now a ValueError names the
+    setting before anything is allocated, at construction (no table fits) or at the decision
+    (this error's table does not)."""
+    from baselines.di import MAX_TABLE_CELLS
+
+    env = gym.make("qtoc/DoubleIntegrator-v0", sampling_time=1e-6)
+    with pytest.raises(ValueError, match=r"^sampling_time, v_dc or model: optimal_bi's backward-induction table"):
+        baselines.make("optimal_bi", env)
+    env = gym.make("qtoc/DoubleIntegrator-v0")
+    tau0 = env.unwrapped.params.tau0
+    policy = baselines.make("optimal_bi", env, model={"tau0": 10 * tau0})
+    obs, _ = env.reset(seed=0, options={"scenario": "step"})
+    with pytest.raises(ValueError, match=r"^observation: \|x_1 − x_1\*\| = 942.5: .*> MAX_TABLE_CELLS"):
+        policy.predict(obs)
+    assert policy.table is None
+    policy = baselines.make("optimal_bi", env)
+    policy.predict(obs)
+    assert policy.table.value.size < MAX_TABLE_CELLS
