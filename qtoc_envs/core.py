@@ -220,7 +220,8 @@ class DriveCore:
 
     A value of the wrong type is a TypeError, one out of range a ValueError, each naming the
     argument (:mod:`qtoc_envs.checks`); ``load_torque``, ``load_step`` and ``friction`` are also
-    checked against the load observation's bound here, not only at each reset.
+    checked against the load observation's bound here (the full observation's, in either
+    observation mode), not only at each reset.
     """
 
     def __init__(self, task: Task, *, actuation: str = "finite", observation: str = "full",
@@ -323,6 +324,11 @@ class DriveCore:
         self.state_names = self.plant.state_names
         self.ref_names = tuple(task.controlled)
         self.u_max = u_max(self.v_dc, self.actuation)
+        #: Bound [N m] (abstract: of d) of the load, the full observation's load element's in
+        #: either observation mode; None for the tasks that take no load.
+        self._load_limit = next((o.bound * o.scale for o in task.observe_full if o.source == "load"), None)
+        self.load_name = "d" if task.is_abstract else "T_l"
+        self._check_constant_loads()
         self._warn_voltage()
         spec = task.observe_full if observation == "full" else task.observe_measured
         self.obs_spec = spec
@@ -333,10 +339,6 @@ class DriveCore:
         self.band_floors = self._band_floors(default_h)
         self._limit_soft = [(lim.signal, lim.soft) for lim in task.limits if lim.soft is not None]
         self._limits = [(lim.signal, lim.trip) for lim in task.limits]
-        #: Bound [N m] (abstract: of d) of the load observation, None where the load is not observed.
-        self._load_limit = next((o.bound * o.scale for o in spec if o.source == "load"), None)
-        self.load_name = "d" if task.is_abstract else "T_l"
-        self._check_constant_loads()
         if task.is_abstract:
             self.input_dim = 1
             self.n_actions = 3
@@ -423,7 +425,8 @@ class DriveCore:
                 for n, c in ((n, self.task.controlled[n]) for n in self.ref_names)}
 
     def _check_constant_loads(self) -> None:
-        """``load_torque``, ``load_step`` and ``friction`` within the load observation's bound, the
+        """``load_torque``, ``load_step`` and ``friction`` within the load observation's bound (the
+        full observation's, with either observation), the
         check every reset makes (:meth:`_validate_rows`), for every draw of the random starts
         (whose loads reach ±``Task.random_load``, offset by ``load_torque``): the default reset
         then works for every seed. A named scenario's own load is checked when it is reset."""
@@ -506,7 +509,11 @@ class DriveCore:
             reference.update(self._names("reference", options["reference"], self.ref_names))
         load, load_step = base.load, base.load_step
         if "load" in options:
+            if not self.task.has_load:
+                raise ValueError(f"load: {self.task.id} holds its speed and takes no load")
             lo = self._names("load", options["load"], (self.load_name, "step_time", "step_to"))
+            if "step_time" in lo:
+                checks.real("load['step_time']", lo["step_time"], 0.0)
             load = lo.get(self.load_name, load)
             if "step_time" in lo or "step_to" in lo:
                 load_step = (lo.get("step_time", 0.0), lo.get("step_to", load))
@@ -602,11 +609,11 @@ class DriveCore:
                 bad = np.flatnonzero(np.abs(value) > limit)
                 if len(bad):
                     raise ValueError(f"reference: {o.source[4:]} = {value[bad[0]]:.6g} exceeds ±{limit:.6g}")
-            elif o.source == "load":
-                worst = np.maximum(np.abs(load), np.abs(step_to)) + self.friction
-                bad = np.flatnonzero(worst > self._load_limit)
-                if len(bad):
-                    raise ValueError(f"load: |{self.load_name}| = {worst[bad[0]]:.6g} exceeds ±{self._load_limit:.6g}")
+        if self._load_limit is not None:
+            worst = np.maximum(np.abs(load), np.abs(step_to)) + self.friction
+            bad = np.flatnonzero(~(worst <= self._load_limit))
+            if len(bad):
+                raise ValueError(f"load: |{self.load_name}| = {worst[bad[0]]:.6g} exceeds ±{self._load_limit:.6g}")
 
     # ------------------------------------------------------------------ actions
     def action_shape(self, n: int | None) -> tuple[int, ...]:

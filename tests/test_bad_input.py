@@ -447,6 +447,45 @@ def test_b7_the_random_starts_loads_count_at_construction(eid, sign):
         env.reset(seed=seed)
 
 
+@pytest.mark.parametrize("eid", [t.id for t in qtoc_envs.TASKS.values() if t.has_load and not t.is_abstract])
+def test_b7_loads_have_one_bound_in_either_observation_mode(eid):
+    """The measured observation has no load element, and its loads went unchecked: IMSpeed
+    measured with load_torque=1e155 was an OverflowError of the voltage warning, TwoMassTorsion
+    measured took T_l = 1e300 at reset (reward −2e294). The full observation's bound holds in both."""
+    full = gym.make(eid).unwrapped.core._load_limit
+    assert gym.make(eid, observation="measured").unwrapped.core._load_limit == full
+    for kw, name in [(dict(load_torque=1e155), "load_torque"), (dict(friction=1e155), "friction"),
+                     (dict(load_step=(0.0, 1e155)), "load_step"), (dict(load_torque=2 * full), "load_torque")]:
+        with pytest.raises(ValueError, match=f"^{name}: .* exceeds the load observation's bound"):
+            gym.make(eid, observation="measured", **kw)
+    env = gym.make(eid, observation="measured")
+    env.reset(seed=0)
+    before = env.unwrapped._batch.copy()
+    with pytest.raises(ValueError, match=r"^load: \|T_l\| = 1e\+300 exceeds"):
+        env.reset(seed=0, options={"load": {"T_l": 1e300}})
+    with pytest.raises(ValueError, match=r"^load: \|T_l\| = .* exceeds"):
+        env.reset(seed=0, options={"load": {"step_to": 1.01 * full}})
+    np.testing.assert_array_equal(env.unwrapped._batch.x, before.x)
+
+
+@pytest.mark.parametrize("eid", [t.id for t in qtoc_envs.TASKS.values() if not t.has_load])
+def test_a_load_option_on_a_task_without_load_is_refused(eid):
+    """PMSMTorque and IMFlux hold their speed: a reset's load was taken, reported in
+    info["load"] and had no effect; it is a ValueError as the constructor's load arguments are."""
+    env = gym.make(eid)
+    for load in ({"T_l": 5.0}, {"step_time": 1e-3, "step_to": 1.0}, {}):
+        with pytest.raises(ValueError, match=f"^load: {re.escape(eid)} holds its speed and takes no load"):
+            env.reset(seed=0, options={"load": load})
+
+
+def test_a_load_step_time_is_not_negative():
+    env = gym.make("qtoc/PMSMSpeed-v0")
+    with pytest.raises(ValueError, match=r"^load\['step_time'\]: expected a number ≥ 0, got -5.0"):
+        env.reset(seed=0, options={"load": {"step_time": -5.0, "step_to": 2.0}})
+    env.reset(seed=0, options={"load": {"step_time": 0.0, "step_to": 2.0}})
+    assert env.unwrapped.scheduled_load_step == (0.0, 2.0)
+
+
 # ----------------------------------------------------------------------------- lenient inputs, decided
 def test_numbers_as_bools_strings_or_complex_are_type_errors():
     for value in (True, "565", 565 + 0j, np.bool_(False)):
