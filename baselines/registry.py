@@ -78,7 +78,9 @@ def env_core(env) -> DriveCore:
 
     Raises:
         TypeError: ``env`` is not a Gymnasium env (e.g. None).
-        ValueError: a vector env, or an env that is not one of the qtoc ids.
+        ValueError: a vector env, an env that is not one of the qtoc ids, or one wrapped in a
+            wrapper that changes its observation or action space (``RescaleAction``,
+            ``NormalizeObservation``, …).
     """
     ids = sorted(TASKS)
     if env is None or not hasattr(env, "unwrapped"):
@@ -94,6 +96,11 @@ def env_core(env) -> DriveCore:
         spec = getattr(env, "spec", None)
         name = getattr(spec, "id", None) or type(base).__name__
         raise ValueError(f"env: {name} is not a qtoc environment; expected one of {ids}")
+    for what in ("observation_space", "action_space"):
+        if getattr(env, what) != getattr(base, what):
+            raise ValueError(f"env: a wrapper changes the {what} ({getattr(env, what)} over the env's "
+                             f"{getattr(base, what)}); reference policies act on the qtoc env's own spaces: "
+                             "make the policy for the env without it")
     return core
 
 

@@ -124,3 +124,17 @@ def test_optimal_bi_refuses_a_table_beyond_its_size_bound():
     policy = baselines.make("optimal_bi", env)
     policy.predict(obs)
     assert policy.table.value.size < MAX_TABLE_CELLS
+
+
+def test_wrappers_that_change_the_spaces_are_refused():
+    """The reproduction: over RescaleAction(env, −2, 2) sqtoc was built, took the wrapper's
+    action space and its unscaled actions were halved (649 of 942 rad/s after 8000 steps);
+    over NormalizeObservation it failed mid-episode. Wrappers that keep the spaces are fine."""
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
+    for wrapped, what in [(gym.wrappers.RescaleAction(env, np.float32(-2), np.float32(2)), "action_space"),
+                          (gym.wrappers.NormalizeObservation(env), "observation_space")]:
+        with pytest.raises(ValueError, match=f"^env: a wrapper changes the {what}"):
+            baselines.make("sqtoc", wrapped)
+    kept = gym.wrappers.RecordEpisodeStatistics(gym.wrappers.TimeLimit(env, 50))
+    obs, _ = kept.reset(seed=0)
+    kept.step(baselines.make("sqtoc", kept).predict(obs)[0])
