@@ -93,6 +93,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from qtoc_envs import checks
 from qtoc_envs.physics import params as P
 from qtoc_envs.physics import steady_state, switching_curves
 from qtoc_envs.physics.minimum_time import di_time, di_times
@@ -116,6 +117,71 @@ UPPER = "upper estimate"
 #: decay at its target value; the continuous-time DI band time, within a sample of the LP).
 ESTIMATE = "estimate"
 KINDS = (CERTIFIED, ABSTRACT, UPPER, ESTIMATE)
+
+
+#: ``--bounds`` modes of the runner, cheapest first (a results folder's bounds of a cheaper mode
+#: are recomputed): closed forms only, also the band LPs, also the STPM, also the full-model NLP.
+MODES = ("analytic", "lp", "all", "model")
+#: The least positive time a bound can be [s]: a thousandth of the shortest sampling period the
+#: envs take (``qtoc_envs.checks.SAMPLING_TIME_RANGE``, 1 µs). The solvers give band times on the
+#: sample grid or continuous times of a whole trajectory across the band's 98 % of the step; a
+#: positive time below this (1e-30 s) is no solver's result, and would make the ratio absurd.
+MIN_TIME_S = 1e-9
+#: The fields of a bound dict (``benchmarks.episode.case_bound``: the bound cache's entries and
+#: results.json's bounds) by what they hold. Times [s]: None (no such figure) or a finite time
+#: that is 0 or at least :data:`MIN_TIME_S`.
+TIME_FIELDS = ("t_min", "t_min_band", "t_offset", "t_min_rest", "t_min_band_stpm", "t_min_band_analytic",
+               "t_min_model", "t_min_model_upper", "t_min_model_nlp", "t_min_model_start")
+#: Solve times [s] and the NLP trajectory's worst limit excess [%]: None or finite, ≥ 0.
+SECONDS_FIELDS = ("solve_s", "solve_cpu_s", "model_solve_s", "model_solve_cpu_s", "model_worst_excess_pct")
+#: Counts, None or integers ≥ 0: LP/NLP solves, the NLP trajectory's limit violations, the bounds
+#: version.
+COUNT_FIELDS = ("lp_solves", "model_solves", "model_violations", "version")
+#: Text or None: where the figures come from, the model figure's kind or why it is absent, the error
+#: of a bound that raised.
+TEXT_FIELDS = ("bound", "model_source", "model_kind", "error")
+#: One of :data:`KINDS`.
+KIND_FIELDS = ("band_kind", "t_min_kind")
+
+
+def check_fields(name: str, value: object, what: str, required: tuple[str, ...]) -> dict:
+    """``value`` if it is a dict holding the fields ``required``, else a TypeError/ValueError
+    naming ``name`` and saying ``what`` was expected (a bound, a result row)."""
+    if not isinstance(value, dict):
+        raise TypeError(f"{name}: expected {what} (an object of its fields), got {type(value).__name__}")
+    missing = [f for f in required if f not in value]
+    if missing:
+        raise ValueError(f"{name}: {what} lacks the fields {missing}")
+    return value
+
+
+def check_bound(name: str, bound: object, required: tuple[str, ...] = (), *, strict: bool = True) -> dict:
+    """``bound`` if it is a bound dict of the fields above (``required`` among them, ``mode`` one
+    of :data:`MODES`), else a ValueError/TypeError naming ``name`` and the field: a non-finite,
+    negative or tiny positive time, a string where a number belongs, an unknown kind, or with
+    ``strict`` an unknown field (a bound of another :data:`VERSION` may hold fields of its own)."""
+    for field, v in check_fields(name, bound, "a bound", required).items():
+        where = f"{name}.{field}"
+        if field in TIME_FIELDS:
+            if v is not None and checks.real(where, v, 0.0) != 0.0 and v < MIN_TIME_S:
+                raise ValueError(f"{where}: expected 0 or a time of at least {MIN_TIME_S:g} s, got {v!r}")
+        elif field in SECONDS_FIELDS:
+            if v is not None:
+                checks.real(where, v, 0.0)
+        elif field in COUNT_FIELDS:
+            if v is not None:
+                checks.integer(where, v, 0, 2 ** 53)
+        elif field in TEXT_FIELDS:
+            if v is not None and not isinstance(v, str):
+                raise TypeError(f"{where}: expected a text or null, got {type(v).__name__} {checks.show(v)}")
+        elif field in KIND_FIELDS:
+            checks.choice(where, v, KINDS)
+        elif field == "mode":
+            checks.choice(where, v, MODES)
+        elif strict:
+            raise ValueError(f"{where}: not a field of a bound (expected those of benchmarks.bounds.TIME_FIELDS, "
+                             "SECONDS_FIELDS, COUNT_FIELDS, TEXT_FIELDS, KIND_FIELDS and mode)")
+    return bound
 
 
 @dataclass(frozen=True)

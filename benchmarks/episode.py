@@ -92,7 +92,7 @@ def case_bound(case: Case, mode: str = "all") -> dict:
         out.setdefault("model_kind", bounds.CERTIFIED)
     model_inputs = {**inputs, "mode": "model"}
     stem = bound_cache.key(model_inputs, bounds.VERSION)
-    model = bound_cache.get(stem)
+    model = bound_cache.get(stem, model_inputs)
     if model is None and out.get("t_min_model") is None:
         if case.env_id == TORQUE_ID:
             model = _torque_model(case)
@@ -163,7 +163,7 @@ def _base_bound(case: Case, mode: str) -> tuple[dict, dict]:
               "reference": ref, "bands": bands, "load": load, "load_step": step, "h": core.h, "steps": steps,
               "mode": mode}
     stem = bound_cache.key(inputs, bounds.VERSION)
-    hit = bound_cache.get(stem)
+    hit = bound_cache.get(stem, inputs)
     if hit is not None:
         env.close()
         return hit, inputs
