@@ -62,13 +62,22 @@ def _import(spec: str):
     module, _, attr = spec.partition(":")
     try:
         obj = importlib.import_module(module)
-    except ImportError as exc:
-        raise ValueError(f"--policy {spec!r}: cannot import module {module!r} ({exc})") from None
+    except Exception as exc:          # noqa: BLE001 - ImportError, or what the module raised on import
+        raise ValueError(f"--policy {spec!r}: cannot import module {module!r} ({type(exc).__name__}: {exc})") from None
     for part in attr.split("."):
         if not hasattr(obj, part):
             raise ValueError(f"--policy {spec!r}: module {module!r} has no attribute {attr!r}")
         obj = getattr(obj, part)
     return obj
+
+
+def _object(spec: str):
+    """What a ``module:attr`` spec names, if it is an object with ``predict`` or a factory f(env)."""
+    obj = _import(spec)
+    if (hasattr(obj, "predict") and not isinstance(obj, type)) or callable(obj):
+        return obj
+    raise ValueError(f"--policy {spec!r}: expected an object with predict(obs) or a factory f(env), "
+                     f"got {type(obj).__name__}")
 
 
 def _sb3_model(spec: str):
@@ -113,6 +122,25 @@ def _run(spec: str):
             run = exported_run(run)
         _RUN_CACHE[key] = run
     return _RUN_CACHE[key]
+
+
+def check(spec: str) -> None:
+    """Load what ``spec`` names, or raise a ValueError naming ``--policy``: an ``export:`` spec
+    without a run folder, a module that cannot be imported or lacks the attribute, an attribute
+    that is neither an object with ``predict`` nor a factory, a run or an SB3 model that cannot be
+    read. A registered name is checked against the cases' envs by the runner (``baselines``)."""
+    k = kind(spec)
+    if k == "module":
+        _object(spec)
+    elif k == "sb3":
+        _sb3_model(spec)
+    elif k == "run":
+        try:
+            _run(spec)
+        except ValueError:
+            raise
+        except Exception as exc:      # noqa: BLE001 - a run that cannot be read is a usage error
+            raise ValueError(f"--policy {spec!r}: cannot load the run ({type(exc).__name__}: {exc})") from None
 
 
 def env_kwargs(spec: str) -> dict[str, Any]:
@@ -189,17 +217,14 @@ def build(spec: str, env):
     if k == "sb3":
         model = _sb3_model(spec)
         return model if spaces_match(model, env.unwrapped) else None
-    obj = _import(spec)
+    obj = _object(spec)
     if hasattr(obj, "predict") and not isinstance(obj, type):
         return obj
-    if callable(obj):
-        made = obj(env)
-        if not hasattr(made, "predict"):
-            raise ValueError(f"--policy {spec!r}: the factory returned {type(made).__name__}, "
-                             "expected an object with predict(obs, deterministic=True)")
-        return made
-    raise ValueError(f"--policy {spec!r}: expected an object with predict(obs) or a factory f(env), "
-                     f"got {type(obj).__name__}")
+    made = obj(env)
+    if not hasattr(made, "predict"):
+        raise ValueError(f"--policy {spec!r}: the factory returned {type(made).__name__}, "
+                         "expected an object with predict(obs, deterministic=True)")
+    return made
 
 
 def reset(policy) -> None:

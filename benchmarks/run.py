@@ -34,9 +34,14 @@ Crash safety. One run writes to a folder at a time: ``DIR/.lock`` is held with `
 which the kernel releases when the run's process dies, however it dies; the workers
 (``benchmarks.workers``) do not hold it and die with the run (SIGKILL included). SIGTERM
 stops a run like Ctrl-C (the finished cases are saved; exit status 130). An unreadable
-``results.json`` (truncated, empty) is set aside as ``results.json.damaged`` with a warning
-naming it, and the run goes on from ``results.json.bak`` (the cases after that copy are
-rerun) or, without a good copy, from nothing. ``meta.wall_s`` is the wall time of every
+``results.json`` (truncated, empty, or valid JSON of another shape: ``tables.check_results``)
+is set aside as ``results.json.damaged`` with a warning naming it, and the run goes on from
+``results.json.bak`` (the cases after that copy are rerun) or, without a good copy, from
+nothing; an unusable heartbeat in ``.lock`` is ignored with a warning naming it. Every
+argument is checked, and every ``--policy`` loaded, before the folder is touched: a rejected
+command line (exit 2) leaves it as it was, and so does a path of the wrong kind in it
+(:func:`check_folder`: ``results.json`` a directory, ``traces`` a file). A folder without rows
+takes any configuration. ``meta.wall_s`` is the wall time of every
 run that wrote the folder, killed ones included (``meta.sessions_wall_s``, one entry per
 run; a run's entry is kept up to date in ``DIR/.lock`` about every second while it waits
 for its workers, and after each finished case).
@@ -60,22 +65,28 @@ from typing import Callable
 from qtoc_envs import checks
 
 from . import policies
+from .bounds import MODES
 from .bounds import VERSION as BOUNDS_VERSION
 from .episode import batchable, case_bands, case_bound, case_steps, make_env, run_case, run_cases
-from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases
-from .tables import joined, markdown, write_csv, write_json, atomic_write
+from .leaderboard import MAX_CASES
+from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases, resolve_env
+from .tables import atomic_write, check_results, joined, markdown, wall_times, write_csv, write_json
 from .workers import stop_workers, worker_pool
 
 #: The most worker processes ``--jobs`` takes.
 MAX_JOBS = 256
 
 RESULTS = ("results.json", "results.csv", "results.md")
+#: The other files the runner writes in a results folder (beside each file, its ``.tmp`` while it is
+#: written) and its folders.
+OTHER_FILES = ("results.json.bak", "results.json.damaged", ".lock")
+FOLDERS = ("traces", "plots")
 #: While it waits for its workers, a run rewrites its wall-time entry in DIR/.lock this often [s].
 HEARTBEAT_S = 1.0
-#: ``--bounds`` modes, cheapest first (a folder's bounds of a cheaper mode are recomputed).
-MODES = ("analytic", "lp", "all", "model")
 #: Where the tasks run: this machine's processes, or Ray tasks (``benchmarks.ray_backend``).
 BACKENDS = ("local", "ray")
+#: What the policies observe: the env's full state, or its measured signals.
+OBSERVATIONS = ("full", "measured")
 #: Finished cases are written at most this often [s] (and at the end of the run, and when it
 #: is interrupted): a killed run loses the cases of its last few seconds, which its rerun redoes.
 SAVE_MIN_S = 2.0
@@ -168,7 +179,7 @@ class Store:
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            holder = self._heartbeat().get("pid")
+            holder = self._heartbeat(warn=False).get("pid")
             self._lock.close()
             raise SystemExit(f"--out {out}: another benchmark run{f' (pid {holder})' if holder else ''} is "
                              "writing there; wait for it or use another --out") from None
@@ -192,14 +203,27 @@ class Store:
         """The lock's descriptor (for the workers to close: they must not hold it)."""
         return self._lock.fileno()
 
-    def _heartbeat(self) -> dict:
-        """The lock file's heartbeat ({} if absent or unreadable, e.g. cut by a kill)."""
+    def _heartbeat(self, warn: bool = True) -> dict:
+        """The lock file's heartbeat, or {} where there is none (an empty file) or it is unusable:
+        unreadable (e.g. cut by a kill) or not ``{"pid", "sessions_wall_s"}`` with a positive
+        integer pid and wall times [s] in 0 … ``tables.MAX_WALL_S`` (``warn``: with a warning naming
+        the file)."""
         try:
             self._lock.seek(0)
-            beat = json.loads(self._lock.read() or "{}")
-        except (OSError, ValueError):
+            text = self._lock.read()
+            beat = json.loads(text) if text.strip() else {}
+            if not isinstance(beat, dict):
+                raise TypeError(f"expected an object, got {type(beat).__name__}")
+            if "pid" in beat:
+                checks.integer("pid", beat["pid"], 1, 2 ** 31 - 1)
+            if "sessions_wall_s" in beat:
+                beat["sessions_wall_s"] = wall_times("sessions_wall_s", beat["sessions_wall_s"])
+        except (OSError, ValueError, TypeError, RecursionError) as exc:    # UnicodeDecodeError: a ValueError
+            if warn:
+                print(f"warning: {self.out / '.lock'}: unusable heartbeat ({exc}); ignored (the wall time of "
+                      "the run that wrote it is not counted)", file=sys.stderr)
             return {}
-        return beat if isinstance(beat, dict) else {}
+        return beat
 
     def _read_results(self) -> dict | None:
         """results.json, else results.json.bak, else None; an unreadable results.json is
@@ -209,11 +233,8 @@ class Store:
             if not path.exists():
                 continue
             try:
-                data = json.loads(path.read_text(encoding="utf-8"))
-                if not (isinstance(data, dict) and isinstance(data.get("rows", {}), dict)
-                        and isinstance(data.get("bounds", {}), dict) and isinstance(data.get("meta", {}), dict)):
-                    raise ValueError("not a results file (expected an object with meta, bounds and rows)")
-            except (ValueError, UnicodeDecodeError) as exc:
+                data = check_results(path.name, json.loads(path.read_text(encoding="utf-8")))
+            except (OSError, ValueError, TypeError, RecursionError) as exc:    # UnicodeDecodeError: a ValueError
                 damaged.append(f"{path} ({exc})")
                 if path == self.path:
                     os.replace(path, path.with_name(path.name + ".damaged"))
@@ -230,19 +251,20 @@ class Store:
     def _load(self, meta: dict) -> None:
         data = self._read_results()
         old = {} if data is None else data.get("meta", {})
-        for key in ("suite", "max_time", "observation", "seed"):
-            if key in old and old[key] != meta[key]:
-                raise SystemExit(f"--out {self.out}: holds results with {key}={old[key]!r}, this run has "
-                                 f"{meta[key]!r}; use another --out")
-        if data is not None:
+        other = [key for key in ("suite", "max_time", "observation", "seed") if key in old and old[key] != meta[key]]
+        if other and data.get("rows"):
+            key = other[0]
+            raise SystemExit(f"--out {self.out}: holds results with {key}={old[key]!r}, this run has "
+                             f"{meta[key]!r}; use another --out")
+        if data is not None and not other:     # a folder without rows takes any configuration (not its bounds)
             self.rows = data.get("rows", {})
             self.bounds = data.get("bounds", {})
-        sessions = [float(w) for w in old.get("sessions_wall_s", [old["wall_s"]] if old.get("wall_s") else [])]
+        sessions = old.get("sessions_wall_s", [old["wall_s"]] if old.get("wall_s") else [])
         # the previous run's last heartbeat (killed or not) holds every run's time up to its own,
         # also those of runs killed before they saved a case
         beat = self._heartbeat().get("sessions_wall_s")
-        if isinstance(beat, list) and all(isinstance(w, (int, float)) and not isinstance(w, bool) for w in beat):
-            sessions = [max(a, float(b)) for a, b in zip_longest(sessions, beat, fillvalue=0.0)]
+        if beat is not None:
+            sessions = [max(a, b) for a, b in zip_longest(sessions, beat, fillvalue=0.0)]
         self._session = len(sessions)
         self.meta["sessions_wall_s"] = sessions + [0.0]
         self._beat()
@@ -375,32 +397,51 @@ def next_task(queue: list[tuple[tuple | None, tuple]], running, warm: set) -> in
     return 0
 
 
-def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, observation: str, trace_dir: str,
-             jobs: int, after_each, suite: str, backend: str = "local", address: str | None = None) -> None:
-    tasks = []
+def _plan(todo_cases: list[Case], policy_specs: list[str] | None,
+          max_time: float | None) -> dict[tuple[str, str], list[str]]:
+    """The specs to run on each (env id, actuation) of ``todo_cases`` (a case's env depends on
+    those alone, ``make_env``), or a ValueError naming ``--policy`` for a spec that cannot be loaded
+    (``policies.check``) or fits none of the cases, or ``max_time`` where a case is shorter than
+    one sampling period of its env."""
+    for spec in policy_specs or ():
+        policies.check(spec)
     fitting: set[str] = set()
-    # a case's env depends on its env id and actuation alone (make_env), so do the specs that fit it
     specs_of: dict[tuple[str, str], list[str]] = {}
     for case in todo_cases:
-        old = store.bounds.get(case.key)
-        if (old is None or old.get("version") != BOUNDS_VERSION
-                or MODES.index(mode) > MODES.index(old.get("mode", "analytic"))):
-            tasks.append(("bound", case, mode))
-        bands = case_bands(case)
         here = (case.env_id, case.actuation)
-        if here not in specs_of:
-            specs_of[here] = _policy_specs(case, policy_specs, fitting)
-        for spec in specs_of[here]:
-            if not store.finished(f"{case.key}|{spec}", bands):
-                tasks.append(("row", case, spec, observation, trace_dir))
+        if here in specs_of:
+            continue
+        specs_of[here] = _policy_specs(case, policy_specs, fitting)
+        env = make_env(case)
+        h = env.unwrapped.core.h
+        env.close()
+        if case.duration < h * (1.0 - 1e-9):
+            raise ValueError(f"max_time: expected at least one sampling period of every case ({h * 1e6:.5g} µs "
+                             f"for {case.env_id} {case.actuation}), got {max_time!r} s")
     for s in policy_specs or ():
-        msg = policies.run_misfit(s, [(c.env_id, c.actuation) for c in todo_cases])
+        msg = policies.run_misfit(s, list(specs_of))
         if msg:
             raise ValueError(msg)
     unknown = [s for s in policy_specs or () if policies.kind(s) == "registry" and s not in fitting]
     if unknown:
         raise ValueError(f"--policy: {unknown} fit none of the selected envs/actuations; registered names that "
                          f"do: {sorted(fitting)}")
+    return specs_of
+
+
+def _execute(store: Store, todo_cases: list[Case], specs_of: dict[tuple[str, str], list[str]], mode: str,
+             observation: str, trace_dir: str, jobs: int, after_each, suite: str, backend: str = "local",
+             address: str | None = None) -> None:
+    tasks = []
+    for case in todo_cases:
+        old = store.bounds.get(case.key)
+        if (old is None or old.get("version") != BOUNDS_VERSION
+                or MODES.index(mode) > MODES.index(old.get("mode", "analytic"))):
+            tasks.append(("bound", case, mode))
+        bands = case_bands(case)
+        for spec in specs_of[(case.env_id, case.actuation)]:
+            if not store.finished(f"{case.key}|{spec}", bands):
+                tasks.append(("row", case, spec, observation, trace_dir))
     tasks = _batched(tasks)
     # the bounds and the longest episodes first: better use of the workers
     tasks.sort(key=lambda t: (t[0] not in ("bound", "bounds"), -_task_samples(t)))
@@ -419,13 +460,13 @@ def _execute(store: Store, todo_cases: list[Case], mode: str, policy_specs, obse
                 if kind == "rows":
                     _report(k, v)
                 else:
-                    bar.update(f"bound {k}")
+                    bar.update(f"bound {k}" + (f" ERROR {v['error']}" if v.get("error") else ""))
             return
         store.add(kind, key, value)
         if kind == "row":
             _report(key, value)
         else:
-            bar.update(f"bound {key}")
+            bar.update(f"bound {key}" + (f" ERROR {value['error']}" if value.get("error") else ""))
 
     def _report(key: str, value: dict) -> None:
         label = key
@@ -481,8 +522,31 @@ def check_jobs(jobs: object) -> int:
     return checks.integer("jobs", jobs, 1, MAX_JOBS)
 
 
+def check_folder(out: Path, plots: bool) -> None:
+    """A ValueError naming ``out`` and the path where the results folder ``out`` holds something
+    else than a file where the runner writes one (:data:`RESULTS`, :data:`OTHER_FILES` and their
+    ``.tmp`` files: ``results.json`` a directory) or a file where it makes a folder (``traces``,
+    and ``plots`` with ``plots``); nothing where ``out`` does not exist yet."""
+    names = RESULTS + OTHER_FILES
+    for name in names + tuple(n + ".tmp" for n in names):
+        path = out / name
+        if path.exists() and not path.is_file():
+            raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; the "
+                             "runner writes a file there: move it away or use another --out")
+    for name in FOLDERS[:2 if plots else 1]:
+        path = out / name
+        if path.exists() and not path.is_dir():
+            raise ValueError(f"out: {str(path)!r} is a file; the runner keeps a folder there: move it away or use "
+                             "another --out")
+
+
+def _unique(values: list | None) -> list | None:
+    """``values`` without repeats, in their order (None stays None)."""
+    return None if values is None else [v for i, v in enumerate(values) if v not in values[:i]]
+
+
 def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_specs: list[str] | None = None,
-              actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int = DEFAULT_CASES,
+              actuations: list[str] | None = None, out: str | Path = "results/thesis", n_cases: int | None = None,
               seed: int = 0, jobs: int = 1, max_time: float | None = None, observation: str = "full",
               plots: bool = True, command: str = "", after_each: Callable[[str, dict], None] | None = None,
               bounds: str | None = None, backend: str = "local", address: str | None = None) -> Store:
@@ -498,14 +562,23 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     (band LPs take seconds to a minute per case, STPM solves from arbitrary starts
     up to minutes each).
 
+    ``n_cases``: the random suite's cases per env and actuation, 1 … :data:`MAX_CASES` (default
+    ``scenarios.DEFAULT_CASES``); the thesis suite takes none. ``max_time`` [s]: at least one
+    sampling period of every case's env. Repeated envs, actuations and policies run once.
+
     ``after_each(key, row)`` is called after each case is written (a hook for tests).
+
+    Every argument is checked, and every policy loaded, before anything is written to ``out``:
+    a ValueError/TypeError naming the argument leaves the folder as it was.
     """
     jobs = check_jobs(jobs)
-    out = checks.output_folder("out", out)
-    trace_dir = out / "traces"
-    trace_dir.mkdir(exist_ok=True)
-    meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
-    todo_cases = cases(suite, envs, actuations, n_cases, seed, max_time)
+    checks.choice("suite", suite, SUITES)
+    if suite == "thesis" and n_cases is not None:
+        raise ValueError(f"cases: the thesis suite's cases are its scenarios; a number of cases ({n_cases!r}) is "
+                         "for the random suite")
+    n_cases = DEFAULT_CASES if n_cases is None else checks.integer("cases", n_cases, 1, MAX_CASES)
+    seed = checks.integer("seed", seed, 0, 2 ** 63 - 1)
+    checks.choice("observation", observation, OBSERVATIONS)
     mode = bounds or ("all" if suite == "thesis" else "analytic")
     if mode not in MODES:
         raise ValueError(f"bounds: expected one of {MODES}, got {mode!r}")
@@ -513,9 +586,18 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
         raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
     if address is not None and backend != "ray":
         raise ValueError(f"address: only the ray backend takes an address, got {address!r} with backend {backend!r}")
+    envs = _unique(None if not envs else [resolve_env(e) for e in envs])
+    todo_cases = cases(suite, envs, _unique(actuations), n_cases, seed, max_time)
+    policy_specs = _unique(policy_specs)
+    specs_of = _plan(todo_cases, policy_specs, max_time)
+    check_folder(Path(out), plots and suite == "thesis")
+    out = checks.output_folder("out", out)
+    meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
     store = Store(out, meta)
     try:
-        _execute(store, todo_cases, mode, policy_specs, observation, str(trace_dir), jobs, after_each, suite,
+        trace_dir = out / "traces"
+        trace_dir.mkdir(exist_ok=True)
+        _execute(store, todo_cases, specs_of, mode, observation, str(trace_dir), jobs, after_each, suite,
                  backend, address)
     finally:
         store.save()
@@ -569,7 +651,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", nargs="+", help="registered name, module:attr, or an SB3 model (path.zip, algo:path)")
     ap.add_argument("--actuation", nargs="+", choices=ACTUATIONS, help="default both")
     ap.add_argument("--out", default=None, help="output folder (default results/<suite>)")
-    ap.add_argument("--cases", type=int, default=DEFAULT_CASES, help="random suite: cases per env and actuation")
+    ap.add_argument("--cases", type=int, default=None,
+                    help=f"random suite: cases per env and actuation (default {DEFAULT_CASES}, at most {MAX_CASES})")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first case")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (local backend)")
     ap.add_argument("--backend", choices=BACKENDS, default="local",
@@ -578,7 +661,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="Ray cluster (--backend ray): auto, HOST:PORT or ray://HOST:10001; default ray.init()'s: "
                          "this machine's cluster if one runs, else a new local instance")
     ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
-    ap.add_argument("--observation", choices=("full", "measured"), default="full")
+    ap.add_argument("--observation", choices=OBSERVATIONS, default="full")
     ap.add_argument("--no-plots", action="store_true", help="skip the plots of the thesis suite")
     ap.add_argument("--bounds", choices=MODES, default=None,
                     help="time-optimal bounds: closed forms only (analytic), also the band LPs (lp), or also "
@@ -586,8 +669,15 @@ def main(argv: list[str] | None = None) -> int:
                          "default: all for the thesis suite, analytic for random (cached full-model figures "
                          "are shown in every mode)")
     args = ap.parse_args(argv)
+    if args.cases is not None and args.suite != "random":
+        ap.error(f"--cases: only the random suite takes a number of cases (the {args.suite} suite's are its "
+                 "scenarios)")
     out = args.out or f"results/{args.suite}"
-    if args.policy and any(policies.kind(s) == "sb3" for s in args.policy) and not args.env:
+    try:
+        kinds = [policies.kind(s) for s in args.policy or ()]
+    except ValueError as exc:
+        ap.error(str(exc))
+    if "sb3" in kinds and not args.env:
         print("note: SB3 models run on every env whose spaces match theirs; name the env with --env",
               file=sys.stderr)
     command = "python -m benchmarks.run " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))

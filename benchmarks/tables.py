@@ -1,5 +1,6 @@
 """Result files: results.json (everything), results.csv (one row per case × policy) and
-results.md (the summary table per env × actuation × policy), each written atomically."""
+results.md (the summary table per env × actuation × policy), each written atomically; and the
+checks of what a results.json holds (:func:`check_results`)."""
 from __future__ import annotations
 
 import csv
@@ -8,12 +9,16 @@ import json
 import math
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from .bounds import ratio
+from qtoc_envs import checks
+
+from .bounds import VERSION, check_bound, check_fields, ratio
 from .episode import UNITS
+from .scenarios import SUITES
 
 SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
                    "t_min band [ms]", "bound kind", "t_min model [ms]", "model kind", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
@@ -40,6 +45,109 @@ def atomic_write(path: Path, text: str, backup: Path | None = None) -> None:
             shutil.copyfile(path, keep)
         os.replace(keep, backup)
     os.replace(tmp, path)
+
+
+#: The longest wall time a run can have taken [s] (a year): a longer one in results.json or in a
+#: run's heartbeat is corrupt, not a measurement.
+MAX_WALL_S = 365 * 86400.0
+#: The fields every result row has (``benchmarks.episode.run_case``), each a text.
+ROW_FIELDS = ("key", "env", "actuation", "suite", "case", "policy", "status")
+#: The row's other text fields (text or null); every other field holds a finite number, a bool or null.
+ROW_TEXT = ("primary", "tripped", "error", "traceback")
+STATUSES = ("ok", "n/a", "error")
+
+
+def wall_times(name: str, value: object) -> list[float]:
+    """``value`` as a list of wall times [s], each finite in 0 … :data:`MAX_WALL_S`, else a
+    ValueError/TypeError naming ``name``."""
+    if not isinstance(value, list):
+        raise TypeError(f"{name}: expected a list of wall times [s], got {type(value).__name__} {checks.show(value)}")
+    return [checks.real(f"{name}[{i}]", w, 0.0, MAX_WALL_S) for i, w in enumerate(value)]
+
+
+def check_row(name: str, row: object, key: str) -> dict:
+    """``row`` if it is a result row stored under ``key`` (:data:`ROW_FIELDS` texts, its ``key``
+    field ``key``, a status of :data:`STATUSES`, a finished row's ``primary`` channel, the other
+    fields texts (:data:`ROW_TEXT`) or finite numbers, bools or null, every ``*.band`` positive),
+    else a ValueError/TypeError naming ``name`` and the field."""
+    for field, v in check_fields(name, row, "a result row", ROW_FIELDS).items():
+        where = f"{name}.{field}"
+        if field in ROW_FIELDS or field in ROW_TEXT:
+            if not isinstance(v, str) and not (v is None and field in ROW_TEXT):
+                raise TypeError(f"{where}: expected a text, got {type(v).__name__} {checks.show(v)}")
+        elif v is not None and not isinstance(v, bool):
+            checks.real(where, v, positive=field.endswith(".band"))
+    checks.choice(f"{name}.status", row["status"], STATUSES)
+    if row["key"] != key:
+        raise ValueError(f"{name}.key: expected {key!r} (its key in rows), got {row['key']!r}")
+    if row["status"] == "ok" and not isinstance(row.get("primary"), str):
+        raise TypeError(f"{name}.primary: a finished row names its primary channel, got {row.get('primary')!r}")
+    return row
+
+
+def check_meta(name: str, meta: object) -> dict:
+    """``meta`` if it is results.json's meta (each field optional: ``suite``, ``max_time`` [s],
+    ``observation``, ``seed``, ``command``, ``wall_s`` and ``sessions_wall_s`` [s]), else a
+    ValueError/TypeError naming ``name`` and the field."""
+    if not isinstance(meta, dict):
+        raise TypeError(f"{name}: expected an object, got {type(meta).__name__}")
+    if "suite" in meta:
+        checks.choice(f"{name}.suite", meta["suite"], SUITES)
+    if meta.get("max_time") is not None:
+        checks.real(f"{name}.max_time", meta["max_time"], positive=True)
+    if "observation" in meta:
+        checks.choice(f"{name}.observation", meta["observation"], ("full", "measured"))
+    if "seed" in meta:
+        checks.integer(f"{name}.seed", meta["seed"], 0, 2 ** 63 - 1)
+    if "command" in meta and not isinstance(meta["command"], str):
+        raise TypeError(f"{name}.command: expected a text, got {type(meta['command']).__name__}")
+    if meta.get("wall_s") is not None:
+        checks.real(f"{name}.wall_s", meta["wall_s"], 0.0, MAX_WALL_S * max(1, len(meta.get("sessions_wall_s") or ())))
+    if "sessions_wall_s" in meta:
+        wall_times(f"{name}.sessions_wall_s", meta["sessions_wall_s"])
+    return meta
+
+
+def check_results(name: str, data: object) -> dict:
+    """``data`` if it is a results.json's content, an object of ``meta`` (:func:`check_meta`),
+    ``bounds`` (case key → ``benchmarks.bounds.check_bound``) and ``rows`` (row key →
+    :func:`check_row`), each optional; else a ValueError/TypeError naming ``name`` and the field."""
+    if not isinstance(data, dict):
+        raise TypeError(f"{name}: expected an object with meta, bounds and rows, got {type(data).__name__}")
+    unknown = sorted(set(data) - {"meta", "bounds", "rows"})
+    if unknown:
+        raise ValueError(f"{name}: unknown fields {unknown} (expected meta, bounds and rows)")
+    check_meta(f"{name}: meta", data.get("meta", {}))
+    for field in ("bounds", "rows"):
+        if not isinstance(data.get(field, {}), dict):
+            raise TypeError(f"{name}: {field}: expected an object (key → {field[:-1]}), got "
+                            f"{type(data[field]).__name__}")
+    for key, b in data.get("bounds", {}).items():
+        check_bound(f"{name}: bounds[{key!r}]", b, strict=isinstance(b, dict) and b.get("version") == VERSION)
+    for key, r in data.get("rows", {}).items():
+        check_row(f"{name}: rows[{key!r}]", r, key)
+    return data
+
+
+def read_results(folder: str | Path) -> dict:
+    """The checked content of ``folder``'s results.json (:func:`check_results`), or a ValueError
+    naming the folder (not one, no results.json) or the file and its field."""
+    folder = Path(folder)
+    path = folder / "results.json"
+    if not folder.is_dir():
+        raise ValueError(f"{str(folder)!r}: expected a benchmark output folder (holding results.json), found "
+                         f"{'a file' if folder.exists() else 'nothing'}")
+    if not path.is_file():
+        raise ValueError(f"{str(path)!r}: expected the results file of a benchmark run, found "
+                         f"{'a directory' if path.exists() else 'nothing'}")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:      # a UnicodeDecodeError is a ValueError
+        raise ValueError(f"{str(path)!r}: unreadable ({exc})") from None
+    try:
+        return check_results(str(path), data)
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
 
 
 def _clean(v):
@@ -86,6 +194,8 @@ def joined(rows: dict, bounds_: dict) -> list[dict]:
         r["ratio_exact"] = ratio(t, r["t_min"], off, r["t_min_band"])
         # against the full drive model's band time (of kind model_kind), where the case has one
         r["ratio_model"] = ratio(t, r.get("t_min_model"), off)
+        if b.get("error"):                  # the bound's solve raised (results.md lists it)
+            r["bound_error"] = b["error"]
         out.append(r)
     return out
 
@@ -259,7 +369,9 @@ def markdown(rows: list[dict], meta: dict) -> str:
     for r in rows:
         if r.get("bound"):
             bound_src.setdefault(r["env"], set()).add(r["bound"])
-    errors = [r for r in rows if r.get("status") == "error"]
+    errors = [f"* `{r['key']}`: {r.get('error', '')}" for r in rows if r.get("status") == "error"]
+    errors += [f"* bound of `{k}`: {e}" for k, e in sorted({(r["key"].rsplit("|", 1)[0], r["bound_error"])
+                                                           for r in rows if r.get("bound_error")})]
     for env, table in by_env.items():
         lines += [f"## {env}", ""]
         src = ", ".join(sorted(bound_src.get(env, ()))) or "none yet"
@@ -270,13 +382,11 @@ def markdown(rows: list[dict], meta: dict) -> str:
         lines.append("")
     if errors:
         lines += ["## Errors", ""]
-        lines += [f"* `{r['key']}`: {r.get('error', '')}" for r in errors]
+        lines += errors
         lines.append("")
     return "\n".join(lines)
 
 
 if __name__ == "__main__":      # python -m benchmarks.tables results/thesis: the headline table again
-    import sys
-
     _data = json.loads((Path(sys.argv[1] if len(sys.argv) > 1 else "results/thesis") / "results.json").read_text())
     print("\n".join(headline(joined(_data["rows"], _data["bounds"]))))

@@ -15,14 +15,17 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import bound_cache
+from benchmarks import bound_cache, tables
 from benchmarks.episode import case_bound
-from benchmarks.run import main
+from benchmarks.run import main, run_suite
 from benchmarks.scenarios import cases
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The PMSMTorque continuous step's bound, as shipped (65 samples: the thesis case).
 TORQUE_ENTRY = "v4-df0a0fa63b819b9069f6.json"
+MAX_TIME = 2e-3
+QUICK = ["--env", "DoubleIntegrator", "--actuation", "continuous", "--max-time", str(MAX_TIME), "--jobs", "1",
+         "--no-plots"]
 
 
 @pytest.fixture()
@@ -104,3 +107,121 @@ def test_a_nan_in_the_cache_no_longer_stops_the_run_from_saving(torque_cache, tm
     assert "t_min_band: expected a finite number" in capsys.readouterr().err
     bound, = json.loads((out / "results.json").read_text())["bounds"].values()
     assert bound["t_min_band"] > 0
+
+
+def test_a_bound_that_raised_is_listed_in_the_errors(tmp_path, monkeypatch):
+    """Every exception of a bound's solve was kept as its error and shown nowhere (a "—" in the
+    tables): results.md lists it under Errors now."""
+    import benchmarks.run as run
+
+    def boom(case, mode):
+        raise RuntimeError("the solver broke")
+    monkeypatch.setattr(run, "case_bound", boom)
+    store = run_suite("thesis", envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"],
+                      out=tmp_path, max_time=MAX_TIME, plots=False)
+    assert store.bounds["qtoc/DoubleIntegrator-v0|continuous|step"]["error"] == "RuntimeError: the solver broke"
+    md = (tmp_path / "results.md").read_text()
+    assert "## Errors" in md
+    assert "* bound of `qtoc/DoubleIntegrator-v0|continuous|step`: RuntimeError: the solver broke" in md
+
+
+# ----------------------------------------------------------------------------- results.json
+def _one_case(out: Path) -> dict:
+    return dict(envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"], out=out,
+                max_time=MAX_TIME, plots=False)
+
+
+def _first(d: dict, part: str) -> dict:
+    return next(iter(d[part].values()))
+
+
+@pytest.mark.parametrize("edit, problem", [
+    (lambda d: d["rows"].__setitem__(next(iter(d["rows"])), "a row"), "expected a result row (an object"),
+    (lambda d: _first(d, "rows").__setitem__("x1.band", "wide"), ".x1.band: expected a real number"),
+    (lambda d: _first(d, "rows").__setitem__("x1.band", -0.1), ".x1.band: expected a positive number"),
+    (lambda d: _first(d, "rows").__setitem__("t_target", math.nan), ".t_target: expected a finite number"),
+    (lambda d: _first(d, "rows").__setitem__("key", "other"), ".key: expected"),
+    (lambda d: _first(d, "rows").pop("policy"), "a result row lacks the fields ['policy']"),
+    (lambda d: _first(d, "rows").__setitem__("status", "done"), ".status: expected one of"),
+    (lambda d: d["bounds"].__setitem__(next(iter(d["bounds"])), [1, 2]), "expected a bound (an object"),
+    (lambda d: _first(d, "bounds").__setitem__("mode", "bogus"), ".mode: expected one of"),
+    (lambda d: _first(d, "bounds").__setitem__("t_min_band", "x"), ".t_min_band: expected a real number"),
+    (lambda d: d["meta"].__setitem__("sessions_wall_s", "abc"), "meta.sessions_wall_s: expected a list"),
+    (lambda d: d["meta"].__setitem__("sessions_wall_s", [1e300]), "meta.sessions_wall_s[0]: expected a number"),
+    (lambda d: d.__setitem__("rows", None), "rows: expected an object"),
+    (lambda d: d.__setitem__("extra", {}), "unknown fields ['extra']"),
+])
+def test_results_json_not_of_the_runners_shape_is_set_aside(tmp_path, capsys, edit, problem):
+    """A row that is a string was an AttributeError, a band a string a TypeError, a bound a list an
+    AttributeError, mode "bogus" "tuple.index(x): x not in tuple", sessions_wall_s "abc" "could not
+    convert string to float": valid JSON of another shape is now read as a damaged file is (set
+    aside as results.json.damaged, with a warning naming it; the run goes on from the backup)."""
+    out = tmp_path / "res"
+    run_suite("thesis", **_one_case(out))
+    path = out / "results.json"
+    data = json.loads(path.read_text())
+    edit(data)
+    path.write_text(json.dumps(data))
+    capsys.readouterr()
+    store = run_suite("thesis", **_one_case(out))
+    err = capsys.readouterr().err
+    assert "warning: unreadable" in err and str(path) in err and problem in err
+    assert (out / "results.json.damaged").read_text() == json.dumps(data)
+    tables.check_results("results.json", json.loads(path.read_text()))
+    assert all(r["status"] == "ok" for r in store.rows.values()) and len(store.rows) == 1
+
+
+@pytest.mark.parametrize("beat, problem", [
+    ('{"pid": 1, "sessions_wall_s": [1e999]}', "sessions_wall_s[0]: expected a finite number"),
+    ('{"pid": 1, "sessions_wall_s": [1e300]}', "sessions_wall_s[0]: expected a number in [0, 3.1536e+07]"),
+    ('{"pid": 1, "sessions_wall_s": [-2.0]}', "sessions_wall_s[0]: expected a number in"),
+    ('{"pid": 1, "sessions_wall_s": ["x"]}', "sessions_wall_s[0]: expected a real number"),
+    ('{"pid": 1, "sessions_wall_s": 3}', "sessions_wall_s: expected a list"),
+    ('{"pid": "me", "sessions_wall_s": [1.0]}', "pid: expected an integer"),
+    ('[1, 2]', "expected an object, got list"),
+    ('{"pid": 1, "sess', "unusable heartbeat"),
+])
+def test_an_unusable_heartbeat_is_ignored_with_a_warning(tmp_path, capsys, beat, problem):
+    """[1e999] in .lock was "Out of range float values are not JSON compliant: inf" on every rerun
+    (the run wrote Infinity back); [1e300] was taken as a wall time. Both are ignored now, with a
+    warning naming .lock, and the folder's wall times stay finite."""
+    out = tmp_path / "c"
+    run_suite("thesis", **_one_case(out))
+    (out / ".lock").write_text(beat)
+    capsys.readouterr()
+    store = run_suite("thesis", **_one_case(out))
+    err = capsys.readouterr().err
+    assert f"warning: {out / '.lock'}: unusable heartbeat" in err and problem in err
+    sessions = json.loads((out / "results.json").read_text())["meta"]["sessions_wall_s"]
+    assert len(sessions) == 2 and all(0 <= w < 60 for w in sessions) and store.meta["wall_s"] < 120
+    beat = json.loads((out / ".lock").read_text())
+    assert all(0 <= w < 60 for w in beat["sessions_wall_s"])
+
+
+@pytest.mark.parametrize("name, kind, problem", [
+    ("results.json", "dir", "results.json' is a directory"),
+    ("results.md", "dir", "results.md' is a directory"),
+    (".lock", "dir", ".lock' is a directory"),
+    ("results.json.tmp", "dir", "results.json.tmp' is a directory"),
+    ("traces", "file", "traces' is a file"),
+])
+def test_a_path_of_the_wrong_kind_in_the_folder_is_an_error_before_anything_runs(tmp_path, capsys, name, kind,
+                                                                                   problem):
+    """results.json a directory was an IsADirectoryError, traces a file a FileExistsError, .lock a
+    directory an IsADirectoryError: each is now an error naming the path, and nothing is written."""
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / name).mkdir() if kind == "dir" else (out / name).write_text("")
+    assert main([*QUICK, "--policy", "zero", "--out", str(out)]) == 2
+    assert problem in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == [name]
+
+
+def test_plots_a_file_is_an_error_when_the_run_draws_plots(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "plots").write_text("")
+    argv = ["--env", "DoubleIntegrator", "--actuation", "finite", "--policy", "zero", "--max-time", str(MAX_TIME),
+            "--jobs", "1", "--out", str(out)]
+    assert main(argv) == 2 and "plots' is a file" in capsys.readouterr().err
+    assert main([*argv, "--no-plots"]) == 0

@@ -523,3 +523,90 @@ def test_store_writes_when_due(tmp_path, monkeypatch):
         assert (tmp_path / "results.json").stat().st_mtime_ns == mtime
     finally:
         store.close()
+
+
+# ----------------------------------------------------------------------------- the command line's inputs
+QUICK = ["--env", "DoubleIntegrator", "--actuation", "continuous", "--max-time", str(MAX_TIME), "--jobs", "1",
+         "--no-plots"]
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("{dir}/none.zip", "no saved model at"),
+    ("ppo:{dir}/none.zip", "no saved model at"),
+    ("nosuchmod_xyz:X", "cannot import module 'nosuchmod_xyz'"),
+    ("os:path", "expected an object with predict(obs) or a factory f(env), got module"),
+    ("bench_helpers:Nope", "has no attribute 'Nope'"),
+    ("nosuch", "fit none of the selected envs/actuations"),
+])
+def test_a_policy_that_cannot_be_loaded_is_an_error_before_anything_runs(helper_module, tmp_path, capsys, spec,
+                                                                          message):
+    """--policy none.zip (or ppo:none.zip, nosuchmod:X, os:path, mypol:Nope) ran every case into
+    an error row and exited 0; --policy nosuch wrote empty results (suite thesis) that a later
+    --suite random run on the folder was refused for. Each is exit 2 naming --policy now, and the
+    folder is not made."""
+    spec = spec.replace("{dir}", str(tmp_path))
+    out = tmp_path / "p"
+    assert main([*QUICK, "--policy", spec, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--policy {spec!r}" in err or "--policy: ['nosuch']" in err
+    assert message in err and not out.exists()
+    assert main(["--suite", "random", "--cases", "1", *QUICK, "--policy", "zero", "--out", str(out)]) == 0
+
+
+def test_an_export_spec_without_a_run_is_a_usage_error(tmp_path, capsys):
+    """export:<no run folder> was a ValueError traceback (main read the spec before its guard)."""
+    with pytest.raises(SystemExit) as e:
+        main([*QUICK, "--policy", f"export:{tmp_path}/none", "--out", str(tmp_path / "p")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: python -m benchmarks.run" in err and "export: expects a run folder" in err
+    assert not (tmp_path / "p").exists()
+
+
+def test_a_folder_without_rows_takes_any_configuration(tmp_path):
+    """A folder an earlier, rejected invocation left with empty results (meta.suite "thesis") is
+    taken by a random run; its bounds, of the other configuration, are not."""
+    from benchmarks.tables import write_json
+
+    out = tmp_path / "o"
+    out.mkdir()
+    write_json(out / "results.json", {"suite": "thesis", "max_time": 1.0, "observation": "full", "seed": 0},
+               {}, {"qtoc/DoubleIntegrator-v0|continuous|seed0": {"t_min": None, "t_min_band": None, "bound": None}})
+    store = run_suite("random", envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"],
+                      out=out, n_cases=1, max_time=MAX_TIME, plots=False)
+    assert store.meta["suite"] == "random" and store.bounds["qtoc/DoubleIntegrator-v0|continuous|seed0"]["bound"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--suite", "random", "--cases", "100000000"], "cases: expected an integer in [1, 10000]"),
+    (["--suite", "random", "--cases", "0"], "cases: expected an integer in [1, 10000]"),
+    (["--max-time", "1e-300"], "max_time: expected at least one sampling period of every case (46.088 µs"),
+    (["--seed", "-1"], "seed: expected an integer in [0, "),
+])
+def test_cases_max_time_and_seed_out_of_range_are_errors(tmp_path, capsys, argv, message):
+    """--cases 100000000 had no cap (a MemoryError; the leaderboard's MAX_CASES is the cap now),
+    --max-time 1e-300 ran one-step cases, a negative --seed failed every case's reset."""
+    out = tmp_path / "o"
+    assert main([*QUICK, "--policy", "zero", "--out", str(out), *argv]) == 2
+    assert message in capsys.readouterr().err and not out.exists()
+
+
+def test_cases_with_the_thesis_suite_is_a_usage_error(tmp_path, capsys):
+    """--cases with the thesis suite was ignored."""
+    with pytest.raises(SystemExit) as e:
+        main([*QUICK, "--cases", "3", "--out", str(tmp_path / "o")])
+    assert e.value.code == 2 and "--cases: only the random suite" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="cases: the thesis suite's cases are its scenarios"):
+        run_suite("thesis", envs=["DoubleIntegrator"], n_cases=3, out=tmp_path / "o", plots=False)
+    assert not (tmp_path / "o").exists()
+
+
+def test_repeated_envs_actuations_and_policies_run_once(tmp_path, capsys):
+    """--env PMSMTorque PMSMTorque-v0 --actuation continuous continuous reported 4 cases for one
+    (run side by side with --jobs 2)."""
+    out = tmp_path / "o"
+    assert main(["--env", "DoubleIntegrator", "DoubleIntegrator-v0", "--actuation", "continuous", "continuous",
+                 "--policy", "zero", "zero", "--max-time", str(MAX_TIME), "--jobs", "2", "--no-plots",
+                 "--out", str(out)]) == 0
+    assert "thesis: 1 cases, 1 policy runs to do" in capsys.readouterr().err
+    assert list(_rows(out)) == ["qtoc/DoubleIntegrator-v0|continuous|step|zero"]
