@@ -54,12 +54,16 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
+from qtoc_envs import checks
+
 from . import admissibility
 
 #: Groups with at least this many cases bootstrap over cases as well as runs.
 TASK_BOOTSTRAP_MIN_CASES = 10
-#: Bootstrap replications (rliable's default is 50,000; intervals move in the third digit).
+#: Bootstrap replications (rliable's default is 50,000; intervals move in the third digit), and
+#: the fewest :func:`bootstrap` takes.
 DEFAULT_REPS = 5000
+MIN_REPS = 10
 CONFIDENCE = 0.95
 _SEED_DIR = re.compile(r"^(?P<family>.+)/(?P<run>seed\d+)/?$")
 
@@ -119,8 +123,8 @@ def bootstrap(scores: np.ndarray, func: Callable[[np.ndarray], np.ndarray], *, r
         raise ValueError(f"scores: expected a non-empty (runs, cases) matrix, got shape {s.shape}")
     if np.isnan(s).any():
         raise ValueError("scores: NaN entries (a missing score must be left out or counted as +inf)")
-    if isinstance(reps, bool) or not isinstance(reps, int) or reps < 10:
-        raise ValueError(f"reps: expected an integer >= 10, got {reps!r}")
+    if isinstance(reps, bool) or not isinstance(reps, int) or reps < MIN_REPS:
+        raise ValueError(f"reps: expected an integer >= {MIN_REPS}, got {reps!r}")
     if not 0 < confidence < 1:
         raise ValueError(f"confidence: expected a number in (0, 1), got {confidence!r}")
     if task_bootstrap is None:
@@ -349,7 +353,10 @@ def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, se
     out = []
     for (env, act, sc, fam), rs in sorted(groups.items()):
         a = {"env": env, "actuation": act, "scope": sc, "family": fam}
-        a.update(aggregate_group(rs, reps=reps, seed=seed, tolerance_pct=tolerance_pct))
+        try:
+            a.update(aggregate_group(rs, reps=reps, seed=seed, tolerance_pct=tolerance_pct))
+        except ValueError as exc:
+            raise ValueError(f"group {env} {act} {sc} {fam}: {exc}") from None
         out.append(a)
 
     def rank_key(a):
@@ -369,11 +376,12 @@ def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, se
 
 
 def read_rows(folder: str | Path) -> list[dict]:
-    """The joined rows of a benchmark output folder (its results.json)."""
-    from .tables import joined
+    """The joined rows of a benchmark output folder (its results.json, ``tables.read_results``:
+    a ValueError naming the folder, or the file and its field, where it holds no results)."""
+    from .tables import joined, read_results
 
-    data = json.loads((Path(folder) / "results.json").read_text())
-    return joined(data["rows"], data["bounds"])
+    data = read_results(folder)
+    return joined(data.get("rows", {}), data.get("bounds", {}))
 
 
 def write_csv(path: Path, aggregates: list[dict]) -> None:
@@ -392,13 +400,25 @@ def write_csv(path: Path, aggregates: list[dict]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.aggregate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("folder", help="a benchmark output folder (results.json)")
-    ap.add_argument("--reps", type=int, default=DEFAULT_REPS)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("folder", help="a benchmark output folder (results.json); aggregate.csv is written there")
+    ap.add_argument("--reps", type=int, default=DEFAULT_REPS,
+                    help=f"bootstrap replications, at least {MIN_REPS} (default {DEFAULT_REPS})")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the bootstrap resampling, 0 … 2**32 − 1")
     args = ap.parse_args(argv)
-    aggs = aggregate(read_rows(args.folder), reps=args.reps, seed=args.seed)
-    write_csv(Path(args.folder) / "aggregate.csv", aggs)
-    print(f"{len(aggs)} aggregates → {Path(args.folder) / 'aggregate.csv'}")
+    target = Path(args.folder) / "aggregate.csv"
+    try:
+        checks.integer("--reps", args.reps, MIN_REPS, 10 ** 7)
+        checks.integer("--seed", args.seed, 0, 2 ** 32 - 1)
+        if target.exists() and not target.is_file():
+            raise ValueError(f"{str(target)!r}: is a directory; the aggregates are written to a file there")
+        rows = read_rows(args.folder)
+        if not any(r.get("status") != "n/a" for r in rows):
+            raise ValueError(f"{str(Path(args.folder) / 'results.json')!r}: no result rows to aggregate")
+        aggs = aggregate(rows, reps=args.reps, seed=args.seed)
+    except ValueError as exc:
+        ap.error(str(exc))
+    write_csv(target, aggs)
+    print(f"{len(aggs)} aggregates → {target}")
     return 0
 
 

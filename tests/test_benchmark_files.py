@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import bound_cache, tables
+from benchmarks import aggregate, bound_cache, tables
 from benchmarks.episode import case_bound
 from benchmarks.run import main, run_suite
 from benchmarks.scenarios import cases
@@ -225,3 +225,82 @@ def test_plots_a_file_is_an_error_when_the_run_draws_plots(tmp_path, capsys):
             "--jobs", "1", "--out", str(out)]
     assert main(argv) == 2 and "plots' is a file" in capsys.readouterr().err
     assert main([*argv, "--no-plots"]) == 0
+
+
+# ----------------------------------------------------------------------------- the command lines
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory) -> dict[str, Path]:
+    """A thesis folder with traces (DoubleIntegrator finite: zero and fs_cost) and a random one
+    (DoubleIntegrator continuous, 2 cases, zero)."""
+    root = tmp_path_factory.mktemp("folders")
+    run_suite("thesis", envs=["DoubleIntegrator"], actuations=["finite"], policy_specs=["zero", "fs_cost"],
+              out=root / "thesis", max_time=MAX_TIME, plots=False)
+    run_suite("random", envs=["DoubleIntegrator"], actuations=["continuous"], policy_specs=["zero"],
+              out=root / "random", n_cases=2, max_time=MAX_TIME, plots=False)
+    return {"thesis": root / "thesis", "random": root / "random"}
+
+
+def _copy(folders, which: str, tmp_path: Path) -> Path:
+    out = tmp_path / which
+    shutil.copytree(folders[which], out, ignore=shutil.ignore_patterns(".lock"))
+    return out
+
+
+def _usage_error(entry, argv, capsys) -> str:
+    with pytest.raises(SystemExit) as e:
+        entry(argv)
+    assert e.value.code == 2
+    return capsys.readouterr().err
+
+
+def _edit_results(folder: Path, edit) -> None:
+    data = json.loads((folder / "results.json").read_text())
+    edit(data)
+    (folder / "results.json").write_text(json.dumps(data))
+
+
+def _disjoint_seeds(d: dict) -> None:
+    """The two random cases' rows as two seeds of one family, each on one case only."""
+    rows = {}
+    for k, (key, r) in enumerate(sorted(d["rows"].items())):
+        policy = f"zoo/E/ppo/seed{k}"
+        new = key.rsplit("|", 1)[0] + "|" + policy
+        rows[new] = dict(r, key=new, policy=policy)
+    d["rows"] = rows
+
+
+@pytest.mark.parametrize("argv, edit, problem", [
+    (["{dir}/nonexist"], None, "nonexist': expected a benchmark output folder"),
+    (["{dir}/random/results.json"], None, "results.json': expected a benchmark output folder (holding "
+                                          "results.json), found a file"),
+    (["{dir}/random"], "cut", "results.json': unreadable"),
+    (["{dir}/random", "--reps", "5"], None, "--reps: expected an integer in [10, "),
+    (["{dir}/random", "--seed", "-1"], None, "--seed: expected an integer in [0, "),
+    (["{dir}/random"], lambda d: _first(d, "rows").pop("case"), "a result row lacks the fields ['case']"),
+    (["{dir}/random"], lambda d: d.__setitem__("rows", None), "rows: expected an object"),
+    (["{dir}/random"], lambda d: _first(d, "bounds").__setitem__("t_min_band", "x"),
+     ".t_min_band: expected a real number"),
+    (["{dir}/random"], _disjoint_seeds, "group qtoc/DoubleIntegrator-v0 continuous random zoo/E/ppo: rows: no case "
+                                        "is shared by every run of the group"),
+    (["{dir}/random"], lambda d: d.__setitem__("rows", {}), "no result rows to aggregate"),
+])
+def test_aggregate_command_line_errors_name_the_file_field_or_group(folders, tmp_path, capsys, argv, edit, problem):
+    """A missing folder, a file, a cut results.json were FileNotFoundError / NotADirectoryError /
+    JSONDecodeError tracebacks, --reps 5 a late ValueError, a row without case a KeyError, rows null
+    a TypeError, a string bound a TypeError, disjoint seeds an error naming no group, no rows
+    "0 aggregates" and exit 0: each is a usage error now, naming what is wrong."""
+    _copy(folders, "random", tmp_path)
+    if edit == "cut":
+        text = (tmp_path / "random" / "results.json").read_text()
+        (tmp_path / "random" / "results.json").write_text(text[:100])
+    elif edit is not None:
+        _edit_results(tmp_path / "random", edit)
+    err = _usage_error(aggregate.main, [a.replace("{dir}", str(tmp_path)) for a in argv], capsys)
+    assert problem in err
+    assert not (tmp_path / "random" / "aggregate.csv").exists()
+
+
+def test_aggregate_command_line_writes_the_aggregates(folders, tmp_path, capsys):
+    out = _copy(folders, "random", tmp_path)
+    assert aggregate.main([str(out), "--reps", "100"]) == 0
+    assert "1 aggregates" in capsys.readouterr().out and (out / "aggregate.csv").is_file()
