@@ -1,8 +1,12 @@
 """Result files: results.json (everything), results.csv (one row per case × policy) and
 results.md (the summary table per env × actuation × policy), each written atomically; and the
-checks of what a results.json holds (:func:`check_results`)."""
+checks of what a results.json holds (:func:`check_results`).
+
+    python -m benchmarks.tables results/thesis       # the headline table of a thesis folder again
+"""
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
@@ -387,6 +391,26 @@ def markdown(rows: list[dict], meta: dict) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":      # python -m benchmarks.tables results/thesis: the headline table again
-    _data = json.loads((Path(sys.argv[1] if len(sys.argv) > 1 else "results/thesis") / "results.json").read_text())
-    print("\n".join(headline(joined(_data["rows"], _data["bounds"]))))
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.tables [FOLDER]``: print the headline table of a thesis results
+    folder (:func:`headline`); a usage error (exit 2) naming the folder or its file where it holds
+    no results or no step-scenario row to show."""
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.tables",
+                                 description="The headline table (the step scenarios) of a benchmark results folder.")
+    ap.add_argument("folder", nargs="?", default="results/thesis",
+                    help="a benchmark output folder holding results.json (default results/thesis)")
+    args = ap.parse_args(argv)
+    try:
+        data = read_results(args.folder)
+    except ValueError as exc:
+        ap.error(str(exc))
+    lines = headline(joined(data.get("rows", {}), data.get("bounds", {})))
+    if len(lines) <= 2:
+        ap.error(f"{args.folder!r}: no finished step-scenario row of a policy other than {'/'.join(TRIVIAL)} to "
+                 "show (the headline is of the thesis suite; results.md holds every table)")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -304,3 +304,22 @@ def test_aggregate_command_line_writes_the_aggregates(folders, tmp_path, capsys)
     out = _copy(folders, "random", tmp_path)
     assert aggregate.main([str(out), "--reps", "100"]) == 0
     assert "1 aggregates" in capsys.readouterr().out and (out / "aggregate.csv").is_file()
+
+
+def test_tables_command_line(folders, tmp_path, capsys):
+    """--help was read as a folder name (FileNotFoundError), extra arguments were ignored, and a
+    folder with nothing to show printed an empty table."""
+    assert "usage: python -m benchmarks.tables" in _help(tables.main, capsys)
+    assert "unrecognized arguments: extra" in _usage_error(tables.main, [str(folders["thesis"]), "extra"], capsys)
+    assert "no finished step-scenario row" in _usage_error(tables.main, [str(folders["random"])], capsys)
+    assert "expected a benchmark output folder" in _usage_error(tables.main, [str(tmp_path / "none")], capsys)
+    assert tables.main([str(folders["thesis"])]) == 0
+    printed = capsys.readouterr().out
+    assert "| DoubleIntegrator-v0 | finite | `fs_cost` |" in printed and "`zero`" not in printed
+
+
+def _help(entry, capsys) -> str:
+    with pytest.raises(SystemExit) as e:
+        entry(["--help"])
+    assert e.value.code == 0
+    return capsys.readouterr().out
