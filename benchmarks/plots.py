@@ -8,12 +8,18 @@ Per env × actuation:
   (``qtoc_envs.render.render_history``): time signals with references and limits, and the
   phase plane with the switching curve (5.8), the Γ_12 curve (9.15) or the MTPA curve.
 
-    python -m benchmarks.plots results/thesis        # (re)draw from saved traces
+    python -m benchmarks.plots results/thesis [--jobs J]     # (re)draw from saved traces
+
+A trace file that cannot be read (cut short, empty, of an unknown env: :func:`load_trace`) is
+left out with a warning naming it: the plots are drawn from the others.
 """
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import sys
+import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -24,16 +30,63 @@ from qtoc_envs.render import MAX_POINTS, render_history
 from qtoc_envs.tasks import TASKS
 
 from .episode import UNITS
+from .scenarios import ACTUATIONS
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
            "tab:cyan", "tab:gray", "tab:red")
 
 
 def load_trace(path: Path) -> dict:
-    """A saved trace: {"t", "signals": {name: array}, "meta": {...}}."""
-    with np.load(path) as z:
-        return {"t": z["t"].astype(float), "meta": json.loads(str(z["meta"])),
-                "signals": {k[2:]: z[k].astype(float) for k in z.files if k.startswith("s_")}}
+    """A saved trace: {"t", "signals": {name: array}, "meta": {...}}, or a ValueError naming the
+    file where it is not one (not an .npz archive, cut short, empty; :func:`check_trace`)."""
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError("not an .npz archive")
+        with z:
+            tr = {"t": z["t"].astype(float), "meta": json.loads(str(z["meta"])),
+                  "signals": {k[2:]: z[k].astype(float) for k in z.files if k.startswith("s_")}}
+    except (OSError, ValueError, EOFError, KeyError, TypeError, RecursionError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{path}: unreadable trace ({type(exc).__name__}: {exc})") from None
+    return check_trace(str(path), tr)
+
+
+def check_trace(name: str, tr: dict) -> dict:
+    """``tr`` (:func:`load_trace`) if its meta names a registered env, an actuation, the policy,
+    each controlled reference and band (finite), the load (finite) and t_target (finite, or NaN
+    or null: never), and its times are 1-D with every signal the plots draw (the controlled and soft-limited
+    ones) beside them; else a ValueError naming ``name`` and the field."""
+    meta = tr["meta"]
+    if not isinstance(meta, dict):
+        raise ValueError(f"{name}: meta: expected an object, got {type(meta).__name__}")
+    try:
+        task = TASKS[meta.get("env")]
+    except (KeyError, TypeError):
+        raise ValueError(f"{name}: meta.env: expected a registered env id, got {meta.get('env')!r}") from None
+    if meta.get("actuation") not in ACTUATIONS or not isinstance(meta.get("policy"), str):
+        raise ValueError(f"{name}: meta: expected an actuation of {ACTUATIONS} and a policy text, got "
+                         f"{meta.get('actuation')!r}, {meta.get('policy')!r}")
+    for field in ("reference", "band"):
+        v = meta.get(field)
+        if not (isinstance(v, dict) and all(_finite(v.get(n)) for n in task.controlled)):
+            raise ValueError(f"{name}: meta.{field}: expected a finite value for each of {list(task.controlled)}, "
+                             f"got {v!r}")
+    tt = meta.get("t_target")
+    if not _finite(meta.get("load")) or not (tt is None or _finite(tt) or (isinstance(tt, float) and math.isnan(tt))):
+        raise ValueError(f"{name}: meta: expected a finite load, and a finite t_target or NaN or null (never), got "
+                         f"{meta.get('load')!r}, {meta.get('t_target')!r}")
+    t, sig = tr["t"], tr["signals"]
+    needed = {c.signal for c in task.controlled.values()} | {lim.signal for lim in task.limits if lim.soft is not None}
+    missing = sorted(needed - set(sig))
+    if t.ndim != 1 or t.size == 0 or missing or any(v.shape != t.shape for v in sig.values()):
+        raise ValueError(f"{name}: expected 1-D times with every signal beside them (the plots draw "
+                         f"{sorted(needed)}), got times of shape {t.shape}, signals "
+                         f"{ {k: v.shape for k, v in sig.items()} }")
+    return tr
+
+
+def _finite(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _history(tr: dict) -> list[dict]:
@@ -114,7 +167,11 @@ def plot_all(out: str | Path, jobs: int = 1) -> list[Path]:
     (out / "plots").mkdir(exist_ok=True)
     groups: dict[tuple[str, str], list[str]] = {}
     for f in sorted((out / "traces").glob("*.npz")):
-        meta = load_trace(f)["meta"]
+        try:
+            meta = load_trace(f)["meta"]
+        except ValueError as exc:
+            print(f"warning: {exc}; left out of the plots", file=sys.stderr)
+            continue
         groups.setdefault((meta["env"], meta["actuation"]), []).append(str(f))
     items = sorted(groups.items())
     if jobs <= 1 or len(items) <= 1:
@@ -132,6 +189,35 @@ def plot_all(out: str | Path, jobs: int = 1) -> list[Path]:
     return written
 
 
-if __name__ == "__main__":
-    files = plot_all(sys.argv[1] if len(sys.argv) > 1 else "results/thesis", jobs=2)
+def main(argv: list[str] | None = None) -> int:
+    """``python -m benchmarks.plots [FOLDER] [--jobs J]``: draw the plots of a thesis results
+    folder's traces and list the files; a usage error (exit 2) where the folder holds no trace
+    that can be read, or ``--jobs`` is outside 1 … ``run.MAX_JOBS``."""
+    from .run import check_jobs
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.plots",
+                                 description="The thesis scenario's plots, drawn from a results folder's traces.")
+    ap.add_argument("folder", nargs="?", default="results/thesis",
+                    help="a benchmark output folder of the thesis suite (its traces/; default results/thesis)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    args = ap.parse_args(argv)
+    traces = Path(args.folder) / "traces"
+    try:
+        jobs = check_jobs(args.jobs)
+        if not traces.is_dir():
+            raise ValueError(f"{str(traces)!r}: expected the traces folder of a thesis run, found "
+                             f"{'a file' if traces.exists() else 'nothing'}")
+        if (Path(args.folder) / "plots").exists() and not (Path(args.folder) / "plots").is_dir():
+            raise ValueError(f"{str(Path(args.folder) / 'plots')!r}: is a file; the plots are written to a folder "
+                             "there")
+    except (ValueError, TypeError) as exc:
+        ap.error(str(exc))
+    files = plot_all(args.folder, jobs=jobs)
+    if not files:
+        ap.error(f"{str(traces)!r}: no trace that can be read: nothing to plot")
     print("\n".join(str(f) for f in files))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -13,9 +13,10 @@ import math
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from benchmarks import aggregate, bound_cache, tables
+from benchmarks import aggregate, bound_cache, plots, tables
 from benchmarks.episode import case_bound
 from benchmarks.run import main, run_suite
 from benchmarks.scenarios import cases
@@ -323,3 +324,51 @@ def _help(entry, capsys) -> str:
         entry(["--help"])
     assert e.value.code == 0
     return capsys.readouterr().out
+
+
+def _damage_traces(traces: Path) -> list[Path]:
+    """A cut trace, an empty one and one naming an unknown env beside the good ones."""
+    good = sorted(traces.glob("*.npz"))
+    cut = traces / "cut.npz"
+    cut.write_bytes(good[0].read_bytes()[:200])
+    empty = traces / "empty.npz"
+    empty.write_bytes(b"")
+    with np.load(good[0]) as z:
+        parts = {k: z[k] for k in z.files}
+    meta = json.loads(str(parts["meta"]))
+    parts["meta"] = np.array(json.dumps(dict(meta, env="qtoc/NoSuch-v0")))
+    unknown = traces / "unknown.npz"
+    np.savez(unknown, **parts)
+    return [cut, empty, unknown]
+
+
+def test_damaged_traces_are_left_out_of_the_plots_with_a_warning(folders, tmp_path, capsys):
+    """A cut .npz was a BadZipFile, an empty one an EOFError, one of an unknown env a KeyError,
+    each crashing the plots (and the thesis runner after its cases were saved)."""
+    out = _copy(folders, "thesis", tmp_path)
+    bad = _damage_traces(out / "traces")
+    assert "usage: python -m benchmarks.plots" in _help(plots.main, capsys)
+    assert plots.main([str(out), "--jobs", "1"]) == 0
+    err = capsys.readouterr().err
+    for path in bad:
+        assert f"warning: {path}: " in err
+    assert "meta.env: expected a registered env id" in err
+    names = sorted(p.name for p in (out / "plots").glob("*.png"))
+    assert names == ["DoubleIntegrator_finite.png", "DoubleIntegrator_finite_fs_cost.png",
+                     "DoubleIntegrator_finite_zero.png"]
+    for p in (out / "traces").glob("D*.npz"):
+        p.unlink()
+    assert "no trace that can be read" in _usage_error(plots.main, [str(out), "--jobs", "1"], capsys)
+    assert "expected the traces folder of a thesis run, found nothing" in _usage_error(
+        plots.main, [str(tmp_path / "none")], capsys)
+    assert "jobs: expected an integer" in _usage_error(plots.main, [str(out), "--jobs", "0"], capsys)
+
+
+def test_the_thesis_runner_draws_its_plots_past_a_damaged_trace(folders, tmp_path, capsys):
+    out = _copy(folders, "thesis", tmp_path)
+    bad = _damage_traces(out / "traces")
+    run_suite("thesis", envs=["DoubleIntegrator"], actuations=["finite"], policy_specs=["zero", "fs_cost"], out=out,
+              max_time=MAX_TIME, plots=True, jobs=1)
+    err = capsys.readouterr().err
+    assert all(f"warning: {p}: " in err for p in bad)
+    assert len(list((out / "plots").glob("*.png"))) == 3
