@@ -1,6 +1,6 @@
 """The leaderboard: learned agents against the thesis controllers and the time-optimal bound.
 
-    python -m benchmarks.leaderboard [--zoo agents/zoo] [--out results/leaderboard]
+    python -m benchmarks.leaderboard [--zoo agents/zoo | --no-zoo] [--out results/leaderboard]
         [--env ID ...] [--actuation finite|continuous ...] [--cases 50] [--jobs J]
         [--max-time S] [--reps 5000] [--bounds analytic|all] [--backend local|ray] [--address ADDR]
     (= python -m benchmarks.run --suite leaderboard ...; make leaderboard)
@@ -37,7 +37,10 @@ second run skips the finished cases), ``results.csv`` (one row per policy × cas
 benchmark writes, both suites), ``aggregate.csv`` and ``leaderboard.md`` (``benchmarks.aggregate``
 per env × actuation × scope × family; admissible entries first, ``benchmarks.admissibility``),
 and the learning curves ``curves/<Env>.png`` (``benchmarks.learning_curves``). An env and
-actuation without zoo agents is run with the thesis controllers alone, and its table says so.
+actuation without zoo agents is run with the thesis controllers alone, and its table says so;
+a ``--zoo`` that is not a folder, or holds no run for any selected env and actuation, is an
+error (``--no-zoo`` runs the thesis controllers alone), and so is a run folder whose
+``config.json`` or ``evaluations.csv`` cannot be read or has a field of the wrong type or value.
 """
 from __future__ import annotations
 
@@ -50,6 +53,7 @@ import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -73,9 +77,17 @@ class ZooRun:
     env_id: str
     actuation: str
     algo: str
-    seed: int | None
+    seed: int
     training_seeds: range
     validation_seeds: frozenset[int]
+
+
+#: Training seeds at most (NumPy's and SB3's seeding takes 0 … 2³² − 1).
+MAX_SEED = 2 ** 32 - 1
+#: Bootstrap replications at most (``--reps``): a million pin the 95 % interval's ends far below
+#: the figures' last digit; more only cost time (``benchmarks.aggregate`` takes at least 10).
+MAX_REPS = 1_000_000
+ZOO_LAYOUT = "<Env>/<algo>/seed<k>/"
 
 
 def _validation_seeds(folder: Path) -> frozenset[int]:
@@ -84,37 +96,100 @@ def _validation_seeds(folder: Path) -> frozenset[int]:
         return frozenset()
     from .learning_curves import read_evaluations
 
-    names = {c for per in read_evaluations(ev).values() for c in per}
-    return frozenset(int(n[4:]) for n in names if n.startswith("seed") and n[4:].isdigit())
+    return frozenset(int(c[4:]) for per in read_evaluations(ev).values() for c in per)
+
+
+def zoo_folder(zoo: str | Path) -> Path:
+    """``zoo`` as a folder that exists, or a ValueError naming ``zoo`` (a file, a typo)."""
+    path = Path(zoo)
+    if not path.is_dir():
+        raise ValueError(f"zoo: expected a folder of run folders {ZOO_LAYOUT}, got {str(path)!r} "
+                         f"({'a file' if path.exists() else 'no such folder'})")
+    return path
+
+
+def require_runs(runs: list[ZooRun], zoo: str | Path, selection: str = "") -> list[ZooRun]:
+    """``runs``, or a ValueError naming ``zoo`` when there are none (``selection``: what was asked for)."""
+    if not runs:
+        raise ValueError(f"zoo: {str(zoo)!r} holds no run folder {ZOO_LAYOUT}{selection}")
+    return runs
+
+
+def read_config(path: Path) -> dict[str, Any]:
+    """A run folder's ``config.json`` as a dict, or a ValueError naming the file (unreadable, not
+    JSON, not a JSON object)."""
+    try:
+        cfg = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read it: {getattr(exc, 'strerror', None) or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{path}: expected a JSON object {{\"env_id\": …, \"env_kwargs\": …, …}}, "
+                         f"got a {type(cfg).__name__}")
+    return cfg
+
+
+def _zoo_run(folder: Path, zoo: Path) -> ZooRun:
+    """The :class:`ZooRun` of ``folder`` from its ``config.json`` (module docstring), every field
+    it uses checked: a ValueError or TypeError naming the file and the field."""
+    from agents.algos import get_algo
+    from agents.envs import check_env_kwargs, kwarg_defaults
+    from qtoc_envs import checks
+    from qtoc_envs.tasks import TASKS
+    from qtoc_envs.vector import MAX_NUM_ENVS
+
+    path = folder / "config.json"
+    cfg = read_config(path)
+    missing = [k for k in ("env_id", "env_kwargs", "algo", "seed", "n_envs") if k not in cfg]
+    if missing:
+        raise ValueError(f"{path}: missing {missing} (agents.train writes them)")
+    env_id = cfg["env_id"]
+    if not isinstance(env_id, str) or env_id not in TASKS:
+        raise ValueError(f"{path}: env_id: expected a registered env id, one of {sorted(TASKS)}; got {env_id!r}")
+    short = env_id.split("/")[-1].split("-")[0]
+    if short != folder.parent.parent.name:
+        raise ValueError(f"zoo: {folder} holds a run of {env_id}; expected it under {zoo / short}")
+    kwargs = check_env_kwargs(cfg["env_kwargs"], where=f"{path}: env_kwargs")
+    act = checks.choice(f"{path}: env_kwargs.actuation", kwargs.get("actuation", kwarg_defaults()["actuation"]),
+                        ACTUATIONS)
+    try:
+        get_algo(cfg["algo"])
+    except (ValueError, TypeError) as exc:
+        raise type(exc)(f"{path}: {exc}") from None
+    seed = checks.integer(f"{path}: seed", cfg["seed"], 0, MAX_SEED)
+    n_envs = checks.integer(f"{path}: n_envs", cfg["n_envs"], 1, MAX_NUM_ENVS)
+    return ZooRun(folder, env_id, act, cfg["algo"], seed, range(seed, seed + n_envs),
+                  _validation_seeds(folder))
 
 
 def zoo_runs(zoo: str | Path, envs: list[str] | None = None, actuations: list[str] | None = None) -> list[ZooRun]:
     """The run folders ``<zoo>/<EnvShort>/<algo>/seed<k>/`` for the selected envs and actuations.
 
+    Every run folder's ``config.json`` and ``evaluations.csv`` is read and checked, also those of
+    the envs and actuations not selected (a broken zoo is reported, not half read).
+
     Raises:
-        ValueError: a folder that is not a run folder, or whose config names another env
-            than its place in the zoo.
+        ValueError: ``zoo`` is not a folder; a folder that is not a run folder, or whose config
+            names another env than its place in the zoo; a ``config.json`` or ``evaluations.csv``
+            that cannot be read or has a field of the wrong type or value (the message names the
+            file and the field: env_id, env_kwargs and its actuation, algo, the training seed
+            ≥ 0 and n_envs ≥ 1, whose seeds :func:`check_seeds` checks).
     """
     from agents.run_folder import is_run_folder
 
-    zoo = Path(zoo)
+    zoo = zoo_folder(zoo)
     wanted = None if not envs else {resolve_env(e) for e in envs}
     out = []
     for folder in sorted(p for p in zoo.glob("*/*/seed*") if p.is_dir()):
-        if not is_run_folder(folder):
+        if not is_run_folder(folder) or not (folder / "config.json").is_file():
             raise ValueError(f"zoo: {folder} is not a run folder (no config.json / model)")
-        cfg = json.loads((folder / "config.json").read_text())
-        env_id = cfg["env_id"]
-        short = env_id.split("/")[-1].split("-")[0]
-        if short != folder.parent.parent.name:
-            raise ValueError(f"zoo: {folder} holds a run of {env_id}; expected it under {zoo / short}")
-        act = (cfg.get("env_kwargs") or {}).get("actuation", "finite")
-        if (wanted is not None and env_id not in wanted) or (actuations and act not in actuations):
-            continue
-        seed = cfg.get("seed")
-        n_envs = int(cfg.get("n_envs") or 1)
-        train = range(int(seed), int(seed) + n_envs) if seed is not None else range(0)
-        out.append(ZooRun(folder, env_id, act, str(cfg.get("algo")), seed, train, _validation_seeds(folder)))
+        try:
+            run = _zoo_run(folder, zoo)
+        except TypeError as exc:            # a file's field of the wrong type: a bad value of the file
+            raise ValueError(str(exc)) from None
+        if (wanted is None or run.env_id in wanted) and (not actuations or run.actuation in actuations):
+            out.append(run)
     return out
 
 
@@ -288,29 +363,41 @@ def summary(aggs: list[dict], env_acts: list[tuple[str, str]], rows: list[dict] 
     return "\n".join(lines)
 
 
-def run_leaderboard(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderboard", *,
+def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "results/leaderboard", *,
                     envs: list[str] | None = None, actuations: list[str] | None = None,
                     n_cases: int = DEFAULT_CASES, jobs: int = 1, max_time: float | None = None,
                     reps: int | None = None, bounds: str | None = None, curves: bool = True,
                     command: str = "", backend: str = "local", address: str | None = None) -> dict:
     """Run the leaderboard into ``out`` (module docstring); returns {"aggregates", "runs", "files"}.
 
+    ``zoo``: the folder of run folders; ``None``: no zoo, the thesis controllers alone.
+    ``n_cases``: random test cases per env and actuation (1 … :data:`MAX_CASES`); ``reps``:
+    bootstrap replications (10 … :data:`MAX_REPS`; None: ``benchmarks.aggregate``'s default);
+    ``max_time``: cap of every case [s].
     ``backend``, ``address``: where the cases run (``benchmarks.run.run_suite``: ``"local"``, or
-    ``"ray"`` on the Ray cluster at ``address``)."""
+    ``"ray"`` on the Ray cluster at ``address``).
+
+    Raises:
+        ValueError, TypeError: an argument out of its range, before any case runs (the message
+            names it); a ``zoo`` that is not a folder or holds no run folder for the selected
+            envs and actuations, or a broken one (:func:`zoo_runs`).
+    """
     from . import aggregate as ag
     from .run import check_jobs, run_suite
     from .tables import joined, write_csv, atomic_write
     from qtoc_envs import checks
     from qtoc_envs.tasks import TASKS
 
-    if isinstance(n_cases, bool) or not isinstance(n_cases, int) or not 1 <= n_cases <= MAX_CASES:
-        raise ValueError(f"cases: expected an integer in 1…{MAX_CASES}, got {n_cases!r}")
+    checks.integer("cases", n_cases, 1, MAX_CASES)
     check_jobs(jobs)
-    out = checks.output_folder("out", out)
+    if reps is not None:
+        checks.integer("reps", reps, 10, MAX_REPS)
     env_ids = list(TASKS) if not envs else [resolve_env(e) for e in envs]
     acts = list(actuations or ACTUATIONS)
-    runs = zoo_runs(zoo, env_ids, acts)
+    runs = [] if zoo is None else require_runs(zoo_runs(zoo, env_ids, acts), zoo, f" for {env_ids} with "
+                                               f"{' or '.join(acts)} actuation (--no-zoo: the thesis controllers alone)")
     check_seeds(runs, n_cases)
+    out = checks.output_folder("out", out)
     controllers = _thesis_controllers(env_ids, acts)
     exported = [EXPORT + str(r.path) for r in runs]
     sb3 = [str(r.path) for r in runs]
@@ -359,14 +446,17 @@ def main(argv: list[str] | None = None) -> int:
     from .run import BACKENDS, guarded
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.leaderboard", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--zoo", default="agents/zoo")
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--zoo", default="agents/zoo", help="folder of run folders <Env>/<algo>/seed<k>/ (default "
+                       "agents/zoo); it must hold a run for the selected envs and actuations")
+    which.add_argument("--no-zoo", action="store_true", help="no zoo: the thesis controllers alone")
     ap.add_argument("--out", default="results/leaderboard")
     ap.add_argument("--env", nargs="+", help="env ids (PMSMSpeed, …); default all")
     ap.add_argument("--actuation", nargs="+", choices=ACTUATIONS, help="default both")
     ap.add_argument("--cases", type=int, default=DEFAULT_CASES, help="random test cases per env and actuation")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--max-time", type=float, default=None, help="cap every case at this many seconds")
-    ap.add_argument("--reps", type=int, default=None, help="bootstrap replications (default "
+    ap.add_argument("--reps", type=int, default=None, help=f"bootstrap replications, 10 … {MAX_REPS} (default "
                     "benchmarks.aggregate.DEFAULT_REPS)")
     ap.add_argument("--bounds", choices=("all", "analytic"), default=None,
                     help="time-optimal bounds (default: all on the thesis cases, analytic on the random ones)")
@@ -379,7 +469,7 @@ def main(argv: list[str] | None = None) -> int:
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
 
     rc, res = guarded(lambda: run_leaderboard(
-        args.zoo, args.out, envs=args.env, actuations=args.actuation, n_cases=args.cases, jobs=args.jobs,
+        None if args.no_zoo else args.zoo, args.out, envs=args.env, actuations=args.actuation, n_cases=args.cases, jobs=args.jobs,
         max_time=args.max_time, reps=args.reps, bounds=args.bounds, curves=not args.no_curves,
         command=command.strip(), backend=args.backend, address=args.address), args.out)
     if rc:

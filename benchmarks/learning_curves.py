@@ -40,21 +40,82 @@ _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "ta
 Y_MAX = 5.0
 
 
+_BOOLS = {"True": True, "true": True, "1": True, "False": False, "false": False, "0": False}
+_NEEDED = ("timesteps", "case", "t_target", "ratio", "settled")
+
+
 def read_evaluations(path: str | Path) -> dict[int, dict[str, dict[str, Any]]]:
-    """``evaluations.csv`` → {timesteps: {case: {"t_target", "ratio", "settled"}}} (NaN for empty)."""
+    """``evaluations.csv`` → {timesteps: {case: {"t_target" [s], "ratio", "settled"}}} (NaN for
+    an empty or ``nan`` cell: no arrival or no bound).
+
+    Raises:
+        ValueError: a file that cannot be read, a missing column, or a cell that is not what
+            its column holds (the message names the file, the line and the column): timesteps
+            an integer ≥ 0, case ``seed<k>`` (a validation case), t_target and ratio a number
+            ≥ 0 or empty, settled (and admissible where the column is there) True/False/1/0;
+            a row with too few or too many cells, or one (timesteps, case) twice.
+    """
     out: dict[int, dict[str, dict[str, Any]]] = {}
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        missing = {"timesteps", "case", "t_target", "ratio", "settled"} - set(reader.fieldnames or ())
-        if missing:
-            raise ValueError(f"{path}: expected columns timesteps, case, t_target, ratio, settled; missing "
-                             f"{sorted(missing)}")
-        for r in reader:
-            num = lambda v: math.nan if v in ("", None) else float(v)     # noqa: E731
-            out.setdefault(int(r["timesteps"]), {})[r["case"]] = {
-                "t_target": num(r["t_target"]), "ratio": num(r["ratio"]),
-                "settled": r["settled"] in ("True", "true", "1")}
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            missing = set(_NEEDED) - set(reader.fieldnames or ())
+            if missing:
+                raise ValueError(f"{path}: expected columns timesteps, case, t_target, ratio, settled; missing "
+                                 f"{sorted(missing)}")
+            for r in reader:
+                where = f"{path}, line {reader.line_num}"
+                extra = r.pop(None, None)
+                if extra is not None or None in r.values():
+                    n = sum(v is not None for v in r.values()) + len(extra or ())
+                    raise ValueError(f"{where}: expected {len(r)} cells ({', '.join(reader.fieldnames)}), got {n}")
+                steps, case = _cell_int(where, "timesteps", r["timesteps"]), r["case"]
+                if not (case.startswith("seed") and case[4:].isdigit()):
+                    raise ValueError(f"{where}: case: expected a validation case named seed<k>, got {case!r}")
+                if case in out.get(steps, {}):
+                    raise ValueError(f"{where}: timesteps {steps}, case {case}: a second row")
+                if "admissible" in r:
+                    _cell_bool(where, "admissible", r["admissible"], empty=True)
+                out.setdefault(steps, {})[case] = {
+                    "t_target": _cell_number(where, "t_target", r["t_target"]),
+                    "ratio": _cell_number(where, "ratio", r["ratio"]),
+                    "settled": _cell_bool(where, "settled", r["settled"])}
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read it: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"{path}: not a readable CSV file ({exc})") from None
     return out
+
+
+def _cell_int(where: str, column: str, text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise ValueError(f"{where}: {column}: expected an integer >= 0, got {text!r}")
+    return value
+
+
+def _cell_number(where: str, column: str, text: str) -> float:
+    """A number ≥ 0, or NaN for an empty or ``nan`` cell."""
+    if text in ("", "nan"):
+        return math.nan
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (math.isfinite(value) and value >= 0):
+        raise ValueError(f"{where}: {column}: expected a finite number >= 0, empty or nan, got {text!r}")
+    return value
+
+
+def _cell_bool(where: str, column: str, text: str, empty: bool = False) -> bool | None:
+    if empty and text == "":
+        return None
+    if text not in _BOOLS:
+        raise ValueError(f"{where}: {column}: expected True/False/1/0{', or empty' if empty else ''}, got {text!r}")
+    return _BOOLS[text]
 
 
 def curve(evals: dict[int, dict[str, dict[str, Any]]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

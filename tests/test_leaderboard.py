@@ -10,6 +10,9 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
+import shutil
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -129,8 +132,8 @@ def test_leaderboard_resumes(board, zoo):
     assert {k: r["finished_at"] for k, r in before.items()} == {k: r["finished_at"] for k, r in after.items()}
 
 
-def test_empty_zoo_runs_the_thesis_controllers(tmp_path):
-    res = lb.run_leaderboard(tmp_path / "nozoo", tmp_path / "out", envs=["PMSMTorque"], actuations=["finite"],
+def test_no_zoo_runs_the_thesis_controllers(tmp_path):
+    res = lb.run_leaderboard(None, tmp_path / "out", envs=["PMSMTorque"], actuations=["finite"],
                              n_cases=2, jobs=1, reps=50, command="test")
     assert res["runs"] == [] and {a["family"] for a in res["aggregates"]} == {"fs_mpc", "fs_mpc_current"}
     assert "thesis controllers only" in (tmp_path / "out" / "leaderboard.md").read_text()
@@ -238,3 +241,111 @@ def test_relative_t_target_is_case_by_case():
     cells = [c.strip() for c in lb.summary(aggs, [("qtoc/PMSMTorque-v0", "continuous")], rows).splitlines()[2]
              .strip("|").split("|")]
     assert cells[11] == "1.250"                   # the median of 0.5, 1.0, 1.5, never
+
+
+# ----------------------------------------------------------------------------- bad zoos and arguments
+REPO_RUN = Path(__file__).resolve().parents[1] / "agents" / "zoo" / "PMSMTorque" / "ppo" / "seed0"
+FAST = ["--env", "PMSMTorque", "--actuation", "continuous", "--cases", "1", "--max-time", "0.0005", "--no-curves",
+        "--reps", "10", "--jobs", "1"]
+
+
+@pytest.fixture
+def zoo_copy(tmp_path):
+    """A zoo of one run: a copy of the repository's PMSMTorque ppo seed0 (edit the copy only)."""
+    folder = tmp_path / "zoo" / "PMSMTorque" / "ppo" / "seed0"
+    shutil.copytree(REPO_RUN, folder)
+    return folder
+
+
+def _leaderboard_error(capsys, zoo, out, *extra) -> str:
+    """Run the leaderboard's command line, expect exit status 2 before any case ran; its message."""
+    assert lb.main(["--zoo", str(zoo), "--out", str(out), *FAST, *extra]) == 2
+    assert not (Path(out) / "thesis").exists()
+    return capsys.readouterr().err
+
+
+def test_a_zoo_that_is_no_folder_or_holds_no_run_is_an_error(tmp_path, capsys, zoo_copy):
+    (tmp_path / "afile").write_text("")
+    for zoo in (tmp_path / "nozoo_typo", tmp_path / "afile"):
+        err = _leaderboard_error(capsys, zoo, tmp_path / "out")
+        assert "zoo: expected a folder" in err and str(zoo) in err
+    err = _leaderboard_error(capsys, tmp_path / "zoo", tmp_path / "out", "--env", "PMSMSpeed")
+    assert "holds no run folder" in err and "PMSMSpeed" in err
+    err = _leaderboard_error(capsys, zoo_copy, tmp_path / "out")         # a run folder, not a zoo
+    assert "holds no run folder <Env>/<algo>/seed<k>/" in err
+    with pytest.raises(SystemExit) as exc:
+        lb.main(["--zoo", str(tmp_path / "zoo"), "--no-zoo", "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2
+
+
+def _edit_config(folder, edit) -> None:
+    path = folder / "config.json"
+    cfg = json.loads(path.read_text())
+    cfg = edit(cfg) or cfg
+    path.write_text(json.dumps(cfg))
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (lambda c: [c], "config.json: expected a JSON object"),
+    (lambda c: c.pop("env_id") and None, r"config.json: missing \['env_id'\]"),
+    (lambda c: c.update(env_id=5), "config.json: env_id: expected a registered env id"),
+    (lambda c: c.update(env_kwargs="continuous"), "config.json: env_kwargs: expected a dict"),
+    (lambda c: c.update(env_kwargs={"actuation": "foo"}), "config.json: env_kwargs.actuation: expected one of"),
+    (lambda c: c.update(env_kwargs={"actuaton": "finite"}), "config.json: env_kwargs: the env takes no"),
+    (lambda c: c.update(algo=None), "config.json: algo: expected a name"),
+    (lambda c: c.update(seed="abc"), "config.json: seed: expected an integer"),
+    (lambda c: c.update(seed=-1), "config.json: seed: expected an integer"),
+    (lambda c: c.update(seed=1_000_000, n_envs=-5), r"config.json: n_envs: expected an integer in \[1, "),
+    (lambda c: c.pop("n_envs") and None, r"config.json: missing \['n_envs'\]"),
+])
+def test_a_broken_config_is_an_error_naming_the_file_and_the_field(zoo_copy, edit, expected, tmp_path, capsys):
+    _edit_config(zoo_copy, edit)
+    with pytest.raises(ValueError, match=expected) as exc:
+        lb.zoo_runs(zoo_copy.parents[2])
+    assert str(zoo_copy / "config.json") in str(exc.value)
+    err = _leaderboard_error(capsys, zoo_copy.parents[2], tmp_path / "out")
+    assert str(zoo_copy / "config.json") in err and re.search(expected, err)
+
+
+def test_a_truncated_config_or_a_run_on_a_test_seed_is_refused(zoo_copy):
+    zoo, path = zoo_copy.parents[2], zoo_copy / "config.json"
+    text = path.read_text()
+    path.write_text(text[:100])
+    with pytest.raises(ValueError, match=f"{re.escape(str(path))}: not valid JSON .*Unterminated string"):
+        lb.zoo_runs(zoo)
+    path.write_text(text)
+    _edit_config(zoo_copy, lambda c: c.update(seed=lb.TEST_SEED, n_envs=1))
+    with pytest.raises(ValueError, match="leaderboard test seeds"):
+        lb.check_seeds(lb.zoo_runs(zoo), 1)
+
+
+@pytest.mark.parametrize("line, expected", [
+    ("abc,seed100000,nan,nan,0", "line 2: timesteps: expected an integer >= 0, got 'abc'"),
+    ("-1,seed100000,nan,nan,0", "line 2: timesteps: expected an integer >= 0"),
+    ("100000,step,nan,nan,0", "line 2: case: expected a validation case named seed<k>"),
+    ("100000,seed100000,x,nan,0", "line 2: t_target: expected a finite number >= 0"),
+    ("100000,seed100000,nan,inf,0", "line 2: ratio: expected a finite number >= 0"),
+    ("100000,seed100000,nan,nan,maybe", "line 2: settled: expected True/False/1/0"),
+    ("100000,seed100000,nan", "line 2: expected 5 cells"),
+    ("100000,seed100000,nan,nan,0,1", "line 2: expected 5 cells"),
+    ("100000,seed100001,nan,nan,0", "line 3: timesteps 100000, case seed100001: a second row"),
+])
+def test_a_broken_evaluations_csv_is_an_error_naming_the_file_line_and_column(zoo_copy, line, expected):
+    path = zoo_copy / "evaluations.csv"
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join([lines[0], line] + lines[2:]) + "\n")
+    with pytest.raises(ValueError, match=re.escape(f"{path}, {expected}")):
+        lb.zoo_runs(zoo_copy.parents[2])
+    with pytest.raises(ValueError, match=re.escape(f"{path}, {expected}")):
+        lc.plot_all(zoo_copy.parents[2], zoo_copy.parents[3] / "curves")
+
+
+def test_the_repository_zoo_reads_cleanly():
+    runs = lb.zoo_runs(REPO_RUN.parents[2])
+    assert runs and all(r.training_seeds and r.validation_seeds for r in runs)
+
+
+def test_reps_is_checked_before_any_case_runs(tmp_path, capsys, zoo_copy):
+    for reps in ("5", "0", "-3", "2000000"):
+        assert "reps: expected an integer in [10, " in _leaderboard_error(capsys, zoo_copy.parents[2], tmp_path / "o",
+                                                                          "--reps", reps)
