@@ -21,7 +21,12 @@ The reference's ratio uses the bound of each case as the agent's evaluation had 
 get ``benchmarks.episode.case_bound`` in the validation's own mode
 (``agents.evaluation.VALIDATION_BOUNDS``, closed forms: the STPM of a position or two-mass start
 can take many minutes), and a case without a bound there is left out. The references are
-cached in ``<out>/reference.json`` by env, actuation, controller and case.
+cached in ``<out>/reference.json`` by env, actuation, controller and case (a cache that cannot
+be read is computed again, with a warning naming it).
+
+The run folders are read as ``benchmarks.leaderboard.zoo_runs`` reads them: a ``--zoo`` that is
+not a folder or holds no run folder, and a run folder whose ``config.json`` or
+``evaluations.csv`` is broken, are errors naming the argument or the file (exit status 2).
 """
 from __future__ import annotations
 
@@ -29,6 +34,7 @@ import argparse
 import csv
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -186,15 +192,21 @@ def reference_ratio(env_id: str, actuation: str, case_names: list[str], known_bo
     return ctl, (float(np.median(ratios)) if ratios else math.nan), len(ratios)
 
 
-def _runs(zoo: Path) -> dict[str, dict[str, list[tuple[str, str, Path]]]]:
-    """{EnvShort: {actuation: [(algo, seed<k>, evaluations.csv)]}} from the zoo's config files."""
+def _runs(zoo: str | Path) -> dict[str, dict[str, list[tuple[str, str, Path]]]]:
+    """{EnvShort: {actuation: [(algo, seed<k>, evaluations.csv)]}} of the zoo's run folders that
+    have an ``evaluations.csv`` (``benchmarks.leaderboard.zoo_runs``: every config checked).
+
+    Raises:
+        ValueError: no zoo folder, no run folder in it, or a broken one (the message names the file).
+    """
+    from .leaderboard import require_runs, zoo_runs
+
     out: dict[str, dict[str, list]] = {}
-    for ev in sorted(zoo.glob("*/*/seed*/evaluations.csv")):
-        folder = ev.parent
-        cfg = json.loads((folder / "config.json").read_text())
-        act = cfg.get("env_kwargs", {}).get("actuation", "finite")
-        out.setdefault(folder.parent.parent.name, {}).setdefault(act, []).append(
-            (folder.parent.name, folder.name, ev))
+    for run in require_runs(zoo_runs(zoo), zoo):
+        ev = run.path / "evaluations.csv"
+        if ev.is_file():
+            out.setdefault(run.path.parent.parent.name, {}).setdefault(run.actuation, []).append(
+                (run.path.parent.name, run.path.name, ev))
     return out
 
 
@@ -256,15 +268,46 @@ def plot_env(env_short: str, per_act: dict[str, list[tuple[str, str, Path]]], pa
     return path
 
 
+def _read_cache(path: Path) -> dict:
+    """The reference cache at ``path`` ({key: {"t_target", "t_min_band", "status"}}); {} when there
+    is none, and {} with a warning naming the file when it is not such a cache (it is derived:
+    the references are computed again)."""
+    if not path.exists():
+        return {}
+    try:
+        cache = json.loads(path.read_text())
+        good = isinstance(cache, dict) and all(
+            isinstance(c, dict) and {"t_target", "t_min_band", "status"} <= set(c)
+            and all(c[k] is None or (isinstance(c[k], (int, float)) and not isinstance(c[k], bool))
+                    for k in ("t_target", "t_min_band")) for c in cache.values())
+        problem = "" if good else "not a reference cache ({key: {t_target, t_min_band, status}})"
+    except json.JSONDecodeError as exc:
+        problem = f"not valid JSON ({exc})"
+    except (OSError, UnicodeDecodeError) as exc:
+        problem = f"unreadable ({getattr(exc, 'strerror', None) or exc})"
+    if not problem:
+        return cache
+    warnings.warn(f"{path}: {problem}; computing the references again", stacklevel=2)
+    return {}
+
+
 def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderboard/curves") -> list[Path]:
-    """Every env's learning-curve figure from the zoo's run folders; returns the files."""
-    zoo, out = Path(zoo), Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Every env's learning-curve figure from the zoo's run folders; returns the files (none
+    when no run folder has an ``evaluations.csv``).
+
+    Raises:
+        ValueError: ``zoo`` is not a folder or holds no run folder, a broken run folder (the
+            message names the file and the field), or an ``out`` that cannot be made.
+    """
+    from qtoc_envs import checks
+
+    runs = _runs(zoo)
+    out = checks.output_folder("out", out)
     cache_path = out / "reference.json"
-    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+    cache = _read_cache(cache_path)
     written = []
     try:
-        for env_short, per_act in sorted(_runs(zoo).items()):
+        for env_short, per_act in sorted(runs.items()):
             written.append(plot_env(env_short, per_act, out / f"{env_short}.png", cache))
     finally:
         from .tables import atomic_write
@@ -274,11 +317,15 @@ def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderbo
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .run import guarded
+
     ap = argparse.ArgumentParser(prog="python -m benchmarks.learning_curves", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--zoo", default="agents/zoo")
+    ap.add_argument("--zoo", default="agents/zoo", help="folder of run folders <Env>/<algo>/seed<k>/")
     ap.add_argument("--out", default="results/leaderboard/curves")
     args = ap.parse_args(argv)
-    files = plot_all(args.zoo, args.out)
+    rc, files = guarded(lambda: plot_all(args.zoo, args.out), args.out)
+    if rc:
+        return rc
     print("\n".join(str(f) for f in files) if files else f"no evaluations.csv under {args.zoo}/<Env>/<algo>/seed<k>/")
     return 0
 

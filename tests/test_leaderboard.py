@@ -349,3 +349,25 @@ def test_reps_is_checked_before_any_case_runs(tmp_path, capsys, zoo_copy):
     for reps in ("5", "0", "-3", "2000000"):
         assert "reps: expected an integer in [10, " in _leaderboard_error(capsys, zoo_copy.parents[2], tmp_path / "o",
                                                                           "--reps", reps)
+
+
+def test_learning_curves_command_line_errors_and_a_corrupt_reference_cache(tmp_path, capsys, zoo_copy):
+    zoo = zoo_copy.parents[2]
+    assert lc.main(["--zoo", str(tmp_path / "nozoo"), "--out", str(tmp_path / "c")]) == 2
+    assert "zoo: expected a folder" in capsys.readouterr().err
+    assert lc.main(["--zoo", str(tmp_path / "zoo" / "PMSMTorque"), "--out", str(tmp_path / "c")]) == 2
+    assert "holds no run folder" in capsys.readouterr().err
+    (tmp_path / "afile").write_text("")
+    assert lc.main(["--zoo", str(zoo), "--out", str(tmp_path / "afile")]) == 2
+    assert "out: cannot make the output folder" in capsys.readouterr().err
+    out = tmp_path / "lc3"
+    out.mkdir()
+    (out / "reference.json").write_text('{"a":\n')
+    with pytest.warns(UserWarning, match=re.escape(f"{out / 'reference.json'}: not valid JSON")):
+        assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+    cache = json.loads((out / "reference.json").read_text())
+    assert cache and all(k.startswith("qtoc/PMSMTorque-v0|continuous|") for k in cache)
+    assert (out / "PMSMTorque.png").is_file()
+    _edit_config(zoo_copy, lambda c: c.update(env_kwargs="continuous"))
+    assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 2
+    assert f"{zoo_copy / 'config.json'}: env_kwargs" in capsys.readouterr().err
