@@ -20,7 +20,10 @@ Usage::
                                     [--out results/robustness]
 
 writes ``results.csv`` (one row per env × actuation × controller × mismatch) and
-``robustness.md`` (the table) into ``--out``.
+``robustness.md`` (the table) into ``--out``. Each factor is in :data:`FACTOR_RANGE`; t_target_ms
+[ms] is empty where the run does not settle (or trips), and t_target_ratio where either it or
+the exact-model run does not: no NaN or inf is written, the convention of ``benchmarks.run``'s
+``results.csv`` (a non-finite value is an empty cell); error rows have the metrics empty too.
 
 Drawn plants instead (``params_range``)::
 
@@ -30,8 +33,14 @@ runs each controller's thesis step on ``--draws`` plants drawn by the env's ``pa
 (the reset seeds 0, 1, …: one plant per seed), each twice: with the nominal model (the
 default of ``baselines.make``: the thesis parameters) and with the draw as its model. It writes
 ``draws.csv`` (one row per env × actuation × controller × draw × model, the drawn values
-included) and ``draws.md`` (per controller: t_target of the nominal over the matched model,
-median and worst over the draws, the draws that never settle, the largest overshoot).
+included; t_target_ms empty where the run does not settle) and ``draws.md`` (per controller:
+t_target of the nominal over the matched model, median and worst over the draws, the draws that
+never settle, the largest overshoot; "—" where no draw gives the figure). ``--draws`` is at
+most :data:`MAX_DRAWS`.
+
+The arguments are checked before any run (a usage error, exit status 2, naming the argument):
+``--env`` a registered env, ``--jobs`` in 1 … ``benchmarks.run.MAX_JOBS``, ``--out`` a folder
+that can be made, ``--factors`` (scaled models only) and ``--draws`` (``--params-range`` only).
 """
 from __future__ import annotations
 
@@ -44,6 +53,7 @@ import os
 import statistics
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -54,9 +64,15 @@ from qtoc_envs.physics import params as P
 
 from .episode import run_policy
 from .scenarios import cases, resolve_env
+from .tables import _clean, _fmt
 
 ENVS = ("qtoc/PMSMSpeed-v0", "qtoc/PMSMPosition-v0", "qtoc/TwoMassTorsion-v0", "qtoc/IMSpeed-v0")
 FACTORS = (0.8, 1.2)
+#: The model-error factors accepted: a model 10× too small or too large is far past any
+#: identification error; beyond it the controllers' designs under- or overflow (1e-300 did).
+FACTOR_RANGE = (0.1, 10.0)
+#: Plants drawn per controller at most (each draw is two thesis-step runs per controller).
+MAX_DRAWS = 10_000
 #: Policies of the benchmark set that are not controllers.
 NOT_CONTROLLERS = ("zero", "random")
 COLUMNS = ("env", "actuation", "policy", "mismatch", "factor", "status", "settled", "t_target_ms",
@@ -152,7 +168,8 @@ def _cell(r: dict) -> str:
         return f"trip ({r['tripped']})"
     if not r["settled"]:
         return "never"
-    text = f"{r['t_target_ratio']:.2f}"
+    ratio = r["t_target_ratio"]       # NaN: the exact-model run does not settle
+    text = f"{ratio:.2f}" if math.isfinite(ratio) else f"{r['t_target_ms']:.4g} ms (exact model: never)"
     if r["overshoot_pct"] is not None and r["overshoot_pct"] >= 1.0:
         text += f" ({r['overshoot_pct']:.0f} %)"
     if r["violations"]:
@@ -239,9 +256,10 @@ def draws_markdown(rows: list[dict], spec: dict) -> str:
                      for m in ("nominal", "matched"))
         viol = tuple(sum(by[k, m].get("violations") or 0 for k in ks) for m in ("nominal", "matched"))
         med = lambda v: statistics.median(v) if v else math.nan        # noqa: E731
-        out.append("| " + " | ".join([*key, str(len(ks)), f"{med(matched):.4g}", f"{med(ratios):.3f}",
-                                      f"{max(ratios, default=math.nan):.3f}", f"{unsettled[0]}, {unsettled[1]}",
-                                      f"{over[0]:.2f}, {over[1]:.2f}", f"{viol[0]}, {viol[1]}"]) + " |")
+        out.append("| " + " | ".join([*key, str(len(ks)), _fmt(med(matched), ".4g"), _fmt(med(ratios), ".3f"),
+                                      _fmt(max(ratios, default=math.nan), ".3f"), f"{unsettled[0]}, {unsettled[1]}",
+                                      f"{_fmt(over[0], '.2f')}, {_fmt(over[1], '.2f')}", f"{viol[0]}, {viol[1]}"])
+                   + " |")
     return "\n".join(out)
 
 
@@ -268,49 +286,63 @@ def _run(fn, todo: list, n_jobs: int) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from qtoc_envs import checks
+
+    from .run import check_jobs
+
     ap = argparse.ArgumentParser(prog="python -m benchmarks.robustness", description=__doc__.split("\n")[0])
     ap.add_argument("--env", nargs="+", default=None, help="env short names or ids (default: the four outer-loop drives)")
-    ap.add_argument("--factors", nargs="+", type=float, default=list(FACTORS))
+    ap.add_argument("--factors", nargs="+", type=float, default=None,
+                    help=f"model-error factors, each in [{FACTOR_RANGE[0]:g}, {FACTOR_RANGE[1]:g}] (default "
+                         f"{' '.join(map(str, FACTORS))}; scaled models only, not with --params-range)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--out", default="results/robustness")
     ap.add_argument("--params-range", nargs="+", default=None, metavar="NAME=LOW,HIGH",
                     help="drawn plants instead of scaled models: params_range factors per name")
-    ap.add_argument("--draws", type=int, default=8, help="plants drawn per controller (with --params-range)")
+    ap.add_argument("--draws", type=int, default=None,
+                    help=f"plants drawn per controller, 1 … {MAX_DRAWS} (default 8; with --params-range only)")
     args = ap.parse_args(argv)
-    ids = ENVS if args.env is None else [resolve_env(e) for e in args.env]
-    if args.params_range is not None:
-        try:
+    drawn = args.params_range is not None
+    try:
+        if drawn and args.factors is not None:
+            raise ValueError("--factors: scales the model in the scaled-model mode; with --params-range the "
+                             "plants are drawn (give --draws)")
+        if not drawn and args.draws is not None:
+            raise ValueError("--draws: applies with --params-range only (drawn plants)")
+        factors = tuple(checks.real("--factors", f, *FACTOR_RANGE) for f in (args.factors or FACTORS))
+        draws = checks.integer("--draws", 8 if args.draws is None else args.draws, 1, MAX_DRAWS)
+        n_jobs = check_jobs(args.jobs)
+        ids = ENVS if args.env is None else [resolve_env(e) for e in args.env]
+        if drawn:
             spec = parse_range(args.params_range)
             for env_id in ids:                          # the env's own validation, before any run
                 gym.make(env_id, params_range=spec).close()
-        except (ValueError, TypeError) as exc:
-            ap.error(str(exc))
-        if args.draws < 1:
-            ap.error(f"--draws: expected a positive integer, got {args.draws}")
-        wall, cpu = time.perf_counter(), time.process_time()
-        rows = _run(run_draw, draw_jobs(ids, spec, args.draws), args.jobs)
-        _write(args.out, "draws", DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
-        return 0
-    for f in args.factors:
-        if not (math.isfinite(f) and f > 0):
-            ap.error(f"--factors: expected positive numbers, got {f}")
-    todo = jobs(ids, tuple(args.factors))
+        out = checks.output_folder("out", args.out)
+    except (ValueError, TypeError) as exc:
+        ap.error(str(exc))
     wall, cpu = time.perf_counter(), time.process_time()
-    rows = with_ratios(_run(run_one, todo, args.jobs))
-    _write(args.out, ("results", "robustness"), COLUMNS, rows, markdown(rows, tuple(args.factors)), wall, cpu)
+    if drawn:
+        rows = _run(run_draw, draw_jobs(ids, spec, draws), n_jobs)
+        _write(out, "draws", DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
+        return 0
+    rows = with_ratios(_run(run_one, jobs(ids, factors), n_jobs))
+    _write(out, ("results", "robustness"), COLUMNS, rows, markdown(rows, factors), wall, cpu)
     return 0
 
 
-def _write(out: str, names, columns, rows: list[dict], text: str, wall: float, cpu: float) -> None:
-    """Write ``rows`` to ``out/<csv name>.csv`` and ``text`` to ``out/<md name>.md`` (``names``: one
-    name for both or a (csv, md) pair), print the table and the run's wall and CPU seconds."""
+def _write(out: str | Path, names: str | tuple[str, str], columns: tuple[str, ...], rows: list[dict], text: str,
+           wall: float, cpu: float) -> None:
+    """Write ``rows`` to ``out/<csv name>.csv`` (a NaN or inf as an empty cell: not settled, as in
+    ``benchmarks.run``'s results.csv) and ``text`` to ``out/<md name>.md`` (``names``: one name
+    for both or a (csv, md) pair), print the table and the run's wall [s] and CPU [s] seconds."""
     csv_name, md_name = (names, names) if isinstance(names, str) else names
-    os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, f"{csv_name}.csv"), "w", newline="") as fh:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / f"{csv_name}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
         w.writeheader()
-        w.writerows(rows)
-    with open(os.path.join(out, f"{md_name}.md"), "w") as fh:
+        w.writerows({k: "" if _clean(v) is None else _clean(v) for k, v in r.items()} for r in rows)
+    with open(out / f"{md_name}.md", "w") as fh:
         fh.write(text + "\n")
     print(text)
     print(f"{len(rows)} runs in {time.perf_counter() - wall:.0f} s wall "

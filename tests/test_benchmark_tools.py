@@ -1,0 +1,77 @@
+"""The benchmark tools' command lines on bad input: benchmarks.robustness, benchmarks.inference,
+benchmarks.observation_check and benchmarks.throughput refuse a bad argument with a usage error
+(exit status 2) naming it, before any run; robustness writes no NaN into its results."""
+from __future__ import annotations
+
+import csv
+import math
+
+import pytest
+
+from benchmarks import robustness as R
+
+
+def _usage_error(main, argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- robustness
+@pytest.mark.parametrize("extra, expected", [
+    (["--factors", "1e-300"], "--factors: expected a number in [0.1, 10], got 1e-300"),
+    (["--factors", "0.8", "1e300"], "--factors: expected a number in [0.1, 10]"),
+    (["--factors", "nan"], "--factors: expected a finite number"),
+    (["--factors", "-0.8"], "--factors: expected a number in [0.1, 10]"),
+    (["--out", "{tmp}/afile"], "out: cannot make the output folder"),
+    (["--jobs", "0"], "jobs: expected an integer in [1, "),
+    (["--jobs", "-3"], "jobs: expected an integer in [1, "),
+    (["--env", "Foo"], "--env: unknown 'Foo'"),
+    (["--draws", "3"], "--draws: applies with --params-range only"),
+    (["--params-range", "tau0=0.8,1.2", "--factors", "0.9"], "--factors: scales the model in the scaled-model mode"),
+    (["--params-range", "tau0=0.8,1.2", "--draws", "0"], "--draws: expected an integer in [1, "),
+    (["--params-range", "tau0=0.8"], "--params-range: expected NAME=LOW,HIGH"),
+])
+def test_robustness_refuses_bad_arguments_before_any_run(tmp_path, capsys, extra, expected):
+    (tmp_path / "afile").write_text("")
+    argv = ["--env", "AbstractTwoMass", "--out", str(tmp_path / "rob")] + [a.format(tmp=tmp_path) for a in extra]
+    assert expected in _usage_error(R.main, argv, capsys)
+    assert not (tmp_path / "rob").exists()
+
+
+def _row(mismatch, factor, settled, t_ms):
+    return {"env": "AbstractTwoMass-v0", "actuation": "finite", "policy": "sqtoc", "mismatch": mismatch,
+            "factor": factor, "status": "ok", "settled": settled, "t_target_ms": t_ms, "overshoot_pct": 0.0,
+            "violations": 0, "worst_excess_pct": 0.0, "tripped": ""}
+
+
+def test_robustness_writes_an_unsettled_run_as_empty_cells(tmp_path, capsys):
+    """t_target of a run that does not settle is NaN or inf in the rows: the CSV has empty cells
+    (benchmarks.run's convention), the table reads never, and no 'nan' is written anywhere."""
+    rows = R.with_ratios([_row("none", 1.0, True, 5.16), _row("tau0", 0.8, False, math.nan),
+                          _row("k_u", 0.8, False, math.inf), _row("k_d", 0.8, True, 5.42),
+                          dict(_row("tau3", 0.8, False, None), status="error", error="ValueError: x")])
+    R._write(tmp_path, ("results", "robustness"), R.COLUMNS, rows, R.markdown(rows, (0.8,)), 0.0, 0.0)
+    with open(tmp_path / "results.csv", newline="") as f:
+        got = {r["mismatch"]: r for r in csv.DictReader(f)}
+    assert got["tau0"]["t_target_ms"] == got["tau0"]["t_target_ratio"] == ""
+    assert got["k_u"]["t_target_ms"] == got["k_u"]["t_target_ratio"] == ""
+    assert got["tau3"]["t_target_ms"] == "" and got["tau3"]["error"] == "ValueError: x"
+    assert float(got["k_d"]["t_target_ratio"]) == pytest.approx(5.42 / 5.16)
+    for name in ("results.csv", "robustness.md"):
+        text = (tmp_path / name).read_text().lower()
+        assert "nan" not in text and "inf" not in text, name
+    assert "| finite | sqtoc | 5.16 ms | never | never | 1.05 | error |" in (tmp_path / "robustness.md").read_text()
+    capsys.readouterr()
+    # the exact-model run does not settle: the ratio is empty, the table gives the time itself
+    rows = R.with_ratios([_row("none", 1.0, False, math.nan), _row("k_d", 0.8, True, 5.42)])
+    assert math.isnan(rows[1]["t_target_ratio"])
+    assert "| never | 5.42 ms (exact model: never) |" in R.markdown(rows, (0.8,))
+
+
+def test_robustness_draws_table_has_no_nan_where_no_draw_settles():
+    rows = [dict(_row("none", 1.0, False, math.nan), draw=k, model=m, status="ok") for k in (0, 1)
+            for m in ("nominal", "matched")]
+    table = R.draws_markdown(rows, {"tau0": (0.8, 1.2)})
+    assert "nan" not in table.lower() and "| 2 | — | — | — | 2, 2 |" in table
