@@ -29,8 +29,13 @@ import gymnasium as gym
 import numpy as np
 
 import qtoc_envs
+from qtoc_envs import checks
+from qtoc_envs.vector import MAX_NUM_ENVS
 
 ACTUATIONS = ("finite", "continuous")
+#: Most env-steps per run (``--steps``; also the most vector steps between resets): the largest
+#: count a float64 holds exactly, far beyond any run's time.
+MAX_STEPS = 2 ** 53
 
 
 def rss_mib() -> float:
@@ -58,7 +63,9 @@ def _count_bad(value, counts: list[int]) -> None:
 
 
 def soak(env_id: str, actuation: str, steps: int, num_envs: int, seed: int = 0, reset_every: int = 200) -> dict:
-    """One soak run (see the module docstring); returns its report row."""
+    """One soak run (see the module docstring) of ``steps`` env-steps [-] over ``num_envs``
+    sub-envs, an explicit reset every ``reset_every`` vector steps; returns its report row
+    (RSS in MiB, wall and CPU time in s)."""
     rss_start = rss_mib()
     venv = gym.make_vec(env_id, num_envs=num_envs, actuation=actuation)
     core = venv.unwrapped.core
@@ -120,14 +127,24 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=10_000_000, help="env-steps per id and actuation (default 1e7)")
     ap.add_argument("--envs", type=int, default=2048, help="sub-envs of the vector env (default 2048)")
-    ap.add_argument("--env", nargs="*", default=None, help="ids or their short names (default: every id)")
-    ap.add_argument("--actuation", nargs="*", choices=ACTUATIONS, default=list(ACTUATIONS))
+    ap.add_argument("--env", nargs="+", default=None, help="ids or their short names (default: every id)")
+    ap.add_argument("--actuation", nargs="+", choices=ACTUATIONS, default=list(ACTUATIONS))
     ap.add_argument("--reset-every", type=int, default=200, help="vector steps between explicit resets")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--json", type=Path, default=None, help="also write the report here")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the actions and the first reset (>= 0)")
+    ap.add_argument("--json", type=Path, default=None, help="also write the report here (a file; its folder is made)")
     args = ap.parse_args(argv)
-    if args.steps < 1 or args.envs < 1 or args.reset_every < 1:
-        ap.error("--steps, --envs and --reset-every must be positive")
+    try:                                        # every argument before the first run
+        checks.integer("--steps", args.steps, 1, MAX_STEPS)
+        checks.integer("--envs", args.envs, 1, MAX_NUM_ENVS)
+        checks.integer("--reset-every", args.reset_every, 1, MAX_STEPS)
+        if args.seed < 0:
+            raise ValueError(f"--seed: expected an integer >= 0, got {args.seed}")
+        if args.json is not None:
+            if args.json.is_dir():
+                raise ValueError(f"--json: expected a file to write the report to, got the folder {str(args.json)!r}")
+            checks.output_folder("--json", args.json.parent)
+    except (ValueError, TypeError) as exc:
+        ap.error(str(exc))
     ids = qtoc_envs.ENV_IDS
     if args.env:
         short = {eid.split("/")[1].split("-")[0]: eid for eid in ids}
@@ -146,7 +163,6 @@ def main(argv: list[str] | None = None) -> int:
     report = {"command": "python -m benchmarks.soak " + " ".join(argv if argv is not None else sys.argv[1:]),
               "steps": args.steps, "num_envs": args.envs, "seed": args.seed, "rows": rows}
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=1))
     print(markdown(rows))
     return 0 if all(r["nan"] == 0 and r["inf"] == 0 for r in rows) else 1

@@ -35,3 +35,31 @@ def test_soak_rejects_unknown_envs(capsys):
     with pytest.raises(SystemExit):
         soak.main(["--env", "Nope", "--steps", "10"])
     assert "unknown" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, expected", [
+    (["--actuation"], "argument --actuation: expected at least one argument"),
+    (["--env"], "argument --env: expected at least one argument"),
+    (["--seed", "-1"], "--seed: expected an integer >= 0, got -1"),
+    (["--envs", "100000000"], "--envs: expected an integer in [1, "),
+    (["--envs", "0"], "--envs: expected an integer in [1, "),
+    (["--steps", "0"], "--steps: expected an integer in [1, "),
+    (["--reset-every", "-2"], "--reset-every: expected an integer in [1, "),
+    (["--json", "{tmp}"], "--json: expected a file to write the report to, got the folder"),
+    (["--json", "{tmp}/afile/report.json"], "--json: cannot make the output folder"),
+])
+def test_bad_arguments_are_usage_errors_before_any_run(tmp_path, capsys, extra, expected):
+    (tmp_path / "afile").write_text("")
+    argv = ["--steps", "64", "--envs", "8", "--env", "PMSMTorque"] + [a.format(tmp=tmp_path) for a in extra]
+    with pytest.raises(SystemExit) as exc:
+        soak.main(argv)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and expected in err and "PMSMTorque-v0 finite:" not in err
+
+
+def test_the_json_report_goes_into_a_new_folder(tmp_path):
+    out = tmp_path / "new" / "soak.json"
+    assert soak.main(["--steps", "16", "--envs", "8", "--env", "PMSMTorque", "--actuation", "finite",
+                      "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["id"], r["actuation"]) for r in rows] == [("qtoc/PMSMTorque-v0", "finite")]
