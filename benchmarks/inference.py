@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-from .throughput import _time_policy
+from .throughput import MAX_COUNT, _time_policy
 
 ALGOS = (("PPO", "continuous"), ("A2C", "continuous"), ("SAC", "continuous"), ("TD3", "continuous"),
          ("PPO", "finite"), ("DQN", "finite"))
@@ -57,12 +57,17 @@ def _models(env_id: str, algo: str, actuation: str):
 def main(argv: list[str] | None = None) -> int:
     from agents.export import export
     from benchmarks.scenarios import resolve_env
+    from qtoc_envs import checks
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.inference", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--decisions", type=int, default=3000)
+    ap.add_argument("--decisions", type=int, default=3000, help=f"timed decisions per policy, 1 … {MAX_COUNT}")
     ap.add_argument("--env", default="PMSMTorque")
     args = ap.parse_args(argv)
-    env_id = resolve_env(args.env)
+    try:
+        checks.integer("--decisions", args.decisions, 1, MAX_COUNT)
+        env_id = resolve_env(args.env)
+    except (ValueError, TypeError) as exc:
+        ap.error(str(exc))
     print(f"| algo | actuation | layers | SB3 predict median / p99 [µs] | export median / p99 [µs] | speed-up | "
           f"RTF SB3 | RTF export | h [µs] |\n|---|---|---|---|---|---|---|---|---|")
     for algo, actuation in ALGOS:

@@ -18,6 +18,9 @@ import numpy as np
 
 import baselines
 import qtoc_envs  # noqa: F401  (registers the ids)
+from qtoc_envs import checks
+
+from .throughput import MAX_COUNT
 
 CASES = (("qtoc/PMSMTorque-v0", "finite", "full", "fs_mpc"),
          ("qtoc/PMSMSpeed-v0", "continuous", "full", "sqtoc"),
@@ -39,7 +42,9 @@ def _observations(env, policy, steps: int) -> list[np.ndarray]:
 
 
 def measure(env_id: str, actuation: str, observation: str, name: str, steps: int = 2000) -> dict[str, float]:
-    """Median µs per call of ``predict`` and of ``act`` over one episode's observations."""
+    """Median µs per call of ``predict`` and of ``act`` over the first ``steps`` (1 … ``MAX_COUNT``)
+    observations of one episode."""
+    checks.integer("steps", steps, 1, MAX_COUNT)
     env = gym.make(env_id, actuation=actuation, observation=observation)
     observations = _observations(env, baselines.make(name, env), steps)
     checked, unchecked = baselines.make(name, env), baselines.make(name, env)
@@ -59,8 +64,13 @@ def measure(env_id: str, actuation: str, observation: str, name: str, steps: int
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.observation_check", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--steps", type=int, default=2000, help="observations per policy (one episode at most)")
+    ap.add_argument("--steps", type=int, default=2000,
+                    help=f"observations per policy, 1 … {MAX_COUNT} (one episode at most)")
     args = ap.parse_args(argv)
+    try:
+        checks.integer("--steps", args.steps, 1, MAX_COUNT)
+    except (ValueError, TypeError) as exc:
+        ap.error(str(exc))
     print("| env | actuation | observation | policy | calls | predict median [µs] | act median [µs] "
           "| check [µs] | h [µs] |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -41,6 +41,11 @@ import numpy as np
 
 GEM_IDS = {"finite": "Finite-SC-PMSM-v0", "continuous": "Cont-SC-PMSM-v0", "im": "Cont-SC-SCIM-v0"}
 VECTOR_SIZES = (1, 64, 1024, 4096)
+#: Most scalar steps, repeats or decisions per figure (``--steps``, ``--repeats``; the
+#: ``--decisions`` of ``benchmarks.inference``, the ``--steps`` of ``benchmarks.observation_check``):
+#: the actions are drawn before the clock starts and held in memory, and 10⁷ steps already take
+#: minutes per figure.
+MAX_COUNT = 10 ** 7
 SKIP_POLICIES = ("zero", "random")
 
 
@@ -223,6 +228,12 @@ def bench_controllers(decisions: int, time_cap: float) -> list[dict]:
 
 
 def _time_policy(env, policy, decisions: int, time_cap: float) -> dict:
+    """Up to ``decisions`` timed ``predict`` calls on the thesis step (at most ``time_cap`` [s]):
+    median and p99 wall time [µs] and the median CPU time [µs] of a call, and their count."""
+    from qtoc_envs import checks
+
+    checks.integer("decisions", decisions, 1, MAX_COUNT)
+    checks.real("time_cap", time_cap, positive=True)
     obs, _ = env.reset(seed=0, options={"scenario": "step"})
     policy.reset()
     for _ in range(3):                               # first calls may compile or build caches
@@ -253,8 +264,10 @@ def _fmt(rate: float) -> str:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer envs, steps and repeats (about a minute)")
-    ap.add_argument("--steps", type=int, default=None, help="scalar steps per repeat")
-    ap.add_argument("--repeats", type=int, default=None, help="repeats per figure (median)")
+    ap.add_argument("--steps", type=int, default=None,
+                    help=f"scalar steps per repeat, 1 … {MAX_COUNT} (default 20000; 3000 with --quick)")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help=f"repeats per figure (median), 1 … {MAX_COUNT} (default 5; 3 with --quick)")
     ap.add_argument("--gem-python", default=os.environ.get("QTOC_GEM_PYTHON"),
                     help="interpreter with gym-electric-motor, when this one has none")
     ap.add_argument("--gem-only", action="store_true", help=argparse.SUPPRESS)
@@ -262,8 +275,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--cascade-only", action="store_true", help="only the command='torque' table (N = 64)")
     ap.add_argument("--params-range-only", action="store_true", help="only the params_range table")
     args = ap.parse_args(argv)
-    steps = args.steps or (3000 if args.quick else 20000)
-    repeats = args.repeats or (3 if args.quick else 5)
+    steps = (3000 if args.quick else 20000) if args.steps is None else args.steps
+    repeats = (3 if args.quick else 5) if args.repeats is None else args.repeats
+    for name, value in (("--steps", steps), ("--repeats", repeats)):   # without qtoc_envs: --gem-only runs
+        if not 1 <= value <= MAX_COUNT:                                   # in GEM's interpreter
+            ap.error(f"{name}: expected an integer in [1, {MAX_COUNT}], got {value}")
     if args.gem_only:
         print(json.dumps(bench_gem(steps, repeats)))
         return

@@ -75,3 +75,39 @@ def test_robustness_draws_table_has_no_nan_where_no_draw_settles():
             for m in ("nominal", "matched")]
     table = R.draws_markdown(rows, {"tau0": (0.8, 1.2)})
     assert "nan" not in table.lower() and "| 2 | — | — | — | 2, 2 |" in table
+
+
+# ----------------------------------------------------------------------------- inference, observation check, throughput
+@pytest.mark.parametrize("module, argv, expected", [
+    ("inference", ["--decisions", "0"], "--decisions: expected an integer in [1, "),
+    ("inference", ["--decisions", "-1"], "--decisions: expected an integer in [1, "),
+    ("inference", ["--env", "Foo"], "--env: unknown 'Foo'"),
+    ("observation_check", ["--steps", "0"], "--steps: expected an integer in [1, "),
+    ("observation_check", ["--steps", "-1"], "--steps: expected an integer in [1, "),
+    ("throughput", ["--steps", "0"], "--steps: expected an integer in [1, "),
+    ("throughput", ["--repeats", "0"], "--repeats: expected an integer in [1, "),
+    ("throughput", ["--quick", "--repeats", "-2"], "--repeats: expected an integer in [1, "),
+])
+def test_timing_tools_refuse_counts_below_one(capsys, module, argv, expected):
+    import importlib
+
+    with pytest.raises(SystemExit) as exc:
+        importlib.import_module(f"benchmarks.{module}").main(argv)
+    out, err = capsys.readouterr()
+    assert exc.value.code == 2 and expected in err and "|" not in out          # no table started
+
+
+def test_the_timing_loop_and_the_observation_measure_check_their_counts():
+    import gymnasium as gym
+
+    import baselines
+    from benchmarks import observation_check, throughput
+
+    env = gym.make("qtoc/PMSMTorque-v0", actuation="finite")
+    with pytest.raises(ValueError, match=r"decisions: expected an integer in \[1, "):
+        throughput._time_policy(env, baselines.make("fs_mpc", env), 0, 1.0)
+    assert throughput._time_policy(env, baselines.make("fs_mpc", env), 2, 1.0)["n"] == 2
+    with pytest.raises(ValueError, match=r"steps: expected an integer in \[1, "):
+        observation_check.measure("qtoc/PMSMTorque-v0", "finite", "full", "fs_mpc", steps=0)
+    r = observation_check.measure("qtoc/PMSMTorque-v0", "finite", "full", "fs_mpc", steps=3)
+    assert r["calls"] == 3 and all(math.isfinite(r[k]) for k in ("predict", "act", "h"))
