@@ -401,7 +401,8 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
     controllers = _thesis_controllers(env_ids, acts)
     exported = [EXPORT + str(r.path) for r in runs]
     sb3 = [str(r.path) for r in runs]
-    print(f"leaderboard: {len(runs)} zoo agents under {zoo}, thesis controllers {controllers}", file=sys.stderr)
+    agents = "no zoo" if zoo is None else f"{len(runs)} zoo agents under {zoo}"
+    print(f"leaderboard: {agents}, thesis controllers {controllers}", file=sys.stderr)
     # one Ray session for both suites (run_suite joins it rather than starting its own)
     if backend == "ray":
         from .ray_backend import session

@@ -271,7 +271,10 @@ def plot_env(env_short: str, per_act: dict[str, list[tuple[str, str, Path]]], pa
 def _read_cache(path: Path) -> dict:
     """The reference cache at ``path`` ({key: {"t_target", "t_min_band", "status"}}); {} when there
     is none, and {} with a warning naming the file when it is not such a cache (it is derived:
-    the references are computed again)."""
+    the references are computed again); a ValueError when it is a folder (it cannot be written).
+    """
+    if path.is_dir():
+        raise ValueError(f"{path}: a folder where the reference cache (a file) goes")
     if not path.exists():
         return {}
     try:
@@ -297,7 +300,8 @@ def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderbo
 
     Raises:
         ValueError: ``zoo`` is not a folder or holds no run folder, a broken run folder (the
-            message names the file and the field), or an ``out`` that cannot be made.
+            message names the file and the field), an ``out`` that cannot be made, or a folder
+            in the place of ``out/reference.json``.
     """
     from qtoc_envs import checks
 

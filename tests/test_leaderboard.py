@@ -368,6 +368,9 @@ def test_learning_curves_command_line_errors_and_a_corrupt_reference_cache(tmp_p
     cache = json.loads((out / "reference.json").read_text())
     assert cache and all(k.startswith("qtoc/PMSMTorque-v0|continuous|") for k in cache)
     assert (out / "PMSMTorque.png").is_file()
+    (tmp_path / "lc4" / "reference.json").mkdir(parents=True)
+    assert lc.main(["--zoo", str(zoo), "--out", str(tmp_path / "lc4")]) == 2
+    assert "reference.json: a folder where the reference cache (a file) goes" in capsys.readouterr().err
     _edit_config(zoo_copy, lambda c: c.update(env_kwargs="continuous"))
     assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 2
     assert f"{zoo_copy / 'config.json'}: env_kwargs" in capsys.readouterr().err
