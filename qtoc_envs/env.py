@@ -30,20 +30,40 @@ def single_spaces(core: DriveCore) -> tuple[spaces.Box, spaces.Space]:
     return obs, spaces.Box(-1.0, 1.0, shape=(core.action_dim,), dtype=np.float32)
 
 
-def expose_model(env: Any, core: DriveCore) -> None:
-    """The attributes users and policies read on an env: names, params, h [s], û [V], the
-    one-sample computation delay (0 or 1, §3.2.2) and v_dc [V]."""
-    env.observation_names = core.observation_names
-    env.state_names = core.state_names
-    env.reference_names = core.ref_names
-    env.params = core.params
-    env.sampling_time = core.h
-    env.u_max = core.u_max
-    env.delay = core.delay
-    env.v_dc = core.v_dc
+class _CoreView:
+    """A read-only attribute of an env that reads its core's (``attr``): the env's settings are
+    fixed when it is built, so an assignment is an AttributeError naming the attribute."""
+
+    def __init__(self, attr: str) -> None:
+        self.attr = attr
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, env: Any, owner: type | None = None) -> Any:
+        return self if env is None else getattr(env.core, self.attr)
+
+    def __set__(self, env: Any, value: Any) -> None:
+        raise AttributeError(f"{self.name}: read-only, fixed when the env is built; make another env "
+                             f"(gym.make(id, ...)) for another value")
 
 
-class DriveEnv(gym.Env):
+class ModelAttributes:
+    """The attributes users and policies read on an env, scalar or vector (read-only; the
+    env's ``core`` holds them): names, params, h [s], û [V], the one-sample computation delay
+    (0 or 1, §3.2.2) and v_dc [V]."""
+
+    observation_names = _CoreView("observation_names")
+    state_names = _CoreView("state_names")
+    reference_names = _CoreView("ref_names")
+    params = _CoreView("params")
+    sampling_time = _CoreView("h")
+    u_max = _CoreView("u_max")
+    delay = _CoreView("delay")
+    v_dc = _CoreView("v_dc")
+
+
+class DriveEnv(ModelAttributes, gym.Env):
     """Base class; see the per-id subclasses for their documentation."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -54,12 +74,12 @@ class DriveEnv(gym.Env):
             checks.choice("render_mode", render_mode, ("rgb_array",))
         self.render_mode = render_mode
         self.core = core = DriveCore(self.task, **kwargs)
-        expose_model(self, core)
         self.observation_space, self.action_space = single_spaces(core)
         self._batch = core.new_batch(1)
         self._band: dict[str, float] = {}        # info["band"]: computed at reset, a copy in each info
         self._history: list[dict] = []
         self._last_obs = np.zeros(len(self.observation_names), dtype=np.float32)
+        self._started = False                    # a step before the first reset is an error
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -80,6 +100,7 @@ class DriveEnv(gym.Env):
             if rng is not None:
                 rng.bit_generator.state = rng_state
             raise
+        self._started = True
         self._band = dict(zip(self.core.ref_names, self._batch.band[0].tolist()))
         obs = self.core.observe(self._batch, rng=self.np_random)[0]
         self._last_obs = obs
@@ -88,6 +109,14 @@ class DriveEnv(gym.Env):
         return obs, info
 
     def step(self, action):
+        """Gymnasium's ``step``: one action (held for ``decision_interval`` samples).
+
+        Raises:
+            RuntimeError: before the first :meth:`reset` (as the vector env's ``step``).
+            TypeError, ValueError: a bad action, naming it (:meth:`DriveCore.check_actions`).
+        """
+        if not self._started:
+            raise RuntimeError("step: call reset() before the first step")
         obs_buf, out = self.core.step_raw(self._batch, action, self.np_random, scalar=True)
         obs = obs_buf[0].copy()
         self._last_obs = obs

@@ -42,10 +42,15 @@ from gymnasium.vector.utils import batch_space
 
 from . import checks, kernels
 from .core import DriveCore
-from .env import ENV_CLASSES, expose_model, single_spaces
+from .env import ENV_CLASSES, ModelAttributes, single_spaces
 from .tasks import TASKS, Task
 
-AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+#: The autoreset modes the vector env takes, by name (Gymnasium's own value strings, "NextStep" and
+#: "SameStep", and the enum members name the same two). Not ``AutoresetMode.DISABLED``: an ended
+#: sub-env is always reset by the env.
+AUTORESET_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
+                   AutoresetMode.NEXT_STEP.value: AutoresetMode.NEXT_STEP,
+                   AutoresetMode.SAME_STEP.value: AutoresetMode.SAME_STEP}
 #: Most sub-envs of one vector env: about 0.4 kB each in the batch and work arrays, so 2**24
 #: take some 7 GB before the infos' copies.
 MAX_NUM_ENVS = 2 ** 24
@@ -55,7 +60,7 @@ def _mask(n: int, value: bool = True) -> np.ndarray:
     return np.full(n, value, dtype=np.bool_)
 
 
-class DriveVectorEnv(VectorEnv):
+class DriveVectorEnv(ModelAttributes, VectorEnv):
     """Base class; see the per-id subclasses (and this module's docstring)."""
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -69,6 +74,9 @@ class DriveVectorEnv(VectorEnv):
             raise ValueError(f"render_mode: the vector env does not render (expected None), got "
                              f"{checks.show(render_mode)}")
         if isinstance(autoreset_mode, AutoresetMode):
+            if autoreset_mode not in AUTORESET_MODES.values():
+                raise ValueError(f"autoreset_mode: expected one of {tuple(AUTORESET_MODES)} or their AutoresetMode, "
+                                 f"got {autoreset_mode} (the env resets every ended sub-env)")
             mode = autoreset_mode
         else:
             mode = AUTORESET_MODES[checks.choice("autoreset_mode", autoreset_mode, tuple(AUTORESET_MODES))]
@@ -79,7 +87,6 @@ class DriveVectorEnv(VectorEnv):
         self.core = core = DriveCore(self.task, max_episode_steps=max_episode_steps, **kwargs)
         self.max_episode_steps = core.max_episode_steps
         self._step_keys = self._step_names()     # the settings are fixed: one list for every step
-        expose_model(self, core)
         self.single_observation_space, self.single_action_space = single_spaces(core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

@@ -138,3 +138,48 @@ def test_wrappers_that_change_the_spaces_are_refused():
     kept = gym.wrappers.RecordEpisodeStatistics(gym.wrappers.TimeLimit(env, 50))
     obs, _ = kept.reset(seed=0)
     kept.step(baselines.make("sqtoc", kept).predict(obs)[0])
+
+
+@pytest.mark.parametrize("make", [lambda: gym.make("qtoc/PMSMSpeed-v0").unwrapped,
+                                  lambda: gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2,
+                                                       vectorization_mode="vector_entry_point")])
+def test_the_settings_an_env_reports_are_read_only(make):
+    """The reproduction: env.unwrapped.sampling_time = 1e-5 (or v_dc, delay) was taken and read
+    back while the plant went on at its own h and v_dc; now it is an AttributeError naming it."""
+    env = make()
+    before = (env.sampling_time, env.v_dc, env.delay, env.params, env.observation_names)
+    for name, value in [("sampling_time", 1e-5), ("v_dc", 100.0), ("delay", 1), ("u_max", 1.0),
+                        ("params", None), ("observation_names", ()), ("state_names", ()), ("reference_names", ())]:
+        with pytest.raises(AttributeError, match=f"^{name}: read-only, fixed when the env is built"):
+            setattr(env, name, value)
+    assert (env.sampling_time, env.v_dc, env.delay, env.params, env.observation_names) == before
+    assert env.sampling_time == env.core.h and env.reference_names == env.core.ref_names
+
+
+def test_a_step_before_the_first_reset_is_an_error_in_the_scalar_env_too():
+    """env.unwrapped.step(0) before any reset returned a zero observation and reward 0 (the
+    vector env raised); gym.make's OrderEnforcing said so only above the env."""
+    env = gym.make("qtoc/PMSMTorque-v0").unwrapped
+    with pytest.raises(RuntimeError, match=r"^step: call reset\(\) before the first step"):
+        env.step(0)
+    with pytest.raises(ValueError):
+        env.reset(options={"scenario": "nosuch"})
+    with pytest.raises(RuntimeError, match="^step: call reset"):
+        env.step(0)                     # a reset that raised started nothing
+    env.reset(seed=0)
+    env.step(0)
+
+
+def test_autoreset_modes_by_either_name_and_disabled_refused():
+    from gymnasium.vector import AutoresetMode
+
+    for name, mode in [("next_step", AutoresetMode.NEXT_STEP), ("NextStep", AutoresetMode.NEXT_STEP),
+                       ("same_step", AutoresetMode.SAME_STEP), ("SameStep", AutoresetMode.SAME_STEP),
+                       (AutoresetMode.SAME_STEP, AutoresetMode.SAME_STEP)]:
+        venv = gym.make_vec("qtoc/PMSMTorque-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                            autoreset_mode=name)
+        assert venv.metadata["autoreset_mode"] == mode
+    for bad in (AutoresetMode.DISABLED, "disabled", "Disabled"):
+        with pytest.raises(ValueError, match="^autoreset_mode: expected one of"):
+            gym.make_vec("qtoc/PMSMTorque-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                         autoreset_mode=bad)
