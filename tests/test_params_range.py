@@ -97,8 +97,9 @@ def test_drawn_plant_equals_params_of_the_draw(env_id, kwargs):
         obs, info = env.reset(seed=seed, options=options)
         plain = gym.make(env_id, params=env.unwrapped.episode_params, **kwargs)
         assert plain.unwrapped.core.substeps == env.unwrapped.core.substeps
-        same = {"state": info["state"], "reference": info["reference"],
-                "load": {plain.unwrapped.core.load_name: info["load"][plain.unwrapped.core.load_name]}}
+        same = {"state": info["state"], "reference": info["reference"]}
+        if plain.unwrapped.task.has_load:
+            same["load"] = {plain.unwrapped.core.load_name: info["load"][plain.unwrapped.core.load_name]}
         obs2, info2 = plain.reset(seed=seed, options=same if options is None else options)
         np.testing.assert_array_equal(obs, obs2)
         assert info2["state"] == info["state"]
