@@ -1,6 +1,6 @@
 """Learned-policy inference at controller speed: an SB3 MLP policy as a compiled forward pass.
 
-    python -m agents.export MODEL.zip --algo ALGO [--vecnormalize PATH] [--out PATH.npz]
+    python -m agents.export MODEL.zip --algo ALGO [--vecnormalize PATH | --no-vecnormalize] [--out PATH.npz]
 
 An SB3 ``predict`` call costs 100–200 µs, almost all of it torch and argument handling,
 against the drives' sampling periods h = 30.7 / 46.1 µs; the network itself (two hidden
@@ -27,7 +27,12 @@ What is exported (the deterministic ``predict(obs, deterministic=True)`` path):
   0-d array).
 
 Anything else (CNN or dict observations, recurrent policies, other action spaces, unknown
-layers) raises a ``TypeError`` that names it. The arrays go to a small ``.npz``
+layers) raises a ``TypeError`` that names it; a file, an array or an observation that does not
+work is a ``ValueError`` naming it (:func:`load` checks every field; ``predict`` refuses an
+observation whose decision would overflow, so no action is NaN). The command line checks
+``--algo`` against the model file (:func:`model_algos`) and, where normalisation statistics lie
+beside the model, asks for ``--vecnormalize`` or ``--no-vecnormalize``; its errors are usage
+errors (exit 2). The arrays go to a small ``.npz``
 (:meth:`ExportedPolicy.save`, :func:`load`), normally ``model_export.npz`` beside ``model.zip``
 (:func:`export_path`; :func:`exported_run` makes a run folder's ``agents.run_folder.Run``
 decide through it).
@@ -37,7 +42,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import numbers
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +54,7 @@ import numpy as np
 from numba import njit
 
 from baselines.registry import check_predict_arguments
+from qtoc_envs import checks
 
 #: Format version of the .npz; a file of another version is refused by :func:`load`.
 FORMAT_VERSION = 1
@@ -54,11 +62,19 @@ FORMAT_VERSION = 1
 ACTIVATIONS = {"identity": 0, "tanh": 1, "relu": 2, "leaky_relu": 3, "elu": 4, "hardtanh": 5}
 #: How the network output becomes the action (SB3 ``predict``'s last step).
 HEADS = {"clip": 0, "squash_unscale": 1, "unscale": 2, "argmax": 3}
+#: The header fields of the .npz (``meta`` is optional); another field is refused by :func:`load`.
+HEADER_KEYS = ("format", "layers", "activations", "head", "obs_shape", "epsilon", "clip_obs", "n_actions")
+#: The largest magnitude of an unnormalised observation element: SB3 feeds float32 tensors, and a
+#: larger value is inf there (the network's output then NaN or meaningless).
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 @njit(cache=True)
 def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params, head, low, high):
-    """The decision: normalise, the MLP layer by layer, the head. float64 throughout."""
+    """The decision: normalise, the MLP layer by layer, the head. float64 throughout.
+
+    Returns (action, finite): ``finite`` False when the network's output (before the head) has a
+    NaN or ±inf element, an overflow the head would hide (argmax, tanh) or pass on as NaN."""
     n_in = obs.shape[0]
     x = np.empty(n_in)
     for i in range(n_in):
@@ -94,6 +110,9 @@ def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params
                 s = p0 if s < p0 else (p1 if s > p1 else s)
             y[j] = s
         x = y
+    for j in range(x.shape[0]):
+        if not math.isfinite(x[j]):
+            return np.empty(0), False
     if head == 3:
         best = 0
         for j in range(1, x.shape[0]):
@@ -101,7 +120,7 @@ def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params
                 best = j
         out = np.empty(1)
         out[0] = best
-        return out
+        return out, True
     out = np.empty(x.shape[0])
     for j in range(x.shape[0]):
         a = x[j]
@@ -112,7 +131,7 @@ def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params
         else:
             a = low[j] + 0.5 * (a + 1.0) * (high[j] - low[j])
         out[j] = a
-    return out
+    return out, True
 
 
 @dataclass
@@ -172,48 +191,76 @@ class ExportedPolicy:
         self._n_in = n_in
 
     def _validate(self) -> None:
-        if not self.weights or len(self.weights) != len(self.biases) or len(self.weights) != len(self.activations) \
-                or len(self.weights) != len(self.activation_params):
+        """Every field checked, named in the message: a TypeError for the wrong kind, a ValueError
+        for a value out of range (non-finite arrays, var + epsilon ≤ 0, low > high, ...)."""
+        self.obs_shape = _obs_shape(self.obs_shape)
+        lists = {"weights": self.weights, "biases": self.biases, "activations": self.activations,
+                 "activation_params": self.activation_params}
+        for name, value in lists.items():
+            if not isinstance(value, (list, tuple)):
+                raise TypeError(f"{name}: expected a list (one entry per Linear layer), got {type(value).__name__}")
+        if not self.weights or len({len(v) for v in lists.values()}) != 1:
             raise ValueError("ExportedPolicy: weights, biases, activations and activation_params must be "
                              f"non-empty lists of one length, got {len(self.weights)}, {len(self.biases)}, "
                              f"{len(self.activations)}, {len(self.activation_params)}")
-        if len(self.obs_shape) != 1:
-            raise ValueError(f"obs_shape: expected a 1-D observation, got {self.obs_shape}")
         n = self.obs_shape[0]
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
-            w, b = np.asarray(w), np.asarray(b)
-            if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != n:
+            w, b = _real_array(f"layer {k}: weights", w), _real_array(f"layer {k}: biases", b)
+            if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != n or w.shape[0] < 1:
                 raise ValueError(f"layer {k}: expected weights (out, {n}) and biases (out,), got {w.shape} and "
                                  f"{b.shape}")
             if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
                 raise ValueError(f"layer {k}: weights or biases are not finite")
             n = w.shape[0]
         for a in self.activations:
-            if a not in ACTIVATIONS:
+            if not isinstance(a, str) or a not in ACTIVATIONS:
                 raise ValueError(f"activations: unknown {a!r}; expected one of {sorted(ACTIVATIONS)}")
-        if self.head not in HEADS:
+        params = _real_array("activation_params", self.activation_params)
+        if params.shape != (len(self.weights), 2) or not np.all(np.isfinite(params)):
+            raise ValueError(f"activation_params: expected one finite pair (p0, p1) per layer, got "
+                             f"{self.activation_params!r}")
+        for k, (a, (p0, p1)) in enumerate(zip(self.activations, params)):
+            if a == "hardtanh" and not p0 < p1:
+                raise ValueError(f"activation_params: layer {k}'s hardtanh needs min < max, got ({p0}, {p1})")
+        if not isinstance(self.head, str) or self.head not in HEADS:
             raise ValueError(f"head: expected one of {sorted(HEADS)}, got {self.head!r}")
         if (self.head == "argmax") != (self.n_actions is not None):
             raise ValueError(f"head {self.head!r}: argmax goes with a Discrete space (n_actions), the others "
                              f"with a Box (low, high); got n_actions={self.n_actions!r}")
         if self.n_actions is not None:
+            self.n_actions = checks.integer("n_actions", self.n_actions, 1, 2 ** 31)
             if self.n_actions != n:
                 raise ValueError(f"n_actions: {self.n_actions} but the last layer has {n} outputs")
+            if self.low is not None or self.high is not None:
+                raise ValueError("low, high: a Discrete policy (n_actions) has no action bounds; got them")
         else:
             if self.low is None or self.high is None or np.shape(self.low) != (n,) or np.shape(self.high) != (n,):
                 raise ValueError(f"low, high: expected two arrays of shape ({n},) like the last layer, got "
                                  f"{None if self.low is None else np.shape(self.low)} and "
                                  f"{None if self.high is None else np.shape(self.high)}")
-            if not (np.all(np.isfinite(self.low)) and np.all(np.isfinite(self.high))):
+            low, high = _real_array("low", self.low), _real_array("high", self.high)
+            if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
                 raise ValueError("low, high: a Box action space with infinite bounds cannot be exported")
+            if not np.all(low <= high):
+                raise ValueError(f"low, high: expected low <= high element by element, got {low} and {high}")
+        self.epsilon = checks.real("epsilon", self.epsilon, 0.0)
+        self.clip_obs = checks.real("clip_obs", self.clip_obs, positive=True)
+        if (self.obs_mean is None) != (self.obs_var is None):
+            raise ValueError("obs_mean, obs_var: give both (a VecNormalize's statistics) or neither, got "
+                             f"{'obs_mean' if self.obs_var is None else 'obs_var'} alone")
         if self.obs_mean is not None:
             shape = tuple(self.obs_shape)
-            if np.shape(self.obs_mean) != shape or np.shape(self.obs_var) != shape:
-                raise ValueError(f"obs_mean, obs_var: expected shape {shape}, got {np.shape(self.obs_mean)} and "
-                                 f"{np.shape(self.obs_var)}")
-            if not (self.epsilon >= 0 and self.clip_obs > 0 and np.all(np.asarray(self.obs_var) >= 0)):
-                raise ValueError(f"VecNormalize statistics: expected var >= 0, epsilon >= 0 and clip_obs > 0, got "
-                                 f"epsilon={self.epsilon!r}, clip_obs={self.clip_obs!r}")
+            mean, var = _real_array("obs_mean", self.obs_mean), _real_array("obs_var", self.obs_var)
+            if mean.shape != shape or var.shape != shape:
+                raise ValueError(f"obs_mean, obs_var: expected shape {shape}, got {mean.shape} and {var.shape}")
+            if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var))):
+                raise ValueError("obs_mean, obs_var: VecNormalize statistics must be finite, got "
+                                 f"mean {mean} and var {var}")
+            if not (np.all(var >= 0) and np.all(var.astype(np.float64) + self.epsilon > 0)):
+                raise ValueError(f"obs_var, epsilon: expected var >= 0 and var + epsilon > 0 (the scale "
+                                 f"sqrt(var + epsilon) divides), got var {var} and epsilon={self.epsilon!r}")
+        if not isinstance(self.meta, dict):
+            raise TypeError(f"meta: expected a dict, got {type(self.meta).__name__}")
 
     # --- deciding ---------------------------------------------------------------------------------------------
 
@@ -226,7 +273,9 @@ class ExportedPolicy:
 
         Raises:
             ValueError: ``observation`` is not a real array of the exported shape with finite
-                elements, ``deterministic`` is False or ``state`` not None.
+                elements (without normalisation also within ±:data:`FLOAT32_MAX`, what SB3's
+                float32 tensors hold), the network's output for it is not finite (an overflow:
+                the action would be NaN), ``deterministic`` is False or ``state`` not None.
             TypeError: ``deterministic`` or ``episode_start`` of another type.
         """
         check_predict_arguments(state, episode_start, deterministic)
@@ -236,12 +285,19 @@ class ExportedPolicy:
         if obs.shape != self.obs_shape or obs.dtype.kind not in "fiu":
             raise ValueError(f"observation: expected a numeric array of shape {self.obs_shape}, got "
                              f"{obs.dtype} {obs.shape}")
-        if not np.all(np.isfinite(obs)):
-            bad = [j for j in range(obs.shape[0]) if not np.isfinite(obs[j])]
-            raise ValueError(f"observation: expected finite elements, got {', '.join(f'[{j}] = {obs[j]!r}' for j in bad)}")
-        out = _forward(obs.astype(np.float64).reshape(self._n_in), self._mean, self._scale, float(self.clip_obs),
-                       self._norm, self._weights, self._biases, self._acts, self._act_params, self._head,
-                       self._low, self._high)
+        x = obs.astype(np.float64).reshape(self._n_in)
+        if not np.all(np.isfinite(x)):
+            bad = [j for j in range(x.shape[0]) if not np.isfinite(x[j])]
+            raise ValueError(f"observation: expected finite elements, got {', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)}")
+        if not self._norm and np.any(np.abs(x) > FLOAT32_MAX):
+            bad = [j for j in range(x.shape[0]) if abs(x[j]) > FLOAT32_MAX]
+            raise ValueError(f"observation: {', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)} beyond float32's range "
+                             f"±{FLOAT32_MAX:.4g} (the policy reads float32 observations)")
+        out, finite = _forward(x, self._mean, self._scale, float(self.clip_obs), self._norm, self._weights,
+                               self._biases, self._acts, self._act_params, self._head, self._low, self._high)
+        if not finite:
+            raise ValueError(f"observation: the network's output overflows (not finite) for {checks.show(obs)}: "
+                             "the observation is far outside the range the policy was trained on")
         if self.n_actions is not None:
             return np.array(int(out[0]), dtype=np.int64), None
         return out.astype(np.float32).reshape(self._action_shape), None
@@ -252,8 +308,14 @@ class ExportedPolicy:
     # --- files ------------------------------------------------------------------------------------------------
 
     def save(self, path: str | Path) -> Path:
-        """Write the arrays to ``path`` (.npz, through a temporary file); returns the path."""
-        path = Path(path)
+        """Write the arrays to ``path`` (.npz, through a temporary file in its folder, removed when
+        the write fails); returns the path.
+
+        Raises:
+            ValueError: ``path`` does not end in .npz, is a folder, its folder does not exist or
+                cannot be written, or ``meta`` is not JSON.
+        """
+        path = _npz_target("path", path)
         arrays: dict[str, np.ndarray] = {}
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
             arrays[f"w{k}"] = np.asarray(w, dtype=np.float32 if np.asarray(w).dtype == np.float32 else np.float64)
@@ -266,42 +328,132 @@ class ExportedPolicy:
             arrays["low"] = np.asarray(self.low, dtype=np.float64)
             arrays["high"] = np.asarray(self.high, dtype=np.float64)
         header = {"format": FORMAT_VERSION, "layers": len(self.weights), "activations": list(self.activations),
-                  "head": self.head, "obs_shape": list(self.obs_shape), "epsilon": self.epsilon,
-                  "clip_obs": self.clip_obs, "n_actions": self.n_actions, "meta": self.meta}
-        arrays["header"] = np.array(json.dumps(header))
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        os.close(fd)
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
+                  "head": self.head, "obs_shape": list(self.obs_shape), "epsilon": float(self.epsilon),
+                  "clip_obs": float(self.clip_obs), "n_actions": self.n_actions, "meta": self.meta}
+        try:
+            arrays["header"] = np.array(json.dumps(header, allow_nan=False))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"meta: expected JSON values (str, finite numbers, lists, dicts): {exc}") from None
+        tmp = None
+        try:
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)
+            os.replace(tmp, path)
+            tmp = None
+        except OSError as exc:
+            raise ValueError(f"path: cannot write {str(path)!r}: {exc.strerror or exc}") from None
+        finally:
+            if tmp is not None and os.path.exists(tmp):
+                os.unlink(tmp)
         return path
+
+
+def _obs_shape(value: Any) -> tuple[int]:
+    """``obs_shape`` as a tuple of one positive int (a list or tuple of an integer)."""
+    if not isinstance(value, (tuple, list)) or not all(isinstance(v, numbers.Integral) and not isinstance(v, bool)
+                                                      for v in value):
+        raise TypeError(f"obs_shape: expected a 1-D shape, a tuple (n,) of one positive integer, got "
+                        f"{type(value).__name__} {checks.show(value)}")
+    if len(value) != 1 or value[0] < 1:
+        raise ValueError(f"obs_shape: expected a 1-D observation, a tuple (n,) with n >= 1, got {tuple(value)}")
+    return (int(value[0]),)
+
+
+def _real_array(name: str, value: Any) -> np.ndarray:
+    """``value`` as an array of real numbers (not bools, strings or objects), else a TypeError naming it."""
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: expected an array of real numbers: {exc}") from None
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"{name}: expected an array of real numbers, got dtype {a.dtype}")
+    return a
+
+
+def _npz_target(name: str, path: str | Path) -> Path:
+    """``path`` as a .npz file to write: its folder exists and it is no folder itself."""
+    try:
+        path = Path(path)
+    except TypeError:
+        raise TypeError(f"{name}: expected a path, got {type(path).__name__}") from None
+    if path.suffix != ".npz":
+        raise ValueError(f"{name}: expected a file name ending in .npz, got {str(path)!r}")
+    if path.is_dir():
+        raise ValueError(f"{name}: {str(path)!r} is a folder; expected a .npz file name")
+    if not path.parent.is_dir():
+        raise ValueError(f"{name}: no folder {str(path.parent)!r} to write {path.name} in")
+    return path
 
 
 def load(path: str | Path) -> ExportedPolicy:
     """An :class:`ExportedPolicy` from a file written by :meth:`ExportedPolicy.save`.
 
+    Every part is checked (:meth:`ExportedPolicy._validate`): the header's fields and the arrays
+    it names, no others, finite statistics, weights and bounds.
+
     Raises:
-        ValueError: no such file, not an exported policy, or another format version.
+        ValueError: no such file, a file that cannot be read (cut, empty, no .npz), not an
+            exported policy, another format version, or a field out of range; the message
+            names the file.
     """
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"path: no exported policy at {str(path)!r}")
-    with np.load(path, allow_pickle=False) as z:
-        if "header" not in z.files:
-            raise ValueError(f"{path}: not an exported policy (no header)")
-        h = json.loads(str(z["header"]))
-        if h.get("format") != FORMAT_VERSION:
-            raise ValueError(f"{path}: format {h.get('format')!r}, this code reads {FORMAT_VERSION}")
-        n = h["layers"]
+        raise ValueError(f"path: no exported policy at {str(path)!r}"
+                         + (" (a folder)" if path.is_dir() else ""))
+    try:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise ValueError(f"a single {type(z).__name__}, not an .npz archive")
+        with z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:   # noqa: BLE001 - BadZipFile, EOFError, zlib.error, OSError, pickled data
+        raise ValueError(f"{path}: cannot read it as an exported policy (.npz): {type(exc).__name__}: {exc}") from None
+    if "header" not in arrays:
+        raise ValueError(f"{path}: not an exported policy (no header)")
+    hv = arrays.pop("header")
+    if hv.shape != () or hv.dtype.kind != "U":
+        raise ValueError(f"{path}: header: expected a JSON string, got {hv.dtype} of shape {hv.shape}")
+    try:
+        h = json.loads(str(hv))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: header: not JSON ({exc})") from None
+    if not isinstance(h, dict):
+        raise ValueError(f"{path}: header: expected a JSON object, got {checks.show(h)}")
+    fmt = h.get("format")
+    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt != FORMAT_VERSION:
+        raise ValueError(f"{path}: format {fmt!r}, this code reads {FORMAT_VERSION} (an integer)")
+    missing = [k for k in HEADER_KEYS if k not in h]
+    unknown = sorted(set(h) - set(HEADER_KEYS) - {"meta"})
+    if missing or unknown:
+        raise ValueError(f"{path}: header: " + "; ".join(
+            ([f"missing {missing}"] if missing else []) + ([f"unknown fields {unknown}"] if unknown else [])))
+    n = h["layers"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"{path}: header: layers: expected a positive integer, got {checks.show(n)}")
+    layer_names = [f"{c}{k}" for k in range(n) for c in "wb"]
+    names = set(layer_names) | {"activation_params"}
+    names |= {"obs_mean", "obs_var"} & set(arrays)
+    names |= {"low", "high"} & set(arrays)
+    absent = [k for k in sorted(names) if k not in arrays]
+    extra = sorted(set(arrays) - names)
+    if absent or extra:
+        raise ValueError(f"{path}: header: layers = {n}, the arrays do not fit it: " + "; ".join(
+            ([f"missing {checks.show(absent)}"] if absent else []) + ([f"unexpected {checks.show(extra)}"] if extra else [])))
+    params = arrays["activation_params"]
+    if params.ndim != 2 or params.shape[1:] != (2,):
+        raise ValueError(f"{path}: activation_params: expected shape ({n}, 2), got {params.shape}")
+    try:
         return ExportedPolicy(
-            weights=[z[f"w{k}"] for k in range(n)], biases=[z[f"b{k}"] for k in range(n)],
-            activations=list(h["activations"]), activation_params=[tuple(p) for p in z["activation_params"]],
-            head=h["head"], obs_shape=tuple(h["obs_shape"]),
-            obs_mean=z["obs_mean"] if "obs_mean" in z.files else None,
-            obs_var=z["obs_var"] if "obs_var" in z.files else None,
-            epsilon=float(h["epsilon"]), clip_obs=float(h["clip_obs"]),
-            low=z["low"] if "low" in z.files else None, high=z["high"] if "high" in z.files else None,
+            weights=[arrays[f"w{k}"] for k in range(n)], biases=[arrays[f"b{k}"] for k in range(n)],
+            activations=h["activations"], activation_params=[tuple(p) for p in params],
+            head=h["head"], obs_shape=h["obs_shape"],
+            obs_mean=arrays.get("obs_mean"), obs_var=arrays.get("obs_var"),
+            epsilon=h["epsilon"], clip_obs=h["clip_obs"],
+            low=arrays.get("low"), high=arrays.get("high"),
             n_actions=h["n_actions"], meta=h.get("meta", {}))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
 
 
 # --- reading an SB3 model ---------------------------------------------------------------------------------------
@@ -438,7 +590,11 @@ def export(model, vec_normalize=None, meta: dict | None = None) -> ExportedPolic
     mean = var = None
     eps, clip = 1e-8, 10.0
     if vec_normalize is not None:
-        if getattr(vec_normalize, "norm_obs", False):
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        if not isinstance(vec_normalize, VecNormalize):
+            raise TypeError(f"vec_normalize: expected a VecNormalize or None, got {type(vec_normalize).__name__}")
+        if vec_normalize.norm_obs:
             rms = vec_normalize.obs_rms
             if isinstance(rms, dict):
                 raise TypeError("vec_normalize: dict observations cannot be exported")
@@ -454,43 +610,164 @@ def export(model, vec_normalize=None, meta: dict | None = None) -> ExportedPolic
                           clip_obs=clip, low=low, high=high, n_actions=n_act, meta=info)
 
 
-def load_sb3(path: str | Path, algo: str):
-    """Load a saved SB3 / sb3-contrib model of class ``algo`` (e.g. "PPO", "TQC") on the CPU."""
-    import stable_baselines3 as sb3
+#: Keys of a saved model's ``data`` that tell algorithms with one policy class apart (PPO, A2C and
+#: TRPO all save an ActorCriticPolicy): the zip is algorithm X only when X's markers are in it and
+#: no algorithm of the same policy class has more markers there. A2C has none (its keys are PPO's
+#: less these); TD3 and DDPG (TD3 with other defaults) save the same, either name is taken.
+MARKERS = {"ppo": ("clip_range", "n_epochs"), "trpo": ("cg_max_steps", "n_critic_updates")}
 
-    cls = getattr(sb3, algo.upper(), None)
-    if cls is None:
+
+def _model_data(path: Path) -> dict[str, Any]:
+    """The ``data`` JSON of a saved SB3 model, read without loading it."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data").decode())
+    except KeyError:
+        raise ValueError(f"model: {path} is a zip but not a saved SB3 model (no 'data' in it)") from None
+    except (zipfile.BadZipFile, OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"model: cannot read {path} as a saved SB3 model (.zip): {type(exc).__name__}: {exc}") from None
+    if not isinstance(data, dict) or "policy_class" not in data:
+        raise ValueError(f"model: {path}: its 'data' has no policy_class; not a saved SB3 model")
+    return data
+
+
+def model_algos(path: str | Path) -> list[str]:
+    """The names (``agents.algos``) of the algorithms that could have saved the model at ``path``,
+    from its policy class and :data:`MARKERS`; more than one only where they save the same
+    (TD3 and DDPG).
+
+    Raises:
+        ValueError: ``path`` is no readable SB3 model, or of a policy class no algorithm knows.
+    """
+    from stable_baselines3.common.save_util import json_to_data
+
+    from .algos import ALGOS
+
+    path = Path(path)
+    data = _model_data(path)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # json_to_data warns and skips what it cannot unpickle
+        pc = json_to_data(json.dumps({"policy_class": data["policy_class"]})).get("policy_class")
+    if not isinstance(pc, type):
+        raise ValueError(f"model: {path}: cannot read its policy class")
+    fits: dict[str, int] = {}                  # algo → depth of the policy class it knows pc by
+    for name, algo in ALGOS.items():
         try:
-            import sb3_contrib
+            known = algo.cls().policy_aliases.values()
         except ImportError:
-            sb3_contrib = None
-        cls = getattr(sb3_contrib, algo.upper(), None) if sb3_contrib is not None else None
-    if cls is None:
-        raise ValueError(f"algo: {algo!r} is neither a stable_baselines3 nor an sb3_contrib algorithm")
-    return cls.load(str(path), device="cpu")
+            continue
+        depths = [len(c.__mro__) for c in known if issubclass(pc, c)]
+        if depths:
+            fits[name] = max(depths)
+    if not fits:
+        raise ValueError(f"model: {path}: its policy class {pc.__name__} is none of {sorted(ALGOS)}'s")
+    deepest = max(fits.values())
+    named = [a for a, d in fits.items() if d == deepest and all(k in data for k in MARKERS.get(a, ()))]
+    most = max(len(MARKERS.get(a, ())) for a in named)
+    return sorted(a for a in named if len(MARKERS.get(a, ())) == most)
+
+
+def load_sb3(path: str | Path, algo: str):
+    """Load a saved SB3 / sb3-contrib model of algorithm ``algo`` on the CPU.
+
+    ``algo``: a name ``agents.algos`` knows (``ppo``, ``tqc``, ``ppo_lstm``, its alias
+    ``recurrentppo``; case-insensitive, so also the class names PPO, TQC).
+
+    Raises:
+        ValueError: an unknown ``algo``, no model file at ``path`` (a folder, a missing file),
+            a file that is no SB3 model, a model another algorithm saved (:func:`model_algos`),
+            or one that fails to load (the message names the file).
+    """
+    from .algos import get_algo
+    from .run_folder import _load_model
+
+    spec = get_algo(algo)
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"model: {str(path)!r} is a folder; expected a saved model .zip (e.g. {path / 'model.zip'})")
+    if not path.is_file():
+        raise ValueError(f"model: no file {str(path)!r}")
+    saved = model_algos(path)
+    if spec.name not in saved:
+        raise ValueError(f"algo: {path} was saved by {' or '.join(saved)}, not {spec.name}; pass --algo {saved[0]}")
+    try:
+        cls = spec.cls()
+    except ImportError as exc:
+        raise ValueError(str(exc)) from None
+    try:
+        return _load_model(cls, path, "cpu")
+    except Exception as exc:     # noqa: BLE001 - a damaged policy.pth, a pickled object of another version
+        raise ValueError(f"model: cannot load {path} as {spec.cls_name}: {type(exc).__name__}: {exc}") from None
 
 
 def load_vec_normalize(path: str | Path):
-    """The ``VecNormalize`` statistics pickled by SB3 (``VecNormalize.save``), without an env."""
+    """The ``VecNormalize`` statistics pickled by SB3 (``VecNormalize.save``), without an env.
+
+    Raises:
+        ValueError: no file at ``path``, or one that is not a pickled VecNormalize (named).
+    """
     import pickle
 
-    with open(path, "rb") as f:
-        vn = pickle.load(f)
     from stable_baselines3.common.vec_env import VecNormalize
 
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"vecnormalize: no file {str(path)!r}" + (" (a folder)" if path.is_dir() else ""))
+    try:
+        with open(path, "rb") as f:
+            vn = pickle.load(f)
+    except Exception as exc:     # noqa: BLE001 - UnpicklingError, EOFError, a class that no longer exists
+        raise ValueError(f"vecnormalize: cannot read {path} as a pickled VecNormalize: {type(exc).__name__}: "
+                         f"{exc}") from None
     if not isinstance(vn, VecNormalize):
-        raise ValueError(f"{path}: expected a pickled VecNormalize, got {type(vn).__name__}")
+        raise ValueError(f"vecnormalize: {path}: expected a pickled VecNormalize, got {type(vn).__name__}")
     return vn
 
 
+def statistics_beside(model_path: str | Path) -> list[Path]:
+    """The VecNormalize pickles in the model's folder (``*vecnormalize*.pkl``: ``vecnormalize.pkl``,
+    ``best_vecnormalize.pkl``, the checkpoints' ``model_vecnormalize_<n>_steps.pkl``)."""
+    return sorted(Path(model_path).parent.glob("*vecnormalize*.pkl"))
+
+
 def export_file(model_path: str | Path, algo: str, vecnormalize_path: str | Path | None = None,
-                out: str | Path | None = None) -> Path:
-    """Export a saved model (and its ``vecnormalize.pkl``) to ``out`` (default :func:`export_path`)."""
+                out: str | Path | None = None, *, no_vecnormalize: bool = False) -> Path:
+    """Export a saved model (and its ``vecnormalize.pkl``) to ``out`` (default :func:`export_path`).
+
+    A model trained under normalisation decides on normalised observations: exported without
+    its statistics it is a different policy. So where VecNormalize pickles lie beside the model
+    (:func:`statistics_beside`) one of them must be given, or ``no_vecnormalize`` say that raw
+    observations are meant.
+
+    Raises:
+        ValueError: any input that does not work (the model, ``algo``, the statistics, ``out``),
+            named, before anything is written.
+        TypeError: a model that cannot be exported (recurrent, CNN, other layers).
+    """
     model_path = Path(model_path)
+    if vecnormalize_path is not None and no_vecnormalize:
+        raise ValueError("vecnormalize: given together with no_vecnormalize; pass one of them")
     model = load_sb3(model_path, algo)
+    target = _npz_target("out", Path(out) if out is not None else export_path(model_path))
+    beside = statistics_beside(model_path)
+    if vecnormalize_path is None and beside and not no_vecnormalize:
+        raise ValueError(f"vecnormalize: {model_path} has normalisation statistics beside it "
+                         f"({', '.join(p.name for p in beside)}); pass the one it was trained with "
+                         "(--vecnormalize) or --no-vecnormalize for a policy on raw observations")
     vn = load_vec_normalize(vecnormalize_path) if vecnormalize_path is not None else None
-    pol = export(model, vn, meta={"source": model_path.name})
-    path = pol.save(Path(out) if out is not None else export_path(model_path))
+    if vn is not None and vn.norm_obs and tuple(np.shape(vn.obs_rms.mean)) != tuple(model.observation_space.shape):
+        raise ValueError(f"vecnormalize: {vecnormalize_path}: statistics of shape {np.shape(vn.obs_rms.mean)} do "
+                         f"not fit the model's observation space {model.observation_space}")
+    try:
+        pol = export(model, vn, meta={"source": model_path.name})
+    except ValueError as exc:
+        raise ValueError(f"{model_path}" + (f" with {vecnormalize_path}" if vn is not None else "") + f": {exc}") \
+            from None
+    path = pol.save(target)
     print(f"wrote {path}")
     return path
 
@@ -553,13 +830,25 @@ def exported_run(run, save: bool = True):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line (see the module docstring): 0 when the export is written, 2 after a usage
+    error (printed, naming the argument or file; nothing written)."""
+    from .algos import ALGOS
+
     ap = argparse.ArgumentParser(prog="python -m agents.export", description=__doc__.split("\n\n")[0])
     ap.add_argument("model", help="a saved SB3 model (.zip)")
-    ap.add_argument("--algo", required=True, help="the SB3 / sb3-contrib class name (PPO, SAC, TQC, ...)")
-    ap.add_argument("--vecnormalize", default=None, help="the VecNormalize pickle saved beside the model")
+    ap.add_argument("--algo", required=True,
+                    help=f"the algorithm that saved it: one of {sorted(ALGOS)} (agents.algos; case-insensitive)")
+    norm = ap.add_mutually_exclusive_group()
+    norm.add_argument("--vecnormalize", default=None, help="the VecNormalize pickle saved beside the model")
+    norm.add_argument("--no-vecnormalize", action="store_true",
+                      help="export for raw observations although normalisation statistics lie beside the model")
     ap.add_argument("--out", default=None, help="output .npz (default: <model>_export.npz beside the model)")
     args = ap.parse_args(argv)
-    export_file(args.model, args.algo, args.vecnormalize, args.out)
+    try:
+        export_file(args.model, args.algo, args.vecnormalize, args.out, no_vecnormalize=args.no_vecnormalize)
+    except (ValueError, TypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

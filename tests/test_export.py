@@ -191,3 +191,183 @@ def test_bad_arrays_are_refused(tmp_path):
     np.savez(tmp_path / "other.npz", a=np.zeros(2))
     with pytest.raises(ValueError, match="not an exported policy"):
         ex.load(tmp_path / "other.npz")
+
+
+# ----------------------------------------------------------------------------- bad input (issue #12)
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    """A PPO model trained 256 steps under VecNormalize, saved as agents.train does (model.zip,
+    vecnormalize.pkl), a good export of it, and an A2C / SAC model saved beside."""
+    d = tmp_path_factory.mktemp("saved")
+    venv = VecNormalize(DummyVecEnv([lambda: _env("continuous")] * 2))
+    model = PPO("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=1, device="cpu")
+    model.learn(256)
+    model.save(d / "model.zip")
+    venv.save(str(d / "vecnormalize.pkl"))
+    (d / "other").mkdir()
+    _make("a2c", "continuous").save(d / "other" / "a2c.zip")
+    _make("sac", "continuous").save(d / "other" / "sac.zip")
+    good = ex.export_file(d / "model.zip", "ppo", d / "vecnormalize.pkl", d / "good.npz")
+    return d, good
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["{d}/nonexist.zip", "--algo", "PPO"], "model: no file"),
+    (["{d}", "--algo", "PPO"], "is a folder; expected a saved model .zip"),
+    (["{d}/model.zip", "--algo", "foo"], "algo: unknown 'foo'"),
+    (["{d}/model.zip", "--algo", "SAC", "--no-vecnormalize"], "was saved by ppo, not sac"),
+    (["{d}/model.zip", "--algo", "A2C", "--no-vecnormalize"], "was saved by ppo, not a2c"),
+    (["{d}/model.zip", "--algo", "RecurrentPPO", "--no-vecnormalize"], "was saved by ppo, not ppo_lstm"),
+    (["{d}/other/a2c.zip", "--algo", "ppo"], "was saved by a2c, not ppo"),
+    (["{d}/other/sac.zip", "--algo", "tqc"], "was saved by sac, not tqc"),
+    (["{d}/vecnormalize.pkl", "--algo", "ppo"], "cannot read"),
+    (["{d}/model.zip", "--algo", "ppo"], "vecnormalize: {d}/model.zip has normalisation statistics beside it"),
+    (["{d}/model.zip", "--algo", "ppo", "--vecnormalize", "{d}/nope.pkl"], "vecnormalize: no file"),
+    (["{d}/model.zip", "--algo", "ppo", "--vecnormalize", "{d}/good.npz"], "cannot read {d}/good.npz as a pickled"),
+    (["{d}/model.zip", "--algo", "ppo", "--vecnormalize", "{d}/vecnormalize.pkl", "--out", "/nonexistent/x.npz"],
+     "out: no folder '/nonexistent'"),
+    (["{d}/model.zip", "--algo", "ppo", "--vecnormalize", "{d}/vecnormalize.pkl", "--out", "{d}/folder.npz"],
+     "out: '{d}/folder.npz' is a folder"),
+    (["{d}/model.zip", "--algo", "ppo", "--vecnormalize", "{d}/vecnormalize.pkl", "--out", "{d}/x.txt"],
+     "out: expected a file name ending in .npz"),
+])
+def test_export_command_line_errors_are_usage_errors(saved, capsys, argv, message):
+    """Each was a traceback (FileNotFoundError for nonexist.zip.zip, IsADirectoryError, UnpicklingError,
+    AttributeError for SAC on a PPO zip, the module's ValueError for --algo foo) or, for A2C on a PPO
+    zip and a normalised model without its statistics, a file written without a word."""
+    d, _ = saved
+    (d / "folder.npz").mkdir(exist_ok=True)
+    before = sorted(p.name for p in d.rglob("*"))
+    assert ex.main([a.replace("{d}", str(d)) for a in argv]) == 2
+    assert message.replace("{d}", str(d)) in capsys.readouterr().err
+    assert sorted(p.name for p in d.rglob("*")) == before          # nothing written, no temporary left
+
+
+def test_export_command_line_writes_with_or_without_statistics(saved, tmp_path):
+    d, good = saved
+    assert ex.main([str(d / "model.zip"), "--algo", "PPO", "--vecnormalize", str(d / "vecnormalize.pkl"),
+                    "--out", str(tmp_path / "n.npz")]) == 0
+    assert ex.main([str(d / "model.zip"), "--algo", "ppo", "--no-vecnormalize", "--out", str(tmp_path / "r.npz")]) == 0
+    assert ex.load(tmp_path / "n.npz").meta["normalized"] and not ex.load(tmp_path / "r.npz").meta["normalized"]
+    assert ex.model_algos(d / "model.zip") == ["ppo"]
+    assert ex.model_algos(d / "other" / "a2c.zip") == ["a2c"]
+    with pytest.raises(SystemExit):                                  # both: argparse's usage error
+        ex.main([str(d / "model.zip"), "--algo", "ppo", "--no-vecnormalize", "--vecnormalize", "x.pkl"])
+
+
+def _rewrite(good, target, header=None, **arrays):
+    """``good`` with header fields replaced (None: removed) and arrays replaced (None: removed)."""
+    import json
+
+    a = dict(np.load(good))
+    h = json.loads(str(a["header"]))
+    for k, v in (header if isinstance(header, dict) else {}).items():
+        h.pop(k) if v is None else h.__setitem__(k, v)
+    for k, v in arrays.items():
+        a.pop(k) if v is None else a.__setitem__(k, v)
+    a["header"] = np.array(json.dumps(h) if not isinstance(header, str) else header)
+    np.savez(target, **a)
+    return target
+
+
+@pytest.mark.parametrize("change,message", [
+    ("cut", "cannot read it as an exported policy (.npz): BadZipFile"),
+    ("empty", "cannot read it as an exported policy (.npz): EOFError"),
+    ("npy", "not an .npz archive"),
+    ({"header": {"layers": None}}, "header: missing ['layers']"),
+    ({"header": {"layers": 99}}, "layers = 99, the arrays do not fit it: missing"),
+    ({"header": {"layers": "2"}}, "layers: expected a positive integer"),
+    ({"header": {"format": True}}, "format True, this code reads 1"),
+    ({"header": {"epsilon": "abc"}}, "epsilon: expected a real number"),
+    ({"header": {"obs_shape": 3}}, "obs_shape: expected a 1-D shape"),
+    ({"header": {"extra": 1}}, "header: unknown fields ['extra']"),
+    ({"header": "[1]"}, "header: expected a JSON object"),
+    ({"header": "{nope"}, "header: not JSON"),
+    ({"header": {"epsilon": 0}, "obs_var": np.zeros(6)}, "var + epsilon > 0"),
+    ({"obs_mean": np.full(6, np.nan)}, "statistics must be finite"),
+    ({"obs_var": None}, "give both"),
+    ({"w0": np.full((64, 6), np.inf)}, "layer 0: weights or biases are not finite"),
+    ({"low": np.ones(2), "high": np.zeros(2)}, "expected low <= high"),
+    ({"high": np.array([1.0, np.inf])}, "infinite bounds"),
+    ({"stray": np.zeros(1)}, "unexpected ['stray']"),
+])
+def test_a_bad_export_file_is_a_value_error_naming_it(saved, tmp_path, change, message):
+    """These were BadZipFile, EOFError, KeyError, AttributeError, a bare JSONDecodeError or float error,
+    or loaded and then divided by zero or answered NaN in predict."""
+    _, good = saved
+    f = tmp_path / "bad.npz"
+    if change == "cut":
+        f.write_bytes(good.read_bytes()[:700])
+    elif change == "empty":
+        f.write_bytes(b"")
+    elif change == "npy":
+        np.save(tmp_path / "a.npy", np.zeros(3))
+        (tmp_path / "a.npy").rename(f)
+    else:
+        change = dict(change)
+        _rewrite(good, f, change.pop("header", None), **change)
+    with pytest.raises(ValueError) as err:
+        ex.load(f)
+    assert str(f) in str(err.value) and message in str(err.value)
+
+
+def test_the_export_never_answers_nan(saved):
+    """An unnormalised export answered NaN for np.full(6, 1e39) (float32 overflow) and 1e300."""
+    _, good = saved
+    pol = ex.load(good)
+    raw = ex.ExportedPolicy(weights=pol.weights, biases=pol.biases, activations=pol.activations,
+                            activation_params=pol.activation_params, head=pol.head, obs_shape=pol.obs_shape,
+                            low=pol.low, high=pol.high)
+    for v in (1e39, 1e300, -1e300):
+        with pytest.raises(ValueError, match="observation: .*beyond float32's range"):
+            raw.predict(np.full(6, v))
+    assert np.all(np.isfinite(raw.predict(np.full(6, 1e30))[0]))
+    assert np.all(np.isfinite(pol.predict(np.full(6, 1e300))[0]))    # normalised: clipped to ±clip_obs
+    huge = ex.ExportedPolicy(weights=[np.asarray(w, np.float64) * 1e150 for w in pol.weights], biases=pol.biases,
+                             activations=["identity"] * len(pol.weights), activation_params=pol.activation_params,
+                             head=pol.head, obs_shape=pol.obs_shape, low=pol.low, high=pol.high)
+    with pytest.raises(ValueError, match="observation: the network's output overflows"):
+        huge.predict(np.full(6, 1e30))
+    dqn = ex.export(_make("dqn", "finite"))             # argmax of NaN was action 0 without a word
+    over = ex.ExportedPolicy(**{**{k: getattr(dqn, k) for k in ("biases", "activation_params", "head", "obs_shape",
+                                                                  "n_actions")},
+                                "weights": [np.asarray(w, np.float64) * 1e200 for w in dqn.weights],
+                                "activations": ["identity"] * len(dqn.weights)})
+    with pytest.raises(ValueError, match="overflows"):
+        over.predict(np.full(6, 1e30))
+
+
+@pytest.mark.parametrize("kw,error,message", [
+    ({"obs_shape": 3}, TypeError, "obs_shape: expected a 1-D shape"),
+    ({"obs_shape": (0,)}, ValueError, "obs_shape: expected a 1-D observation"),
+    ({"weights": 5}, TypeError, "weights: expected a list"),
+    ({"epsilon": "abc"}, TypeError, "epsilon: expected a real number"),
+    ({"clip_obs": 0.0}, ValueError, "clip_obs: expected a positive number"),
+    ({"low": np.array(["a", "b"])}, TypeError, "low: expected an array of real numbers"),
+    ({"meta": 5}, TypeError, "meta: expected a dict"),
+    ({"activation_params": [(0.0, np.nan)] * 3}, ValueError, "activation_params: expected one finite pair"),
+])
+def test_exported_policy_arguments_are_named(saved, kw, error, message):
+    pol = ex.load(saved[1])
+    base = {k: getattr(pol, k) for k in ("weights", "biases", "activations", "activation_params", "head",
+                                         "obs_shape", "low", "high")}
+    with pytest.raises(error, match=message):
+        ex.ExportedPolicy(**{**base, **kw})
+
+
+def test_save_to_a_bad_path_leaves_no_temporary(saved, tmp_path, monkeypatch):
+    """ExportedPolicy.save(<folder>) was an IsADirectoryError that left a .npz.tmp beside it."""
+    pol = ex.load(saved[1])
+    (tmp_path / "f.npz").mkdir()
+    with pytest.raises(ValueError, match="is a folder"):
+        pol.save(tmp_path / "f.npz")
+    with pytest.raises(ValueError, match="no folder"):
+        pol.save(tmp_path / "no" / "p.npz")
+
+    def fail(*_):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(ex.os, "replace", fail)
+    with pytest.raises(ValueError, match="path: cannot write .*No space left"):
+        pol.save(tmp_path / "p.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.npz"]
