@@ -159,15 +159,54 @@ def vec_env_wrappers(value: Any) -> list[tuple[Callable, dict[str, Any]]]:
     return out
 
 
+def _literal(node: Any, where: str) -> Any:
+    """The value of one node of a ``dict(...)`` string: ``dict`` calls with keywords, dicts, lists,
+    tuples, numbers, strings, True/False/None and torch classes by name (``nn.ReLU``, ``th.nn.Tanh``,
+    ``th.optim.Adam``); nothing is called but ``dict``."""
+    import ast
+
+    import torch
+
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) \
+            and isinstance(node.operand, ast.Constant) and isinstance(node.operand.value, (int, float)):
+        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+    if isinstance(node, (ast.List, ast.Tuple)):
+        items = [_literal(e, where) for e in node.elts]
+        return items if isinstance(node, ast.List) else tuple(items)
+    if isinstance(node, ast.Dict) and None not in node.keys:
+        return {_literal(k, where): _literal(v, where) for k, v in zip(node.keys, node.values)}
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args \
+            and all(k.arg is not None for k in node.keywords):
+        return {k.arg: _literal(k.value, where) for k in node.keywords}
+    text = ast.unparse(node)
+    if isinstance(node, ast.Attribute):
+        parts = []
+        while isinstance(node, ast.Attribute):
+            parts.insert(0, node.attr)
+            node = node.value
+        if isinstance(node, ast.Name) and node.id in ("nn", "th", "torch"):
+            obj = torch.nn if node.id == "nn" else torch
+            for part in parts:
+                obj = None if part.startswith("_") else getattr(obj, part, None)
+            if isinstance(obj, type) and obj.__module__.split(".")[0] == "torch":
+                return obj
+    raise ValueError(f"{text}: only dict(...), lists, numbers, strings and torch classes (nn.ReLU) "
+                     "are read")
+
+
 def _python_dict(value: Any, where: str) -> dict[str, Any]:
+    """A dict, or its Python string (rl-zoo3's ``"dict(net_arch=[64, 64], activation_fn=nn.ReLU)"``),
+    read by :func:`_literal` (rl-zoo3 evals it: here nothing but ``dict`` is called)."""
+    import ast
+
     if isinstance(value, dict):
         return dict(value)
     if isinstance(value, str):
-        import torch.nn as nn
-
         try:
-            out = eval(value, {"__builtins__": {}}, {"dict": dict, "nn": nn, "th": __import__("torch")})  # noqa: S307
-        except Exception as exc:     # noqa: BLE001 - report the string that failed
+            out = _literal(ast.parse(value.strip(), mode="eval").body, where)
+        except (SyntaxError, ValueError) as exc:
             raise ValueError(f"{where}: cannot read {value!r} as a dict ({type(exc).__name__}: {exc})") from None
         if isinstance(out, dict):
             return out

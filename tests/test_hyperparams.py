@@ -156,3 +156,13 @@ def test_the_good_forms_still_work():
     for name in ALGOS:
         entry, _ = read_entry(name, "qtoc/NoSuch-v0")
         training_config(entry, 2, algo=name)
+
+
+@pytest.mark.parametrize("text", ["dict(x=th.os.system('true'))", "dict(x=th.os.__class__)", "__import__('os')",
+                                  "dict(**{'a': 1})", "dict(net_arch=[64,"])
+def test_a_python_dict_string_calls_nothing(text):
+    """policy_kwargs and normalize strings were eval'ed with torch in reach: th.os.system(...) ran."""
+    with pytest.raises(ValueError, match="hyperparameters: policy_kwargs: cannot read"):
+        training_config({"n_timesteps": 10, "policy_kwargs": text})
+    assert training_config({"n_timesteps": 10, "policy_kwargs": "dict(activation_fn=th.nn.Tanh, net_arch=[8], "
+                                                                "optimizer_kwargs=dict(eps=1e-5))"}).model_kwargs
