@@ -15,6 +15,10 @@ t_target [s], settled, overshoot [%], limit-violation samples, the trip and the 
 :func:`check` reruns the episode and compares: the same settled flag, trip and violation count,
 and t_target within one sampling period (the exported network equals SB3's ``predict`` to 1e-6,
 not bit for bit across machines, so a decision on a band edge may move the arrival by a sample).
+
+A ``thesis_step.json`` or ``config.json`` that is missing, not a JSON object, or has a field of
+the wrong type or value, and a model that cannot be loaded, are errors naming the file and the
+field (:func:`read_record`, :func:`read_config`; exit 2 on the command line).
 """
 from __future__ import annotations
 
@@ -26,16 +30,116 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from qtoc_envs import checks
+
 from .run_folder import VALIDATION_KEYS
 
 ZOO = Path(__file__).with_name("zoo")
 RECORD = "thesis_step.json"
 FIELDS = ("t_target", "settled", "overshoot_pct", "violations", "tripped")
+#: Every field of a record (:func:`thesis_step`).
+RECORD_KEYS = ("model", "case", "h") + FIELDS
+#: Most training timesteps a config.json or --timesteps may state (agents.train's bound on its frequencies).
+MAX_TIMESTEPS = 10 ** 12
 
 
 def folders(zoo: str | Path = ZOO) -> list[Path]:
     """The run folders ``<zoo>/<Env>/<algo>/seed<k>/`` (sorted)."""
     return sorted(p for p in Path(zoo).glob("*/*/seed*") if p.is_dir())
+
+
+def _text(path: Path, name: str) -> str:
+    """``path``'s text, or a ValueError naming it; ``name``: the file's role in the message."""
+    if not path.is_file():
+        raise ValueError(f"{path.parent}: no {path.name} ({name})")
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read it: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+def read_record(folder: str | Path) -> dict[str, Any]:
+    """``folder/thesis_step.json`` (written by :func:`record`) with every field checked: a JSON
+    object with :data:`RECORD_KEYS`, ``model`` and ``case`` names, ``h`` [s] > 0, ``t_target`` [s]
+    null or ≥ 0, ``settled`` a bool, ``overshoot_pct`` a finite number, ``violations`` a count,
+    ``tripped`` null or a reason.
+
+    Raises:
+        ValueError, TypeError: no such file, not a JSON object, a missing field or one of the wrong
+            type or value (the message names the file and the field).
+    """
+    path = Path(folder) / RECORD
+    text = _text(path, f"python -m agents.zoo record {folder}")
+    try:
+        rec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc}); python -m agents.zoo record {folder} writes it again") from None
+    if not isinstance(rec, dict):
+        raise ValueError(f"{path}: expected a JSON object with {list(RECORD_KEYS)}, got a {type(rec).__name__}")
+    missing = [k for k in RECORD_KEYS if k not in rec]
+    if missing:
+        raise ValueError(f"{path}: missing {missing} (python -m agents.zoo record {folder} writes them)")
+    for key in ("model", "case"):
+        if not isinstance(rec[key], str) or not rec[key]:
+            raise TypeError(f"{path}: {key}: expected a name (a non-empty str), got {checks.show(rec[key])}")
+    checks.real(f"{path}: h", rec["h"], positive=True)
+    if rec["t_target"] is not None:
+        checks.real(f"{path}: t_target", rec["t_target"], 0.0)
+    if not isinstance(rec["settled"], bool):
+        raise TypeError(f"{path}: settled: expected true or false, got {checks.show(rec['settled'])}")
+    checks.real(f"{path}: overshoot_pct", rec["overshoot_pct"])
+    checks.integer(f"{path}: violations", rec["violations"], 0, 2 ** 63 - 1)
+    if rec["tripped"] is not None and not isinstance(rec["tripped"], str):
+        raise TypeError(f"{path}: tripped: expected null or the trip's reason (a str), got {checks.show(rec['tripped'])}")
+    return rec
+
+
+def read_config(folder: str | Path, keys: tuple[str, ...]) -> dict[str, Any]:
+    """``folder/config.json`` (written by ``agents.train``) with the fields ``keys`` checked:
+    ``env_id`` a registered id, ``env_kwargs`` env keyword arguments, ``algo`` an algorithm,
+    ``seed`` a training seed, ``timesteps`` a count, ``cpu_seconds`` [s] ≥ 0, ``hyperparams``
+    a dict, ``validation`` {freq, cases, bounds}.
+
+    Raises:
+        ValueError, TypeError: no such file, not a JSON object, a missing field or one of the wrong
+            type or value (the message names the file and the field).
+    """
+    from benchmarks import leaderboard
+    from qtoc_envs.tasks import TASKS
+
+    from .algos import get_algo
+    from .envs import check_env_kwargs
+
+    path = Path(folder) / "config.json"
+    _text(path, "not a run folder")
+    cfg = leaderboard.read_config(path)
+    missing = [k for k in keys if k not in cfg]
+    if missing:
+        raise ValueError(f"{path}: missing {missing} (agents.train writes them)")
+    if "env_id" in keys and (not isinstance(cfg["env_id"], str) or cfg["env_id"] not in TASKS):
+        raise ValueError(f"{path}: env_id: expected a registered env id, one of {sorted(TASKS)}; "
+                         f"got {checks.show(cfg['env_id'])}")
+    if "env_kwargs" in keys:
+        check_env_kwargs(cfg["env_kwargs"], where=f"{path}: env_kwargs")
+    if "algo" in keys:
+        try:
+            get_algo(cfg["algo"])
+        except (ValueError, TypeError) as exc:
+            raise type(exc)(f"{path}: {exc}") from None
+    if "seed" in keys:
+        checks.integer(f"{path}: seed", cfg["seed"], 0, leaderboard.MAX_SEED)
+    if "timesteps" in keys:
+        checks.integer(f"{path}: timesteps", cfg["timesteps"], 1, MAX_TIMESTEPS)
+    if "cpu_seconds" in keys:
+        checks.real(f"{path}: cpu_seconds", cfg["cpu_seconds"], 0.0)
+    if "hyperparams" in keys and not isinstance(cfg["hyperparams"], dict):
+        raise TypeError(f"{path}: hyperparams: expected the YAML entry as a JSON object, "
+                        f"got {type(cfg['hyperparams']).__name__} {checks.show(cfg['hyperparams'])}")
+    val = cfg.get("validation")
+    if "validation" in keys and not (isinstance(val, dict) and set(val) == set(VALIDATION_KEYS)):
+        raise ValueError(f"{path}: validation: expected {{{', '.join(VALIDATION_KEYS)}}} (the evaluation "
+                         f"that chose the best model), got {val!r}")
+    return cfg
 
 
 def thesis_step(folder: str | Path) -> dict[str, Any]:
@@ -48,7 +152,19 @@ def thesis_step(folder: str | Path) -> dict[str, Any]:
     from .export import exported_run
     from .run_folder import RunPolicy, case_env_kwargs, load_run
 
-    run = exported_run(load_run(folder), save=False)
+    folder = Path(folder)
+    read_config(folder, ("env_id", "env_kwargs", "algo"))
+    try:
+        run = exported_run(load_run(folder), save=False)
+    except (ValueError, TypeError) as exc:
+        if str(folder) in str(exc):
+            raise
+        raise type(exc)(f"{folder}: {exc}") from None
+    except Exception as exc:     # noqa: BLE001 - SB3 asserts on a cut zip, pickle fails on a cut .pkl
+        model = "best_model.zip" if (folder / "best_model.zip").is_file() else "model.zip"
+        stats = [p.name for p in (folder / "best_vecnormalize.pkl", folder / "vecnormalize.pkl") if p.is_file()]
+        raise ValueError(f"{folder}: cannot load the run from {' or '.join([model] + stats)} "
+                         f"({type(exc).__name__}: {exc})") from None
     actuation = run.env_kwargs.get("actuation", "finite")
     observation = run.env_kwargs.get("observation", "full")
     step = [c for c in cases("thesis", [run.env_id], [actuation]) if c.scenario == "step"]
@@ -69,7 +185,11 @@ def thesis_step(folder: str | Path) -> dict[str, Any]:
 def record(folder: str | Path) -> dict[str, Any]:
     """Run :func:`thesis_step` and write it to ``folder/thesis_step.json``."""
     rec = thesis_step(folder)
-    (Path(folder) / RECORD).write_text(json.dumps(rec, indent=2) + "\n")
+    path = Path(folder) / RECORD
+    try:
+        path.write_text(json.dumps(rec, indent=2) + "\n")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot write it: {exc.strerror or exc}") from None
     return rec
 
 
@@ -87,12 +207,10 @@ def check(folder: str | Path) -> list[str]:
     """The differences between ``folder``'s record and a rerun (empty: reproduced).
 
     Raises:
-        ValueError: the folder has no ``thesis_step.json``.
+        ValueError, TypeError: the folder's ``thesis_step.json`` is missing or broken
+            (:func:`read_record`), or its run cannot be loaded (:func:`thesis_step`).
     """
-    path = Path(folder) / RECORD
-    if not path.is_file():
-        raise ValueError(f"{folder}: no {RECORD} (python -m agents.zoo record {folder})")
-    return differences(json.loads(path.read_text()), thesis_step(folder))
+    return differences(read_record(folder), thesis_step(folder))
 
 
 TABLE_COLUMNS = ("env", "actuation", "command", "agent", "seed", "steps [M]", "CPU-min", "model",
@@ -105,18 +223,16 @@ def table(todo: list[Path] | None = None) -> str:
     thesis step, "never" where it does not settle), and the total training CPU time.
 
     Raises:
-        ValueError: a folder has no ``config.json`` or no ``thesis_step.json``.
+        ValueError, TypeError: a folder's ``config.json`` or ``thesis_step.json`` is missing or broken
+            (:func:`read_config`, :func:`read_record`).
     """
     lines = ["| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "|".join("---" for _ in TABLE_COLUMNS) + "|"]
     total = 0.0
     for f in todo if todo is not None else folders():
         f = Path(f)
-        cfg_path, rec_path = f / "config.json", f / RECORD
-        for q in (cfg_path, rec_path):
-            if not q.is_file():
-                raise ValueError(f"{f}: no {q.name}" + (f" (python -m agents.zoo record {f})" if q == rec_path else ""))
-        cfg, rec = json.loads(cfg_path.read_text()), json.loads(rec_path.read_text())
-        kw = cfg.get("env_kwargs", {})
+        cfg = read_config(f, ("env_id", "env_kwargs", "seed", "timesteps", "cpu_seconds"))
+        rec = read_record(f)
+        kw = cfg["env_kwargs"] or {}
         cpu = float(cfg["cpu_seconds"])
         total += cpu
         t = rec["t_target"]
@@ -138,8 +254,9 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     (a short check of the recipe; the record then no longer reproduces the zoo).
 
     Raises:
-        ValueError: ``folder`` has no ``config.json``, or one without a complete ``validation``
-            entry; what :func:`agents.train.train` raises.
+        ValueError, TypeError: ``folder``'s ``config.json`` is missing or broken (:func:`read_config`:
+            also one without a complete ``validation`` entry); what :func:`agents.train.train`
+            raises on its recipe (the message then names the ``config.json``).
     """
     import tempfile
 
@@ -148,21 +265,22 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     from .train import train
 
     cfg_path = Path(folder) / "config.json"
-    if not cfg_path.is_file():
-        raise ValueError(f"{folder}: no config.json (not a run folder)")
-    cfg = json.loads(cfg_path.read_text())
-    val = cfg.get("validation")
-    if not (isinstance(val, dict) and set(val) == set(VALIDATION_KEYS)):
-        raise ValueError(f"{cfg_path}: validation: expected {{{', '.join(VALIDATION_KEYS)}}} (the evaluation "
-                         f"that chose the best model), got {val!r}")
+    cfg = read_config(folder, ("env_id", "env_kwargs", "algo", "hyperparams", "seed", "timesteps", "validation"))
+    if timesteps is not None:
+        checks.integer("timesteps", timesteps, 1, MAX_TIMESTEPS)
+    out = checks.output_folder("out", out)        # train's errors below are then the recipe's
+    val = cfg["validation"]
     entry = dict(cfg["hyperparams"], env_kwargs=cfg["env_kwargs"])
     with tempfile.TemporaryDirectory() as tmp:
         conf = Path(tmp) / f"{cfg['algo']}.yml"
         conf.write_text(yaml.safe_dump({cfg["env_id"]: entry}))
-        path = train(cfg["env_id"], cfg["algo"], seed=int(cfg["seed"]),
-                     timesteps=int(cfg["timesteps"]) if timesteps is None else timesteps,
-                     out=out, conf=conf, progress_bar=progress_bar, tensorboard=False,
-                     eval_freq=int(val["freq"]), eval_cases=int(val["cases"]), eval_bounds=str(val["bounds"]))
+        try:
+            path = train(cfg["env_id"], cfg["algo"], seed=cfg["seed"],
+                         timesteps=cfg["timesteps"] if timesteps is None else timesteps,
+                         out=out, conf=conf, progress_bar=progress_bar, tensorboard=False,
+                         eval_freq=val["freq"], eval_cases=val["cases"], eval_bounds=val["bounds"])
+        except (ValueError, TypeError) as exc:
+            raise type(exc)(f"{cfg_path}: {exc}") from None
     for junk in ("checkpoints", "tb"):                  # keep a zoo folder at a few hundred kB
         shutil.rmtree(path / junk, ignore_errors=True)
     record(path)
@@ -177,13 +295,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="retrain: the folder that gets <Env>/<algo>/seed<k>/ (default runs/zoo; agents/zoo replaces the zoo)")
     ap.add_argument("--timesteps", type=int, default=None, help="retrain: override the recorded timesteps (a quick check)")
     args = ap.parse_args(argv)
+    if args.timesteps is not None and not 1 <= args.timesteps <= MAX_TIMESTEPS:
+        ap.error(f"--timesteps: expected an integer in [1, {MAX_TIMESTEPS}], got {args.timesteps}")
     todo = [Path(f) for f in args.folders] or folders()
     if args.action == "retrain":
         for f in todo:
             try:
                 path = retrain(f, Path(args.out) / f.parent.parent.name / f.parent.name / f.name, timesteps=args.timesteps)
             except (ValueError, TypeError) as exc:
-                print(f"error: {f}: {exc}", file=sys.stderr)
+                print(f"error: {exc}", file=sys.stderr)
                 return 2
             cfg, rec = json.loads((path / "config.json").read_text()), json.loads((path / RECORD).read_text())
             print(f"{path}: {cfg['cpu_seconds'] / 60:.2f} CPU-min; thesis step t_target {rec['t_target']} s")
@@ -191,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.action == "table":
         try:
             print(table(todo), end="")
-        except ValueError as exc:
+        except (ValueError, TypeError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         return 0
@@ -205,8 +325,8 @@ def main(argv: list[str] | None = None) -> int:
                 diff = check(f)
                 bad += bool(diff)
                 print(f"{f}: {'reproduced' if not diff else '; '.join(diff)}")
-        except (ValueError, TypeError) as exc:
-            print(f"error: {f}: {exc}", file=sys.stderr)
+        except (ValueError, TypeError) as exc:        # each names the folder or its file
+            print(f"error: {exc}", file=sys.stderr)
             return 2
     return 1 if bad else 0
 

@@ -1,0 +1,131 @@
+"""Bad inputs of ``agents.zoo`` and ``agents.sweep``: each is a ValueError or TypeError naming the
+file and field (or the argument), and a usage error (exit 2) on the command line; never another
+exception, and for the sweep never after Ray started.
+
+The zoo's cases corrupt a copy of one zoo run folder in a temporary folder (``agents/zoo`` is
+never written).
+"""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents import zoo  # noqa: E402
+
+SOURCE = zoo.ZOO / "PMSMTorque" / "ppo" / "seed0"
+
+
+@pytest.fixture
+def run_copy(tmp_path) -> Path:
+    """A copy of one zoo run folder at ``<tmp>/Z/PMSMTorque/ppo/seed0``."""
+    dst = tmp_path / "Z" / "PMSMTorque" / "ppo" / "seed0"
+    shutil.copytree(SOURCE, dst)
+    return dst
+
+
+def _edit_json(path: Path, change) -> None:
+    data = json.loads(path.read_text())
+    change(data)
+    path.write_text(json.dumps(data))
+
+
+# (file, new content or a change of the parsed JSON, the field the message must name)
+RECORD_CASES = [
+    ("[]", "expected a JSON object"),
+    ('{"t_target": "abc"}', "missing"),
+    ("{", "not valid JSON"),
+    ('"just a string"', "expected a JSON object"),
+    (lambda d: d.update(t_target="abc"), "t_target"),
+    (lambda d: d.update(t_target=-1.0), "t_target"),
+    (lambda d: d.update(h=0), "h"),
+    (lambda d: d.update(settled="yes"), "settled"),
+    (lambda d: d.update(violations=1.5), "violations"),
+    (lambda d: d.update(overshoot_pct=None), "overshoot_pct"),
+    (lambda d: d.update(tripped=3), "tripped"),
+    (lambda d: d.update(model=[]), "model"),
+]
+CONFIG_CASES = [
+    ("[1]", "expected a JSON object"),
+    ("{", "not valid JSON"),
+    (lambda d: d.pop("cpu_seconds"), "cpu_seconds"),
+    (lambda d: d.update(timesteps="x"), "timesteps"),
+    (lambda d: d.update(timesteps=0), "timesteps"),
+    (lambda d: d.update(cpu_seconds=-3), "cpu_seconds"),
+    (lambda d: d.update(seed=-1), "seed"),
+    (lambda d: d.update(env_kwargs=[1]), "env_kwargs"),
+    (lambda d: d.update(env_id="qtoc/Nope-v0"), "env_id"),
+]
+
+
+def _corrupt(path: Path, how) -> None:
+    if callable(how):
+        _edit_json(path, how)
+    else:
+        path.write_text(how)
+
+
+@pytest.mark.parametrize("how, field", RECORD_CASES, ids=[str(i) for i in range(len(RECORD_CASES))])
+def test_a_broken_record_is_an_error_naming_the_file_and_field(run_copy, capsys, how, field):
+    path = run_copy / zoo.RECORD
+    _corrupt(path, how)
+    with pytest.raises((ValueError, TypeError), match=f"{re.escape(str(path))}: .*{field}"):
+        zoo.read_record(run_copy)
+    with pytest.raises((ValueError, TypeError), match=re.escape(str(path))):
+        zoo.table([run_copy])
+    for action in ("table", "check"):
+        assert zoo.main([action, str(run_copy)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"error: {path}: ") and field in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("how, field", CONFIG_CASES, ids=[str(i) for i in range(len(CONFIG_CASES))])
+def test_a_broken_config_is_an_error_naming_the_file_and_field(run_copy, capsys, how, field):
+    path = run_copy / "config.json"
+    _corrupt(path, how)
+    assert zoo.main(["table", str(run_copy)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: ") and field in err
+
+
+def test_retrain_refuses_a_config_without_its_recipe_before_training(run_copy, tmp_path, capsys):
+    path = run_copy / "config.json"
+    for how, field in [("[1]", "expected a JSON object"), (lambda d: d.pop("hyperparams"), "hyperparams"),
+                       (lambda d: d.update(hyperparams=[1]), "hyperparams"), (lambda d: d.update(algo="nope"), "algo")]:
+        shutil.copy(SOURCE / "config.json", path)
+        _corrupt(path, how)
+        with pytest.raises((ValueError, TypeError), match=f"{re.escape(str(path))}: .*{field}"):
+            zoo.retrain(run_copy, tmp_path / "out")
+        assert zoo.main(["retrain", str(run_copy), "--out", str(tmp_path / "out")]) == 2
+        assert capsys.readouterr().err.startswith(f"error: {path}: ")
+    assert not (tmp_path / "out").exists()
+    # a bad hyperparameter of the recipe: train's message, naming the config.json it came from
+    shutil.copy(SOURCE / "config.json", path)
+    _edit_json(path, lambda d: d["hyperparams"].update(n_steps=0))
+    with pytest.raises(ValueError, match=f"{re.escape(str(path))}: hyperparameters: n_steps"):
+        zoo.retrain(run_copy, tmp_path / "out2", timesteps=64)
+    with pytest.raises(SystemExit) as exc:
+        zoo.main(["retrain", str(run_copy), "--timesteps", "0"])
+    assert exc.value.code == 2 and "--timesteps" in capsys.readouterr().err
+
+
+def test_check_without_a_record_names_the_folder_once(run_copy, capsys):
+    (run_copy / zoo.RECORD).unlink()
+    assert zoo.main(["check", str(run_copy)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {run_copy}: no {zoo.RECORD} (python -m agents.zoo record {run_copy})\n"
+
+
+def test_a_cut_model_is_an_error_naming_it(run_copy, capsys):
+    model = run_copy / "best_model.zip"
+    model.write_bytes(model.read_bytes()[:70000])
+    (run_copy / "best_model_export.npz").unlink()
+    with pytest.raises(ValueError, match=f"{re.escape(str(run_copy))}: cannot load the run from best_model.zip"):
+        zoo.check(run_copy)
+    assert zoo.main(["check", str(run_copy)]) == 2
+    assert "best_model.zip" in capsys.readouterr().err
