@@ -24,12 +24,19 @@ folder as ``.seed<k>.partial`` and renames it, so a folder is finished or absent
 as each one ends). Each trial reserves
 ``--cpus-per-trial`` Ray CPUs and trains with that many torch threads; Ray starts as in
 ``benchmarks.ray_backend`` (no ``--address``: this machine's cluster, else a local instance).
-Seeds must stay clear of the leaderboard's test seeds (``benchmarks.leaderboard.TEST_SEED``).
+
+Every trial's arguments are checked in the driver before Ray starts (:func:`check_trials`: what
+``agents.train.train`` checks before it trains, and the seeds, which must stay clear of the
+leaderboard's test seeds, ``benchmarks.leaderboard.TEST_SEED`` …): a bad one is a usage error
+naming it (exit 2). A trial that still raises a ValueError or TypeError in its worker is
+reported as such (exit 2: the same on every run); one whose worker died on every attempt as
+worth running again (exit 1). ``sweep.json`` records each failure's error without colour codes.
 """
 from __future__ import annotations
 
 import argparse
 import hashlib
+import inspect
 import itertools
 import json
 import os
@@ -43,13 +50,21 @@ from typing import Any
 
 from qtoc_envs import checks
 
-from .algos import get_algo
-from .config import parse_overrides
-from .envs import resolve_env_id
+from .algos import check_action_space, get_algo
+from .config import parse_overrides, read_entry, training_config
+from .envs import check_env_kwargs, resolve_env_id
 from .run_folder import CONFIG_KEYS
 
 #: The sweep's manifest file in ``--out``.
 MANIFEST = "sweep.json"
+#: Ray retries of a trial at most (``--max-retries``; each retry trains the trial again).
+MAX_RETRIES = 100
+#: Counts of timesteps at most (``--timesteps``, ``--eval-freq``, ``--checkpoint-freq``; ``agents.train``'s bound).
+MAX_TIMESTEPS = 10 ** 12
+#: Constructor arguments that ``agents.train.train`` sets itself (not hyperparameters).
+TRAIN_SETS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"})
+#: ANSI escape sequences (the colours of a Ray traceback), removed from what the manifest records.
+ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 
 
 @dataclass(frozen=True)
@@ -115,7 +130,7 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
         if not values:
             raise ValueError(f"{name}: expected at least one")
     if any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds: expected distinct integers ≥ 0, got {seeds!r}")
+        raise ValueError(f"seeds: expected distinct integers ≥ 0, got {checks.show(seeds)}")
     threads = train_kwargs.get("threads", 1)
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads: expected a positive integer (CPUs per trial), got {threads!r}")
@@ -136,7 +151,78 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
     labels = [(t.env_id, t.label, t.seed) for t in found]
     if len(set(labels)) != len(labels):
         raise ValueError("grid: two variants map to the same folder name; use values that differ in their text")
+    check_trials(found)
     return found
+
+
+def _check_variant(trial: Trial) -> int:
+    """What ``agents.train.train`` checks of ``trial`` before it trains (its env, algorithm,
+    hyperparameter entry and overrides, env kwargs and the algorithm's action space, counts and
+    frequencies), without training; returns the trial's ``n_envs``."""
+    import gymnasium as gym
+
+    from benchmarks.bounds import MODES
+
+    from qtoc_envs.vector import MAX_NUM_ENVS
+
+    spec = get_algo(trial.algo)
+    entry, _ = read_entry(spec.name, trial.env_id, trial.conf)
+    entry.update(trial.hp)
+    env_kwargs = check_env_kwargs({**(entry.get("env_kwargs") or {}), **(trial.env_kwargs or {})})
+    counts = {"n_timesteps": ("timesteps", trial.timesteps, MAX_TIMESTEPS), "n_envs": ("n_envs", trial.n_envs, MAX_NUM_ENVS)}
+    entry.update(env_kwargs=env_kwargs, **{key: checks.integer(name, v, 1, hi) for key, (name, v, hi) in counts.items()
+                                           if v is not None})
+    for name, v in (("eval_freq", trial.eval_freq), ("checkpoint_freq", trial.checkpoint_freq)):
+        if v is not None:
+            checks.integer(name, v, 0, MAX_TIMESTEPS)
+    checks.choice("eval_bounds", trial.eval_bounds, MODES)
+    probe = gym.make(trial.env_id, **env_kwargs)
+    try:
+        space = probe.action_space
+    finally:
+        probe.close()
+    check_action_space(spec, space, f"{trial.env_id} with env kwargs {env_kwargs}")
+    tc = training_config(entry, space.shape[0] if isinstance(space, gym.spaces.Box) else None)
+    params = inspect.signature(spec.cls()).parameters
+    takes = sorted(set(params) - TRAIN_SETS)
+    unknown = sorted(k for k in tc.model_kwargs if k not in takes)
+    if unknown and not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        raise ValueError(f"hyperparameters: {spec.name} takes no {unknown}; its constructor takes {takes}, "
+                         "besides the entry keys of agents.config (n_timesteps, n_envs, normalize, ...)")
+    return tc.n_envs
+
+
+def check_trials(trial_list: list[Trial]) -> None:
+    """Check every trial's arguments in this process, before any runs on Ray (a bad argument is
+    a ValueError there: the same on every attempt): what ``agents.train.train`` checks before
+    training (each variant once), ``eval_cases`` in 1 … ``benchmarks.leaderboard.MAX_CASES``,
+    and the seeds: each trial's training seeds (``seed`` … ``seed + n_envs − 1``, at most
+    ``benchmarks.leaderboard.MAX_SEED``) and validation seeds clear of the leaderboard's test seeds
+    (``benchmarks.leaderboard.check_seeds``).
+
+    Raises:
+        ValueError, TypeError: the argument named in the message.
+    """
+    from benchmarks.leaderboard import MAX_CASES, MAX_SEED, ZooRun, check_seeds
+
+    from .evaluation import VALIDATION_SEED
+
+    n_envs: dict[str, int] = {}
+    for t in trial_list:
+        key = json.dumps({**asdict(t), "seed": None, "folder": None, "label": None}, sort_keys=True, default=repr)
+        if key not in n_envs:
+            n_envs[key] = _check_variant(t)
+        cases = checks.integer("eval_cases", t.eval_cases, 1, MAX_CASES)
+        last = checks.integer("seeds", t.seed, 0, MAX_SEED) + n_envs[key] - 1
+        if last > MAX_SEED:
+            raise ValueError(f"seeds: seed {t.seed} with n_envs {n_envs[key]} trains on seeds up to {last}; "
+                             f"expected at most {MAX_SEED}")
+        run = ZooRun(Path(t.folder), t.env_id, "", t.algo, t.seed, range(t.seed, last + 1),
+                     frozenset(range(VALIDATION_SEED, VALIDATION_SEED + cases)))
+        try:
+            check_seeds([run], MAX_CASES)
+        except ValueError as exc:
+            raise ValueError(f"seeds: {exc}") from None
 
 
 def finished(folder: str | Path) -> bool:
@@ -206,14 +292,19 @@ def _write_manifest(out: Path, entries: dict[str, dict]) -> None:
 def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = None,
           max_retries: int | None = None) -> dict[str, dict]:
     """Run the unfinished trials of ``trial_list`` as Ray tasks (``benchmarks.ray_backend``);
-    returns {folder: manifest entry} (``status``: trained, done before or failed).
+    returns {folder: manifest entry} (``status``: trained, done before or failed; a failed one
+    has ``error`` and ``deterministic``: :func:`describe_failure`).
 
     Raises:
+        ValueError, TypeError: a bad argument of a trial (:func:`check_trials`), ``max_retries``
+            not in 0 … :data:`MAX_RETRIES`, or an ``out`` that cannot be made; before Ray starts.
         benchmarks.ray_backend.TasksFailed: after the others ended, if a trial failed on every attempt
-            (or raised: a bad hyperparameter is a ValueError inside ``train``).
+            (or raised).
     """
-    from benchmarks.ray_backend import MAX_RETRIES, TasksFailed, map_unordered
+    from benchmarks.ray_backend import MAX_RETRIES as DEFAULT_RETRIES, TasksFailed, map_unordered
 
+    retries = DEFAULT_RETRIES if max_retries is None else checks.integer("max_retries", max_retries, 0, MAX_RETRIES)
+    check_trials(trial_list)
     out = checks.output_folder("out", out)
     entries = {t.folder: {**asdict(t), "status": "done before" if finished(t.folder) else "pending"}
                for t in trial_list}
@@ -233,14 +324,24 @@ def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = Non
 
     cpus = max((t.threads for t in todo), default=1)
     try:
-        map_unordered(run_trial, todo, landed, address=address, num_cpus=cpus,
-                      max_retries=MAX_RETRIES if max_retries is None else max_retries)
+        map_unordered(run_trial, todo, landed, address=address, num_cpus=cpus, max_retries=retries)
     except TasksFailed as exc:
         for trial, err in exc.failures:
-            entries[trial.folder].update(status="failed", error=f"{type(err).__name__}: {err}"[-2000:])
+            text, again = describe_failure(err)
+            entries[trial.folder].update(status="failed", error=text[-2000:], deterministic=not again)
         _write_manifest(out, entries)
         raise
     return entries
+
+
+def describe_failure(err: BaseException) -> tuple[str, bool]:
+    """A failed trial's error (``benchmarks.ray_backend.TasksFailed.failures``) as text without
+    ANSI colour codes, and whether running it again may succeed: not where ``run_trial`` raised a
+    ValueError or TypeError (a bad argument, the same on every run), yes where its worker died."""
+    cause = getattr(err, "cause", None)          # ray.exceptions.RayTaskError: what the task raised
+    if isinstance(cause, BaseException):
+        return ANSI.sub("", f"{type(cause).__name__}: {cause}"), not isinstance(cause, (ValueError, TypeError))
+    return ANSI.sub("", f"{type(err).__name__}: {err}"), True
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -264,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-retries", type=int, default=None, help="Ray retries of a trial whose worker died (3)")
     ap.add_argument("--list", action="store_true", help="print the trials and their status; train nothing")
     args = ap.parse_args(argv)
+    if args.max_retries is not None and not 0 <= args.max_retries <= MAX_RETRIES:
+        ap.error(f"--max-retries: expected an integer in [0, {MAX_RETRIES}], got {args.max_retries}")
     from benchmarks.ray_backend import TasksFailed
 
     try:
@@ -281,8 +384,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except TasksFailed as exc:
-        print(f"error: {exc}\nrun the same command again to retry them", file=sys.stderr)
-        return 1
+        again = False
+        print(f"error: {len(exc.failures)} trial(s) failed:", file=sys.stderr)
+        for trial, err in exc.failures:
+            text, retry = describe_failure(err)
+            again |= retry
+            last = [ln for ln in text.splitlines() if ln.strip()][-1:] or [""]
+            print(f"  {trial.folder}: {last[0][:500]} ("
+                  + ("its worker died on every attempt: run the same command again to retry it" if retry else
+                     "the same on every run: fix the trial's arguments") + ")", file=sys.stderr)
+        return 1 if again else 2
     except KeyboardInterrupt:
         print(f"\ninterrupted: the finished trials are in {args.out}; run the same command again to go on",
               file=sys.stderr)

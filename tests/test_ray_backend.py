@@ -56,6 +56,10 @@ HELPERS = '''
 
         return KillOnce()
 
+    def refuse_trial(trial):
+        """What agents.sweep.run_trial does with an argument that train refuses."""
+        raise ValueError(f"hyperparameters: refused for {trial.folder}")
+
     def die_at_one(x):
         """x, except that x == 1 SIGKILLs its worker on every attempt and x == 2 raises."""
         if x == 1:
@@ -283,3 +287,27 @@ def test_sweep_retries_a_killed_trial_skips_finished_ones_and_feeds_the_leaderbo
     assert {lb.EXPORT + p for p in folders} <= policies
     table = (tmp_path / "board" / "leaderboard.md").read_text()
     assert "ppo (2 seeds)" in table and "a2c (2 seeds)" in table
+
+
+def test_a_trial_refused_in_its_worker_is_reported_as_a_bad_argument(local_ray, tmp_path, monkeypatch, capsys):
+    """A ValueError inside a trial is the same on every run: the message says so, not 'retry', the
+    exit status is 2, and sweep.json holds the error without the traceback's colour codes."""
+    import ray_kill_helpers
+
+    monkeypatch.setattr(sw, "run_trial", ray_kill_helpers.refuse_trial)
+    out = tmp_path / "sweep"
+    args = ["--env", "PMSMTorque", "--algo", "ppo", "--seed", "0", "--out", str(out), "--timesteps", "64"]
+    assert sw.main(args) == 2
+    err = capsys.readouterr().err
+    assert "the same on every run: fix the trial's arguments" in err and "retry" not in err
+    [entry] = json.loads((out / sw.MANIFEST).read_text())["trials"]
+    assert entry["status"] == "failed" and entry["deterministic"] is True
+    assert entry["error"] == f"ValueError: hyperparameters: refused for {entry['folder']}"
+    # a worker that died on every attempt: running it again may succeed
+    from benchmarks.ray_backend import TasksFailed, map_unordered
+
+    with pytest.raises(TasksFailed) as exc:
+        map_unordered(ray_kill_helpers.die_at_one, [1], lambda i, v: None, max_retries=0)
+    text, again = sw.describe_failure(exc.value.failures[0][1])
+    assert again and "\x1b" not in text
+

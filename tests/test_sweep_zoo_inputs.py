@@ -129,3 +129,89 @@ def test_a_cut_model_is_an_error_naming_it(run_copy, capsys):
         zoo.check(run_copy)
     assert zoo.main(["check", str(run_copy)]) == 2
     assert "best_model.zip" in capsys.readouterr().err
+
+
+# --- agents.sweep: every trial checked in the driver, before Ray -------------------------------------
+
+from agents import sweep as sw  # noqa: E402
+
+SWEEP = ["--env", "PMSMTorque", "--algo", "ppo", "--seed", "0", "--address", "local"]
+BAD_SWEEP = [
+    (["--timesteps", "-5"], "timesteps"),
+    (["--n-envs", "0"], "n_envs"),
+    (["--eval-freq", "-5"], "eval_freq"),
+    (["--checkpoint-freq", "-1"], "checkpoint_freq"),
+    (["--eval-cases", "0"], "eval_cases"),
+    (["--env-kwargs", "bogus=1"], "env_kwargs: the env takes no ['bogus']"),
+    (["--env-kwargs", "actuation=bogus"], "actuation"),
+    (["--grid", "bogus=[1,2]"], "hyperparameters: ppo takes no ['bogus']"),
+    (["--hp", "seed=3"], "hyperparameters: ppo takes no ['seed']"),
+    (["--grid", "n_steps=[0,-1]"], "hyperparameters: n_steps"),
+    (["--algo", "dqn", "--env-kwargs", "actuation=continuous"], "algo 'dqn' takes Discrete"),
+    (["--conf", "/nonexistent.yml"], "no file /nonexistent.yml"),
+    (["--seed", "99999999999999999999"], "seeds: expected an integer in [0, 4294967295]"),
+    (["--seed", "1000000"], "leaderboard test seeds"),
+    (["--seed", "999999"], "leaderboard test seeds"),          # its n_envs sub-envs reach 1000000
+    (["--seed", "4294967295"], "seeds: seed 4294967295 with n_envs"),
+    (["--cpus-per-trial", "0"], "threads"),
+]
+
+
+@pytest.fixture
+def no_ray(monkeypatch):
+    """Fail the test if the sweep gets as far as Ray."""
+    from benchmarks import ray_backend
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("Ray was started")
+
+    monkeypatch.setattr(ray_backend, "map_unordered", refuse)
+    monkeypatch.setattr(ray_backend, "session", refuse)
+
+
+@pytest.mark.parametrize("args, message", BAD_SWEEP, ids=[" ".join(a) for a, _ in BAD_SWEEP])
+def test_a_bad_trial_argument_is_a_usage_error_before_ray(no_ray, tmp_path, capsys, args, message):
+    out = tmp_path / "sweep"
+    base = [a for a in SWEEP]
+    for flag in ("--algo", "--seed"):                # the case's own value replaces the default one
+        if flag in args:
+            i = base.index(flag)
+            del base[i:i + 2]
+    assert sw.main(base + args + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err, err
+    assert not out.exists()
+
+
+def test_max_retries_is_checked(no_ray, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        sw.main(SWEEP + ["--out", str(tmp_path / "s"), "--max-retries", "-3"])
+    assert exc.value.code == 2 and "--max-retries: expected an integer in [0, 100], got -3" in capsys.readouterr().err
+    found = sw.trials(["PMSMTorque"], ["ppo"], [0], tmp_path / "s")
+    with pytest.raises(ValueError, match="max_retries"):
+        sw.sweep(found, tmp_path / "s", max_retries=-3)
+    assert not (tmp_path / "s").exists()
+
+
+def test_sweep_checks_trials_made_by_hand(no_ray, tmp_path):
+    good = sw.trials(["PMSMTorque"], ["ppo"], [0], tmp_path / "s")[0]
+    import dataclasses
+
+    for change, match in ((dict(timesteps=0), "timesteps"), (dict(eval_bounds="nope"), "eval_bounds"),
+                          (dict(hp={"gamma": 2}), "gamma"), (dict(seed=1_000_000), "test seeds")):
+        with pytest.raises((ValueError, TypeError), match=match):
+            sw.sweep([dataclasses.replace(good, **change)], tmp_path / "s")
+    assert not (tmp_path / "s").exists()
+
+
+def test_describe_failure_strips_colours_and_tells_a_bad_argument_from_a_crash():
+    ray = pytest.importorskip("ray")
+    err = ray.exceptions.RayTaskError("run_trial", "\x1b[36mray::run_trial()\x1b[39m\nTraceback ...",
+                                      ValueError("hyperparameters: n_steps: expected a positive integer, got 0"))
+    assert sw.describe_failure(err) == ("ValueError: hyperparameters: n_steps: expected a positive integer, got 0",
+                                        False)
+    text, again = sw.describe_failure(ray.exceptions.WorkerCrashedError())
+    assert again and "\x1b" not in text and text.startswith("WorkerCrashedError")
+    text, again = sw.describe_failure(ray.exceptions.RayTaskError("run_trial", "tb", RuntimeError("\x1b[31mboom\x1b[0m")))
+    assert (text, again) == ("RuntimeError: boom", True)
+
