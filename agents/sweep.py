@@ -23,7 +23,8 @@ folder as ``.seed<k>.partial`` and renames it, so a folder is finished or absent
 ``<out>/sweep.json`` lists the trials with their status and CPU seconds (rewritten atomically
 as each one ends). Each trial reserves
 ``--cpus-per-trial`` Ray CPUs and trains with that many torch threads; Ray starts as in
-``benchmarks.ray_backend`` (no ``--address``: this machine's cluster, else a local instance).
+``benchmarks.ray_backend`` (no ``--address``: this machine's cluster, else a local instance,
+started without the dashboard).
 
 Every trial's arguments are checked in the driver before Ray starts (:func:`check_trials`: what
 ``agents.train.train`` checks before it trains, and the seeds, which must stay clear of the
@@ -31,22 +32,34 @@ leaderboard's test seeds, ``benchmarks.leaderboard.TEST_SEED`` …): a bad one i
 naming it (exit 2). A trial that still raises a ValueError or TypeError in its worker is
 reported as such (exit 2: the same on every run); one whose worker died on every attempt as
 worth running again (exit 1). ``sweep.json`` records each failure's error without colour codes.
+
+SIGTERM stops a sweep as Ctrl-C does (its tasks cancelled, Ray shut down; exit 130). SIGKILL of
+the driver cannot be caught: a reaper process (:func:`reaper`) then ends the processes the
+driver started (a local Ray instance's GCS, raylet, agents and workers) and removes the scratch
+folders of this node that lost their owner; the next sweep, and each trial as it starts, removes
+such stale scratch folders on its node too (:func:`clear_stale_scratch`).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import inspect
 import itertools
 import json
 import os
 import re
+import select
 import shutil
+import signal
+import subprocess
 import sys
 import tempfile
+import threading
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from qtoc_envs import checks
 
@@ -61,6 +74,8 @@ MANIFEST = "sweep.json"
 MAX_RETRIES = 100
 #: Counts of timesteps at most (``--timesteps``, ``--eval-freq``, ``--checkpoint-freq``; ``agents.train``'s bound).
 MAX_TIMESTEPS = 10 ** 12
+#: How often a sweep's reaper records the driver's processes [s] (:func:`reap`).
+REAP_PERIOD_S = 0.25
 #: Constructor arguments that ``agents.train.train`` sets itself (not hyperparameters).
 TRAIN_SETS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"})
 #: ANSI escape sequences (the colours of a Ray traceback), removed from what the manifest records.
@@ -241,20 +256,81 @@ def _summary(folder: str | Path, status: str) -> dict[str, Any]:
     return {"status": status, "cpu_seconds": config["cpu_seconds"], "wall_seconds": config["wall_seconds"]}
 
 
+def _scratch_root() -> Path:
+    return Path(tempfile.gettempdir()) / "qtoc-sweep"
+
+
 def _scratch(trial: Trial) -> Path:
     """The trial's folder on the worker's node: one per trial, so that a retry clears what an
     attempt that died left there."""
     tag = hashlib.sha256(str(Path(trial.folder).resolve()).encode()).hexdigest()[:16]
-    return Path(tempfile.gettempdir()) / "qtoc-sweep" / tag
+    return _scratch_root() / tag
+
+
+def _start_time(pid: int) -> str | None:
+    """When ``pid`` started (clock ticks since boot, ``/proc/<pid>/stat`` field 22: a pid taken
+    again by a later process has another), or None when it is gone or a zombie; off Linux (no
+    ``/proc``) ``"?"`` while a process of that pid lives."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        if Path("/proc/self/stat").exists():
+            return None
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except OSError:
+            pass
+        return "?"
+    return None if fields[0] in ("Z", "X") else fields[19]
+
+
+def _owner(path: Path) -> tuple[int, str] | None:
+    """The (pid, start time) an owner file names, or None for a file that cannot be read as one."""
+    try:
+        pid, started = path.read_text().split()
+        return int(pid), started
+    except (OSError, ValueError):
+        return None
+
+
+def clear_stale_scratch() -> list[Path]:
+    """Remove this node's scratch folders whose owner is gone (the trial's worker process, named
+    by the ``<tag>.owner`` file beside the folder: a killed sweep's), and the folders without an
+    owner file; returns what was removed."""
+    root = _scratch_root()
+    try:
+        entries = list(root.iterdir())
+    except OSError:
+        return []
+    removed = []
+    for path in entries:
+        marker = path if path.suffix == ".owner" else path.with_name(path.name + ".owner")
+        owner = _owner(marker)
+        if owner is not None and _start_time(owner[0]) == owner[1]:
+            continue
+        if path.suffix != ".owner":
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+        if owner is not None or path.suffix == ".owner":
+            with contextlib.suppress(OSError):
+                marker.unlink()
+    return removed
 
 
 def run_trial(trial: Trial) -> dict[str, Any]:
-    """On a worker: train ``trial`` into a scratch folder of this node (cleared first) and return
+    """On a worker: train ``trial`` into a scratch folder of this node (cleared first, with the
+    stale scratch folders of killed sweeps: :func:`clear_stale_scratch`) and return
     {"status": "trained", "cpu_seconds", "wall_seconds", "files": {relative path: bytes}}; the
     driver writes the files into ``trial.folder``."""
     from .train import train
 
     scratch = _scratch(trial)
+    owner = scratch.with_name(scratch.name + ".owner")
+    owner.parent.mkdir(parents=True, exist_ok=True)
+    owner.write_text(f"{os.getpid()} {_start_time(os.getpid())}\n")      # before the folder: never unowned
+    clear_stale_scratch()
     shutil.rmtree(scratch, ignore_errors=True)
     try:
         train(trial.env_id, trial.algo, seed=trial.seed, timesteps=trial.timesteps, n_envs=trial.n_envs,
@@ -266,6 +342,82 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         return {**_summary(scratch, "trained"), "files": files}
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            owner.unlink()
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes below ``pid`` (Linux ``/proc/<pid>/task/<tid>/children``; [] elsewhere)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for task in os.listdir(f"/proc/{p}/task"):
+                kids = [int(c) for c in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
+                out += kids
+                todo += kids
+        except OSError:          # it ended meanwhile
+            continue
+    return out
+
+
+def reap(driver: int, period_s: float = REAP_PERIOD_S) -> list[int]:
+    """The reaper process of a sweep's driver (:func:`reaper`): records the driver's descendant
+    processes (the local Ray instance's GCS, raylet, agents and workers) every ``period_s``
+    seconds until its standard input ends. ``q`` first: the driver ended normally (Ray shut down
+    what it started). End of input alone: the driver was killed (SIGKILL cannot be caught); every
+    recorded process that still lives is then SIGKILLed. Either way the stale scratch folders of
+    this node are removed (:func:`clear_stale_scratch`). Returns the pids it killed."""
+    for sig in (signal.SIGINT, signal.SIGTERM):       # a Ctrl-C of the terminal is the driver's to handle
+        signal.signal(sig, signal.SIG_IGN)
+    me, fd, seen = os.getpid(), sys.stdin.fileno(), {}
+    while True:
+        for p in _descendants(driver):
+            if p != me and p not in seen:
+                seen[p] = _start_time(p)
+        if select.select([fd], [], [], period_s)[0]:
+            word = os.read(fd, 1)
+            break
+    killed = []
+    if word != b"q":
+        for p, started in seen.items():
+            if started is not None and _start_time(p) == started:
+                with contextlib.suppress(OSError):
+                    os.kill(p, signal.SIGKILL)
+                    killed.append(p)
+        deadline = time.monotonic() + 10.0
+        while any(_start_time(p) == seen[p] for p in killed) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if killed:
+            print(f"agents.sweep: driver {driver} is gone; ended its {len(killed)} processes", file=sys.stderr)
+    clear_stale_scratch()
+    return killed
+
+
+@contextlib.contextmanager
+def reaper() -> Iterator[None]:
+    """A reaper process (:func:`reap`) for the ``with`` block: if this process is killed meanwhile,
+    the processes it started (the local Ray instance) are ended, and the scratch folders of its
+    trials on this node removed; at the block's end (also on an exception) only the stale
+    scratch folders are removed. Not on a system without ``/proc`` (nothing to do there)."""
+    if not Path("/proc/self/task").is_dir():
+        yield
+        return
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from agents.sweep import reap; reap(int(sys.argv[1]))",
+                             str(os.getpid())], stdin=subprocess.PIPE, env=env)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            proc.stdin.write(b"q")
+            proc.stdin.close()
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def _land(folder: Path, files: dict[str, bytes]) -> None:
@@ -301,11 +453,12 @@ def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = Non
         benchmarks.ray_backend.TasksFailed: after the others ended, if a trial failed on every attempt
             (or raised).
     """
-    from benchmarks.ray_backend import MAX_RETRIES as DEFAULT_RETRIES, TasksFailed, map_unordered
+    from benchmarks.ray_backend import MAX_RETRIES as DEFAULT_RETRIES, TasksFailed, map_unordered, session
 
     retries = DEFAULT_RETRIES if max_retries is None else checks.integer("max_retries", max_retries, 0, MAX_RETRIES)
     check_trials(trial_list)
     out = checks.output_folder("out", out)
+    clear_stale_scratch()                   # what a killed sweep left on this node
     entries = {t.folder: {**asdict(t), "status": "done before" if finished(t.folder) else "pending"}
                for t in trial_list}
     todo = [t for t in trial_list if entries[t.folder]["status"] == "pending"]
@@ -323,8 +476,12 @@ def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = Non
         print(f"{result['status']}: {trial.folder} ({result['cpu_seconds'] / 60:.2f} CPU-min)", file=sys.stderr)
 
     cpus = max((t.threads for t in todo), default=1)
+    # a new local instance without the dashboard (one process fewer to outlive a killed driver)
+    init = {"include_dashboard": False} if address in (None, "local") else {}
     try:
-        map_unordered(run_trial, todo, landed, address=address, num_cpus=cpus, max_retries=retries)
+        if todo:
+            with reaper(), session(address, **init), sigterm_interrupts():     # after ray.init's own handler
+                map_unordered(run_trial, todo, landed, address=address, num_cpus=cpus, max_retries=retries)
     except TasksFailed as exc:
         for trial, err in exc.failures:
             text, again = describe_failure(err)
@@ -342,6 +499,25 @@ def describe_failure(err: BaseException) -> tuple[str, bool]:
     if isinstance(cause, BaseException):
         return ANSI.sub("", f"{type(cause).__name__}: {cause}"), not isinstance(cause, (ValueError, TypeError))
     return ANSI.sub("", f"{type(err).__name__}: {err}"), True
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    """SIGTERM handler: stop the sweep as a Ctrl-C does (Ray's tasks cancelled, Ray shut down)."""
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt in the ``with`` block, as a Ctrl-C (in the main thread
+    only, where Python runs signal handlers; ``ray.init`` sets its own, a ``sys.exit``)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -379,7 +555,8 @@ def main(argv: list[str] | None = None) -> int:
             for t in found:
                 print(f"{'finished' if finished(t.folder) else 'to run  '}  {t.folder}  hp={t.hp}")
             return 0
-        entries = sweep(found, args.out, address=args.address, max_retries=args.max_retries)
+        with sigterm_interrupts():
+            entries = sweep(found, args.out, address=args.address, max_retries=args.max_retries)
     except (ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -394,9 +571,9 @@ def main(argv: list[str] | None = None) -> int:
                   + ("its worker died on every attempt: run the same command again to retry it" if retry else
                      "the same on every run: fix the trial's arguments") + ")", file=sys.stderr)
         return 1 if again else 2
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: the finished trials are in {args.out}; run the same command again to go on",
-              file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"\ninterrupted{f' ({exc})' if str(exc) else ''}: the finished trials are in {args.out}; run the same "
+              "command again to go on", file=sys.stderr)
         return 130
     cpu = sum(e.get("cpu_seconds") or 0 for e in entries.values() if e["status"] == "trained")
     print(f"sweep done: {len(entries)} trials in {args.out} ({cpu / 60:.2f} CPU-min trained now); rank them with "

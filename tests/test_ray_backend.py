@@ -311,3 +311,61 @@ def test_a_trial_refused_in_its_worker_is_reported_as_a_bad_argument(local_ray, 
     text, again = sw.describe_failure(exc.value.failures[0][1])
     assert again and "\x1b" not in text
 
+
+SWEEP_ARGS = ["--env", "PMSMTorque", "--algo", "ppo", "--seed", "0", "--timesteps", "400000", "--hp", "n_steps=64",
+              "--n-envs", "4", "--env-kwargs", "actuation=continuous", "--eval-freq", "0", "--checkpoint-freq", "0",
+              "--address", "local"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_a_killed_sweep_leaves_no_process_and_no_scratch_folder(tmp_path, sig):
+    """A sweep driver with its own local Ray instance, signalled while its trial trains: SIGTERM
+    stops it as Ctrl-C does (exit 130); after SIGKILL its reaper ends the instance's processes
+    (the dashboard and runtime-env agents outlived the raylet before). Either way no process it
+    started lives on, and the trial's scratch folder is gone."""
+    out = tmp_path / "sweep"
+    trial = sw.trials(["PMSMTorque"], ["ppo"], [0], out, hp={"n_steps": 64}, env_kwargs={"actuation": "continuous"},
+                      n_envs=4, timesteps=400000, eval_freq=0, checkpoint_freq=0)[0]
+    scratch = sw._scratch(trial)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    driver = subprocess.Popen([sys.executable, "-m", "agents.sweep", "--out", str(out), *SWEEP_ARGS], cwd=ROOT,
+                              env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    seen: dict[int, str] = {}
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and not (scratch.is_dir() and any(
+                c.startswith("ray::run_trial") for c in seen.values())):
+            seen.update(_descendants(driver.pid))
+            assert driver.poll() is None, driver.stdout.read().decode()[-3000:]
+            time.sleep(0.2)
+        assert scratch.is_dir(), "the trial did not start"
+        time.sleep(1.0)
+        seen.update(_descendants(driver.pid))
+        driver.send_signal(sig)
+        rc = driver.wait(60)
+        assert rc == (130 if sig == signal.SIGTERM else -signal.SIGKILL), driver.stdout.read().decode()[-3000:]
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and (_alive(seen) or scratch.exists()):
+            time.sleep(0.2)
+        assert _alive(seen) == [] and not scratch.exists()
+    finally:
+        for pid in [driver.pid] + _alive(seen):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        driver.wait()
+
+
+def _alive(seen: dict[int, str]) -> list[int]:
+    """The pids of ``seen`` still running as the same process (not zombies, command line unchanged)."""
+    out = []
+    for pid, cmd in seen.items():
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            now = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if state not in "ZX" and now == cmd:
+            out.append(pid)
+    return out

@@ -215,3 +215,20 @@ def test_describe_failure_strips_colours_and_tells_a_bad_argument_from_a_crash()
     text, again = sw.describe_failure(ray.exceptions.RayTaskError("run_trial", "tb", RuntimeError("\x1b[31mboom\x1b[0m")))
     assert (text, again) == ("RuntimeError: boom", True)
 
+
+def test_clear_stale_scratch_keeps_live_owners_only(tmp_path, monkeypatch):
+    import os
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    root = tmp_path / "qtoc-sweep"
+    for name in ("live", "dead", "unowned"):
+        (root / name).mkdir(parents=True)
+        (root / name / "model.zip").write_bytes(b"x")
+    (root / "live.owner").write_text(f"{os.getpid()} {sw._start_time(os.getpid())}\n")
+    (root / "dead.owner").write_text("999999999 12345\n")                 # beyond any pid_max
+    (root / "orphan.owner").write_text("999999999 1\n")
+    (root / "reused.owner").write_text(f"{os.getpid()} 1\n")              # this pid, another start time
+    removed = sw.clear_stale_scratch()
+    assert sorted(p.name for p in removed) == ["dead", "unowned"]
+    assert sorted(p.name for p in root.iterdir()) == ["live", "live.owner"]
