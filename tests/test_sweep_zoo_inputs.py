@@ -145,7 +145,7 @@ BAD_SWEEP = [
     (["--env-kwargs", "bogus=1"], "env_kwargs: the env takes no ['bogus']"),
     (["--env-kwargs", "actuation=bogus"], "actuation"),
     (["--grid", "bogus=[1,2]"], "hyperparameters: ppo takes no ['bogus']"),
-    (["--hp", "seed=3"], "hyperparameters: ppo takes no ['seed']"),
+    (["--hp", "seed=3"], "hyperparameters: seed: set by agents.train (--seed)"),
     (["--grid", "n_steps=[0,-1]"], "hyperparameters: n_steps"),
     (["--algo", "dqn", "--env-kwargs", "actuation=continuous"], "algo 'dqn' takes Discrete"),
     (["--conf", "/nonexistent.yml"], "no file /nonexistent.yml"),
