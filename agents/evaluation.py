@@ -30,7 +30,7 @@ from benchmarks.bounds import ratio
 from benchmarks.episode import case_bound, run_policy
 from benchmarks.scenarios import Case, cases
 
-from .run_folder import EVALUATION_COLUMNS, Run, RunPolicy, case_env_kwargs
+from .run_folder import EVALUATION_COLUMNS, Run, RunPolicy, case_env_kwargs, save_model, write_atomic
 
 VALIDATION_SEED = 100_000
 #: ``benchmarks.episode.case_bound`` mode of the validation bounds (the leaderboard's random cases use it too).
@@ -63,6 +63,12 @@ def freeze(vecnormalize) -> tuple[Any | None, bytes | None]:
     vn.training = False
     vn.norm_reward = False
     return vn, blob
+
+
+def csv_cell(x: float | None) -> float | str:
+    """A t_target [s] or ratio as an ``evaluations.csv`` cell: empty for None or NaN (the case did
+    not settle, or has no bound: the benchmark's ``results.csv`` convention), else the number."""
+    return "" if x is None or not math.isfinite(x) else x
 
 
 def episode_admissible(row: dict[str, Any], case: Case) -> bool:
@@ -112,10 +118,11 @@ def selection_score(rows: list[dict], by_ratio: bool, episode_return: float) -> 
 class BenchmarkEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps (timesteps), run the validation cases with the current
     model and its current normalisation statistics (frozen copy); append the rows to
-    ``evaluations.csv`` (:data:`~agents.run_folder.EVALUATION_COLUMNS`), log ``eval/settled``
+    ``evaluations.csv`` (:data:`~agents.run_folder.EVALUATION_COLUMNS`; :func:`csv_cell`), log ``eval/settled``
     (the share settled and admissible, as the leaderboard counts it: ``benchmarks.admissibility``),
     ``eval/ratio_median`` and ``eval/t_target_ms_median`` (of those cases), and save
-    ``best_model.zip`` (+ ``best_vecnormalize.pkl``) when the evaluation is the best so far: most
+    ``best_model.zip`` (+ ``best_vecnormalize.pkl``, written first; each atomically:
+    ``agents.run_folder.write_atomic``) when the evaluation is the best so far: most
     cases settled and admissible, then the lowest median ratio (the lowest median t_target where a
     case has no bound), then (none) the highest mean training-episode return."""
 
@@ -124,6 +131,9 @@ class BenchmarkEvalCallback(BaseCallback):
         super().__init__(verbose)
         if eval_freq < 1:
             raise ValueError(f"eval_freq: expected a positive number of timesteps, got {eval_freq!r}")
+        if not val_cases or len(bounds) != len(val_cases):
+            raise ValueError(f"val_cases: expected at least one validation case and one bound each, got "
+                             f"{len(val_cases)} cases and {len(bounds)} bounds")
         self.template = run_template
         self.cases = val_cases
         self.bounds = bounds
@@ -157,8 +167,8 @@ class BenchmarkEvalCallback(BaseCallback):
         with open(self.csv, "a", newline="") as f:
             w = csv.writer(f)
             for r in rows:
-                w.writerow([self.num_timesteps, r["case"], r["t_target"], r["ratio"], int(r["settled"]),
-                            int(r["admissible"])])
+                w.writerow([self.num_timesteps, r["case"], csv_cell(r["t_target"]), csv_cell(r["ratio"]),
+                            int(r["settled"]), int(r["admissible"])])
         n, med_ratio, med_t = validation_summary(rows)
         self.logger.record("eval/settled", n / len(rows))
         self.logger.record("eval/ratio_median", med_ratio)
@@ -169,9 +179,9 @@ class BenchmarkEvalCallback(BaseCallback):
         new_best = self.best is None or score > self.best
         if new_best:
             self.best = score
-            self.model.save(self.out / "best_model.zip")
-            if blob is not None:
-                (self.out / "best_vecnormalize.pkl").write_bytes(blob)
+            if blob is not None:       # the statistics first, the model last, each atomically
+                write_atomic(self.out / "best_vecnormalize.pkl", blob)
+            save_model(self.model, self.out / "best_model.zip")
         if self.verbose:
             print(f"eval @ {self.num_timesteps}: settled and admissible {n}/{len(rows)}, "
                   f"median ratio {med_ratio:.3f}, "

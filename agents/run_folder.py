@@ -6,10 +6,21 @@
     best_model.zip       the best model on the validation seeds (if evaluation ran)
     best_vecnormalize.pkl  the normalisation statistics at that evaluation (if normalised)
     vecnormalize.pkl     the final normalisation statistics (if normalised)
+    evaluations.csv      timesteps, case, t_target [s], ratio, settled, admissible (one row per
+                         validation case; t_target and ratio empty where the case did not settle
+                         or has no bound)
+    checkpoints/, tb/    model checkpoints and TensorBoard logs (not read here)
     config.json          {"env_id", "env_kwargs", "algo", "hyperparams", "seed", "n_envs",
-                          "timesteps", "normalize", "versions", "git_commit", "cpu_seconds",
-                          "wall_seconds"}
-    evaluations.csv      timesteps, case, t_target, ratio, settled (one row per validation case)
+                          "timesteps" (requested), "normalize", "validation", "versions",
+                          "git_commit", "cpu_seconds", "wall_seconds", "timesteps_trained" (the
+                          env steps trained: SB3 trains whole rollouts), "files" ({name: SHA-256}
+                          of the files above that the run wrote)}
+
+``config.json`` is the completion marker: ``agents.train`` writes it last, atomically (every file
+here is written to a temporary file and renamed, :func:`write_atomic`), so a folder without it is a
+run that did not finish, and :func:`load_run` refuses it. Its ``files`` vouch for the model and
+statistics files: a file missing, changed, or not listed (a best model of another run) is refused
+too. Folders written before ``files`` existed (no such key) are read without that check.
 
 rl-zoo3 layout (``logs/<algo>/<env_name>_<k>/``, ``env_name`` the id with ``/`` → ``-``)::
 
@@ -24,7 +35,10 @@ folder loads that file with the folder's configuration.
 """
 from __future__ import annotations
 
+import hashlib
+import io
 import json
+import os
 import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,10 +49,17 @@ import numpy as np
 from baselines.registry import check_observation_within, check_predict_arguments
 
 from .algos import get_algo
-from .envs import evaluation_kwargs, kwarg_defaults, plant_mismatches
+from .envs import check_env_kwargs, evaluation_kwargs, kwarg_defaults, plant_mismatches, resolve_env_id
 
 CONFIG_KEYS = ("env_id", "env_kwargs", "algo", "hyperparams", "seed", "n_envs", "timesteps", "normalize",
-               "validation", "versions", "git_commit", "cpu_seconds", "wall_seconds")
+               "validation", "versions", "git_commit", "cpu_seconds", "wall_seconds", "timesteps_trained", "files")
+#: The files of a run that config.json's ``files`` vouches for (those the run wrote).
+VOUCHED = ("model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "evaluations.csv")
+#: Everything ``agents.train`` writes into a run folder: a folder holding any of them holds a run
+#: (finished or not), and ``agents.train`` refuses to train into it (:func:`check_free`).
+RUN_FILES = ("config.json", *VOUCHED, "checkpoints", "tb")
+#: The suffix of :func:`write_atomic`'s temporary files (a killed write leaves one).
+TMP_SUFFIX = ".tmp"
 #: The keys of config.json's ``validation``: the evaluation period (timesteps; 0: none), the
 #: number of validation cases and their bounds' ``case_bound`` mode (``agents.train.train``).
 VALIDATION_KEYS = ("freq", "cases", "bounds")
@@ -80,21 +101,98 @@ class Run:
         return self.vecnormalize.normalize_obs(obs).astype(np.float32, copy=False)
 
 
+def write_atomic(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder
+    (``.<name>.<pid>.tmp``), flushed to disk, then ``os.replace``: a kill leaves the old file or
+    the new one under ``path``, never a part of one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def save_model(model: Any, path: str | Path) -> None:
+    """``model.save`` to ``path`` atomically (:func:`write_atomic`)."""
+    buf = io.BytesIO()
+    model.save(buf)
+    write_atomic(path, buf.getvalue())
+
+
+def save_vecnormalize(vecnormalize: Any, path: str | Path) -> None:
+    """What ``VecNormalize.save`` writes (its pickle, without the wrapped env), atomically."""
+    write_atomic(path, pickle.dumps(vecnormalize))
+
+
+def sha256(path: Path) -> str:
+    """The SHA-256 of the file ``path`` (hex)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def run_files(folder: str | Path) -> list[str]:
+    """The :data:`RUN_FILES` in ``folder``, and the temporary files a killed :func:`write_atomic`
+    left there (sorted; empty when ``folder`` is not a folder)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(n for n in os.listdir(folder) if n in RUN_FILES or (n.startswith(".") and n.endswith(TMP_SUFFIX)))
+
+
+def check_free(name: str, folder: str | Path) -> Path:
+    """``folder`` as a Path if it holds no run's files (it may not exist yet, or hold other files),
+    else a ValueError naming ``name``, the folder and its run files, and what to do instead."""
+    folder = Path(folder)
+    found = run_files(folder)
+    if found:
+        raise ValueError(f"{name}: {str(folder)!r} already holds a run ({', '.join(found)}); train into another "
+                         "folder, or remove that one first")
+    return folder
+
+
+def finish_run(folder: str | Path, config: dict[str, Any]) -> Path:
+    """Write ``config`` as ``folder/config.json``, with ``files`` (the SHA-256 of each
+    :data:`VOUCHED` file in ``folder``), atomically: the run's completion marker, written after
+    every file it vouches for. Returns its path.
+
+    Raises:
+        ValueError: a value that is not finite (JSON has no NaN or infinity).
+    """
+    folder = Path(folder)
+    config = {**config, "files": {n: sha256(folder / n) for n in VOUCHED if (folder / n).is_file()}}
+    try:
+        text = json.dumps(config, indent=2, default=repr, allow_nan=False)
+    except ValueError as exc:
+        raise ValueError(f"{folder / 'config.json'}: {exc} (a NaN or an infinity in the configuration)") from None
+    write_atomic(folder / "config.json", (text + "\n").encode())
+    return folder / "config.json"
+
+
 def _custom_objects() -> dict[str, Any]:
     # schedules are pickled closures; evaluation does not need them (as rl-zoo3's enjoy.py)
     return {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
 
 
-def _load_model(cls, model_path: Path, device: str):
+def _load_model(algo, model_path: Path, device: str, where: Path):
     """``cls.load`` on one torch thread: loading builds the network and initialises its weights
     (orthogonal, a QR per layer) before it reads them, and torch's thread pool spinning beside
-    other busy processes (a benchmark's workers) makes that 10× slower on a 2-core machine."""
+    other busy processes (a benchmark's workers) makes that 10× slower on a 2-core machine.
+    A file that cannot be loaded as the algorithm's model is a ValueError naming it and ``where``
+    the algorithm came from."""
     import torch
 
+    cls = algo.cls()
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         return cls.load(model_path, device=device, custom_objects=_custom_objects())
+    except Exception as exc:    # noqa: BLE001 - SB3's loader raises whatever the file's bytes lead it to
+        raise ValueError(f"{model_path}: cannot load it as a {algo.name} model (the algo {where.name} names): "
+                         f"{type(exc).__name__}: {exc}") from None
     finally:
         torch.set_num_threads(threads)
 
@@ -102,8 +200,15 @@ def _load_model(cls, model_path: Path, device: str):
 def _load_vecnormalize(path: Path, model) -> Any | None:
     if not path.is_file():
         return None
-    with open(path, "rb") as f:
-        vn = pickle.load(f)
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    try:
+        with open(path, "rb") as f:
+            vn = pickle.load(f)  # noqa: S301 - the run's own file, as trusted as its pickled model
+    except Exception as exc:    # noqa: BLE001 - unpickling raises whatever the bytes lead it to
+        raise ValueError(f"{path}: cannot read it as VecNormalize statistics: {type(exc).__name__}: {exc}") from None
+    if not isinstance(vn, VecNormalize):
+        raise ValueError(f"{path}: expected pickled VecNormalize statistics, got a {type(vn).__name__}")
     vn.training = False
     vn.norm_reward = False
     if vn.norm_obs and getattr(vn.obs_rms, "mean", None) is not None:
@@ -123,13 +228,69 @@ def _zoo_parts(folder: Path) -> tuple[Path, Path] | None:
     return None
 
 
-def _read_yaml(path: Path) -> Any:
+_YAML_LOADER = None
+
+
+def _yaml_loader():
+    """yaml.SafeLoader and the two Python tags rl-zoo3's files hold (``yaml.dump`` of an
+    OrderedDict and of a tuple), read as a dict and a tuple; any other tag is an error, so
+    reading a file runs no code."""
+    global _YAML_LOADER
+    if _YAML_LOADER is None:
+        import yaml
+
+        class Loader(yaml.SafeLoader):
+            pass
+
+        Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+                               lambda loader, node: dict(*loader.construct_sequence(node, deep=True)))
+        Loader.add_constructor("tag:yaml.org,2002:python/tuple",
+                               lambda loader, node: tuple(loader.construct_sequence(node, deep=True)))
+        _YAML_LOADER = Loader
+    return _YAML_LOADER
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    """An rl-zoo3 YAML file (args.yml, config.yml) as a dict (empty file: {}), or a ValueError
+    naming it (unreadable, not YAML, a Python tag other than OrderedDict/tuple, not a mapping)."""
     import yaml
 
-    with open(path) as f:
-        # rl-zoo3 writes config.yml with yaml.dump of an OrderedDict (python tags); these are the
-        # run folder's own files, as trusted as the pickled model beside them
-        return yaml.load(f, Loader=yaml.UnsafeLoader)  # noqa: S506
+    try:
+        data = yaml.load(path.read_text(), Loader=_yaml_loader())  # noqa: S506 - a safe loader
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read it: {getattr(exc, 'strerror', None) or exc}") from None
+    except (yaml.YAMLError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not readable as rl-zoo3's YAML (plain data, OrderedDict, tuple): "
+                         f"{type(exc).__name__}: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping (rl-zoo3 writes one), got a {type(data).__name__}")
+    return data
+
+
+def _in_file(path: Path, check, *args):
+    """``check(*args)``, its ValueError or TypeError a ValueError naming ``path``."""
+    try:
+        return check(*args)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def _env_id(path: Path, value: Any, field: str = "env_id") -> str:
+    """The registered env id ``value`` names (also its short forms), or a ValueError naming
+    ``path`` and ``field``."""
+    from qtoc_envs.tasks import TASKS
+
+    try:
+        return resolve_env_id(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}: {field}: expected a registered env id, one of {sorted(TASKS)}; "
+                         f"got {value!r}") from None
+
+
+def _env_kwargs(path: Path, value: Any) -> dict[str, Any]:
+    return _in_file(path, check_env_kwargs, value, "env_kwargs")
 
 
 def _pick(folder: Path, final: Path, which: str) -> Path:
@@ -154,47 +315,109 @@ def _resolve(path: Path, which: str) -> tuple[Path, Path | None]:
     raise ValueError(f"run: no run folder or model file at {str(path)!r}")
 
 
+def _check_which(explicit: Path | None, which: str, folder: Path, final: Path) -> None:
+    """A model file given with ``which`` "final" or "best" must be that model."""
+    if explicit is None or which == "auto":
+        return
+    want = final if which == "final" else folder / "best_model.zip"
+    if explicit.name != want.name:
+        raise ValueError(f"which: {which!r} is {want.name}, but the path names {explicit.name}; give the run "
+                         f"folder with which={which!r}, or the file with which='auto'")
+
+
 def is_run_folder(path: str | Path) -> bool:
-    """Whether ``path`` is a run folder (either layout) or a model file inside one."""
+    """Whether ``path`` is a run folder (either layout; also one whose training did not finish,
+    which :func:`load_run` refuses) or a model file inside one."""
     p = Path(path)
     folder = p.parent if p.suffix == ".zip" else p
     if not folder.is_dir():
         return False
-    return (folder / "config.json").is_file() or _zoo_parts(folder) is not None
+    return bool(run_files(folder)) or _zoo_parts(folder) is not None
+
+
+def _read_config(path: Path) -> dict[str, Any]:
+    """config.json, its fields checked (``env_id``, ``env_kwargs``, ``algo``, ``normalize``,
+    ``files``), or a ValueError naming the file and the field."""
+    from benchmarks.leaderboard import read_config
+
+    config = read_config(path)
+    missing = [k for k in ("env_id", "env_kwargs", "algo") if k not in config]
+    if missing:
+        raise ValueError(f"{path}: missing {missing}")
+    config["env_id"] = _env_id(path, config["env_id"])
+    config["env_kwargs"] = _env_kwargs(path, config["env_kwargs"])
+    _in_file(path, get_algo, config["algo"])
+    if not isinstance(config.get("normalize", False), (bool, dict)):
+        raise ValueError(f"{path}: normalize: expected false or the VecNormalize kwargs (a dict), got "
+                         f"{config['normalize']!r}")
+    files = config.get("files")
+    if files is not None and not (isinstance(files, dict) and all(
+            isinstance(k, str) and isinstance(v, str) for k, v in files.items())):
+        raise ValueError(f"{path}: files: expected {{file name: SHA-256}}, got {files!r}")
+    return config
+
+
+def _check_files(path: Path, files: dict[str, str] | None, loaded: list[Path]) -> None:
+    """Each of the run files ``loaded`` (a model and its statistics) is one config.json ``path``
+    vouches for, there and unchanged, or not one it lists and not there (``files`` None: a folder
+    from before ``files``, not checked)."""
+    if files is None:
+        return
+    for f in loaded:
+        if f.parent != path.parent or f.name not in VOUCHED:
+            continue                        # a .zip given by hand, not one the run names
+        if f.name not in files:
+            if f.is_file():
+                raise ValueError(f"{f}: not written by the run {path} describes (not in its files)")
+        elif not f.is_file():
+            raise ValueError(f"{f}: missing; the run wrote it ({path} lists it)")
+        elif sha256(f) != files[f.name]:
+            raise ValueError(f"{f}: not the file the run wrote (its SHA-256 is not the one {path} lists); "
+                             "the folder was changed after training")
 
 
 def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
     """The run at ``path`` (a run folder of either layout, or a ``.zip`` inside one).
 
     Raises:
-        ValueError: no run there, an unknown algorithm, or statistics that do not fit the model.
+        ValueError: no run there, a run whose training did not finish (no config.json), a file
+            that cannot be read (named, with the field), a file missing or not the one the run
+            wrote (config.json's ``files``), a normalised run without the statistics of its
+            model, ``which`` contradicting the model file, statistics that do not fit the model.
     """
     if which not in WHICH:
         raise ValueError(f"which: expected one of {WHICH}, got {which!r}")
     folder, explicit = _resolve(Path(path), which)
-    if (folder / "config.json").is_file():
-        config = json.loads((folder / "config.json").read_text())
-        missing = [k for k in ("env_id", "env_kwargs", "algo") if k not in config]
-        if missing:
-            raise ValueError(f"{folder / 'config.json'}: missing {missing}")
+    cfg_path = folder / "config.json"
+    if cfg_path.is_file():
+        config = _read_config(cfg_path)
         algo = get_algo(config["algo"])
+        _check_which(explicit, which, folder, folder / "model.zip")
         model_path = explicit or _pick(folder, folder / "model.zip", which)
-        best = model_path.name == "best_model.zip"
-        vn_path = folder / ("best_vecnormalize.pkl" if best and (folder / "best_vecnormalize.pkl").is_file()
-                            else "vecnormalize.pkl")
-        layout, env_id, env_kwargs = "agents", config["env_id"], dict(config["env_kwargs"] or {})
+        if explicit is None and which == "auto" and "best_model.zip" in (config.get("files") or {}):
+            model_path = folder / "best_model.zip"      # the run chose one: its absence is an error
+        vn_path = folder / ("best_vecnormalize.pkl" if model_path.name == "best_model.zip" else "vecnormalize.pkl")
+        _check_files(cfg_path, config.get("files"), [model_path, vn_path])
+        layout, env_id, env_kwargs, where = "agents", config["env_id"], config["env_kwargs"], cfg_path
     else:
         parts = _zoo_parts(folder)
         if parts is None:
+            found = run_files(folder)
+            if found:
+                raise ValueError(f"run {str(folder)!r}: training did not finish: it holds {', '.join(found)} but no "
+                                 "config.json, which agents.train writes last; train again into an empty folder")
             raise ValueError(f"run: {str(folder)!r} is neither an agents.train run folder (config.json) nor an "
                              "rl-zoo3 one (<env>.zip and <env>/args.yml)")
         final, params = parts
-        args = _read_yaml(params / "args.yml") or {}
+        where = params / "args.yml"
+        args = _read_yaml(where)
         hp = _read_yaml(params / "config.yml") if (params / "config.yml").is_file() else {}
-        hp = dict(hp or {})
-        algo = get_algo(str(args.get("algo") or folder.parent.name))
-        env_id = str(args.get("env") or params.name)
-        env_kwargs = dict(args.get("env_kwargs") or hp.get("env_kwargs") or {})
+        algo = _in_file(where, get_algo, args.get("algo") or folder.parent.name)
+        # rl-zoo3 names the folder after the id with "/" → "-" (qtoc/X-v0 → qtoc-X-v0)
+        name = params.name.replace("qtoc-", "qtoc/", 1) if params.name.startswith("qtoc-") else params.name
+        env_id = _env_id(where, args.get("env") or name, "env")
+        env_kwargs = _env_kwargs(where, args.get("env_kwargs") or hp.get("env_kwargs"))
+        _check_which(explicit, which, folder, final)
         model_path = explicit or _pick(folder, final, which)
         vn_path = params / "vecnormalize.pkl"
         layout = "rl-zoo3"
@@ -203,11 +426,12 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
                   "normalize": hp.get("normalize", False)}
     if not model_path.is_file():
         raise ValueError(f"run {str(folder)!r}: no model file {model_path.name}")
-    model = _load_model(algo.cls(), model_path, device)
+    model = _load_model(algo, model_path, device, where)
     vn = _load_vecnormalize(vn_path, model)
     if vn is None and config.get("normalize"):
         raise ValueError(f"run {str(folder)!r} was trained with normalize={config['normalize']!r} but has no "
-                         f"{vn_path.relative_to(folder)}: its model would run on raw observations")
+                         f"{vn_path.relative_to(folder)} (the statistics of {model_path.name}): its model would "
+                         "run on raw observations")
     return Run(folder, layout, model_path, model, vn, env_id, env_kwargs, algo.name, config,
                vn_path if vn is not None else None)
 
@@ -229,6 +453,7 @@ class RunPolicy:
         ValueError: the run's ``decision_interval`` is not a positive integer, or its
             observation space is not a 1-D Box symmetric about 0 with finite bounds (every qtoc
             env's), or ``observation_names`` does not name each element once.
+        TypeError: ``observation_names`` is one string (a sequence of names is expected).
     """
 
     def __init__(self, run: Run, observation_names: Sequence[str] | None = None) -> None:
@@ -239,6 +464,9 @@ class RunPolicy:
         self.decision_interval = int(k)
         self._bound = _symmetric_bound(run)
         n = self._bound.shape[0]
+        if isinstance(observation_names, (str, bytes)):
+            raise TypeError(f"observation_names: expected a sequence of {n} names (str), not one "
+                            f"{type(observation_names).__name__} {observation_names!r}")
         names = [f"observation[{j}]" for j in range(n)] if observation_names is None else list(observation_names)
         if len(names) != n or not all(isinstance(x, str) for x in names):
             raise ValueError(f"observation_names: expected {n} names (str), got {observation_names!r}")

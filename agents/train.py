@@ -13,11 +13,14 @@ says ``normalize``, ``VecNormalize``. ``--threads`` sets
 ``torch.set_num_threads`` (default 1). Algorithms: ``agents.algos.ALGOS``.
 
 The run folder (``--out``, default ``runs/<Env>/<algo>/seed<S>``; with several seeds
-``<out>/seed<S>`` each) is the layout ``agents.run_folder`` documents: ``model.zip``,
+``<out>/seed<S>`` each; a folder that holds a run already is refused: train into another one, or
+remove it) is the layout ``agents.run_folder`` documents: ``model.zip``,
 ``best_model.zip`` and ``evaluations.csv`` from the validation callback
 (``agents.evaluation``; t_target and ratio as the benchmark defines them), ``vecnormalize.pkl``,
 ``checkpoints/``, ``tb/`` (TensorBoard, with the ``tb`` extra) and ``config.json`` (env kwargs,
-hyperparameters, versions, git commit, CPU and wall seconds). Benchmark it with
+hyperparameters, versions, git commit, CPU and wall seconds, the timesteps requested and trained,
+the SHA-256 of the files it vouches for), each file written atomically and ``config.json`` last,
+the run's completion marker. Benchmark it with
 ``python -m benchmarks.run --suite thesis --env ENV --policy <run folder>`` or
 ``python -m agents.evaluate <run folder>``.
 """
@@ -42,7 +45,7 @@ from qtoc_envs import checks
 from .algos import ALGOS, check_action_space, get_algo
 from .config import parse_overrides, read_entry, training_config
 from .envs import check_env_kwargs, resolve_env_id
-from .run_folder import Run
+from .run_folder import Run, check_free, finish_run, save_model, save_vecnormalize
 
 PACKAGES = ("qtoc", "stable_baselines3", "sb3_contrib", "torch", "gymnasium", "numpy", "numba", "rl_zoo3")
 
@@ -95,6 +98,11 @@ def _positive(name: str, value: Any) -> int:
     return value
 
 
+def default_out(env_id: str, algo: str, seed: int) -> Path:
+    """The default run folder ``runs/<Env>/<algo>/seed<S>`` (relative to the working directory)."""
+    return Path("runs") / resolve_env_id(env_id).split("/")[1].split("-")[0] / get_algo(algo).name / f"seed{seed}"
+
+
 def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | None = None,
           n_envs: int | None = None, env_kwargs: dict[str, Any] | None = None,
           hp: dict[str, Any] | None = None, out: str | Path | None = None, threads: int = 1,
@@ -108,11 +116,16 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     (the validation bounds' ``case_bound`` mode, computed once before training:
     ``agents.evaluation.validation_bounds``),
     ``checkpoint_freq`` (timesteps, default a fifth; 0: none), ``tensorboard`` (None: on when
-    the package is installed, with a note when it is not).
+    the package is installed, with a note when it is not). ``timesteps``: SB3 trains whole
+    rollouts, so an on-policy run trains up to one rollout of ``n_envs × n_steps`` more:
+    ``config.json`` records both, ``timesteps`` and ``timesteps_trained``, with a note on stderr
+    when they differ. ``out`` must not hold a run already (``agents.run_folder.check_free``).
+    Each file is written atomically and ``config.json`` last (``agents.run_folder.finish_run``),
+    so a killed run leaves a folder that ``load_run`` refuses.
 
     Raises:
         ValueError: unknown algorithm, env or env kwarg, an algorithm that cannot take the env's
-            action space, a bad hyperparameter entry.
+            action space, a bad hyperparameter entry, an ``out`` that holds a run.
     """
     import torch
     from stable_baselines3.common.callbacks import CheckpointCallback
@@ -132,6 +145,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     if n_envs is not None:
         entry["n_envs"] = _positive("n_envs", n_envs)
     _positive("threads", threads)
+    out = check_free("out", Path(out) if out is not None else default_out(env_id, spec.name, seed))
     for name, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
         if value is not None:
             checks.integer(name, value, 0, 10 ** 12)
@@ -141,7 +155,6 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     probe.close()
     check_action_space(spec, action_space, f"{env_id} with env kwargs {entry['env_kwargs']}")
     tc = training_config(entry, action_space.shape[0] if isinstance(action_space, gym.spaces.Box) else None)
-    out = Path(out) if out is not None else Path("runs") / env_id.split("/")[1].split("-")[0] / spec.name / f"seed{seed}"
     out = checks.output_folder("out", out)
     if key == "default":
         print(f"note: {spec.name}.yml has no entry for {env_id}; using its 'default' entry", file=sys.stderr)
@@ -169,17 +182,20 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
         template = Run(out, "agents", out / "best_model.zip", None, None, env_id, tc.env_kwargs, spec.name)
         callbacks.append(BenchmarkEvalCallback(template, val, bounds, every, out, verbose=1))
     model.learn(total_timesteps=tc.n_timesteps, callback=callbacks, progress_bar=progress_bar)
-    model.save(out / "model.zip")
-    if tc.normalize is not None:
-        venv.save(str(out / "vecnormalize.pkl"))
+    if model.num_timesteps != tc.n_timesteps:
+        print(f"note: {spec.name} trained {model.num_timesteps} timesteps for the {tc.n_timesteps} requested (SB3 "
+              "collects whole rollouts); config.json records both", file=sys.stderr)
+    if tc.normalize is not None:          # the statistics first, the model last, config.json at the end
+        save_vecnormalize(venv, out / "vecnormalize.pkl")
+    save_model(model, out / "model.zip")
     venv.close()
     config = {"env_id": env_id, "env_kwargs": tc.env_kwargs, "algo": spec.name, "hyperparams": tc.raw,
               "seed": seed, "n_envs": tc.n_envs, "timesteps": tc.n_timesteps,
               "normalize": tc.normalize if tc.normalize is not None else False,
               "validation": {"freq": every, "cases": eval_cases, "bounds": eval_bounds}, "versions": versions(),
               "git_commit": commit, "cpu_seconds": round(_cpu_seconds() - cpu0, 2),
-              "wall_seconds": round(time.perf_counter() - wall0, 2)}
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=repr) + "\n")
+              "wall_seconds": round(time.perf_counter() - wall0, 2), "timesteps_trained": int(model.num_timesteps)}
+    finish_run(out, config)
     return out
 
 
@@ -212,8 +228,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         env_kwargs, hp = parse_overrides(args.env_kwargs), parse_overrides(args.hp)
-        for s in args.seed:
-            out = args.out if args.out is None or len(args.seed) == 1 else Path(args.out) / f"seed{s}"
+        outs = {}
+        for s in args.seed:                  # every seed's folder checked before the first trains
+            out = (default_out(args.env_id, args.algo, s) if args.out is None
+                   else Path(args.out) if len(args.seed) == 1 else Path(args.out) / f"seed{s}")
+            outs[s] = check_free("out", out)
+        for s, out in outs.items():
             path = train(args.env_id, args.algo, seed=s, timesteps=args.timesteps, n_envs=args.n_envs,
                          env_kwargs=env_kwargs, hp=hp, out=out, threads=args.threads, conf=args.conf,
                          eval_freq=args.eval_freq, eval_cases=args.eval_cases,
