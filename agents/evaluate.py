@@ -8,7 +8,10 @@ names the env to evaluate on (default: the run's own); a run that does not fit i
 env, actuation or observation mode, plant kwargs, spaces) is refused, naming the mismatch.
 Prints t_target, the band-to-band time-optimal bound, ratio, overshoot and limit violations
 per case (``agents.evaluation.evaluate_case``); ``--random N`` adds N of the validation seeds
-(their bounds in the validation mode, ``agents.evaluation.VALIDATION_BOUNDS``).
+(their bounds in the validation mode, ``agents.evaluation.VALIDATION_BOUNDS``; N at most
+``benchmarks.leaderboard.MAX_CASES``). ``--which final`` or ``best`` with a ``.zip`` names that
+model: another file is refused. A run folder that cannot be read (``agents.run_folder.load_run``:
+training that did not finish, a file cut or changed) is an error naming it (exit 2).
 The full benchmark table: ``python -m benchmarks.run --suite thesis --env ENV --policy RUN_DIR``.
 """
 from __future__ import annotations
@@ -19,7 +22,9 @@ import sys
 
 import gymnasium as gym
 
+from benchmarks.leaderboard import MAX_CASES
 from benchmarks.scenarios import cases
+from qtoc_envs import checks
 
 from .envs import resolve_env_id
 from .evaluation import evaluate_case, validation_bounds, validation_cases
@@ -42,7 +47,9 @@ def check_fits(run: Run, env_id: str) -> str:
 
 
 def evaluate(run: Run, env_id: str | None = None, n_random: int = 0) -> list[dict]:
-    """Rows of :func:`~agents.evaluation.evaluate_case` on the thesis scenarios (+ validation seeds)."""
+    """Rows of :func:`~agents.evaluation.evaluate_case` on the thesis scenarios (+ ``n_random``
+    validation seeds, 0 … ``benchmarks.leaderboard.MAX_CASES``: a ValueError naming ``random``)."""
+    checks.integer("random", n_random, 0, MAX_CASES)
     env_id = resolve_env_id(env_id or run.env_id)
     actuation = check_fits(run, env_id)
     rows = [evaluate_case(run, c) for c in cases("thesis", [env_id], [actuation])]
@@ -61,9 +68,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("run", help="run folder (agents.train or rl-zoo3 layout) or a .zip inside one")
     ap.add_argument("--env", default=None, help="env to evaluate on (default: the run's)")
     ap.add_argument("--which", choices=WHICH, default="auto", help="model: best (if any) / final")
-    ap.add_argument("--random", type=int, default=0, help="also N validation-seed cases")
+    ap.add_argument("--random", type=int, default=0, help=f"also N validation-seed cases (0 … {MAX_CASES})")
     args = ap.parse_args(argv)
     try:
+        checks.integer("random", args.random, 0, MAX_CASES)      # before the run is loaded
         run = load_run(args.run, args.which)
         rows = evaluate(run, args.env, args.random)
     except (ValueError, TypeError) as exc:

@@ -20,14 +20,18 @@ remove it) is the layout ``agents.run_folder`` documents: ``model.zip``,
 ``checkpoints/``, ``tb/`` (TensorBoard, with the ``tb`` extra) and ``config.json`` (env kwargs,
 hyperparameters, versions, git commit, CPU and wall seconds, the timesteps requested and trained,
 the SHA-256 of the files it vouches for), each file written atomically and ``config.json`` last,
-the run's completion marker. Benchmark it with
+the run's completion marker. Every argument is checked before the folder is made (ranges:
+:data:`MAX_TIMESTEPS`, :data:`MAX_N_ENVS`, :data:`MAX_THREADS`, :data:`MAX_ROLLOUT_STEPS`,
+:data:`MAX_BUFFER_SIZE`; seeds 0 … 2³² − 1; no NaN or infinity in the hyperparameters). Benchmark it with
 ``python -m benchmarks.run --suite thesis --env ENV --policy <run folder>`` or
 ``python -m agents.evaluate <run folder>``.
 """
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import math
 import platform
 import resource
 import subprocess
@@ -42,10 +46,23 @@ import gymnasium as gym
 import qtoc_envs  # noqa: F401  (registers the ids)
 from qtoc_envs import checks
 
-from .algos import ALGOS, check_action_space, get_algo
-from .config import parse_overrides, read_entry, training_config
+from .algos import ALGOS, Algo, check_action_space, get_algo
+from .config import TrainingConfig, parse_overrides, read_entry, training_config
 from .envs import check_env_kwargs, resolve_env_id
 from .run_folder import Run, check_free, finish_run, save_model, save_vecnormalize
+
+#: Most env steps of a run (``--timesteps``): 200 times the zoo's longest run (5e6), days of
+#: training on one machine; more is a typo, not a run.
+MAX_TIMESTEPS = 10 ** 9
+#: Most parallel envs (``--n-envs``): the zoo uses 16–32; a thousand already fill any rollout.
+MAX_N_ENVS = 1024
+#: Most torch threads (``--threads``): beyond any machine's cores (libgomp aborts at 100000).
+MAX_THREADS = 256
+#: Most steps of one on-policy rollout, ``n_envs × n_steps`` (the rollout buffer, allocated up
+#: front: about 100 bytes a step for a qtoc env, so 0.4 GB; the zoo's is 32 × 128 = 4096).
+MAX_ROLLOUT_STEPS = 2 ** 22
+#: Largest off-policy replay buffer (``buffer_size``; SB3's default is 1e6, the zoo uses 2e5).
+MAX_BUFFER_SIZE = 10 ** 7
 
 PACKAGES = ("qtoc", "stable_baselines3", "sb3_contrib", "torch", "gymnasium", "numpy", "numba", "rl_zoo3")
 
@@ -81,21 +98,50 @@ def _cpu_seconds() -> float:
 
 
 def _tensorboard(requested: bool | None) -> bool:
+    """Whether to log to TensorBoard: ``requested`` (None: when the package is installed, with a
+    note when it is not); a ValueError naming ``tensorboard`` when it is requested and missing."""
     try:
         import tensorboard  # noqa: F401
     except ImportError:
         if requested:
-            raise ImportError("--tensorboard needs the tensorboard package: pip install -e '.[tb]'") from None
+            raise ValueError("tensorboard: requested, but the tensorboard package is not installed: "
+                             "pip install -e '.[tb]', or pass --no-tensorboard") from None
         if requested is None:
             print("note: TensorBoard logging is off (pip install -e '.[tb]' to log to <out>/tb)", file=sys.stderr)
         return False
     return requested is not False
 
 
-def _positive(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-    return value
+def _finite(where: str, value: Any) -> None:
+    """A ValueError naming the key of the first NaN or infinity in ``value`` (nested dicts and
+    lists): JSON has no such numbers, and SB3 takes them as settings (target_kl=NaN stops no epoch)."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _finite(f"{where}.{k}" if where else str(k), v)
+    elif isinstance(value, (list, tuple)):
+        for j, v in enumerate(value):
+            _finite(f"{where}[{j}]", v)
+    elif checks.is_number(value) and not math.isfinite(value):
+        raise ValueError(f"hyperparameters: {where}: expected a finite number, got {value!r}")
+
+
+def check_sizes(algo: Algo, tc: TrainingConfig) -> None:
+    """The memory a configuration allocates up front, bounded: an on-policy rollout of
+    ``n_envs × n_steps`` ≤ :data:`MAX_ROLLOUT_STEPS`, an off-policy ``buffer_size`` ≤
+    :data:`MAX_BUFFER_SIZE` (``--hp n_steps=1e10`` was a 447 GiB MemoryError); a ValueError
+    naming the hyperparameter."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    cls = algo.cls()
+    defaults = inspect.signature(cls.__init__).parameters
+    if issubclass(cls, OnPolicyAlgorithm) and "n_steps" in defaults:
+        n_steps = int(tc.model_kwargs.get("n_steps", defaults["n_steps"].default))
+        if tc.n_envs * n_steps > MAX_ROLLOUT_STEPS:
+            raise ValueError(f"hyperparameters: n_steps: a rollout of n_envs × n_steps = {tc.n_envs} × {n_steps} "
+                             f"= {tc.n_envs * n_steps} steps; expected at most MAX_ROLLOUT_STEPS = {MAX_ROLLOUT_STEPS}")
+    if "buffer_size" in defaults:
+        size = tc.model_kwargs.get("buffer_size", defaults["buffer_size"].default)
+        checks.integer("hyperparameters: buffer_size", int(size), 1, MAX_BUFFER_SIZE)
 
 
 def default_out(env_id: str, algo: str, seed: int) -> Path:
@@ -112,49 +158,67 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
           verbose: int = 0) -> Path:
     """Train one seed; returns the run folder.
 
-    ``eval_freq`` (timesteps, default a tenth of the run; 0: no evaluation), ``eval_bounds``
-    (the validation bounds' ``case_bound`` mode, computed once before training:
-    ``agents.evaluation.validation_bounds``),
-    ``checkpoint_freq`` (timesteps, default a fifth; 0: none), ``tensorboard`` (None: on when
-    the package is installed, with a note when it is not). ``timesteps``: SB3 trains whole
-    rollouts, so an on-policy run trains up to one rollout of ``n_envs × n_steps`` more:
-    ``config.json`` records both, ``timesteps`` and ``timesteps_trained``, with a note on stderr
-    when they differ. ``out`` must not hold a run already (``agents.run_folder.check_free``).
-    Each file is written atomically and ``config.json`` last (``agents.run_folder.finish_run``),
-    so a killed run leaves a folder that ``load_run`` refuses.
+    ``seed`` (0 … 2³² − 1, ``benchmarks.leaderboard.MAX_SEED``), ``timesteps`` (env steps, 1 … :data:`MAX_TIMESTEPS`;
+    SB3 trains whole rollouts, so an on-policy run trains up to one rollout of ``n_envs × n_steps``
+    more: ``config.json`` records both, ``timesteps`` and ``timesteps_trained``, with a note
+    on stderr when they differ), ``n_envs`` (1 … :data:`MAX_N_ENVS`), ``threads`` (torch
+    threads, 1 … :data:`MAX_THREADS`), ``eval_freq`` (timesteps, default a tenth of the run;
+    0: no evaluation), ``eval_cases`` (validation cases, 1 … ``benchmarks.leaderboard.MAX_CASES``),
+    ``eval_bounds`` (the validation bounds' ``case_bound`` mode, computed once before training:
+    ``agents.evaluation.validation_bounds``), ``checkpoint_freq`` (timesteps, default a fifth;
+    0: none), ``tensorboard`` (None: on when the package is installed, with a note when it is
+    not). ``out`` must not hold a run already (``agents.run_folder.check_free``); every argument
+    is checked before it is made. Each file is written atomically and ``config.json`` last
+    (``agents.run_folder.finish_run``), so a killed run leaves a folder that ``load_run`` refuses.
 
     Raises:
-        ValueError: unknown algorithm, env or env kwarg, an algorithm that cannot take the env's
-            action space, a bad hyperparameter entry, an ``out`` that holds a run.
+        ValueError, TypeError: unknown algorithm, env or env kwarg, an algorithm that cannot take
+            the env's action space, a bad hyperparameter entry (a count, a NaN, a size beyond
+            :func:`check_sizes`), an argument out of range, an ``out`` that holds a run or cannot
+            be made, TensorBoard requested but not installed.
     """
     import torch
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+    from benchmarks.leaderboard import MAX_CASES, MAX_SEED
     from qtoc_envs.sb3 import make_sb3_vec_env
 
     from .evaluation import BenchmarkEvalCallback, validation_bounds, validation_cases
 
     spec = get_algo(algo)
     env_id = resolve_env_id(env_id)
+    checks.integer("seed", seed, 0, MAX_SEED)
+    checks.integer("threads", threads, 1, MAX_THREADS)
+    checks.integer("eval_cases", eval_cases, 1, MAX_CASES)
     entry, key = read_entry(spec.name, env_id, conf)
     entry.update(hp or {})
     entry["env_kwargs"] = check_env_kwargs({**(entry.get("env_kwargs") or {}), **(env_kwargs or {})})
     if timesteps is not None:
-        entry["n_timesteps"] = _positive("timesteps", timesteps)
+        entry["n_timesteps"] = checks.integer("timesteps", timesteps, 1, MAX_TIMESTEPS)
     if n_envs is not None:
-        entry["n_envs"] = _positive("n_envs", n_envs)
-    _positive("threads", threads)
-    out = check_free("out", Path(out) if out is not None else default_out(env_id, spec.name, seed))
+        entry["n_envs"] = checks.integer("n_envs", n_envs, 1, MAX_N_ENVS)
     for name, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
         if value is not None:
             checks.integer(name, value, 0, 10 ** 12)
+    if out is not None and not str(out).strip():
+        raise ValueError(f"out: expected a folder path, got {str(out)!r}")
+    out = check_free("out", Path(out) if out is not None else default_out(env_id, spec.name, seed))
     probe = gym.make(env_id, **entry["env_kwargs"])
     action_space = probe.action_space
     actuation = probe.unwrapped.description.actuation
     probe.close()
     check_action_space(spec, action_space, f"{env_id} with env kwargs {entry['env_kwargs']}")
+    _finite("", entry)
     tc = training_config(entry, action_space.shape[0] if isinstance(action_space, gym.spaces.Box) else None)
+    checks.integer("hyperparameters: n_timesteps", tc.n_timesteps, 1, MAX_TIMESTEPS)
+    checks.integer("hyperparameters: n_envs", tc.n_envs, 1, MAX_N_ENVS)
+    check_sizes(spec, tc)
+    tb = _tensorboard(tensorboard)
+    every = max(tc.n_timesteps // 10, 1) if eval_freq is None else eval_freq
+    if every > 0:
+        val = validation_cases(env_id, actuation, eval_cases)
+        bounds = validation_bounds(val, eval_bounds)
     out = checks.output_folder("out", out)
     if key == "default":
         print(f"note: {spec.name}.yml has no entry for {env_id}; using its 'default' entry", file=sys.stderr)
@@ -167,7 +231,6 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
         venv = wrapper(venv, **kwargs)
     if tc.normalize is not None:
         venv = VecNormalize(venv, **tc.normalize)
-    tb = _tensorboard(tensorboard)
     model = spec.cls()(tc.policy, venv, seed=seed, verbose=verbose, device="cpu",
                        tensorboard_log=str(out / "tb") if tb else None, **tc.model_kwargs)
     callbacks = []
@@ -175,10 +238,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     if ckpt > 0:
         callbacks.append(CheckpointCallback(max(ckpt // tc.n_envs, 1), str(out / "checkpoints"), name_prefix="model",
                                             save_vecnormalize=tc.normalize is not None))
-    every = max(tc.n_timesteps // 10, 1) if eval_freq is None else eval_freq
     if every > 0:
-        val = validation_cases(env_id, actuation, eval_cases)
-        bounds = validation_bounds(val, eval_bounds)
         template = Run(out, "agents", out / "best_model.zip", None, None, env_id, tc.env_kwargs, spec.name)
         callbacks.append(BenchmarkEvalCallback(template, val, bounds, every, out, verbose=1))
     model.learn(total_timesteps=tc.n_timesteps, callback=callbacks, progress_bar=progress_bar)
@@ -228,8 +288,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         env_kwargs, hp = parse_overrides(args.env_kwargs), parse_overrides(args.hp)
+        if len(set(args.seed)) != len(args.seed):
+            raise ValueError(f"seed: expected different seeds, got {args.seed} (each trains into its own folder)")
+        if args.out is not None and not args.out.strip():
+            raise ValueError(f"out: expected a folder path, got {args.out!r}")
+        from benchmarks.leaderboard import MAX_SEED
+
         outs = {}
-        for s in args.seed:                  # every seed's folder checked before the first trains
+        for s in args.seed:                  # every seed and folder checked before the first trains
+            checks.integer("seed", s, 0, MAX_SEED)
             out = (default_out(args.env_id, args.algo, s) if args.out is None
                    else Path(args.out) if len(args.seed) == 1 else Path(args.out) / f"seed{s}")
             outs[s] = check_free("out", out)

@@ -7,6 +7,7 @@ One tiny run (a few hundred steps, module-scoped) is copied and damaged by the t
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
 import os
@@ -250,11 +251,50 @@ def test_writes_are_atomic(tmp_path):
 
 
 # ----------------------------------------------------------------------------- command lines
+@pytest.mark.parametrize("argv,message", [
+    (["--timesteps", str(10 ** 30)], "timesteps: expected an integer in [1, 1000000000]"),
+    (["--n-envs", "100000"], "n_envs: expected an integer in [1, 1024]"),
+    (["--threads", "100000"], "threads: expected an integer in [1, 256]"),
+    (["--hp", "n_steps=10000000000"], "hyperparameters: n_steps: a rollout of n_envs × n_steps = 2 × 10000000000"),
+    (["--algo", "sac", "--env-kwargs", "actuation=continuous", "--hp", "buffer_size=1000000000000"],
+     "hyperparameters: buffer_size: expected an integer in [1, 10000000]"),
+    (["--hp", "target_kl=.nan"], "hyperparameters: target_kl: expected a finite number, got nan"),
+    (["--hp", "max_grad_norm=.inf"], "hyperparameters: max_grad_norm: expected a finite number, got inf"),
+    (["--hp", "policy_kwargs={net_arch: [8], x: [.nan]}"], "hyperparameters: policy_kwargs.x[0]: expected a finite"),
+    (["--seed", "-1"], "seed: expected an integer in [0, 4294967295], got -1"),
+    (["--seed", "4294967296"], "seed: expected an integer in [0, 4294967295], got 4294967296"),
+    (["--seed", "1", "1"], "seed: expected different seeds, got [1, 1]"),
+    (["--eval-cases", "0"], "eval_cases: expected an integer in [1, 10000], got 0"),
+])
+def test_bad_arguments_are_usage_errors_before_any_folder(tmp_path, capsys, argv, message):
+    assert train_main(["PMSMTorque", "--timesteps", "256", "--n-envs", "2", "--no-progress",
+                       "--out", str(tmp_path / "run"), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_empty_out_and_a_missing_tensorboard_are_usage_errors(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert train_main(["PMSMTorque", "--out", ""]) == 2
+    assert "out: expected a folder path, got ''" in capsys.readouterr().err
+    assert train_main(["PMSMTorque", "--seed", "-1"]) == 2          # the default folder is not made either
+    assert list(tmp_path.iterdir()) == []
+    if importlib.util.find_spec("tensorboard") is None:
+        assert train_main([*TINY, "--tensorboard", "--out", str(tmp_path / "tb")]) == 2
+        assert "tensorboard: requested, but the tensorboard package is not installed" in capsys.readouterr().err
+        assert not (tmp_path / "tb").exists()
+
+
 def test_timesteps_beyond_the_request_are_recorded_with_a_note(tmp_path, capsys):
     assert train_main([*TINY, "--timesteps", "100", "--out", str(tmp_path / "r")]) == 0
     cfg = _config(tmp_path / "r")
     assert cfg["timesteps"] == 100 and cfg["timesteps_trained"] == 256
     assert "trained 256 timesteps for the 100 requested" in capsys.readouterr().err
+
+
+def test_evaluate_random_is_bounded_before_the_run_is_loaded(tmp_path, capsys):
+    assert evaluate_main([str(tmp_path / "none"), "--random", str(10 ** 20)]) == 2
+    assert "random: expected an integer in [0, 10000]" in capsys.readouterr().err
 
 
 def test_a_which_that_contradicts_the_model_file_is_refused(good, capsys):
