@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import hashlib
-import inspect
 import itertools
 import json
 import os
@@ -63,21 +62,17 @@ from typing import Any, Iterator
 
 from qtoc_envs import checks
 
-from .algos import check_action_space, get_algo
-from .config import parse_overrides, read_entry, training_config
-from .envs import check_env_kwargs, resolve_env_id
+from .algos import get_algo
+from .config import parse_overrides
+from .envs import resolve_env_id
 from .run_folder import CONFIG_KEYS
 
 #: The sweep's manifest file in ``--out``.
 MANIFEST = "sweep.json"
 #: Ray retries of a trial at most (``--max-retries``; each retry trains the trial again).
 MAX_RETRIES = 100
-#: Counts of timesteps at most (``--timesteps``, ``--eval-freq``, ``--checkpoint-freq``; ``agents.train``'s bound).
-MAX_TIMESTEPS = 10 ** 12
 #: How often a sweep's reaper records the driver's processes [s] (:func:`reap`).
 REAP_PERIOD_S = 0.25
-#: Constructor arguments that ``agents.train.train`` sets itself (not hyperparameters).
-TRAIN_SETS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"})
 #: ANSI escape sequences (the colours of a Ray traceback), removed from what the manifest records.
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 
@@ -171,40 +166,13 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
 
 
 def _check_variant(trial: Trial) -> int:
-    """What ``agents.train.train`` checks of ``trial`` before it trains (its env, algorithm,
-    hyperparameter entry and overrides, env kwargs and the algorithm's action space, counts and
-    frequencies), without training; returns the trial's ``n_envs``."""
-    import gymnasium as gym
+    """What ``agents.train.train`` checks of ``trial`` before it trains (``agents.train.prepare``),
+    without training; returns the trial's ``n_envs``."""
+    from .train import prepare
 
-    from benchmarks.bounds import MODES
-
-    from qtoc_envs.vector import MAX_NUM_ENVS
-
-    spec = get_algo(trial.algo)
-    entry, _ = read_entry(spec.name, trial.env_id, trial.conf)
-    entry.update(trial.hp)
-    env_kwargs = check_env_kwargs({**(entry.get("env_kwargs") or {}), **(trial.env_kwargs or {})})
-    counts = {"n_timesteps": ("timesteps", trial.timesteps, MAX_TIMESTEPS), "n_envs": ("n_envs", trial.n_envs, MAX_NUM_ENVS)}
-    entry.update(env_kwargs=env_kwargs, **{key: checks.integer(name, v, 1, hi) for key, (name, v, hi) in counts.items()
-                                           if v is not None})
-    for name, v in (("eval_freq", trial.eval_freq), ("checkpoint_freq", trial.checkpoint_freq)):
-        if v is not None:
-            checks.integer(name, v, 0, MAX_TIMESTEPS)
-    checks.choice("eval_bounds", trial.eval_bounds, MODES)
-    probe = gym.make(trial.env_id, **env_kwargs)
-    try:
-        space = probe.action_space
-    finally:
-        probe.close()
-    check_action_space(spec, space, f"{trial.env_id} with env kwargs {env_kwargs}")
-    tc = training_config(entry, space.shape[0] if isinstance(space, gym.spaces.Box) else None)
-    params = inspect.signature(spec.cls()).parameters
-    takes = sorted(set(params) - TRAIN_SETS)
-    unknown = sorted(k for k in tc.model_kwargs if k not in takes)
-    if unknown and not any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        raise ValueError(f"hyperparameters: {spec.name} takes no {unknown}; its constructor takes {takes}, "
-                         "besides the entry keys of agents.config (n_timesteps, n_envs, normalize, ...)")
-    return tc.n_envs
+    return prepare(trial.env_id, trial.algo, timesteps=trial.timesteps, n_envs=trial.n_envs,
+                   env_kwargs=trial.env_kwargs, hp=trial.hp, conf=trial.conf, eval_freq=trial.eval_freq,
+                   checkpoint_freq=trial.checkpoint_freq, eval_bounds=trial.eval_bounds).tc.n_envs
 
 
 def check_trials(trial_list: list[Trial]) -> None:
@@ -218,26 +186,14 @@ def check_trials(trial_list: list[Trial]) -> None:
     Raises:
         ValueError, TypeError: the argument named in the message.
     """
-    from benchmarks.leaderboard import MAX_CASES, MAX_SEED, ZooRun, check_seeds
-
-    from .evaluation import VALIDATION_SEED
+    from .train import check_seeds
 
     n_envs: dict[str, int] = {}
     for t in trial_list:
         key = json.dumps({**asdict(t), "seed": None, "folder": None, "label": None}, sort_keys=True, default=repr)
         if key not in n_envs:
             n_envs[key] = _check_variant(t)
-        cases = checks.integer("eval_cases", t.eval_cases, 1, MAX_CASES)
-        last = checks.integer("seeds", t.seed, 0, MAX_SEED) + n_envs[key] - 1
-        if last > MAX_SEED:
-            raise ValueError(f"seeds: seed {t.seed} with n_envs {n_envs[key]} trains on seeds up to {last}; "
-                             f"expected at most {MAX_SEED}")
-        run = ZooRun(Path(t.folder), t.env_id, "", t.algo, t.seed, range(t.seed, last + 1),
-                     frozenset(range(VALIDATION_SEED, VALIDATION_SEED + cases)))
-        try:
-            check_seeds([run], MAX_CASES)
-        except ValueError as exc:
-            raise ValueError(f"seeds: {exc}") from None
+        check_seeds(t.seed, n_envs[key], t.eval_cases)
 
 
 def finished(folder: str | Path) -> bool:

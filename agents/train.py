@@ -21,8 +21,8 @@ remove it) is the layout ``agents.run_folder`` documents: ``model.zip``,
 hyperparameters, versions, git commit, CPU and wall seconds, the timesteps requested and trained,
 the SHA-256 of the files it vouches for), each file written atomically and ``config.json`` last,
 the run's completion marker. Every argument is checked before the folder is made (ranges:
-:data:`MAX_TIMESTEPS`, :data:`MAX_N_ENVS`, :data:`MAX_THREADS`, :data:`MAX_ROLLOUT_STEPS`,
-:data:`MAX_BUFFER_SIZE`; seeds 0 … 2³² − 1; no NaN or infinity in the hyperparameters). Benchmark it with
+:data:`MAX_TIMESTEPS`, :data:`MAX_N_ENVS`, :data:`MAX_THREADS`, :data:`MAX_ROLLOUT_STEPS`; the
+hyperparameters' own in ``agents.config``; seeds 0 … 2³² − 1, clear of the leaderboard's test seeds). Benchmark it with
 ``python -m benchmarks.run --suite thesis --env ENV --policy <run folder>`` or
 ``python -m agents.evaluate <run folder>``.
 """
@@ -38,6 +38,7 @@ import subprocess
 import sys
 import time
 from importlib import metadata
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -61,8 +62,6 @@ MAX_THREADS = 256
 #: Most steps of one on-policy rollout, ``n_envs × n_steps`` (the rollout buffer, allocated up
 #: front: about 100 bytes a step for a qtoc env, so 0.4 GB; the zoo's is 32 × 128 = 4096).
 MAX_ROLLOUT_STEPS = 2 ** 22
-#: Largest off-policy replay buffer (``buffer_size``; SB3's default is 1e6, the zoo uses 2e5).
-MAX_BUFFER_SIZE = 10 ** 7
 
 PACKAGES = ("qtoc", "stable_baselines3", "sb3_contrib", "torch", "gymnasium", "numpy", "numba", "rl_zoo3")
 
@@ -112,24 +111,10 @@ def _tensorboard(requested: bool | None) -> bool:
     return requested is not False
 
 
-def _finite(where: str, value: Any) -> None:
-    """A ValueError naming the key of the first NaN or infinity in ``value`` (nested dicts and
-    lists): JSON has no such numbers, and SB3 takes them as settings (target_kl=NaN stops no epoch)."""
-    if isinstance(value, dict):
-        for k, v in value.items():
-            _finite(f"{where}.{k}" if where else str(k), v)
-    elif isinstance(value, (list, tuple)):
-        for j, v in enumerate(value):
-            _finite(f"{where}[{j}]", v)
-    elif checks.is_number(value) and not math.isfinite(value):
-        raise ValueError(f"hyperparameters: {where}: expected a finite number, got {value!r}")
-
-
 def check_sizes(algo: Algo, tc: TrainingConfig) -> None:
-    """The memory a configuration allocates up front, bounded: an on-policy rollout of
-    ``n_envs × n_steps`` ≤ :data:`MAX_ROLLOUT_STEPS`, an off-policy ``buffer_size`` ≤
-    :data:`MAX_BUFFER_SIZE` (``--hp n_steps=1e10`` was a 447 GiB MemoryError); a ValueError
-    naming the hyperparameter."""
+    """The rollout buffer an on-policy configuration allocates up front, bounded: ``n_envs × n_steps``
+    ≤ :data:`MAX_ROLLOUT_STEPS` (``--hp n_steps=1e10`` was a 447 GiB MemoryError; the replay
+    buffer's bound is ``agents.config.MAX_BUFFER_SIZE``); a ValueError naming ``n_steps``."""
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
     cls = algo.cls()
@@ -139,9 +124,110 @@ def check_sizes(algo: Algo, tc: TrainingConfig) -> None:
         if tc.n_envs * n_steps > MAX_ROLLOUT_STEPS:
             raise ValueError(f"hyperparameters: n_steps: a rollout of n_envs × n_steps = {tc.n_envs} × {n_steps} "
                              f"= {tc.n_envs * n_steps} steps; expected at most MAX_ROLLOUT_STEPS = {MAX_ROLLOUT_STEPS}")
-    if "buffer_size" in defaults:
-        size = tc.model_kwargs.get("buffer_size", defaults["buffer_size"].default)
-        checks.integer("hyperparameters: buffer_size", int(size), 1, MAX_BUFFER_SIZE)
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A training recipe, checked (:func:`prepare`): the algorithm, the registered env id, the
+    hyperparameter entry with its overrides (and the entry's key in the file), its
+    :class:`~agents.config.TrainingConfig` and the env's actuation."""
+
+    spec: Algo
+    env_id: str
+    entry: dict[str, Any]
+    key: str
+    tc: TrainingConfig
+    actuation: str
+
+
+def prepare(env_id: str, algo: str = "ppo", *, timesteps: int | None = None, n_envs: int | None = None,
+            env_kwargs: dict[str, Any] | None = None, hp: dict[str, Any] | None = None,
+            conf: str | Path | None = None, eval_freq: int | None = None, checkpoint_freq: int | None = None,
+            eval_bounds: str = "analytic") -> Prepared:
+    """Everything :func:`train` checks of a recipe before it trains, without training (``agents.sweep``
+    checks its trials with it before they go to Ray): the algorithm, env and env kwargs, the
+    hyperparameter entry and overrides (counts, ranges, no NaN or infinity, keys the algorithm's
+    constructor takes, the sizes of :func:`check_sizes`), the algorithm's action space, the
+    frequencies and the validation bounds' mode.
+
+    Raises:
+        ValueError, TypeError: the argument or hyperparameter named in the message.
+    """
+    from benchmarks.bounds import MODES
+
+    spec = get_algo(algo)
+    env_id = resolve_env_id(env_id)
+    entry, key = read_entry(spec.name, env_id, conf)
+    entry.update(hp or {})
+    own = entry.get("env_kwargs") or {}
+    if not isinstance(own, dict):
+        raise TypeError(f"hyperparameters: env_kwargs: expected a mapping of env arguments, got "
+                        f"{type(own).__name__} {own!r:.60}")
+    entry["env_kwargs"] = check_env_kwargs({**own, **(env_kwargs or {})})
+    if timesteps is not None:
+        entry["n_timesteps"] = checks.integer("timesteps", timesteps, 1, MAX_TIMESTEPS)
+    if n_envs is not None:
+        entry["n_envs"] = checks.integer("n_envs", n_envs, 1, MAX_N_ENVS)
+    for name, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
+        if value is not None:
+            checks.integer(name, value, 0, MAX_TIMESTEPS)
+    checks.choice("eval_bounds", eval_bounds, MODES)
+    probe = gym.make(env_id, **entry["env_kwargs"])
+    try:
+        action_space = probe.action_space
+        actuation = probe.unwrapped.description.actuation
+    finally:
+        probe.close()
+    check_action_space(spec, action_space, f"{env_id} with env kwargs {entry['env_kwargs']}")
+    tc = training_config(entry, action_space.shape[0] if isinstance(action_space, gym.spaces.Box) else None,
+                         algo=spec.name)
+    checks.integer("hyperparameters: n_timesteps", tc.n_timesteps, 1, MAX_TIMESTEPS)
+    checks.integer("hyperparameters: n_envs", tc.n_envs, 1, MAX_N_ENVS)
+    check_sizes(spec, tc)
+    _check_constructor_keys(spec, tc)
+    return Prepared(spec, env_id, entry, key, tc, actuation)
+
+
+#: Constructor arguments of an algorithm that :func:`train` sets itself (not hyperparameters).
+TRAIN_SETS = frozenset({"env", "seed", "verbose", "device", "tensorboard_log", "_init_setup_model"})
+
+
+def _check_constructor_keys(spec: Algo, tc: TrainingConfig) -> None:
+    """The model hyperparameters must be arguments of the algorithm's constructor (``--hp bogus=1``
+    was the constructor's TypeError, after the env was built)."""
+    params = inspect.signature(spec.cls()).parameters
+    takes = sorted(set(params) - TRAIN_SETS)
+    unknown = sorted(k for k in tc.model_kwargs if k not in takes)
+    if unknown and not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        raise ValueError(f"hyperparameters: {spec.name} takes no {unknown}; its constructor takes {takes}, "
+                         "besides the entry keys of agents.config (n_timesteps, n_envs, normalize, ...)")
+
+
+def check_seeds(seed: int, n_envs: int, eval_cases: int) -> None:
+    """A run's seeds: ``seed`` … ``seed + n_envs − 1`` (its training envs') within 0 … 2³² − 1
+    (``benchmarks.leaderboard.MAX_SEED``), ``eval_cases`` in 1 … ``benchmarks.leaderboard.MAX_CASES``,
+    and the training and validation seeds clear of the leaderboard's test seeds
+    (``benchmarks.leaderboard.check_seeds``: the leaderboard refuses a run that met them).
+
+    Raises:
+        ValueError, TypeError: naming ``seed`` or ``eval_cases``.
+    """
+    from benchmarks.leaderboard import MAX_CASES, MAX_SEED, ZooRun
+    from benchmarks.leaderboard import check_seeds as check_test_seeds
+
+    from .evaluation import VALIDATION_SEED
+
+    cases = checks.integer("eval_cases", eval_cases, 1, MAX_CASES)
+    last = checks.integer("seed", seed, 0, MAX_SEED) + n_envs - 1
+    if last > MAX_SEED:
+        raise ValueError(f"seed: seed {seed} with n_envs {n_envs} trains on seeds up to {last}; expected at most "
+                         f"{MAX_SEED}")
+    run = ZooRun(Path("."), "", "", "", seed, range(seed, last + 1),
+                 frozenset(range(VALIDATION_SEED, VALIDATION_SEED + cases)))
+    try:
+        check_test_seeds([run], MAX_CASES)
+    except ValueError as exc:
+        raise ValueError(f"seed: {str(exc).split(': ', 1)[1]}") from None
 
 
 def default_out(env_id: str, algo: str, seed: int) -> Path:
@@ -181,43 +267,22 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from benchmarks.leaderboard import MAX_CASES, MAX_SEED
     from qtoc_envs.sb3 import make_sb3_vec_env
 
     from .evaluation import BenchmarkEvalCallback, validation_bounds, validation_cases
 
-    spec = get_algo(algo)
-    env_id = resolve_env_id(env_id)
-    checks.integer("seed", seed, 0, MAX_SEED)
+    prepared = prepare(env_id, algo, timesteps=timesteps, n_envs=n_envs, env_kwargs=env_kwargs, hp=hp, conf=conf,
+                       eval_freq=eval_freq, checkpoint_freq=checkpoint_freq, eval_bounds=eval_bounds)
+    spec, env_id, key, tc = prepared.spec, prepared.env_id, prepared.key, prepared.tc
+    check_seeds(seed, tc.n_envs, eval_cases)
     checks.integer("threads", threads, 1, MAX_THREADS)
-    checks.integer("eval_cases", eval_cases, 1, MAX_CASES)
-    entry, key = read_entry(spec.name, env_id, conf)
-    entry.update(hp or {})
-    entry["env_kwargs"] = check_env_kwargs({**(entry.get("env_kwargs") or {}), **(env_kwargs or {})})
-    if timesteps is not None:
-        entry["n_timesteps"] = checks.integer("timesteps", timesteps, 1, MAX_TIMESTEPS)
-    if n_envs is not None:
-        entry["n_envs"] = checks.integer("n_envs", n_envs, 1, MAX_N_ENVS)
-    for name, value in (("eval_freq", eval_freq), ("checkpoint_freq", checkpoint_freq)):
-        if value is not None:
-            checks.integer(name, value, 0, 10 ** 12)
     if out is not None and not str(out).strip():
         raise ValueError(f"out: expected a folder path, got {str(out)!r}")
     out = check_free("out", Path(out) if out is not None else default_out(env_id, spec.name, seed))
-    probe = gym.make(env_id, **entry["env_kwargs"])
-    action_space = probe.action_space
-    actuation = probe.unwrapped.description.actuation
-    probe.close()
-    check_action_space(spec, action_space, f"{env_id} with env kwargs {entry['env_kwargs']}")
-    _finite("", entry)
-    tc = training_config(entry, action_space.shape[0] if isinstance(action_space, gym.spaces.Box) else None)
-    checks.integer("hyperparameters: n_timesteps", tc.n_timesteps, 1, MAX_TIMESTEPS)
-    checks.integer("hyperparameters: n_envs", tc.n_envs, 1, MAX_N_ENVS)
-    check_sizes(spec, tc)
     tb = _tensorboard(tensorboard)
     every = max(tc.n_timesteps // 10, 1) if eval_freq is None else eval_freq
     if every > 0:
-        val = validation_cases(env_id, actuation, eval_cases)
+        val = validation_cases(env_id, prepared.actuation, eval_cases)
         bounds = validation_bounds(val, eval_bounds)
     out = checks.output_folder("out", out)
     if key == "default":

@@ -156,15 +156,10 @@ def thesis_step(folder: str | Path) -> dict[str, Any]:
     read_config(folder, ("env_id", "env_kwargs", "algo"))
     try:
         run = exported_run(load_run(folder), save=False)
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError) as exc:      # load_run names the file it could not read
         if str(folder) in str(exc):
             raise
         raise type(exc)(f"{folder}: {exc}") from None
-    except Exception as exc:     # noqa: BLE001 - SB3 asserts on a cut zip, pickle fails on a cut .pkl
-        model = "best_model.zip" if (folder / "best_model.zip").is_file() else "model.zip"
-        stats = [p.name for p in (folder / "best_vecnormalize.pkl", folder / "vecnormalize.pkl") if p.is_file()]
-        raise ValueError(f"{folder}: cannot load the run from {' or '.join([model] + stats)} "
-                         f"({type(exc).__name__}: {exc})") from None
     actuation = run.env_kwargs.get("actuation", "finite")
     observation = run.env_kwargs.get("observation", "full")
     step = [c for c in cases("thesis", [run.env_id], [actuation]) if c.scenario == "step"]

@@ -125,7 +125,7 @@ def test_a_cut_model_is_an_error_naming_it(run_copy, capsys):
     model = run_copy / "best_model.zip"
     model.write_bytes(model.read_bytes()[:70000])
     (run_copy / "best_model_export.npz").unlink()
-    with pytest.raises(ValueError, match=f"{re.escape(str(run_copy))}: cannot load the run from best_model.zip"):
+    with pytest.raises(ValueError, match=f"{re.escape(str(run_copy / 'best_model.zip'))}: cannot load it as a ppo model"):
         zoo.check(run_copy)
     assert zoo.main(["check", str(run_copy)]) == 2
     assert "best_model.zip" in capsys.readouterr().err
@@ -149,10 +149,10 @@ BAD_SWEEP = [
     (["--grid", "n_steps=[0,-1]"], "hyperparameters: n_steps"),
     (["--algo", "dqn", "--env-kwargs", "actuation=continuous"], "algo 'dqn' takes Discrete"),
     (["--conf", "/nonexistent.yml"], "no file /nonexistent.yml"),
-    (["--seed", "99999999999999999999"], "seeds: expected an integer in [0, 4294967295]"),
+    (["--seed", "99999999999999999999"], "seed: expected an integer in [0, 4294967295]"),
     (["--seed", "1000000"], "leaderboard test seeds"),
     (["--seed", "999999"], "leaderboard test seeds"),          # its n_envs sub-envs reach 1000000
-    (["--seed", "4294967295"], "seeds: seed 4294967295 with n_envs"),
+    (["--seed", "4294967295"], "seed: seed 4294967295 with n_envs"),
     (["--cpus-per-trial", "0"], "threads"),
 ]
 
