@@ -695,13 +695,10 @@ def load_sb3(path: str | Path, algo: str):
     if spec.name not in saved:
         raise ValueError(f"algo: {path} was saved by {' or '.join(saved)}, not {spec.name}; pass --algo {saved[0]}")
     try:
-        cls = spec.cls()
+        spec.cls()
     except ImportError as exc:
         raise ValueError(str(exc)) from None
-    try:
-        return _load_model(cls, path, "cpu")
-    except Exception as exc:     # noqa: BLE001 - a damaged policy.pth, a pickled object of another version
-        raise ValueError(f"model: cannot load {path} as {spec.cls_name}: {type(exc).__name__}: {exc}") from None
+    return _load_model(spec, path, "cpu", "--algo")
 
 
 def load_vec_normalize(path: str | Path):

@@ -177,12 +177,12 @@ def _custom_objects() -> dict[str, Any]:
     return {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
 
 
-def _load_model(algo, model_path: Path, device: str, where: Path):
+def _load_model(algo, model_path: Path, device: str, where: str):
     """``cls.load`` on one torch thread: loading builds the network and initialises its weights
     (orthogonal, a QR per layer) before it reads them, and torch's thread pool spinning beside
     other busy processes (a benchmark's workers) makes that 10× slower on a 2-core machine.
-    A file that cannot be loaded as the algorithm's model is a ValueError naming it and ``where``
-    the algorithm came from."""
+    A file that cannot be loaded as the algorithm's model (``algo``, an ``agents.algos.Algo``)
+    is a ValueError naming it and ``where`` the algorithm came from (``"config.json"``, ``"--algo"``)."""
     import torch
 
     cls = algo.cls()
@@ -191,7 +191,7 @@ def _load_model(algo, model_path: Path, device: str, where: Path):
     try:
         return cls.load(model_path, device=device, custom_objects=_custom_objects())
     except Exception as exc:    # noqa: BLE001 - SB3's loader raises whatever the file's bytes lead it to
-        raise ValueError(f"{model_path}: cannot load it as a {algo.name} model (the algo {where.name} names): "
+        raise ValueError(f"{model_path}: cannot load it as a {algo.name} model (the algo {where} names): "
                          f"{type(exc).__name__}: {exc}") from None
     finally:
         torch.set_num_threads(threads)
@@ -327,12 +327,16 @@ def _check_which(explicit: Path | None, which: str, folder: Path, final: Path) -
 
 def is_run_folder(path: str | Path) -> bool:
     """Whether ``path`` is a run folder (either layout; also one whose training did not finish,
-    which :func:`load_run` refuses) or a model file inside one."""
+    which :func:`load_run` refuses) or a model file inside one. A ``.zip`` alone in its folder
+    (a model SB3's ``save`` wrote, no ``config.json`` or other run file beside it) is not."""
     p = Path(path)
     folder = p.parent if p.suffix == ".zip" else p
     if not folder.is_dir():
         return False
-    return bool(run_files(folder)) or _zoo_parts(folder) is not None
+    found = run_files(folder)
+    if p.suffix == ".zip":
+        found = [n for n in found if n != p.name]
+    return bool(found) or _zoo_parts(folder) is not None
 
 
 def _read_config(path: Path) -> dict[str, Any]:
@@ -426,7 +430,7 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
                   "normalize": hp.get("normalize", False)}
     if not model_path.is_file():
         raise ValueError(f"run {str(folder)!r}: no model file {model_path.name}")
-    model = _load_model(algo, model_path, device, where)
+    model = _load_model(algo, model_path, device, where.name)
     vn = _load_vecnormalize(vn_path, model)
     if vn is None and config.get("normalize"):
         raise ValueError(f"run {str(folder)!r} was trained with normalize={config['normalize']!r} but has no "

@@ -365,3 +365,19 @@ def test_an_rl_zoo3_args_yml_without_env_falls_back_to_the_folder_name(good, tmp
     (params / "config.yml").write_text("n_envs: [\n")
     with pytest.raises(ValueError, match="config.yml: not readable"):
         load_run(folder, "final")
+
+
+def test_a_bare_sb3_zip_is_a_model_and_an_unfinished_run_folder_is_refused(tmp_path):
+    """A model SB3's save wrote alone in its folder is an SB3 policy spec (benchmarks.policies
+    'sb3'); a folder with run files beside it but no config.json is an unfinished run."""
+    from agents.run_folder import is_run_folder, load_run
+    from benchmarks.policies import kind
+
+    bare = tmp_path / "bare" / "model.zip"
+    bare.parent.mkdir()
+    bare.write_bytes(b"PK")
+    assert not is_run_folder(bare) and kind(str(bare)) == "sb3"
+    (bare.parent / "best_model.zip").write_bytes(b"PK")
+    assert is_run_folder(bare) and kind(str(bare)) == "run"
+    with pytest.raises(ValueError, match="training did not finish"):
+        load_run(bare)
