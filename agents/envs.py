@@ -28,7 +28,7 @@ from qtoc_envs.core import DriveCore
 
 #: Kwargs that change only the reward and the episode's end during training.
 EPISODE_KWARGS = ("reward", "limit_penalty", "episode_end", "target_dwell", "shaping_gamma",
-                  "shaping_weight", "max_episode_steps")
+                  "shaping_weight", "max_episode_steps", "episode_time")
 #: Kwargs that set the distribution of training plants around the nominal one (dropped for evaluation).
 TRAINING_KWARGS = ("params_range",)
 #: Kwargs that set the action/observation interface.
@@ -45,10 +45,11 @@ def resolve_env_id(name: str) -> str:
 
 
 def kwarg_defaults() -> dict[str, Any]:
-    """Every accepted env kwarg with its default (DriveCore's signature)."""
+    """Every accepted env kwarg with its default: DriveCore's signature, and ``max_episode_steps``
+    (None), the agent-step limit ``gym.make`` and ``gym.make_vec`` take beside them."""
     sig = inspect.signature(DriveCore.__init__)
-    return {n: p.default for n, p in sig.parameters.items()
-            if n not in _NOT_KWARGS and p.kind is p.KEYWORD_ONLY}
+    return {**{n: p.default for n, p in sig.parameters.items()
+               if n not in _NOT_KWARGS and p.kind is p.KEYWORD_ONLY}, "max_episode_steps": None}
 
 
 def check_env_kwargs(env_kwargs: dict[str, Any], where: str = "env_kwargs") -> dict[str, Any]:

@@ -294,7 +294,7 @@ def _run_batch(cases: list[Case], spec: str, observation: str, kwargs: dict) -> 
     u = vec.unwrapped
     core = u.core
     n = case_steps(c0, core.h)
-    if n > u.max_episode_steps or core.decision_interval != 1:
+    if n > core.max_episode_steps or n > (u.max_episode_steps or n) or core.decision_interval != 1:
         vec.close()
         raise _Unbatchable           # the vector env would truncate and reset mid-case
     obs, info = vec.reset(seed=[c.seed for c in cases], options=None)

@@ -8,7 +8,6 @@ import gymnasium as gym
 
 from .env import ENV_CLASSES, DriveEnv
 from . import checks, core as _core
-from .core import registered_steps
 from .tasks import TASKS, Task
 
 __all__ = ["DriveEnv", "TASKS", "Task", "ENV_IDS", "register_envs", "episode_steps"]
@@ -17,10 +16,10 @@ ENV_IDS = tuple(TASKS)
 
 
 def episode_steps(env_id: str, actuation: str = "finite", sampling_time: float | None = None) -> int:
-    """Steps of one episode of ``env_id`` at ``sampling_time`` [s] (default: the actuation's h):
-    the registered ``max_episode_steps``' duration at the default h, as the env and the vector
-    env count it. Pass it to ``gym.make(..., max_episode_steps=...)`` with another
-    ``sampling_time`` (gym.make's TimeLimit counts the spec's steps whatever the kwargs)."""
+    """Plant samples of one episode of ``env_id`` at ``sampling_time`` [s] (default: the
+    actuation's h): the task's episode time (the README's table: its samples at 30.725 µs) at
+    that h, where the env and the vector env truncate themselves
+    (``env.unwrapped.core.max_episode_steps``)."""
     if env_id not in TASKS:
         raise ValueError(f"env_id: unknown {env_id!r}; expected one of {ENV_IDS}")
     if actuation not in _core.ACTUATIONS:
@@ -35,7 +34,6 @@ def register_envs() -> None:
     for env_id, cls in ENV_CLASSES.items():
         if env_id in gym.registry:
             continue
-        task = TASKS[env_id]
         kwargs = {}
         vector = None
         try:
@@ -43,8 +41,11 @@ def register_envs() -> None:
             vector = f"qtoc_envs.vector:{cls.__name__[:-3]}VectorEnv"
         except ImportError:
             pass
+        # no TimeLimit: the env ends its episodes at their duration itself, at any sampling_time
+        # and decision_interval; max_episode_steps given to gym.make/make_vec adds Gymnasium's
+        # agent-step limit on top
         gym.register(id=env_id, entry_point=f"qtoc_envs.env:{cls.__name__}",
-                     max_episode_steps=registered_steps(task), kwargs=kwargs, vector_entry_point=vector)
+                     max_episode_steps=None, kwargs=kwargs, vector_entry_point=vector)
 
 
 register_envs()

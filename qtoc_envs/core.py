@@ -183,11 +183,11 @@ class DriveCore:
             solve_ivp to < 1e-8 over 1,000 random steps (tests/test_physics.py). An explicit value
             must keep the sub-step ≤ 2τ (RK4's stability), else a ValueError.
         limit_penalty: weight of the limit-excess penalty in the reward.
-        max_episode_steps: plant samples after which the episode is truncated (used for the
-            trip penalty). Default (None, or the registered number, which ``gym.make_vec``
-            passes when it is not given) :func:`episode_steps`: the registered episode's
-            duration at the actuation's default h, so another ``sampling_time`` keeps the
-            duration, not the sample count.
+        episode_time: the episode's duration [s]: the env truncates itself after
+            ``max_episode_steps`` = max(1, round(episode_time / h)) plant samples, whatever
+            ``decision_interval`` (the trip penalty counts the samples left to it). Default
+            (None) the task's: :func:`episode_steps`, the registered number of samples at the
+            actuation's default h, so another ``sampling_time`` keeps the duration.
         decision_interval: K ≥ 1, plant samples per agent step (the action is held for K
             samples, the rewards of the samples add up; a row stops early when its episode ends).
         episode_end: ``"time_limit"`` (trips terminate, otherwise truncation) or ``"target"``
@@ -229,7 +229,7 @@ class DriveCore:
                  pwm: str = "average", delay: int = 0, load_torque: float = 0.0,
                  load_step: tuple[float, float] | None = None, friction: float = 0.0,
                  current_noise: float = 0.0, substeps: int | None = None, limit_penalty: float = 1.0,
-                 max_episode_steps: int | None = None, decision_interval: int = 1,
+                 episode_time: float | None = None, decision_interval: int = 1,
                  episode_end: str = "time_limit", target_dwell: float | None = None,
                  command: str = "voltage", shaping_gamma: float | None = None,
                  shaping_weight: float | None = None, params: Any = None, params_range: Any = None) -> None:
@@ -279,10 +279,12 @@ class DriveCore:
                              f"plant's fastest time constant {tau:.3g} s; expected substeps ≥ "
                              f"{math.ceil(self.h / (RK4_STABLE_STEP * tau))}")
         self.limit_penalty = checks.real("limit_penalty", limit_penalty, 0.0)
-        steps = (None if max_episode_steps is None
-                 else checks.integer("max_episode_steps", max_episode_steps, 1, checks.MAX_EPISODE_STEPS))
-        self.max_episode_steps = (episode_steps(task, self.actuation, self.h)
-                                  if steps is None or steps == registered_steps(task) else steps)
+        #: The episode's duration in plant samples (``episode_time``).
+        self.max_episode_steps = episode_steps(task, self.actuation, self.h)
+        if episode_time is not None:
+            t = checks.real("episode_time", episode_time, positive=True,
+                            hi=checks.MAX_EPISODE_STEPS * self.h)
+            self.max_episode_steps = max(1, int(round(t / self.h)))
 
         self.decision_interval = checks.integer("decision_interval", decision_interval, 1,
                                                 checks.MAX_DECISION_INTERVAL)

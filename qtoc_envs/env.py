@@ -127,9 +127,10 @@ class DriveEnv(ModelAttributes, gym.Env):
         return obs, row[kernels.REWARD], row[kernels.TERMINATED] > 0, self._truncated(), info
 
     def _truncated(self) -> bool:
-        """With ``decision_interval`` > 1 the env truncates itself after ``max_episode_steps``
-        plant samples (Gymnasium's TimeLimit counts agent steps); with K = 1 TimeLimit does."""
-        return self.core.decision_interval > 1 and self._batch.steps.item() >= self.core.max_episode_steps
+        """The env truncates itself at the episode's duration, ``core.max_episode_steps`` plant
+        samples (``episode_time``), whatever ``decision_interval``; ``gym.make``'s
+        ``max_episode_steps`` is Gymnasium's TimeLimit, agent steps on top."""
+        return self._batch.steps.item() >= self.core.max_episode_steps
 
     @property
     def description(self) -> EnvDescription:
@@ -377,15 +378,14 @@ Without a scenario: {task.random_description}.
 
 ## Episode End
 Terminated when a trip limit is broken ({limits}) or the state is not finite
-(`info["numerical_blowup"]`); truncated after the registered `max_episode_steps` = {steps}
-({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs, the
-defaults of the finite and continuous actuation). Another `sampling_time` keeps that duration in
-round(steps · h_default / h) steps: `env.unwrapped.core.max_episode_steps`, the vector env's
-truncation and the trip penalty's count. `gym.make`'s `TimeLimit` counts the spec's steps
-whatever the kwargs (gymnasium has no hook for it), so give it
-`max_episode_steps=qtoc_envs.episode_steps(id, actuation, h)` with another `sampling_time`.
-`max_episode_steps` counts plant samples: with `decision_interval` K > 1 the env truncates itself
-after that many samples (⌈{steps}/K⌉ steps; the TimeLimit wrapper of `gym.make` counts steps).
+(`info["numerical_blowup"]`); truncated by the env itself at the episode's duration, {steps} plant
+samples ({task.episode_time * 1e3:g} ms at h = 30.725 µs, {steps * H_CONTINUOUS * 1e3:.4g} ms at 46.088 µs, the
+defaults of the finite and continuous actuation; ⌈{steps}/K⌉ steps with `decision_interval` K).
+Another `sampling_time` keeps that duration in round(steps · h_default / h) samples
+(`qtoc_envs.episode_steps(id, actuation, h)`, `env.unwrapped.core.max_episode_steps`);
+`episode_time` [s] sets another duration. The trip penalty counts the samples left to it. The id
+is registered without a TimeLimit: `max_episode_steps=N` given to `gym.make` or `gym.make_vec`
+(any vectorization mode) is Gymnasium's limit of N agent steps on top.
 
 `episode_end="target"` also terminates (without a penalty, `info["target_reached"]`) once every
 controlled error has stayed inside its band (`info["band"]`) for the dwell: D = ⌈`target_dwell`/h⌉

@@ -18,10 +18,10 @@ Semantics — each sub-env i behaves exactly like the scalar env (same numbers):
   truncated False. ``"same_step"`` (``AutoresetMode.SAME_STEP``): the ending step already
   returns the reset observation and puts the last one in ``infos["final_obs"]`` (object array)
   and its info in ``infos["final_info"]``. ``metadata["autoreset_mode"]`` says which.
-* **Truncation** after ``max_episode_steps`` steps (``gym.make_vec`` passes the registered
-  value, read as the registered episode *duration*: with another ``sampling_time`` it becomes
-  ``qtoc_envs.episode_steps(id, actuation, h)``, ``DriveCore``'s default; the same number sets
-  the trip penalty, as in the scalar env).
+* **Truncation** at the episode's duration, ``core.max_episode_steps`` samples (the task's
+  episode time at the env's h, or ``episode_time``; the trip penalty counts to it), and, given
+  ``max_episode_steps``, after that many agent steps (Gymnasium's TimeLimit meaning, as over
+  ``gym.make``'s env and in ``gym.make_vec``'s ``sync`` mode).
 * **Infos** follow the gymnasium vector convention: the scalar env's keys, each an array over
   the sub-envs with a boolean ``"_key"`` mask (nested dicts such as ``"state"`` likewise);
   ``"tripped"`` is an object array of limit names or None.
@@ -84,8 +84,12 @@ class DriveVectorEnv(ModelAttributes, VectorEnv):
         self.render_mode = None
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode)
-        self.core = core = DriveCore(self.task, max_episode_steps=max_episode_steps, **kwargs)
-        self.max_episode_steps = core.max_episode_steps
+        self.core = core = DriveCore(self.task, **kwargs)
+        #: Agent steps (``step`` calls) after which an episode is truncated, as Gymnasium's
+        #: TimeLimit counts them over ``gym.make``'s env (None: no such limit); every episode
+        #: also ends at its duration, ``core.max_episode_steps`` samples (``episode_time``).
+        self.max_episode_steps = (None if max_episode_steps is None else
+                                  checks.integer("max_episode_steps", max_episode_steps, 1, checks.MAX_EPISODE_STEPS))
         self._step_keys = self._step_names()     # the settings are fixed: one list for every step
         self.single_observation_space, self.single_action_space = single_spaces(core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -198,7 +202,10 @@ class DriveVectorEnv(ModelAttributes, VectorEnv):
         self._obs[:] = obs
         reward = out[:, kernels.REWARD].copy()
         terminated = out[:, kernels.TERMINATED] > 0
-        truncated = self._batch.steps >= self.max_episode_steps
+        steps = self._batch.steps
+        truncated = steps >= core.max_episode_steps
+        if self.max_episode_steps is not None:        # agent steps: ⌈samples / K⌉
+            truncated |= -(-steps // core.decision_interval) >= self.max_episode_steps
         stepped = _mask(n)
         fresh = None
         if len(resetting):

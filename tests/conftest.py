@@ -61,7 +61,7 @@ def rollout(env, policy, n: int | None = None, *, seed: int = 0, options: dict |
     names = env.unwrapped.state_names
     states = [[info["state"][k] for k in names]]
     out = Rollout(np.empty(0))
-    n = env.spec.max_episode_steps if n is None else n
+    n = env.unwrapped.core.max_episode_steps if n is None else n
     for _ in range(n):
         action, _ = policy.predict(obs)
         obs, _, out.terminated, out.truncated, info = env.step(action)
@@ -118,9 +118,17 @@ def random_actions(space, rng, n):
     return rng.uniform(-1.0, 1.0, size=(n,) + space.shape).astype(np.float32)
 
 
+def short_episodes(kwargs):
+    """``kwargs`` with ``episode_time`` of :data:`EQUIVALENCE_STEPS` samples at the env's h."""
+    from qtoc_envs.core import default_sampling_time
+
+    h = kwargs.get("sampling_time", default_sampling_time(kwargs.get("actuation", "finite")))
+    return {**kwargs, "episode_time": EQUIVALENCE_STEPS * h}
+
+
 def scalar_env(env_id, **kwargs):
-    """The scalar env with the same episode length for truncation and trip penalty."""
-    return gym.wrappers.TimeLimit(ENV_CLASSES[env_id](max_episode_steps=EQUIVALENCE_STEPS, **kwargs), EQUIVALENCE_STEPS)
+    """The scalar env of :func:`run_equivalence`: episodes of EQUIVALENCE_STEPS samples."""
+    return ENV_CLASSES[env_id](**short_episodes(kwargs))
 
 
 def assert_close(a, b):
@@ -143,7 +151,7 @@ def check_vector_info(vinfo, sinfo, i):
 
 
 def run_equivalence(env_id, n, steps, mode="next_step", **kwargs):
-    venv = gym.make_vec(env_id, num_envs=n, max_episode_steps=EQUIVALENCE_STEPS, autoreset_mode=mode, **kwargs)
+    venv = gym.make_vec(env_id, num_envs=n, autoreset_mode=mode, **short_episodes(kwargs))
     envs = [scalar_env(env_id, **kwargs) for _ in range(n)]
     seed = 100
     vobs, vinfo = venv.reset(seed=seed)

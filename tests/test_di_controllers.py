@@ -127,7 +127,7 @@ def test_step_episode_respects_the_x0_limit(actuation, name):
     env = gym.make(ENV, actuation=actuation)
     x, u, term = episode(env, baselines.make(name, env), {"scenario": "step"})
     p = env.unwrapped.params
-    assert not term and len(u) == env.spec.max_episode_steps
+    assert not term and len(u) == env.unwrapped.core.max_episode_steps
     assert np.max(np.abs(x[:, 0])) <= p.x0_max * (1 + 1e-6)   # float32 observation: 6e-8 relative
     assert np.max(np.abs(u)) <= env.unwrapped.u_max * (1 + 1e-9)
 

@@ -135,11 +135,11 @@ def test_torque_band_floor_follows_h_and_v_dc(actuation):
 # ----------------------------------------------------------------------------- episode length
 @pytest.mark.parametrize("env_id", qtoc_envs.ENV_IDS)
 def test_episode_keeps_its_duration_at_another_h(env_id):
-    """Registered max_episode_steps at the default h; at another h the env, the vector env
-    (which gym.make_vec hands the registered number) and qtoc_envs.episode_steps agree on the
-    same duration."""
-    n0 = gym.spec(env_id).max_episode_steps
-    assert n0 == registered_steps(TASKS[env_id])
+    """The episode's samples at the default h are the README's (registered_steps); at another h
+    the env, the vector env (both truncating themselves, no TimeLimit registered) and
+    qtoc_envs.episode_steps agree on the same duration; episode_time sets another."""
+    n0 = registered_steps(TASKS[env_id])
+    assert gym.spec(env_id).max_episode_steps is None
     for actuation, h0 in (("finite", P.H_FINITE), ("continuous", P.H_CONTINUOUS)):
         assert gym.make(env_id, actuation=actuation).unwrapped.core.max_episode_steps == n0
         assert qtoc_envs.episode_steps(env_id, actuation) == n0
@@ -148,27 +148,48 @@ def test_episode_keeps_its_duration_at_another_h(env_id):
             assert abs(n * h - n0 * h0) <= h / 2 * (1 + 1e-9)
             assert gym.make(env_id, actuation=actuation, sampling_time=h).unwrapped.core.max_episode_steps == n
             venv = gym.make_vec(env_id, num_envs=2, actuation=actuation, sampling_time=h)
-            assert venv.max_episode_steps == n
-        # an explicit other number is kept
+            assert venv.core.max_episode_steps == n and venv.max_episode_steps is None
+        # max_episode_steps is Gymnasium's agent-step limit in both; episode_time the duration
         venv = gym.make_vec(env_id, num_envs=2, actuation=actuation, sampling_time=h0 / 2, max_episode_steps=7)
         assert venv.max_episode_steps == 7
+        env = gym.make(env_id, actuation=actuation, episode_time=20 * h0)
+        assert env.unwrapped.core.max_episode_steps == 20
 
 
 def test_imflux_at_15_us_runs_its_whole_episode():
     """The issue's case: IMFlux continuous at h = 15 µs lasts the 150 ms of the default h's
-    3255 steps (48.8 ms before), in the vector env and with gym.make given episode_steps."""
+    3255 steps (48.8 ms before), in the vector env and with gym.make, without any argument."""
     n = qtoc_envs.episode_steps("qtoc/IMFlux-v0", "continuous", 15e-6)
     assert n == 10001
     venv = gym.make_vec("qtoc/IMFlux-v0", num_envs=1, actuation="continuous", sampling_time=15e-6)
-    venv.reset(seed=0, options={"scenario": "step"})
-    for k in range(n):
-        _, _, term, trunc, _ = venv.step(np.zeros((1, 2), dtype=np.float32))
-        assert not term[0]
-        if trunc[0]:
-            break
-    assert k + 1 == n
-    env = gym.make("qtoc/IMFlux-v0", actuation="continuous", sampling_time=15e-6, max_episode_steps=n)
-    assert env.spec.max_episode_steps == n
+    env = gym.make("qtoc/IMFlux-v0", actuation="continuous", sampling_time=15e-6)
+    for e in (venv, env):
+        e.reset(seed=0, options={"scenario": "step"})
+        for k in range(n):
+            out = e.step(np.zeros((1, 2) if e is venv else 2, dtype=np.float32))
+            term, trunc = np.any(out[2]), np.any(out[3])
+            assert not term
+            if trunc:
+                break
+        assert k + 1 == n
+
+
+@pytest.mark.parametrize("vectorization_mode", ["vector_entry_point", "sync"])
+def test_max_episode_steps_counts_agent_steps_in_every_mode(vectorization_mode):
+    """The same kwargs give the same truncation in gym.make and in gym.make_vec's modes (the
+    vector env took max_episode_steps as samples: with K = 5 it ended after 20 steps, gym.make
+    after 100): agent steps, Gymnasium's TimeLimit meaning, on top of the episode's duration."""
+    kw = dict(actuation="finite", decision_interval=5, max_episode_steps=9)
+    env = gym.make("qtoc/PMSMSpeed-v0", **kw)
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2, vectorization_mode=vectorization_mode, **kw)
+    env.reset(seed=0)
+    venv.reset(seed=0)
+    for k in range(9):
+        trunc = env.step(0)[3]
+        vtrunc = venv.step(np.zeros(2, dtype=np.int64))[3]
+        assert trunc == bool(vtrunc[0]) == bool(vtrunc[1]) == (k == 8)
+    with pytest.raises(ValueError, match="^episode_time: expected a positive number"):
+        gym.make("qtoc/PMSMSpeed-v0", episode_time=0.0)
 
 
 def test_episode_steps_rejects_bad_arguments():

@@ -125,7 +125,7 @@ def test_zero_policy_runs_to_truncation(config):
         n += 1
         assert math.isfinite(r)
     assert truncated and not terminated, info
-    assert n == env.spec.max_episode_steps
+    assert n == env.unwrapped.core.max_episode_steps
     seen = np.array(seen)
     assert seen.dtype == np.float32 and np.all(np.isfinite(seen))
     assert np.all(seen >= env.observation_space.low) and np.all(seen <= env.observation_space.high)
@@ -427,7 +427,7 @@ def test_trip_terminates_with_the_remaining_steps_as_penalty():
         if term or trunc:
             break
     assert term and info["tripped"] == "i_mag" and not info["numerical_blowup"]
-    assert r < -(env.spec.max_episode_steps - k) + 1e-9
+    assert r < -(env.unwrapped.core.max_episode_steps - k) + 1e-9
 
 
 # ----------------------------------------------------------------------------- render

@@ -67,7 +67,7 @@ def episode(env_id: str, actuation: str, name: str, observation: str = "full", d
         rows.append((info["time"], i_d, i_q, psi, s["omega"], 1.5 * M.p * M.k_r * psi * i_q,
                      math.hypot(s["i_alpha"], s["i_beta"])))
     out = np.array(rows)
-    return {"terminated": terminated, "steps": len(out), "max_steps": env.spec.max_episode_steps,
+    return {"terminated": terminated, "steps": len(out), "max_steps": env.unwrapped.core.max_episode_steps,
             **{k: out[:, j] for j, k in enumerate(("t", "i_d", "i_q", "psi", "omega", "T_e", "i_mag"))}}
 
 

@@ -65,7 +65,7 @@ def runs():
 @pytest.mark.parametrize("case", CASES, ids=["-".join((c[0][5:-3],) + c[1:]) for c in CASES])
 def test_full_step_episode_within_the_current_limit(runs, case):
     env, sig, term = runs[case]
-    assert not term and len(sig["i_mag"]) == env.spec.max_episode_steps
+    assert not term and len(sig["i_mag"]) == env.unwrapped.core.max_episode_steps
     tol = fs_current_step(env) if case[0] == TORQUE and case[1] == "finite" else 0.05
     assert np.max(sig["i_mag"]) <= 10.0 + tol
 

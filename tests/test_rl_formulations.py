@@ -24,7 +24,7 @@ import qtoc_envs  # noqa: F401
 from benchmarks import episode as bench_episode
 from benchmarks import scenarios
 from benchmarks.metrics import settling_index
-from qtoc_envs.core import DriveCore, default_target_dwell
+from qtoc_envs.core import DriveCore, default_sampling_time, default_target_dwell
 from qtoc_envs.tasks import TASKS
 from conftest import assert_same_step, run_actions, run_equivalence
 
@@ -56,7 +56,8 @@ def test_kernel_matches_numpy_reference_with_interval_and_target(env_id):
                 dict(actuation="continuous", delay=1),
                 dict(actuation="finite", reward="time", substeps=2)):
         core = DriveCore(task, decision_interval=4, episode_end="target", target_dwell=2e-4,
-                         max_episode_steps=150, **cfg)
+                         episode_time=150 * default_sampling_time(cfg["actuation"]), **cfg)
+        assert core.max_episode_steps == 150
         n = 6
         fast, _, rng = _batch_pair(core, n, 2)
         fast.x[:3] *= 0.0          # three rows start at rest on a reference 0 (in band: the target)
@@ -138,8 +139,8 @@ def test_decision_interval_a_trip_inside_the_interval_ends_the_step():
 
 
 def test_decision_interval_truncates_after_the_sample_budget():
-    """gym.make's TimeLimit counts agent steps; with K > 1 the env truncates itself after
-    max_episode_steps samples (the registered 651 for TwoMassTorsion): 651 = 16·40 + 11."""
+    """The env truncates itself at its duration in samples, whatever K (651 for TwoMassTorsion):
+    651 = 16·40 + 11; gym.make's max_episode_steps counts agent steps on top."""
     env = gym.make("qtoc/TwoMassTorsion-v0", actuation="continuous", decision_interval=40)
     env.reset(seed=0)
     zero = np.zeros(2, dtype=np.float32)
@@ -150,7 +151,11 @@ def test_decision_interval_truncates_after_the_sample_budget():
         if term or trunc:
             break
     assert trunc and not term and n == 17 and info["samples"] == 11
-    assert env.unwrapped._batch.steps.item() == env.spec.max_episode_steps == 651
+    assert env.unwrapped._batch.steps.item() == env.unwrapped.core.max_episode_steps == 651
+    env = gym.make("qtoc/TwoMassTorsion-v0", actuation="continuous", decision_interval=40, max_episode_steps=5)
+    env.reset(seed=0)
+    trunc = [env.step(zero)[3] for _ in range(5)]
+    assert trunc == [False] * 4 + [True] and env.unwrapped._batch.steps.item() == 200
 
 
 # ----------------------------------------------------------------------------- target semantics
@@ -314,7 +319,7 @@ def test_sqtoc_outer_law_on_the_torque_command_reproduces_the_sqtoc_policy(name,
     volt = gym.make(case.env_id, actuation=act)
     torque = gym.make(case.env_id, actuation=act, command="torque")
     n = min(int(1.3 * bench_episode.run_case(case, "sqtoc")["t_target"] / volt.unwrapped.core.h),
-            volt.spec.max_episode_steps)
+            volt.unwrapped.core.max_episode_steps)
     xa, ia = _trajectory(volt, baselines.make("sqtoc", volt, **kw), n)
     xb, ib = _trajectory(torque, baselines.make("sqtoc", torque), n)
     core = volt.unwrapped.core
