@@ -142,13 +142,13 @@ def default_sampling_time(actuation: str) -> float:
 
 
 def registered_steps(task: Task) -> int:
-    """The id's registered ``max_episode_steps``: the task's episode time at h = 30.725 µs."""
+    """The samples of the task's episode at h = 30.725 µs (its episode time; the README's table)."""
     return int(round(task.episode_time / H_FINITE))
 
 
 def episode_steps(task: Task, actuation: str, h: float) -> int:
-    """Steps of an episode at period ``h`` [s] that lasts as long as the registered steps at the
-    actuation's default period (so the default period gives exactly the registered number)."""
+    """Samples of an episode at period ``h`` [s] that lasts as long as :func:`registered_steps` at
+    the actuation's default period (so the default period gives exactly that number)."""
     n = registered_steps(task)
     h0 = default_sampling_time(actuation)
     return n if h == h0 else max(1, int(round(n * h0 / h)))
@@ -186,7 +186,7 @@ class DriveCore:
         episode_time: the episode's duration [s]: the env truncates itself after
             ``max_episode_steps`` = max(1, round(episode_time / h)) plant samples, whatever
             ``decision_interval`` (the trip penalty counts the samples left to it). Default
-            (None) the task's: :func:`episode_steps`, the registered number of samples at the
+            (None) the task's: :func:`episode_steps`, :func:`registered_steps` samples at the
             actuation's default h, so another ``sampling_time`` keeps the duration.
         decision_interval: K ≥ 1, plant samples per agent step (the action is held for K
             samples, the rewards of the samples add up; a row stops early when its episode ends).
