@@ -292,7 +292,7 @@ def test_abstract_two_mass_finite_2h_cannot_hold_its_band():
     samples. (Only a transit timed to end the episode inside the band could meet the metric's
     "settled"; a rest in the band is impossible.)"""
     h = 2.0 * default_sampling_time("finite")
-    env = gym.make("qtoc/AbstractTwoMass-v0", sampling_time=h, max_episode_steps=10**6)
+    env = gym.make("qtoc/AbstractTwoMass-v0", sampling_time=h, episode_time=10.0)
     p = env.unwrapped.core.params
     _, info = env.reset(options={"scenario": "step"})
     ref, band = info["reference"]["x3"], info["band"]["x3"]

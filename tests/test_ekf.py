@@ -162,7 +162,7 @@ def _run_filter(env_id, scenario, excitation, prior, seconds, **make_kw):
     """Drive the measured env with ``excitation(decoded obs, t) -> v⃗ [V]`` (continuous actuation)
     and filter; returns times and the estimate errors p̂[n|n] − p[n] (truth from ``info``)."""
     env = gym.make(env_id, actuation="continuous", observation="measured", current_noise=NOISE,
-                   max_episode_steps=10**7, **make_kw)
+                   episode_time=10.0, **make_kw)
     md = EnvModel.of(env)
     step = encoder_step(md)
     ekf = ReducedOrderEKF(md.plant, md.params.kernel(), md.h, encoder_step=step, current_noise=NOISE)
@@ -273,7 +273,7 @@ def _episode(env_id, name, actuation, observation, scenario, seconds, **kw):
     the control errors per step, the policy)."""
     if observation == "measured":
         kw = dict(kw, current_noise=NOISE)
-    env = gym.make(env_id, actuation=actuation, observation=observation, max_episode_steps=10**7, **kw)
+    env = gym.make(env_id, actuation=actuation, observation=observation, episode_time=10.0, **kw)
     core = env.unwrapped.core
     policy = baselines.make(name, env)
     obs, info = env.reset(seed=11, options={"scenario": scenario})
@@ -421,7 +421,7 @@ def test_adapter_builds_the_full_observation_from_the_estimate(env_id, state):
     full observation of x̂ (A.22); on PMSMPosition the absolute angle θ_enc is used (no 2π
     ambiguity across ±π), and the inner policy sees the same layout as in full mode."""
     env = gym.make(env_id, actuation="continuous", observation="measured", current_noise=NOISE,
-                   max_episode_steps=10**7)
+                   episode_time=10.0)
     full_env = gym.make(env_id, actuation="continuous")
     adapter = MeasuredAdapter(env, _QVoltage)
     assert adapter.inner.model.observation_names == EnvModel.of(full_env).observation_names
@@ -522,7 +522,7 @@ def _shaft_runs(actuation: str, seconds: float = 0.04) -> list[dict]:
     """``sqtoc`` on the EKF (σ_i = 0.05 A) per case: time-to-target [s] (None: not settled),
     max |T_s − T_s*| over the last 10 ms [N m], the env's band [N m] and max |i_s| [A]."""
     env = gym.make("qtoc/TwoMassTorsion-v0", actuation=actuation, observation="measured",
-                   current_noise=NOISE, max_episode_steps=10**7)
+                   current_noise=NOISE, episode_time=10.0)
     policy = baselines.make("sqtoc", env)
     assert isinstance(policy, MeasuredAdapter)
     h = env.unwrapped.core.h
@@ -576,7 +576,7 @@ def test_two_mass_load_speed_pi_in_measured_mode(actuation):
     0.21 N m continuous, 0.0012 vs 0.160 N m finite)."""
     T_end, t_load = 0.35, 0.2
     env = gym.make("qtoc/TwoMassTorsion-v0", actuation=actuation, observation="measured",
-                   current_noise=NOISE, load_step=(t_load, 5.0), max_episode_steps=10**6)
+                   current_noise=NOISE, load_step=(t_load, 5.0), episode_time=10.0)
     policy = baselines.make("pi_sqtoc", env)
     obs, _ = env.reset(seed=0, options={"scenario": "step"})
     policy.reset()

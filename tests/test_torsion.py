@@ -157,7 +157,7 @@ def test_random_steps(actuation, seed):
     baselines/torsion.py): a 0.16 N m step (seed 4: FS dead zone → sigma-delta), −2.98 N m
     (seed 9: LQR ellipsoid scale) and −2.19 N m (finite seed 6: LQR hysteresis): the band
     time of the STPM trajectory within 5 %."""
-    env = gym.make(ENV, actuation=actuation, max_episode_steps=10**5)
+    env = gym.make(ENV, actuation=actuation, episode_time=10.0)
     pol = baselines.make("sqtoc", env)
     h = env.unwrapped.core.h
     sig, rec = run(env, pol, int(round(0.015 / h)), seed=seed, options={})
@@ -186,7 +186,7 @@ def test_delay_compensation_step():
 def test_load_speed_pi(actuation):
     """Fig 10.8: ω_l 0 → 2π·50 rad/s el. and a 5 N m load impact, no sustained f_c oscillation."""
     T_end, t_load = 0.35, 0.2
-    env = gym.make(ENV, actuation=actuation, load_step=(t_load, 5.0), max_episode_steps=10**6)
+    env = gym.make(ENV, actuation=actuation, load_step=(t_load, 5.0), episode_time=10.0)
     pol = baselines.make("pi_sqtoc", env)
     assert isinstance(pol, TwoMassPISpeed) and pol.omega_l_ref == OMEGA_L_REF
     h = env.unwrapped.core.h
@@ -205,7 +205,7 @@ def test_load_speed_pi(actuation):
 
 
 def test_pi_reference_argument_and_reset():
-    env = gym.make(ENV, actuation="continuous", max_episode_steps=10**6)
+    env = gym.make(ENV, actuation="continuous", episode_time=10.0)
     pol = baselines.make("pi_sqtoc", env, omega_l_ref=-100.0)
     h = env.unwrapped.core.h
     a, _ = run(env, pol, int(round(0.01 / h)))
