@@ -257,6 +257,7 @@ _ARGUMENTS = """\
   still runs at h (see Rewards and Episode End).
 * `episode_end`: `"time_limit"` (default) or `"target"` (see Episode End); `target_dwell` [s]: the
   dwell of `"target"`, > 0 and at most the episode (default 10 % of the episode time, see Episode End).
+* `episode_time` [s]: the episode's duration, > 0 (default the task's; see Episode End).
 * `command`: `"voltage"` (default) or `"torque"` (the outer-loop envs; see Action Space).
 * `shaping_gamma`: None (default) or the agent's discount γ ∈ (0, 1]; `shaping_weight` ≥ 0 (default 1):
   potential-based shaping (see Rewards).
