@@ -78,6 +78,7 @@ KWARGS = st.fixed_dictionaries({}, optional={
     "decision_interval": _number(st.integers(1, 6)),
     "episode_end": _name(("time_limit", "target")),
     "target_dwell": _number(_log_uniform(1e-7, 1e-2)),
+    "episode_time": _number(_log_uniform(1e-6, 1e-2)),
     # names of every family (the others' are errors), factors valid or not, and no dict at all
     "params_range": st.one_of(
         st.dictionaries(st.sampled_from(("L_q", "J_m", "r_s", "L_m", "tau0", "c", "motor.L_q", "omega_c")),
