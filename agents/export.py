@@ -70,6 +70,17 @@ FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 @njit(cache=True)
+def _within(x, limit) -> bool:
+    """Whether every |x[j]| ≤ ``limit`` (False for NaN and ±inf): the observation check of
+    :meth:`ExportedPolicy.predict` in one compiled call (numpy's isfinite/abs on a few elements
+    cost more than the forward pass)."""
+    for j in range(x.shape[0]):
+        if not abs(x[j]) <= limit:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params, head, low, high):
     """The decision: normalise, the MLP layer by layer, the head. float64 throughout.
 
@@ -286,10 +297,11 @@ class ExportedPolicy:
             raise ValueError(f"observation: expected a numeric array of shape {self.obs_shape}, got "
                              f"{obs.dtype} {obs.shape}")
         x = obs.astype(np.float64).reshape(self._n_in)
-        if not np.all(np.isfinite(x)):
+        if not _within(x, math.inf if self._norm else FLOAT32_MAX):
             bad = [j for j in range(x.shape[0]) if not np.isfinite(x[j])]
-            raise ValueError(f"observation: expected finite elements, got {', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)}")
-        if not self._norm and np.any(np.abs(x) > FLOAT32_MAX):
+            if bad:
+                raise ValueError(f"observation: expected finite elements, got "
+                                 f"{', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)}")
             bad = [j for j in range(x.shape[0]) if abs(x[j]) > FLOAT32_MAX]
             raise ValueError(f"observation: {', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)} beyond float32's range "
                              f"±{FLOAT32_MAX:.4g} (the policy reads float32 observations)")
