@@ -43,6 +43,9 @@ MAX_COUNT = 10 ** 12
 #: Most replay-buffer transitions: ten times SB3's default 1e6; the buffer is allocated up front
 #: (observations twice, actions, rewards: 1e7 transitions of a 6-element observation take 0.6 GB).
 MAX_BUFFER_SIZE = 10 ** 7
+#: Most passes over one rollout (``n_epochs``; the zoo uses 10–20): each is a full pass of
+#: gradient steps, so 1e10 ran for ever with no word.
+MAX_EPOCHS = 10 ** 4
 #: Most units of one hidden layer (``policy_kwargs`` ``net_arch``): a square layer of 8192 is 0.25 GB.
 MAX_UNITS = 8192
 #: ``policy_kwargs`` ``log_std_init`` in [-20, 20]: σ = e^±20 (2e-9 … 5e8) already drowns or freezes
@@ -389,7 +392,7 @@ def _check_numbers(hp: dict[str, Any]) -> dict[str, Any]:
             _finite(value, key)
     for key in POSITIVE_INTS:
         if key in hp:
-            out[key] = _count(key, hp[key], 1, MAX_BUFFER_SIZE if key == "buffer_size" else MAX_COUNT)
+            out[key] = _count(key, hp[key], 1, {"buffer_size": MAX_BUFFER_SIZE, "n_epochs": MAX_EPOCHS}.get(key, MAX_COUNT))
     for key, lo in INTS_FROM.items():
         if key in hp:
             out[key] = _count(key, hp[key], lo)

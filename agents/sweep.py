@@ -73,8 +73,6 @@ MANIFEST = "sweep.json"
 MAX_RETRIES = 100
 #: How often a sweep's reaper records the driver's processes [s] (:func:`reap`).
 REAP_PERIOD_S = 0.25
-#: ANSI escape sequences (the colours of a Ray traceback), removed from what the manifest records.
-ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 
 
 @dataclass(frozen=True)
@@ -451,6 +449,8 @@ def describe_failure(err: BaseException) -> tuple[str, bool]:
     """A failed trial's error (``benchmarks.ray_backend.TasksFailed.failures``) as text without
     ANSI colour codes, and whether running it again may succeed: not where ``run_trial`` raised a
     ValueError or TypeError (a bad argument, the same on every run), yes where its worker died."""
+    from benchmarks.ray_backend import ANSI
+
     cause = getattr(err, "cause", None)          # ray.exceptions.RayTaskError: what the task raised
     if isinstance(cause, BaseException):
         return ANSI.sub("", f"{type(cause).__name__}: {cause}"), not isinstance(cause, (ValueError, TypeError))

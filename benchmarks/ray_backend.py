@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
 import tempfile
 import time
@@ -41,6 +42,16 @@ HEARTBEAT_S = 1.0
 BATCH_S = 0.05
 
 
+#: ANSI escape sequences (the colours of a Ray traceback), removed from the errors it reports.
+ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
+
+
+def _last_line(exc: BaseException) -> str:
+    """The last line of an exception's message, without ANSI colour codes (Ray's tracebacks)."""
+    text = ANSI.sub("", str(exc)).strip()
+    return text.splitlines()[-1] if text else ""
+
+
 class TasksFailed(RuntimeError):
     """Some tasks failed on every attempt (their worker died ``max_retries + 1`` times, or the
     task raised); ``failures`` holds (item, exception) pairs. The other tasks' results were
@@ -48,8 +59,7 @@ class TasksFailed(RuntimeError):
 
     def __init__(self, failures: list[tuple[Any, BaseException]]) -> None:
         self.failures = failures
-        lines = [f"  {_label(item)}: {type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
-                 for item, exc in failures[:10]]
+        lines = [f"  {_label(item)}: {type(exc).__name__}: {_last_line(exc)}" for item, exc in failures[:10]]
         more = f"\n  … and {len(failures) - 10} more" if len(failures) > 10 else ""
         super().__init__(f"{len(failures)} Ray task(s) failed after their retries:\n" + "\n".join(lines) + more)
 

@@ -76,6 +76,7 @@ def test_the_shipped_files_and_the_zoo_pass():
     ("exploration_fraction=5", "exploration_fraction: expected a number in [0, 1], got 5"),
     ("buffer_size=1", "buffer_size: expected at least 32"),
     ("buffer_size=1e9", "buffer_size: expected a positive integer <= 10000000"),
+    ("n_epochs=1e10", "n_epochs: expected a positive integer <= 10000"),
     ("n_timesteps=1e300", "n_timesteps: expected a positive integer <= 1000000000000"),
     ("n_steps=2.5", "n_steps: expected a positive integer, got 2.5"),
     ("use_sde=1", "use_sde: expected true or false"),

@@ -369,3 +369,12 @@ def _alive(seen: dict[int, str]) -> list[int]:
         if state not in "ZX" and now == cmd:
             out.append(pid)
     return out
+
+
+def test_tasks_failed_reports_the_last_line_without_colour_codes():
+    """Ray's task errors carry ANSI colour codes; TasksFailed's message (printed by the runner)
+    names each failed task with the last line of its error, without them."""
+    from benchmarks.ray_backend import TasksFailed
+
+    exc = TasksFailed([("case-a", RuntimeError("Traceback …\n\x1b[36mray::task\x1b[39m\nValueError: \x1b[31mbad\x1b[0m"))])
+    assert "\x1b" not in str(exc) and str(exc).endswith("RuntimeError: ValueError: bad")
