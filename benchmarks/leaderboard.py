@@ -181,13 +181,18 @@ def zoo_runs(zoo: str | Path, envs: list[str] | None = None, actuations: list[st
     zoo = zoo_folder(zoo)
     wanted = None if not envs else {resolve_env(e) for e in envs}
     out = []
-    for folder in sorted(p for p in zoo.glob("*/*/seed*") if p.is_dir()):
+    for folder in sorted(zoo.glob("*/*/seed*")):
+        if not folder.is_dir():
+            raise ValueError(f"zoo: {folder} is a file where the zoo keeps run folders <Env>/<algo>/seed<k>/")
         if not is_run_folder(folder) or not (folder / "config.json").is_file():
             raise ValueError(f"zoo: {folder} is not a run folder (no config.json / model)")
         try:
             run = _zoo_run(folder, zoo)
         except TypeError as exc:            # a file's field of the wrong type: a bad value of the file
             raise ValueError(str(exc)) from None
+        if folder.name != f"seed{run.seed}":
+            raise ValueError(f"zoo: {folder}: its config.json says seed {run.seed}; the folder must be "
+                             f"seed{run.seed} (one seed a folder, named for it)")
         if (wanted is None or run.env_id in wanted) and (not actuations or run.actuation in actuations):
             out.append(run)
     return out

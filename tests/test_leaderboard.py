@@ -374,3 +374,19 @@ def test_learning_curves_command_line_errors_and_a_corrupt_reference_cache(tmp_p
     _edit_config(zoo_copy, lambda c: c.update(env_kwargs="continuous"))
     assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 2
     assert f"{zoo_copy / 'config.json'}: env_kwargs" in capsys.readouterr().err
+
+
+def test_a_zoo_seed_entry_must_be_the_folder_of_its_seed(tmp_path, zoo_copy):
+    """A file named seed* in the zoo was skipped silently, and a folder seed1 holding a seed-0
+    run was taken as it was: both are errors naming the path."""
+    zoo = tmp_path / "zoo"
+    renamed = zoo_copy.with_name("seed1")
+    zoo_copy.rename(renamed)
+    with pytest.raises(ValueError, match=r"config.json says seed 0; the folder must be seed0"):
+        lb.zoo_runs(zoo)
+    renamed.rename(zoo_copy)
+    (zoo_copy.parent / "seed7").write_text("")
+    with pytest.raises(ValueError, match=r"seed7 is a file where the zoo keeps run folders"):
+        lb.zoo_runs(zoo)
+    (zoo_copy.parent / "seed7").unlink()
+    assert [r.seed for r in lb.zoo_runs(zoo)] == [0]
