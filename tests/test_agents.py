@@ -177,7 +177,7 @@ def test_an_env_kwarg_the_env_does_not_take(tmp_path):
 @pytest.mark.parametrize("argv,message", [
     (["--hp", "n_steps=0"], "hyperparameters: n_steps: expected a positive integer, got 0"),
     (["--hp", "batch_size=-1"], "hyperparameters: batch_size: expected a positive integer, got -1"),
-    (["--hp", "n_epochs=2.5"], "hyperparameters: n_epochs: expected a positive integer, got 2.5"),
+    (["--hp", "n_epochs=2.5"], "hyperparameters: n_epochs: expected a positive integer <= 10000, got 2.5"),
     (["--hp", "gamma=1.5"], "hyperparameters: gamma: expected a number in (0, 1], got 1.5"),
     (["--eval-freq", "-5"], "eval_freq: expected an integer in [0, 1000000000], got -5"),
     (["--checkpoint-freq", "-1"], "checkpoint_freq: expected an integer in [0, 1000000000], got -1"),

@@ -315,6 +315,7 @@ def test_a_truncated_config_or_a_run_on_a_test_seed_is_refused(zoo_copy):
         lb.zoo_runs(zoo)
     path.write_text(text)
     _edit_config(zoo_copy, lambda c: c.update(seed=lb.TEST_SEED, n_envs=1))
+    zoo_copy.rename(zoo_copy.with_name(f"seed{lb.TEST_SEED}"))
     with pytest.raises(ValueError, match="leaderboard test seeds"):
         lb.check_seeds(lb.zoo_runs(zoo), 1)
 
