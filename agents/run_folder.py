@@ -339,7 +339,7 @@ def is_run_folder(path: str | Path) -> bool:
     return bool(found) or _zoo_parts(folder) is not None
 
 
-def _read_config(path: Path) -> dict[str, Any]:
+def read_run_config(path: Path) -> dict[str, Any]:
     """config.json, its fields checked (``env_id``, ``env_kwargs``, ``algo``, ``normalize``,
     ``files``), or a ValueError naming the file and the field."""
     from benchmarks.leaderboard import read_config
@@ -394,7 +394,7 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
     folder, explicit = _resolve(Path(path), which)
     cfg_path = folder / "config.json"
     if cfg_path.is_file():
-        config = _read_config(cfg_path)
+        config = read_run_config(cfg_path)
         algo = get_algo(config["algo"])
         _check_which(explicit, which, folder, folder / "model.zip")
         model_path = explicit or _pick(folder, folder / "model.zip", which)

@@ -133,30 +133,22 @@ def read_config(path: Path) -> dict[str, Any]:
 def _zoo_run(folder: Path, zoo: Path) -> ZooRun:
     """The :class:`ZooRun` of ``folder`` from its ``config.json`` (module docstring), every field
     it uses checked: a ValueError or TypeError naming the file and the field."""
-    from agents.algos import get_algo
-    from agents.envs import check_env_kwargs, kwarg_defaults
+    from agents.envs import kwarg_defaults
+    from agents.run_folder import read_run_config
     from qtoc_envs import checks
-    from qtoc_envs.tasks import TASKS
     from qtoc_envs.vector import MAX_NUM_ENVS
 
     path = folder / "config.json"
-    cfg = read_config(path)
-    missing = [k for k in ("env_id", "env_kwargs", "algo", "seed", "n_envs") if k not in cfg]
+    cfg = read_run_config(path)                 # env_id, env_kwargs and algo checked there
+    missing = [k for k in ("seed", "n_envs") if k not in cfg]
     if missing:
         raise ValueError(f"{path}: missing {missing} (agents.train writes them)")
-    env_id = cfg["env_id"]
-    if not isinstance(env_id, str) or env_id not in TASKS:
-        raise ValueError(f"{path}: env_id: expected a registered env id, one of {sorted(TASKS)}; got {env_id!r}")
+    env_id, kwargs = cfg["env_id"], cfg["env_kwargs"]
     short = env_id.split("/")[-1].split("-")[0]
     if short != folder.parent.parent.name:
         raise ValueError(f"zoo: {folder} holds a run of {env_id}; expected it under {zoo / short}")
-    kwargs = check_env_kwargs(cfg["env_kwargs"], where=f"{path}: env_kwargs")
     act = checks.choice(f"{path}: env_kwargs.actuation", kwargs.get("actuation", kwarg_defaults()["actuation"]),
                         ACTUATIONS)
-    try:
-        get_algo(cfg["algo"])
-    except (ValueError, TypeError) as exc:
-        raise type(exc)(f"{path}: {exc}") from None
     seed = checks.integer(f"{path}: seed", cfg["seed"], 0, MAX_SEED)
     n_envs = checks.integer(f"{path}: n_envs", cfg["n_envs"], 1, MAX_NUM_ENVS)
     return ZooRun(folder, env_id, act, cfg["algo"], seed, range(seed, seed + n_envs),
