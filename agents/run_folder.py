@@ -9,7 +9,10 @@
     evaluations.csv      timesteps, case, t_target [s], ratio, settled, admissible (one row per
                          validation case; t_target and ratio empty where the case did not settle
                          or has no bound)
-    checkpoints/, tb/    model checkpoints and TensorBoard logs (not read here)
+    checkpoints/         model checkpoints, SB3's names (model_<n>_steps.zip, with
+                         model_vecnormalize_<n>_steps.pkl if normalised), each file written
+                         atomically (``agents.checkpoints``; not read here)
+    tb/                  TensorBoard logs (not read here)
     config.json          {"env_id", "env_kwargs", "algo", "hyperparams", "seed", "n_envs",
                           "timesteps" (requested), "normalize", "validation", "versions",
                           "git_commit", "cpu_seconds", "wall_seconds", "timesteps_trained" (the
@@ -36,13 +39,12 @@ folder loads that file with the folder's configuration.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, BinaryIO, Callable, Sequence
 
 import numpy as np
 
@@ -101,15 +103,20 @@ class Run:
         return self.vecnormalize.normalize_obs(obs).astype(np.float32, copy=False)
 
 
-def write_atomic(path: str | Path, data: bytes) -> None:
+def write_atomic(path: str | Path, data: bytes | Callable[[BinaryIO], Any]) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder
-    (``.<name>.<pid>.tmp``), flushed to disk, then ``os.replace``: a kill leaves the old file or
-    the new one under ``path``, never a part of one."""
+    (``.<name>.<pid>.tmp``), flushed to disk, then ``os.replace``: a kill, or an exception while
+    writing, leaves the old file or the new one under ``path``, never a part of one (the exception
+    propagates, the temporary file removed). ``data``: the bytes, or a function that writes them
+    to the open binary file it is given (``model.save``: no copy in memory)."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
     try:
         with open(tmp, "wb") as f:
-            f.write(data)
+            if callable(data):
+                data(f)
+            else:
+                f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -119,14 +126,12 @@ def write_atomic(path: str | Path, data: bytes) -> None:
 
 def save_model(model: Any, path: str | Path) -> None:
     """``model.save`` to ``path`` atomically (:func:`write_atomic`)."""
-    buf = io.BytesIO()
-    model.save(buf)
-    write_atomic(path, buf.getvalue())
+    write_atomic(path, model.save)
 
 
 def save_vecnormalize(vecnormalize: Any, path: str | Path) -> None:
     """What ``VecNormalize.save`` writes (its pickle, without the wrapped env), atomically."""
-    write_atomic(path, pickle.dumps(vecnormalize))
+    write_atomic(path, lambda f: pickle.dump(vecnormalize, f))
 
 
 def sha256(path: Path) -> str:

@@ -264,11 +264,11 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
             be made, TensorBoard requested but not installed.
     """
     import torch
-    from stable_baselines3.common.callbacks import CheckpointCallback
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from qtoc_envs.sb3 import make_sb3_vec_env
 
+    from .checkpoints import AtomicCheckpointCallback
     from .evaluation import BenchmarkEvalCallback, validation_bounds, validation_cases
 
     prepared = prepare(env_id, algo, timesteps=timesteps, n_envs=n_envs, env_kwargs=env_kwargs, hp=hp, conf=conf,
@@ -301,8 +301,8 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     callbacks = []
     ckpt = tc.n_timesteps // 5 if checkpoint_freq is None else checkpoint_freq
     if ckpt > 0:
-        callbacks.append(CheckpointCallback(max(ckpt // tc.n_envs, 1), str(out / "checkpoints"), name_prefix="model",
-                                            save_vecnormalize=tc.normalize is not None))
+        callbacks.append(AtomicCheckpointCallback(max(ckpt // tc.n_envs, 1), str(out / "checkpoints"),
+                                                  name_prefix="model", save_vecnormalize=tc.normalize is not None))
     if every > 0:
         template = Run(out, "agents", out / "best_model.zip", None, None, env_id, tc.env_kwargs, spec.name)
         callbacks.append(BenchmarkEvalCallback(template, val, bounds, every, out, verbose=1))
