@@ -21,7 +21,8 @@
 
 ``config.json`` is the completion marker: ``agents.train`` writes it last, atomically (every file
 here is written to a temporary file and renamed, :func:`write_atomic`), so a folder without it is a
-run that did not finish, and :func:`load_run` refuses it. Its ``files`` vouch for the model and
+run that did not finish (:func:`check_finished`, the one test of a finished run), and
+:func:`load_run` refuses it. Its ``files`` vouch for the model and
 statistics files: a file missing, changed, or not listed (a best model of another run) is refused
 too. Folders written before ``files`` existed (no such key) are read without that check.
 
@@ -385,12 +386,49 @@ def _check_files(path: Path, files: dict[str, str] | None, loaded: list[Path]) -
                              "the folder was changed after training")
 
 
+def check_finished(folder: str | Path) -> dict[str, Any]:
+    """The configuration of the finished ``agents.train`` run in ``folder``: its completion marker,
+    ``config.json`` (:func:`finish_run` writes it last), read and checked by
+    :func:`read_run_config`, and the final model ``model.zip`` beside it, which config.json's
+    ``files`` lists (a folder from before ``files``: not checked). The SHA-256 of the files is
+    :func:`load_run`'s check, of the files it loads.
+
+    Raises:
+        ValueError: not a finished run: no config.json (training did not finish; the message
+            names the run files there), a config.json that cannot be read (named, with the
+            field), no model.zip or one the run did not write.
+    """
+    folder = Path(folder)
+    path = folder / "config.json"
+    if not path.is_file():
+        found = run_files(folder)
+        held = f"it holds {', '.join(found)} but" if found else "it has"
+        raise ValueError(f"run {str(folder)!r}: training did not finish: {held} no config.json, which agents.train "
+                         "writes last; train again into an empty folder")
+    config = read_run_config(path)
+    model = folder / "model.zip"
+    if not model.is_file():
+        raise ValueError(f"{model}: missing; agents.train writes it before {path}")
+    if config.get("files") is not None and model.name not in config["files"]:
+        raise ValueError(f"{model}: not written by the run {path} describes (not in its files)")
+    return config
+
+
+def finished(folder: str | Path) -> bool:
+    """Whether ``folder`` holds a finished ``agents.train`` run (:func:`check_finished`)."""
+    try:
+        check_finished(folder)
+    except ValueError:
+        return False
+    return True
+
+
 def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
     """The run at ``path`` (a run folder of either layout, or a ``.zip`` inside one).
 
     Raises:
-        ValueError: no run there, a run whose training did not finish (no config.json), a file
-            that cannot be read (named, with the field), a file missing or not the one the run
+        ValueError: no run there, a run whose training did not finish (:func:`check_finished`), a
+            file that cannot be read (named, with the field), a file missing or not the one the run
             wrote (config.json's ``files``), a normalised run without the statistics of its
             model, ``which`` contradicting the model file, statistics that do not fit the model.
     """
@@ -398,8 +436,8 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
         raise ValueError(f"which: expected one of {WHICH}, got {which!r}")
     folder, explicit = _resolve(Path(path), which)
     cfg_path = folder / "config.json"
-    if cfg_path.is_file():
-        config = read_run_config(cfg_path)
+    if cfg_path.is_file() or (_zoo_parts(folder) is None and run_files(folder)):
+        config = check_finished(folder)
         algo = get_algo(config["algo"])
         _check_which(explicit, which, folder, folder / "model.zip")
         model_path = explicit or _pick(folder, folder / "model.zip", which)
@@ -411,10 +449,6 @@ def load_run(path: str | Path, which: str = "auto", device: str = "cpu") -> Run:
     else:
         parts = _zoo_parts(folder)
         if parts is None:
-            found = run_files(folder)
-            if found:
-                raise ValueError(f"run {str(folder)!r}: training did not finish: it holds {', '.join(found)} but no "
-                                 "config.json, which agents.train writes last; train again into an empty folder")
             raise ValueError(f"run: {str(folder)!r} is neither an agents.train run folder (config.json) nor an "
                              "rl-zoo3 one (<env>.zip and <env>/args.yml)")
         final, params = parts

@@ -17,11 +17,11 @@ A trial trains on its worker's node into a scratch folder and comes back to this
 driver) as the run folder's files, which the driver writes to ``<out>``, so the nodes need no
 shared file system. A trial whose worker process dies (killed, out of memory, its node lost) is
 retried by Ray (``--max-retries``); the retry clears the scratch folder first. A finished trial
-— its folder holds ``model.zip`` and the ``config.json`` that ``train`` writes last — is not run
-again, so the same command after an interruption runs only what is missing (the driver writes a
-folder as ``.seed<k>.partial`` and renames it, so a folder is finished or absent).
-``<out>/sweep.json`` lists the trials with their status and CPU seconds (rewritten atomically
-as each one ends). Each trial reserves
+— its folder holds the ``config.json`` that ``train`` writes last and the ``model.zip`` it lists
+(``agents.run_folder.finished``) — is not run again, so the same command after an interruption
+runs only what is missing (the driver writes a folder as ``.seed<k>.partial`` and renames it, so
+a folder is finished or absent). ``<out>/sweep.json`` lists the trials with their status and CPU
+seconds (rewritten atomically as each one ends). Each trial reserves
 ``--cpus-per-trial`` Ray CPUs and trains with that many torch threads; Ray starts as in
 ``benchmarks.ray_backend`` (no ``--address``: this machine's cluster, else a local instance,
 started without the dashboard).
@@ -65,7 +65,7 @@ from qtoc_envs import checks
 from .algos import get_algo
 from .config import parse_overrides
 from .envs import resolve_env_id
-from .run_folder import CONFIG_KEYS
+from .run_folder import finished
 
 #: The sweep's manifest file in ``--out``.
 MANIFEST = "sweep.json"
@@ -192,17 +192,6 @@ def check_trials(trial_list: list[Trial]) -> None:
         if key not in n_envs:
             n_envs[key] = _check_variant(t)
         check_seeds(t.seed, n_envs[key], t.eval_cases)
-
-
-def finished(folder: str | Path) -> bool:
-    """Whether ``folder`` holds a finished ``agents.train`` run: ``model.zip`` and a complete
-    ``config.json`` (written last, after the model and its statistics)."""
-    folder = Path(folder)
-    try:
-        config = json.loads((folder / "config.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return (folder / "model.zip").is_file() and isinstance(config, dict) and all(k in config for k in CONFIG_KEYS)
 
 
 def _summary(folder: str | Path, status: str) -> dict[str, Any]:

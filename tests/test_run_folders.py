@@ -26,8 +26,8 @@ pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
 from agents.evaluate import main as evaluate_main  # noqa: E402
-from agents.run_folder import (CONFIG_KEYS, RunPolicy, finish_run, is_run_folder, load_run,  # noqa: E402
-                               write_atomic)
+from agents.run_folder import (CONFIG_KEYS, RunPolicy, check_finished, finish_run, finished,  # noqa: E402
+                               is_run_folder, load_run, read_run_config, write_atomic)
 from agents.train import main as train_main, train  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -121,6 +121,26 @@ def test_a_folder_without_config_json_did_not_finish(run, capsys):
         load_run(run)
     assert evaluate_main([str(run)]) == 2
     assert "training did not finish" in capsys.readouterr().err
+
+
+def test_a_finished_run_is_its_config_json_and_the_model_it_lists(good, run, tmp_path):
+    """check_finished: the one test of a finished run (agents.sweep skips such folders, load_run
+    reads only them)."""
+    assert finished(good) and check_finished(good) == read_run_config(good / "config.json")
+    assert finished(_legacy(Path(shutil.copytree(good, tmp_path / "legacy"))))    # no files: not checked
+    assert not finished(tmp_path / "nothing")
+    with pytest.raises(ValueError, match="training did not finish: it has no config.json"):
+        check_finished(tmp_path)
+    cfg = _config(run)
+    del cfg["files"]["model.zip"]
+    (run / "config.json").write_text(json.dumps(cfg))
+    assert not finished(run)
+    with pytest.raises(ValueError, match=r"model.zip: not written by the run"):
+        load_run(run, "best")
+    (run / "model.zip").unlink()
+    assert not finished(run)
+    with pytest.raises(ValueError, match=rf"{run / 'model.zip'}: missing; agents.train writes it before"):
+        load_run(run, "best")
 
 
 def test_a_killed_run_is_refused_not_read_as_good(tmp_path):
