@@ -15,6 +15,7 @@ of a few thousand examples; ``pytest -m slow`` runs ten times as many, freshly r
 """
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from datetime import timedelta
@@ -29,7 +30,8 @@ import qtoc_envs
 
 IDS = qtoc_envs.ENV_IDS
 _COMMON = dict(deadline=timedelta(seconds=5), database=None,
-               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                      HealthCheck.function_scoped_fixture])     # _compiled: once is enough
 FAST = settings(max_examples=200, derandomize=True, **_COMMON)
 SLOW = settings(max_examples=2000, derandomize=False, **_COMMON)
 FAST_VECTOR = settings(max_examples=100, derandomize=True, **_COMMON)
@@ -244,6 +246,30 @@ def _contract(eid: str, kwargs: dict, data, n: int | None) -> None:
 
 
 # ----------------------------------------------------------------------------- the tests
+@functools.cache
+def _warm(eid: str) -> None:
+    """Build, reset and step ``eid`` in every actuation and observation mode, scalar and vector,
+    so that the compiled kernels are there (or loaded from numba's cache) before the first
+    example: compiling them in a fresh checkout takes 10–30 s, which the deadline is not for."""
+    observations = ("full",) if qtoc_envs.TASKS[eid].is_abstract else ("full", "measured")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for actuation in ("finite", "continuous"):
+            for observation in observations:
+                for env in (gym.make(eid, actuation=actuation, observation=observation),
+                            gym.make_vec(eid, num_envs=2, actuation=actuation, observation=observation)):
+                    env.reset(seed=0)
+                    env.step(env.action_space.sample())
+                    env.close()
+
+
+@pytest.fixture(autouse=True)
+def _compiled(eid):
+    """Every test here is parametrised by ``eid``: its kernels are compiled before hypothesis
+    times the first example."""
+    _warm(eid)
+
+
 @pytest.mark.parametrize("eid", IDS)
 @FAST
 @given(kwargs=KWARGS, data=st.data())
