@@ -250,8 +250,10 @@ _ARGUMENTS = """\
   mechanics): |load_torque| + friction and |load_step torque + load_torque| + friction within the
   load observation's bound (checked at construction).
 * `current_noise`: std [A] in [0, 10 A] of Gaussian noise on the observed currents (measured mode).
-* `substeps`: RK4 sub-steps per period, an integer in [1, 1000] (default ⌈h/50 µs⌉: 1 at the
-  default periods; beyond 1000 the truncation error is below round-off and a step only slower),
+* `substeps`: RK4 sub-steps per period, an integer in [1, 1000] (default the larger of ⌈h/50 µs⌉ and
+  ⌈15 h/τ⌉, τ the plant's fastest time constant: 1 at the default periods and parameters; an explicit
+  value must keep h/substeps ≤ 2τ; beyond 1000 the truncation error is below round-off and a step
+  only slower),
   `limit_penalty` ≥ 0 (default 1.0).
 * `decision_interval`: K in [1, 100000] (default 1): the agent acts every K samples, the plant
   still runs at h (see Rewards and Episode End).
