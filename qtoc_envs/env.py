@@ -258,7 +258,8 @@ _ARGUMENTS = """\
 * `decision_interval`: K in [1, 100000] (default 1): the agent acts every K samples, the plant
   still runs at h (see Rewards and Episode End).
 * `episode_end`: `"time_limit"` (default) or `"target"` (see Episode End); `target_dwell` [s]: the
-  dwell of `"target"`, > 0 and at most the episode (default 10 % of the episode time, see Episode End).
+  dwell of `"target"`, > 0 and at most the episode (default 10 % of the task's episode time, see Episode
+  End).
 * `episode_time` [s]: the episode's duration, > 0 (default the task's; see Episode End).
 * `command`: `"voltage"` (default) or `"torque"` (the outer-loop envs; see Action Space).
 * `shaping_gamma`: None (default) or the agent's discount γ ∈ (0, 1]; `shaping_weight` ≥ 0 (default 1):
@@ -393,7 +394,8 @@ is registered without a TimeLimit: `max_episode_steps=N` given to `gym.make` or 
 `episode_end="target"` also terminates (without a penalty, `info["target_reached"]`) once every
 controlled error has stayed inside its band (`info["band"]`) for the dwell: D = ⌈`target_dwell`/h⌉
 consecutive samples, the start sample included; default `target_dwell` = {dwell * 1e3:g} ms (10 % of
-the episode time; {math.ceil(dwell / H_FINITE - 1e-9)} samples at 30.725 µs). The band and the
+the task's episode time {task.episode_time * 1e3:g} ms, with either actuation;
+{math.ceil(dwell / H_FINITE - 1e-9)} samples at 30.725 µs). The band and the
 "stays inside" are the benchmark's time-to-target t_target (`benchmarks.metrics`): for an episode
 that stays inside its band once it has held it for D samples, the episode ends at t_target + (D − 1)h
 and with `reward="time"` (and no limit penalty) its return is −(the samples outside the band in
