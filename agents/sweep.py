@@ -34,10 +34,11 @@ reported as such (exit 2: the same on every run); one whose worker died on every
 worth running again (exit 1). ``sweep.json`` records each failure's error without colour codes.
 
 SIGTERM stops a sweep as Ctrl-C does (its tasks cancelled, Ray shut down; exit 130). SIGKILL of
-the driver cannot be caught: a reaper process (:func:`reaper`) then ends the processes the
-driver started (a local Ray instance's GCS, raylet, agents and workers) and removes the scratch
-folders of this node that lost their owner; the next sweep, and each trial as it starts, removes
-such stale scratch folders on its node too (:func:`clear_stale_scratch`).
+the driver cannot be caught: the reaper process of ``benchmarks.ray_backend.session``
+(``benchmarks.ray_backend.reaper``) then ends the processes the driver started (a local Ray
+instance's GCS, raylet, agents and workers) and removes the scratch folders of this node that
+lost their owner (:data:`CLEANUP`); the next sweep, and each trial as it starts, removes such
+stale scratch folders on its node too (:func:`clear_stale_scratch`).
 """
 from __future__ import annotations
 
@@ -48,18 +49,14 @@ import itertools
 import json
 import os
 import re
-import select
 import shutil
-import signal
-import subprocess
 import sys
 import tempfile
-import threading
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
+from benchmarks.ray_backend import _start_time, sigterm_interrupts
 from qtoc_envs import checks
 
 from .algos import get_algo
@@ -71,8 +68,8 @@ from .run_folder import finished
 MANIFEST = "sweep.json"
 #: Ray retries of a trial at most (``--max-retries``; each retry trains the trial again).
 MAX_RETRIES = 100
-#: How often a sweep's reaper records the driver's processes [s] (:func:`reap`).
-REAP_PERIOD_S = 0.25
+#: What the reaper of a sweep's Ray session runs after the driver ends (``benchmarks.ray_backend.reap``).
+CLEANUP = "agents.sweep:clear_stale_scratch"
 
 
 @dataclass(frozen=True)
@@ -210,25 +207,6 @@ def _scratch(trial: Trial) -> Path:
     return _scratch_root() / tag
 
 
-def _start_time(pid: int) -> str | None:
-    """When ``pid`` started (clock ticks since boot, ``/proc/<pid>/stat`` field 22: a pid taken
-    again by a later process has another), or None when it is gone or a zombie; off Linux (no
-    ``/proc``) ``"?"`` while a process of that pid lives."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        if Path("/proc/self/stat").exists():
-            return None
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return None
-        except OSError:
-            pass
-        return "?"
-    return None if fields[0] in ("Z", "X") else fields[19]
-
-
 def _owner(path: Path) -> tuple[int, str] | None:
     """The (pid, start time) an owner file names, or None for a file that cannot be read as one."""
     try:
@@ -287,80 +265,6 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         shutil.rmtree(scratch, ignore_errors=True)
         with contextlib.suppress(OSError):
             owner.unlink()
-
-
-def _descendants(pid: int) -> list[int]:
-    """The processes below ``pid`` (Linux ``/proc/<pid>/task/<tid>/children``; [] elsewhere)."""
-    out, todo = [], [pid]
-    while todo:
-        p = todo.pop()
-        try:
-            for task in os.listdir(f"/proc/{p}/task"):
-                kids = [int(c) for c in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
-                out += kids
-                todo += kids
-        except OSError:          # it ended meanwhile
-            continue
-    return out
-
-
-def reap(driver: int, period_s: float = REAP_PERIOD_S) -> list[int]:
-    """The reaper process of a sweep's driver (:func:`reaper`): records the driver's descendant
-    processes (the local Ray instance's GCS, raylet, agents and workers) every ``period_s``
-    seconds until its standard input ends. ``q`` first: the driver ended normally (Ray shut down
-    what it started). End of input alone: the driver was killed (SIGKILL cannot be caught); every
-    recorded process that still lives is then SIGKILLed. Either way the stale scratch folders of
-    this node are removed (:func:`clear_stale_scratch`). Returns the pids it killed."""
-    for sig in (signal.SIGINT, signal.SIGTERM):       # a Ctrl-C of the terminal is the driver's to handle
-        signal.signal(sig, signal.SIG_IGN)
-    me, fd, seen = os.getpid(), sys.stdin.fileno(), {}
-    while True:
-        for p in _descendants(driver):
-            if p != me and p not in seen:
-                seen[p] = _start_time(p)
-        if select.select([fd], [], [], period_s)[0]:
-            word = os.read(fd, 1)
-            break
-    killed = []
-    if word != b"q":
-        for p, started in seen.items():
-            if started is not None and _start_time(p) == started:
-                with contextlib.suppress(OSError):
-                    os.kill(p, signal.SIGKILL)
-                    killed.append(p)
-        deadline = time.monotonic() + 10.0
-        while any(_start_time(p) == seen[p] for p in killed) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if killed:
-            print(f"agents.sweep: driver {driver} is gone; ended its {len(killed)} processes", file=sys.stderr)
-    clear_stale_scratch()
-    return killed
-
-
-@contextlib.contextmanager
-def reaper() -> Iterator[None]:
-    """A reaper process (:func:`reap`) for the ``with`` block: if this process is killed meanwhile,
-    the processes it started (the local Ray instance) are ended, and the scratch folders of its
-    trials on this node removed; at the block's end (also on an exception) only the stale
-    scratch folders are removed. Not on a system without ``/proc`` (nothing to do there)."""
-    if not Path("/proc/self/task").is_dir():
-        yield
-        return
-    root = str(Path(__file__).resolve().parent.parent)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
-    proc = subprocess.Popen([sys.executable, "-c", "import sys; from agents.sweep import reap; reap(int(sys.argv[1]))",
-                             str(os.getpid())], stdin=subprocess.PIPE, env=env)
-    try:
-        yield
-    finally:
-        with contextlib.suppress(OSError):
-            proc.stdin.write(b"q")
-            proc.stdin.close()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def _land(folder: Path, files: dict[str, bytes]) -> None:
@@ -423,7 +327,9 @@ def sweep(trial_list: list[Trial], out: str | Path, *, address: str | None = Non
     init = {"include_dashboard": False} if address in (None, "local") else {}
     try:
         if todo:
-            with reaper(), session(address, **init), sigterm_interrupts():     # after ray.init's own handler
+            # a session that starts Ray runs in a reaper (a SIGKILLed driver's Ray processes ended, then
+            # the stale scratch folders removed) and turns SIGTERM into KeyboardInterrupt
+            with session(address, cleanup=CLEANUP, **init):
                 map_unordered(run_trial, todo, landed, address=address, num_cpus=cpus, max_retries=retries)
     except TasksFailed as exc:
         for trial, err in exc.failures:
@@ -444,25 +350,6 @@ def describe_failure(err: BaseException) -> tuple[str, bool]:
     if isinstance(cause, BaseException):
         return ANSI.sub("", f"{type(cause).__name__}: {cause}"), not isinstance(cause, (ValueError, TypeError))
     return ANSI.sub("", f"{type(err).__name__}: {err}"), True
-
-
-def _interrupt(signum: int, frame: Any) -> None:
-    """SIGTERM handler: stop the sweep as a Ctrl-C does (Ray's tasks cancelled, Ray shut down)."""
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
-@contextlib.contextmanager
-def sigterm_interrupts() -> Iterator[None]:
-    """SIGTERM raises KeyboardInterrupt in the ``with`` block, as a Ctrl-C (in the main thread
-    only, where Python runs signal handlers; ``ray.init`` sets its own, a ``sys.exit``)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,16 +20,28 @@ Each node needs the same qtoc (a checkout of the same commit, ``pip install -e '
 policy specs that name files (``module:attr`` modules, SB3 run folders) are resolved on the
 workers, so those files must be there too.
 
+Kill safety (:func:`session`, when it initialises Ray itself): a reaper process (:func:`reaper`)
+watches the driver; if the driver is SIGKILLed (which it cannot catch) the reaper ends the
+processes it started, a local Ray instance's GCS, raylet, dashboard and runtime-env agents and
+workers (the agents outlive a killed driver by a minute or more otherwise). SIGTERM of the
+driver stops it as Ctrl-C does (``KeyboardInterrupt``: the tasks cancelled, Ray shut down),
+not through ``ray.init``'s own handler (``sys.exit``).
+
 ``ray`` is imported inside these functions only: nothing else in qtoc needs it (the ``ray``
 extra, ``pip install -e '.[ray]'``).
 """
 from __future__ import annotations
 
 import contextlib
+import importlib
 import os
 import re
+import select
+import signal
+import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
@@ -40,6 +52,10 @@ MAX_RETRIES = 3
 HEARTBEAT_S = 1.0
 #: The driver collects the results that are ready within this long in one batch [s].
 BATCH_S = 0.05
+#: How often a reaper records the driver's processes [s] (:func:`reap`).
+REAP_PERIOD_S = 0.25
+#: How long a reaper waits for the processes it SIGKILLed to end [s].
+REAP_WAIT_S = 10.0
 
 
 #: ANSI escape sequences (the colours of a Ray traceback), removed from the errors it reports.
@@ -98,16 +114,175 @@ def connect(address: str | None = None, **init_kwargs: Any) -> bool:
     return True
 
 
-@contextlib.contextmanager
-def session(address: str | None = None, **init_kwargs: Any) -> Iterator[Any]:
-    """Ray, initialised for the ``with`` block by :func:`connect` (same arguments) unless it already
-    was, and then shut down at its end; yields the ``ray`` module."""
-    started = connect(address, **init_kwargs)
+def _start_time(pid: int) -> str | None:
+    """When ``pid`` started (clock ticks since boot, ``/proc/<pid>/stat`` field 22: a pid taken
+    again by a later process has another), or None when it is gone or a zombie; off Linux (no
+    ``/proc``) ``"?"`` while a process of that pid lives."""
     try:
-        yield _ray()
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        if Path("/proc/self/stat").exists():
+            return None
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except OSError:
+            pass
+        return "?"
+    return None if fields[0] in ("Z", "X") else fields[19]
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes below ``pid`` (Linux ``/proc/<pid>/task/<tid>/children``; [] elsewhere)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for task in os.listdir(f"/proc/{p}/task"):
+                kids = [int(c) for c in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
+                out += kids
+                todo += kids
+        except OSError:          # it ended meanwhile
+            continue
+    return out
+
+
+def _resolve(cleanup: str | None) -> Callable[[], Any] | None:
+    """The function a ``"module:function"`` spec names (None for None)."""
+    if cleanup is None:
+        return None
+    module, _, name = cleanup.partition(":")
+    if not module or not name:
+        raise ValueError(f"cleanup: expected 'module:function', got {cleanup!r}")
+    return getattr(importlib.import_module(module), name)
+
+
+def reap(driver: int, period_s: float = REAP_PERIOD_S, cleanup: str | None = None) -> list[int]:
+    """The reaper process of a driver (:func:`reaper`): records the driver's descendant processes
+    (a local Ray instance's GCS, raylet, agents and workers) every ``period_s`` seconds until its
+    standard input ends. ``q`` first: the driver ended normally (Ray shut down what it started).
+    End of input alone: the driver was killed (SIGKILL cannot be caught); every recorded process
+    that still lives as the same process (same start time) is then SIGKILLed, and the reaper
+    waits up to :data:`REAP_WAIT_S` for them to end. Either way it then calls ``cleanup``, a
+    ``"module:function"`` of no arguments (imported when the reaper starts). Ignores SIGINT and
+    SIGTERM (a Ctrl-C of the terminal is the driver's to handle). Returns the pids it killed."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    finish = _resolve(cleanup)
+    me, fd, seen = os.getpid(), sys.stdin.fileno(), {}
+    while True:
+        for p in _descendants(driver):
+            if p != me and p not in seen:
+                seen[p] = _start_time(p)
+        if select.select([fd], [], [], period_s)[0]:
+            word = os.read(fd, 1)
+            break
+    killed = []
+    if word != b"q":
+        for p, started in seen.items():
+            if started is not None and _start_time(p) == started:
+                with contextlib.suppress(OSError):
+                    os.kill(p, signal.SIGKILL)
+                    killed.append(p)
+        deadline = time.monotonic() + REAP_WAIT_S
+        while any(_start_time(p) == seen[p] for p in killed) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if killed:
+            print(f"benchmarks.ray_backend: driver {driver} is gone; ended its {len(killed)} processes",
+                  file=sys.stderr)
+    if finish is not None:
+        finish()
+    return killed
+
+
+@contextlib.contextmanager
+def reaper(cleanup: str | None = None) -> Iterator[None]:
+    """A reaper process (:func:`reap`, started with this Python) for the ``with`` block: if this
+    process is killed meanwhile, the processes it started (a local Ray instance) are ended. At the
+    block's end (also on an exception) the reaper is told so and kills nothing. Either way it
+    calls ``cleanup`` (``"module:function"``, e.g. ``"agents.sweep:clear_stale_scratch"``) last;
+    the block's end waits for it (up to 30 s). Not on a system without ``/proc`` (nothing to do
+    there).
+
+    Raises:
+        ValueError: ``cleanup`` is not None or ``"module:function"``.
+    """
+    if cleanup is not None:
+        _resolve(cleanup)             # a bad spec here, not in the reaper process
+    if not Path("/proc/self/task").is_dir():
+        yield
+        return
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    code = ("import sys; from benchmarks.ray_backend import reap; "
+            "reap(int(sys.argv[1]), cleanup=sys.argv[2] or None)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(os.getpid()), cleanup or ""],
+                            stdin=subprocess.PIPE, env=env)
+    try:
+        yield
     finally:
-        if started:
-            _ray().shutdown()
+        with contextlib.suppress(OSError):
+            proc.stdin.write(b"q")
+            proc.stdin.close()
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    """SIGTERM handler: stop as a Ctrl-C does (Ray's tasks cancelled, Ray shut down)."""
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt in the ``with`` block, as a Ctrl-C; the previous handler
+    is back at its end. In the main thread only, where Python runs signal handlers (elsewhere
+    the block runs unchanged). ``ray.init`` sets a handler of its own (``sys.exit``), so enter
+    the block after it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def session(address: str | None = None, *, cleanup: str | None = None, **init_kwargs: Any) -> Iterator[Any]:
+    """Ray, initialised for the ``with`` block by :func:`connect` (same arguments) unless it already
+    was, and then shut down at its end; yields the ``ray`` module.
+
+    When this call initialises Ray, the block also runs inside a :func:`reaper` (started before
+    ``ray.init``: a SIGKILL of this process ends the processes of the Ray instance it started,
+    and ``cleanup``, ``"module:function"``, runs after either end) and, from ``ray.init`` on,
+    inside :func:`sigterm_interrupts` (SIGTERM is a KeyboardInterrupt, not ``ray.init``'s
+    ``sys.exit``; the handler from before ``ray.init`` is back at the end). Where Ray already
+    was initialised, nothing of this (the caller owns that instance).
+
+    Raises:
+        ValueError: ``cleanup`` is not None or ``"module:function"``.
+    """
+    ray = _ray()
+    if ray.is_initialized():
+        yield ray
+        return
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(reaper(cleanup))
+        if threading.current_thread() is threading.main_thread():
+            stack.callback(signal.signal, signal.SIGTERM, signal.getsignal(signal.SIGTERM))
+        started = connect(address, **init_kwargs)
+        with sigterm_interrupts() if started else contextlib.nullcontext():
+            try:
+                yield ray
+            finally:
+                if started:
+                    ray.shutdown()
 
 
 def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], on_result: Callable[[Any, Any], None], *,
@@ -119,8 +294,8 @@ def map_unordered(fn: Callable[[Any], Any], items: Iterable[Any], on_result: Cal
     ``fn`` must be importable by the workers (a module-level function). Each task reserves
     ``num_cpus`` CPUs and is retried up to ``max_retries`` times when its worker process dies;
     an exception that ``fn`` raises is not retried. ``heartbeat()`` runs about every
-    ``period_s`` seconds while the driver waits. Ray is initialised with :func:`connect` if it
-    is not yet, and then shut down at the end. On KeyboardInterrupt (or any exception in the
+    ``period_s`` seconds while the driver waits. Ray is initialised by :func:`session` if it
+    is not yet (with its reaper and SIGTERM handling), and then shut down at the end. On KeyboardInterrupt (or any exception in the
     driver) the tasks still queued or running are cancelled and the exception propagates.
 
     Raises:
