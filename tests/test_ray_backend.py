@@ -7,6 +7,7 @@ put on the workers' ``PYTHONPATH`` through the job's runtime environment.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -369,6 +370,139 @@ def _alive(seen: dict[int, str]) -> list[int]:
         if state not in "ZX" and now == cmd:
             out.append(pid)
     return out
+
+
+# --- kill safety: the reaper of benchmarks.ray_backend.session ----------------------------------
+
+REAP_HELPERS = '''
+    import os
+    from pathlib import Path
+
+    def cleanup():
+        """Leave a mark that the reaper's cleanup ran."""
+        Path(os.environ["REAP_MARK"]).write_text("cleaned")
+'''
+
+#: A driver under a reaper: a child that starts a grandchild (as the raylet starts workers) and
+#: sleeps; prints the child's pid; with "kill" waits in the block to be killed, else leaves it.
+REAP_DRIVER = '''
+import subprocess, sys, time
+from benchmarks.ray_backend import reaper
+with reaper("reap_helpers:cleanup"):
+    child = subprocess.Popen([sys.executable, "-c", "import subprocess, time; "
+                              "subprocess.Popen(['sleep', '600']); time.sleep(600)"])
+    print(child.pid, flush=True)
+    if sys.argv[1] == "kill":
+        time.sleep(600)
+'''
+
+
+def _reap_driver(tmp_path: Path, mode: str) -> tuple[subprocess.Popen, Path]:
+    (tmp_path / "reap_helpers.py").write_text(textwrap.dedent(REAP_HELPERS))
+    mark = tmp_path / "cleaned"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(tmp_path)]), REAP_MARK=str(mark))
+    driver = subprocess.Popen([sys.executable, "-c", REAP_DRIVER, mode], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                              text=True)
+    return driver, mark
+
+
+def test_the_reaper_ends_a_killed_drivers_processes_then_runs_its_cleanup(tmp_path):
+    """SIGKILL of the driver: every process below it (the reaper's record, every 0.25 s) is
+    SIGKILLed, grandchildren included, the cleanup runs, and the reaper itself ends."""
+    from benchmarks.ray_backend import REAP_PERIOD_S
+
+    driver, mark = _reap_driver(tmp_path, "kill")
+    seen: dict[int, str] = {}
+    try:
+        int(driver.stdout.readline())
+        deadline = time.monotonic() + 30
+        while len(seen) < 3 and time.monotonic() < deadline:      # the reaper, the child, its child
+            seen.update(_descendants(driver.pid))
+            time.sleep(0.05)
+        assert len(seen) == 3, seen
+        time.sleep(4 * REAP_PERIOD_S)                               # the reaper has recorded them
+        driver.kill()
+        assert driver.wait(10) == -signal.SIGKILL
+        deadline = time.monotonic() + 10
+        while (_alive(seen) or not mark.exists()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _alive(seen) == [] and mark.read_text() == "cleaned"
+    finally:
+        for pid in [driver.pid] + _alive(seen):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        driver.wait()
+
+
+def test_the_reaper_of_a_driver_that_ends_normally_kills_nothing(tmp_path):
+    """The block's end: the reaper is told so, kills nothing (here the child outlives the
+    driver), runs the cleanup and ends before the block is left; a bad cleanup spec is a
+    ValueError before any process starts."""
+    from benchmarks.ray_backend import _start_time, reaper
+
+    driver, mark = _reap_driver(tmp_path, "end")
+    child = int(driver.stdout.readline())
+    try:
+        assert driver.wait(30) == 0
+        assert mark.read_text() == "cleaned"
+        assert _start_time(child) is not None                      # alive, not a zombie
+    finally:
+        with contextlib.suppress(OSError):
+            os.kill(child, signal.SIGKILL)
+    for bad in ("agents.sweep", "no_such_module_x:f"):
+        with pytest.raises((ValueError, ImportError)):
+            with reaper(bad):
+                pass
+
+
+RUN_ARGS = ["--suite", "random", "--env", "AbstractTwoMass", "--actuation", "finite", "--cases", "2",
+            "--max-time", "2e-3", "--no-plots", "--backend", "ray"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_a_killed_ray_run_leaves_no_process_and_its_rerun_completes(tmp_path, sig):
+    """``benchmarks.run --backend ray`` with its own local Ray instance, signalled while a worker
+    runs a task: SIGTERM stops it as Ctrl-C does (exit 130); after SIGKILL the session's reaper
+    ends the instance's processes (the dashboard and runtime-env agents outlived the driver by
+    60–90 s before). Either way none of its processes lives 15 s later, and the same command
+    into the same folder then runs every row."""
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    command = [sys.executable, "-m", "benchmarks.run", *RUN_ARGS, "--out", str(out)]
+    with open(tmp_path / "first.log", "w") as log:
+        driver = subprocess.Popen(command, cwd=ROOT, env=env, start_new_session=True, stdout=log,
+                                  stderr=subprocess.STDOUT)
+    seen: dict[int, str] = {}
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and not any(c.startswith("ray::_run_task") for c in seen.values()):
+            seen.update(_descendants(driver.pid))
+            assert driver.poll() is None, (tmp_path / "first.log").read_text()[-3000:]
+            time.sleep(0.05)
+        assert any(c.startswith("ray::_run_task") for c in seen.values()), "no task started"
+        seen.update(_descendants(driver.pid))
+        assert any("raylet" in c for c in seen.values()) and any("gcs_server" in c for c in seen.values())
+        driver.send_signal(sig)
+        rc = driver.wait(60)
+        assert rc == (130 if sig == signal.SIGTERM else -signal.SIGKILL), (tmp_path / "first.log").read_text()[-3000:]
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and _alive(seen):
+            time.sleep(0.2)
+        assert _alive(seen) == [], [seen[p] for p in _alive(seen)]
+        again = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+        assert again.returncode == 0, again.stderr[-3000:]
+        rows = json.loads((out / "results.json").read_text())["rows"]
+        assert len(rows) == 6 and all(r["status"] == "ok" for r in rows.values())
+    finally:
+        for pid in [driver.pid] + _alive(seen):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        driver.wait()
 
 
 def test_tasks_failed_reports_the_last_line_without_colour_codes():
