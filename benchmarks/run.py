@@ -32,8 +32,10 @@ is retried), and this process writes their results into the same files as they a
 
 Crash safety. One run writes to a folder at a time: ``DIR/.lock`` is held with ``flock``,
 which the kernel releases when the run's process dies, however it dies; the workers
-(``benchmarks.workers``) do not hold it and die with the run (SIGKILL included). SIGTERM
-stops a run like Ctrl-C (the finished cases are saved; exit status 130). An unreadable
+(``benchmarks.workers``) do not hold it and die with the run (SIGKILL included); with
+``--backend ray``, a local Ray instance that the run started is ended by the reaper process of
+``benchmarks.ray_backend.session`` when the run is SIGKILLed. SIGTERM stops a run like Ctrl-C, on
+either backend (the finished cases are saved; exit status 130). An unreadable
 ``results.json`` (truncated, empty, or valid JSON of another shape: ``tables.check_results``)
 is set aside as ``results.json.damaged`` with a warning naming it, and the run goes on from
 ``results.json.bak`` (the cases after that copy are rerun) or, without a good copy, from
