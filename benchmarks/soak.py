@@ -124,7 +124,7 @@ def markdown(rows: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.soak", description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=10_000_000, help="env-steps per id and actuation (default 1e7)")
     ap.add_argument("--envs", type=int, default=2048, help="sub-envs of the vector env (default 2048)")
     ap.add_argument("--env", nargs="+", default=None, help="ids or their short names (default: every id)")

@@ -262,7 +262,7 @@ def _fmt(rate: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer envs, steps and repeats (about a minute)")
     ap.add_argument("--steps", type=int, default=None,
                     help=f"scalar steps per repeat, 1 … {MAX_COUNT} (default 20000; 3000 with --quick)")
