@@ -42,7 +42,9 @@ is set aside as ``results.json.damaged`` with a warning naming it, and the run g
 nothing; an unusable heartbeat in ``.lock`` is ignored with a warning naming it. Every
 argument is checked, and every ``--policy`` loaded, before the folder is touched: a rejected
 command line (exit 2) leaves it as it was, and so does a path of the wrong kind in it
-(:func:`check_folder`: ``results.json`` a directory, ``traces`` a file). A folder without rows
+(:func:`check_folder`: ``results.json`` a directory, ``traces`` a file); so does a folder the
+run cannot write in (``qtoc_envs.checks.output_folder``, ``traces`` too) or a ``.lock`` or
+``results.json`` it cannot read (exit 2, naming the path). A folder without rows
 takes any configuration. ``meta.wall_s`` is the wall time of every
 run that wrote the folder, killed ones included (``meta.sessions_wall_s``, one entry per
 run; a run's entry is kept up to date in ``DIR/.lock`` about every second while it waits
@@ -177,7 +179,11 @@ class Store:
 
     def __init__(self, out: Path, meta: dict) -> None:
         self.out = out
-        self._lock = open(out / ".lock", "a+", encoding="utf-8")
+        try:
+            self._lock = open(out / ".lock", "a+", encoding="utf-8")
+        except OSError as exc:
+            raise ValueError(f"out: cannot open the folder's lock file {str(out / '.lock')!r}: "
+                             f"{exc.strerror or exc}") from None
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -228,15 +234,22 @@ class Store:
         return beat
 
     def _read_results(self) -> dict | None:
-        """results.json, else results.json.bak, else None; an unreadable results.json is
-        moved to results.json.damaged, with a warning naming both files."""
+        """results.json, else results.json.bak, else None; a results.json whose content is not the
+        runner's is moved to results.json.damaged, with a warning naming both files. A file the
+        system does not let this run read (no permission, an I/O error) is a ValueError naming it:
+        it may be good, so it is left as it is."""
         damaged = []
         for path in (self.path, self.backup):
             if not path.exists():
                 continue
             try:
-                data = check_results(path.name, json.loads(path.read_text(encoding="utf-8")))
-            except (OSError, ValueError, TypeError, RecursionError) as exc:    # UnicodeDecodeError: a ValueError
+                text = path.read_bytes()
+            except OSError as exc:
+                raise ValueError(f"out: cannot read {str(path)!r}: {exc.strerror or exc}; make it readable "
+                                 "(or move it away) and run again") from None
+            try:
+                data = check_results(path.name, json.loads(text.decode("utf-8")))
+            except (ValueError, TypeError, RecursionError) as exc:    # UnicodeDecodeError: a ValueError
                 damaged.append(f"{path} ({exc})")
                 if path == self.path:
                     os.replace(path, path.with_name(path.name + ".damaged"))
@@ -594,11 +607,10 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     specs_of = _plan(todo_cases, policy_specs, max_time)
     check_folder(Path(out), plots and suite == "thesis")
     out = checks.output_folder("out", out)
+    trace_dir = checks.output_folder("out", out / "traces")
     meta = {"suite": suite, "max_time": max_time, "observation": observation, "seed": seed, "command": command}
     store = Store(out, meta)
     try:
-        trace_dir = out / "traces"
-        trace_dir.mkdir(exist_ok=True)
         _execute(store, todo_cases, specs_of, mode, observation, str(trace_dir), jobs, after_each, suite,
                  backend, address)
     finally:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -102,12 +104,23 @@ def seed(name: str, value: object) -> int | None:
 
 
 def output_folder(name: str, path: str | Path) -> Path:
-    """``path`` as a folder that exists (made with its parents), or a ValueError naming ``name``
-    (a file in the way, no permission, a read-only file system): the output folders of the
-    benchmark runner, the leaderboard and ``agents.train``."""
+    """``path`` as a folder that exists (made with its parents) and that this process can write
+    in (a file is made there and removed), or a ValueError naming ``name`` and saying what is in
+    the way (a file, a symbolic link to nothing, no permission, a read-only file system): the
+    output folders of the benchmark runner, the leaderboard and ``agents.train``."""
     out = Path(path)
+    if out.is_symlink() and not out.exists():
+        raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: it is a symbolic link to "
+                         f"{os.readlink(out)!r}, which does not exist")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: it is "
+                         f"{'a file' if out.is_file() else 'not a folder'}")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: {exc.strerror or exc}") from None
+    try:
+        tempfile.TemporaryFile(dir=out).close()
+    except OSError as exc:
+        raise ValueError(f"{name}: cannot write in the output folder {str(out)!r}: {exc.strerror or exc}") from None
     return out
