@@ -13,7 +13,6 @@ import dataclasses
 import io
 import json
 import math
-import os
 import time
 import traceback
 from pathlib import Path
@@ -197,12 +196,13 @@ def _physics_terms(core, sig: dict, params) -> tuple:
 
 
 def _save_trace(path: Path, t: np.ndarray, sig: dict, meta: dict) -> None:
+    """The trace ``path`` (.npz), written atomically (``benchmarks.tables.atomic_write``)."""
+    from .tables import atomic_write          # tables imports this module
+
     buf = io.BytesIO()
     np.savez_compressed(buf, t=t.astype(np.float32), meta=np.array(json.dumps(meta)),
                         **{f"s_{k}": np.asarray(v, dtype=np.float32) for k, v in sig.items()})
-    tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(buf.getvalue())
-    os.replace(tmp, path)
+    atomic_write(path, buf.getvalue())
 
 
 def trace_name(case: Case, spec: str) -> str:

@@ -16,6 +16,7 @@ left out with a warning naming it: the plots are drawn from the others.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import sys
@@ -31,6 +32,7 @@ from qtoc_envs.tasks import TASKS
 
 from .episode import UNITS
 from .scenarios import ACTUATIONS
+from .tables import atomic_write
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
            "tab:cyan", "tab:gray", "tab:red")
@@ -103,7 +105,8 @@ def _decimate(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def comparison(env_id: str, actuation: str, traces: list[dict], path: Path) -> None:
-    """The controlled quantities of every policy over time, with reference, band and limits."""
+    """The controlled quantities of every policy over time, with reference, band and limits, as the
+    PNG ``path`` (written atomically, ``benchmarks.tables.atomic_write``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -139,7 +142,9 @@ def comparison(env_id: str, actuation: str, traces: list[dict], path: Path) -> N
     axes[-1].set_xlabel("t [ms]", fontsize=9)
     axes[0].set_title(f"{env_id} ({actuation}): {task.scenarios['step'].description}", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    atomic_write(path, buf.getvalue())
 
 
 def _plot_group(out: Path, env_id: str, act: str, files: list[str]) -> list[Path]:
@@ -155,7 +160,9 @@ def _plot_group(out: Path, env_id: str, act: str, files: list[str]) -> list[Path
     for tr in traces:
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in tr["meta"]["policy"])
         p = plot_dir / f"{short}_{act}_{safe}.png"
-        mpimg.imsave(p, render_history(env, _history(tr)))
+        buf = io.BytesIO()
+        mpimg.imsave(buf, render_history(env, _history(tr)), format="png")
+        atomic_write(p, buf.getvalue())
         written.append(p)
     env.close()
     return written

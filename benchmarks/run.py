@@ -44,7 +44,9 @@ argument is checked, and every ``--policy`` loaded, before the folder is touched
 command line (exit 2) leaves it as it was, and so does a path of the wrong kind in it
 (:func:`check_folder`: ``results.json`` a directory, ``traces`` a file); so does a folder the
 run cannot write in (``qtoc_envs.checks.output_folder``, ``traces`` too) or a ``.lock`` or
-``results.json`` it cannot read (exit 2, naming the path). A folder without rows
+``results.json`` it cannot read (exit 2, naming the path). A file that cannot be written mid-run
+(a full disk: :func:`guarded`) stops the run with an error naming it (exit 1); each file is the
+old or the new one, and the same command goes on. A folder without rows
 takes any configuration. ``meta.wall_s`` is the wall time of every
 run that wrote the folder, killed ones included (``meta.sessions_wall_s``, one entry per
 run; a run's entry is kept up to date in ``DIR/.lock`` about every second while it waits
@@ -291,10 +293,11 @@ class Store:
         self.meta["wall_s"] = sum(sessions)
         if self._lock.closed:
             return
-        self._lock.seek(0)
-        self._lock.truncate()
-        self._lock.write(json.dumps({"pid": os.getpid(), "sessions_wall_s": sessions}))
-        self._lock.flush()
+        with checks.naming(self.out / ".lock"):
+            self._lock.seek(0)
+            self._lock.truncate()
+            self._lock.write(json.dumps({"pid": os.getpid(), "sessions_wall_s": sessions}))
+            self._lock.flush()
 
     def heartbeat(self) -> None:
         """Record this run's wall time so far (the next run counts it if this one is killed), and
@@ -614,8 +617,10 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
         _execute(store, todo_cases, specs_of, mode, observation, str(trace_dir), jobs, after_each, suite,
                  backend, address)
     finally:
-        store.save()
-        store.close()
+        try:
+            store.save()
+        finally:
+            store.close()
     if plots and suite == "thesis":
         from .plots import plot_all
 
@@ -632,7 +637,9 @@ def _interrupt(signum: int, frame) -> None:
 def guarded(call: Callable[[], object], out) -> tuple[int, object]:
     """A command line's run: (0, what ``call`` returned); (2, None) after a ValueError (printed),
     (1, None) after Ray tasks that failed on every attempt (printed; the others' results are in
-    ``out``), (130, None) after Ctrl-C (the finished cases stay in ``out``)."""
+    ``out``) or an OSError that names its file (printed: a file that could not be written, e.g. on a
+    full disk; the cases saved before stay in ``out``), (130, None) after Ctrl-C (the finished cases
+    stay in ``out``)."""
     from .ray_backend import TasksFailed          # the exception class only: ray is not imported
 
     try:
@@ -643,6 +650,12 @@ def guarded(call: Callable[[], object], out) -> tuple[int, object]:
     except TasksFailed as exc:
         print(f"error: {exc}\nthe other results are in {out}; run the same command again to retry these",
               file=sys.stderr)
+        return 1, None
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        print(f"error: {checks.file_error(exc)}\nthe cases saved before are in {out}; run the same command again "
+              "to go on once the file can be written", file=sys.stderr)
         return 1, None
     except KeyboardInterrupt:
         print(f"\ninterrupted: the finished cases are in {out}; run the same command again to go on",

@@ -10,11 +10,13 @@ action space).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import numbers
 import os
 import tempfile
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -124,3 +126,20 @@ def output_folder(name: str, path: str | Path) -> Path:
     except OSError as exc:
         raise ValueError(f"{name}: cannot write in the output folder {str(out)!r}: {exc.strerror or exc}") from None
     return out
+
+
+@contextlib.contextmanager
+def naming(path: str | Path) -> Iterator[None]:
+    """An OSError raised in the block (a full disk, no permission) re-raised as one that names
+    ``path``, the file the block writes (an error of ``write`` or ``fsync`` names none), with its
+    errno and reason: what :func:`file_error` words."""
+    try:
+        yield
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+
+
+def file_error(exc: OSError) -> str:
+    """What an OSError that names its file says: ``'<file>': <the system's reason>``, e.g.
+    ``'…/results.json': No space left on device``."""
+    return f"{str(exc.filename)!r}: {exc.strerror or exc}"

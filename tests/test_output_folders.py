@@ -8,10 +8,13 @@ left, and a rerun that goes on (the benchmark) or a message saying what to do (t
 
 Permissions: the tests that take write or read permission away run the command line in a child
 process without the capabilities that let root ignore them (``setpriv``), or as it is for any
-other user.
+other user. A full disk is an ``OSError(ENOSPC)`` raised by ``os.replace`` (or ``os.fsync``) at
+the Nth call for a file of the run folder; Ctrl-C a ``KeyboardInterrupt`` there.
 """
 from __future__ import annotations
 
+import errno
+import json
 import os
 import shutil
 import subprocess
@@ -61,6 +64,34 @@ def _listing(folder: Path) -> dict[str, tuple[int, bytes | None]]:
             data = None
         out[str(p.relative_to(folder))] = (p.stat().st_mode, data)
     return out
+
+
+def _tmp_files(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.name.endswith(".tmp"))
+
+
+def _fail_at(monkeypatch, folder: Path, n: int, exc: BaseException, call: str = "replace") -> list[str]:
+    """``os.<call>`` raises ``exc`` at its ``n``-th call for a file under ``folder`` (``replace``: the
+    destination; ``fsync``: any); returns the list of those calls' files so far."""
+    real = getattr(os, call)
+    seen: list[str] = []
+
+    def fake(*args, **kwargs):
+        target = str(args[1]) if call == "replace" else "fd"
+        if call == "fsync" or target.startswith(str(folder)):
+            seen.append(target)
+            if len(seen) == n:
+                raise exc
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(os, call, fake)
+    return seen
+
+
+def _rows(out: Path) -> dict:
+    skip = {"wall_s", "decision_us_median", "decision_us_p99", "rtf", "finished_at"}
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    return {k: {f: v for f, v in r.items() if f not in skip} for k, r in rows.items()}
 
 
 # ----------------------------------------------------------------------------- benchmarks.run
@@ -124,6 +155,70 @@ def test_benchmark_out_a_file_or_a_dangling_link_says_which(tmp_path, capsys, ma
     err = capsys.readouterr().err
     assert f"out: cannot make the output folder '{out}': {problem.format(missing=tmp_path / 'nothing')}" in err
     assert not (tmp_path / "nothing").exists()
+
+
+@pytest.mark.parametrize("n", range(1, 10))
+def test_a_full_disk_at_any_write_of_a_benchmark_is_an_error_naming_the_file_and_the_rerun_goes_on(
+        tmp_path, monkeypatch, capsys, n):
+    """``os.replace`` raising ENOSPC at the Nth file of a run (results.json, .csv, .md, the trace,
+    the backup) was an OSError traceback, left results.json.bak.tmp (a failed write after the
+    backup made backup and results.json one file, which rename then does not move) and the trace's
+    .tmp. Now: exit 1 naming the file, or (the trace) that case an error row, no .tmp, and the
+    rerun ends with the rows of a run without the failure."""
+    reference = tmp_path / "reference"
+    assert bench_main([*QUICK, "--out", str(reference)]) == 0
+    out = tmp_path / "o"
+    seen = _fail_at(monkeypatch, out, n, OSError(errno.ENOSPC, "No space left on device"))
+    rc = bench_main([*QUICK, "--out", str(out)])
+    err = capsys.readouterr().err
+    failed = seen[n - 1] if len(seen) >= n else None
+    monkeypatch.undo()
+    assert "Traceback" not in err and _tmp_files(out) == []
+    if failed is None or failed.endswith(".npz"):        # the trace: that case is an error row, rerun next time
+        assert rc == 0
+    else:
+        assert rc == 1
+        assert f"error: '{failed}': No space left on device" in err and "run the same command again" in err
+    assert bench_main([*QUICK, "--out", str(out)]) == 0
+    assert _rows(out) == _rows(reference)
+
+
+@pytest.mark.parametrize("n", [6, 10])
+def test_ctrl_c_during_the_final_writes_of_a_benchmark_leaves_whole_files(tmp_path, monkeypatch, capsys, n):
+    """Ctrl-C inside a write, here at the Nth ``os.replace``: at results.json after the backup (6)
+    it left results.json.bak.tmp, in the save at the end (10) results.json.tmp. Now exit 130, no
+    .tmp, and the rerun completes."""
+    out = tmp_path / "o"
+    _fail_at(monkeypatch, out, n, KeyboardInterrupt())
+    assert bench_main([*QUICK, "--out", str(out)]) == 130
+    monkeypatch.undo()
+    assert "interrupted" in capsys.readouterr().err and _tmp_files(out) == []
+    json.loads((out / "results.json").read_text())
+    assert bench_main([*QUICK, "--out", str(out)]) == 0 and len(_rows(out)) == 1
+
+
+def test_a_full_disk_while_fsyncing_names_the_file(tmp_path, monkeypatch, capsys):
+    """ENOSPC from ``fsync`` (a write error names no file) was reported without the file."""
+    out = tmp_path / "o"
+    _fail_at(monkeypatch, out, 1, OSError(errno.ENOSPC, "No space left on device"), call="fsync")
+    assert bench_main([*QUICK, "--out", str(out)]) == 1
+    monkeypatch.undo()
+    assert f"error: '{out / 'results.json'}': No space left on device" in capsys.readouterr().err
+    assert _tmp_files(out) == []
+
+
+def test_a_full_disk_while_plotting_leaves_no_part_of_a_png(tmp_path, monkeypatch, capsys):
+    """The plots were written straight to their final names (``savefig(path)``): a full disk or a
+    kill left part of a PNG there. Now each is written atomically; the error names it (exit 1)."""
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "o"
+    argv = [a for a in QUICK if a != "--no-plots"] + ["--out", str(out)]
+    seen = _fail_at(monkeypatch, out / "plots", 1, OSError(errno.ENOSPC, "No space left on device"))
+    assert bench_main(argv) == 1
+    monkeypatch.undo()
+    assert f"error: '{seen[0]}': No space left on device" in capsys.readouterr().err
+    assert seen[0].endswith(".png") and not Path(seen[0]).exists() and _tmp_files(out) == []
+    assert bench_main(argv) == 0 and Path(seen[0]).stat().st_size > 0
 
 
 # ----------------------------------------------------------------------------- agents.train
