@@ -7,10 +7,12 @@ results folder. The folder is ``benchmarks/bound_cache/`` beside this module (th
 cases' files ship with the repository, so ``make demo`` solves nothing), or
 ``$QTOC_BOUNDS_CACHE``; ``QTOC_BOUNDS_CACHE=off`` disables the cache. An entry that is not a
 valid bound of its case (unreadable, cut short, another case's inputs, a field out of range:
-:func:`check_entry`) is solved again, with a warning naming its file.
+:func:`check_entry`) is solved again, with a warning naming its file; so is one that cannot be
+written (a read-only or full cache folder: :func:`put`).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -101,13 +103,29 @@ def _starts_outside(inputs: dict) -> bool:
 
 
 def put(stem: str, inputs: dict, bound: dict) -> None:
-    """Store ``bound`` (with its inputs, for reading) atomically; no-op when the cache is off."""
+    """Store ``bound`` (with its inputs, for reading) atomically; no-op when the cache is off. A
+    cache that cannot be written (read-only, full) is a warning naming the file (once per folder
+    and process), and the bound is solved again next time: the caller keeps the bound it solved."""
     d = folder()
     if d is None:
         return
-    d.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{stem}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump({"inputs": inputs, "bound": bound}, f, indent=1, sort_keys=True, default=repr,
-                  allow_nan=False)
-    os.replace(tmp, d / f"{stem}.json")
+    path, tmp = d / f"{stem}.json", None
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{stem}.", suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump({"inputs": inputs, "bound": bound}, f, indent=1, sort_keys=True, default=repr,
+                      allow_nan=False)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if d not in _UNWRITABLE:
+            _UNWRITABLE.add(d)
+            print(f"warning: {path}: cannot write this bound cache entry ({exc.strerror or exc}); the bounds "
+                  f"this run cannot store in {d} are solved again next time", file=sys.stderr, flush=True)
+
+
+#: The cache folders :func:`put` could not write in (warned about once).
+_UNWRITABLE: set[Path] = set()

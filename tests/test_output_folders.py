@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from benchmarks import bound_cache
 from benchmarks.run import main as bench_main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -205,6 +206,23 @@ def test_a_full_disk_while_fsyncing_names_the_file(tmp_path, monkeypatch, capsys
     monkeypatch.undo()
     assert f"error: '{out / 'results.json'}': No space left on device" in capsys.readouterr().err
     assert _tmp_files(out) == []
+
+
+def test_a_bound_cache_that_cannot_be_written_keeps_the_bound(tmp_path, monkeypatch, capsys):
+    """``QTOC_BOUNDS_CACHE`` read-only (or full): every case's bound was recorded as an error (the
+    PermissionError of the cache's temporary file), though it had been solved. Now the bound is
+    kept, with one warning naming the cache file."""
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("QTOC_BOUNDS_CACHE", str(tmp_path / "file" / "cache"))    # cannot be made, root or not
+    monkeypatch.setattr(bound_cache, "_UNWRITABLE", set())
+    out = tmp_path / "o"
+    argv = ["--suite", "random", "--cases", "2", "--env", "DoubleIntegrator", "--actuation", "continuous",
+            "--max-time", str(MAX_TIME), "--jobs", "1", "--policy", "zero", "--out", str(out)]
+    assert bench_main(argv) == 0
+    err = capsys.readouterr().err
+    assert err.count("cannot write this bound cache entry") == 1 and str(tmp_path / "file" / "cache") in err
+    bounds = json.loads((out / "results.json").read_text())["bounds"]
+    assert len(bounds) == 2 and all(b.get("error") is None and b["t_min_band"] > 0 for b in bounds.values())
 
 
 def test_a_full_disk_while_plotting_leaves_no_part_of_a_png(tmp_path, monkeypatch, capsys):
