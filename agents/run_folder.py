@@ -13,6 +13,7 @@
                          model_vecnormalize_<n>_steps.pkl if normalised), each file written
                          atomically (``agents.checkpoints``; not read here)
     tb/                  TensorBoard logs (not read here)
+    .lock                while ``agents.train`` writes the folder (:func:`claim`; not a run file)
     config.json          {"env_id", "env_kwargs", "algo", "hyperparams", "seed", "n_envs",
                           "timesteps" (requested), "normalize", "validation", "versions",
                           "git_commit", "cpu_seconds", "wall_seconds", "timesteps_trained" (the
@@ -39,17 +40,20 @@ folder loads that file with the folder's configuration.
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, Callable, Sequence
+from typing import Any, BinaryIO, Callable, Iterator, Sequence
 
 import numpy as np
 
 from baselines.registry import check_observation_within, check_predict_arguments
+from qtoc_envs import checks
 
 from .algos import get_algo
 from .envs import check_env_kwargs, evaluation_kwargs, kwarg_defaults, plant_mismatches, resolve_env_id
@@ -158,6 +162,58 @@ def check_free(name: str, folder: str | Path) -> Path:
         raise ValueError(f"{name}: {str(folder)!r} already holds a run ({', '.join(found)}); train into another "
                          "folder, or remove that one first")
     return folder
+
+
+#: The lock file of a run folder while ``agents.train`` writes it (:func:`claim`).
+LOCK = ".lock"
+
+
+@contextlib.contextmanager
+def claim(name: str, folder: str | Path) -> Iterator[Path]:
+    """``folder`` made (``qtoc_envs.checks.output_folder``) and held for one training run: its
+    :data:`LOCK` file is ``flock``ed (the kernel releases it when the process dies, however it
+    dies) and holds the run's pid; :func:`check_free` is checked under the lock, so of two runs
+    started into one folder at once the second is refused. The lock file is removed when the
+    block ends (a killed run leaves it, which the next run takes over).
+
+    Raises:
+        ValueError: naming ``name`` and the folder: one that cannot be made or written in,
+            another run holding it (with its pid), or one that holds a run (:func:`check_free`).
+    """
+    folder = checks.output_folder(name, folder)
+    path = folder / LOCK
+    while True:
+        try:
+            lock = open(path, "a+", encoding="utf-8")
+        except OSError as exc:
+            raise ValueError(f"{name}: cannot open the run folder's lock file {str(path)!r}: "
+                             f"{exc.strerror or exc}") from None
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.seek(0)
+            pid = lock.read().strip()
+            lock.close()
+            raise ValueError(f"{name}: {str(folder)!r}: another training run{f' (pid {pid})' if pid.isdigit() else ''} "
+                             "is writing there; wait for it, or train into another folder") from None
+        try:
+            held = os.fstat(lock.fileno()).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            held = False
+        if held:
+            break
+        lock.close()             # the run that held it removed this lock file as it ended: take the new one
+    try:
+        check_free(name, folder)
+        lock.seek(0)
+        lock.truncate()
+        lock.write(str(os.getpid()))
+        lock.flush()
+        yield folder
+    finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        lock.close()
 
 
 def finish_run(folder: str | Path, config: dict[str, Any]) -> Path:

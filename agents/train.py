@@ -13,8 +13,9 @@ says ``normalize``, ``VecNormalize``. ``--threads`` sets
 ``torch.set_num_threads`` (default 1). Algorithms: ``agents.algos.ALGOS``.
 
 The run folder (``--out``, default ``runs/<Env>/<algo>/seed<S>``; with several seeds
-``<out>/seed<S>`` each; a folder that holds a run already is refused: train into another one, or
-remove it) is the layout ``agents.run_folder`` documents: ``model.zip``,
+``<out>/seed<S>`` each; a folder that holds a run already, or that another training is writing (its
+``.lock``, ``agents.run_folder.claim``), is refused: train into another one, or remove it) is the
+layout ``agents.run_folder`` documents: ``model.zip``,
 ``best_model.zip`` and ``evaluations.csv`` from the validation callback
 (``agents.evaluation``; t_target and ratio as the benchmark defines them), ``vecnormalize.pkl``,
 ``checkpoints/``, ``tb/`` (TensorBoard, with the ``tb`` extra) and ``config.json`` (env kwargs,
@@ -50,7 +51,7 @@ from qtoc_envs import checks
 from .algos import ALGOS, Algo, check_action_space, get_algo
 from .config import TrainingConfig, parse_overrides, read_entry, training_config
 from .envs import check_env_kwargs, resolve_env_id
-from .run_folder import Run, check_free, finish_run, save_model, save_vecnormalize
+from .run_folder import Run, check_free, claim, finish_run, save_model, save_vecnormalize
 
 #: Most env steps of a run (``--timesteps``): 200 times the zoo's longest run (5e6), days of
 #: training on one machine; more is a typo, not a run.
@@ -260,8 +261,8 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     Raises:
         ValueError, TypeError: unknown algorithm, env or env kwarg, an algorithm that cannot take
             the env's action space, a bad hyperparameter entry (a count, a NaN, a size beyond
-            :func:`check_sizes`), an argument out of range, an ``out`` that holds a run or cannot
-            be made, TensorBoard requested but not installed.
+            :func:`check_sizes`), an argument out of range, an ``out`` that holds a run, that another
+            run is writing, or that cannot be made or written in, TensorBoard requested but not installed.
     """
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -284,43 +285,43 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     if every > 0:
         val = validation_cases(env_id, prepared.actuation, eval_cases)
         bounds = validation_bounds(val, eval_bounds)
-    out = checks.output_folder("out", out)
-    if key == "default":
-        print(f"note: {spec.name}.yml has no entry for {env_id}; using its 'default' entry", file=sys.stderr)
+    with claim("out", out) as out:          # made, locked, and free of a run under the lock
+        if key == "default":
+            print(f"note: {spec.name}.yml has no entry for {env_id}; using its 'default' entry", file=sys.stderr)
 
-    torch.set_num_threads(threads)
-    commit = git_commit()                # the code the run starts from
-    cpu0, wall0 = _cpu_seconds(), time.perf_counter()
-    venv = VecMonitor(make_sb3_vec_env(env_id, n_envs=tc.n_envs, **tc.env_kwargs))
-    for wrapper, kwargs in tc.vec_env_wrappers:       # under VecNormalize, as rl-zoo3 applies them
-        venv = wrapper(venv, **kwargs)
-    if tc.normalize is not None:
-        venv = VecNormalize(venv, **tc.normalize)
-    model = spec.cls()(tc.policy, venv, seed=seed, verbose=verbose, device="cpu",
-                       tensorboard_log=str(out / "tb") if tb else None, **tc.model_kwargs)
-    callbacks = []
-    ckpt = tc.n_timesteps // 5 if checkpoint_freq is None else checkpoint_freq
-    if ckpt > 0:
-        callbacks.append(AtomicCheckpointCallback(max(ckpt // tc.n_envs, 1), str(out / "checkpoints"),
-                                                  name_prefix="model", save_vecnormalize=tc.normalize is not None))
-    if every > 0:
-        template = Run(out, "agents", out / "best_model.zip", None, None, env_id, tc.env_kwargs, spec.name)
-        callbacks.append(BenchmarkEvalCallback(template, val, bounds, every, out, verbose=1))
-    model.learn(total_timesteps=tc.n_timesteps, callback=callbacks, progress_bar=progress_bar)
-    if model.num_timesteps != tc.n_timesteps:
-        print(f"note: {spec.name} trained {model.num_timesteps} timesteps for the {tc.n_timesteps} requested (SB3 "
-              "collects whole rollouts); config.json records both", file=sys.stderr)
-    if tc.normalize is not None:          # the statistics first, the model last, config.json at the end
-        save_vecnormalize(venv, out / "vecnormalize.pkl")
-    save_model(model, out / "model.zip")
-    venv.close()
-    config = {"env_id": env_id, "env_kwargs": tc.env_kwargs, "algo": spec.name, "hyperparams": tc.raw,
-              "seed": seed, "n_envs": tc.n_envs, "timesteps": tc.n_timesteps,
-              "normalize": tc.normalize if tc.normalize is not None else False,
-              "validation": {"freq": every, "cases": eval_cases, "bounds": eval_bounds}, "versions": versions(),
-              "git_commit": commit, "cpu_seconds": round(_cpu_seconds() - cpu0, 2),
-              "wall_seconds": round(time.perf_counter() - wall0, 2), "timesteps_trained": int(model.num_timesteps)}
-    finish_run(out, config)
+        torch.set_num_threads(threads)
+        commit = git_commit()                # the code the run starts from
+        cpu0, wall0 = _cpu_seconds(), time.perf_counter()
+        venv = VecMonitor(make_sb3_vec_env(env_id, n_envs=tc.n_envs, **tc.env_kwargs))
+        for wrapper, kwargs in tc.vec_env_wrappers:       # under VecNormalize, as rl-zoo3 applies them
+            venv = wrapper(venv, **kwargs)
+        if tc.normalize is not None:
+            venv = VecNormalize(venv, **tc.normalize)
+        model = spec.cls()(tc.policy, venv, seed=seed, verbose=verbose, device="cpu",
+                           tensorboard_log=str(out / "tb") if tb else None, **tc.model_kwargs)
+        callbacks = []
+        ckpt = tc.n_timesteps // 5 if checkpoint_freq is None else checkpoint_freq
+        if ckpt > 0:
+            callbacks.append(AtomicCheckpointCallback(max(ckpt // tc.n_envs, 1), str(out / "checkpoints"),
+                                                      name_prefix="model", save_vecnormalize=tc.normalize is not None))
+        if every > 0:
+            template = Run(out, "agents", out / "best_model.zip", None, None, env_id, tc.env_kwargs, spec.name)
+            callbacks.append(BenchmarkEvalCallback(template, val, bounds, every, out, verbose=1))
+        model.learn(total_timesteps=tc.n_timesteps, callback=callbacks, progress_bar=progress_bar)
+        if model.num_timesteps != tc.n_timesteps:
+            print(f"note: {spec.name} trained {model.num_timesteps} timesteps for the {tc.n_timesteps} requested (SB3 "
+                  "collects whole rollouts); config.json records both", file=sys.stderr)
+        if tc.normalize is not None:          # the statistics first, the model last, config.json at the end
+            save_vecnormalize(venv, out / "vecnormalize.pkl")
+        save_model(model, out / "model.zip")
+        venv.close()
+        config = {"env_id": env_id, "env_kwargs": tc.env_kwargs, "algo": spec.name, "hyperparams": tc.raw,
+                  "seed": seed, "n_envs": tc.n_envs, "timesteps": tc.n_timesteps,
+                  "normalize": tc.normalize if tc.normalize is not None else False,
+                  "validation": {"freq": every, "cases": eval_cases, "bounds": eval_bounds}, "versions": versions(),
+                  "git_commit": commit, "cpu_seconds": round(_cpu_seconds() - cpu0, 2),
+                  "wall_seconds": round(time.perf_counter() - wall0, 2), "timesteps_trained": int(model.num_timesteps)}
+        finish_run(out, config)
     return out
 
 

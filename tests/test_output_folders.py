@@ -23,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from agents.run_folder import check_finished, claim
 from benchmarks import bound_cache
 from benchmarks.run import main as bench_main
 
@@ -240,6 +241,30 @@ def test_a_full_disk_while_plotting_leaves_no_part_of_a_png(tmp_path, monkeypatc
 
 
 # ----------------------------------------------------------------------------- agents.train
+def test_two_trainings_into_one_folder_the_second_is_refused(tmp_path, capsys):
+    """``python -m agents.train ... --out DIR & python -m agents.train ... --out DIR`` started
+    within a second: both trained (the folder was empty when each checked it), and the folder
+    ended with the evaluations of both, the best model of one and the config.json of the other,
+    vouching for all of it. Now the folder is locked while a run writes it: the second is exit 2
+    naming the first's pid, and writes nothing."""
+    pytest.importorskip("stable_baselines3")
+    from agents.train import main as train_main
+
+    out = tmp_path / "run"
+    with claim("out", out):                            # the first run, training
+        assert sorted(os.listdir(out)) == [".lock"]
+        assert train_main([*TINY, "--out", str(out)]) == 2
+        assert (f"error: out: '{out}': another training run (pid {os.getpid()}) is writing there"
+                in capsys.readouterr().err)
+        assert sorted(os.listdir(out)) == [".lock"]
+        (out / "model.zip").write_bytes(b"")           # what it wrote
+    assert sorted(os.listdir(out)) == ["model.zip"]    # the lock is gone with it
+    with pytest.raises(ValueError, match="already holds a run"):
+        with claim("out", out):                        # checked under the lock
+            pass
+    assert sorted(os.listdir(out)) == ["model.zip"]
+
+
 def test_training_into_a_folder_it_may_not_write_is_a_usage_error(tmp_path, unprivileged):
     """``chmod 555 DIR; python -m agents.train ... --out DIR`` was a PermissionError traceback
     from evaluations.csv (exit 1). Now exit 2 naming the folder, before training."""
