@@ -29,6 +29,7 @@ from benchmarks.admissibility import admissible, tolerance
 from benchmarks.bounds import ratio
 from benchmarks.episode import case_bound, run_policy
 from benchmarks.scenarios import Case, cases
+from qtoc_envs import checks
 
 from .run_folder import EVALUATION_COLUMNS, Run, RunPolicy, case_env_kwargs, save_model, write_atomic
 
@@ -145,7 +146,7 @@ class BenchmarkEvalCallback(BaseCallback):
         self._next = self.eval_freq
         self.best: tuple | None = None
         self._last: int | None = None
-        with open(self.csv, "w", newline="") as f:
+        with checks.naming(self.csv), open(self.csv, "w", newline="") as f:
             csv.writer(f).writerow(EVALUATION_COLUMNS)
 
     def _on_step(self) -> bool:
@@ -164,7 +165,7 @@ class BenchmarkEvalCallback(BaseCallback):
         run = Run(self.out, "agents", self.out / "best_model.zip", self.model, vn, self.template.env_id,
                   self.template.env_kwargs, self.template.algo)
         rows = [evaluate_case(run, c, b) for c, b in zip(self.cases, self.bounds)]
-        with open(self.csv, "a", newline="") as f:
+        with checks.naming(self.csv), open(self.csv, "a", newline="") as f:
             w = csv.writer(f)
             for r in rows:
                 w.writerow([self.num_timesteps, r["case"], csv_cell(r["t_target"]), csv_cell(r["ratio"]),

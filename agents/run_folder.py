@@ -112,21 +112,24 @@ def write_atomic(path: str | Path, data: bytes | Callable[[BinaryIO], Any]) -> N
     """Write ``data`` to ``path`` through a temporary file in the same folder
     (``.<name>.<pid>.tmp``), flushed to disk, then ``os.replace``: a kill, or an exception while
     writing, leaves the old file or the new one under ``path``, never a part of one (the exception
-    propagates, the temporary file removed). ``data``: the bytes, or a function that writes them
-    to the open binary file it is given (``model.save``: no copy in memory)."""
+    propagates, the temporary file removed; an OSError, e.g. a full disk, as one naming ``path``).
+    ``data``: the bytes, or a function that writes them to the open binary file it is given
+    (``model.save``: no copy in memory)."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
     try:
-        with open(tmp, "wb") as f:
-            if callable(data):
-                data(f)
-            else:
-                f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        with checks.naming(path):
+            with open(tmp, "wb") as f:
+                if callable(data):
+                    data(f)
+                else:
+                    f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
     finally:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
 
 
 def save_model(model: Any, path: str | Path) -> None:

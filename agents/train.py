@@ -23,7 +23,10 @@ hyperparameters, versions, git commit, CPU and wall seconds, the timesteps reque
 the SHA-256 of the files it vouches for), each file written atomically and ``config.json`` last,
 the run's completion marker. Every argument is checked before the folder is made (ranges:
 :data:`MAX_TIMESTEPS`, :data:`MAX_N_ENVS`, :data:`MAX_THREADS`, :data:`MAX_ROLLOUT_STEPS`; the
-hyperparameters' own in ``agents.config``; seeds 0 … 2³² − 1, clear of the leaderboard's test seeds). Benchmark it with
+hyperparameters' own in ``agents.config``; seeds 0 … 2³² − 1, clear of the leaderboard's test seeds) and the
+folder made and written to before training: a rejected argument or folder is exit 2. A file of the run that
+cannot be written (a full disk) is exit 1 and Ctrl-C exit 130, each with a message naming the file or the
+folder, which then holds a run that did not finish (no ``config.json``): remove it and train again. Benchmark it with
 ``python -m benchmarks.run --suite thesis --env ENV --policy <run folder>`` or
 ``python -m agents.evaluate <run folder>``.
 """
@@ -51,7 +54,7 @@ from qtoc_envs import checks
 from .algos import ALGOS, Algo, check_action_space, get_algo
 from .config import TrainingConfig, parse_overrides, read_entry, training_config
 from .envs import check_env_kwargs, resolve_env_id
-from .run_folder import Run, check_free, claim, finish_run, save_model, save_vecnormalize
+from .run_folder import Run, check_free, claim, finish_run, run_files, save_model, save_vecnormalize
 
 #: Most env steps of a run (``--timesteps``): 200 times the zoo's longest run (5e6), days of
 #: training on one machine; more is a typo, not a run.
@@ -263,6 +266,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
             the env's action space, a bad hyperparameter entry (a count, a NaN, a size beyond
             :func:`check_sizes`), an argument out of range, an ``out`` that holds a run, that another
             run is writing, or that cannot be made or written in, TensorBoard requested but not installed.
+        OSError: a file of the run that could not be written (naming it).
     """
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -352,6 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None)
     ap.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: episode statistics)")
     args = ap.parse_args(argv)
+    current = None                     # the run folder being trained
     try:
         env_kwargs, hp = parse_overrides(args.env_kwargs), parse_overrides(args.hp)
         if len(set(args.seed)) != len(args.seed):
@@ -367,6 +372,7 @@ def main(argv: list[str] | None = None) -> int:
                    else Path(args.out) if len(args.seed) == 1 else Path(args.out) / f"seed{s}")
             outs[s] = check_free("out", out)
         for s, out in outs.items():
+            current = out
             path = train(args.env_id, args.algo, seed=s, timesteps=args.timesteps, n_envs=args.n_envs,
                          env_kwargs=env_kwargs, hp=hp, out=out, threads=args.threads, conf=args.conf,
                          eval_freq=args.eval_freq, eval_cases=args.eval_cases,
@@ -377,7 +383,24 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:             # a file of the run that could not be written (a full disk)
+        if exc.filename is None:
+            raise
+        print(f"error: {checks.file_error(exc)}\n{_unfinished(current)}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {_unfinished(current)}", file=sys.stderr)
+        return 130
     return 0
+
+
+def _unfinished(out: Path | None) -> str:
+    """What the command line says of the run folder ``out`` (None: none yet) of a run that stopped
+    before its end: whether it holds the run's files, and what to do."""
+    if out is None or not run_files(out):
+        return "no run file was written; run the same command again"
+    return (f"{out} holds a run that did not finish (no config.json): remove it and run the same command again, "
+            "or train into another folder")
 
 
 if __name__ == "__main__":

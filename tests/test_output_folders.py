@@ -277,3 +277,36 @@ def test_training_into_a_folder_it_may_not_write_is_a_usage_error(tmp_path, unpr
     assert done.returncode == 2, done.stderr[-2000:]
     assert f"error: out: cannot write in the output folder '{out}': Permission denied" in done.stderr
     assert "Traceback" not in done.stderr and os.listdir(out) == []
+
+
+@pytest.mark.parametrize("name, exc, rc, said", [
+    ("model.zip", OSError(errno.ENOSPC, "No space left on device"), 1, "error: '{path}': No space left on device"),
+    ("config.json", OSError(errno.ENOSPC, "No space left on device"), 1, "error: '{path}': No space left on device"),
+    ("config.json", KeyboardInterrupt(), 130, "interrupted: "),
+])
+def test_a_full_disk_or_ctrl_c_in_the_final_writes_of_a_training_says_what_to_do(tmp_path, monkeypatch, capsys,
+                                                                                   name, exc, rc, said):
+    """ENOSPC writing model.zip or config.json was an OSError traceback, Ctrl-C there a
+    KeyboardInterrupt traceback. Now exit 1 naming the file (130 for Ctrl-C), no temporary file,
+    no config.json, and a message that the folder holds a run that did not finish and what to do."""
+    pytest.importorskip("stable_baselines3")
+    from agents.train import main as train_main
+
+    out = tmp_path / "run"
+    real = os.replace
+
+    def fake(src, dst, *args, **kwargs):
+        if Path(dst) == out / name:
+            raise exc
+        return real(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", fake)
+    assert train_main([*TINY, "--out", str(out)]) == rc
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert said.format(path=out / name) in err and "Traceback" not in err
+    assert f"{out} holds a run that did not finish (no config.json): remove it" in err
+    left = sorted(os.listdir(out))
+    assert "config.json" not in left and name not in left and not [n for n in left if n.startswith(".")]
+    with pytest.raises(ValueError, match="training did not finish"):
+        check_finished(out)
