@@ -454,11 +454,14 @@ def check_finished(folder: str | Path) -> dict[str, Any]:
 
     Raises:
         ValueError: not a finished run: no config.json (training did not finish; the message
-            names the run files there), a config.json that cannot be read (named, with the
-            field), no model.zip or one the run did not write.
+            names the run files there), a config.json that is not a file or cannot be read (named,
+            with the field), no model.zip (or not a file) or one the run did not write.
     """
     folder = Path(folder)
     path = folder / "config.json"
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{path}: {'a directory' if path.is_dir() else 'not a file'}, where agents.train writes "
+                         "its configuration file: move it away, or train again into an empty folder")
     if not path.is_file():
         found = run_files(folder)
         held = f"it holds {', '.join(found)} but" if found else "it has"
@@ -467,7 +470,8 @@ def check_finished(folder: str | Path) -> dict[str, Any]:
     config = read_run_config(path)
     model = folder / "model.zip"
     if not model.is_file():
-        raise ValueError(f"{model}: missing; agents.train writes it before {path}")
+        raise ValueError(f"{model}: {'not a file' if model.exists() else 'missing'}; agents.train writes it "
+                         f"before {path}")
     if config.get("files") is not None and model.name not in config["files"]:
         raise ValueError(f"{model}: not written by the run {path} describes (not in its files)")
     return config

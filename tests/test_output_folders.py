@@ -310,3 +310,12 @@ def test_a_full_disk_or_ctrl_c_in_the_final_writes_of_a_training_says_what_to_do
     assert "config.json" not in left and name not in left and not [n for n in left if n.startswith(".")]
     with pytest.raises(ValueError, match="training did not finish"):
         check_finished(out)
+
+
+def test_config_json_a_directory_is_named_as_one(tmp_path):
+    """A run folder whose config.json is a directory was "training did not finish: it holds ...,
+    config.json, ... but no config.json"."""
+    (tmp_path / "config.json").mkdir()
+    (tmp_path / "model.zip").write_bytes(b"")
+    with pytest.raises(ValueError, match=r"config.json: a directory, where agents.train writes its configuration"):
+        check_finished(tmp_path)
