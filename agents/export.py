@@ -43,9 +43,7 @@ import argparse
 import json
 import math
 import numbers
-import os
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,7 +52,7 @@ import numpy as np
 from numba import njit
 
 from baselines.registry import check_predict_arguments
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 #: Format version of the .npz; a file of another version is refused by :func:`load`.
 FORMAT_VERSION = 1
@@ -320,8 +318,8 @@ class ExportedPolicy:
     # --- files ------------------------------------------------------------------------------------------------
 
     def save(self, path: str | Path) -> Path:
-        """Write the arrays to ``path`` (.npz, through a temporary file in its folder, removed when
-        the write fails); returns the path.
+        """Write the arrays to ``path`` (.npz) atomically (``qtoc_envs.files.write_atomic``, through
+        ``.<name>.<pid>.tmp`` as ``agents.run_folder``'s files); returns the path.
 
         Raises:
             ValueError: ``path`` does not end in .npz, is a folder, its folder does not exist or
@@ -346,18 +344,10 @@ class ExportedPolicy:
             arrays["header"] = np.array(json.dumps(header, allow_nan=False))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"meta: expected JSON values (str, finite numbers, lists, dicts): {exc}") from None
-        tmp = None
         try:
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, **arrays)
-            os.replace(tmp, path)
-            tmp = None
+            files.write_atomic(path, lambda f: np.savez(f, **arrays), tmp=files.pid_tmp)
         except OSError as exc:
             raise ValueError(f"path: cannot write {str(path)!r}: {exc.strerror or exc}") from None
-        finally:
-            if tmp is not None and os.path.exists(tmp):
-                os.unlink(tmp)
         return path
 
 

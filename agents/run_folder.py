@@ -53,7 +53,7 @@ from typing import Any, BinaryIO, Callable, Iterator, Sequence
 import numpy as np
 
 from baselines.registry import check_observation_within, check_predict_arguments
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from .algos import get_algo
 from .envs import check_env_kwargs, evaluation_kwargs, kwarg_defaults, plant_mismatches, resolve_env_id
@@ -66,7 +66,7 @@ VOUCHED = ("model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize
 #: (finished or not), and ``agents.train`` refuses to train into it (:func:`check_free`).
 RUN_FILES = ("config.json", *VOUCHED, "checkpoints", "tb")
 #: The suffix of :func:`write_atomic`'s temporary files (a killed write leaves one).
-TMP_SUFFIX = ".tmp"
+TMP_SUFFIX = files.TMP_SUFFIX
 #: The keys of config.json's ``validation``: the evaluation period (timesteps; 0: none), the
 #: number of validation cases and their bounds' ``case_bound`` mode (``agents.train.train``).
 VALIDATION_KEYS = ("freq", "cases", "bounds")
@@ -109,27 +109,11 @@ class Run:
 
 
 def write_atomic(path: str | Path, data: bytes | Callable[[BinaryIO], Any]) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder
-    (``.<name>.<pid>.tmp``), flushed to disk, then ``os.replace``: a kill, or an exception while
-    writing, leaves the old file or the new one under ``path``, never a part of one (the exception
-    propagates, the temporary file removed; an OSError, e.g. a full disk, as one naming ``path``).
-    ``data``: the bytes, or a function that writes them to the open binary file it is given
-    (``model.save``: no copy in memory)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
-    try:
-        with checks.naming(path):
-            with open(tmp, "wb") as f:
-                if callable(data):
-                    data(f)
-                else:
-                    f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
+    """Write ``data`` (bytes, or a function that writes them to the open binary file it is given:
+    ``model.save``, no copy in memory) to ``path`` atomically through ``.<name>.<pid>.tmp``, an
+    OSError naming ``path``: ``qtoc_envs.files.write_atomic`` with the temporary names of run
+    folders (``qtoc_envs.files.pid_tmp``), which :func:`run_files` and :func:`claim` recognise."""
+    files.write_atomic(path, data, tmp=files.pid_tmp)
 
 
 def save_model(model: Any, path: str | Path) -> None:

@@ -12,14 +12,13 @@ written (a read-only or full cache folder: :func:`put`).
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
+from qtoc_envs import files
 from qtoc_envs.tasks import TASKS
 
 from . import bounds
@@ -109,18 +108,12 @@ def put(stem: str, inputs: dict, bound: dict) -> None:
     d = folder()
     if d is None:
         return
-    path, tmp = d / f"{stem}.json", None
+    path = d / f"{stem}.json"
+    text = json.dumps({"inputs": inputs, "bound": bound}, indent=1, sort_keys=True, default=repr, allow_nan=False)
     try:
         d.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=d, prefix=f".{stem}.", suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump({"inputs": inputs, "bound": bound}, f, indent=1, sort_keys=True, default=repr,
-                      allow_nan=False)
-        os.replace(tmp, path)
+        files.write_atomic(path, text, tmp=files.pid_tmp)     # (workers writing one entry: one temporary each)
     except OSError as exc:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
         if d not in _UNWRITABLE:
             _UNWRITABLE.add(d)
             print(f"warning: {path}: cannot write this bound cache entry ({exc.strerror or exc}); the bounds "

@@ -362,21 +362,17 @@ def _run_task_shipping_traces(task: tuple) -> tuple[tuple, dict[str, bytes]]:
         return result, {p.name: p.read_bytes() for p in Path(tmp).iterdir() if p.is_file()}
 
 
-def _write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def run_benchmark_tasks(tasks: list[tuple], done: Callable[[tuple], None], heartbeat: Callable[[], None], *,
                         address: str | None = None, max_retries: int = MAX_RETRIES) -> None:
     """The runner's ``tasks`` (``benchmarks.run``: bounds and rows) as Ray tasks; ``done(result)``
     gets each result in this process (the runner writes it to its files), after the row's
-    trace, if any, is written into the task's trace folder."""
+    trace, if any, is written into the task's trace folder (atomically, ``tables.atomic_write``)."""
+    from .tables import atomic_write
+
     def landed(task: tuple, value: tuple) -> None:
         result, traces = value
         for name, data in traces.items():
-            _write_bytes(Path(task[-1]) / name, data)
+            atomic_write(Path(task[-1]) / name, data)
         done(result)
 
     with session(address) as ray:

@@ -68,7 +68,7 @@ from itertools import zip_longest
 from pathlib import Path
 from typing import Callable
 
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from . import policies
 from .bounds import MODES
@@ -546,8 +546,7 @@ def check_folder(out: Path, plots: bool) -> None:
     ``.tmp`` files: ``results.json`` a directory) or a file where it makes a folder (``traces``,
     and ``plots`` with ``plots``); nothing where ``out`` does not exist yet."""
     names = RESULTS + OTHER_FILES
-    for name in names + tuple(n + ".tmp" for n in names):
-        path = out / name
+    for path in [out / n for n in names] + [files.beside(out / n) for n in names]:
         if path.exists() and not path.is_file():
             raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; the "
                              "runner writes a file there: move it away or use another --out")

@@ -7,19 +7,16 @@ checks of what a results.json holds (:func:`check_results`).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import io
 import json
 import math
-import os
-import shutil
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from .bounds import VERSION, check_bound, check_fields, ratio
 from .episode import UNITS
@@ -31,38 +28,11 @@ SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_tar
 
 
 def atomic_write(path: Path, text: str | bytes, backup: Path | None = None) -> None:
-    """Write ``text`` (or bytes) to ``path`` through a flushed temporary file (``path`` + ``.tmp``)
-    and ``os.replace``: ``path`` holds the old file or the new one, never a part of one. An
-    exception (a full disk, Ctrl-C) removes the temporary files and propagates; an OSError as one
-    naming the file it was writing, ``path`` or ``backup``.
-
-    ``backup``: first keep the file ``path`` holds now (if any) as ``backup`` (a hard link,
-    or a copy where links are not possible), so that one good previous version survives.
-    """
-    tmp = path.with_name(path.name + ".tmp")
-    keep = None if backup is None else backup.with_name(backup.name + ".tmp")
-    try:
-        with checks.naming(path), open(tmp, "wb") as f:
-            f.write(text.encode("utf-8") if isinstance(text, str) else text)
-            f.flush()
-            os.fsync(f.fileno())
-        # (backup the same file already, after a failed write: rename would not move the link)
-        if keep is not None and path.exists() and not (backup.exists() and os.path.samefile(path, backup)):
-            with checks.naming(backup):
-                keep.unlink(missing_ok=True)
-                try:
-                    os.link(path, keep)
-                except OSError:
-                    shutil.copyfile(path, keep)
-                os.replace(keep, backup)
-        with checks.naming(path):
-            os.replace(tmp, path)
-    except BaseException:
-        for name in (tmp, keep):
-            if name is not None:
-                with contextlib.suppress(OSError):
-                    name.unlink(missing_ok=True)
-        raise
+    """Write ``text`` (or bytes) to ``path`` atomically through ``path`` + ``.tmp`` (``backup``:
+    the file ``path`` holds now kept there first), an OSError naming the file:
+    ``qtoc_envs.files.write_atomic`` with the temporary names of the runner's folders
+    (``qtoc_envs.files.beside``), which ``benchmarks.run`` recognises."""
+    files.write_atomic(path, text, tmp=files.beside, backup=backup)
 
 
 #: The longest wall time a run can have taken [s] (a year): a longer one in results.json or in a

@@ -7,6 +7,8 @@ trained for a few hundred steps under a real VecNormalize and exported from its 
 """
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -367,7 +369,7 @@ def test_save_to_a_bad_path_leaves_no_temporary(saved, tmp_path, monkeypatch):
     def fail(*_):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(ex.os, "replace", fail)
+    monkeypatch.setattr(os, "replace", fail)
     with pytest.raises(ValueError, match="path: cannot write .*No space left"):
         pol.save(tmp_path / "p.npz")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.npz"]

@@ -262,9 +262,15 @@ def test_writes_are_atomic(tmp_path):
     path = tmp_path / "f.bin"
     write_atomic(path, b"old")
 
-    with pytest.raises(TypeError):
-        write_atomic(path, "not bytes")              # the write fails: the old file stays whole
+    def fails(f):
+        f.write(b"part of the new")
+        raise TypeError("the writer fails")
+
+    with pytest.raises(TypeError, match="the writer fails"):
+        write_atomic(path, fails)                    # the write fails: the old file stays whole
     assert path.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["f.bin"]
+    write_atomic(path, lambda f: f.write(b"new"))
+    assert path.read_bytes() == b"new" and sorted(p.name for p in tmp_path.iterdir()) == ["f.bin"]
     with pytest.raises(ValueError, match=r"config.json: Out of range float.*NaN or an infinity"):
         finish_run(tmp_path, {"x": math.nan})
     assert not (tmp_path / "config.json").exists()

@@ -1,0 +1,85 @@
+"""Files written atomically (:func:`write_atomic`), and the temporary files of a write that a kill
+cut short.
+
+A file is written to a temporary file in its folder, flushed to disk, and renamed over its name
+(``os.replace``): the name holds the old file or the new one, never a part of one. A process
+killed while it writes (SIGKILL, a power cut) leaves the temporary file behind. The caller picks
+its name, one of two, which the readers of its folders recognise:
+
+* :func:`beside`, ``<name>.tmp``: for a folder one process writes at a time under a lock
+  (``benchmarks.run``'s results folder).
+* :func:`pid_tmp`, ``.<name>.<pid>.tmp``: hidden, and named for the writing process, so that
+  processes writing one file at once each have their own: ``agents.train``'s run folders
+  (``agents.run_folder``), the exported policies (``agents.export``) and the bounds cache
+  (``benchmarks.bound_cache``).
+
+Only the standard library and :mod:`qtoc_envs.checks`: ``benchmarks`` and ``agents`` both import it.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from pathlib import Path
+from typing import Any, BinaryIO, Callable
+
+from .checks import naming
+
+#: The suffix of every temporary file :func:`write_atomic` writes.
+TMP_SUFFIX = ".tmp"
+
+
+def beside(path: Path) -> Path:
+    """The temporary file ``<name>.tmp`` beside ``path``."""
+    return path.with_name(path.name + TMP_SUFFIX)
+
+
+def pid_tmp(path: Path) -> Path:
+    """The temporary file ``.<name>.<pid>.tmp`` beside ``path``, ``pid`` this process's."""
+    return path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
+
+
+def write_atomic(path: str | Path, data: str | bytes | Callable[[BinaryIO], Any], *, tmp: Callable[[Path], Path],
+                 backup: str | Path | None = None) -> None:
+    """Write ``data`` to ``path`` through the temporary file ``tmp(path)`` (:func:`beside` or
+    :func:`pid_tmp`), flushed to disk, then ``os.replace``: ``path`` holds the old file or the new
+    one, never a part of one. ``data``: text (written as UTF-8), bytes, or a function that writes
+    the bytes to the open binary file it is given (``model.save``: no copy in memory).
+
+    An exception (a full disk, Ctrl-C, one of ``data``'s function) removes the temporary files and
+    propagates; an OSError as one naming the file it was writing, ``path`` or ``backup``
+    (``qtoc_envs.checks.naming``).
+
+    ``backup``: first keep the file ``path`` holds now (if any) as ``backup`` (a hard link, or a
+    copy where links are not possible, through ``tmp(backup)``), so that one good previous
+    version survives.
+    """
+    path = Path(path)
+    backup = None if backup is None else Path(backup)
+    temp = tmp(path)
+    keep = None if backup is None else tmp(backup)
+    try:
+        with naming(path), open(temp, "wb") as f:
+            if callable(data):
+                data(f)
+            else:
+                f.write(data.encode("utf-8") if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        # (backup the same file already, after a failed write: rename would not move the link)
+        if keep is not None and path.exists() and not (backup.exists() and os.path.samefile(path, backup)):
+            with naming(backup):
+                keep.unlink(missing_ok=True)
+                try:
+                    os.link(path, keep)
+                except OSError:
+                    shutil.copyfile(path, keep)
+                os.replace(keep, backup)
+        with naming(path):
+            os.replace(temp, path)
+    except BaseException:
+        for name in (temp, keep):
+            if name is not None:
+                with contextlib.suppress(OSError):
+                    name.unlink(missing_ok=True)
+        raise
