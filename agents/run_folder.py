@@ -132,12 +132,15 @@ def sha256(path: Path) -> str:
 
 
 def run_files(folder: str | Path) -> list[str]:
-    """The :data:`RUN_FILES` in ``folder``, and the temporary files a killed :func:`write_atomic`
-    left there (sorted; empty when ``folder`` is not a folder)."""
+    """The :data:`RUN_FILES` in ``folder``, and its hidden temporary files (``.<name>…tmp``: one
+    :func:`write_atomic` is writing, or one of another writer), but not those whose writer no
+    longer runs (``qtoc_envs.files.left_by_dead``: a killed run's, which :func:`claim` removes);
+    sorted, empty when ``folder`` is not a folder."""
     folder = Path(folder)
     if not folder.is_dir():
         return []
-    return sorted(n for n in os.listdir(folder) if n in RUN_FILES or (n.startswith(".") and n.endswith(TMP_SUFFIX)))
+    return sorted(n for n in os.listdir(folder) if n in RUN_FILES or (
+        n.startswith(".") and n.endswith(TMP_SUFFIX) and not files.left_by_dead(n)))
 
 
 def check_free(name: str, folder: str | Path) -> Path:
@@ -160,8 +163,10 @@ def claim(name: str, folder: str | Path) -> Iterator[Path]:
     """``folder`` made (``qtoc_envs.checks.output_folder``) and held for one training run: its
     :data:`LOCK` file is ``flock``ed (the kernel releases it when the process dies, however it
     dies) and holds the run's pid; :func:`check_free` is checked under the lock, so of two runs
-    started into one folder at once the second is refused. The lock file is removed when the
-    block ends (a killed run leaves it, which the next run takes over).
+    started into one folder at once the second is refused; a folder it takes, it rids of the
+    temporary files of :func:`write_atomic` whose writers no longer run (a killed run's, which
+    :func:`check_free` does not count: ``qtoc_envs.files.remove_left_by_dead``). The lock file is
+    removed when the block ends (a killed run leaves it, which the next run takes over).
 
     Raises:
         ValueError: naming ``name`` and the folder: one that cannot be made or written in,
@@ -192,6 +197,7 @@ def claim(name: str, folder: str | Path) -> Iterator[Path]:
         lock.close()             # the run that held it removed this lock file as it ended: take the new one
     try:
         check_free(name, folder)
+        files.remove_left_by_dead(folder)
         lock.seek(0)
         lock.truncate()
         lock.write(str(os.getpid()))

@@ -39,7 +39,9 @@ either backend (the finished cases are saved; exit status 130). An unreadable
 ``results.json`` (truncated, empty, or valid JSON of another shape: ``tables.check_results``)
 is set aside as ``results.json.damaged`` with a warning naming it, and the run goes on from
 ``results.json.bak`` (the cases after that copy are rerun) or, without a good copy, from
-nothing; an unusable heartbeat in ``.lock`` is ignored with a warning naming it. Every
+nothing; an unusable heartbeat in ``.lock`` is ignored with a warning naming it; the temporary
+files a killed run's writes left (``results.json.tmp``, a trace's ``.npz.tmp``) are removed by the
+next run that takes the folder, under the lock (:func:`leftover_tmps`). Every
 argument is checked, and every ``--policy`` loaded, before the folder is touched: a rejected
 command line (exit 2) leaves it as it was, and so does a path of the wrong kind in it
 (:func:`check_folder`: ``results.json`` a directory, ``traces`` a file); so does a folder the
@@ -171,12 +173,27 @@ def run_task(task: tuple) -> tuple:
     return "row", row["key"], row
 
 
+def leftover_tmps(out: Path) -> list[Path]:
+    """The temporary files of the runner's writes under its lock in the results folder ``out``
+    (``tables.atomic_write``'s ``<name>.tmp``): beside each of :data:`RESULTS` and
+    :data:`OTHER_FILES`, and every ``.tmp`` in ``traces`` (the ones there, of the traces). While
+    no run holds the lock, those that exist are a killed run's. ``plots`` is not among them: the
+    plots are drawn after the run lets go of the lock."""
+    found = [files.beside(out / n) for n in RESULTS + OTHER_FILES]
+    traces = out / FOLDERS[0]
+    if traces.is_dir():
+        found += sorted(traces.glob("*" + files.TMP_SUFFIX))
+    return found
+
+
 class Store:
     """The run's state on disk: rows and bounds, rewritten atomically after each case.
 
     Holds ``out/.lock`` (``flock``) while open; the lock file's text is this run's
     heartbeat, ``{"pid", "sessions_wall_s"}`` (every run's wall time so far, this one's
-    last), read back by the next run to account for killed runs (module docstring).
+    last), read back by the next run to account for killed runs (module docstring). Once it
+    holds the lock and has read the folder, it removes the temporary files a killed run left
+    (:func:`leftover_tmps`); a folder it refuses keeps them.
     """
 
     def __init__(self, out: Path, meta: dict) -> None:
@@ -207,6 +224,7 @@ class Store:
         except BaseException:
             self.close()
             raise
+        files.remove_tmps(leftover_tmps(out))
 
     @property
     def lock_fd(self) -> int:

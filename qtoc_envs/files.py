@@ -7,11 +7,13 @@ killed while it writes (SIGKILL, a power cut) leaves the temporary file behind. 
 its name, one of two, which the readers of its folders recognise:
 
 * :func:`beside`, ``<name>.tmp``: for a folder one process writes at a time under a lock
-  (``benchmarks.run``'s results folder).
+  (``benchmarks.run``'s results folder); the next process that takes the lock removes what a
+  killed one left.
 * :func:`pid_tmp`, ``.<name>.<pid>.tmp``: hidden, and named for the writing process, so that
-  processes writing one file at once each have their own: ``agents.train``'s run folders
-  (``agents.run_folder``), the exported policies (``agents.export``) and the bounds cache
-  (``benchmarks.bound_cache``).
+  processes writing one file at once each have their own, and whether its writer still runs can be
+  told without a lock (:func:`left_by_dead`): ``agents.train``'s run folders
+  (``agents.run_folder``, where the next run removes a killed one's), the exported policies
+  (``agents.export``) and the bounds cache (``benchmarks.bound_cache``).
 
 Only the standard library and :mod:`qtoc_envs.checks`: ``benchmarks`` and ``agents`` both import it.
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any, BinaryIO, Callable
@@ -27,6 +30,7 @@ from .checks import naming
 
 #: The suffix of every temporary file :func:`write_atomic` writes.
 TMP_SUFFIX = ".tmp"
+_PID_TMP = re.compile(r"\.(.+)\.([0-9]+)" + re.escape(TMP_SUFFIX))
 
 
 def beside(path: Path) -> Path:
@@ -83,3 +87,54 @@ def write_atomic(path: str | Path, data: str | bytes | Callable[[BinaryIO], Any]
                 with contextlib.suppress(OSError):
                     name.unlink(missing_ok=True)
         raise
+
+
+def writer(name: str) -> int | None:
+    """The pid in the :func:`pid_tmp` name ``name`` (``.<file>.<pid>.tmp``); None for another name."""
+    m = _PID_TMP.fullmatch(name)
+    pid = None if m is None else int(m.group(2))
+    return pid if pid is not None and 1 <= pid < 2 ** 31 else None
+
+
+def alive(pid: int) -> bool:
+    """Whether the process ``pid`` exists (on this machine; another user's too)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def left_by_dead(name: str) -> bool:
+    """Whether ``name`` is a :func:`pid_tmp` file whose writer no longer runs (a kill cut its
+    write short): nothing reads it, and it can be removed."""
+    pid = writer(name)
+    return pid is not None and not alive(pid)
+
+
+def remove_left_by_dead(folder: str | Path) -> list[Path]:
+    """Remove the :func:`pid_tmp` files in ``folder`` (not below it) whose writers no longer run
+    (:func:`left_by_dead`, :func:`remove_tmps`); returns those removed."""
+    folder = Path(folder)
+    try:
+        names = sorted(os.listdir(folder))
+    except OSError:
+        return []
+    return remove_tmps([folder / n for n in names if left_by_dead(n)])
+
+
+def remove_tmps(tmps: list[Path]) -> list[Path]:
+    """Remove the temporary files ``tmps`` that are files or links (a folder in the place of one is
+    left: the write to it names it); returns those removed. For what no process writes: a folder's
+    :func:`beside` files while its lock is held, :func:`left_by_dead` files. One that cannot be
+    removed is left, harmless: the next write of its file replaces it, or takes another name."""
+    removed = []
+    for tmp in tmps:
+        tmp = Path(tmp)
+        if tmp.is_symlink() or tmp.is_file():
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+                removed.append(tmp)
+    return removed

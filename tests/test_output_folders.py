@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.run_folder import check_finished, claim
+from agents.run_folder import check_finished, claim, run_files
 from benchmarks import bound_cache
 from benchmarks.run import main as bench_main
 
@@ -263,6 +264,39 @@ def test_two_trainings_into_one_folder_the_second_is_refused(tmp_path, capsys):
         with claim("out", out):                        # checked under the lock
             pass
     assert sorted(os.listdir(out)) == ["model.zip"]
+
+
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_training(tmp_path):
+    """A training SIGKILLed inside a write left ``.model.zip.<pid>.tmp``, a run file: the folder
+    was refused for good. Now the temporary file of a writer that no longer runs is not a run file
+    (``run_files``), and the next run that takes the folder (``claim``) removes it; one of a
+    writer that runs is, and a folder refused for it keeps both."""
+    out = tmp_path / "run"
+    out.mkdir()
+    code = ("import sys, time; from agents.run_folder import write_atomic; "
+            "write_atomic(sys.argv[1], lambda f: (f.write(b'part'), f.flush(), print('writing', flush=True), "
+            "time.sleep(60)))")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out / "model.zip")], cwd=ROOT,
+                            env=dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT)),
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "writing"
+        assert run_files(out) == [f".model.zip.{proc.pid}.tmp"]       # its writer runs
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+    dead = f".model.zip.{proc.pid}.tmp"
+    assert os.listdir(out) == [dead] and (out / dead).read_bytes() == b"part" and run_files(out) == []
+    live = f".best_model.zip.{os.getpid()}.tmp"
+    (out / live).write_bytes(b"")
+    with pytest.raises(ValueError, match=rf"already holds a run \({re.escape(live)}\)"):
+        with claim("out", out):
+            pass
+    assert sorted(os.listdir(out)) == sorted([dead, live])
+    (out / live).unlink()
+    with claim("out", out):
+        assert os.listdir(out) == [".lock"]
 
 
 def test_training_into_a_folder_it_may_not_write_is_a_usage_error(tmp_path, unprivileged):

@@ -90,10 +90,13 @@ def test_unsettled_validation_cases_are_empty_cells_the_readers_take_as_nan(good
 
 
 @pytest.mark.parametrize("leftover", ["config.json", "model.zip", "best_model.zip", "evaluations.csv",
-                                      "checkpoints", ".model.zip.123.tmp"])
+                                      "checkpoints", ".model.zip.{pid}.tmp"])
 def test_a_folder_holding_any_run_file_is_not_trained_into(tmp_path, capsys, leftover):
     """A rerun into an existing run folder trained next to the old files: its config.json said
-    [8] and 512 steps while best_model.zip, evaluations.csv and checkpoints/ were the old run's."""
+    [8] and 512 steps while best_model.zip, evaluations.csv and checkpoints/ were the old run's.
+    (A temporary file of a process that runs, here this one, counts; a dead writer's does not:
+    tests/test_output_folders.py.)"""
+    leftover = leftover.format(pid=os.getpid())
     folder = tmp_path / "old"
     folder.mkdir()
     (folder / leftover).mkdir() if leftover == "checkpoints" else (folder / leftover).write_text("old")

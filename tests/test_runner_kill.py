@@ -173,6 +173,39 @@ def test_lock_of_a_dead_run_does_not_block_and_its_time_is_counted(tmp_path):
     assert not (tmp_path / "results.json").exists()          # neither killed run saved anything
 
 
+def test_a_killed_runs_temporary_files_are_removed_by_the_next_run(tmp_path):
+    """A run SIGKILLed inside a write left its temporary file (results.json.tmp, a trace's
+    .npz.tmp) in the folder for good: a later run removed one only if it wrote that file again.
+    Now the next run removes them once it holds the folder's lock; a run the lock refuses (the
+    writer is alive) leaves them, and so does every run with the plots' and other files'."""
+    code = ("import os, sys, time; from pathlib import Path; from benchmarks.run import Store; "
+            "s = Store(Path(sys.argv[1]), {'suite': 'random', 'max_time': None, 'observation': 'full', "
+            "'seed': 0, 'command': ''}); os.fsync = lambda fd: (print('writing', flush=True), time.sleep(60)); "
+            "s.save()")
+    meta = {"suite": "random", "max_time": None, "observation": "full", "seed": 0, "command": ""}
+    for name in ("traces", "plots"):
+        (tmp_path / name).mkdir()
+    kept = [tmp_path / "plots" / "b.png.tmp", tmp_path / "notes.tmp"]
+    left = [tmp_path / "results.json.tmp", tmp_path / "traces" / "a.npz.tmp"]
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT, env=_env(),
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "writing"
+        for path in kept + left[1:]:                  # (as if that run were writing these too)
+            path.write_bytes(b"part")
+        assert all(p.is_file() for p in kept + left)
+        with pytest.raises(SystemExit, match="another benchmark run"):
+            Store(tmp_path, meta)
+        assert all(p.is_file() for p in kept + left)
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+    store = Store(tmp_path, meta)
+    store.close()
+    assert all(p.is_file() for p in kept) and not any(p.exists() for p in left)
+
+
 @pytest.mark.parametrize("damage", ["", "{\"meta\": {\"suite\"", "\x00\x00", "[1, 2]"])
 def test_damaged_results_json_goes_on_from_the_last_good_copy(tmp_path, capsys, damage):
     kwargs = dict(envs=["TripleIntegrator"], n_cases=2, max_time=2e-3, plots=False, jobs=1)
