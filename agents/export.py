@@ -319,7 +319,7 @@ class ExportedPolicy:
 
     def save(self, path: str | Path) -> Path:
         """Write the arrays to ``path`` (.npz) atomically (``qtoc_envs.files.write_atomic``, through
-        ``.<name>.<pid>.tmp`` as ``agents.run_folder``'s files); returns the path.
+        ``.<name>.<pid>@<host>.tmp`` as ``agents.run_folder``'s files); returns the path.
 
         Raises:
             ValueError: ``path`` does not end in .npz, is a folder, its folder does not exist or

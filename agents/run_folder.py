@@ -110,7 +110,7 @@ class Run:
 
 def write_atomic(path: str | Path, data: bytes | Callable[[BinaryIO], Any]) -> None:
     """Write ``data`` (bytes, or a function that writes them to the open binary file it is given:
-    ``model.save``, no copy in memory) to ``path`` atomically through ``.<name>.<pid>.tmp``, an
+    ``model.save``, no copy in memory) to ``path`` atomically through ``.<name>.<pid>@<host>.tmp``, an
     OSError naming ``path``: ``qtoc_envs.files.write_atomic`` with the temporary names of run
     folders (``qtoc_envs.files.pid_tmp``), which :func:`run_files` and :func:`claim` recognise."""
     files.write_atomic(path, data, tmp=files.pid_tmp)

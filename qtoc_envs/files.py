@@ -9,9 +9,10 @@ its name, one of two, which the readers of its folders recognise:
 * :func:`beside`, ``<name>.tmp``: for a folder one process writes at a time under a lock
   (``benchmarks.run``'s results folder); the next process that takes the lock removes what a
   killed one left.
-* :func:`pid_tmp`, ``.<name>.<pid>.tmp``: hidden, and named for the writing process, so that
-  processes writing one file at once each have their own, and whether its writer still runs can be
-  told without a lock (:func:`left_by_dead`): ``agents.train``'s run folders
+* :func:`pid_tmp`, ``.<name>.<pid>@<host>.tmp``: hidden, and named for the writing process and its
+  machine, so that processes writing one file at once (on one machine, or on the nodes of a Ray
+  cluster sharing a folder) each have their own, and whether its writer still runs can be told
+  without a lock on the machine that wrote it (:func:`left_by_dead`): ``agents.train``'s run folders
   (``agents.run_folder``, where the next run removes a killed one's), the exported policies
   (``agents.export``) and the bounds cache (``benchmarks.bound_cache``).
 
@@ -23,6 +24,7 @@ import contextlib
 import os
 import re
 import shutil
+import socket
 from pathlib import Path
 from typing import Any, BinaryIO, Callable
 
@@ -30,7 +32,13 @@ from .checks import naming
 
 #: The suffix of every temporary file :func:`write_atomic` writes.
 TMP_SUFFIX = ".tmp"
-_PID_TMP = re.compile(r"\.(.+)\.([0-9]+)" + re.escape(TMP_SUFFIX))
+#: ``.<file>.<pid>@<host>.tmp`` (``@<host>`` absent in the names of earlier versions: this machine's)
+_PID_TMP = re.compile(r"\.(.+)\.([0-9]+)(?:@([^@/]+))?" + re.escape(TMP_SUFFIX))
+
+
+def host() -> str:
+    """This machine's name as :func:`pid_tmp` writes it (letters, digits, ``.``, ``-``; others ``_``)."""
+    return re.sub(r"[^A-Za-z0-9.-]", "_", socket.gethostname()) or "localhost"
 
 
 def beside(path: Path) -> Path:
@@ -39,8 +47,9 @@ def beside(path: Path) -> Path:
 
 
 def pid_tmp(path: Path) -> Path:
-    """The temporary file ``.<name>.<pid>.tmp`` beside ``path``, ``pid`` this process's."""
-    return path.with_name(f".{path.name}.{os.getpid()}{TMP_SUFFIX}")
+    """The temporary file ``.<name>.<pid>@<host>.tmp`` beside ``path``, ``pid`` this process's and
+    ``host`` this machine's (:func:`host`)."""
+    return path.with_name(f".{path.name}.{os.getpid()}@{host()}{TMP_SUFFIX}")
 
 
 def write_atomic(path: str | Path, data: str | bytes | Callable[[BinaryIO], Any], *, tmp: Callable[[Path], Path],
@@ -90,10 +99,13 @@ def write_atomic(path: str | Path, data: str | bytes | Callable[[BinaryIO], Any]
 
 
 def writer(name: str) -> int | None:
-    """The pid in the :func:`pid_tmp` name ``name`` (``.<file>.<pid>.tmp``); None for another name."""
+    """The pid in the :func:`pid_tmp` name ``name`` of a file written on this machine; None for
+    another name, or one another machine wrote (whether its writer runs cannot be told here)."""
     m = _PID_TMP.fullmatch(name)
-    pid = None if m is None else int(m.group(2))
-    return pid if pid is not None and 1 <= pid < 2 ** 31 else None
+    if m is None or (m.group(3) is not None and m.group(3) != host()):
+        return None
+    pid = int(m.group(2))
+    return pid if 1 <= pid < 2 ** 31 else None
 
 
 def alive(pid: int) -> bool:

@@ -27,6 +27,7 @@ import pytest
 from agents.run_folder import check_finished, claim, run_files
 from benchmarks import bound_cache
 from benchmarks.run import main as bench_main
+from qtoc_envs import files
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_TIME = 2e-3
@@ -281,14 +282,14 @@ def test_a_killed_writers_temporary_file_is_removed_by_the_next_training(tmp_pat
                             stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "writing"
-        assert run_files(out) == [f".model.zip.{proc.pid}.tmp"]       # its writer runs
+        assert run_files(out) == [f".model.zip.{proc.pid}@{files.host()}.tmp"]       # its writer runs
     finally:
         proc.kill()
         proc.wait()
         proc.stdout.close()
-    dead = f".model.zip.{proc.pid}.tmp"
+    dead = f".model.zip.{proc.pid}@{files.host()}.tmp"
     assert os.listdir(out) == [dead] and (out / dead).read_bytes() == b"part" and run_files(out) == []
-    live = f".best_model.zip.{os.getpid()}.tmp"
+    live = files.pid_tmp(out / "best_model.zip").name
     (out / live).write_bytes(b"")
     with pytest.raises(ValueError, match=rf"already holds a run \({re.escape(live)}\)"):
         with claim("out", out):
@@ -353,3 +354,22 @@ def test_config_json_a_directory_is_named_as_one(tmp_path):
     (tmp_path / "model.zip").write_bytes(b"")
     with pytest.raises(ValueError, match=r"config.json: a directory, where agents.train writes its configuration"):
         check_finished(tmp_path)
+
+
+def test_a_temporary_file_is_judged_dead_only_on_the_machine_that_wrote_it(tmp_path):
+    """``.<name>.<pid>@<host>.tmp``: on a folder another machine shares (a Ray cluster's), a pid
+    that does not run here says nothing of a writer there, so its file is kept and counts; a name
+    without ``@<host>`` (earlier versions') is this machine's."""
+    with subprocess.Popen([sys.executable, "-c", "pass"]) as proc:
+        proc.wait()
+    dead = proc.pid
+    here, there, old = (f".model.zip.{dead}@{files.host()}.tmp", f".model.zip.{dead}@other-node.tmp",
+                        f".model.zip.{dead}.tmp")
+    assert files.pid_tmp(tmp_path / "model.zip").name == f".model.zip.{os.getpid()}@{files.host()}.tmp"
+    assert [files.writer(n) for n in (here, there, old)] == [dead, None, dead]
+    assert [files.left_by_dead(n) for n in (here, there, old)] == [True, False, True]
+    for n in (here, there, old):
+        (tmp_path / n).write_bytes(b"part")
+    assert run_files(tmp_path) == [there]
+    assert sorted(files.remove_left_by_dead(tmp_path)) == sorted([tmp_path / here, tmp_path / old])
+    assert os.listdir(tmp_path) == [there]

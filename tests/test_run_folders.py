@@ -29,6 +29,7 @@ from agents.evaluate import main as evaluate_main  # noqa: E402
 from agents.run_folder import (CONFIG_KEYS, RunPolicy, check_finished, finish_run, finished,  # noqa: E402
                                is_run_folder, load_run, read_run_config, write_atomic)
 from agents.train import main as train_main, train  # noqa: E402
+from qtoc_envs import files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 TORQUE = "qtoc/PMSMTorque-v0"
@@ -90,13 +91,13 @@ def test_unsettled_validation_cases_are_empty_cells_the_readers_take_as_nan(good
 
 
 @pytest.mark.parametrize("leftover", ["config.json", "model.zip", "best_model.zip", "evaluations.csv",
-                                      "checkpoints", ".model.zip.{pid}.tmp"])
+                                      "checkpoints", ".model.zip.{pid}@{host}.tmp"])
 def test_a_folder_holding_any_run_file_is_not_trained_into(tmp_path, capsys, leftover):
     """A rerun into an existing run folder trained next to the old files: its config.json said
     [8] and 512 steps while best_model.zip, evaluations.csv and checkpoints/ were the old run's.
     (A temporary file of a process that runs, here this one, counts; a dead writer's does not:
     tests/test_output_folders.py.)"""
-    leftover = leftover.format(pid=os.getpid())
+    leftover = leftover.format(pid=os.getpid(), host=files.host())
     folder = tmp_path / "old"
     folder.mkdir()
     (folder / leftover).mkdir() if leftover == "checkpoints" else (folder / leftover).write_text("old")
