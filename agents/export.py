@@ -25,11 +25,24 @@ What is exported (the deterministic ``predict(obs, deterministic=True)`` path):
   ``low + (a + 1)(high − low)/2``; Discrete actions are the argmax of the logits (PPO/A2C)
   or of the Q-values (DQN). The action has SB3's dtype and shape (float32 (n,) or an int64
   0-d array).
+* **The observation space's bounds** (the Box's ``low`` / ``high``, float64, finite or ±inf as
+  the space has them): ``predict`` refuses an observation with an element that is NaN, ±inf or
+  outside them, naming its index, value and bound in the words of every observation check of
+  the project (``baselines.registry.check_observation_within``, the reference policies' and
+  ``agents.run_folder.RunPolicy``'s), so the export used by itself refuses what a run refuses
+  rather than letting the normalisation clip it; without ``VecNormalize`` statistics it also
+  refuses an element beyond float32's range (SB3 feeds float32 tensors). Checked in the
+  forward pass's compiled call, before the network. The file format is version
+  :data:`FORMAT_VERSION`; :func:`load` also reads version 1, which holds no bounds: its
+  ``predict`` refuses NaN, ±inf without statistics (with them ±inf is clipped as SB3's
+  ``normalize_obs`` clips it) and, without statistics, an element beyond float32's range,
+  and nothing else.
 
 Anything else (CNN or dict observations, recurrent policies, other action spaces, unknown
 layers) raises a ``TypeError`` that names it; a file, an array or an observation that does not
 work is a ``ValueError`` naming it (:func:`load` checks every field; ``predict`` refuses an
-observation whose decision would overflow, so no action is NaN). The command line checks
+observation of another shape, one outside the bounds, and one whose decision would overflow,
+so no action is NaN). The command line checks
 ``--algo`` against the model file (:func:`model_algos`) and, where normalisation statistics lie
 beside the model, asks for ``--vecnormalize`` or ``--no-vecnormalize``; its errors are usage
 errors (exit 2). The arrays go to a small ``.npz``
@@ -51,11 +64,15 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from baselines.registry import check_predict_arguments
+from baselines.registry import check_predict_arguments, outside_observation_space
 from qtoc_envs import checks, files
 
-#: Format version of the .npz; a file of another version is refused by :func:`load`.
-FORMAT_VERSION = 1
+#: Format version of the .npz that :func:`export` makes (with the observation space's bounds,
+#: ``obs_low`` / ``obs_high``); :func:`load` reads it and version 1 (the same without the bounds;
+#: :meth:`ExportedPolicy.save` writes a policy without bounds as version 1) and refuses any other.
+FORMAT_VERSION = 2
+#: The format versions :func:`load` reads.
+FORMATS = (1, 2)
 #: Activation codes of the compiled forward pass, and their names.
 ACTIVATIONS = {"identity": 0, "tanh": 1, "relu": 2, "leaky_relu": 3, "elu": 4, "hardtanh": 5}
 #: How the network output becomes the action (SB3 ``predict``'s last step).
@@ -67,24 +84,29 @@ HEADER_KEYS = ("format", "layers", "activations", "head", "obs_shape", "epsilon"
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
-@njit(cache=True)
-def _within(x, limit) -> bool:
-    """Whether every |x[j]| ≤ ``limit`` (False for NaN and ±inf): the observation check of
-    :meth:`ExportedPolicy.predict` in one compiled call (numpy's isfinite/abs on a few elements
-    cost more than the forward pass)."""
-    for j in range(x.shape[0]):
-        if not abs(x[j]) <= limit:
-            return False
-    return True
+#: The largest float64: the bound that keeps ±inf out where nothing smaller does.
+FLOAT64_MAX = float(np.finfo(np.float64).max)
+
+
+#: :func:`_forward`'s status: the action is good; an observation element is outside the box
+#: (NaN included); the network's output is not finite.
+_OK, _OUTSIDE, _OVERFLOW = 0, 1, 2
 
 
 @njit(cache=True)
-def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params, head, low, high):
-    """The decision: normalise, the MLP layer by layer, the head. float64 throughout.
+def _forward(obs, box, mean, scale, clip_obs, norm, weights, biases, acts, act_params, head, low, high):
+    """The decision: check the observation, normalise, the MLP layer by layer, the head. float64
+    throughout; the check in the same compiled call (numpy's isfinite/comparisons on a few
+    elements, or a second call, cost more than the forward pass).
 
-    Returns (action, finite): ``finite`` False when the network's output (before the head) has a
-    NaN or ±inf element, an overflow the head would hide (argmax, tanh) or pass on as NaN."""
+    Returns (action, status): :data:`_OUTSIDE` (no action) when an element is not within
+    ``box[0, j] ≤ obs[j] ≤ box[1, j]`` (NaN never is), :data:`_OVERFLOW` when the network's output
+    (before the head) has a NaN or ±inf element, an overflow the head would hide (argmax, tanh)
+    or pass on as NaN, else :data:`_OK`."""
     n_in = obs.shape[0]
+    for i in range(n_in):
+        if not (box[0, i] <= obs[i] and obs[i] <= box[1, i]):
+            return np.empty(0), _OUTSIDE
     x = np.empty(n_in)
     for i in range(n_in):
         v = obs[i]
@@ -121,7 +143,7 @@ def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params
         x = y
     for j in range(x.shape[0]):
         if not math.isfinite(x[j]):
-            return np.empty(0), False
+            return np.empty(0), _OVERFLOW
     if head == 3:
         best = 0
         for j in range(1, x.shape[0]):
@@ -129,7 +151,7 @@ def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params
                 best = j
         out = np.empty(1)
         out[0] = best
-        return out, True
+        return out, _OK
     out = np.empty(x.shape[0])
     for j in range(x.shape[0]):
         a = x[j]
@@ -140,7 +162,7 @@ def _forward(obs, mean, scale, clip_obs, norm, weights, biases, acts, act_params
         else:
             a = low[j] + 0.5 * (a + 1.0) * (high[j] - low[j])
         out[j] = a
-    return out, True
+    return out, _OK
 
 
 @dataclass
@@ -155,6 +177,9 @@ class ExportedPolicy:
             (min, max).
         head: a key of :data:`HEADS`.
         obs_shape: the observation shape (a 1-D Box).
+        obs_low, obs_high: the observation space's Box bounds (float64 of ``obs_shape``, finite
+            or ±inf), or None (a version-1 file: no bounds, :meth:`predict` checks finiteness
+            and float32's range only).
         obs_mean, obs_var, epsilon, clip_obs: VecNormalize's frozen statistics, or None
             (``obs_mean is None``: raw observations).
         low, high: the Box action bounds (float64), or None for a Discrete action space.
@@ -176,6 +201,8 @@ class ExportedPolicy:
     high: np.ndarray | None = None
     n_actions: int | None = None
     meta: dict = field(default_factory=dict)
+    obs_low: np.ndarray | None = None
+    obs_high: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self._validate()
@@ -198,6 +225,20 @@ class ExportedPolicy:
         else:
             self._low = self._high = np.zeros(0)
         self._n_in = n_in
+        # the one compiled check of predict: [-limit, limit], within the observation space's
+        # bounds where they are known; limit keeps out what the network cannot read (beyond
+        # float32 for raw observations) and, with bounds, ±inf
+        limit = FLOAT32_MAX if not self._norm else (FLOAT64_MAX if self.obs_low is not None else math.inf)
+        self._box = np.array([np.full(n_in, -limit), np.full(n_in, limit)])
+        if self.obs_low is not None:
+            self._obs_low, self._obs_high = f64(self.obs_low).reshape(n_in), f64(self.obs_high).reshape(n_in)
+            self._box = np.ascontiguousarray([np.maximum(self._box[0], self._obs_low),
+                                              np.minimum(self._box[1], self._obs_high)])
+
+    @property
+    def format_version(self) -> int:
+        """The .npz format it is saved in: :data:`FORMAT_VERSION` with observation bounds, 1 without."""
+        return FORMAT_VERSION if self.obs_low is not None else 1
 
     def _validate(self) -> None:
         """Every field checked, named in the message: a TypeError for the wrong kind, a ValueError
@@ -270,6 +311,25 @@ class ExportedPolicy:
                                  f"sqrt(var + epsilon) divides), got var {var} and epsilon={self.epsilon!r}")
         if not isinstance(self.meta, dict):
             raise TypeError(f"meta: expected a dict, got {type(self.meta).__name__}")
+        if (self.obs_low is None) != (self.obs_high is None):
+            raise ValueError("obs_low, obs_high: give both (the observation space's bounds) or neither, got "
+                             f"{'obs_low' if self.obs_high is None else 'obs_high'} alone")
+        if self.obs_low is not None:
+            shape = tuple(self.obs_shape)
+            bounds = {}
+            for name, value in (("obs_low", self.obs_low), ("obs_high", self.obs_high)):
+                a = _real_array(name, value)
+                if a.shape != shape:
+                    raise ValueError(f"{name}: expected shape {shape} (obs_shape), got {a.shape}")
+                if np.any(np.isnan(a)):
+                    raise ValueError(f"{name}: expected numbers or ±inf, got NaN at "
+                                     f"{[int(j) for j in np.flatnonzero(np.isnan(a))]}")
+                bounds[name] = a.astype(np.float64)
+            low, high = bounds["obs_low"], bounds["obs_high"]
+            if not np.all(low <= high):
+                bad = [int(j) for j in np.flatnonzero(~(low <= high))]
+                raise ValueError("obs_low, obs_high: expected obs_low <= obs_high element by element, got "
+                                 + ", ".join(f"[{j}] {float(low[j])!r} > {float(high[j])!r}" for j in bad))
 
     # --- deciding ---------------------------------------------------------------------------------------------
 
@@ -281,10 +341,16 @@ class ExportedPolicy:
         forward pass keeps no state, so a new episode changes nothing.
 
         Raises:
-            ValueError: ``observation`` is not a real array of the exported shape with finite
-                elements (without normalisation also within ±:data:`FLOAT32_MAX`, what SB3's
-                float32 tensors hold), the network's output for it is not finite (an overflow:
-                the action would be NaN), ``deterministic`` is False or ``state`` not None.
+            ValueError: ``observation`` is not a real array of the exported shape; an element
+                is NaN, ±inf or outside the observation space's bounds (``obs_low``,
+                ``obs_high``: ``baselines.registry.outside_observation_space``'s message, the
+                words of every observation check of the project); without normalisation an
+                element beyond ±:data:`FLOAT32_MAX` (what SB3's float32 tensors hold); the
+                network's output for it is not finite (an overflow: the action would be NaN);
+                ``deterministic`` is False or ``state`` not None. An export without bounds (a
+                version-1 file) checks the elements for NaN, ±inf (±inf passes with
+                normalisation, clipped as SB3's ``normalize_obs`` clips it) and float32's range
+                only.
             TypeError: ``deterministic`` or ``episode_start`` of another type.
         """
         check_predict_arguments(state, episode_start, deterministic)
@@ -295,22 +361,31 @@ class ExportedPolicy:
             raise ValueError(f"observation: expected a numeric array of shape {self.obs_shape}, got "
                              f"{obs.dtype} {obs.shape}")
         x = obs.astype(np.float64).reshape(self._n_in)
-        if not _within(x, math.inf if self._norm else FLOAT32_MAX):
-            bad = [j for j in range(x.shape[0]) if not np.isfinite(x[j])]
-            if bad:
-                raise ValueError(f"observation: expected finite elements, got "
-                                 f"{', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)}")
-            bad = [j for j in range(x.shape[0]) if abs(x[j]) > FLOAT32_MAX]
-            raise ValueError(f"observation: {', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)} beyond float32's range "
-                             f"±{FLOAT32_MAX:.4g} (the policy reads float32 observations)")
-        out, finite = _forward(x, self._mean, self._scale, float(self.clip_obs), self._norm, self._weights,
+        out, status = _forward(x, self._box, self._mean, self._scale, float(self.clip_obs), self._norm, self._weights,
                                self._biases, self._acts, self._act_params, self._head, self._low, self._high)
-        if not finite:
+        if status == _OUTSIDE:
+            self._refuse(x)
+        if status == _OVERFLOW:
             raise ValueError(f"observation: the network's output overflows (not finite) for {checks.show(obs)}: "
                              "the observation is far outside the range the policy was trained on")
         if self.n_actions is not None:
             return np.array(int(out[0]), dtype=np.int64), None
         return out.astype(np.float32).reshape(self._action_shape), None
+
+    def _refuse(self, x: np.ndarray) -> None:
+        """The ValueError for ``x``, which the compiled check refused: an element outside the
+        observation space (NaN, ±inf included), else (without bounds, or within them) one that is
+        not finite or beyond float32's range."""
+        if self.obs_low is not None and not np.all(np.isfinite(x) & (self._obs_low <= x) & (x <= self._obs_high)):
+            raise outside_observation_space(x, self._obs_low, self._obs_high,
+                                            [f"observation[{j}]" for j in range(self._n_in)])
+        bad = [j for j in range(x.shape[0]) if not np.isfinite(x[j])]
+        if bad:
+            raise ValueError(f"observation: expected finite elements, got "
+                             f"{', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)}")
+        bad = [j for j in range(x.shape[0]) if abs(x[j]) > FLOAT32_MAX]
+        raise ValueError(f"observation: {', '.join(f'[{j}] = {float(x[j])!r}' for j in bad)} beyond float32's range "
+                         f"±{FLOAT32_MAX:.4g} (the policy reads float32 observations)")
 
     def reset(self) -> None:
         """Stateless: nothing to reset (the benchmark calls it before each case)."""
@@ -337,7 +412,10 @@ class ExportedPolicy:
         if self.n_actions is None:
             arrays["low"] = np.asarray(self.low, dtype=np.float64)
             arrays["high"] = np.asarray(self.high, dtype=np.float64)
-        header = {"format": FORMAT_VERSION, "layers": len(self.weights), "activations": list(self.activations),
+        if self.obs_low is not None:
+            arrays["obs_low"] = np.asarray(self.obs_low, dtype=np.float64)
+            arrays["obs_high"] = np.asarray(self.obs_high, dtype=np.float64)
+        header = {"format": self.format_version, "layers": len(self.weights), "activations": list(self.activations),
                   "head": self.head, "obs_shape": list(self.obs_shape), "epsilon": float(self.epsilon),
                   "clip_obs": float(self.clip_obs), "n_actions": self.n_actions, "meta": self.meta}
         try:
@@ -392,7 +470,9 @@ def load(path: str | Path) -> ExportedPolicy:
     """An :class:`ExportedPolicy` from a file written by :meth:`ExportedPolicy.save`.
 
     Every part is checked (:meth:`ExportedPolicy._validate`): the header's fields and the arrays
-    it names, no others, finite statistics, weights and bounds.
+    it names, no others, finite statistics, weights and action bounds; a version-2 file's
+    observation bounds ``obs_low`` / ``obs_high`` (float64 of ``obs_shape``, no NaN, low ≤ high;
+    ±inf allowed). A version-1 file has none (:attr:`ExportedPolicy.obs_low` None).
 
     Raises:
         ValueError: no such file, a file that cannot be read (cut, empty, no .npz), not an
@@ -423,8 +503,8 @@ def load(path: str | Path) -> ExportedPolicy:
     if not isinstance(h, dict):
         raise ValueError(f"{path}: header: expected a JSON object, got {checks.show(h)}")
     fmt = h.get("format")
-    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt != FORMAT_VERSION:
-        raise ValueError(f"{path}: format {fmt!r}, this code reads {FORMAT_VERSION} (an integer)")
+    if isinstance(fmt, bool) or not isinstance(fmt, int) or fmt not in FORMATS:
+        raise ValueError(f"{path}: format {fmt!r}, this code reads {' or '.join(map(str, FORMATS))} (an integer)")
     missing = [k for k in HEADER_KEYS if k not in h]
     unknown = sorted(set(h) - set(HEADER_KEYS) - {"meta"})
     if missing or unknown:
@@ -437,6 +517,8 @@ def load(path: str | Path) -> ExportedPolicy:
     names = set(layer_names) | {"activation_params"}
     names |= {"obs_mean", "obs_var"} & set(arrays)
     names |= {"low", "high"} & set(arrays)
+    if fmt >= 2:
+        names |= {"obs_low", "obs_high"}
     absent = [k for k in sorted(names) if k not in arrays]
     extra = sorted(set(arrays) - names)
     if absent or extra:
@@ -445,6 +527,10 @@ def load(path: str | Path) -> ExportedPolicy:
     params = arrays["activation_params"]
     if params.ndim != 2 or params.shape[1:] != (2,):
         raise ValueError(f"{path}: activation_params: expected shape ({n}, 2), got {params.shape}")
+    for k in ("obs_low", "obs_high"):
+        if k in arrays and arrays[k].dtype != np.float64:
+            raise ValueError(f"{path}: {k}: expected a float64 array (the observation space's bounds), got "
+                             f"{arrays[k].dtype}")
     try:
         return ExportedPolicy(
             weights=[arrays[f"w{k}"] for k in range(n)], biases=[arrays[f"b{k}"] for k in range(n)],
@@ -453,7 +539,8 @@ def load(path: str | Path) -> ExportedPolicy:
             obs_mean=arrays.get("obs_mean"), obs_var=arrays.get("obs_var"),
             epsilon=h["epsilon"], clip_obs=h["clip_obs"],
             low=arrays.get("low"), high=arrays.get("high"),
-            n_actions=h["n_actions"], meta=h.get("meta", {}))
+            n_actions=h["n_actions"], meta=h.get("meta", {}),
+            obs_low=arrays.get("obs_low"), obs_high=arrays.get("obs_high"))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
 
@@ -560,6 +647,9 @@ def export(model, vec_normalize=None, meta: dict | None = None) -> ExportedPolic
             deciding), or None for raw observations.
         meta: extra provenance stored with the arrays.
 
+    The export holds the observation space's Box bounds (``obs_low``, ``obs_high``, float64):
+    its ``predict`` refuses an observation outside them.
+
     Raises:
         TypeError: a policy, space or layer that cannot be exported (named in the message).
     """
@@ -609,7 +699,9 @@ def export(model, vec_normalize=None, meta: dict | None = None) -> ExportedPolic
     info.update(meta or {})
     return ExportedPolicy(weights=w, biases=b, activations=a, activation_params=p, head=head,
                           obs_shape=tuple(int(s) for s in obs_space.shape), obs_mean=mean, obs_var=var, epsilon=eps,
-                          clip_obs=clip, low=low, high=high, n_actions=n_act, meta=info)
+                          clip_obs=clip, low=low, high=high, n_actions=n_act, meta=info,
+                          obs_low=np.asarray(obs_space.low, dtype=np.float64),
+                          obs_high=np.asarray(obs_space.high, dtype=np.float64))
 
 
 #: Keys of a saved model's ``data`` that tell algorithms with one policy class apart (PPO, A2C and
@@ -802,8 +894,10 @@ def exported_run(run, save: bool = True):
 
     The export (network and normalisation) is read from ``<model>_export.npz`` beside the
     model when that file was made from the same model and statistics files (a SHA-256 of
-    both in its meta), else made and, with ``save``, written there. The copy's
-    ``vecnormalize`` is None: the normalisation is part of the export.
+    both in its meta; a version-1 file is read as such, without observation bounds), else made
+    (:func:`export`, with the observation space's bounds) and, with ``save``, written there in
+    format :data:`FORMAT_VERSION`. The copy's ``vecnormalize`` is None: the normalisation is
+    part of the export.
 
     Raises:
         TypeError: the run's policy cannot be exported (recurrent, CNN, other layers).

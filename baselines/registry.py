@@ -155,11 +155,23 @@ def check_observation_within(observation, bound: np.ndarray, names) -> np.ndarra
     if o.dtype != np.float32 and o.dtype != np.float64:
         o = o.astype(np.float64)
     if not _inside(o, bound):
-        bad = [j for j in range(o.shape[0]) if not abs(float(o[j])) <= bound[j]]
-        raise ValueError("observation: expected finite elements inside the observation space; "
-                         + ", ".join(f"{names[j]} = {float(o[j])!r} (|·| ≤ {bound[j]:g})"
-                                     for j in bad))
+        raise outside_observation_space(o, -bound, bound, names)
     return o
+
+
+def outside_observation_space(o: np.ndarray, low: np.ndarray, high: np.ndarray, names) -> ValueError:
+    """The ValueError of an observation check that found, in the 1-D ``o``, elements that are
+    NaN, ±inf or outside ``[low[j], high[j]]``: it names each of them, its value and its bound
+    (``|·| ≤ b`` where ``low[j] == -high[j]``, else ``low ≤ · ≤ high``). The one wording of
+    :func:`check_observation_within` and of ``agents.export.ExportedPolicy.predict``.
+    """
+    bad = [j for j in range(o.shape[0]) if not (np.isfinite(float(o[j])) and low[j] <= float(o[j]) <= high[j])]
+    return ValueError("observation: expected finite elements inside the observation space; "
+                      + ", ".join(f"{names[j]} = {float(o[j])!r} ({_interval(low[j], high[j])})" for j in bad))
+
+
+def _interval(low: float, high: float) -> str:
+    return f"|·| ≤ {high:g}" if low == -high else f"{low:g} ≤ · ≤ {high:g}"
 
 
 def check_predict_arguments(state: Any, episode_start: Any, deterministic: Any) -> bool:

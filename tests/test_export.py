@@ -7,7 +7,9 @@ trained for a few hundred steps under a real VecNormalize and exported from its 
 """
 from __future__ import annotations
 
+import dataclasses
 import os
+import shutil
 
 import gymnasium as gym
 import numpy as np
@@ -82,16 +84,31 @@ def _make(algo: str, actuation: str, **kw):
     return cls("MlpPolicy", env, seed=3, device="cpu", **extra, **kw)
 
 
+def _unbounded(pol: ex.ExportedPolicy) -> ex.ExportedPolicy:
+    """``pol`` without the observation space's bounds (a version-1 file's policy): the wide
+    observations, outside the space, reach the clips through it."""
+    return dataclasses.replace(pol, obs_low=None, obs_high=None)
+
+
 def _assert_equal(model, pol: ex.ExportedPolicy, obs: np.ndarray, vn: VecNormalize | None) -> None:
+    """Equal actions; an observation outside the space through :func:`_unbounded` (``pol`` refuses it)."""
+    inside = 0
     for o in obs:
         ref, _ = model.predict(vn.normalize_obs(o) if vn is not None else o, deterministic=True)
-        got, state = pol.predict(o, deterministic=True)
+        if pol.obs_low is None or np.all((pol.obs_low <= o) & (o <= pol.obs_high)):
+            got, state = pol.predict(o, deterministic=True)
+            inside += 1
+        else:
+            with pytest.raises(ValueError, match="inside the observation space"):
+                pol.predict(o)
+            got, state = _unbounded(pol).predict(o, deterministic=True)
         assert state is None
         assert got.shape == ref.shape and got.dtype == ref.dtype
         if pol.n_actions is not None:
             assert int(got) == int(ref)
         else:
             np.testing.assert_allclose(got, ref, rtol=0, atol=TOL)
+    assert inside > 0
 
 
 CASES = [
@@ -122,7 +139,7 @@ def test_export_equals_sb3_predict(algo, actuation, kw, normalize):
     pol = ex.export(model, vn)
     _assert_equal(model, pol, obs, vn)
     if actuation == "continuous" and pol.head == "clip":
-        acts = np.array([pol.predict(o)[0] for o in obs])
+        acts = np.array([_unbounded(pol).predict(o)[0] for o in obs])
         assert np.any(np.abs(acts) == 1.0) and np.any(np.abs(acts) < 1.0)     # both sides of the clip seen
 
 
@@ -156,8 +173,10 @@ def test_save_load_keeps_the_decision(tmp_path, algo, actuation):
     vn = _vec_normalize(actuation)
     pol = ex.export(model, vn)
     back = ex.load(pol.save(tmp_path / "p.npz"))
+    np.testing.assert_array_equal(back.obs_low, pol.obs_low)
+    np.testing.assert_array_equal(back.obs_high, pol.obs_high)
     for o in _observations(actuation, n=40):
-        a, b = pol.predict(o)[0], back.predict(o)[0]
+        a, b = _unbounded(pol).predict(o)[0], _unbounded(back).predict(o)[0]
         assert a.dtype == b.dtype and np.array_equal(a, b)
 
 
@@ -279,7 +298,8 @@ def _rewrite(good, target, header=None, **arrays):
     ({"header": {"layers": None}}, "header: missing ['layers']"),
     ({"header": {"layers": 99}}, "layers = 99, the arrays do not fit it: missing"),
     ({"header": {"layers": "2"}}, "layers: expected a positive integer"),
-    ({"header": {"format": True}}, "format True, this code reads 1"),
+    ({"header": {"format": True}}, "format True, this code reads 1 or 2"),
+    ({"header": {"format": 3}}, "format 3, this code reads 1 or 2"),
     ({"header": {"epsilon": "abc"}}, "epsilon: expected a real number"),
     ({"header": {"obs_shape": 3}}, "obs_shape: expected a 1-D shape"),
     ({"header": {"extra": 1}}, "header: unknown fields ['extra']"),
@@ -292,6 +312,16 @@ def _rewrite(good, target, header=None, **arrays):
     ({"low": np.ones(2), "high": np.zeros(2)}, "expected low <= high"),
     ({"high": np.array([1.0, np.inf])}, "infinite bounds"),
     ({"stray": np.zeros(1)}, "unexpected ['stray']"),
+    ({"obs_low": None}, "missing ['obs_low']"),
+    ({"header": {"format": 1}}, "unexpected ['obs_high', 'obs_low']"),
+    ({"obs_low": np.zeros(5)}, "obs_low: expected shape (6,) (obs_shape), got (5,)"),
+    ({"obs_high": np.ones((6, 1))}, "obs_high: expected shape (6,)"),
+    ({"obs_high": np.ones(6, np.float32)}, "obs_high: expected a float64 array (the observation space's bounds), "
+                                           "got float32"),
+    ({"obs_low": np.array(["a"] * 6)}, "obs_low: expected a float64 array"),
+    ({"obs_low": np.array([-1.0, np.nan, -1, -1, -1, -1])}, "obs_low: expected numbers or ±inf, got NaN at [1]"),
+    ({"obs_low": np.full(6, -1.0), "obs_high": np.array([1.0, 1, 1, -2, 1, 1])},
+     "obs_low, obs_high: expected obs_low <= obs_high element by element, got [3] -1.0 > -2.0"),
 ])
 def test_a_bad_export_file_is_a_value_error_naming_it(saved, tmp_path, change, message):
     """These were BadZipFile, EOFError, KeyError, AttributeError, a bare JSONDecodeError or float error,
@@ -324,7 +354,10 @@ def test_the_export_never_answers_nan(saved):
         with pytest.raises(ValueError, match="observation: .*beyond float32's range"):
             raw.predict(np.full(6, v))
     assert np.all(np.isfinite(raw.predict(np.full(6, 1e30))[0]))
-    assert np.all(np.isfinite(pol.predict(np.full(6, 1e300))[0]))    # normalised: clipped to ±clip_obs
+    unbounded = dataclasses.replace(pol, obs_low=None, obs_high=None)          # a version-1 file's policy
+    assert np.all(np.isfinite(unbounded.predict(np.full(6, 1e300))[0]))      # normalised: clipped to ±clip_obs
+    with pytest.raises(ValueError, match="inside the observation space"):
+        pol.predict(np.full(6, 1e300))
     huge = ex.ExportedPolicy(weights=[np.asarray(w, np.float64) * 1e150 for w in pol.weights], biases=pol.biases,
                              activations=["identity"] * len(pol.weights), activation_params=pol.activation_params,
                              head=pol.head, obs_shape=pol.obs_shape, low=pol.low, high=pol.high)
@@ -373,3 +406,112 @@ def test_save_to_a_bad_path_leaves_no_temporary(saved, tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="path: cannot write .*No space left"):
         pol.save(tmp_path / "p.npz")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.npz"]
+
+
+# ----------------------------------------------------------------------------- the observation space's bounds
+def _names(n):
+    return [f"observation[{j}]" for j in range(n)]
+
+
+@pytest.mark.parametrize("normalize", [False, True], ids=["raw", "vecnormalize"])
+def test_an_export_refuses_an_element_outside_the_observation_space(normalize, tmp_path):
+    """With and without VecNormalize (whose clip hid 1e39 as ±clip_obs), saved and loaded: the
+    bounds themselves are accepted, an element past one, NaN or ±inf is refused naming its
+    index, value and bound in the words of baselines.registry.check_observation_within."""
+    from baselines.registry import check_observation_within
+
+    model = _make("ppo", "continuous")
+    space = model.observation_space
+    pol = ex.export(model, _vec_normalize("continuous") if normalize else None)
+    back = ex.load(pol.save(tmp_path / "p.npz"))
+    assert pol.format_version == back.format_version == ex.FORMAT_VERSION == 2
+    for p in (pol, back):
+        assert p.obs_low.dtype == p.obs_high.dtype == np.float64
+        np.testing.assert_array_equal(p.obs_low, space.low.astype(np.float64))
+        np.testing.assert_array_equal(p.obs_high, space.high.astype(np.float64))
+        for edge in (space.low, space.high, space.low.astype(np.float64), np.zeros(6)):
+            assert np.all(np.isfinite(p.predict(edge)[0]))
+        for v in (np.nextafter(np.float32(space.high[3]), np.float32(np.inf)), 1e39, -1e39, np.nan, np.inf, -np.inf):
+            obs = np.zeros(6, np.float32 if abs(v) < 1e38 or not np.isfinite(v) else np.float64)
+            obs[3] = v
+            with pytest.raises(ValueError) as err:
+                p.predict(obs)
+            with pytest.raises(ValueError) as same:
+                check_observation_within(obs, space.high.astype(np.float64), _names(6))
+            assert str(err.value) == str(same.value)
+            assert str(err.value).startswith("observation: expected finite elements inside the observation space; "
+                                             f"observation[3] = {float(obs[3])!r} (|·| ≤ {space.high[3]:g})")
+
+
+def test_asymmetric_and_infinite_bounds_are_checked_as_the_space_has_them(tmp_path):
+    pol = ex.export(_make("td3", "continuous"), _vec_normalize("continuous"))
+    low, high = np.array([-np.inf, 0.0, -1, -1, -1, -1]), np.array([np.inf, 0.5, 1, 1, 1, 1])
+    box = ex.load(dataclasses.replace(pol, obs_low=low, obs_high=high).save(tmp_path / "b.npz"))
+    np.testing.assert_array_equal(box.obs_low, low)
+    assert np.all(np.isfinite(box.predict(np.array([1e300, 0.5, 0, 0, 0, 0]))[0]))
+    with pytest.raises(ValueError, match=r"observation\[1\] = -0\.25 \(0 ≤ · ≤ 0\.5\)$"):
+        box.predict(np.array([0, -0.25, 0, 0, 0, 0]))
+    with pytest.raises(ValueError, match=r"; observation\[0\] = inf \(\|·\| ≤ inf\)$"):
+        box.predict(np.array([np.inf, 0, 0, 0, 0, 0]))
+    raw = dataclasses.replace(box, obs_mean=None, obs_var=None)              # within the Box, beyond float32
+    with pytest.raises(ValueError, match=r"\[0\] = 1e\+300 beyond float32's range"):
+        raw.predict(np.array([1e300, 0, 0, 0, 0, 0]))
+
+
+@pytest.mark.parametrize("kw,error,message", [
+    ({"obs_high": None}, ValueError, "obs_low, obs_high: give both .* got obs_low alone"),
+    ({"obs_low": np.zeros(6), "obs_high": np.ones(5)}, ValueError, r"obs_high: expected shape \(6,\)"),
+    ({"obs_low": np.array(["a"] * 6), "obs_high": np.ones(6)}, TypeError, "obs_low: expected an array of real"),
+    ({"obs_low": np.zeros(6), "obs_high": np.full(6, np.nan)}, ValueError, "obs_high: expected numbers or ±inf"),
+    ({"obs_low": np.ones(6), "obs_high": np.zeros(6)}, ValueError, "expected obs_low <= obs_high"),
+])
+def test_bad_observation_bounds_are_named(saved, kw, error, message):
+    pol = ex.load(saved[1])
+    with pytest.raises(error, match=message):
+        dataclasses.replace(pol, **kw)
+
+
+def test_a_version_1_file_loads_and_decides_as_before(tmp_path):
+    """A shipped zoo export (version 1, no bounds) decides as it did: only NaN and (without
+    statistics) ±inf and float32's range are refused, an element far outside the space is
+    clipped by the normalisation; saved again it stays version 1. exported_run reuses it while
+    it fits the model, and a re-made export is version 2, deciding the same."""
+    import json
+
+    from agents import zoo
+    from agents.run_folder import load_run
+
+    src = zoo.ZOO / "DoubleIntegrator" / "ppo" / "seed0"
+    folder = tmp_path / "seed0"
+    shutil.copytree(src, folder)
+    shipped = folder / "best_model_export.npz"
+    assert json.loads(str(np.load(shipped)["header"]))["format"] == 1
+    v1 = ex.load(shipped)
+    assert v1.format_version == 1 and v1.obs_low is None and v1.obs_mean is not None
+    n = v1.obs_shape[0]
+    big = np.zeros(n)
+    big[2] = 1e39
+    assert np.all(np.isfinite(v1.predict(big)[0]))                       # clipped, as before
+    with pytest.raises(ValueError, match=r"^observation: expected finite elements, got \[2\] = nan"):
+        v1.predict(np.where(np.arange(n) == 2, np.nan, 0.0))
+    again = ex.load(v1.save(tmp_path / "v1.npz"))
+    assert json.loads(str(np.load(tmp_path / "v1.npz")["header"]))["format"] == 1 and "obs_low" not in np.load(
+        tmp_path / "v1.npz").files
+    run = load_run(folder)
+    cached = ex.exported_run(run, save=False).model.policy
+    assert cached.format_version == 1
+    shipped.unlink()
+    remade = ex.exported_run(load_run(folder)).model.policy
+    assert remade.format_version == 2 and ex.load(shipped).format_version == 2
+    np.testing.assert_array_equal(remade.obs_high, run.observation_space.high.astype(np.float64))
+    with pytest.raises(ValueError, match=r"observation\[2\] = 1e\+39"):
+        remade.predict(big)
+    env = gym.make(run.env_id, **run.env_kwargs)
+    obs, _ = env.reset(seed=0)
+    for _ in range(50):
+        a = v1.predict(obs)[0]
+        for p in (again, cached, remade):
+            np.testing.assert_array_equal(p.predict(obs)[0], a)
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            obs, _ = env.reset()

@@ -175,6 +175,9 @@ def test_exported_run_follows_its_files(tmp_path):
     run = load_run(folder)
     again = exported_run(run)
     assert again.model.policy.meta["sha256"] != sha and load(export_path(folder / "model.zip")).meta["sha256"] != sha
+    remade = load(export_path(folder / "model.zip"))                # version 2: the observation space's bounds
+    assert remade.format_version == 2
+    np.testing.assert_array_equal(remade.obs_high, run.observation_space.high.astype(np.float64))
     env = gym.make(ENV, actuation="continuous")
     obs, _ = env.reset(seed=3)
     sb3, exp = RunPolicy(run), RunPolicy(again)
