@@ -34,9 +34,9 @@ What is exported (the deterministic ``predict(obs, deterministic=True)`` path):
   refuses an element beyond float32's range (SB3 feeds float32 tensors). Checked in the
   forward pass's compiled call, before the network. The file format is version
   :data:`FORMAT_VERSION`; :func:`load` also reads version 1, which holds no bounds: its
-  ``predict`` refuses NaN, ±inf without statistics (with them ±inf is clipped as SB3's
-  ``normalize_obs`` clips it) and, without statistics, an element beyond float32's range,
-  and nothing else.
+  ``predict`` refuses NaN and ±inf and, without statistics, an element beyond float32's
+  range, and nothing else (with statistics a large finite element is clipped as SB3's
+  ``normalize_obs`` clips it).
 
 Anything else (CNN or dict observations, recurrent policies, other action spaces, unknown
 layers) raises a ``TypeError`` that names it; a file, an array or an observation that does not
@@ -227,8 +227,8 @@ class ExportedPolicy:
         self._n_in = n_in
         # the one compiled check of predict: [-limit, limit], within the observation space's
         # bounds where they are known; limit keeps out what the network cannot read (beyond
-        # float32 for raw observations) and, with bounds, ±inf
-        limit = FLOAT32_MAX if not self._norm else (FLOAT64_MAX if self.obs_low is not None else math.inf)
+        # float32 for raw observations) and ±inf (what normalisation would clip silently)
+        limit = FLOAT64_MAX if self._norm else FLOAT32_MAX
         self._box = np.array([np.full(n_in, -limit), np.full(n_in, limit)])
         if self.obs_low is not None:
             self._obs_low, self._obs_high = f64(self.obs_low).reshape(n_in), f64(self.obs_high).reshape(n_in)
@@ -348,9 +348,8 @@ class ExportedPolicy:
                 element beyond ±:data:`FLOAT32_MAX` (what SB3's float32 tensors hold); the
                 network's output for it is not finite (an overflow: the action would be NaN);
                 ``deterministic`` is False or ``state`` not None. An export without bounds (a
-                version-1 file) checks the elements for NaN, ±inf (±inf passes with
-                normalisation, clipped as SB3's ``normalize_obs`` clips it) and float32's range
-                only.
+                version-1 file) checks the elements for NaN, ±inf and (without normalisation)
+                float32's range only.
             TypeError: ``deterministic`` or ``episode_start`` of another type.
         """
         check_predict_arguments(state, episode_start, deterministic)

@@ -492,8 +492,9 @@ def test_a_version_1_file_loads_and_decides_as_before(tmp_path):
     big = np.zeros(n)
     big[2] = 1e39
     assert np.all(np.isfinite(v1.predict(big)[0]))                       # clipped, as before
-    with pytest.raises(ValueError, match=r"^observation: expected finite elements, got \[2\] = nan"):
-        v1.predict(np.where(np.arange(n) == 2, np.nan, 0.0))
+    for bad in (np.nan, np.inf, -np.inf):                                # inf is not clipped
+        with pytest.raises(ValueError, match=rf"^observation: expected finite elements, got \[2\] = {bad!r}"):
+            v1.predict(np.where(np.arange(n) == 2, bad, 0.0))
     again = ex.load(v1.save(tmp_path / "v1.npz"))
     assert json.loads(str(np.load(tmp_path / "v1.npz")["header"]))["format"] == 1 and "obs_low" not in np.load(
         tmp_path / "v1.npz").files
