@@ -472,10 +472,11 @@ def test_bad_observation_bounds_are_named(saved, kw, error, message):
 
 
 def test_a_version_1_file_loads_and_decides_as_before(tmp_path):
-    """A shipped zoo export (version 1, no bounds) decides as it did: only NaN and (without
-    statistics) ±inf and float32's range are refused, an element far outside the space is
-    clipped by the normalisation; saved again it stays version 1. exported_run reuses it while
-    it fits the model, and a re-made export is version 2, deciding the same."""
+    """A version-1 export (a zoo file without its bounds, as version 1 holds it) decides as the
+    network does: only NaN, ±inf and (without statistics) float32's range are refused, a finite
+    element far outside the space is clipped by the normalisation; saved again it stays version 1.
+    exported_run reuses it while it fits the model, and a re-made export is version 2, deciding
+    the same."""
     import json
 
     from agents import zoo
@@ -485,6 +486,8 @@ def test_a_version_1_file_loads_and_decides_as_before(tmp_path):
     folder = tmp_path / "seed0"
     shutil.copytree(src, folder)
     shipped = folder / "best_model_export.npz"
+    assert ex.load(shipped).format_version == 2                         # the zoo's files have their bounds
+    dataclasses.replace(ex.load(shipped), obs_low=None, obs_high=None).save(shipped)
     assert json.loads(str(np.load(shipped)["header"]))["format"] == 1
     v1 = ex.load(shipped)
     assert v1.format_version == 1 and v1.obs_low is None and v1.obs_mean is not None
@@ -516,3 +519,21 @@ def test_a_version_1_file_loads_and_decides_as_before(tmp_path):
         obs, _, term, trunc, _ = env.step(a)
         if term or trunc:
             obs, _ = env.reset()
+
+
+def test_every_zoo_export_holds_its_observation_bounds():
+    """The shipped exports are format 2, their bounds the observation space of the env their
+    run was trained on (so a zoo export used alone refuses what is outside it)."""
+    import json
+
+    from agents import zoo
+
+    files = sorted(zoo.ZOO.glob("*/*/seed*/best_model_export.npz"))
+    assert len(files) == 54
+    for f in files:
+        pol = ex.load(f)
+        config = json.loads((f.parent / "config.json").read_text())
+        space = gym.make(config["env_id"], **config["env_kwargs"]).observation_space
+        assert pol.format_version == 2, f
+        np.testing.assert_array_equal(pol.obs_low, space.low.astype(np.float64).reshape(pol.obs_shape), err_msg=str(f))
+        np.testing.assert_array_equal(pol.obs_high, space.high.astype(np.float64).reshape(pol.obs_shape), err_msg=str(f))
