@@ -396,7 +396,9 @@ def test_the_exported_forward_pass_rejects_non_finite_observations():
     model = exported_run(load_run("agents/zoo/DoubleIntegrator/ppo/seed0"), save=False).model
     obs = np.zeros(model.observation_space.shape, np.float32)
     model.predict(obs)
-    with pytest.raises(ValueError, match=r"^observation: expected finite elements, got \[2\] = "):
+    # the zoo's exports hold their observation bounds (format 2): refused in the words of every observation check
+    with pytest.raises(ValueError, match=r"^observation: expected finite elements inside the observation space; "
+                                         r"observation\[2\] = nan"):
         model.predict(np.where(np.arange(obs.size) == 2, np.nan, obs))
 
 
