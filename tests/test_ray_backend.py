@@ -350,12 +350,17 @@ def test_a_killed_sweep_leaves_no_process_and_no_scratch_folder(tmp_path, sig):
             time.sleep(0.2)
         assert _alive(seen) == [] and not scratch.exists()
     finally:
-        for pid in [driver.pid] + _alive(seen):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except OSError:
-                pass
-        driver.wait()
+        _kill_all(driver, seen)
+
+
+def _kill_all(driver: subprocess.Popen, seen: dict[int, str]) -> None:
+    """SIGKILL the driver and whatever of ``seen`` still runs, then reap the driver (a test's cleanup)."""
+    for pid in [driver.pid] + _alive(seen):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+    driver.wait()
 
 
 def _alive(seen: dict[int, str]) -> list[int]:
@@ -428,12 +433,7 @@ def test_the_reaper_ends_a_killed_drivers_processes_then_runs_its_cleanup(tmp_pa
             time.sleep(0.05)
         assert _alive(seen) == [] and mark.read_text() == "cleaned"
     finally:
-        for pid in [driver.pid] + _alive(seen):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except OSError:
-                pass
-        driver.wait()
+        _kill_all(driver, seen)
 
 
 def test_the_reaper_of_a_driver_that_ends_normally_kills_nothing(tmp_path):
@@ -497,12 +497,7 @@ def test_a_killed_ray_run_leaves_no_process_and_its_rerun_completes(tmp_path, si
         rows = json.loads((out / "results.json").read_text())["rows"]
         assert len(rows) == 6 and all(r["status"] == "ok" for r in rows.values())
     finally:
-        for pid in [driver.pid] + _alive(seen):
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except OSError:
-                pass
-        driver.wait()
+        _kill_all(driver, seen)
 
 
 def test_tasks_failed_reports_the_last_line_without_colour_codes():
