@@ -62,7 +62,6 @@ import json
 import math
 import os
 import shlex
-import signal
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
@@ -646,11 +645,6 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
     return store
 
 
-def _interrupt(signum: int, frame) -> None:
-    """SIGTERM handler: stop the run as a Ctrl-C does."""
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def guarded(call: Callable[[], object], out) -> tuple[int, object]:
     """A command line's run: (0, what ``call`` returned); (2, None) after a ValueError (printed),
     (1, None) after Ray tasks that failed on every attempt (printed; the others' results are in
@@ -725,15 +719,14 @@ def main(argv: list[str] | None = None) -> int:
         print("note: SB3 models run on every env whose spaces match theirs; name the env with --env",
               file=sys.stderr)
     command = "python -m benchmarks.run " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    previous = signal.signal(signal.SIGTERM, _interrupt)       # SIGTERM stops the run like Ctrl-C
-    try:
+    from .ray_backend import sigterm_interrupts     # (ray is not imported)
+
+    with sigterm_interrupts():                      # SIGTERM stops the run like Ctrl-C
         rc, store = guarded(lambda: run_suite(
             args.suite, envs=args.env, policy_specs=args.policy, actuations=args.actuation, out=out,
             n_cases=args.cases, seed=args.seed, jobs=args.jobs, max_time=args.max_time,
             observation=args.observation, plots=not args.no_plots, command=command.strip(),
             bounds=args.bounds, backend=args.backend, address=args.address), out)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     if rc:
         return rc
     print(store.markdown())
