@@ -11,7 +11,11 @@ Per env × actuation:
     python -m benchmarks.plots results/thesis [--jobs J]     # (re)draw from saved traces
 
 A trace file that cannot be read (cut short, empty, of an unknown env: :func:`load_trace`) is
-left out with a warning naming it: the plots are drawn from the others.
+left out with a warning naming it: the plots are drawn from the others. Each PNG is written
+atomically through a temporary file named for its process (``qtoc_envs.files.pid_tmp``: the
+plots are drawn after the run lets go of its folder's lock, and ``python -m benchmarks.plots``
+may draw them meanwhile); :func:`plot_all` first removes those whose writers no longer run (a
+killed plotter's).
 """
 from __future__ import annotations
 
@@ -27,12 +31,12 @@ import gymnasium as gym
 import numpy as np
 
 import qtoc_envs  # noqa: F401  (registers the ids)
+from qtoc_envs import files as qfiles
 from qtoc_envs.render import MAX_POINTS, render_history
 from qtoc_envs.tasks import TASKS
 
 from .episode import UNITS
 from .scenarios import ACTUATIONS
-from .tables import atomic_write
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
            "tab:cyan", "tab:gray", "tab:red")
@@ -106,7 +110,7 @@ def _decimate(x: np.ndarray, n: int) -> np.ndarray:
 
 def comparison(env_id: str, actuation: str, traces: list[dict], path: Path) -> None:
     """The controlled quantities of every policy over time, with reference, band and limits, as the
-    PNG ``path`` (written atomically, ``benchmarks.tables.atomic_write``)."""
+    PNG ``path`` (written atomically, :func:`write_png`)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -144,7 +148,13 @@ def comparison(env_id: str, actuation: str, traces: list[dict], path: Path) -> N
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    atomic_write(path, buf.getvalue())
+    write_png(path, buf.getvalue())
+
+
+def write_png(path: Path, data: bytes) -> None:
+    """Write the PNG bytes ``data`` to ``path`` atomically, through this process's temporary file
+    (``qtoc_envs.files.pid_tmp``); an OSError names the file."""
+    qfiles.write_atomic(path, data, tmp=qfiles.pid_tmp)
 
 
 def _plot_group(out: Path, env_id: str, act: str, files: list[str]) -> list[Path]:
@@ -162,7 +172,7 @@ def _plot_group(out: Path, env_id: str, act: str, files: list[str]) -> list[Path
         p = plot_dir / f"{short}_{act}_{safe}.png"
         buf = io.BytesIO()
         mpimg.imsave(buf, render_history(env, _history(tr)), format="png")
-        atomic_write(p, buf.getvalue())
+        write_png(p, buf.getvalue())
         written.append(p)
     env.close()
     return written
@@ -172,6 +182,7 @@ def plot_all(out: str | Path, jobs: int = 1) -> list[Path]:
     """Draw every plot from ``out/traces`` into ``out/plots`` (``jobs`` processes); returns the files."""
     out = Path(out)
     (out / "plots").mkdir(exist_ok=True)
+    qfiles.remove_left_by_dead(out / "plots")
     groups: dict[tuple[str, str], list[str]] = {}
     for f in sorted((out / "traces").glob("*.npz")):
         try:

@@ -37,7 +37,8 @@ which the kernel releases when the run's process dies, however it dies; the work
 ``benchmarks.ray_backend.session`` when the run is SIGKILLed. SIGTERM stops a run like Ctrl-C, on
 either backend (the finished cases are saved; exit status 130). An unreadable
 ``results.json`` (truncated, empty, or valid JSON of another shape: ``tables.check_results``)
-is set aside as ``results.json.damaged`` with a warning naming it, and the run goes on from
+is set aside as ``results.json.damaged`` (``.damaged.2``, … beside an earlier one, which is kept)
+with a warning naming it, and the run goes on from
 ``results.json.bak`` (the cases after that copy are rerun) or, without a good copy, from
 nothing; an unusable heartbeat in ``.lock`` is ignored with a warning naming it; the temporary
 files a killed run's writes left (``results.json.tmp``, a trace's ``.npz.tmp``) are removed by the
@@ -86,7 +87,10 @@ MAX_JOBS = 256
 RESULTS = ("results.json", "results.csv", "results.md")
 #: The other files the runner writes in a results folder (beside each file, its ``.tmp`` while it is
 #: written) and its folders.
-OTHER_FILES = ("results.json.bak", "results.json.damaged", ".lock")
+OTHER_FILES = ("results.json.bak", ".lock")
+#: The suffix of a results.json set aside as unreadable (``results.json.damaged``, then ``.damaged.2``, …:
+#: ``qtoc_envs.files.set_aside``).
+DAMAGED = ".damaged"
 FOLDERS = ("traces", "plots")
 #: While it waits for its workers, a run rewrites its wall-time entry in DIR/.lock this often [s].
 HEARTBEAT_S = 1.0
@@ -177,7 +181,8 @@ def leftover_tmps(out: Path) -> list[Path]:
     (``tables.atomic_write``'s ``<name>.tmp``): beside each of :data:`RESULTS` and
     :data:`OTHER_FILES`, and every ``.tmp`` in ``traces`` (the ones there, of the traces). While
     no run holds the lock, those that exist are a killed run's. ``plots`` is not among them: the
-    plots are drawn after the run lets go of the lock."""
+    plots are drawn after the run lets go of the lock, through temporary files named for their
+    process, which ``plots.plot_all`` removes once their writers are gone."""
     found = [files.beside(out / n) for n in RESULTS + OTHER_FILES]
     traces = out / FOLDERS[0]
     if traces.is_dir():
@@ -207,7 +212,7 @@ class Store:
         except OSError:
             holder = self._heartbeat(warn=False).get("pid")
             self._lock.close()
-            raise SystemExit(f"--out {out}: another benchmark run{f' (pid {holder})' if holder else ''} is "
+            raise ValueError(f"out: {str(out)!r}: another benchmark run{f' (pid {holder})' if holder else ''} is "
                              "writing there; wait for it or use another --out") from None
         self.path = out / "results.json"
         self.backup = out / "results.json.bak"
@@ -254,10 +259,11 @@ class Store:
 
     def _read_results(self) -> dict | None:
         """results.json, else results.json.bak, else None; a results.json whose content is not the
-        runner's is moved to results.json.damaged, with a warning naming both files. A file the
+        runner's is moved to results.json.damaged (``.damaged.2``, … where that name is taken: an
+        earlier damaged file is kept), with a warning naming both files. A file the
         system does not let this run read (no permission, an I/O error) is a ValueError naming it:
         it may be good, so it is left as it is."""
-        damaged = []
+        damaged, kept = [], ""
         for path in (self.path, self.backup):
             if not path.exists():
                 continue
@@ -271,14 +277,14 @@ class Store:
             except (ValueError, TypeError, RecursionError) as exc:    # UnicodeDecodeError: a ValueError
                 damaged.append(f"{path} ({exc})")
                 if path == self.path:
-                    os.replace(path, path.with_name(path.name + ".damaged"))
+                    kept = f", kept as {files.set_aside(path, DAMAGED).name}"
                 continue
             if damaged:
-                print(f"warning: unreadable {'; '.join(damaged)}, kept as results.json.damaged; going on from "
+                print(f"warning: unreadable {'; '.join(damaged)}{kept}; going on from "
                       f"{path} (cases finished after it was written are rerun)", file=sys.stderr)
             return data
         if damaged:
-            print(f"warning: unreadable {'; '.join(damaged)}, kept as results.json.damaged; no good copy "
+            print(f"warning: unreadable {'; '.join(damaged)}{kept}; no good copy "
                   f"({self.backup.name}): every case is rerun", file=sys.stderr)
         return None
 
@@ -288,7 +294,7 @@ class Store:
         other = [key for key in ("suite", "max_time", "observation", "seed") if key in old and old[key] != meta[key]]
         if other and data.get("rows"):
             key = other[0]
-            raise SystemExit(f"--out {self.out}: holds results with {key}={old[key]!r}, this run has "
+            raise ValueError(f"out: {str(self.out)!r} holds results with {key}={old[key]!r}, this run has "
                              f"{meta[key]!r}; use another --out")
         if data is not None and not other:     # a folder without rows takes any configuration (not its bounds)
             self.rows = data.get("rows", {})

@@ -21,6 +21,7 @@ Only the standard library and :mod:`qtoc_envs.checks`: ``benchmarks`` and ``agen
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import re
 import shutil
@@ -96,6 +97,33 @@ def write_atomic(path: str | Path, data: str | bytes | Callable[[BinaryIO], Any]
                 with contextlib.suppress(OSError):
                     name.unlink(missing_ok=True)
         raise
+
+
+def set_aside(path: str | Path, suffix: str) -> Path:
+    """Rename the file ``path`` to ``<name><suffix>``, or where that exists already to the first free
+    ``<name><suffix>.2``, ``.3``, …: an earlier file set aside is never overwritten (a hard link to
+    the new name, then ``path`` unlinked; a rename checked for the name where the file system has
+    no links). Returns the new path.
+
+    Raises:
+        OSError: naming ``path`` (``qtoc_envs.checks.naming``), e.g. a folder without write
+            permission.
+    """
+    path = Path(path)
+    with naming(path):
+        for k in itertools.count(1):
+            target = path.with_name(path.name + suffix + ("" if k == 1 else f".{k}"))
+            try:
+                os.link(path, target, follow_symlinks=False)
+            except FileExistsError:
+                continue
+            except OSError:
+                if target.exists() or target.is_symlink():
+                    continue
+                os.replace(path, target)
+                return target
+            path.unlink()
+            return target
 
 
 def writer(name: str) -> int | None:

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +23,7 @@ from benchmarks import aggregate, bound_cache, plots, tables
 from benchmarks.episode import case_bound
 from benchmarks.run import main, run_suite
 from benchmarks.scenarios import cases
+from qtoc_envs import files as qfiles
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The PMSMTorque continuous step's bound, as shipped (65 samples: the thesis case).
@@ -362,6 +366,35 @@ def test_damaged_traces_are_left_out_of_the_plots_with_a_warning(folders, tmp_pa
     assert "expected the traces folder of a thesis run, found nothing" in _usage_error(
         plots.main, [str(tmp_path / "none")], capsys)
     assert "jobs: expected an integer" in _usage_error(plots.main, [str(out), "--jobs", "0"], capsys)
+
+
+def test_a_killed_plotters_temporary_file_is_removed_by_the_next_plots(folders, tmp_path, capsys, monkeypatch):
+    """The plots were written through ``<name>.png.tmp`` (the runner's locked-folder names) though
+    they are drawn outside the lock: a killed plotter's temporary file stayed in ``plots/`` for
+    good. Now a PNG goes through its process's ``.<name>.png.<pid>@<host>.tmp``, and the next
+    plots remove those whose writers are gone (a running writer's is kept)."""
+    out = _copy(folders, "thesis", tmp_path)
+    (out / "plots").mkdir()
+    with subprocess.Popen([sys.executable, "-c", "pass"]) as proc:
+        proc.wait()
+    dead = out / "plots" / f".DoubleIntegrator_finite.png.{proc.pid}@{qfiles.host()}.tmp"
+    live = qfiles.pid_tmp(out / "plots" / "Another_finite.png")          # this process runs
+    dead.write_bytes(b"\x89PNG part")
+    live.write_bytes(b"\x89PNG part")
+    seen = []
+    real = qfiles.write_atomic
+
+    def spy(path, data, *, tmp, backup=None):
+        seen.append(tmp(Path(path)).name)
+        return real(path, data, tmp=tmp, backup=backup)
+
+    monkeypatch.setattr(qfiles, "write_atomic", spy)
+    assert plots.main([str(out), "--jobs", "1"]) == 0
+    capsys.readouterr()
+    assert not dead.exists() and live.exists()
+    assert len(seen) == 3 and all(n.startswith(".") and n.endswith(f".png.{os.getpid()}@{qfiles.host()}.tmp")
+                                  for n in seen)
+    assert sorted(p.name for p in (out / "plots").iterdir() if p.name.endswith(".tmp")) == [live.name]
 
 
 def test_the_thesis_runner_draws_its_plots_past_a_damaged_trace(folders, tmp_path, capsys):

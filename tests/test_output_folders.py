@@ -373,3 +373,27 @@ def test_a_temporary_file_is_judged_dead_only_on_the_machine_that_wrote_it(tmp_p
     assert run_files(tmp_path) == [there]
     assert sorted(files.remove_left_by_dead(tmp_path)) == sorted([tmp_path / here, tmp_path / old])
     assert os.listdir(tmp_path) == [there]
+
+
+def test_a_file_set_aside_never_overwrites_one_set_aside_before(tmp_path, monkeypatch):
+    """A second damaged results.json replaced the first results.json.damaged (``os.replace``):
+    ``files.set_aside`` takes the first free name, with hard links and without them."""
+    path = tmp_path / "results.json"
+    for k, expected in enumerate(["results.json.damaged", "results.json.damaged.2", "results.json.damaged.3"]):
+        path.write_text(f"copy {k}")
+        assert files.set_aside(path, ".damaged") == tmp_path / expected and not path.exists()
+    (tmp_path / "results.json.damaged.5").write_text("a later one")
+
+    def no_links(*args, **kwargs):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "link", no_links)
+    path.write_text("copy 3")
+    assert files.set_aside(path, ".damaged") == tmp_path / "results.json.damaged.4"
+    path.write_text("copy 4")
+    assert files.set_aside(path, ".damaged") == tmp_path / "results.json.damaged.6"
+    assert [(tmp_path / f"results.json.damaged{s}").read_text() for s in ("", ".2", ".3", ".4", ".5", ".6")] == \
+        ["copy 0", "copy 1", "copy 2", "copy 3", "a later one", "copy 4"]
+    monkeypatch.undo()
+    with pytest.raises(FileNotFoundError, match="results.json"):
+        files.set_aside(path, ".damaged")

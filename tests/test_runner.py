@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import math
 import textwrap
 
@@ -211,10 +212,31 @@ def test_one_run_per_output_folder(tmp_path):
     from benchmarks.run import Store
     meta = {"suite": "thesis", "max_time": None, "observation": "full", "seed": 0, "command": ""}
     first = Store(tmp_path, meta)
-    with pytest.raises(SystemExit, match="another benchmark run"):
+    with pytest.raises(ValueError, match="another benchmark run"):
         Store(tmp_path, meta)
     first.close()
     Store(tmp_path, meta).close()
+
+
+def test_a_busy_folder_or_one_of_another_configuration_is_a_usage_error(tmp_path, capsys):
+    """A folder another run writes, or one that holds rows of another configuration, was a
+    SystemExit of status 1 (agents.train refuses its folders with 2): both are now refusals of
+    ``--out`` (exit 2, naming it), with the folder as it was."""
+    from benchmarks.run import Store
+    out = tmp_path / "o"
+    assert main(["--suite", "random", "--cases", "1", *QUICK, "--policy", "zero", "--out", str(out)]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".lock"}
+    assert main([*QUICK, "--policy", "zero", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"out: {str(out)!r} holds results with suite='random', this run has 'thesis'" in err
+    holder = Store(out, {"suite": "random", "max_time": MAX_TIME, "observation": "full", "seed": 0, "command": ""})
+    try:
+        assert main(["--suite", "random", "--cases", "1", *QUICK, "--policy", "zero", "--out", str(out)]) == 2
+        assert f"out: {str(out)!r}: another benchmark run (pid {os.getpid()}) is writing there" in capsys.readouterr().err
+    finally:
+        holder.close()
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".lock"} == before
 
 
 @pytest.mark.parametrize("argv,message", [

@@ -161,7 +161,7 @@ def test_lock_of_a_dead_run_does_not_block_and_its_time_is_counted(tmp_path):
         proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT, env=_env(),
                                 stdout=subprocess.PIPE, text=True)
         assert proc.stdout.readline().strip() == "held"
-        with pytest.raises(SystemExit, match=rf"another benchmark run \(pid {proc.pid}\)"):
+        with pytest.raises(ValueError, match=rf"another benchmark run \(pid {proc.pid}\)"):
             Store(tmp_path, meta)
         proc.kill()
         proc.wait()
@@ -194,7 +194,7 @@ def test_a_killed_runs_temporary_files_are_removed_by_the_next_run(tmp_path):
         for path in kept + left[1:]:                  # (as if that run were writing these too)
             path.write_bytes(b"part")
         assert all(p.is_file() for p in kept + left)
-        with pytest.raises(SystemExit, match="another benchmark run"):
+        with pytest.raises(ValueError, match="another benchmark run"):
             Store(tmp_path, meta)
         assert all(p.is_file() for p in kept + left)
     finally:
@@ -224,10 +224,13 @@ def test_damaged_results_json_goes_on_from_the_last_good_copy(tmp_path, capsys, 
     assert _rows(out) == complete
     assert set(rerun) == set(complete) - set(backup_rows)        # only what the copy lacked
     # both copies damaged: named, set aside, and every case rerun
-    (out / "results.json").write_text(damage)
+    (out / "results.json").write_text(damage + " ")
     (out / "results.json.bak").write_text(damage)
     rerun.clear()
     run_suite("random", out=out, after_each=lambda k, r: rerun.append(k), **kwargs)
     err = capsys.readouterr().err
-    assert "no good copy" in err and "every case is rerun" in err
+    assert "no good copy" in err and "every case is rerun" in err and "kept as results.json.damaged.2" in err
     assert set(rerun) == set(complete) and _rows(out) == complete
+    # the second damaged file is set aside beside the first, which is kept
+    assert (out / "results.json.damaged").read_text() == damage
+    assert (out / "results.json.damaged.2").read_text() == damage + " "
