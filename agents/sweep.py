@@ -43,7 +43,6 @@ stale scratch folders on its node too (:func:`clear_stale_scratch`).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import hashlib
 import itertools
 import json
@@ -51,12 +50,12 @@ import os
 import re
 import shutil
 import sys
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from benchmarks.ray_backend import _start_time, sigterm_interrupts
+from benchmarks.ray_backend import clear_stale_scratch as clear_stale
+from benchmarks.ray_backend import scratch, scratch_root, sigterm_interrupts
 from qtoc_envs import checks
 
 from .algos import get_algo
@@ -197,7 +196,7 @@ def _summary(folder: str | Path, status: str) -> dict[str, Any]:
 
 
 def _scratch_root() -> Path:
-    return Path(tempfile.gettempdir()) / "qtoc-sweep"
+    return scratch_root("sweep")
 
 
 def _scratch(trial: Trial) -> Path:
@@ -207,37 +206,11 @@ def _scratch(trial: Trial) -> Path:
     return _scratch_root() / tag
 
 
-def _owner(path: Path) -> tuple[int, str] | None:
-    """The (pid, start time) an owner file names, or None for a file that cannot be read as one."""
-    try:
-        pid, started = path.read_text().split()
-        return int(pid), started
-    except (OSError, ValueError):
-        return None
-
-
 def clear_stale_scratch() -> list[Path]:
-    """Remove this node's scratch folders whose owner is gone (the trial's worker process, named
+    """Remove this node's trial scratch folders whose owner is gone (the trial's worker process, named
     by the ``<tag>.owner`` file beside the folder: a killed sweep's), and the folders without an
-    owner file; returns what was removed."""
-    root = _scratch_root()
-    try:
-        entries = list(root.iterdir())
-    except OSError:
-        return []
-    removed = []
-    for path in entries:
-        marker = path if path.suffix == ".owner" else path.with_name(path.name + ".owner")
-        owner = _owner(marker)
-        if owner is not None and _start_time(owner[0]) == owner[1]:
-            continue
-        if path.suffix != ".owner":
-            shutil.rmtree(path, ignore_errors=True)
-            removed.append(path)
-        if owner is not None or path.suffix == ".owner":
-            with contextlib.suppress(OSError):
-                marker.unlink()
-    return removed
+    owner file (``benchmarks.ray_backend.clear_stale_scratch``); returns what was removed."""
+    return clear_stale(_scratch_root())
 
 
 def run_trial(trial: Trial) -> dict[str, Any]:
@@ -247,24 +220,14 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     driver writes the files into ``trial.folder``."""
     from .train import train
 
-    scratch = _scratch(trial)
-    owner = scratch.with_name(scratch.name + ".owner")
-    owner.parent.mkdir(parents=True, exist_ok=True)
-    owner.write_text(f"{os.getpid()} {_start_time(os.getpid())}\n")      # before the folder: never unowned
-    clear_stale_scratch()
-    shutil.rmtree(scratch, ignore_errors=True)
-    try:
+    with scratch(_scratch(trial)) as folder:
         train(trial.env_id, trial.algo, seed=trial.seed, timesteps=trial.timesteps, n_envs=trial.n_envs,
-              env_kwargs=trial.env_kwargs, hp=trial.hp, out=scratch, threads=trial.threads, conf=trial.conf,
+              env_kwargs=trial.env_kwargs, hp=trial.hp, out=folder, threads=trial.threads, conf=trial.conf,
               eval_freq=trial.eval_freq, eval_cases=trial.eval_cases, eval_bounds=trial.eval_bounds,
               checkpoint_freq=trial.checkpoint_freq,
               progress_bar=False, tensorboard=False)
-        files = {str(f.relative_to(scratch)): f.read_bytes() for f in sorted(scratch.rglob("*")) if f.is_file()}
-        return {**_summary(scratch, "trained"), "files": files}
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
-        with contextlib.suppress(OSError):
-            owner.unlink()
+        files = {str(f.relative_to(folder)): f.read_bytes() for f in sorted(folder.rglob("*")) if f.is_file()}
+        return {**_summary(folder, "trained"), "files": files}
 
 
 def _land(folder: Path, files: dict[str, bytes]) -> None:

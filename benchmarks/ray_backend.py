@@ -10,7 +10,14 @@ and hands each result to a callback in the driver as soon as it arrives. The ben
 this way and writes every result into the same resumable, atomically written
 ``results.json``/``.csv``/``.md`` as the local runner, in the driver: workers never write the
 output folder, so a cluster's nodes need no shared file system for it. A row's plot trace is
-written by the worker into a temporary folder of its own node and shipped back with the row.
+written by the worker into a scratch folder of its own node (:func:`scratch`) and shipped back
+with the row.
+
+Scratch folders (:func:`scratch`): a worker's folder on its node under ``<tmp>/qtoc-<kind>/``
+with an owner file naming the worker process; a worker killed while it holds one (SIGKILL, its
+node's out-of-memory killer) leaves both, and the next :func:`scratch` of that kind on the node
+removes the folders whose owners are gone (:func:`clear_stale_scratch`; ``agents.sweep``'s
+trials and the benchmark's traces).
 
 Connecting (:func:`connect`): no address is ``ray.init()``: the cluster that ``ray start`` made
 on this machine if there is one (or ``$RAY_ADDRESS``), else a new local instance with one worker
@@ -37,6 +44,7 @@ import importlib
 import os
 import re
 import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -131,6 +139,64 @@ def _start_time(pid: int) -> str | None:
             pass
         return "?"
     return None if fields[0] in ("Z", "X") else fields[19]
+
+
+def scratch_root(kind: str) -> Path:
+    """This node's folder of the scratch folders of ``kind`` (``<tmp>/qtoc-<kind>``)."""
+    return Path(tempfile.gettempdir()) / f"qtoc-{kind}"
+
+
+def _owner(path: Path) -> tuple[int, str] | None:
+    """The (pid, start time) an owner file names, or None for a file that cannot be read as one."""
+    try:
+        pid, started = path.read_text().split()
+        return int(pid), started
+    except (OSError, ValueError):
+        return None
+
+
+def clear_stale_scratch(root: Path) -> list[Path]:
+    """Remove the scratch folders in ``root`` whose owner is gone (the process, of that start
+    time, that the ``<name>.owner`` file beside the folder names: a killed worker's), the folders
+    without an owner file, and owner files without a live owner; returns the folders removed."""
+    try:
+        entries = list(root.iterdir())
+    except OSError:
+        return []
+    removed = []
+    for path in entries:
+        marker = path if path.suffix == ".owner" else path.with_name(path.name + ".owner")
+        owner = _owner(marker)
+        if owner is not None and _start_time(owner[0]) == owner[1]:
+            continue
+        if path.suffix != ".owner":
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+        if owner is not None or path.suffix == ".owner":
+            with contextlib.suppress(OSError):
+                marker.unlink()
+    return removed
+
+
+@contextlib.contextmanager
+def scratch(folder: Path) -> Iterator[Path]:
+    """The scratch folder ``folder`` (a name under a :func:`scratch_root`) owned by this process for
+    the ``with`` block: its owner file ``<folder>.owner`` (this process's pid and start time) is
+    written first, so the folder is never unowned; then the stale folders of its root are removed
+    (:func:`clear_stale_scratch`) and ``folder`` is made empty (what a dead earlier attempt of the
+    same name left is gone). Both are removed at the block's end."""
+    owner = folder.with_name(folder.name + ".owner")
+    owner.parent.mkdir(parents=True, exist_ok=True)
+    owner.write_text(f"{os.getpid()} {_start_time(os.getpid())}\n")
+    try:
+        clear_stale_scratch(folder.parent)
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir()
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            owner.unlink()
 
 
 def _descendants(pid: int) -> list[int]:
@@ -351,15 +417,16 @@ def _stream(ray, fn, items, on_result, max_retries, num_cpus, heartbeat, period_
 
 
 def _run_task_shipping_traces(task: tuple) -> tuple[tuple, dict[str, bytes]]:
-    """On a worker: ``benchmarks.run.run_task(task)`` with a row's trace written to a temporary
-    folder of this node; (its result, {trace file name: bytes})."""
+    """On a worker: ``benchmarks.run.run_task(task)`` with a row's trace written to a scratch folder
+    of this node (:func:`scratch`, kind ``traces``, one per worker process); (its result, {trace
+    file name: bytes})."""
     from .run import run_task
 
     if task[0] != "row" or task[-1] is None:
         return run_task(task), {}
-    with tempfile.TemporaryDirectory(prefix="qtoc-traces-") as tmp:
-        result = run_task(task[:-1] + (tmp,))
-        return result, {p.name: p.read_bytes() for p in Path(tmp).iterdir() if p.is_file()}
+    with scratch(scratch_root("traces") / f"{os.getpid()}") as tmp:
+        result = run_task(task[:-1] + (str(tmp),))
+        return result, {p.name: p.read_bytes() for p in tmp.iterdir() if p.is_file()}
 
 
 def run_benchmark_tasks(tasks: list[tuple], done: Callable[[tuple], None], heartbeat: Callable[[], None], *,

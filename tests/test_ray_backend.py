@@ -146,6 +146,30 @@ def test_thesis_traces_come_back_from_the_workers(local_ray, tmp_path):
             np.testing.assert_array_equal(a[k], b[k])
 
 
+def test_a_killed_workers_trace_folder_is_removed_by_the_next_task(tmp_path, monkeypatch):
+    """A worker wrote a row's trace into ``tempfile.TemporaryDirectory(prefix="qtoc-traces-")``: a
+    worker SIGKILLed meanwhile left the folder in the node's /tmp for good. Now it is an owned
+    scratch folder (``ray_backend.scratch``), and the next task on the node removes those whose
+    owners are gone; its own is gone after it (no Ray needed: the task function is called here)."""
+    import tempfile
+
+    from benchmarks import ray_backend
+    from benchmarks.scenarios import cases
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    root = tmp_path / "qtoc-traces"
+    with subprocess.Popen([sys.executable, "-c", "pass"]) as proc:
+        proc.wait()
+    (root / str(proc.pid)).mkdir(parents=True)
+    (root / str(proc.pid) / "trace.npz").write_bytes(b"part")
+    (root / f"{proc.pid}.owner").write_text(f"{proc.pid} 12345\n")
+    case = cases("thesis", ["DoubleIntegrator"], ["finite"], max_time=2e-3)[0]
+    result, traces = ray_backend._run_task_shipping_traces(("row", case, "zero", "full", str(tmp_path / "out")))
+    assert result[0] == "row" and result[2]["status"] == "ok"
+    assert len(traces) == 1 and next(iter(traces.values()))[:2] == b"PK"           # the row's .npz
+    assert list(root.iterdir()) == [] and not (tmp_path / "out").exists()
+
+
 def test_a_killed_worker_task_is_retried_no_row_lost_or_duplicated(local_ray, tmp_path):
     marker = local_ray / "killed_once"
     spec = ["ray_kill_helpers:kill_once", "zero"]

@@ -217,6 +217,7 @@ def test_describe_failure_strips_colours_and_tells_a_bad_argument_from_a_crash()
 
 
 def test_clear_stale_scratch_keeps_live_owners_only(tmp_path, monkeypatch):
+    from benchmarks import ray_backend
     import os
     import tempfile
 
@@ -225,7 +226,7 @@ def test_clear_stale_scratch_keeps_live_owners_only(tmp_path, monkeypatch):
     for name in ("live", "dead", "unowned"):
         (root / name).mkdir(parents=True)
         (root / name / "model.zip").write_bytes(b"x")
-    (root / "live.owner").write_text(f"{os.getpid()} {sw._start_time(os.getpid())}\n")
+    (root / "live.owner").write_text(f"{os.getpid()} {ray_backend._start_time(os.getpid())}\n")
     (root / "dead.owner").write_text("999999999 12345\n")                 # beyond any pid_max
     (root / "orphan.owner").write_text("999999999 1\n")
     (root / "reused.owner").write_text(f"{os.getpid()} 1\n")              # this pid, another start time
