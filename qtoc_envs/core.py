@@ -6,6 +6,7 @@ array operations. The scalar env is the batch of one; the vector env the batch o
 """
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from dataclasses import dataclass, fields
@@ -152,6 +153,20 @@ def episode_steps(task: Task, actuation: str, h: float) -> int:
     n = registered_steps(task)
     h0 = default_sampling_time(actuation)
     return n if h == h0 else max(1, int(round(n * h0 / h)))
+
+
+class _UniformEnds:
+    """A stand-in for the generator ``Task.sample`` draws from (its draws are ``rng.random()``,
+    mapped to U(lo, hi)): the k-th draw is ``ends[k]``, 0 or 1 (0 past the end), so the sample
+    is one corner of the box of its uniform draws; ``calls`` counts the draws."""
+
+    def __init__(self, ends: tuple[float, ...]) -> None:
+        self.ends, self.calls = ends, 0
+
+    def random(self) -> float:
+        value = self.ends[self.calls] if self.calls < len(self.ends) else 0.0
+        self.calls += 1
+        return value
 
 
 class DriveCore:
@@ -358,6 +373,7 @@ class DriveCore:
         if self.observation == "measured":
             self._encoder_step = family.encoder_step(self.params)
         self._fused = kernels.StepKernel(self)
+        self._check_random_starts()
 
     def _fastest_time_constant(self) -> float:
         """The plant's fastest time constant τ [s]; with ``params_range`` the least over the corners
@@ -447,6 +463,32 @@ class DriveCore:
             if after > limit:
                 raise ValueError(f"load_step: |torque + load_torque| + friction = {after:.6g} exceeds the load "
                                  f"observation's bound ±{limit:.6g}")
+
+    def _check_random_starts(self) -> None:
+        """Every random start (``Task.sample``: a reset without a scenario or state) passes the
+        reset's checks (:meth:`reset_rows`: states within the trip limits) on ``params`` and on
+        every corner of ``params_range``, so the default reset works for every seed: the starts
+        depend on the plant (the abstract two-mass system's steady state x_0 = σ x_3, the induction
+        motor magnetised to its flux), and each start's signals are largest at a corner of the box
+        of its uniform draws, so those corners are reset on a scratch batch."""
+        sets = [("params", [(self.params, ())])]
+        if self.params_range is not None:
+            sets.append(("params_range", [(params, tuple(values.values())) for params, values in
+                                          (self.params_range.apply(c) for c, _ in self.params_range.corners())]))
+        counter = _UniformEnds(())
+        self.task.sample(counter, self.params)
+        ends = list(itertools.product((0.0, 1.0), repeat=counter.calls))
+        for name, draws in sets:
+            starts = [(self.task.sample(_UniformEnds(e), params), (params, drawn))
+                      for params, drawn in draws for e in ends]
+            try:
+                self.reset_rows(self.new_batch(len(starts)), np.arange(len(starts)),
+                                [sc for sc, _ in starts], [draw for _, draw in starts])
+            except ValueError as exc:
+                raise ValueError(f"{name}: some random starts of {self.task.id} on these parameters (the default "
+                                 f"reset: {self.task.random_description}) fail the reset's check of the start "
+                                 f"({str(exc).partition(': ')[2]}), so the default reset would fail on some seeds; "
+                                 f"expected parameters on which every random start is within the limits") from None
 
     # ------------------------------------------------------------------ batches and resets
     def new_batch(self, n: int) -> Batch:

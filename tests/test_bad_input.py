@@ -447,6 +447,39 @@ def test_b7_the_random_starts_loads_count_at_construction(eid, sign):
         env.reset(seed=seed)
 
 
+@pytest.mark.parametrize("eid, name, factor, inside, limit", [
+    ("qtoc/AbstractTwoMass-v0", "tau3", 4.0, 2.9, "x0"),   # σ = 5.48: x_0^ss = σ x_3 reaches 27.4 > 20.48
+    ("qtoc/AbstractTwoMass-v0", "k_u", 0.2, 0.35, "x0"),
+    ("qtoc/IMSpeed-v0", "L_m", 0.07, 0.15, "i_mag"),      # magnetised to 0.6 Wb: i_d = ψ/L_m = 27 A > 20 A
+])
+@pytest.mark.filterwarnings("ignore:v_dc = 565 V")        # the IM with L_m × 0.15 needs more than û
+def test_b7_the_random_starts_on_the_params_count_at_construction(eid, name, factor, inside, limit):
+    """The random starts depend on the plant (AbstractTwoMass starts in the steady state (10.14)
+    at x_3 ~ U(±5), x_0 = σ x_3; IMSpeed magnetised to 0.6 Wb): an env whose ``params`` put some
+    of them beyond a trip limit was made, and then its default reset failed on some seeds with
+    "state: x0 = 24.3 is beyond its trip limit" (AbstractTwoMass, tau3 × 4: 20 of 100 seeds; no
+    state was given), and the vector env's step raised it from an autoreset. Now such params,
+    or a params_range with such a corner, are refused at construction, naming the argument;
+    parameters just inside reset on every seed."""
+    nominal = getattr(gym.make(eid).unwrapped.params, name)
+    bad = {name: factor * nominal}
+    pattern = rf"^params: .*random starts.*{limit} = .* is beyond its trip limit"
+    with pytest.raises(ValueError, match=pattern):
+        gym.make(eid, params=bad)
+    with pytest.raises(ValueError, match=pattern):
+        gym.make_vec(eid, num_envs=2, params=bad)
+    low, high = sorted((1.0, factor))
+    with pytest.raises(ValueError, match=rf"^params_range: .*random starts.*{limit} = .* is beyond its trip limit"):
+        gym.make(eid, params_range={name: (low, high)})
+    env = gym.make(eid, params={name: inside * nominal})
+    for seed in range(100):
+        env.reset(seed=seed)
+    venv = gym.make_vec(eid, num_envs=4, params_range={name: tuple(sorted((1.0, inside)))}, max_episode_steps=2)
+    venv.reset(seed=0)
+    for _ in range(60):
+        venv.step(venv.action_space.sample())
+
+
 @pytest.mark.parametrize("eid", [t.id for t in qtoc_envs.TASKS.values() if t.has_load and not t.is_abstract])
 def test_b7_loads_have_one_bound_in_either_observation_mode(eid):
     """The measured observation has no load element, and its loads went unchecked: IMSpeed
