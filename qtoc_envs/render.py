@@ -66,9 +66,8 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
         ax.plot(sig("i_d"), sig("i_q"), color="tab:blue", lw=0.8, label="trajectory")
         phi = np.linspace(0, 2 * math.pi, 361)
         ax.plot(i_max * np.cos(phi), i_max * np.sin(phi), "k--", lw=0.8, label="|i| = i_max")
-        k = (m.L_d - m.L_q) / m.psi_m                       # (2.35): i_d + k(i_d² − i_q²) = 0
-        i_d = np.linspace(0.0, -1.2 * i_max, 400) if k < 0 else np.linspace(0.0, 1.2 * i_max, 400)
-        i_q = np.sqrt(np.maximum(i_d ** 2 + i_d / k, 0.0)) if k != 0 else np.abs(i_d) * np.inf
+        # (2.35) as (4.2)-(4.3) give it per current magnitude (the i_q axis when L_d = L_q), to the box's corner
+        i_d, i_q = np.array([m.mtpa_currents(i_n) for i_n in np.linspace(0.0, 1.8 * i_max, 400)]).T
         ax.plot(i_d, i_q, color="tab:red", lw=1.0, label="MTPA (2.35)")
         ax.plot(i_d, -i_q, color="tab:red", lw=1.0)
         t_ref = ref.get("T_e", 0.0)

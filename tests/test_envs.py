@@ -447,6 +447,32 @@ def test_render_rgb_array(eid):
     assert plain.render() is None                          # no render mode: nothing drawn
 
 
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("L_d", [10e-3, 5e-3, 15e-3])      # surface-mounted (L_d = L_q), as Table 2.1, L_d > L_q
+def test_render_draws_the_mtpa_curve_of_the_plant(L_d):
+    """The PMSMTorque phase plane's MTPA curve is the plant's (``PMSMParams.mtpa_currents``). With
+    L_d = L_q it was i_q = |i_d|·∞ (0·∞ a RuntimeWarning, nothing drawn) though the MTPA of a
+    surface-mounted machine is the i_q axis."""
+    from matplotlib.figure import Figure
+    from qtoc_envs.render import _phase_plane
+
+    env = gym.make("qtoc/PMSMTorque-v0", render_mode="rgb_array", params={"L_d": L_d, "L_q": 10e-3})
+    env.reset(seed=0, options={"scenario": "step"})
+    env.step(0)
+    ax = Figure().add_subplot()
+    _phase_plane(ax, env.unwrapped, env.unwrapped._history)
+    curves = [line for line in ax.lines if line.get_label() == "MTPA (2.35)"]
+    assert len(curves) == 1
+    m = env.unwrapped.params
+    i_d, i_q = curves[0].get_xdata(), curves[0].get_ydata()
+    assert len(i_d) > 100 and np.isfinite(i_d).all() and np.isfinite(i_q).all()
+    for n in (3.0, 10.0):
+        mtpa = m.mtpa_currents(n)
+        k = np.argmin(np.abs(np.hypot(i_d, i_q) - n))
+        np.testing.assert_allclose((i_d[k], i_q[k]), mtpa, atol=0.1)
+    assert env.render().shape[2] == 3
+
+
 # ----------------------------------------------------------------------------- env step = plant integrator
 @pytest.mark.parametrize("eid", ["qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/TwoMassTorsion-v0"])
 @pytest.mark.parametrize("mode", ["finite", "average", "switched"])
