@@ -5,6 +5,8 @@ import copy
 
 import numpy as np
 
+from qtoc_envs import checks
+
 from .registry import Policy, register
 
 
@@ -21,7 +23,8 @@ class ZeroPolicy(Policy):
 
 
 class RandomPolicy(Policy):
-    """Uniform random actions from the action space, seeded by ``seed``.
+    """Uniform random actions from the action space, seeded by ``seed`` (None or an integer
+    ≥ 0, as the envs' reset seed; None: fresh entropy at each :meth:`reset`).
 
     It samples from its own copy of the space: two random policies on one env (or anything
     else sampling the env's space) do not share, or advance, each other's generator.
@@ -31,7 +34,7 @@ class RandomPolicy(Policy):
 
     def __init__(self, env, seed: int = 0) -> None:
         super().__init__(env)
-        self._seed = seed
+        self._seed = checks.seed("seed", seed)
         self._space = copy.deepcopy(env.action_space)
         self.reset()
 

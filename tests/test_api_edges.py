@@ -82,6 +82,24 @@ def test_bad_predict_arguments_name_themselves():
     policy.predict(obs, state=None, episode_start=np.True_, deterministic=np.False_)
 
 
+@pytest.mark.parametrize("actuation", ["finite", "continuous"])
+def test_random_policy_seed_is_checked_as_a_reset_seed(actuation):
+    """``baselines.make("random", env, seed=...)``: a bad seed was Gymnasium's own
+    ``gymnasium.error.Error`` ("Seed must be a python integer") without the argument's name,
+    ``seed=True`` was taken as 1 and NumPy's integers, which the envs' reset takes, were
+    refused. Now the seed is checked as the envs' (``qtoc_envs.checks.seed``)."""
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation=actuation)
+    obs, _ = env.reset(seed=0)
+    for seed, error in [(-1, ValueError), (True, TypeError), (1.5, TypeError), ("3", TypeError),
+                        (np.array([1, 2]), TypeError)]:
+        with pytest.raises(error, match=r"^seed: expected None or a non-negative integer"):
+            baselines.make("random", env, seed=seed)
+    for seed in (np.int64(3), 2 ** 70):
+        twins = [baselines.make("random", env, seed=s) for s in (seed, int(seed))]
+        np.testing.assert_array_equal(*[[p.predict(obs)[0] for _ in range(5)] for p in twins])
+    baselines.make("random", env, seed=None).predict(obs)
+
+
 @pytest.mark.parametrize("env_id,kwargs", [
     ("qtoc/PMSMSpeed-v0", {"actuation": "continuous", "observation": "measured"}),
     ("qtoc/DoubleIntegrator-v0", {"actuation": "continuous"}),
