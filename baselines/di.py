@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from qtoc_envs import checks
 from qtoc_envs.physics import switching_curves
 
 from .abstract import AbstractPolicy
@@ -254,7 +255,7 @@ class SQTOCDI(DIPolicy):
 
     def __init__(self, env, k: float = K_LINEAR) -> None:
         super().__init__(env)
-        self.k = float(k)
+        self.k = checks.real("k", k, positive=True)
 
     def decide(self, x):
         x0, x1, x1_ref, d = x

@@ -64,7 +64,7 @@ from numba import njit
 
 # the compiled costs and errors live with the env's inner loop (qtoc_envs.control.mpc)
 from qtoc_envs.control.mpc import clipped_switching_term, torque_flux_cost, torque_flux_errors  # noqa: F401
-from qtoc_envs.checks import real
+from qtoc_envs.checks import flag, real
 from qtoc_envs.physics.formulas import PY, im_torque_constant
 from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
 
@@ -170,6 +170,7 @@ class IMPolicy(Policy):
         self._held = md.plant == "im_held"
         self.observer = self.encoder = None
         self._di_cache: dict = {}
+        flux_observer = flag("flux_observer", flux_observer, optional=True)
         if md.observation == "measured" and flux_observer is False:
             raise ValueError("flux_observer: observation='measured' has no flux; the observer must run")
         if flux_observer is None:

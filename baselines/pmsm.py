@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from qtoc_envs import checks
 from qtoc_envs.physics.formulas import PY
 from qtoc_envs.physics.params import DIParams
 
@@ -66,7 +67,7 @@ class PMSMPolicy(Policy):
         self.h = md.h
         self.v_dc = md.v_dc
         self.voltages = candidate_voltages(md.v_dc)
-        self.advance_angle = bool(advance_angle)
+        self.advance_angle = checks.flag("advance_angle", advance_angle)
         self._index = {n: j for j, n in enumerate(md.observation_names)}
         self._scale = md.obs_scale
         self.i_max = md.constants["i_max"]
@@ -285,7 +286,7 @@ class SQTOCSpeed(PMSMPolicy):
     def __init__(self, env, advance_angle: bool = True, k: float = K_LINEAR) -> None:
         super().__init__(env, advance_angle)
         self.di = self.speed_di()
-        self.k = float(k)
+        self.k = checks.real("k", k, positive=True)
 
     def torque_reference(self, o: list[float], state: tuple[float, float, float, float]) -> float:
         """T_e* [N m]: the DI SQTOC's x_0 reference at the (delay-compensated) state."""

@@ -94,6 +94,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from qtoc_envs import checks
 from qtoc_envs.control.inner import TWO_MASS_FS_CURRENT_MARGIN
 from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
 
@@ -181,7 +182,7 @@ class TwoMassDrivePolicy(PMSMPolicy):
         self.last_T_ref = 0.0
         self.last_u = 0.0
         self.i_fs_max = FS_CURRENT_MARGIN * self.i_max
-        self.fs_sigma_delta = bool(sigma_delta)
+        self.fs_sigma_delta = checks.flag("sigma_delta", sigma_delta)
         self.lqr_exit = self.tuning.lqr_exit
         self.fs_step = self.h * self.abstract.u_max / self.abstract.tau0
         self.fs_carry = 0.0

@@ -85,6 +85,17 @@ def integer(name: str, value: object, lo: int, hi: int) -> int:
     return v
 
 
+def flag(name: str, value: object, *, optional: bool = False) -> bool | None:
+    """A switch: a bool (Python or NumPy), or with ``optional`` also None; not a truthy value
+    (``"False"`` from a YAML or command line, 0, 1, NaN) that Python would take as one."""
+    if optional and value is None:
+        return None
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}: expected {'None or ' if optional else ''}a bool (True or False), got "
+                        f"{type(value).__name__} {show(value)}")
+    return bool(value)
+
+
 def choice(name: str, value: object, allowed: tuple[str, ...]) -> str:
     """One of the strings ``allowed``."""
     if not isinstance(value, str):

@@ -100,6 +100,34 @@ def test_random_policy_seed_is_checked_as_a_reset_seed(actuation):
     baselines.make("random", env, seed=None).predict(obs)
 
 
+@pytest.mark.parametrize("env_id,env_kwargs,name,kwargs,error,text", [
+    ("qtoc/PMSMTorque-v0", {}, "fs_mpc", {"advance_angle": "False"}, TypeError, "advance_angle: expected a bool"),
+    ("qtoc/PMSMPosition-v0", {}, "sqtoc", {"advance_angle": None}, TypeError, "advance_angle: expected a bool"),
+    ("qtoc/PMSMSpeed-v0", {"observation": "measured"}, "fs_mpc", {"advance_angle": 0}, TypeError,
+     "advance_angle: expected a bool"),
+    ("qtoc/TwoMassTorsion-v0", {}, "sqtoc", {"sigma_delta": "no"}, TypeError, "sigma_delta: expected a bool"),
+    ("qtoc/IMFlux-v0", {}, "fs_mpc", {"flux_observer": "yes"}, TypeError, "flux_observer: expected None or a bool"),
+    ("qtoc/PMSMSpeed-v0", {"actuation": "continuous"}, "sqtoc", {"k": float("nan")}, ValueError,
+     "k: expected a finite number"),
+    ("qtoc/PMSMSpeed-v0", {"actuation": "continuous"}, "sqtoc", {"k": "0.3"}, TypeError, "k: expected a real number"),
+    ("qtoc/DoubleIntegrator-v0", {"actuation": "continuous"}, "sqtoc", {"k": -0.2}, ValueError,
+     "k: expected a positive number"),
+])
+def test_policy_keyword_arguments_are_checked(env_id, env_kwargs, name, kwargs, error, text):
+    """The controllers' switches and gains went unchecked: ``advance_angle="False"`` (a YAML or
+    command-line string) was True, ``sigma_delta="no"`` and ``flux_observer="yes"`` likewise,
+    ``k=nan`` ran the SQTOC speed loop on a NaN linear-law gain without a word and ``k="0.3"``
+    was converted. Now a switch is a bool (NumPy's too) and k a positive finite number."""
+    env = gym.make(env_id, **env_kwargs)
+    with pytest.raises(error, match=f"^{text}"):
+        baselines.make(name, env, **kwargs)
+    obs, _ = env.reset(seed=0, options={"scenario": "step"})
+    switch = next(iter(kwargs))
+    if switch != "k":
+        plain, numpy = (baselines.make(name, env, **{switch: v}) for v in (False, np.False_))
+        assert plain.predict(obs)[0] == numpy.predict(obs)[0]
+
+
 @pytest.mark.parametrize("env_id,kwargs", [
     ("qtoc/PMSMSpeed-v0", {"actuation": "continuous", "observation": "measured"}),
     ("qtoc/DoubleIntegrator-v0", {"actuation": "continuous"}),
