@@ -87,6 +87,8 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
+from qtoc_envs import checks
+from qtoc_envs.core import CURRENT_NOISE_MAX
 from qtoc_envs.physics.formulas import to_dq
 from qtoc_envs.physics.plants import im_rhs_row, pmsm_rhs_row, two_mass_rhs_row
 
@@ -437,7 +439,8 @@ class ReducedOrderEKF:
             ``TwoMassParams.kernel()``).
         h: sampling period [s].
         encoder_step: encoder resolution [electrical rad] (R of θ = (angle_noise · step)²/12).
-        current_noise: std σ_i [A] of the current measurement noise assumed in R.
+        current_noise: std σ_i [A] of the current measurement noise assumed in R, in
+            [0, 10 A] as the env's ``current_noise``.
         tuning: Q/R/P_0 (default the drive's ``OBSERVER_MODELS[drive].tuning``).
     """
 
@@ -450,8 +453,7 @@ class ReducedOrderEKF:
             raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
         if not (encoder_step > 0):
             raise ValueError(f"encoder_step: expected a positive angle [rad], got {encoder_step!r}")
-        if not (current_noise >= 0):
-            raise ValueError(f"current_noise: expected a non-negative std [A], got {current_noise!r}")
+        current_noise = checks.real("current_noise", current_noise, 0.0, CURRENT_NOISE_MAX)
         self.drive = drive
         self.names = record.names
         self.kernel = kernel

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+from qtoc_envs import checks
 from qtoc_envs.physics.formulas import PY
 from qtoc_envs.physics.params import IMParams
 
@@ -55,15 +56,15 @@ class CurrentModelFluxObserver:
         h: sampling period [s].
         rotation: ``"exact"`` (rotor-frame Euler, rotation by Δθ; default) or ``"euler"``
             (the literal stationary-frame (B.2); biased at speed, see the module docstring).
+        prefix: put before ``rotation`` in its error (the IM controllers' ``observer_``).
     """
 
-    def __init__(self, params: IMParams, h: float, rotation: str = "exact") -> None:
+    def __init__(self, params: IMParams, h: float, rotation: str = "exact", *, prefix: str = "") -> None:
         if not isinstance(params, IMParams):
             raise ValueError(f"params: expected IMParams, got {type(params).__name__}")
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
             raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
-        if rotation not in ROTATIONS:
-            raise ValueError(f"rotation: expected one of {ROTATIONS}, got {rotation!r}")
+        checks.choice(f"{prefix}rotation", rotation, ROTATIONS)
         self.params = params
         self.h = float(h)
         self.rotation = rotation
@@ -140,21 +141,25 @@ class EncoderSpeed:
 
     Args:
         params: IM parameters (p, J_m). h: period [s]. method: see above.
-        bandwidth: ω_o [rad/s] (tracking). window: M [periods] (difference). held: see above.
+        bandwidth: ω_o [rad/s] (tracking). window: M [periods] (difference), at most
+        :data:`MAX_WINDOW`. held: see above. prefix: put before ``method``, ``bandwidth`` and
+        ``window`` in their errors (the IM controllers' ``speed_``).
     """
 
     METHODS = ("tracking", "difference")
+    #: Most periods of the difference quotient: 1e5 periods are 3 s at the default h, longer than
+    #: every task's episode.
+    MAX_WINDOW = 100_000
 
     def __init__(self, params: IMParams, h: float, method: str = "tracking",
-                 bandwidth: float = 2 * math.pi * 20, window: int = 32, held: bool = False) -> None:
-        if method not in self.METHODS:
-            raise ValueError(f"method: expected one of {self.METHODS}, got {method!r}")
-        if isinstance(window, bool) or not isinstance(window, int) or window < 1:
-            raise ValueError(f"window: expected a positive integer number of periods, got {window!r}")
+                 bandwidth: float = 2 * math.pi * 20, window: int = 32, held: bool = False, *,
+                 prefix: str = "") -> None:
+        checks.choice(f"{prefix}method", method, self.METHODS)
+        window = checks.integer(f"{prefix}window", window, 1, self.MAX_WINDOW)
         if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
             raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
-        if not (isinstance(bandwidth, (int, float)) and math.isfinite(bandwidth) and 0 < bandwidth * h < 0.5):
-            raise ValueError(f"bandwidth: expected ω_o [rad/s] with 0 < ω_o h < 0.5, got {bandwidth!r}")
+        if not 0 < checks.real(f"{prefix}bandwidth", bandwidth) * h < 0.5:
+            raise ValueError(f"{prefix}bandwidth: expected ω_o [rad/s] with 0 < ω_o h < 0.5, got {bandwidth!r}")
         self.h = float(h)
         self.method = method
         self.window = window

@@ -176,10 +176,10 @@ class IMPolicy(Policy):
         if flux_observer is None:
             flux_observer = self.FLUX_OBSERVER_DEFAULT
         if md.observation == "measured" or flux_observer:
-            self.observer = CurrentModelFluxObserver(md.params, md.h, observer_rotation)
+            self.observer = CurrentModelFluxObserver(md.params, md.h, observer_rotation, prefix="observer_")
         if md.observation == "measured":
             self.encoder = EncoderSpeed(md.params, md.h, speed_method, speed_bandwidth, speed_window,
-                                        held=self._held)
+                                        held=self._held, prefix="speed_")
         IMPolicy.reset(self)          # subclasses build their loops fresh after this
 
     def reset(self) -> None:

@@ -592,3 +592,20 @@ def test_two_mass_load_speed_pi_in_measured_mode(actuation):
     assert abs(w_l[-1] - OMEGA_L_REF) <= 0.01 * OMEGA_L_REF
     transient, last = fc_amplitude(T_s, h, 0.10, 0.15), fc_amplitude(T_s, h, T_end - 0.05, T_end)
     assert last <= 0.01 and last <= 0.1 * transient, (last, transient)
+
+
+@pytest.mark.parametrize("noise,error,text", [
+    ("x", TypeError, r"^current_noise: expected a real number"),
+    (True, TypeError, r"^current_noise: expected a real number"),
+    (-1.0, ValueError, r"^current_noise: expected a number in \[0, 10\]"),
+    (float("nan"), ValueError, r"^current_noise: expected a finite number"),
+    (1e300, ValueError, r"^current_noise: expected a number in \[0, 10\]"),
+])
+def test_the_filters_current_noise_is_checked_as_the_envs(noise, error, text):
+    """The EKF's assumed current noise (``baselines.make(..., current_noise=σ)`` on a measured
+    env): "x" was a TypeError of a comparison ("'>=' not supported …"), 1e300 an OverflowError
+    of σ², True was σ = 1 A. Now it is checked as the env's ``current_noise`` (0 … 10 A)."""
+    env = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous", observation="measured")
+    with pytest.raises(error, match=text):
+        baselines.make("sqtoc", env, current_noise=noise)
+    baselines.make("sqtoc", env, current_noise=np.float32(0.1))

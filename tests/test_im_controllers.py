@@ -92,6 +92,26 @@ def test_registered_names(env_id, actuation, names, observation):
         assert make(name, env).model.env_id == env_id
 
 
+@pytest.mark.parametrize("kwargs,error,text", [
+    ({"speed_method": "x"}, ValueError, r"^speed_method: expected one of \('tracking', 'difference'\)"),
+    ({"speed_method": None}, TypeError, r"^speed_method: expected one of"),
+    ({"speed_bandwidth": "x"}, TypeError, r"^speed_bandwidth: expected a real number"),
+    ({"speed_bandwidth": -1.0}, ValueError, r"^speed_bandwidth: expected ω_o \[rad/s\] with 0 < ω_o h < 0.5"),
+    ({"speed_bandwidth": 1e300}, ValueError, r"^speed_bandwidth: expected ω_o \[rad/s\] with 0 < ω_o h < 0.5"),
+    ({"speed_window": 0}, ValueError, r"^speed_window: expected an integer in \[1, "),
+    ({"speed_window": 2.0}, TypeError, r"^speed_window: expected an integer"),
+    ({"observer_rotation": "x"}, ValueError, r"^observer_rotation: expected one of \('exact', 'euler'\)"),
+])
+def test_measured_mode_observer_arguments_name_themselves(kwargs, error, text):
+    """The measured-mode observer arguments of the IM controllers were checked by the observers
+    under their own names: ``speed_bandwidth=-1`` was "bandwidth: …", ``observer_rotation="x"``
+    "rotation: …", and ``speed_bandwidth="x"`` a ValueError. Now each error names the
+    controller's argument, a wrong type a TypeError."""
+    env = gym.make(SPEED, actuation="finite", observation="measured")
+    with pytest.raises(error, match=text):
+        make("fs_mpc", env, **kwargs)
+
+
 def test_wrong_env_or_name_is_a_clear_error():
     env = gym.make(FLUX, actuation="finite")
     with pytest.raises(ValueError, match="available"):
