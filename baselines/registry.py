@@ -15,6 +15,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 from numba import njit
 
+from qtoc_envs.checks import real
 from qtoc_envs.control.inner import CASCADE_TASKS
 from qtoc_envs.core import DriveCore, EnvDescription
 from qtoc_envs.physics.params import with_overrides
@@ -23,11 +24,15 @@ from qtoc_envs.tasks import TASKS
 
 def own_tuning(tuning, cls: type):
     """A controller's ``tuning=`` argument: ``cls()`` (its defaults) for None, else an instance
-    of the frozen dataclass ``cls``; anything else a TypeError naming ``tuning``."""
+    of the frozen dataclass ``cls``; anything else a TypeError naming ``tuning``. Every field
+    of a controller's tuning is a positive finite number (a bool, NaN or 0 a TypeError or
+    ValueError naming ``tuning.<field>``)."""
     if tuning is None:
         return cls()
     if not isinstance(tuning, cls):
         raise TypeError(f"tuning: expected {cls.__name__}, got {type(tuning).__name__}")
+    for f in fields(tuning):
+        real(f"tuning.{f.name}", getattr(tuning, f.name), positive=True)
     return tuning
 
 

@@ -90,7 +90,6 @@ Tuned constants: :class:`TwoMassDriveTuning` (``sqtoc``) and :class:`TwoMassPISp
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -164,10 +163,6 @@ class TwoMassDrivePolicy(PMSMPolicy):
                  tuning: TwoMassDriveTuning | None = None) -> None:
         super().__init__(env, advance_angle)
         self.tuning = own_tuning(tuning, self.TUNING)
-        for f in dataclasses.fields(TwoMassDriveTuning):
-            value = getattr(self.tuning, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"tuning.{f.name}: expected a positive finite number, got {value!r}")
         md = self.model
         if not isinstance(md.params, TwoMassParams):
             raise ValueError(f"env: expected a two-mass drive (TwoMassParams), got {type(md.params).__name__}")
@@ -290,7 +285,7 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
                  omega_l_ref: float = OMEGA_L_REF, tuning: TwoMassPISpeedTuning | None = None) -> None:
         super().__init__(env, advance_angle, sigma_delta, tuning)
         pi_margin = self.tuning.pi_margin
-        if not (isinstance(pi_margin, (int, float)) and 0 < pi_margin <= 1):
+        if not pi_margin <= 1:                         # a positive finite number (own_tuning)
             raise ValueError(f"tuning.pi_margin: expected a share of T̂_e in (0, 1], got {pi_margin!r}")
         self.set_reference(omega_l_ref)
         kp, ki = pi_pole_placement(self.tms.J_l / self.m.p, self.tuning.omega_n, self.tuning.zeta)

@@ -54,3 +54,19 @@ def test_tuning_dataclass_is_the_controllers_own(name, env_id, actuation, cls, c
     with pytest.raises(TypeError, match="tuning"):
         baselines.make(name, gym.make(env_id, actuation=actuation), tuning={"omega_n": 1.0})
 
+
+
+@pytest.mark.parametrize("name,env_id,actuation,cls,change", CASES, ids=[f"{c[1].split('/')[1]}-{c[0]}" for c in CASES])
+def test_every_tuned_constant_is_a_positive_finite_number(name, env_id, actuation, cls, change):
+    """The tuned constants were taken as given: ``IMFOCTuning(slip_flux_floor=0)`` (a floor
+    turned off) was built and its first decision a ZeroDivisionError (the slip divides by the
+    floored flux, zero at the start), NaN likewise, ``True`` was 1. Every field of every
+    tuning is a positive finite number (each also has its own range where it has one)."""
+    env = gym.make(env_id, actuation=actuation)
+    for f in dataclasses.fields(cls):
+        for value, error, text in [(0.0, ValueError, "expected a positive number"),
+                                   (float("nan"), ValueError, "expected a finite number"),
+                                   (True, TypeError, "expected a real number"), ("1", TypeError, "expected a real number")]:
+            with pytest.raises(error, match=rf"^tuning\.{f.name}: {text}"):
+                baselines.make(name, env, tuning=dataclasses.replace(cls(), **{f.name: value}))
+    baselines.make(name, env, tuning=dataclasses.replace(cls(), **{k: np.float32(v) for k, v in change.items()}))
