@@ -295,9 +295,7 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
 
     def set_reference(self, omega_l_ref: float) -> None:
         """Set the load-speed reference [rad/s el.]."""
-        if not (isinstance(omega_l_ref, (int, float)) and math.isfinite(omega_l_ref)):
-            raise ValueError(f"omega_l_ref: expected a finite load speed [rad/s el.], got {omega_l_ref!r}")
-        self.omega_l_ref = float(omega_l_ref)
+        self.omega_l_ref = checks.real("omega_l_ref", omega_l_ref)
 
     def reset(self) -> None:
         super().reset()

@@ -230,6 +230,11 @@ def test_bad_arguments():
         baselines.make("sqtoc", env, tuning=TwoMassDriveTuning(lqr_exit=-1.0))
     with pytest.raises(TypeError, match="omega_l_ref"):
         baselines.make("sqtoc", env, omega_l_ref=1.0)
+    # a bool was taken as 1 rad/s, a string was a ValueError: the reference is checked as the envs' numbers
+    for bad in (True, "100"):
+        with pytest.raises(TypeError, match=r"^omega_l_ref: expected a real number"):
+            baselines.make("pi_sqtoc", env, omega_l_ref=bad)
+    baselines.make("pi_sqtoc", env, omega_l_ref=np.float32(100.0)).set_reference(np.int64(50))
     pmsm = gym.make("qtoc/PMSMSpeed-v0", actuation="continuous")
     with pytest.raises(ValueError, match="two-mass"):
         TwoMassSQTOC(pmsm)
