@@ -545,7 +545,7 @@ class DriveCore:
             base = self.task.scenarios[name]
         else:
             base = self.task.sample(rng, params)
-        state = dict(base.state)
+        state = base.state_on(params)
         if "state" in options:
             state = self._names("state", options["state"], self.state_names)
         reference = dict(base.reference)

@@ -63,6 +63,8 @@ class Scenario:
     """A named starting case: initial state, references and load, all in SI units.
 
     ``load_step`` = (time [s], new load torque [N m]) applied during the episode.
+    ``plant_state``: for a start that depends on the plant (the IM magnetised to its flux), the
+    state on the episode's parameters (``state`` is it on the task's preset).
     """
 
     state: dict[str, float]
@@ -70,6 +72,11 @@ class Scenario:
     load: float = 0.0
     load_step: tuple[float, float] | None = None
     description: str = ""
+    plant_state: Callable[[object], dict[str, float]] | None = None
+
+    def state_on(self, params: object) -> dict[str, float]:
+        """The starting state on the episode's plant ``params`` (a new dict)."""
+        return dict(self.state if self.plant_state is None else self.plant_state(params))
 
 
 @dataclass(frozen=True)
@@ -311,10 +318,12 @@ IM_SPEED = Task(
     limits=(Limit("i_mag", I_MAX, I_TRIP), Limit("psi", None, PSI_TRIP), Limit("omega", None, OMEGA_TRIP_IM)),
     scenarios={
         "step": Scenario(_im_magnetised(PSI_REF, P.IM_TABLE_2_2), {"omega": TWO_PI * 50, "psi": PSI_REF},
-                         description="ω 0 → 2π·50 rad/s after magnetisation to 0.6 Wb (Figs 8.3, 8.6)"),
+                         description="ω 0 → 2π·50 rad/s after magnetisation to 0.6 Wb (Figs 8.3, 8.6)",
+                         plant_state=lambda p: _im_magnetised(PSI_REF, p)),
         "load_step": Scenario(dict(_im_magnetised(PSI_REF, P.IM_TABLE_2_2), omega=TWO_PI * 25),
                               {"omega": TWO_PI * 25, "psi": PSI_REF}, 0.0, (10e-3, 3.0),
-                              description="at ω* = 2π·25, T_l 0 → 3 N m at 10 ms"),
+                              description="at ω* = 2π·25, T_l 0 → 3 N m at 10 ms",
+                              plant_state=lambda p: dict(_im_magnetised(PSI_REF, p), omega=TWO_PI * 25)),
     },
     sample=lambda rng, p: Scenario(dict(_im_magnetised(PSI_REF, p), omega=_u(rng, -TWO_PI * 50, TWO_PI * 50),
                                         theta=_u(rng, -math.pi, math.pi)),

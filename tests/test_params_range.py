@@ -365,3 +365,23 @@ def test_the_start_case_is_drawn_on_the_draw():
     for seed in range(3):
         info = env.reset(seed=seed)[1]
         assert info["state"]["i_alpha"] == 0.6 / info["params"]["L_m"] != 0.6 / env.unwrapped.params.L_m
+
+
+@pytest.mark.parametrize("scenario", ["step", "load_step"])
+def test_the_named_magnetised_starts_are_on_the_episodes_plant(scenario):
+    """IMSpeed's "step" and "load_step" start "after magnetisation to 0.6 Wb": their state was
+    fixed on Table 2.2 (i_α = 0.6 Wb / 0.318 H = 1.887 A) whatever the plant, so with
+    ``params={"L_m": 0.25}`` or a drawn L_m the rotor flux left 0.6 Wb from the first sample
+    (towards L_m i_α = 0.47 Wb) instead of being held. Now they are magnetised on the
+    episode's L_m, as the random starts are; on the thesis plant nothing changes."""
+    def start(**kwargs):
+        env = gym.make("qtoc/IMSpeed-v0", **kwargs)
+        info = env.reset(seed=1, options={"scenario": scenario})[1]
+        return env, info
+
+    _, thesis = start()
+    assert thesis["state"]["i_alpha"] == 0.6 / qtoc_envs.physics.params.IM_TABLE_2_2.L_m
+    env, info = start(params={"L_m": 0.25})
+    assert info["state"]["i_alpha"] == 0.6 / 0.25 and info["state"]["psi_alpha"] == 0.6
+    env, info = start(params_range={"L_m": (0.8, 0.9)})
+    assert info["state"]["i_alpha"] == 0.6 / info["params"]["L_m"]
