@@ -88,7 +88,7 @@ class DriveEnv(ModelAttributes, gym.Env):
         Atomic: a reset that raises (a bad seed or option) leaves the episode, its band and the
         generator as they were, so the next ``step`` goes on from the pre-reset state.
         """
-        checks.seed("seed", seed)
+        seed = checks.seed("seed", seed)                 # a Python int for Gymnasium (NumPy's too)
         rng, rng_seed = self._np_random, self._np_random_seed
         rng_state = None if rng is None else rng.bit_generator.state
         try:

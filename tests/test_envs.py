@@ -95,6 +95,21 @@ def test_seeded_runs_are_bitwise_reproducible_and_in_bounds(config):
         not _same(env.reset(seed=124)[1]["state"], i1["state"])
 
 
+@pytest.mark.parametrize("seed", [np.int64(5), np.uint32(5), np.int8(5)], ids=repr)
+def test_numpy_integer_seeds_seed_the_scalar_env_as_the_vector_env(seed):
+    """``reset(seed=np.int64(5))`` (a seed drawn with NumPy) was Gymnasium's own
+    ``gymnasium.error.Error`` ("Seed must be a python integer") in the scalar env, while the
+    vector env and ``qtoc_envs.checks.seed`` take NumPy integers; now it is seed 5 in both."""
+    env = gym.make("qtoc/PMSMSpeed-v0", observation="measured", current_noise=0.05)
+    assert _same(env.reset(seed=seed), gym.make("qtoc/PMSMSpeed-v0", observation="measured",
+                                                current_noise=0.05).reset(seed=5))
+    assert env.unwrapped.np_random_seed == 5 and type(env.unwrapped.np_random_seed) is int
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=1, observation="measured", current_noise=0.05)
+    np.testing.assert_array_equal(venv.reset(seed=seed)[0][0], env.reset(seed=seed)[0])
+    with pytest.raises(ValueError, match=r"^seed: expected None or a non-negative integer"):
+        env.reset(seed=np.int64(-1))
+
+
 @pytest.mark.parametrize("config", CONFIGS, ids=_ids)
 def test_env_pickles(config):
     eid, act, obs = config
