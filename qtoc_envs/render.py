@@ -53,6 +53,7 @@ def _gamma12(x1: np.ndarray, ti: P.TIParams, x0_max: float) -> np.ndarray:
 
 def _phase_plane(ax, env, history: list[dict]) -> None:
     core = env.core
+    params = env.episode_params                  # the episode's plant (a params_range draw)
     task = core.task
     tid = task.id.split("/")[1].split("-")[0]
     sig = lambda n: _series(history, "signals", n)          # noqa: E731
@@ -61,7 +62,7 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
     const = task.constants
     u_hat = core.u_max
     if tid == "PMSMTorque":
-        m = core.params
+        m = params
         i_max = const["i_max"]
         ax.plot(sig("i_d"), sig("i_q"), color="tab:blue", lw=0.8, label="trajectory")
         phi = np.linspace(0, 2 * math.pi, 361)
@@ -79,13 +80,13 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
         ax.set(xlim=(-lim, lim), ylim=(-lim, lim), xlabel="i_d [A]", ylabel="i_q [A]", aspect="equal")
     elif tid in ("PMSMSpeed", "IMSpeed", "DoubleIntegrator"):
         if tid == "DoubleIntegrator":
-            di, x0n, x1n, t_max = core.params, "x0", "x1", core.params.x0_max
+            di, x0n, x1n, t_max = params, "x0", "x1", params.x0_max
         elif tid == "PMSMSpeed":
             t_max = const["T_max"]
-            di, x0n, x1n = P.DIParams.from_pmsm_speed(core.params, t_max, core.actuation), "T_e", "omega"
+            di, x0n, x1n = P.DIParams.from_pmsm_speed(params, t_max, core.actuation), "T_e", "omega"
         else:
             t_max = const["T_max"]
-            di = P.DIParams.from_im_speed(core.params, const["psi_ref"], t_max, core.actuation)
+            di = P.DIParams.from_im_speed(params, const["psi_ref"], t_max, core.actuation)
             x0n, x1n = "T_e", "omega"
         x1_ref = ref.get(x1n, 0.0)
         ax.plot(sig(x0n), sig(x1n), color="tab:blue", lw=0.8, label="trajectory")
@@ -97,7 +98,7 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
                ylabel="x_1 = ω [rad/s el.]" if tid != "DoubleIntegrator" else "x_1",
                xlim=(-1.6 * t_max, 1.6 * t_max))
     elif tid == "IMFlux":
-        m = core.params
+        m = params
         psi_a, psi_b, psi = sig("psi_alpha"), sig("psi_beta"), sig("psi")
         safe = np.where(psi > 1e-9, psi, 1.0)
         i_d = np.where(psi > 1e-9, (sig("i_alpha") * psi_a + sig("i_beta") * psi_b) / safe, sig("i_alpha"))
@@ -110,10 +111,10 @@ def _phase_plane(ax, env, history: list[dict]) -> None:
         ax.set(xlabel="i_d [A] (flux frame)", ylabel="ψ_d = |ψ_r| [Wb]", ylim=(-0.05, 1.3 * max(psi_ref, 0.1)))
     elif tid in ("PMSMPosition", "TripleIntegrator"):
         if tid == "TripleIntegrator":
-            ti, x1n, x2n, w_max, t_max = core.params, "x1", "x2", core.params.x1_max, core.params.x0_max
+            ti, x1n, x2n, w_max, t_max = params, "x1", "x2", params.x1_max, params.x0_max
         else:
             w_max, t_max = const["omega_max"], const["T_max"]
-            ti, x1n, x2n = P.TIParams.from_pmsm_position(core.params, t_max, w_max, core.actuation), "omega", "theta"
+            ti, x1n, x2n = P.TIParams.from_pmsm_position(params, t_max, w_max, core.actuation), "omega", "theta"
         x2_ref = ref.get(x2n, 0.0)
         ax.plot(sig(x1n), sig(x2n), color="tab:blue", lw=0.8, label="trajectory")
         x1 = np.linspace(-w_max, w_max, 801)

@@ -488,6 +488,27 @@ def test_render_draws_the_mtpa_curve_of_the_plant(L_d):
     assert env.render().shape[2] == 3
 
 
+def test_render_draws_the_curves_of_the_episodes_plant():
+    """With ``params_range`` the phase plane's curves were the nominal plant's while the
+    trajectory was the drawn one's: an L_q drawn at 0.5 × the nominal still showed the nominal
+    MTPA curve. Now the curves are the episode's plant's (``env.unwrapped.episode_params``)."""
+    from matplotlib.figure import Figure
+    from qtoc_envs.render import _phase_plane
+
+    env = gym.make("qtoc/PMSMTorque-v0", render_mode="rgb_array", params_range={"L_q": (0.5, 0.6)})
+    env.reset(seed=0, options={"scenario": "step"})
+    env.step(0)
+    ax = Figure().add_subplot()
+    _phase_plane(ax, env.unwrapped, env.unwrapped._history)
+    curve = next(line for line in ax.lines if line.get_label() == "MTPA (2.35)")
+    i_d, i_q = curve.get_xdata(), curve.get_ydata()
+    k = np.argmin(np.abs(np.hypot(i_d, i_q) - 10.0))
+    drawn = env.unwrapped.episode_params
+    assert drawn != env.unwrapped.params
+    np.testing.assert_allclose((i_d[k], i_q[k]), drawn.mtpa_currents(10.0), atol=0.1)
+    assert abs(i_d[k] - env.unwrapped.params.mtpa_currents(10.0)[0]) > 0.3
+
+
 # ----------------------------------------------------------------------------- env step = plant integrator
 @pytest.mark.parametrize("eid", ["qtoc/PMSMSpeed-v0", "qtoc/IMSpeed-v0", "qtoc/TwoMassTorsion-v0"])
 @pytest.mark.parametrize("mode", ["finite", "average", "switched"])
