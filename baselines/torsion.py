@@ -90,10 +90,10 @@ Tuned constants: :class:`TwoMassDriveTuning` (``sqtoc``) and :class:`TwoMassPISp
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
+from qtoc_envs import checks
 from qtoc_envs.control.inner import TWO_MASS_FS_CURRENT_MARGIN
 from qtoc_envs.physics.params import AbstractTwoMassParams, TwoMassParams
 
@@ -163,10 +163,6 @@ class TwoMassDrivePolicy(PMSMPolicy):
                  tuning: TwoMassDriveTuning | None = None) -> None:
         super().__init__(env, advance_angle)
         self.tuning = own_tuning(tuning, self.TUNING)
-        for f in dataclasses.fields(TwoMassDriveTuning):
-            value = getattr(self.tuning, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"tuning.{f.name}: expected a positive finite number, got {value!r}")
         md = self.model
         if not isinstance(md.params, TwoMassParams):
             raise ValueError(f"env: expected a two-mass drive (TwoMassParams), got {type(md.params).__name__}")
@@ -181,7 +177,7 @@ class TwoMassDrivePolicy(PMSMPolicy):
         self.last_T_ref = 0.0
         self.last_u = 0.0
         self.i_fs_max = FS_CURRENT_MARGIN * self.i_max
-        self.fs_sigma_delta = bool(sigma_delta)
+        self.fs_sigma_delta = checks.flag("sigma_delta", sigma_delta)
         self.lqr_exit = self.tuning.lqr_exit
         self.fs_step = self.h * self.abstract.u_max / self.abstract.tau0
         self.fs_carry = 0.0
@@ -289,7 +285,7 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
                  omega_l_ref: float = OMEGA_L_REF, tuning: TwoMassPISpeedTuning | None = None) -> None:
         super().__init__(env, advance_angle, sigma_delta, tuning)
         pi_margin = self.tuning.pi_margin
-        if not (isinstance(pi_margin, (int, float)) and 0 < pi_margin <= 1):
+        if not pi_margin <= 1:                         # a positive finite number (own_tuning)
             raise ValueError(f"tuning.pi_margin: expected a share of T̂_e in (0, 1], got {pi_margin!r}")
         self.set_reference(omega_l_ref)
         kp, ki = pi_pole_placement(self.tms.J_l / self.m.p, self.tuning.omega_n, self.tuning.zeta)
@@ -299,9 +295,7 @@ class TwoMassPISpeed(TwoMassDrivePolicy):
 
     def set_reference(self, omega_l_ref: float) -> None:
         """Set the load-speed reference [rad/s el.]."""
-        if not (isinstance(omega_l_ref, (int, float)) and math.isfinite(omega_l_ref)):
-            raise ValueError(f"omega_l_ref: expected a finite load speed [rad/s el.], got {omega_l_ref!r}")
-        self.omega_l_ref = float(omega_l_ref)
+        self.omega_l_ref = checks.real("omega_l_ref", omega_l_ref)
 
     def reset(self) -> None:
         super().reset()

@@ -95,6 +95,21 @@ def test_seeded_runs_are_bitwise_reproducible_and_in_bounds(config):
         not _same(env.reset(seed=124)[1]["state"], i1["state"])
 
 
+@pytest.mark.parametrize("seed", [np.int64(5), np.uint32(5), np.int8(5)], ids=repr)
+def test_numpy_integer_seeds_seed_the_scalar_env_as_the_vector_env(seed):
+    """``reset(seed=np.int64(5))`` (a seed drawn with NumPy) was Gymnasium's own
+    ``gymnasium.error.Error`` ("Seed must be a python integer") in the scalar env, while the
+    vector env and ``qtoc_envs.checks.seed`` take NumPy integers; now it is seed 5 in both."""
+    env = gym.make("qtoc/PMSMSpeed-v0", observation="measured", current_noise=0.05)
+    assert _same(env.reset(seed=seed), gym.make("qtoc/PMSMSpeed-v0", observation="measured",
+                                                current_noise=0.05).reset(seed=5))
+    assert env.unwrapped.np_random_seed == 5 and type(env.unwrapped.np_random_seed) is int
+    venv = gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=1, observation="measured", current_noise=0.05)
+    np.testing.assert_array_equal(venv.reset(seed=seed)[0][0], env.reset(seed=seed)[0])
+    with pytest.raises(ValueError, match=r"^seed: expected None or a non-negative integer"):
+        env.reset(seed=np.int64(-1))
+
+
 @pytest.mark.parametrize("config", CONFIGS, ids=_ids)
 def test_env_pickles(config):
     eid, act, obs = config
@@ -445,6 +460,53 @@ def test_render_rgb_array(eid):
     plain = gym.make(eid)
     plain.reset(seed=0)
     assert plain.render() is None                          # no render mode: nothing drawn
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("L_d", [10e-3, 5e-3, 15e-3])      # surface-mounted (L_d = L_q), as Table 2.1, L_d > L_q
+def test_render_draws_the_mtpa_curve_of_the_plant(L_d):
+    """The PMSMTorque phase plane's MTPA curve is the plant's (``PMSMParams.mtpa_currents``). With
+    L_d = L_q it was i_q = |i_d|·∞ (0·∞ a RuntimeWarning, nothing drawn) though the MTPA of a
+    surface-mounted machine is the i_q axis."""
+    from matplotlib.figure import Figure
+    from qtoc_envs.render import _phase_plane
+
+    env = gym.make("qtoc/PMSMTorque-v0", render_mode="rgb_array", params={"L_d": L_d, "L_q": 10e-3})
+    env.reset(seed=0, options={"scenario": "step"})
+    env.step(0)
+    ax = Figure().add_subplot()
+    _phase_plane(ax, env.unwrapped, env.unwrapped._history)
+    curves = [line for line in ax.lines if line.get_label() == "MTPA (2.35)"]
+    assert len(curves) == 1
+    m = env.unwrapped.params
+    i_d, i_q = curves[0].get_xdata(), curves[0].get_ydata()
+    assert len(i_d) > 100 and np.isfinite(i_d).all() and np.isfinite(i_q).all()
+    for n in (3.0, 10.0):
+        mtpa = m.mtpa_currents(n)
+        k = np.argmin(np.abs(np.hypot(i_d, i_q) - n))
+        np.testing.assert_allclose((i_d[k], i_q[k]), mtpa, atol=0.1)
+    assert env.render().shape[2] == 3
+
+
+def test_render_draws_the_curves_of_the_episodes_plant():
+    """With ``params_range`` the phase plane's curves were the nominal plant's while the
+    trajectory was the drawn one's: an L_q drawn at 0.5 × the nominal still showed the nominal
+    MTPA curve. Now the curves are the episode's plant's (``env.unwrapped.episode_params``)."""
+    from matplotlib.figure import Figure
+    from qtoc_envs.render import _phase_plane
+
+    env = gym.make("qtoc/PMSMTorque-v0", render_mode="rgb_array", params_range={"L_q": (0.5, 0.6)})
+    env.reset(seed=0, options={"scenario": "step"})
+    env.step(0)
+    ax = Figure().add_subplot()
+    _phase_plane(ax, env.unwrapped, env.unwrapped._history)
+    curve = next(line for line in ax.lines if line.get_label() == "MTPA (2.35)")
+    i_d, i_q = curve.get_xdata(), curve.get_ydata()
+    k = np.argmin(np.abs(np.hypot(i_d, i_q) - 10.0))
+    drawn = env.unwrapped.episode_params
+    assert drawn != env.unwrapped.params
+    np.testing.assert_allclose((i_d[k], i_q[k]), drawn.mtpa_currents(10.0), atol=0.1)
+    assert abs(i_d[k] - env.unwrapped.params.mtpa_currents(10.0)[0]) > 0.3
 
 
 # ----------------------------------------------------------------------------- env step = plant integrator
