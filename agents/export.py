@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from baselines.registry import check_predict_arguments, outside_observation_space
+from baselines.registry import batched, check_predict_arguments, outside_observation_space, unbatched
 from qtoc_envs import checks, files
 
 #: Format version of the .npz that :func:`export` makes (with the observation space's bounds,
@@ -335,7 +335,9 @@ class ExportedPolicy:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
-        """SB3's ``predict`` for one observation: (action, None). Deterministic only.
+        """SB3's ``predict`` for one observation: (action, None). Deterministic only. A vector
+        env's batch of one observation gets the action with its leading axis
+        (``baselines.registry.unbatched``).
 
         ``episode_start`` is checked (``baselines.registry.check_predict_arguments``); the
         forward pass keeps no state, so a new episode changes nothing.
@@ -352,6 +354,7 @@ class ExportedPolicy:
                 float32's range only.
             TypeError: ``deterministic`` or ``episode_start`` of another type.
         """
+        observation, batch = unbatched(observation, self.obs_shape)
         check_predict_arguments(state, episode_start, deterministic)
         if not deterministic:
             raise ValueError("deterministic: the exported policy is the deterministic decision; got False")
@@ -368,8 +371,8 @@ class ExportedPolicy:
             raise ValueError(f"observation: the network's output overflows (not finite) for {checks.show(obs)}: "
                              "the observation is far outside the range the policy was trained on")
         if self.n_actions is not None:
-            return np.array(int(out[0]), dtype=np.int64), None
-        return out.astype(np.float32).reshape(self._action_shape), None
+            return batched(np.array(int(out[0]), dtype=np.int64), batch), None
+        return batched(out.astype(np.float32).reshape(self._action_shape), batch), None
 
     def _refuse(self, x: np.ndarray) -> None:
         """The ValueError for ``x``, which the compiled check refused: an element outside the

@@ -52,7 +52,7 @@ from typing import Any, BinaryIO, Callable, Iterator, Sequence
 
 import numpy as np
 
-from baselines.registry import check_observation_within, check_predict_arguments
+from baselines.registry import batched, check_observation_within, check_predict_arguments, unbatched
 from qtoc_envs import checks, files
 
 from .algos import get_algo
@@ -579,11 +579,14 @@ class RunPolicy:
                 deterministic: bool = True) -> tuple[Any, None]:
         """SB3-style ``(action, None)``; the held action between decisions. ``episode_start``
         true starts a new episode first, as :meth:`reset` (``baselines.registry.check_predict_arguments``).
+        A vector env's batch of one observation gets the action with its leading axis
+        (``baselines.registry.unbatched``).
 
         Raises:
             ValueError, TypeError: a bad observation (another shape, not real, NaN, ±inf or
                 outside the observation space) or argument; the policy is as it was before the call.
         """
+        obs, batch = unbatched(obs, self._bound.shape)
         o = check_observation_within(obs, self._bound, self._names)
         if check_predict_arguments(state, episode_start, deterministic):
             self.reset()
@@ -596,7 +599,7 @@ class RunPolicy:
             else:
                 self._action, _ = self.run.model.predict(x, deterministic=deterministic)
         self._k += 1
-        return self._action, None
+        return batched(self._action, batch), None
 
 
 def _symmetric_bound(run: Run) -> np.ndarray:

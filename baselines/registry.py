@@ -179,6 +179,31 @@ def _interval(low: float, high: float) -> str:
     return f"|·| ≤ {high:g}" if low == -high else f"{low:g} ≤ · ≤ {high:g}"
 
 
+def unbatched(observation: Any, shape: tuple[int, ...]) -> tuple[Any, bool]:
+    """``(observation, False)``, or for a vector env's batch of one observation (an array of shape
+    ``(1, *shape)``, what SB3's ``predict`` takes from a ``DummyVecEnv``, e.g. in
+    ``evaluate_policy``) ``(its one observation, True)``: the answer then carries the leading
+    axis again (:func:`batched`). One predict contract for the reference policies, the learned
+    agents' ``agents.run_folder.RunPolicy`` and the exports (``agents.export``).
+
+    Raises:
+        ValueError: a batch of several observations of ``shape`` (a policy acts on one episode).
+    """
+    got = getattr(observation, "shape", None)
+    if not isinstance(got, tuple) or len(got) != len(shape) + 1 or got[1:] != tuple(shape):
+        return observation, False
+    if got[0] != 1:
+        raise ValueError(f"observation: expected one observation of shape {tuple(shape)} (or a batch of one, "
+                         f"{(1,) + tuple(shape)}), got a batch of {got[0]}: a policy acts on one episode, make "
+                         "one policy per sub-env")
+    return observation[0], True
+
+
+def batched(action: Any, batch: bool) -> Any:
+    """``action``, with a leading axis of one where the observation was a batch of one (:func:`unbatched`)."""
+    return np.asarray(action)[None] if batch else action
+
+
 def check_predict_arguments(state: Any, episode_start: Any, deterministic: Any) -> bool:
     """The SB3 ``predict`` arguments of a policy of one episode, checked: whether
     ``episode_start`` says a new episode starts with this observation.
@@ -232,7 +257,11 @@ class Policy:
                 deterministic: bool = True) -> tuple[Any, None]:
         """SB3-style: ``(action, None)`` for one observation of the env.
 
-        ``episode_start`` true (as SB3's ``evaluate_policy`` passes it on an episode's first
+        As SB3's ``predict``, it also takes the observation of a vector env of one sub-env
+        (shape ``(1, n)``, what SB3's ``evaluate_policy`` passes on a ``DummyVecEnv``) and then
+        returns the action with that leading axis (shape ``(1,)`` or ``(1, 2)``); a policy acts on
+        one episode, so a batch of several observations is a ValueError (:func:`unbatched`).
+        ``episode_start`` true (as ``evaluate_policy`` passes it on an episode's first
         observation) forgets the policy's state first, as :meth:`reset`. ``deterministic`` is
         accepted for SB3's signature: the thesis controllers are deterministic, and ``random``
         samples its seeded generator either way (:func:`check_predict_arguments`).
@@ -241,10 +270,11 @@ class Policy:
             ValueError, TypeError: a bad observation (:func:`check_observation`) or argument;
                 the policy's state is as it was before the call.
         """
+        observation, batch = unbatched(observation, self.model.obs_bound.shape)
         obs = check_observation(observation, self.model)
         if check_predict_arguments(state, episode_start, deterministic):
             self.reset()
-        return self.act(obs), None
+        return batched(self.act(obs), batch), None
 
 
 @dataclass(frozen=True)

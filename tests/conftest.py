@@ -74,6 +74,21 @@ def rollout(env, policy, n: int | None = None, *, seed: int = 0, options: dict |
     return out
 
 
+def episode_returns(env, policy, n: int, seed: int) -> list[tuple[float, int]]:
+    """(return, length) of ``n`` whole episodes of ``policy`` on ``env``, the first reset with
+    ``seed`` and the others without (as a ``DummyVecEnv`` seeded with ``seed`` resets)."""
+    out = []
+    for k in range(n):
+        obs, _ = env.reset(seed=seed if k == 0 else None)
+        policy.reset()
+        total, done, length = 0.0, False, 0
+        while not done:
+            obs, r, term, trunc, _ = env.step(policy.predict(obs)[0])
+            total, done, length = total + r, term or trunc, length + 1
+        out.append((total, length))
+    return out
+
+
 def run_actions(env, actions) -> list[tuple]:
     """Step ``env`` through ``actions`` until it terminates or truncates; the step tuples."""
     out = []

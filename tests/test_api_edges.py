@@ -11,6 +11,7 @@ import pytest
 
 import baselines
 import qtoc_envs  # noqa: F401  (registers the ids)
+from conftest import episode_returns
 
 
 def _episode(policy, env, n: int, seed: int = 0) -> np.ndarray:
@@ -64,6 +65,35 @@ def test_episode_start_resets_the_policy(env_id, kwargs, name):
     nxt = env.step(first)[0]
     np.testing.assert_array_equal(used.predict(nxt, episode_start=np.zeros((1,), dtype=bool))[0],
                                   fresh.predict(nxt, episode_start=False)[0])
+
+
+@pytest.mark.parametrize("env_id,kwargs,name", [
+    ("qtoc/PMSMTorque-v0", {"actuation": "finite"}, "fs_mpc"),
+    ("qtoc/AbstractTwoMass-v0", {"actuation": "continuous", "delay": 1}, "sqtoc"),
+])
+def test_sb3_evaluate_policy_runs_a_reference_policy(env_id, kwargs, name):
+    """SB3's ``evaluate_policy`` passes a ``DummyVecEnv``'s batch of one observation, shape (1, n),
+    and steps the actions it gets back: a reference policy refused that shape ("another shape is
+    a ValueError"), though it is documented to answer ``predict`` like an SB3 model. A batch of one
+    now gives the action with its leading axis, and the episodes' returns are those of a plain
+    loop over the env with the same seeds; a batch of several is refused by name."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = DummyVecEnv([lambda: Monitor(gym.make(env_id, **kwargs))])
+    venv.seed(3)
+    returns, lengths = evaluate_policy(baselines.make(name, venv.envs[0]), venv, n_eval_episodes=2,
+                                       return_episode_rewards=True)
+    env = gym.make(env_id, **kwargs)
+    policy = baselines.make(name, env)
+    expected = episode_returns(env, policy, 2, seed=3)
+    assert list(zip(returns, lengths)) == [(pytest.approx(t, rel=1e-6), n) for t, n in expected]
+    obs = env.reset(seed=0)[0]
+    action = policy.predict(obs[None])[0]
+    assert action.shape == (1,) + env.action_space.shape and env.action_space.contains(action[0])
+    with pytest.raises(ValueError, match=r"got a batch of 2: a policy acts on one episode, make one policy per sub-env"):
+        policy.predict(np.stack([obs, obs]))
 
 
 def test_bad_predict_arguments_name_themselves():

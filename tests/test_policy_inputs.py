@@ -22,6 +22,7 @@ import baselines
 import qtoc_envs  # noqa: F401  (registers the ids)
 from baselines.measured import MeasuredAdapter, _assemble
 from qtoc_envs.tasks import TASKS
+from conftest import episode_returns
 
 
 CONFIGS = baselines.registry.combinations()
@@ -60,21 +61,29 @@ def _reset_observations(env, n: int = 4) -> list[np.ndarray]:
 
 
 def _is_good(obs, bound: np.ndarray) -> bool:
-    """The contract's valid observation, written independently of the policies' check."""
+    """The contract's valid observation, written independently of the policies' check: one
+    observation of the env's shape, or a vector env's batch of one (an array of shape (1, n))."""
     if isinstance(obs, (str, bytes)) or obs is None:
         return False
     try:
         a = np.asarray(obs)
     except (TypeError, ValueError):
         return False
+    if isinstance(obs, np.ndarray) and a.shape == (1,) + bound.shape:
+        a = a[0]
     if a.dtype.kind not in "fiu" or a.shape != bound.shape:
         return False
     v = a.astype(np.float64)
     return bool(np.all(np.isfinite(v)) and np.all(np.abs(v) <= bound))
 
 
-def _assert_valid_action(env, action) -> None:
+def _assert_valid_action(env, action, batch: bool = False) -> None:
+    """``action`` is one of ``env``'s (with ``batch``: a batch of one, SB3's answer to a batch of
+    one observation)."""
     space = env.action_space
+    if batch:
+        assert isinstance(action, np.ndarray) and action.shape == (1,) + space.shape, action
+        action = action[0]
     if isinstance(space, gym.spaces.Discrete) and isinstance(action, np.ndarray):
         # SB3's predict (and the export) answer one observation with a 0-d integer array
         assert action.shape == () and action.dtype.kind in "iu", (action.dtype, action.shape)
@@ -115,6 +124,7 @@ def _observations(bound: np.ndarray, resets: list[np.ndarray], uniform: bool):
         st.integers(0, 2 * n).filter(lambda k: k != n).flatmap(lambda k: arrays(np.float32, k,
                                                                                 elements=st.floats(-1, 1, width=32))),
         inside.map(lambda o: np.asarray(o).reshape(1, n)),
+        inside.map(lambda o: np.stack([o, o])),
         inside.map(lambda o: np.append(o, 0.0)),
         inside.map(lambda o: np.asarray(o).astype(np.complex128)),
         inside.map(lambda o: np.asarray(o) != 0),
@@ -154,7 +164,7 @@ def _check_contract(env, policy, max_examples: int, derandomize: bool, uniform: 
                 continue
             assert good, f"accepted a bad observation {obs!r}"
             assert state is None
-            _assert_valid_action(env, action)
+            _assert_valid_action(env, action, batch=np.ndim(obs) == 2)
 
     check()
 
@@ -358,6 +368,25 @@ def test_every_learned_agent_answers_any_observation_with_an_action_or_a_clear_e
     observation is checked at every call, the decided and the held ones alike."""
     env, policy = _agent(spec)
     _check_contract(env, policy, max_examples=30, derandomize=True)
+
+
+@pytest.mark.parametrize("spec", [s for s in AGENT_SPECS if "/DoubleIntegrator/ppo/" in s or "/PMSMSpeed/ppo_finite/" in s],
+                         ids=_agent_id)
+def test_sb3_evaluate_policy_runs_a_learned_agent_as_a_plain_loop(spec):
+    """A learned agent through its run policy (SB3's predict, or its export, holding its action
+    for the run's decision interval) in SB3's ``evaluate_policy`` (a ``DummyVecEnv``'s batch of
+    one observation): the episodes' returns and lengths are those of a plain loop with the same
+    seeds (before, a batch of one was refused as a shape error)."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    env, policy = _agent(spec)
+    venv = DummyVecEnv([lambda: Monitor(env)])
+    venv.seed(5)
+    got = evaluate_policy(policy, venv, n_eval_episodes=2, return_episode_rewards=True)
+    expected = episode_returns(*_agent(spec), 2, seed=5)
+    assert list(zip(*got)) == [(pytest.approx(t, rel=1e-6), n) for t, n in expected]
 
 
 @pytest.mark.parametrize("spec", [s for s in AGENT_SPECS if "/DoubleIntegrator/ppo/" in s or "/PMSMSpeed/ppo_finite/" in s],
