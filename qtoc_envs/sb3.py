@@ -12,7 +12,11 @@ observation, ``dones = terminated | truncated`` and, for those sub-envs,
 terminated); their ``infos[i]`` is the ending step's info (the reset's goes to
 ``reset_infos``), as in ``DummyVecEnv``. Rewards are float32, as in ``DummyVecEnv``. To keep a step cheap at large N,
 ``infos`` carry only those keys unless ``info_keys`` names scalar-info keys to copy per
-sub-env (e.g. ``("in_band", "tripped")``; a dict entry such as ``"params"`` of ``params_range`` comes as a dict). Requires stable-baselines3 (the ``rl`` extra).
+sub-env (e.g. ``("in_band", "tripped")``; a dict entry such as ``"params"`` of ``params_range`` comes as a dict).
+The sub-envs are one native env: ``get_attr`` gives each index its own value of a per-sub-env
+attribute (:data:`PER_ENV_ATTRS`) and the shared value of any other; ``set_attr`` and
+``env_method`` act on all sub-envs at once, so ``indices`` naming only some is a ValueError.
+Requires stable-baselines3 (the ``rl`` extra).
 """
 from __future__ import annotations
 
@@ -23,6 +27,10 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from .vector import DriveVectorEnv
+
+#: The native vector env's attributes that hold one value per sub-env (``get_attr`` gives each
+#: index its own).
+PER_ENV_ATTRS = ("episode_params", "scheduled_load_steps")
 
 
 class QtocSB3VecEnv(VecEnv):
@@ -74,16 +82,30 @@ class QtocSB3VecEnv(VecEnv):
         self.venv.close()
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.venv, attr_name) for _ in self._indices(indices)]
+        """The attribute of each sub-env of ``indices``: an attribute of one value per sub-env
+        (:data:`PER_ENV_ATTRS`, e.g. ``episode_params``) gives each index its own; any other is the
+        native env's one value, the same for every sub-env."""
+        index = self._indices(indices)
+        value = getattr(self.venv, attr_name)
+        if attr_name in PER_ENV_ATTRS:
+            return [value[i] for i in index]
+        return [value for _ in index]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        if len(self._indices(indices)) != self.num_envs:
+        if not self._all(self._indices(indices)):
             raise ValueError("set_attr: the sub-envs share one configuration; set it on all of them")
         setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        """The native vector env's method called once, for all its sub-envs, its result given for
+        each index; ``indices`` must name every sub-env (one native env: a method cannot run on
+        some of them, e.g. ``reset`` of one would reset all)."""
+        index = self._indices(indices)
+        if not self._all(index):
+            raise ValueError(f"indices: env_method({method_name!r}) runs on the native vector env, all "
+                             f"{self.num_envs} sub-envs at once; got indices {index}: call it with indices=None")
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
-        return [result for _ in self._indices(indices)]
+        return [result for _ in index]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._indices(indices)]
@@ -93,11 +115,17 @@ class QtocSB3VecEnv(VecEnv):
 
     # ------------------------------------------------------------------ helpers
     def _indices(self, indices) -> list[int]:
+        """``indices`` (None: every sub-env, an int, or integers) as a list, each in 0 … num_envs − 1."""
         if indices is None:
             return list(range(self.num_envs))
-        if isinstance(indices, int):
-            return [indices]
-        return list(indices)
+        index = [indices] if isinstance(indices, (int, np.integer)) else list(indices)
+        for i in index:
+            if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.num_envs:
+                raise ValueError(f"indices: expected sub-env indices in 0 … {self.num_envs - 1}, got {i!r}")
+        return [int(i) for i in index]
+
+    def _all(self, index: list[int]) -> bool:
+        return sorted(set(index)) == list(range(self.num_envs))
 
     def _per_env(self, info: dict, rows: np.ndarray) -> list[dict]:
         infos: list[dict] = [{} for _ in range(self.num_envs)]

@@ -246,6 +246,18 @@ def test_sb3_adapter_semantics():
             np.testing.assert_allclose(obs[i], o, atol=1e-6)
     assert ends >= n
     assert venv.get_attr("sampling_time") == [venv.venv.sampling_time] * n
+    # per-sub-env attributes: each index its own (they gave every index the whole tuple)
+    assert venv.get_attr("episode_params", indices=[2, 0]) == [venv.venv.episode_params[2], venv.venv.episode_params[0]]
+    assert venv.get_attr("scheduled_load_steps", 1) == [venv.venv.scheduled_load_steps[1]]
+    # a method runs on the native env, all sub-envs at once: a subset is refused (reset of one reset all)
+    with pytest.raises(ValueError, match=r"indices: env_method\('reset'\) runs on the native vector env, all"):
+        venv.env_method("reset", indices=[0])
+    assert len(venv.env_method("decode_observation", obs)) == n
+    for bad in (n, -1, True, 0.5):
+        with pytest.raises(ValueError, match=rf"indices: expected sub-env indices in 0 … {n - 1}, got"):
+            venv.get_attr("sampling_time", indices=[bad])
+    with pytest.raises(ValueError, match="set_attr: the sub-envs share one configuration"):
+        venv.set_attr("sampling_time", 1e-5, indices=[0, 0])
     with pytest.raises(ValueError, match="same_step"):
         from qtoc_envs.sb3 import QtocSB3VecEnv
         QtocSB3VecEnv(gym.make_vec("qtoc/PMSMSpeed-v0", num_envs=2))
