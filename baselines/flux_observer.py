@@ -119,6 +119,11 @@ class CurrentModelFluxObserver:
         return PY.to_dq(math.cos(th), math.sin(th), x_alpha, x_beta)
 
 
+#: :class:`EncoderSpeed`'s default tracking bandwidth ω_o [rad/s] and difference window M [samples].
+SPEED_BANDWIDTH = 2 * math.pi * 20
+SPEED_WINDOW = 32
+
+
 class EncoderSpeed:
     """Rotor angle, speed and load torque from quantised encoder cos/sin θ (electrical).
 
@@ -152,7 +157,7 @@ class EncoderSpeed:
     MAX_WINDOW = 100_000
 
     def __init__(self, params: IMParams, h: float, method: str = "tracking",
-                 bandwidth: float = 2 * math.pi * 20, window: int = 32, held: bool = False, *,
+                 bandwidth: float = SPEED_BANDWIDTH, window: int = SPEED_WINDOW, held: bool = False, *,
                  prefix: str = "") -> None:
         checks.choice(f"{prefix}method", method, self.METHODS)
         window = checks.integer(f"{prefix}window", window, 1, self.MAX_WINDOW)

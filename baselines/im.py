@@ -69,7 +69,7 @@ from qtoc_envs.physics.formulas import PY, im_torque_constant
 from qtoc_envs.physics.params import SVM_MARGIN, DIParams, u_max as u_max_of
 
 from .csmpc import cs_mpc_voltage, voltage_to_action
-from .flux_observer import CurrentModelFluxObserver, EncoderSpeed
+from .flux_observer import SPEED_BANDWIDTH, SPEED_WINDOW, CurrentModelFluxObserver, EncoderSpeed
 from .foc import PI, SpeedPITuning, limit_vector, pi_current_gains, pi_pole_placement
 from .fsmpc import argmin_feasible
 from .predict import candidate_voltages, speed_next
@@ -129,6 +129,10 @@ def speed_flux_cost(pred: np.ndarray, psi_d: float, omega: float, T_e: float, om
     return cost, ok
 
 
+def _or(value, default):
+    return default if value is None else value
+
+
 class IMPolicy(Policy):
     """Shared front end of the IM controllers: the state (observed, or from the observers in
     measured mode), delay compensation, the candidate predictions.
@@ -137,8 +141,10 @@ class IMPolicy(Policy):
         env: an IMFlux/IMSpeed env (``gym.make``, wrappers allowed).
         speed_method, speed_bandwidth, speed_window: the encoder speed estimate of measured
             mode (:class:`EncoderSpeed`: ``"tracking"`` at ω_o = 2π·20 rad/s by default, or
-            ``"difference"`` over M periods).
-        observer_rotation: ``"exact"`` or ``"euler"`` (:class:`CurrentModelFluxObserver`).
+            ``"difference"`` over M periods); given where no encoder speed is estimated (a full
+            observation, or the ``_ekf`` variants, whose ω̂ is the EKF's), a ValueError.
+        observer_rotation: ``"exact"`` (default) or ``"euler"`` (:class:`CurrentModelFluxObserver`);
+            given where the flux observer does not run, a ValueError.
         flux_observer: run the App. B flux observer with ``observation="full"`` too (the speed
             is then the observed ω, Δθ = h(ω[n−1] + ω[n])/2); ``None``: the class default
             (``FLUX_OBSERVER_DEFAULT``; the FOC of Fig 3.2 always uses it). Measured mode
@@ -150,8 +156,8 @@ class IMPolicy(Policy):
 
     FLUX_OBSERVER_DEFAULT = False
 
-    def __init__(self, env, speed_method: str = "tracking", speed_bandwidth: float = 2 * math.pi * 20,
-                 speed_window: int = 32, observer_rotation: str = "exact",
+    def __init__(self, env, speed_method: str | None = None, speed_bandwidth: float | None = None,
+                 speed_window: int | None = None, observer_rotation: str | None = None,
                  flux_observer: bool | None = None, T_max: float | None = None) -> None:
         super().__init__(env)
         md = self.model
@@ -176,10 +182,21 @@ class IMPolicy(Policy):
         if flux_observer is None:
             flux_observer = self.FLUX_OBSERVER_DEFAULT
         if md.observation == "measured" or flux_observer:
-            self.observer = CurrentModelFluxObserver(md.params, md.h, observer_rotation, prefix="observer_")
+            self.observer = CurrentModelFluxObserver(md.params, md.h, _or(observer_rotation, "exact"),
+                                                     prefix="observer_")
+        elif observer_rotation is not None:
+            raise ValueError(f"observer_rotation: the flux observer does not run here (observation="
+                             f"{md.observation!r}, flux_observer=False): the argument would be unused")
         if md.observation == "measured":
-            self.encoder = EncoderSpeed(md.params, md.h, speed_method, speed_bandwidth, speed_window,
+            self.encoder = EncoderSpeed(md.params, md.h, _or(speed_method, "tracking"),
+                                        _or(speed_bandwidth, SPEED_BANDWIDTH), _or(speed_window, SPEED_WINDOW),
                                         held=self._held, prefix="speed_")
+        else:
+            given = [n for n, v in (("speed_method", speed_method), ("speed_bandwidth", speed_bandwidth),
+                                    ("speed_window", speed_window)) if v is not None]
+            if given:
+                raise ValueError(f"{given[0]}: no encoder speed is estimated here (observation={md.observation!r}: "
+                                 "ω is observed, or in the _ekf variants the EKF's ω̂): the argument would be unused")
         IMPolicy.reset(self)          # subclasses build their loops fresh after this
 
     def reset(self) -> None:

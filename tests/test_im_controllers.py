@@ -26,6 +26,7 @@ Tolerances (documented here, measured values in brackets for the default v_dc = 
 from __future__ import annotations
 
 import math
+import re
 from functools import lru_cache
 
 import gymnasium as gym
@@ -94,7 +95,7 @@ def test_registered_names(env_id, actuation, names, observation):
 
 @pytest.mark.parametrize("kwargs,error,text", [
     ({"speed_method": "x"}, ValueError, r"^speed_method: expected one of \('tracking', 'difference'\)"),
-    ({"speed_method": None}, TypeError, r"^speed_method: expected one of"),
+    ({"speed_method": 1}, TypeError, r"^speed_method: expected one of"),
     ({"speed_bandwidth": "x"}, TypeError, r"^speed_bandwidth: expected a real number"),
     ({"speed_bandwidth": -1.0}, ValueError, r"^speed_bandwidth: expected ω_o \[rad/s\] with 0 < ω_o h < 0.5"),
     ({"speed_bandwidth": 1e300}, ValueError, r"^speed_bandwidth: expected ω_o \[rad/s\] with 0 < ω_o h < 0.5"),
@@ -110,6 +111,27 @@ def test_measured_mode_observer_arguments_name_themselves(kwargs, error, text):
     env = gym.make(SPEED, actuation="finite", observation="measured")
     with pytest.raises(error, match=text):
         make("fs_mpc", env, **kwargs)
+
+
+@pytest.mark.parametrize("env_kwargs,name,kwargs,text", [
+    ({"actuation": "finite"}, "fs_mpc", {"speed_bandwidth": 100.0}, "speed_bandwidth: no encoder speed is estimated here"),
+    ({"actuation": "continuous"}, "sqtoc", {"speed_method": "difference"}, "speed_method: no encoder speed"),
+    ({"actuation": "finite", "observation": "measured"}, "fs_mpc_ekf", {"speed_window": 8},
+     "speed_window: no encoder speed is estimated here (observation='full'"),
+    ({"actuation": "continuous", "observation": "measured"}, "sqtoc_ekf", {"speed_method": "tracking"},
+     "speed_method: no encoder speed"),
+    ({"actuation": "finite"}, "fs_mpc", {"observer_rotation": "euler"}, "observer_rotation: the flux observer does not run"),
+])
+def test_observer_arguments_where_nothing_uses_them_are_refused(env_kwargs, name, kwargs, text):
+    """The encoder speed arguments were accepted and unused with a full observation and in the
+    EKF variants (their ω̂ is the EKF's), ``observer_rotation`` without the flux observer: a
+    setting that changes nothing is refused, naming it. Where they are used they still work."""
+    env = gym.make(SPEED, **env_kwargs)
+    with pytest.raises(ValueError, match=re.escape(text)):
+        make(name, env, **kwargs)
+    make("fs_mpc", gym.make(SPEED, actuation="finite", observation="measured"), speed_method="difference",
+         speed_window=8, observer_rotation="euler")
+    make("fs_mpc", gym.make(SPEED, actuation="finite"), flux_observer=True, observer_rotation="euler")
 
 
 def test_wrong_env_or_name_is_a_clear_error():
