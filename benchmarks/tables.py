@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from qtoc_envs import checks, files
+from qtoc_envs.tasks import TASKS
 
 from .bounds import VERSION, check_bound, check_fields, ratio
 from .episode import UNITS
-from .scenarios import SUITES
+from .scenarios import ACTUATIONS, SUITES
 
 SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
                    "t_min band [ms]", "bound kind", "t_min model [ms]", "model kind", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
@@ -55,7 +56,8 @@ def wall_times(name: str, value: object) -> list[float]:
 
 def check_row(name: str, row: object, key: str) -> dict:
     """``row`` if it is a result row stored under ``key`` (:data:`ROW_FIELDS` texts, its ``key``
-    field ``key``, a status of :data:`STATUSES`, a finished row's ``primary`` channel, the other
+    field ``key``, a registered env id, an actuation of ``benchmarks.scenarios.ACTUATIONS``, a
+    status of :data:`STATUSES`, a finished row's ``primary`` channel, the other
     fields texts (:data:`ROW_TEXT`) or finite numbers, bools or null, every ``*.band`` positive),
     else a ValueError/TypeError naming ``name`` and the field."""
     for field, v in check_fields(name, row, "a result row", ROW_FIELDS).items():
@@ -65,6 +67,8 @@ def check_row(name: str, row: object, key: str) -> dict:
                 raise TypeError(f"{where}: expected a text, got {type(v).__name__} {checks.show(v)}")
         elif v is not None and not isinstance(v, bool):
             checks.real(where, v, positive=field.endswith(".band"))
+    checks.choice(f"{name}.env", row["env"], tuple(TASKS))
+    checks.choice(f"{name}.actuation", row["actuation"], ACTUATIONS)
     checks.choice(f"{name}.status", row["status"], STATUSES)
     if row["key"] != key:
         raise ValueError(f"{name}.key: expected {key!r} (its key in rows), got {row['key']!r}")

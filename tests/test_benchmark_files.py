@@ -323,6 +323,24 @@ def test_tables_command_line(folders, tmp_path, capsys):
     assert "| DoubleIntegrator-v0 | finite | `fs_cost` |" in printed and "`zero`" not in printed
 
 
+@pytest.mark.parametrize("field, value, problem", [
+    ("env", "DoubleIntegrator", ".env: expected one of ('qtoc/PMSMTorque-v0'"),
+    ("actuation", "bogus", ".actuation: expected one of ('finite', 'continuous'), got 'bogus'"),
+])
+@pytest.mark.parametrize("entry", [tables.main, aggregate.main])
+def test_a_row_of_an_unknown_env_or_actuation_is_a_usage_error(folders, tmp_path, capsys, entry, field, value,
+                                                                problem):
+    """A row whose env is not a registered id (``DoubleIntegrator``) or whose actuation is none of
+    the two was taken by check_results: the tables printed a ValueError traceback of
+    admissibility.tolerance (exit 1), the aggregate an error naming the group but not the file.
+    Now both are usage errors naming results.json and the field, and nothing is written."""
+    out = _copy(folders, "thesis", tmp_path)
+    _edit_results(out, lambda d: _first(d, "rows").__setitem__(field, value))
+    err = _usage_error(entry, [str(out), *(["--reps", "10"] if entry is aggregate.main else [])], capsys)
+    assert f"results.json: rows[" in err and problem in err and "Traceback" not in err
+    assert not (out / "aggregate.csv").exists()
+
+
 def _help(entry, capsys) -> str:
     with pytest.raises(SystemExit) as e:
         entry(["--help"])
