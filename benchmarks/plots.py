@@ -194,17 +194,10 @@ def plot_all(out: str | Path, jobs: int = 1) -> list[Path]:
     items = sorted(groups.items())
     if jobs <= 1 or len(items) <= 1:
         return [p for (env_id, act), files in items for p in _plot_group(out, env_id, act, files)]
-    from .workers import stop_workers, worker_pool
+    from .workers import run_tasks
 
-    pool = worker_pool(jobs)
-    try:
-        futures = [pool.submit(_plot_group, out, env_id, act, files) for (env_id, act), files in items]
-        written = [p for f in futures for p in f.result()]
-    except BaseException:
-        stop_workers(pool)
-        raise
-    pool.shutdown(wait=True)
-    return written
+    return [p for ps in run_tasks(jobs, _plot_group, [(out, env_id, act, files) for (env_id, act), files in items])
+            for p in ps]
 
 
 def main(argv: list[str] | None = None) -> int:

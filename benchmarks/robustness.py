@@ -40,15 +40,19 @@ most :data:`MAX_DRAWS`.
 
 The arguments are checked before any run (a usage error, exit status 2, naming the argument):
 ``--env`` a registered env, ``--jobs`` in 1 … ``benchmarks.run.MAX_JOBS``, ``--out`` a folder
-that can be made, ``--factors`` (scaled models only) and ``--draws`` (``--params-range`` only).
+that can be made with no folder in the place of a file it gets (:data:`OUTPUTS`, or their
+``.tmp``), ``--factors`` (scaled models only) and ``--draws`` (``--params-range`` only). The two
+files are written at the end, each atomically (``tables.atomic_write``); one that cannot be
+written (a full disk) is an error naming it (exit 1), and Ctrl-C stops the runs (the workers
+with them, ``benchmarks.workers``) with nothing written (exit 130). Finished runs are not kept.
 """
 from __future__ import annotations
 
 import argparse
 import csv
 import dataclasses
+import io
 import math
-import multiprocessing
 import os
 import statistics
 import sys
@@ -62,9 +66,11 @@ import baselines
 import qtoc_envs  # noqa: F401  (registers the ids)
 from qtoc_envs.physics import params as P
 
+from qtoc_envs import files
+
 from .episode import run_policy
 from .scenarios import cases, resolve_env
-from .tables import _clean, _fmt
+from .tables import _clean, _fmt, atomic_write
 
 ENVS = ("qtoc/PMSMSpeed-v0", "qtoc/PMSMPosition-v0", "qtoc/TwoMassTorsion-v0", "qtoc/IMSpeed-v0")
 FACTORS = (0.8, 1.2)
@@ -75,6 +81,8 @@ FACTOR_RANGE = (0.1, 10.0)
 MAX_DRAWS = 10_000
 #: Policies of the benchmark set that are not controllers.
 NOT_CONTROLLERS = ("zero", "random")
+#: The files written into ``--out``: (csv, markdown) of the scaled models and of the drawn plants.
+OUTPUTS = {"scaled": ("results.csv", "robustness.md"), "drawn": ("draws.csv", "draws.md")}
 COLUMNS = ("env", "actuation", "policy", "mismatch", "factor", "status", "settled", "t_target_ms",
            "t_target_ratio", "overshoot_pct", "violations", "worst_excess_pct", "tripped", "error")
 
@@ -279,10 +287,22 @@ def parse_range(items: list[str]) -> dict[str, tuple[float, float]]:
 
 
 def _run(fn, todo: list, n_jobs: int) -> list[dict]:
-    if n_jobs > 1:
-        with multiprocessing.get_context("spawn").Pool(n_jobs) as pool:
-            return pool.map(fn, todo, chunksize=1)
-    return [fn(j) for j in todo]
+    """``fn`` of each job, in ``n_jobs`` processes (``benchmarks.workers``: they leave Ctrl-C to
+    this process, which ends them)."""
+    if n_jobs <= 1:
+        return [fn(j) for j in todo]
+    from .workers import run_tasks
+
+    return run_tasks(n_jobs, fn, [(j,) for j in todo])
+
+
+def check_outputs(out: Path, names: tuple[str, ...]) -> None:
+    """A ValueError naming ``out`` and the path where one of the files ``names`` (or its ``.tmp``)
+    that the run writes into ``out`` is a folder or another non-file."""
+    for path in [p for n in names for p in (out / n, files.beside(out / n))]:
+        if path.exists() and not path.is_file():
+            raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; the "
+                             "robustness run writes a file there: move it away or use another --out")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -318,32 +338,43 @@ def main(argv: list[str] | None = None) -> int:
             for env_id in ids:                          # the env's own validation, before any run
                 gym.make(env_id, params_range=spec).close()
         out = checks.output_folder("out", args.out)
+        check_outputs(out, OUTPUTS["drawn" if drawn else "scaled"])
     except (ValueError, TypeError) as exc:
         ap.error(str(exc))
     wall, cpu = time.perf_counter(), time.process_time()
-    if drawn:
-        rows = _run(run_draw, draw_jobs(ids, spec, draws), n_jobs)
-        _write(out, "draws", DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
-        return 0
-    rows = with_ratios(_run(run_one, jobs(ids, factors), n_jobs))
-    _write(out, ("results", "robustness"), COLUMNS, rows, markdown(rows, factors), wall, cpu)
+    try:
+        if drawn:
+            rows = _run(run_draw, draw_jobs(ids, spec, draws), n_jobs)
+            _write(out, OUTPUTS["drawn"], DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
+        else:
+            rows = with_ratios(_run(run_one, jobs(ids, factors), n_jobs))
+            _write(out, OUTPUTS["scaled"], COLUMNS, rows, markdown(rows, factors), wall, cpu)
+    except OSError as exc:              # a file that could not be written (a full disk)
+        if exc.filename is None:
+            raise
+        print(f"error: {checks.file_error(exc)}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("\ninterrupted: nothing written (the finished runs are not kept); run the same command again",
+              file=sys.stderr)
+        return 130
     return 0
 
 
-def _write(out: str | Path, names: str | tuple[str, str], columns: tuple[str, ...], rows: list[dict], text: str,
+def _write(out: str | Path, names: tuple[str, str], columns: tuple[str, ...], rows: list[dict], text: str,
            wall: float, cpu: float) -> None:
-    """Write ``rows`` to ``out/<csv name>.csv`` (a NaN or inf as an empty cell: not settled, as in
-    ``benchmarks.run``'s results.csv) and ``text`` to ``out/<md name>.md`` (``names``: one name
-    for both or a (csv, md) pair), print the table and the run's wall [s] and CPU [s] seconds."""
-    csv_name, md_name = (names, names) if isinstance(names, str) else names
+    """Write ``rows`` to ``out/<csv name>`` (a NaN or inf as an empty cell: not settled, as in
+    ``benchmarks.run``'s results.csv) and ``text`` to ``out/<md name>`` (``names``: the pair, as
+    :data:`OUTPUTS`), each atomically, print the table and the run's wall [s] and CPU [s] seconds."""
+    csv_name, md_name = names
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / f"{csv_name}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
-        w.writeheader()
-        w.writerows({k: "" if _clean(v) is None else _clean(v) for k, v in r.items()} for r in rows)
-    with open(out / f"{md_name}.md", "w") as fh:
-        fh.write(text + "\n")
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore")
+    w.writeheader()
+    w.writerows({k: "" if _clean(v) is None else _clean(v) for k, v in r.items()} for r in rows)
+    atomic_write(out / csv_name, buf.getvalue())
+    atomic_write(out / md_name, text + "\n")
     print(text)
     print(f"{len(rows)} runs in {time.perf_counter() - wall:.0f} s wall "
           f"(this process {time.process_time() - cpu:.0f} s CPU) → {out}", file=sys.stderr)

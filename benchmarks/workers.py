@@ -22,6 +22,7 @@ import sys
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Callable
 
 #: prctl option: the signal the kernel sends this process when its parent dies (linux/prctl.h).
 PR_SET_PDEATHSIG = 1
@@ -82,3 +83,19 @@ def stop_workers(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
             p.kill()
             p.join(1.0)
     pool.shutdown(wait=True, cancel_futures=True)
+
+
+def run_tasks(jobs: int, fn: Callable[..., Any], tasks: list[tuple]) -> list:
+    """``[fn(*t) for t in tasks]``, computed in a :func:`worker_pool` of ``jobs`` workers. Any
+    exception (Ctrl-C too) ends the workers now (:func:`stop_workers`) and propagates. (Not
+    ``Executor.map``: its cancel of the waiting futures, from this thread, races with the pool's
+    own thread on Python 3.11, which then prints an InvalidStateError traceback.)"""
+    pool = worker_pool(jobs)
+    try:
+        futures = [pool.submit(fn, *t) for t in tasks]
+        results = [f.result() for f in futures]
+    except BaseException:
+        stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
+    return results

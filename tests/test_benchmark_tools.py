@@ -52,7 +52,7 @@ def test_robustness_writes_an_unsettled_run_as_empty_cells(tmp_path, capsys):
     rows = R.with_ratios([_row("none", 1.0, True, 5.16), _row("tau0", 0.8, False, math.nan),
                           _row("k_u", 0.8, False, math.inf), _row("k_d", 0.8, True, 5.42),
                           dict(_row("tau3", 0.8, False, None), status="error", error="ValueError: x")])
-    R._write(tmp_path, ("results", "robustness"), R.COLUMNS, rows, R.markdown(rows, (0.8,)), 0.0, 0.0)
+    R._write(tmp_path, R.OUTPUTS["scaled"], R.COLUMNS, rows, R.markdown(rows, (0.8,)), 0.0, 0.0)
     with open(tmp_path / "results.csv", newline="") as f:
         got = {r["mismatch"]: r for r in csv.DictReader(f)}
     assert got["tau0"]["t_target_ms"] == got["tau0"]["t_target_ratio"] == ""
@@ -111,3 +111,72 @@ def test_the_timing_loop_and_the_observation_measure_check_their_counts():
         observation_check.measure("qtoc/PMSMTorque-v0", "finite", "full", "fs_mpc", steps=0)
     r = observation_check.measure("qtoc/PMSMTorque-v0", "finite", "full", "fs_mpc", steps=3)
     assert r["calls"] == 3 and all(math.isfinite(r[k]) for k in ("predict", "act", "h"))
+
+
+@pytest.mark.parametrize("argv, name", [
+    ([], "results.csv"),
+    ([], "robustness.md"),
+    ([], "results.csv.tmp"),
+    (["--params-range", "tau0=0.8,1.2"], "draws.md"),
+])
+def test_robustness_refuses_a_folder_in_the_place_of_a_file_it_writes_before_any_run(tmp_path, capsys, monkeypatch,
+                                                                                     argv, name):
+    """A directory at results.csv was an IsADirectoryError traceback after every run; now a usage
+    error naming the path before any run, and the folder is left as it was."""
+    out = tmp_path / "rob"
+    (out / name).mkdir(parents=True)
+    monkeypatch.setattr(R, "_run", lambda *a: pytest.fail("a run started"))
+    err = _usage_error(R.main, ["--env", "AbstractTwoMass", "--out", str(out), *argv], capsys)
+    assert f"out: '{out / name}' is a directory; the robustness run writes a file there" in err
+    assert [p.name for p in out.iterdir()] == [name]
+
+
+@pytest.mark.parametrize("stop, rc, said", [
+    (OSError(28, "No space left on device"), 1, "error: '{out}/results.csv': No space left on device"),
+    (KeyboardInterrupt(), 130, "interrupted: nothing written"),
+])
+def test_robustness_a_full_disk_or_ctrl_c_at_its_writes_is_an_exit_status_naming_the_file(tmp_path, capsys,
+                                                                                         monkeypatch, stop, rc, said):
+    """The files were written in place with open(): a full disk was an OSError traceback that left
+    a part of results.csv, Ctrl-C a KeyboardInterrupt traceback. Now each file is written
+    atomically, a write that fails is exit 1 naming the file, Ctrl-C exit 130, no part of a file."""
+    import os
+
+    out = tmp_path / "rob"
+    monkeypatch.setattr(R, "_run", lambda *a: [_row("none", 1.0, True, 5.16)])
+
+    def replace(src, dst):
+        raise stop
+
+    monkeypatch.setattr(os, "replace", replace)
+    assert R.main(["--env", "AbstractTwoMass", "--factors", "0.8", "--out", str(out)]) == rc
+    err = capsys.readouterr().err
+    assert said.format(out=out) in err and "Traceback" not in err
+    assert list(out.iterdir()) == []
+
+
+def test_robustness_ctrl_c_stops_its_workers_without_a_traceback(tmp_path):
+    """Ctrl-C (SIGINT to the process group) printed the KeyboardInterrupt traceback of the parent
+    and of every spawned multiprocessing worker. Now the workers leave it to the parent
+    (benchmarks.workers), which ends them: exit 130, one line, nothing written."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "rob"
+    proc = subprocess.Popen([sys.executable, "-m", "benchmarks.robustness", "--env", "TwoMassTorsion", "--jobs", "2",
+                             "--out", str(out)], cwd=root, env=dict(os.environ, OMP_NUM_THREADS="1"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and not children.read_text().split() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(2.0)                                   # the workers are in their first runs
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err and "interrupted: nothing written" in err
+    assert list(out.iterdir()) == []
