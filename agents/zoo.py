@@ -246,24 +246,30 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     hyperparameter entry it was trained with, env kwargs, seed, timesteps, and the validation
     that chose its best model: period, cases, bounds mode) into the run folder ``out``, and
     record its thesis step there (:func:`record`). ``timesteps`` overrides the recorded number
-    (a short check of the recipe; the record then no longer reproduces the zoo).
+    (a short check of the recipe; the record then no longer reproduces the zoo). ``out`` may be
+    ``folder`` itself: the run is then trained beside it (``.<name>.retrain``) and replaces it
+    once recorded; any other ``out`` must hold no run (``agents.run_folder.check_free``).
 
     Raises:
         ValueError, TypeError: ``folder``'s ``config.json`` is missing or broken (:func:`read_config`:
-            also one without a complete ``validation`` entry); what :func:`agents.train.train`
-            raises on its recipe (the message then names the ``config.json``).
+            also one without a complete ``validation`` entry); ``out`` holds another run; what
+            :func:`agents.train.train` raises on its recipe (the message then names the ``config.json``).
     """
     import tempfile
 
     import yaml
 
+    from .run_folder import check_free
     from .train import train
 
     cfg_path = Path(folder) / "config.json"
     cfg = read_config(folder, ("env_id", "env_kwargs", "algo", "hyperparams", "seed", "timesteps", "validation"))
     if timesteps is not None:
         checks.integer("timesteps", timesteps, 1, MAX_TIMESTEPS)
-    out = checks.output_folder("out", out)        # train's errors below are then the recipe's
+    target = checks.output_folder("out", out)
+    in_place = target.resolve() == Path(folder).resolve()
+    out = checks.output_folder("out", target.with_name(f".{target.name}.retrain")) if in_place else target
+    check_free("out", out)                        # train's errors below are then the recipe's
     val = cfg["validation"]
     entry = dict(cfg["hyperparams"], env_kwargs=cfg["env_kwargs"])
     with tempfile.TemporaryDirectory() as tmp:
@@ -279,6 +285,13 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     for junk in ("checkpoints", "tb"):                  # keep a zoo folder at a few hundred kB
         shutil.rmtree(path / junk, ignore_errors=True)
     record(path)
+    if in_place:                                        # the new run in the place of the old
+        old = target.with_name(f".{target.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        target.rename(old)
+        path.rename(target)
+        shutil.rmtree(old)
+        path = target
     return path
 
 

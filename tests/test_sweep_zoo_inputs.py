@@ -114,6 +114,26 @@ def test_retrain_refuses_a_config_without_its_recipe_before_training(run_copy, t
     assert exc.value.code == 2 and "--timesteps" in capsys.readouterr().err
 
 
+def test_retrain_into_the_zoo_itself_replaces_each_agent(run_copy, tmp_path, capsys):
+    """``--out agents/zoo replaces the zoo`` (its help, the Makefile, the README): it was refused
+    before training, each folder 'already holds a run', in an error that named the agent's
+    config.json as if the recipe were broken. Now a retrain into the folder it reads trains
+    beside it and replaces it at the end; into another folder that holds a run it is refused
+    before training, naming --out."""
+    zoo_dir = tmp_path / "Z"
+    assert zoo.main(["retrain", str(run_copy), "--out", str(zoo_dir), "--timesteps", "64"]) == 0
+    cfg = json.loads((run_copy / "config.json").read_text())
+    assert cfg["timesteps"] == 64 and (run_copy / zoo.RECORD).is_file() and not (run_copy / "checkpoints").exists()
+    assert sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]        # no scratch folder left
+    other = tmp_path / "other" / "PMSMTorque" / "ppo" / "seed0"
+    shutil.copytree(SOURCE, other)
+    capsys.readouterr()
+    assert zoo.main(["retrain", str(run_copy), "--out", str(tmp_path / "other"), "--timesteps", "64"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: out: '{other}' already holds a run")
+    assert json.loads((other / "config.json").read_text()) == json.loads((SOURCE / "config.json").read_text())
+
+
 def test_check_without_a_record_names_the_folder_once(run_copy, capsys):
     (run_copy / zoo.RECORD).unlink()
     assert zoo.main(["check", str(run_copy)]) == 2
