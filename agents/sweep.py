@@ -144,7 +144,7 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
     if both:
         raise ValueError(f"grid: {both} also fixed by hp; give each hyperparameter in one of them")
     variants = expand_grid(grid)
-    out = Path(out)
+    out = checks.folder_path("out", out)
     found = []
     for env_id in (resolve_env_id(e) for e in envs):
         for algo in (get_algo(a).name for a in algos):

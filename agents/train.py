@@ -281,9 +281,7 @@ def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | Non
     spec, env_id, key, tc = prepared.spec, prepared.env_id, prepared.key, prepared.tc
     check_seeds(seed, tc.n_envs, eval_cases)
     checks.integer("threads", threads, 1, MAX_THREADS)
-    if out is not None and not str(out).strip():
-        raise ValueError(f"out: expected a folder path, got {str(out)!r}")
-    out = check_free("out", Path(out) if out is not None else default_out(env_id, spec.name, seed))
+    out = check_free("out", checks.folder_path("out", out) if out is not None else default_out(env_id, spec.name, seed))
     tb = _tensorboard(tensorboard)
     every = max(tc.n_timesteps // 10, 1) if eval_freq is None else eval_freq
     if every > 0:
@@ -361,8 +359,8 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs, hp = parse_overrides(args.env_kwargs), parse_overrides(args.hp)
         if len(set(args.seed)) != len(args.seed):
             raise ValueError(f"seed: expected different seeds, got {args.seed} (each trains into its own folder)")
-        if args.out is not None and not args.out.strip():
-            raise ValueError(f"out: expected a folder path, got {args.out!r}")
+        if args.out is not None:
+            checks.folder_path("out", args.out)
         from benchmarks.leaderboard import MAX_SEED
 
         outs = {}

@@ -305,6 +305,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.timesteps is not None and not 1 <= args.timesteps <= MAX_TIMESTEPS:
         ap.error(f"--timesteps: expected an integer in [1, {MAX_TIMESTEPS}], got {args.timesteps}")
+    try:
+        checks.folder_path("--out", args.out)
+    except ValueError as exc:
+        ap.error(str(exc))
     todo = [Path(f) for f in args.folders] or folders()
     if args.action == "retrain":
         for f in todo:

@@ -105,12 +105,20 @@ def seed(name: str, value: object) -> int | None:
     return int(value)
 
 
+def folder_path(name: str, path: str | Path) -> Path:
+    """``path`` as a Path, or a ValueError naming ``name`` where it is an empty or blank text
+    (``Path("")`` is the working directory: an ``--out ''`` would write there)."""
+    if isinstance(path, str) and not path.strip():
+        raise ValueError(f"{name}: expected a folder path, got {path!r}")
+    return Path(path)
+
+
 def output_folder(name: str, path: str | Path) -> Path:
-    """``path`` as a folder that exists (made with its parents) and that this process can write
-    in (a file is made there and removed), or a ValueError naming ``name`` and saying what is in
-    the way (a file, a symbolic link to nothing, no permission, a read-only file system): the
-    output folders of the benchmark runner, the leaderboard and ``agents.train``."""
-    out = Path(path)
+    """``path`` (:func:`folder_path`) as a folder that exists (made with its parents) and that this
+    process can write in (a file is made there and removed), or a ValueError naming ``name`` and
+    saying what is in the way (a file, a symbolic link to nothing, no permission, a read-only file
+    system): the output folders of the benchmark runner, the leaderboard and ``agents.train``."""
+    out = folder_path(name, path)
     if out.is_symlink() and not out.exists():
         raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: it is a symbolic link to "
                          f"{os.readlink(out)!r}, which does not exist")

@@ -397,3 +397,29 @@ def test_a_file_set_aside_never_overwrites_one_set_aside_before(tmp_path, monkey
     monkeypatch.undo()
     with pytest.raises(FileNotFoundError, match="results.json"):
         files.set_aside(path, ".damaged")
+
+
+@pytest.mark.parametrize("module, argv", [
+    ("benchmarks.learning_curves", ["--zoo", str(ROOT / "agents" / "zoo")]),
+    ("benchmarks.robustness", ["--env", "AbstractTwoMass"]),
+    ("benchmarks.leaderboard", ["--no-zoo", "--env", "DoubleIntegrator", "--max-time", str(MAX_TIME)]),
+    ("agents.zoo", ["retrain", str(ROOT / "agents" / "zoo" / "DoubleIntegrator" / "ppo" / "seed0"),
+                    "--timesteps", "64"]),
+    ("agents.sweep", ["--env", "DoubleIntegrator", "--algo", "ppo", "--list"]),
+])
+def test_an_empty_out_is_a_usage_error_not_the_working_directory(tmp_path, monkeypatch, capsys, module, argv):
+    """``--out ''`` is ``Path('')``, the working directory: learning_curves drew its figures and
+    reference.json there, robustness and the leaderboard their files, a zoo retrain and a sweep
+    their <Env>/<algo>/seed<k>/ folders (agents.train alone refused it). Now each is a usage error
+    (``checks.folder_path``) and nothing is written."""
+    import importlib
+
+    monkeypatch.chdir(tmp_path)
+    main = importlib.import_module(module).main
+    try:
+        rc = main([*argv, "--out", ""])
+    except SystemExit as exc:
+        rc = exc.code
+    assert rc == 2
+    assert "out: expected a folder path, got ''" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
