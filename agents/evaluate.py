@@ -50,7 +50,7 @@ def evaluate(run: Run, env_id: str | None = None, n_random: int = 0) -> list[dic
     """Rows of :func:`~agents.evaluation.evaluate_case` on the thesis scenarios (+ ``n_random``
     validation seeds, 0 … ``benchmarks.leaderboard.MAX_CASES``: a ValueError naming ``random``)."""
     checks.integer("random", n_random, 0, MAX_CASES)
-    env_id = resolve_env_id(env_id or run.env_id)
+    env_id = resolve_env_id(run.env_id if env_id is None else env_id)
     actuation = check_fits(run, env_id)
     rows = [evaluate_case(run, c) for c in cases("thesis", [env_id], [actuation])]
     if n_random:

@@ -25,7 +25,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
-from agents.evaluate import main as evaluate_main  # noqa: E402
+from agents.evaluate import evaluate, main as evaluate_main  # noqa: E402
 from agents.run_folder import (CONFIG_KEYS, RunPolicy, check_finished, finish_run, finished,  # noqa: E402
                                is_run_folder, load_run, read_run_config, write_atomic)
 from agents.train import main as train_main, train  # noqa: E402
@@ -330,6 +330,15 @@ def test_timesteps_beyond_the_request_are_recorded_with_a_note(tmp_path, capsys)
 def test_evaluate_random_is_bounded_before_the_run_is_loaded(tmp_path, capsys):
     assert evaluate_main([str(tmp_path / "none"), "--random", str(10 ** 20)]) == 2
     assert "random: expected an integer in [0, 10000]" in capsys.readouterr().err
+
+
+def test_evaluate_an_empty_env_is_refused_not_read_as_the_runs(good, capsys):
+    """``--env ''`` evaluated on the run's own env, as if --env were not given."""
+    assert evaluate_main([str(good), "--env", ""]) == 2
+    out, err = capsys.readouterr()
+    assert "--env: unknown ''; expected one of" in err and out == ""
+    with pytest.raises(ValueError, match="--env: unknown ''"):
+        evaluate(load_run(good), "")
 
 
 def test_a_which_that_contradicts_the_model_file_is_refused(good, capsys):
