@@ -2,6 +2,9 @@
 
     python -m benchmarks.aggregate results/leaderboard [--reps 5000] [--seed 0]
 
+(a benchmark output folder, or a leaderboard's, whose ``thesis/`` and ``random/`` rows are
+aggregated together as the leaderboard does: :func:`read_rows`).
+
 Input: result rows (``benchmarks.tables.joined``: one per policy × case, with the case's
 bound and ratio). They are grouped per env × actuation × scope × family, where the scope is
 the thesis scenario name (``step``, ``load_step``: one case each) or ``random`` (the random
@@ -375,13 +378,26 @@ def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, se
     return out
 
 
+#: The benchmark folders of a leaderboard's ``--out`` (``benchmarks.leaderboard``), whose rows it aggregates together.
+LEADERBOARD_SUITES = ("thesis", "random")
+
+
 def read_rows(folder: str | Path) -> list[dict]:
     """The joined rows of a benchmark output folder (its results.json, ``tables.read_results``:
-    a ValueError naming the folder, or the file and its field, where it holds no results)."""
+    a ValueError naming the folder, or the file and its field, where it holds no results), or of a
+    leaderboard's folder (no results.json, but ``thesis/`` and ``random/`` benchmark folders:
+    the rows of both, as ``benchmarks.leaderboard`` aggregates them)."""
     from .tables import joined, read_results
 
-    data = read_results(folder)
-    return joined(data.get("rows", {}), data.get("bounds", {}))
+    folder = Path(folder)
+    parts = [folder / s for s in LEADERBOARD_SUITES if (folder / s / "results.json").exists()]
+    if (folder / "results.json").exists() or not parts:
+        parts = [folder]
+    rows = []
+    for part in parts:
+        data = read_results(part)
+        rows += joined(data.get("rows", {}), data.get("bounds", {}))
+    return rows
 
 
 def write_csv(path: Path, aggregates: list[dict]) -> None:
@@ -400,7 +416,8 @@ def write_csv(path: Path, aggregates: list[dict]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.aggregate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("folder", help="a benchmark output folder (results.json); aggregate.csv is written there")
+    ap.add_argument("folder", help="a benchmark output folder (results.json), or a leaderboard's (thesis/, random/); "
+                    "aggregate.csv is written there")
     ap.add_argument("--reps", type=int, default=DEFAULT_REPS,
                     help=f"bootstrap replications, at least {MIN_REPS} (default {DEFAULT_REPS})")
     ap.add_argument("--seed", type=int, default=0, help="seed of the bootstrap resampling, 0 … 2**32 − 1")

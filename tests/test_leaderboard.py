@@ -123,6 +123,21 @@ def test_leaderboard_rows_tables_and_figures(board, zoo):
     assert (out / "aggregate.csv").is_file() and (out / "curves" / "PMSMTorque.png").is_file()
 
 
+def test_aggregate_of_a_leaderboard_folder_is_the_leaderboards(board, tmp_path, capsys):
+    """``python -m benchmarks.aggregate results/leaderboard`` (its docstring's example) was
+    "'results/leaderboard/results.json': expected the results file of a benchmark run, found
+    nothing": a leaderboard keeps its rows in thesis/ and random/. Now the rows of both are
+    aggregated, as the leaderboard does: the same aggregate.csv for the same --reps."""
+    out, _ = board
+    copy = tmp_path / "board"
+    for suite in ("thesis", "random"):
+        (copy / suite).mkdir(parents=True)
+        shutil.copy(out / suite / "results.json", copy / suite / "results.json")
+    assert ag.main([str(copy), "--reps", "100"]) == 0
+    assert f"→ {copy / 'aggregate.csv'}" in capsys.readouterr().out
+    assert (copy / "aggregate.csv").read_text() == (out / "aggregate.csv").read_text()
+
+
 def test_leaderboard_resumes(board, zoo):
     out, _ = board
     before = json.loads((out / "random" / "results.json").read_text())["rows"]
