@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from .run_folder import VALIDATION_KEYS
 
@@ -178,11 +178,12 @@ def thesis_step(folder: str | Path) -> dict[str, Any]:
 
 
 def record(folder: str | Path) -> dict[str, Any]:
-    """Run :func:`thesis_step` and write it to ``folder/thesis_step.json``."""
+    """Run :func:`thesis_step` and write it to ``folder/thesis_step.json`` (atomically,
+    ``qtoc_envs.files.write_atomic``; a ValueError naming it where it cannot be written)."""
     rec = thesis_step(folder)
     path = Path(folder) / RECORD
     try:
-        path.write_text(json.dumps(rec, indent=2) + "\n")
+        files.write_atomic(path, json.dumps(rec, indent=2) + "\n", tmp=files.pid_tmp)
     except OSError as exc:
         raise ValueError(f"{path}: cannot write it: {exc.strerror or exc}") from None
     return rec
@@ -310,6 +311,14 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc))
     todo = [Path(f) for f in args.folders] or folders()
+    after = (f"a training that did not finish stays in its folder under {args.out}: remove it before retraining "
+             "that agent" if args.action == "retrain" else "")
+    return files.exit_status(lambda: _act(args, todo), after)
+
+
+def _act(args: argparse.Namespace, todo: list[Path]) -> int:
+    """The command line's action on the run folders ``todo``: its exit status (2: an error naming
+    the folder or its file, printed; 1: ``check`` found a difference)."""
     if args.action == "retrain":
         for f in todo:
             try:

@@ -57,7 +57,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from . import admissibility
 
@@ -423,6 +423,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the bootstrap resampling, 0 … 2**32 − 1")
     args = ap.parse_args(argv)
     target = Path(args.folder) / "aggregate.csv"
+
+    def work() -> None:
+        aggs = aggregate(rows, reps=args.reps, seed=args.seed)
+        write_csv(target, aggs)
+        print(f"{len(aggs)} aggregates → {target}")
+
     try:
         checks.integer("--reps", args.reps, MIN_REPS, 10 ** 7)
         checks.integer("--seed", args.seed, 0, 2 ** 32 - 1)
@@ -431,12 +437,9 @@ def main(argv: list[str] | None = None) -> int:
         rows = read_rows(args.folder)
         if not any(r.get("status") != "n/a" for r in rows):
             raise ValueError(f"{str(Path(args.folder) / 'results.json')!r}: no result rows to aggregate")
-        aggs = aggregate(rows, reps=args.reps, seed=args.seed)
+        return files.exit_status(work, f"{target} is as it was")     # a write that fails: 1; Ctrl-C: 130
     except ValueError as exc:
         ap.error(str(exc))
-    write_csv(target, aggs)
-    print(f"{len(aggs)} aggregates → {target}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -223,11 +223,13 @@ def main(argv: list[str] | None = None) -> int:
                              "there")
     except (ValueError, TypeError) as exc:
         ap.error(str(exc))
-    files = plot_all(args.folder, jobs=jobs)
-    if not files:
-        ap.error(f"{str(traces)!r}: no trace that can be read: nothing to plot")
-    print("\n".join(str(f) for f in files))
-    return 0
+    def work() -> None:
+        files = plot_all(args.folder, jobs=jobs)
+        if not files:
+            ap.error(f"{str(traces)!r}: no trace that can be read: nothing to plot")
+        print("\n".join(str(f) for f in files))
+
+    return qfiles.exit_status(work, "each plot written is whole; run the same command again")
 
 
 if __name__ == "__main__":

@@ -342,23 +342,16 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError) as exc:
         ap.error(str(exc))
     wall, cpu = time.perf_counter(), time.process_time()
-    try:
+
+    def work() -> None:
         if drawn:
             rows = _run(run_draw, draw_jobs(ids, spec, draws), n_jobs)
             _write(out, OUTPUTS["drawn"], DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
         else:
             rows = with_ratios(_run(run_one, jobs(ids, factors), n_jobs))
             _write(out, OUTPUTS["scaled"], COLUMNS, rows, markdown(rows, factors), wall, cpu)
-    except OSError as exc:              # a file that could not be written (a full disk)
-        if exc.filename is None:
-            raise
-        print(f"error: {checks.file_error(exc)}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("\ninterrupted: nothing written (the finished runs are not kept); run the same command again",
-              file=sys.stderr)
-        return 130
-    return 0
+
+    return files.exit_status(work, "the runs are not kept; run the same command again")
 
 
 def _write(out: str | Path, names: tuple[str, str], columns: tuple[str, ...], rows: list[dict], text: str,

@@ -1,5 +1,6 @@
-"""Files written atomically (:func:`write_atomic`), and the temporary files of a write that a kill
-cut short.
+"""Files written atomically (:func:`write_atomic`), the temporary files of a write that a kill
+cut short, and a command line's exit status when a file cannot be written or Ctrl-C stops it
+(:func:`exit_status`).
 
 A file is written to a temporary file in its folder, flushed to disk, and renamed over its name
 (``os.replace``): the name holds the old file or the new one, never a part of one. A process
@@ -26,10 +27,11 @@ import os
 import re
 import shutil
 import socket
+import sys
 from pathlib import Path
 from typing import Any, BinaryIO, Callable
 
-from .checks import naming
+from .checks import file_error, naming
 
 #: The suffix of every temporary file :func:`write_atomic` writes.
 TMP_SUFFIX = ".tmp"
@@ -97,6 +99,25 @@ def write_atomic(path: str | Path, data: str | bytes | Callable[[BinaryIO], Any]
                 with contextlib.suppress(OSError):
                     name.unlink(missing_ok=True)
         raise
+
+
+def exit_status(work: Callable[[], int | None], after: str = "") -> int:
+    """A command line's exit status from its ``work``: what it returns (None: 0); 1 after an
+    OSError that names its file (one that could not be written, a full disk: printed as ``error:
+    '<file>': <reason>``, ``qtoc_envs.checks.file_error``), 130 after Ctrl-C (``interrupted``);
+    ``after``: what both messages add (what is left written, what to do). An OSError that names
+    no file propagates."""
+    try:
+        rc = work()
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        print(f"error: {file_error(exc)}" + (f"; {after}" if after else ""), file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("\ninterrupted" + (f": {after}" if after else ""), file=sys.stderr)
+        return 130
+    return 0 if rc is None else rc
 
 
 def set_aside(path: str | Path, suffix: str) -> Path:

@@ -311,6 +311,38 @@ def test_aggregate_command_line_writes_the_aggregates(folders, tmp_path, capsys)
     assert "1 aggregates" in capsys.readouterr().out and (out / "aggregate.csv").is_file()
 
 
+@pytest.mark.parametrize("stop, rc, said", [
+    (OSError(28, "No space left on device"), 1, "error: '{file}': No space left on device; "),
+    (KeyboardInterrupt(), 130, "interrupted: "),
+])
+@pytest.mark.parametrize("which", ["aggregate", "plots"])
+def test_aggregate_and_plots_a_write_that_fails_or_ctrl_c_is_an_exit_status(folders, tmp_path, capsys, monkeypatch,
+                                                                            which, stop, rc, said):
+    """aggregate.csv or a plot that could not be written (a full disk, a read-only folder) was an
+    OSError traceback, Ctrl-C a KeyboardInterrupt traceback. Now exit 1 naming the file, 130, no
+    temporary file left and no file in its place."""
+    out = _copy(folders, "thesis", tmp_path)
+    real = os.replace
+    seen = []
+
+    def replace(src, dst, *args, **kwargs):
+        if str(dst).startswith(str(out)):
+            seen.append(str(dst))
+            raise stop
+        return real(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", replace)
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    if which == "aggregate":
+        got = aggregate.main([str(out), "--reps", "10"])
+    else:
+        got = plots.main([str(out), "--jobs", "1"])
+    err = capsys.readouterr().err
+    assert got == rc and said.format(file=seen[0]) in err and "Traceback" not in err
+    assert sorted(p.relative_to(out) for p in out.rglob("*") if p.name != "plots") == \
+        [p for p in before if p.name != "plots"]
+
+
 def test_tables_command_line(folders, tmp_path, capsys):
     """--help was read as a folder name (FileNotFoundError), extra arguments were ignored, and a
     folder with nothing to show printed an empty table."""

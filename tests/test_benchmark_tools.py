@@ -133,7 +133,7 @@ def test_robustness_refuses_a_folder_in_the_place_of_a_file_it_writes_before_any
 
 @pytest.mark.parametrize("stop, rc, said", [
     (OSError(28, "No space left on device"), 1, "error: '{out}/results.csv': No space left on device"),
-    (KeyboardInterrupt(), 130, "interrupted: nothing written"),
+    (KeyboardInterrupt(), 130, "interrupted: the runs are not kept"),
 ])
 def test_robustness_a_full_disk_or_ctrl_c_at_its_writes_is_an_exit_status_naming_the_file(tmp_path, capsys,
                                                                                          monkeypatch, stop, rc, said):
@@ -168,15 +168,17 @@ def test_robustness_ctrl_c_stops_its_workers_without_a_traceback(tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "rob"
-    proc = subprocess.Popen([sys.executable, "-m", "benchmarks.robustness", "--env", "TwoMassTorsion", "--jobs", "2",
+    proc = subprocess.Popen([sys.executable, "-m", "benchmarks.robustness", "--env", "IMSpeed", "--jobs", "2",
                              "--out", str(out)], cwd=root, env=dict(os.environ, OMP_NUM_THREADS="1"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            # SIGINT as a terminal delivers it (a test run in the background has it ignored)
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
     deadline = time.monotonic() + 120
     while proc.poll() is None and not children.read_text().split() and time.monotonic() < deadline:
         time.sleep(0.2)
-    time.sleep(2.0)                                   # the workers are in their first runs
+    time.sleep(2.0)                                   # the workers are in their first runs (seconds each)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err and "interrupted: nothing written" in err
+    assert proc.returncode == 130 and "Traceback" not in err and "interrupted: the runs are not kept" in err
     assert list(out.iterdir()) == []

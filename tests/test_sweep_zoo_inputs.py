@@ -134,6 +134,36 @@ def test_retrain_into_the_zoo_itself_replaces_each_agent(run_copy, tmp_path, cap
     assert json.loads((other / "config.json").read_text()) == json.loads((SOURCE / "config.json").read_text())
 
 
+@pytest.mark.parametrize("stop, rc, said", [
+    (OSError(28, "No space left on device", "/x/model.zip"), 1, "error: '/x/model.zip': No space left on device; "),
+    (KeyboardInterrupt(), 130, "interrupted: "),
+])
+def test_retrain_a_full_disk_or_ctrl_c_is_an_exit_status_saying_what_to_do(run_copy, tmp_path, capsys, monkeypatch,
+                                                                          stop, rc, said):
+    """A retrain (hours) that met a full disk was agents.train's OSError traceback, Ctrl-C a
+    KeyboardInterrupt traceback. Now exit 1 naming the file, 130, and what is left to remove."""
+    import agents.train
+
+    def train(*args, **kwargs):
+        raise stop
+
+    monkeypatch.setattr(agents.train, "train", train)
+    assert zoo.main(["retrain", str(run_copy), "--out", str(tmp_path / "out")]) == rc
+    err = capsys.readouterr().err
+    assert said in err and "Traceback" not in err
+    assert f"a training that did not finish stays in its folder under {tmp_path / 'out'}: remove it" in err
+
+
+def test_record_writes_its_file_atomically(run_copy, monkeypatch):
+    """thesis_step.json was written in place: a kill while writing left a part of it."""
+    import os
+
+    real, seen = os.replace, []
+    monkeypatch.setattr(os, "replace", lambda src, dst: (seen.append(Path(dst)), real(src, dst)))
+    rec = zoo.record(run_copy)
+    assert seen == [run_copy / zoo.RECORD] and json.loads((run_copy / zoo.RECORD).read_text()) == rec
+
+
 def test_check_without_a_record_names_the_folder_once(run_copy, capsys):
     (run_copy / zoo.RECORD).unlink()
     assert zoo.main(["check", str(run_copy)]) == 2
