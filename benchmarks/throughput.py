@@ -12,7 +12,8 @@ Prints, as medians of several repeats (the machine is shared and noisy):
    parameters) at N = 64 and in the scalar env, beside the same env without it
    (``--params-range-only``: this table alone);
 4. gym-electric-motor 3.0.3 (the ``gem`` extra), when importable here or through
-   ``--gem-python`` (another interpreter, e.g. a separate venv): Finite-SC-PMSM-v0,
+   ``--gem-python`` (another interpreter, e.g. a separate venv; a name or path that is no
+   executable is a usage error before anything runs): Finite-SC-PMSM-v0,
    Cont-SC-PMSM-v0, Cont-SC-SCIM-v0, measured in the same run, with the ratios
    qtoc / GEM;
 5. every reference controller's decision time (``predict``) per env × actuation ×
@@ -31,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -194,11 +196,17 @@ def gem_results(steps: int, repeats: int, gem_python: str | None) -> tuple[dict 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     cmd = [gem_python, "-m", "benchmarks.throughput", "--gem-only", "--steps", str(steps),
            "--repeats", str(repeats)]
-    res = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
+    try:
+        res = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
+    except OSError as exc:
+        return None, f"subprocess {gem_python} did not start: {exc.strerror or exc}"
     if res.returncode != 0:
         return None, f"subprocess {gem_python} failed: {res.stderr.strip().splitlines()[-1:]}"
-    return {k: tuple(v) for k, v in json.loads(res.stdout.strip().splitlines()[-1]).items()}, \
-        f"subprocess {gem_python}"
+    try:
+        return {k: tuple(v) for k, v in json.loads(res.stdout.strip().splitlines()[-1]).items()}, \
+            f"subprocess {gem_python}"
+    except (ValueError, IndexError, AttributeError, TypeError):
+        return None, f"subprocess {gem_python} printed no GEM figures: {res.stdout.strip()[-200:]!r}"
 
 
 # ----------------------------------------------------------------------------- controllers
@@ -272,9 +280,14 @@ def main(argv: list[str] | None = None) -> None:
                     help="interpreter with gym-electric-motor, when this one has none")
     ap.add_argument("--gem-only", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--no-controllers", action="store_true", help="skip the decision-time table")
-    ap.add_argument("--cascade-only", action="store_true", help="only the command='torque' table (N = 64)")
-    ap.add_argument("--params-range-only", action="store_true", help="only the params_range table")
+    only = ap.add_mutually_exclusive_group()
+    only.add_argument("--cascade-only", action="store_true", help="only the command='torque' table (N = 64)")
+    only.add_argument("--params-range-only", action="store_true", help="only the params_range table")
     args = ap.parse_args(argv)
+    gem_table = not (args.gem_only or args.cascade_only or args.params_range_only)
+    if gem_table and args.gem_python is not None and shutil.which(args.gem_python) is None:
+        ap.error(f"--gem-python (or QTOC_GEM_PYTHON): expected an interpreter, got {args.gem_python!r}, which is "
+                 "no executable file")
     steps = (3000 if args.quick else 20000) if args.steps is None else args.steps
     repeats = (3 if args.quick else 5) if args.repeats is None else args.repeats
     for name, value in (("--steps", steps), ("--repeats", repeats)):   # without qtoc_envs: --gem-only runs

@@ -87,6 +87,10 @@ def test_robustness_draws_table_has_no_nan_where_no_draw_settles():
     ("throughput", ["--steps", "0"], "--steps: expected an integer in [1, "),
     ("throughput", ["--repeats", "0"], "--repeats: expected an integer in [1, "),
     ("throughput", ["--quick", "--repeats", "-2"], "--repeats: expected an integer in [1, "),
+    ("throughput", ["--gem-python", "/nonexistent/python"], "--gem-python (or QTOC_GEM_PYTHON): expected an "
+                                                             "interpreter, got '/nonexistent/python'"),
+    ("throughput", ["--gem-python", ""], "--gem-python (or QTOC_GEM_PYTHON): expected an interpreter, got ''"),
+    ("throughput", ["--cascade-only", "--params-range-only"], "not allowed with argument --cascade-only"),
 ])
 def test_timing_tools_refuse_counts_below_one(capsys, module, argv, expected):
     import importlib
@@ -95,6 +99,24 @@ def test_timing_tools_refuse_counts_below_one(capsys, module, argv, expected):
         importlib.import_module(f"benchmarks.{module}").main(argv)
     out, err = capsys.readouterr()
     assert exc.value.code == 2 and expected in err and "|" not in out          # no table started
+
+
+def test_throughput_an_interpreter_that_prints_no_gem_figures_is_reported_not_raised(tmp_path):
+    """--gem-python naming a program that starts but prints no JSON (or nothing) was a
+    JSONDecodeError / IndexError traceback after the controller and env tables; one that is no
+    executable a FileNotFoundError (the command line now refuses it first)."""
+    from benchmarks import throughput
+
+    fake = tmp_path / "python"
+    fake.write_text("#!/bin/sh\necho not json\n")
+    fake.chmod(0o755)
+    silent = tmp_path / "silent"
+    silent.write_text("#!/bin/sh\n")
+    silent.chmod(0o755)
+    assert throughput.gem_results(1, 1, str(fake)) == (None, f"subprocess {fake} printed no GEM figures: 'not json'")
+    assert throughput.gem_results(1, 1, str(silent)) == (None, f"subprocess {silent} printed no GEM figures: ''")
+    assert throughput.gem_results(1, 1, str(tmp_path / "none"))[1].startswith(f"subprocess {tmp_path / 'none'} did "
+                                                                               "not start: ")
 
 
 def test_the_timing_loop_and_the_observation_measure_check_their_counts():
