@@ -183,7 +183,9 @@ def reference_ratio(env_id: str, actuation: str, case_names: list[str], known_bo
                 from agents.evaluation import VALIDATION_BOUNDS
 
                 band = case_bound(case, VALIDATION_BOUNDS)["t_min_band"]
-            cache[key] = {"t_target": row.get("t_target"), "t_min_band": band, "status": row["status"]}
+            t = row.get("t_target")
+            cache[key] = {"t_target": t if t is not None and math.isfinite(t) else None, "t_min_band": band,
+                          "status": row["status"]}
         c = cache[key]
         if c["t_min_band"] is None:
             continue
@@ -269,7 +271,9 @@ def plot_env(env_short: str, per_act: dict[str, list[tuple[str, str, Path]]], pa
 
 
 def _read_cache(path: Path) -> dict:
-    """The reference cache at ``path`` ({key: {"t_target", "t_min_band", "status"}}); {} when there
+    """The reference cache at ``path`` ({key: {"t_target", "t_min_band", "status"}}, the times [s]
+    finite and >= 0, or null: never, no bound; a t_target NaN, never, as earlier versions wrote
+    it); {} when there
     is none, and {} with a warning naming the file when it is not such a cache (it is derived:
     the references are computed again); a ValueError when it is a folder (it cannot be written).
     """
@@ -281,15 +285,18 @@ def _read_cache(path: Path) -> dict:
         cache = json.loads(path.read_text())
         good = isinstance(cache, dict) and all(
             isinstance(c, dict) and {"t_target", "t_min_band", "status"} <= set(c)
-            and all(c[k] is None or (isinstance(c[k], (int, float)) and not isinstance(c[k], bool))
+            and all(c[k] is None or (isinstance(c[k], (int, float)) and not isinstance(c[k], bool)
+                                     and (c[k] >= 0 and math.isfinite(c[k]) or k == "t_target" and math.isnan(c[k])))
                     for k in ("t_target", "t_min_band")) for c in cache.values())
-        problem = "" if good else "not a reference cache ({key: {t_target, t_min_band, status}})"
+        problem = "" if good else "not a reference cache ({key: {t_target, t_min_band, status}}, times [s] " \
+            "finite, >= 0 or null)"
     except json.JSONDecodeError as exc:
         problem = f"not valid JSON ({exc})"
     except (OSError, UnicodeDecodeError) as exc:
         problem = f"unreadable ({getattr(exc, 'strerror', None) or exc})"
     if not problem:
-        return cache
+        return {k: dict(c, t_target=None) if c["t_target"] is not None and math.isnan(c["t_target"]) else c
+                for k, c in cache.items()}
     warnings.warn(f"{path}: {problem}; computing the references again", stacklevel=2)
     return {}
 
@@ -316,7 +323,7 @@ def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderbo
     finally:
         from .tables import atomic_write
 
-        atomic_write(cache_path, json.dumps(cache, indent=1, sort_keys=True))
+        atomic_write(cache_path, json.dumps(cache, indent=1, sort_keys=True, allow_nan=False))
     return written
 
 

@@ -395,6 +395,40 @@ def test_learning_curves_command_line_errors_and_a_corrupt_reference_cache(tmp_p
     assert f"{zoo_copy / 'config.json'}: env_kwargs" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("value", [math.nan, math.inf, -1.0])
+def test_a_reference_cache_with_a_non_finite_or_negative_time_is_computed_again(tmp_path, zoo_copy, value):
+    """A reference.json entry with t_min_band NaN (JSON's NaN, as Python's json reads and writes it),
+    Infinity or -1 was taken: the reference line was left out of the figure without a word (its
+    median NaN) and the NaN written back into the cache. Now the cache is computed again, with a
+    warning naming it, and holds finite times."""
+    zoo, out = zoo_copy.parents[2], tmp_path / "curves"
+    assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+    path = out / "reference.json"
+    good = json.loads(path.read_text())
+    key = next(iter(good))
+    path.write_text(json.dumps(dict(good, **{key: dict(good[key], t_min_band=value)})))
+    with pytest.warns(UserWarning, match=re.escape(f"{path}: not a reference cache")):
+        assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+    assert json.loads(path.read_text()) == good and "NaN" not in path.read_text()
+
+
+def test_a_reference_that_never_settles_is_cached_as_null_and_an_older_nan_is_read(tmp_path, zoo_copy, monkeypatch):
+    """A reference run that never settles has t_target NaN: it was written into reference.json as
+    NaN (not JSON). Now null; a cache of an earlier version, with NaN, is still read."""
+    from benchmarks import episode
+
+    zoo, out = zoo_copy.parents[2], tmp_path / "curves"
+    real = episode.run_case
+    monkeypatch.setattr(episode, "run_case", lambda case, ctl: dict(real(case, ctl), t_target=math.nan))
+    assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+    path = out / "reference.json"
+    cache = json.loads(path.read_text())
+    assert cache and all(c["t_target"] is None for c in cache.values()) and "NaN" not in path.read_text()
+    path.write_text(json.dumps({k: dict(c, t_target=math.nan) for k, c in cache.items()}))
+    monkeypatch.setattr(episode, "run_case", lambda case, ctl: pytest.fail("the cache was not read"))
+    assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+
+
 def test_a_zoo_seed_entry_must_be_the_folder_of_its_seed(tmp_path, zoo_copy):
     """A file named seed* in the zoo was skipped silently, and a folder seed1 holding a seed-0
     run was taken as it was: both are errors naming the path."""
