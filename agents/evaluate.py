@@ -24,7 +24,7 @@ import gymnasium as gym
 
 from benchmarks.leaderboard import MAX_CASES
 from benchmarks.scenarios import cases
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from .envs import resolve_env_id
 from .evaluation import evaluate_case, validation_bounds, validation_cases
@@ -70,13 +70,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--which", choices=WHICH, default="auto", help="model: best (if any) / final")
     ap.add_argument("--random", type=int, default=0, help=f"also N validation-seed cases (0 … {MAX_CASES})")
     args = ap.parse_args(argv)
-    try:
+
+    def work() -> None:
         checks.integer("random", args.random, 0, MAX_CASES)      # before the run is loaded
         run = load_run(args.run, args.which)
-        rows = evaluate(run, args.env, args.random)
+        _print(run, evaluate(run, args.env, args.random))
+
+    try:
+        return files.exit_status(work)                            # Ctrl-C: 130
     except (ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _print(run: Run, rows: list[dict]) -> None:
+    """The command line's table of :func:`evaluate`'s ``rows``."""
     print(f"{run.path} ({run.layout}, {run.algo}, {run.model_path.name}) on {run.env_id} {run.env_kwargs}")
     print("| case | t_target [ms] | bound: t_min band [ms] | ratio | overshoot [%] | violations | worst excess [%] "
           "| tripped | admissible |")
@@ -85,7 +93,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r['case']} | {_fmt(r['t_target'], 1e3)} | {_fmt(r['t_min_band'], 1e3)} | {_fmt(r['ratio'], 1, '.3f')} "
               f"| {_fmt(r['overshoot_pct'], 1, '.2f')} | {r['violations']} | {_fmt(r['worst_excess_pct'], 1, '.3g')} "
               f"| {r['tripped'] or '—'} | {'yes' if r['admissible'] else 'no'} |")
-    return 0
 
 
 if __name__ == "__main__":

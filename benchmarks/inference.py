@@ -55,9 +55,8 @@ def _models(env_id: str, algo: str, actuation: str):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from agents.export import export
     from benchmarks.scenarios import resolve_env
-    from qtoc_envs import checks
+    from qtoc_envs import checks, files
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.inference", description=__doc__.split("\n\n")[0])
     ap.add_argument("--decisions", type=int, default=3000, help=f"timed decisions per policy, 1 … {MAX_COUNT}")
@@ -68,21 +67,27 @@ def main(argv: list[str] | None = None) -> int:
         env_id = resolve_env(args.env)
     except (ValueError, TypeError) as exc:
         ap.error(str(exc))
+    return files.exit_status(lambda: _table(env_id, args.decisions))       # Ctrl-C: 130
+
+
+def _table(env_id: str, decisions: int) -> None:
+    """The command line's table: each of :data:`ALGOS` timed ``decisions`` times on ``env_id``."""
+    from agents.export import export
+
     print(f"| algo | actuation | layers | SB3 predict median / p99 [µs] | export median / p99 [µs] | speed-up | "
           f"RTF SB3 | RTF export | h [µs] |\n|---|---|---|---|---|---|---|---|---|")
     for algo, actuation in ALGOS:
         env, model, vn = _models(env_id, algo, actuation)
         pol = export(model, vn)
         h = env.unwrapped.core.h * 1e6
-        a = _time_policy(env, _SB3Normalized(model, vn), args.decisions, 60.0)
-        b = _time_policy(env, pol, args.decisions, 60.0)
+        a = _time_policy(env, _SB3Normalized(model, vn), decisions, 60.0)
+        b = _time_policy(env, pol, decisions, 60.0)
         layers = "-".join(str(w.shape[0]) for w in pol.weights)
         print(f"| {algo} | {actuation} | {layers} | {a['median_us']:.1f} / {a['p99_us']:.1f} | "
               f"{b['median_us']:.2f} / {b['p99_us']:.2f} | {a['median_us'] / b['median_us']:.0f}× | "
               f"{h / a['median_us']:.2f} | {h / b['median_us']:.1f} | {h:.1f} |", flush=True)
         env.close()
-    print(f"\n{env_id}, thesis step, {args.decisions} decisions each, one thread", file=sys.stderr)
-    return 0
+    print(f"\n{env_id}, thesis step, {decisions} decisions each, one thread", file=sys.stderr)
 
 
 if __name__ == "__main__":

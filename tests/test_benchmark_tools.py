@@ -119,6 +119,18 @@ def test_throughput_an_interpreter_that_prints_no_gem_figures_is_reported_not_ra
                                                                                "not start: ")
 
 
+def test_inference_ctrl_c_is_exit_130_without_a_traceback(capsys, monkeypatch):
+    """Ctrl-C while the models were built or timed was a KeyboardInterrupt traceback."""
+    from benchmarks import inference
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(inference, "_models", interrupted)
+    assert inference.main(["--decisions", "1"]) == 130
+    assert capsys.readouterr().err == "\ninterrupted\n"
+
+
 def test_the_timing_loop_and_the_observation_measure_check_their_counts():
     import gymnasium as gym
 

@@ -341,6 +341,19 @@ def test_evaluate_an_empty_env_is_refused_not_read_as_the_runs(good, capsys):
         evaluate(load_run(good), "")
 
 
+def test_evaluate_ctrl_c_is_exit_130_without_a_traceback(good, capsys, monkeypatch):
+    """Ctrl-C during the episodes (minutes with --random N) was a KeyboardInterrupt traceback."""
+    import agents.evaluate
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(agents.evaluate, "evaluate", interrupted)
+    assert evaluate_main([str(good)]) == 130
+    out, err = capsys.readouterr()
+    assert err == "\ninterrupted\n" and out == ""
+
+
 def test_a_which_that_contradicts_the_model_file_is_refused(good, capsys):
     assert evaluate_main([str(good / "best_model.zip"), "--which", "final"]) == 2
     assert "which: 'final' is model.zip, but the path names best_model.zip" in capsys.readouterr().err
