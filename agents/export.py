@@ -923,7 +923,7 @@ def exported_run(run, save: bool = True):
 
 def main(argv: list[str] | None = None) -> int:
     """The command line (see the module docstring): 0 when the export is written, 2 after a usage
-    error (printed, naming the argument or file; nothing written)."""
+    error (printed, naming the argument or file; nothing written), 130 after Ctrl-C (nothing written)."""
     from .algos import ALGOS
 
     ap = argparse.ArgumentParser(prog="python -m agents.export", description=__doc__.split("\n\n")[0])
@@ -936,12 +936,15 @@ def main(argv: list[str] | None = None) -> int:
                       help="export for raw observations although normalisation statistics lie beside the model")
     ap.add_argument("--out", default=None, help="output .npz (default: <model>_export.npz beside the model)")
     args = ap.parse_args(argv)
-    try:
+
+    def work() -> None:
         export_file(args.model, args.algo, args.vecnormalize, args.out, no_vecnormalize=args.no_vecnormalize)
+
+    try:
+        return files.exit_status(work)                            # Ctrl-C: 130
     except (ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    return 0
 
 
 if __name__ == "__main__":

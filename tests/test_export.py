@@ -276,6 +276,21 @@ def test_export_command_line_writes_with_or_without_statistics(saved, tmp_path):
         ex.main([str(d / "model.zip"), "--algo", "ppo", "--no-vecnormalize", "--vecnormalize", "x.pkl"])
 
 
+def test_export_command_line_ctrl_c_while_writing_is_exit_130_and_leaves_nothing(saved, tmp_path, capsys,
+                                                                                monkeypatch):
+    """Ctrl-C in the write was a KeyboardInterrupt traceback."""
+    import os
+
+    d, _ = saved
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    assert ex.main([str(d / "model.zip"), "--algo", "ppo", "--no-vecnormalize", "--out", str(tmp_path / "n.npz")]) == 130
+    assert capsys.readouterr().err == "\ninterrupted\n" and list(tmp_path.iterdir()) == []
+
+
 def _rewrite(good, target, header=None, **arrays):
     """``good`` with header fields replaced (None: removed) and arrays replaced (None: removed)."""
     import json
