@@ -272,10 +272,13 @@ def draws_markdown(rows: list[dict], spec: dict) -> str:
 
 
 def parse_range(items: list[str]) -> dict[str, tuple[float, float]]:
-    """``["J_m=0.8,1.2", …]`` → ``{"J_m": (0.8, 1.2), …}`` (the env validates the names and factors)."""
+    """``["J_m=0.8,1.2", …]`` → ``{"J_m": (0.8, 1.2), …}`` (the env validates the names and factors;
+    a name given twice is a ValueError)."""
     spec = {}
     for item in items:
         name, sep, rest = item.partition("=")
+        if name in spec:
+            raise ValueError(f"--params-range: {name!r} given twice ({item!r}); give each name once")
         lo, comma, hi = rest.partition(",")
         try:
             spec[name] = (float(lo), float(hi))

@@ -32,6 +32,7 @@ def _usage_error(main, argv, capsys) -> str:
     (["--params-range", "tau0=0.8,1.2", "--factors", "0.9"], "--factors: scales the model in the scaled-model mode"),
     (["--params-range", "tau0=0.8,1.2", "--draws", "0"], "--draws: expected an integer in [1, "),
     (["--params-range", "tau0=0.8"], "--params-range: expected NAME=LOW,HIGH"),
+    (["--params-range", "tau0=0.8,1.2", "tau0=0.9,1.1"], "--params-range: 'tau0' given twice ('tau0=0.9,1.1')"),
 ])
 def test_robustness_refuses_bad_arguments_before_any_run(tmp_path, capsys, extra, expected):
     (tmp_path / "afile").write_text("")
