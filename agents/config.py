@@ -272,23 +272,27 @@ def _override_loader():
     return Loader
 
 
-def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+def parse_overrides(items: list[str] | None, name: str | None = None) -> dict[str, Any]:
     """``key=value`` strings → dict, values read as YAML (numbers, lists, dicts, strings); numbers
-    in scientific notation (``3e-4``, ``1e6``) are numbers, as in YAML 1.2.
+    in scientific notation (``3e-4``, ``1e6``) are numbers, as in YAML 1.2. ``name``: the option
+    they came from (``--hp``), which the messages start with.
 
     Raises:
-        ValueError: an item without ``=``, an empty key, or a value that is not YAML.
+        ValueError: an item without ``=``, an empty key, a key given twice, or a value that is not YAML.
     """
     import yaml
 
+    where = f"{name}: " if name else ""
     loader = _override_loader()
     out: dict[str, Any] = {}
     for item in items or []:
         if not isinstance(item, str) or "=" not in item:
-            raise ValueError(f"expected key=value, got {item!r}")
+            raise ValueError(f"{where}expected key=value, got {item!r}")
         key, value = item.split("=", 1)
         if not key.strip():
-            raise ValueError(f"expected key=value, got {item!r} (no key)")
+            raise ValueError(f"{where}expected key=value, got {item!r} (no key)")
+        if key.strip() in out:
+            raise ValueError(f"{where}{key.strip()} given twice ({item!r}); give each key once")
         try:
             out[key.strip()] = yaml.load(value, Loader=loader)  # noqa: S506 - a SafeLoader
         except yaml.YAMLError as exc:

@@ -378,8 +378,8 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks.ray_backend import TasksFailed
 
     try:
-        found = trials(args.env, args.algo, args.seed, args.out, grid=parse_overrides(args.grid),
-                       hp=parse_overrides(args.hp), env_kwargs=parse_overrides(args.env_kwargs),
+        found = trials(args.env, args.algo, args.seed, args.out, grid=parse_overrides(args.grid, "--grid"),
+                       hp=parse_overrides(args.hp, "--hp"), env_kwargs=parse_overrides(args.env_kwargs, "--env-kwargs"),
                        timesteps=args.timesteps, n_envs=args.n_envs, threads=args.cpus_per_trial, conf=args.conf,
                        eval_freq=args.eval_freq, eval_cases=args.eval_cases, eval_bounds=args.eval_bounds,
                        checkpoint_freq=args.checkpoint_freq)

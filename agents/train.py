@@ -356,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     current = None                     # the run folder being trained
     try:
-        env_kwargs, hp = parse_overrides(args.env_kwargs), parse_overrides(args.hp)
+        env_kwargs, hp = parse_overrides(args.env_kwargs, "--env-kwargs"), parse_overrides(args.hp, "--hp")
         if len(set(args.seed)) != len(args.seed):
             raise ValueError(f"seed: expected different seeds, got {args.seed} (each trains into its own folder)")
         if args.out is not None:

@@ -300,6 +300,10 @@ def test_writes_are_atomic(tmp_path):
     (["--seed", "4294967296"], "seed: expected an integer in [0, 4294967295], got 4294967296"),
     (["--seed", "1", "1"], "seed: expected different seeds, got [1, 1]"),
     (["--eval-cases", "0"], "eval_cases: expected an integer in [1, 10000], got 0"),
+    # the second value replaced the first without a word; a bad item did not name its option
+    (["--hp", "gamma=0.9", "gamma=0.8"], "--hp: gamma given twice ('gamma=0.8'); give each key once"),
+    (["--env-kwargs", "v_dc=400", "v_dc=500"], "--env-kwargs: v_dc given twice ('v_dc=500')"),
+    (["--env-kwargs", "oops"], "--env-kwargs: expected key=value, got 'oops'"),
 ])
 def test_bad_arguments_are_usage_errors_before_any_folder(tmp_path, capsys, argv, message):
     assert train_main(["PMSMTorque", "--timesteps", "256", "--n-envs", "2", "--no-progress",

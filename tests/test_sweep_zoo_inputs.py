@@ -204,6 +204,8 @@ BAD_SWEEP = [
     (["--seed", "999999"], "leaderboard test seeds"),          # its n_envs sub-envs reach 1000000
     (["--seed", "4294967295"], "seed: seed 4294967295 with n_envs"),
     (["--cpus-per-trial", "0"], "threads"),
+    (["--grid", "n_steps=[64,128]", "n_steps=[32,64]"], "--grid: n_steps given twice ('n_steps=[32,64]')"),
+    (["--hp", "gamma=0.9", "gamma=0.8"], "--hp: gamma given twice"),
 ]
 
 
