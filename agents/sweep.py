@@ -129,7 +129,8 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
 
     Raises:
         ValueError: no env, algorithm or seed; an unknown env or algorithm; a negative or
-            repeated seed; a bad grid; a grid key also in ``hp``; ``threads`` < 1.
+            repeated seed, a repeated env or algorithm (by any of its names); a bad grid; a grid
+            key also in ``hp``; ``threads`` < 1.
     """
     for name, values in (("envs", envs), ("algos", algos), ("seeds", seeds)):
         if not values:
@@ -145,9 +146,13 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
         raise ValueError(f"grid: {both} also fixed by hp; give each hyperparameter in one of them")
     variants = expand_grid(grid)
     out = checks.folder_path("out", out)
+    env_ids, algo_names = [resolve_env_id(e) for e in envs], [get_algo(a).name for a in algos]
+    for name, given, named in (("envs", envs, env_ids), ("algos", algos, algo_names)):
+        if len(set(named)) != len(named):
+            raise ValueError(f"{name}: expected distinct ones, got {checks.show(list(given))} (as {named})")
     found = []
-    for env_id in (resolve_env_id(e) for e in envs):
-        for algo in (get_algo(a).name for a in algos):
+    for env_id in env_ids:
+        for algo in algo_names:
             for values in variants:
                 label = variant_label(algo, values)
                 for seed in seeds:

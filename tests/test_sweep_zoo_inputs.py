@@ -206,6 +206,9 @@ BAD_SWEEP = [
     (["--cpus-per-trial", "0"], "threads"),
     (["--grid", "n_steps=[64,128]", "n_steps=[32,64]"], "--grid: n_steps given twice ('n_steps=[32,64]')"),
     (["--hp", "gamma=0.9", "gamma=0.8"], "--hp: gamma given twice"),
+    # both trained into one folder; the message blamed the grid
+    (["--env", "PMSMTorque", "PMSMTorque-v0"], "envs: expected distinct ones, got ['PMSMTorque', 'PMSMTorque-v0']"),
+    (["--algo", "ppo", "PPO"], "algos: expected distinct ones, got ['ppo', 'PPO'] (as ['ppo', 'ppo'])"),
 ]
 
 
@@ -225,7 +228,7 @@ def no_ray(monkeypatch):
 def test_a_bad_trial_argument_is_a_usage_error_before_ray(no_ray, tmp_path, capsys, args, message):
     out = tmp_path / "sweep"
     base = [a for a in SWEEP]
-    for flag in ("--algo", "--seed"):                # the case's own value replaces the default one
+    for flag in ("--env", "--algo", "--seed"):       # the case's own value replaces the default one
         if flag in args:
             i = base.index(flag)
             del base[i:i + 2]
