@@ -380,7 +380,7 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
             envs and actuations, or a broken one (:func:`zoo_runs`).
     """
     from . import aggregate as ag
-    from .run import check_jobs, run_suite
+    from .run import check_jobs, run_suite, unique
     from .tables import joined, write_csv, atomic_write
     from qtoc_envs import checks
     from qtoc_envs.tasks import TASKS
@@ -389,8 +389,8 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
     check_jobs(jobs)
     if reps is not None:
         checks.integer("reps", reps, 10, MAX_REPS)
-    env_ids = list(TASKS) if not envs else [resolve_env(e) for e in envs]
-    acts = list(actuations or ACTUATIONS)
+    env_ids = list(TASKS) if not envs else unique([resolve_env(e) for e in envs])      # repeats run once
+    acts = unique(list(actuations or ACTUATIONS))
     runs = [] if zoo is None else require_runs(zoo_runs(zoo, env_ids, acts), zoo, f" for {env_ids} with "
                                                f"{' or '.join(acts)} actuation (--no-zoo: the thesis controllers alone)")
     check_seeds(runs, n_cases)

@@ -311,7 +311,7 @@ def check_outputs(out: Path, names: tuple[str, ...]) -> None:
 def main(argv: list[str] | None = None) -> int:
     from qtoc_envs import checks
 
-    from .run import check_jobs
+    from .run import check_jobs, unique
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.robustness", description=__doc__.split("\n")[0])
     ap.add_argument("--env", nargs="+", default=None, help="env short names or ids (default: the four outer-loop drives)")
@@ -335,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
         factors = tuple(checks.real("--factors", f, *FACTOR_RANGE) for f in (args.factors or FACTORS))
         draws = checks.integer("--draws", 8 if args.draws is None else args.draws, 1, MAX_DRAWS)
         n_jobs = check_jobs(args.jobs)
-        ids = ENVS if args.env is None else [resolve_env(e) for e in args.env]
+        ids = ENVS if args.env is None else unique([resolve_env(e) for e in args.env])     # repeats run once
         if drawn:
             spec = parse_range(args.params_range)
             for env_id in ids:                          # the env's own validation, before any run

@@ -580,7 +580,7 @@ def check_folder(out: Path, plots: bool) -> None:
                              "another --out")
 
 
-def _unique(values: list | None) -> list | None:
+def unique(values: list | None) -> list | None:
     """``values`` without repeats, in their order (None stays None)."""
     return None if values is None else [v for i, v in enumerate(values) if v not in values[:i]]
 
@@ -626,9 +626,9 @@ def run_suite(suite: str = "thesis", *, envs: list[str] | None = None, policy_sp
         raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
     if address is not None and backend != "ray":
         raise ValueError(f"address: only the ray backend takes an address, got {address!r} with backend {backend!r}")
-    envs = _unique(None if not envs else [resolve_env(e) for e in envs])
-    todo_cases = cases(suite, envs, _unique(actuations), n_cases, seed, max_time)
-    policy_specs = _unique(policy_specs)
+    envs = unique(None if not envs else [resolve_env(e) for e in envs])
+    todo_cases = cases(suite, envs, unique(actuations), n_cases, seed, max_time)
+    policy_specs = unique(policy_specs)
     specs_of = _plan(todo_cases, policy_specs, max_time)
     check_folder(Path(out), plots and suite == "thesis")
     out = checks.output_folder("out", out)

@@ -190,6 +190,16 @@ def test_robustness_a_full_disk_or_ctrl_c_at_its_writes_is_an_exit_status_naming
     assert list(out.iterdir()) == []
 
 
+def test_robustness_runs_an_env_given_twice_once(tmp_path, capsys, monkeypatch):
+    """--env AbstractTwoMass AbstractTwoMass-v0 ran every controller and mismatch twice (two rows
+    each in results.csv and the table); benchmarks.run runs repeats once, and so does this."""
+    seen = []
+    monkeypatch.setattr(R, "_run", lambda fn, todo, n: seen.extend(todo) or [_row("none", 1.0, True, 5.16)])
+    assert R.main(["--env", "AbstractTwoMass", "AbstractTwoMass-v0", "--factors", "0.8", "--out", str(tmp_path)]) == 0
+    once = R.jobs(["qtoc/AbstractTwoMass-v0"], (0.8,))
+    assert [(c.name, c.actuation, *rest) for c, *rest in seen] == [(c.name, c.actuation, *rest) for c, *rest in once]
+
+
 def test_robustness_ctrl_c_stops_its_workers_without_a_traceback(tmp_path):
     """Ctrl-C (SIGINT to the process group) printed the KeyboardInterrupt traceback of the parent
     and of every spawned multiprocessing worker. Now the workers leave it to the parent

@@ -154,6 +154,16 @@ def test_no_zoo_runs_the_thesis_controllers(tmp_path):
     assert "thesis controllers only" in (tmp_path / "out" / "leaderboard.md").read_text()
 
 
+def test_an_env_or_actuation_given_twice_is_ranked_once(tmp_path):
+    """--env PMSMTorque PMSMTorque-v0 --actuation finite finite printed the summary row and the
+    env's table four times (benchmarks.run runs repeats once; the leaderboard now lists them once)."""
+    res = lb.run_leaderboard(None, tmp_path / "out", envs=["PMSMTorque", "PMSMTorque-v0"],
+                             actuations=["finite", "finite"], n_cases=2, jobs=1, reps=50, command="test")
+    text = (tmp_path / "out" / "leaderboard.md").read_text()
+    assert text.count("## PMSMTorque-v0 (finite)") == 1 and text.count("| PMSMTorque | finite | ") == 1
+    assert len(res["aggregates"]) == len({(a["family"], a["scope"]) for a in res["aggregates"]})
+
+
 def test_learning_curve_from_evaluations(zoo):
     ev = lc.read_evaluations(zoo / "PMSMTorque" / "ppo" / "seed0" / "evaluations.csv")
     steps, med, share = lc.curve(ev)
