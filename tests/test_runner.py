@@ -181,8 +181,9 @@ def test_cli_writes_the_three_files_and_prints_the_table(tmp_path, capsys):
         assert (out / name).exists()
     data = json.loads((out / "results.json").read_text())
     assert data["bounds"]["qtoc/DoubleIntegrator-v0|finite|step"]["bound"] == "DI (5.11)"
-    with pytest.raises(SystemExit, match="max_time"):
-        main(["--env", "DoubleIntegrator", "--out", str(out), "--max-time", "0.001", "--no-plots"])
+    capsys.readouterr()
+    assert main(["--env", "DoubleIntegrator", "--out", str(out), "--max-time", "0.001", "--no-plots"]) == 2
+    assert "holds results with max_time=0.002, this run has 0.001" in capsys.readouterr().err
 
 
 def test_plots_from_saved_traces(tmp_path):
