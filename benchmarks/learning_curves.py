@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import math
 import warnings
@@ -213,11 +214,12 @@ def _runs(zoo: str | Path) -> dict[str, dict[str, list[tuple[str, str, Path]]]]:
 
 
 def plot_env(env_short: str, per_act: dict[str, list[tuple[str, str, Path]]], path: Path, cache: dict) -> Path:
-    """One env's figure (module docstring)."""
+    """One env's figure (module docstring), written atomically (``benchmarks.plots.write_png``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.ticker import ScalarFormatter
 
+    from .plots import write_png
     from .scenarios import resolve_env
 
     env_id = resolve_env(env_short)
@@ -266,7 +268,9 @@ def plot_env(env_short: str, per_act: dict[str, list[tuple[str, str, Path]]], pa
         ax2.set_xlim(0, x_max * 1.02)
         ax2.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    write_png(path, buf.getvalue())
     return path
 
 
@@ -312,8 +316,11 @@ def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderbo
     """
     from qtoc_envs import checks
 
+    from qtoc_envs import files
+
     runs = _runs(zoo)
     out = checks.output_folder("out", out)
+    files.remove_left_by_dead(out)                 # a killed writer's temporary files
     cache_path = out / "reference.json"
     cache = _read_cache(cache_path)
     written = []

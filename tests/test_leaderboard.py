@@ -439,6 +439,26 @@ def test_a_reference_that_never_settles_is_cached_as_null_and_an_older_nan_is_re
     assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
 
 
+def test_learning_curves_are_written_atomically_and_a_killed_writers_temporary_is_removed(tmp_path, zoo_copy,
+                                                                                         monkeypatch):
+    """The figures were written in place (fig.savefig(path)): a kill while drawing left a part of a
+    PNG under its name. Now through a temporary file (plots.write_png), and the next run removes
+    what a killed one left."""
+    import os
+
+    from qtoc_envs import files
+
+    out = tmp_path / "curves"
+    out.mkdir()
+    stale = out / f".PMSMTorque.png.{2 ** 31 - 1}@{files.host()}.tmp"
+    stale.write_bytes(b"\x89PNG cut")
+    real, replaced = os.replace, []
+    monkeypatch.setattr(os, "replace", lambda src, dst: (replaced.append(Path(dst).name), real(src, dst)))
+    assert lc.main(["--zoo", str(zoo_copy.parents[2]), "--out", str(out)]) == 0
+    assert "PMSMTorque.png" in replaced and not stale.exists()
+    assert sorted(p.name for p in out.iterdir()) == ["PMSMTorque.png", "reference.json"]
+
+
 def test_a_zoo_seed_entry_must_be_the_folder_of_its_seed(tmp_path, zoo_copy):
     """A file named seed* in the zoo was skipped silently, and a folder seed1 holding a seed-0
     run was taken as it was: both are errors naming the path."""
