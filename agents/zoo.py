@@ -269,7 +269,7 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
         checks.integer("timesteps", timesteps, 1, MAX_TIMESTEPS)
     target = checks.output_folder("out", out)
     in_place = target.resolve() == Path(folder).resolve()
-    out = checks.output_folder("out", target.with_name(f".{target.name}.retrain")) if in_place else target
+    out = target.with_name(f".{target.name}.retrain") if in_place else target      # train makes it
     check_free("out", out)                        # train's errors below are then the recipe's
     val = cfg["validation"]
     entry = dict(cfg["hyperparams"], env_kwargs=cfg["env_kwargs"])

@@ -125,6 +125,9 @@ def test_retrain_into_the_zoo_itself_replaces_each_agent(run_copy, tmp_path, cap
     cfg = json.loads((run_copy / "config.json").read_text())
     assert cfg["timesteps"] == 64 and (run_copy / zoo.RECORD).is_file() and not (run_copy / "checkpoints").exists()
     assert sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]        # no scratch folder left
+    _edit_json(run_copy / "config.json", lambda d: d["hyperparams"].update(n_steps=0))
+    assert zoo.main(["retrain", str(run_copy), "--out", str(zoo_dir), "--timesteps", "64"]) == 2
+    assert sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]        # nor after a bad recipe
     other = tmp_path / "other" / "PMSMTorque" / "ppo" / "seed0"
     shutil.copytree(SOURCE, other)
     capsys.readouterr()
