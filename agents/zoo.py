@@ -300,12 +300,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.zoo", description=__doc__.split("\n\n")[0])
     ap.add_argument("action", choices=("record", "check", "table", "retrain"))
     ap.add_argument("folders", nargs="*", help=f"zoo run folders (default: all under {ZOO})")
-    ap.add_argument("--out", default="runs/zoo",
+    ap.add_argument("--out", default=None,
                     help="retrain: the folder that gets <Env>/<algo>/seed<k>/ (default runs/zoo; agents/zoo replaces the zoo)")
     ap.add_argument("--timesteps", type=int, default=None, help="retrain: override the recorded timesteps (a quick check)")
     args = ap.parse_args(argv)
+    for flag, value in (("--out", args.out), ("--timesteps", args.timesteps)):
+        if value is not None and args.action != "retrain":
+            ap.error(f"{flag}: applies to retrain only, not to {args.action}")
     if args.timesteps is not None and not 1 <= args.timesteps <= MAX_TIMESTEPS:
         ap.error(f"--timesteps: expected an integer in [1, {MAX_TIMESTEPS}], got {args.timesteps}")
+    args.out = "runs/zoo" if args.out is None else args.out
     try:
         checks.folder_path("--out", args.out)
     except ValueError as exc:

@@ -167,6 +167,15 @@ def test_record_writes_its_file_atomically(run_copy, monkeypatch):
     assert seen == [run_copy / zoo.RECORD] and json.loads((run_copy / zoo.RECORD).read_text()) == rec
 
 
+@pytest.mark.parametrize("action", ["check", "record", "table"])
+@pytest.mark.parametrize("option", [["--out", "elsewhere"], ["--timesteps", "64"]])
+def test_retrain_options_with_another_action_are_a_usage_error(run_copy, capsys, action, option):
+    """check/record/table --out or --timesteps ran without them, as if they were not given."""
+    with pytest.raises(SystemExit) as exc:
+        zoo.main([action, str(run_copy), *option])
+    assert exc.value.code == 2 and f"{option[0]}: applies to retrain only, not to {action}" in capsys.readouterr().err
+
+
 def test_check_without_a_record_names_the_folder_once(run_copy, capsys):
     (run_copy / zoo.RECORD).unlink()
     assert zoo.main(["check", str(run_copy)]) == 2
