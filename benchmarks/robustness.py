@@ -301,7 +301,11 @@ def _run(fn, todo: list, n_jobs: int) -> list[dict]:
 
 def check_outputs(out: Path, names: tuple[str, ...]) -> None:
     """A ValueError naming ``out`` and the path where one of the files ``names`` (or its ``.tmp``)
-    that the run writes into ``out`` is a folder or another non-file."""
+    that the run writes into ``out`` is a folder or another non-file, or where ``out`` is a
+    ``benchmarks.run`` results folder (its results.json) and ``names`` has its results.csv."""
+    if "results.csv" in names and (out / "results.json").exists():
+        raise ValueError(f"out: {str(out)!r} is a benchmark results folder (results.json): the robustness "
+                         "run would replace its results.csv; use another --out")
     for path in [p for n in names for p in (out / n, files.beside(out / n))]:
         if path.exists() and not path.is_file():
             raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; the "

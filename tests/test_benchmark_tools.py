@@ -166,6 +166,19 @@ def test_robustness_refuses_a_folder_in_the_place_of_a_file_it_writes_before_any
     assert [p.name for p in out.iterdir()] == [name]
 
 
+def test_robustness_refuses_a_benchmark_results_folder_before_any_run(tmp_path, capsys, monkeypatch):
+    """--out results/thesis replaced the benchmark's results.csv by the robustness table (its
+    results.json and results.md then described another file)."""
+    out = tmp_path / "thesis"
+    out.mkdir()
+    (out / "results.json").write_text("{}")
+    (out / "results.csv").write_text("the benchmark's rows\n")
+    monkeypatch.setattr(R, "_run", lambda *a: pytest.fail("a run started"))
+    err = _usage_error(R.main, ["--env", "AbstractTwoMass", "--out", str(out)], capsys)
+    assert f"out: '{out}' is a benchmark results folder (results.json)" in err
+    assert (out / "results.csv").read_text() == "the benchmark's rows\n"
+
+
 @pytest.mark.parametrize("stop, rc, said", [
     (OSError(28, "No space left on device"), 1, "error: '{out}/results.csv': No space left on device"),
     (KeyboardInterrupt(), 130, "interrupted: the runs are not kept"),
