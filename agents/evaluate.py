@@ -59,8 +59,16 @@ def evaluate(run: Run, env_id: str | None = None, n_random: int = 0) -> list[dic
     return rows
 
 
-def _fmt(x, scale: float = 1.0, fmt: str = ".4g") -> str:
-    return "never" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x * scale, fmt)
+def _fmt(x, scale: float = 1.0, fmt: str = ".4g", missing: str = "—") -> str:
+    """``x × scale`` in ``fmt``, or ``missing`` for None or NaN (no figure; "never" for a time)."""
+    return missing if x is None or (isinstance(x, float) and math.isnan(x)) else format(x * scale, fmt)
+
+
+def _ratio(r: dict) -> str:
+    """The ratio cell: "never" where the case has a bound and the run did not settle, "—" where
+    it has no bound (benchmarks.tables' convention)."""
+    never = r["t_target"] is None or math.isnan(r["t_target"])
+    return "never" if never and (r["t_min_band"] or 0) > 0 else _fmt(r["ratio"], 1, ".3f")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,7 +98,7 @@ def _print(run: Run, rows: list[dict]) -> None:
           "| tripped | admissible |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['case']} | {_fmt(r['t_target'], 1e3)} | {_fmt(r['t_min_band'], 1e3)} | {_fmt(r['ratio'], 1, '.3f')} "
+        print(f"| {r['case']} | {_fmt(r['t_target'], 1e3, missing='never')} | {_fmt(r['t_min_band'], 1e3)} | {_ratio(r)} "
               f"| {_fmt(r['overshoot_pct'], 1, '.2f')} | {r['violations']} | {_fmt(r['worst_excess_pct'], 1, '.3g')} "
               f"| {r['tripped'] or '—'} | {'yes' if r['admissible'] else 'no'} |")
 

@@ -358,6 +358,24 @@ def test_evaluate_ctrl_c_is_exit_130_without_a_traceback(good, capsys, monkeypat
     assert err == "\ninterrupted\n" and out == ""
 
 
+def test_evaluate_table_says_never_only_of_a_time(good, capsys, monkeypatch):
+    """A validation case without a bound (the position task in closed-form mode) that settled read
+    'bound never, ratio never', and a NaN overshoot 'never': now '—' where there is no figure, and
+    never only for a t_target (and a ratio against a bound) that did not come."""
+    import agents.evaluate
+
+    row = {"case": "seed100000", "t_target": 0.06697, "t_min_band": None, "ratio": math.nan, "overshoot_pct": 3.76,
+           "violations": 0, "worst_excess_pct": 0.0, "tripped": None, "admissible": True}
+    rows = [row, dict(row, case="step", t_target=math.nan, t_min_band=0.07365, overshoot_pct=math.nan),
+            dict(row, case="load_step", t_target=math.nan, t_min_band=0.0)]
+    monkeypatch.setattr(agents.evaluate, "evaluate", lambda *a: rows)
+    assert evaluate_main([str(good)]) == 0
+    out = capsys.readouterr().out
+    assert "| seed100000 | 66.97 | — | — | 3.76 | 0 | 0 | — | yes |" in out
+    assert "| step | never | 73.65 | never | — | 0 | 0 | — | yes |" in out
+    assert "| load_step | never | 0 | — | 3.76 |" in out
+
+
 def test_a_which_that_contradicts_the_model_file_is_refused(good, capsys):
     assert evaluate_main([str(good / "best_model.zip"), "--which", "final"]) == 2
     assert "which: 'final' is model.zip, but the path names best_model.zip" in capsys.readouterr().err
