@@ -220,9 +220,9 @@ def read_entry(algo: str, env_id: str, path: str | Path | None = None) -> tuple[
     """The YAML entry for ``env_id`` (or ``default``) and the key used.
 
     Raises:
-        ValueError: the file cannot be read, is not YAML, is not a mapping of entries, has
-            neither key (the message lists its keys) or its entry is not a mapping; each names
-            the file.
+        ValueError: the file cannot be read, is not YAML (a mapping that names a key twice
+            included), is not a mapping of entries, has neither key (the message lists its keys)
+            or its entry is not a mapping; each names the file.
     """
     import yaml
 
@@ -230,7 +230,7 @@ def read_entry(algo: str, env_id: str, path: str | Path | None = None) -> tuple[
     if not path.is_file():
         raise ValueError(f"hyperparameters: no file {path} (files: {sorted(p.name for p in HP_DIR.glob('*.yml'))})")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_no_repeated_keys(yaml.SafeLoader))  # noqa: S506 - a SafeLoader
     except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"hyperparameters: cannot read {path}: {exc}") from None
     except yaml.YAMLError as exc:
@@ -256,14 +256,39 @@ def _yaml_error(exc: Exception) -> str:
     return f"{what} (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else what
 
 
+def _no_repeated_keys(loader: type) -> type:
+    """The YAML loader class ``loader`` refusing a mapping that names a key twice (PyYAML keeps the
+    last value without a word): a ``ConstructorError`` at the second."""
+    import yaml
+
+    class Loader(loader):
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value if isinstance(node, yaml.MappingNode) else ():
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    repeated = key in seen
+                except TypeError:           # an unhashable key: the mapping's own error
+                    continue
+                if repeated:
+                    raise yaml.constructor.ConstructorError(None, None, f"found the key {key!r} twice",
+                                                            key_node.start_mark)
+                seen.add(key)
+            return super().construct_mapping(node, deep)
+
+    return Loader
+
+
 def _override_loader():
     """A YAML SafeLoader that also reads 1e-3, 3e-4, 1e6 (YAML 1.2 floats without a dot) as numbers:
-    YAML 1.1 reads them as strings."""
+    YAML 1.1 reads them as strings; a mapping naming a key twice is an error (:func:`_no_repeated_keys`)."""
     import re
 
     import yaml
 
-    class Loader(yaml.SafeLoader):
+    class Loader(_no_repeated_keys(yaml.SafeLoader)):
         pass
 
     Loader.add_implicit_resolver("tag:yaml.org,2002:float",
@@ -296,7 +321,8 @@ def parse_overrides(items: list[str] | None, name: str | None = None) -> dict[st
         try:
             out[key.strip()] = yaml.load(value, Loader=loader)  # noqa: S506 - a SafeLoader
         except yaml.YAMLError as exc:
-            raise ValueError(f"{key.strip()}: cannot read {value!r} as a YAML value: {_yaml_error(exc)}") from None
+            raise ValueError(f"{where}{key.strip()}: cannot read {value!r} as a YAML value: {_yaml_error(exc)}") \
+                from None
     return out
 
 

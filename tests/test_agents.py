@@ -11,6 +11,7 @@ import importlib.util
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -151,6 +152,23 @@ def test_yaml_entries_parse_for_every_algorithm():
     assert parse_overrides(["gamma=0.9", "net=[1, 2]"]) == {"gamma": 0.9, "net": [1, 2]}
     with pytest.raises(ValueError, match="key=value"):
         parse_overrides(["oops"])
+
+
+def test_a_key_named_twice_in_yaml_is_an_error_not_the_last_value(tmp_path):
+    """PyYAML keeps the last of a repeated key without a word: an entry of a hyperparameter file
+    with n_steps twice, or the file with an env's entry twice, trained on whichever came last."""
+    conf = tmp_path / "ppo.yml"
+    conf.write_text("qtoc/PMSMTorque-v0:\n  n_steps: 128\n  gamma: 0.99\n  n_steps: 64\n")
+    with pytest.raises(ValueError, match=re.escape(f"hyperparameters: {conf} is not valid YAML: found the key "
+                                                   "'n_steps' twice (line 4, column 3)")):
+        read_entry("ppo", "qtoc/PMSMTorque-v0", conf)
+    conf.write_text("qtoc/PMSMTorque-v0:\n  n_steps: 128\nqtoc/PMSMTorque-v0:\n  n_steps: 64\n")
+    with pytest.raises(ValueError, match="found the key 'qtoc/PMSMTorque-v0' twice"):
+        read_entry("ppo", "qtoc/PMSMTorque-v0", conf)
+    with pytest.raises(ValueError, match="--hp: policy_kwargs: cannot read .* found the key 'net_arch' twice"):
+        parse_overrides(["policy_kwargs={net_arch: [8], net_arch: [16]}"], "--hp")
+    conf.write_text("base: &b\n  gamma: 0.9\nqtoc/PMSMTorque-v0:\n  <<: *b\n  gamma: 0.95\n")   # a merge is no repeat
+    assert read_entry("ppo", "qtoc/PMSMTorque-v0", conf)[0] == {"gamma": 0.95}
 
 
 # ----------------------------------------------------------------------------- bad input
