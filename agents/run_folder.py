@@ -145,8 +145,9 @@ def run_files(folder: str | Path) -> list[str]:
 
 def check_free(name: str, folder: str | Path) -> Path:
     """``folder`` as a Path if it holds no run's files (it may not exist yet, or hold other files),
-    else a ValueError naming ``name``, the folder and its run files, and what to do instead."""
-    folder = Path(folder)
+    else a ValueError naming ``name``, the folder and its run files, and what to do instead; a file
+    in its place is one too (``qtoc_envs.checks.folder_place``)."""
+    folder = checks.folder_place(name, folder)
     found = run_files(folder)
     if found:
         raise ValueError(f"{name}: {str(folder)!r} already holds a run ({', '.join(found)}); train into another "

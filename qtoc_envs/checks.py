@@ -113,11 +113,10 @@ def folder_path(name: str, path: str | Path) -> Path:
     return Path(path)
 
 
-def output_folder(name: str, path: str | Path) -> Path:
-    """``path`` (:func:`folder_path`) as a folder that exists (made with its parents) and that this
-    process can write in (a file is made there and removed), or a ValueError naming ``name`` and
-    saying what is in the way (a file, a symbolic link to nothing, no permission, a read-only file
-    system): the output folders of the benchmark runner, the leaderboard and ``agents.train``."""
+def folder_place(name: str, path: str | Path) -> Path:
+    """``path`` (:func:`folder_path`) as a Path where a folder is or can be made, or a ValueError
+    naming ``name`` where something else is in the way (a file, a symbolic link to nothing); the
+    folder is not made (``agents.train`` checks every seed's folder so before the first trains)."""
     out = folder_path(name, path)
     if out.is_symlink() and not out.exists():
         raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: it is a symbolic link to "
@@ -125,6 +124,15 @@ def output_folder(name: str, path: str | Path) -> Path:
     if out.exists() and not out.is_dir():
         raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: it is "
                          f"{'a file' if out.is_file() else 'not a folder'}")
+    return out
+
+
+def output_folder(name: str, path: str | Path) -> Path:
+    """``path`` (:func:`folder_place`) as a folder that exists (made with its parents) and that this
+    process can write in (a file is made there and removed), or a ValueError naming ``name`` and
+    saying what is in the way (a file, a symbolic link to nothing, no permission, a read-only file
+    system): the output folders of the benchmark runner, the leaderboard and ``agents.train``."""
+    out = folder_place(name, path)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

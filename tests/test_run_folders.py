@@ -312,6 +312,14 @@ def test_bad_arguments_are_usage_errors_before_any_folder(tmp_path, capsys, argv
     assert not (tmp_path / "run").exists()
 
 
+def test_a_file_in_the_place_of_a_later_seeds_folder_is_refused_before_the_first_trains(tmp_path, capsys):
+    """--seed 0 1 with a file at <out>/seed1 trained seed 0 and then failed on seed 1."""
+    (tmp_path / "seed1").write_text("")
+    assert train_main([*TINY, "--seed", "0", "1", "--out", str(tmp_path)]) == 2
+    assert f"out: cannot make the output folder '{tmp_path / 'seed1'}': it is a file" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["seed1"]
+
+
 def test_an_empty_out_and_a_missing_tensorboard_are_usage_errors(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert train_main(["PMSMTorque", "--out", ""]) == 2
