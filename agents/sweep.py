@@ -181,7 +181,8 @@ def check_trials(trial_list: list[Trial]) -> None:
     training (each variant once), ``eval_cases`` in 1 … ``benchmarks.leaderboard.MAX_CASES``,
     and the seeds: each trial's training seeds (``seed`` … ``seed + n_envs − 1``, at most
     ``benchmarks.leaderboard.MAX_SEED``) and validation seeds clear of the leaderboard's test seeds
-    (``benchmarks.leaderboard.check_seeds``).
+    (``benchmarks.leaderboard.check_seeds``), and its folder's place (``qtoc_envs.checks.folder_place``:
+    not a file, which the trained run could not land in).
 
     Raises:
         ValueError, TypeError: the argument named in the message.
@@ -190,6 +191,7 @@ def check_trials(trial_list: list[Trial]) -> None:
 
     n_envs: dict[str, int] = {}
     for t in trial_list:
+        checks.folder_place("out", t.folder)
         key = json.dumps({**asdict(t), "seed": None, "folder": None, "label": None}, sort_keys=True, default=repr)
         if key not in n_envs:
             n_envs[key] = _check_variant(t)

@@ -250,6 +250,16 @@ def test_a_bad_trial_argument_is_a_usage_error_before_ray(no_ray, tmp_path, caps
     assert not out.exists()
 
 
+def test_a_file_in_the_place_of_a_trials_folder_is_a_usage_error_before_ray(no_ray, tmp_path, capsys):
+    """The trained run could not land there (a rename over a file), after its training on Ray."""
+    out = tmp_path / "sweep"
+    (out / "PMSMTorque" / "ppo").mkdir(parents=True)
+    (out / "PMSMTorque" / "ppo" / "seed0").write_text("")
+    assert sw.main(SWEEP + ["--out", str(out)]) == 2
+    assert f"out: cannot make the output folder '{out / 'PMSMTorque' / 'ppo' / 'seed0'}': it is a file" in \
+        capsys.readouterr().err
+
+
 def test_max_retries_is_checked(no_ray, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         sw.main(SWEEP + ["--out", str(tmp_path / "s"), "--max-retries", "-3"])
