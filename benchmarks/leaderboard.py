@@ -394,6 +394,10 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
     runs = [] if zoo is None else require_runs(zoo_runs(zoo, env_ids, acts), zoo, f" for {env_ids} with "
                                                f"{' or '.join(acts)} actuation (--no-zoo: the thesis controllers alone)")
     check_seeds(runs, n_cases)
+    if curves and runs:
+        from .learning_curves import check_out
+
+        check_out(checks.folder_place("out", out) / "curves")   # drawn after every case: checked before the first
     out = checks.output_folder("out", out)
     controllers = _thesis_controllers(env_ids, acts)
     exported = [EXPORT + str(r.path) for r in runs]

@@ -305,6 +305,18 @@ def _read_cache(path: Path) -> dict:
     return {}
 
 
+def check_out(out: str | Path) -> Path:
+    """``out`` as a Path where the figures' folder is or can be made, with no folder in the place
+    of its reference.json; else a ValueError naming it (before anything runs: the leaderboard
+    checks its curves folder so)."""
+    from qtoc_envs import checks
+
+    out = checks.folder_place("out", out)
+    if (out / "reference.json").is_dir():
+        raise ValueError(f"{out / 'reference.json'}: a folder where the reference cache (a file) goes")
+    return out
+
+
 def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderboard/curves") -> list[Path]:
     """Every env's learning-curve figure from the zoo's run folders; returns the files (none
     when no run folder has an ``evaluations.csv``).
@@ -319,7 +331,7 @@ def plot_all(zoo: str | Path = "agents/zoo", out: str | Path = "results/leaderbo
     from qtoc_envs import files
 
     runs = _runs(zoo)
-    out = checks.output_folder("out", out)
+    out = checks.output_folder("out", check_out(out))
     files.remove_left_by_dead(out)                 # a killed writer's temporary files
     cache_path = out / "reference.json"
     cache = _read_cache(cache_path)

@@ -374,6 +374,26 @@ def test_the_repository_zoo_reads_cleanly():
     assert runs and all(r.training_seeds and r.validation_seeds for r in runs)
 
 
+@pytest.mark.parametrize("where, problem", [
+    ("curves", "out: cannot make the output folder '{out}/curves': it is a file"),
+    ("curves/reference.json", "{out}/curves/reference.json: a folder where the reference cache (a file) goes"),
+])
+def test_a_curves_folder_in_the_way_is_refused_before_any_case_runs(tmp_path, capsys, zoo_copy, monkeypatch, where,
+                                                                   problem):
+    """A file at <out>/curves (or a folder at its reference.json) was an error after every case ran
+    and the leaderboard's files were written: the curves are drawn last."""
+    from benchmarks import run
+
+    out = tmp_path / "o"
+    (out / where).parent.mkdir(parents=True, exist_ok=True)
+    (out / where).mkdir() if where.endswith(".json") else (out / where).write_text("")
+    monkeypatch.setattr(run, "run_suite", lambda *a, **k: pytest.fail("a case ran"))
+    argv = [a for a in FAST if a != "--no-curves"]
+    assert lb.main(["--zoo", str(zoo_copy.parents[2]), "--out", str(out), *argv]) == 2
+    assert problem.format(out=out) in capsys.readouterr().err
+    assert not (out / "leaderboard.md").exists() and not (out / "thesis").exists()
+
+
 def test_reps_is_checked_before_any_case_runs(tmp_path, capsys, zoo_copy):
     for reps in ("5", "0", "-3", "2000000"):
         assert "reps: expected an integer in [10, " in _leaderboard_error(capsys, zoo_copy.parents[2], tmp_path / "o",
