@@ -88,6 +88,8 @@ MAX_SEED = 2 ** 32 - 1
 #: the figures' last digit; more only cost time (``benchmarks.aggregate`` takes at least 10).
 MAX_REPS = 1_000_000
 ZOO_LAYOUT = "<Env>/<algo>/seed<k>/"
+#: The files the leaderboard writes into ``--out`` (beside its ``thesis/``, ``random/`` and ``curves/``).
+FILES = ("results.csv", "aggregate.csv", "leaderboard.md")
 
 
 def _validation_seeds(folder: Path) -> frozenset[int]:
@@ -381,7 +383,7 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
     """
     from . import aggregate as ag
     from .run import check_jobs, run_suite, unique
-    from .tables import joined, write_csv, atomic_write
+    from .tables import atomic_write, check_targets, joined, write_csv
     from qtoc_envs import checks
     from qtoc_envs.tasks import TASKS
 
@@ -399,6 +401,7 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
 
         check_out(checks.folder_place("out", out) / "curves")   # drawn after every case: checked before the first
     out = checks.output_folder("out", out)
+    check_targets(out, FILES, "the leaderboard")                 # written after every case
     controllers = _thesis_controllers(env_ids, acts)
     exported = [EXPORT + str(r.path) for r in runs]
     sb3 = [str(r.path) for r in runs]
@@ -438,7 +441,7 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
         meta = {"command": command, "cases": n_cases}
         atomic_write(out / "leaderboard.md", markdown(aggs, runs, [(e, a) for e in env_ids for a in acts], meta,
                                                       bound_sources, rows))
-        files = [out / "results.csv", out / "aggregate.csv", out / "leaderboard.md"]
+        files = [out / name for name in FILES]
         if curves_job is not None:
             files += curves_job.result()
     return {"aggregates": aggs, "runs": runs, "files": files}

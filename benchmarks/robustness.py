@@ -70,7 +70,7 @@ from qtoc_envs import files
 
 from .episode import run_policy
 from .scenarios import cases, resolve_env
-from .tables import _clean, _fmt, atomic_write
+from .tables import _clean, _fmt, atomic_write, check_targets
 
 ENVS = ("qtoc/PMSMSpeed-v0", "qtoc/PMSMPosition-v0", "qtoc/TwoMassTorsion-v0", "qtoc/IMSpeed-v0")
 FACTORS = (0.8, 1.2)
@@ -306,10 +306,7 @@ def check_outputs(out: Path, names: tuple[str, ...]) -> None:
     if "results.csv" in names and (out / "results.json").exists():
         raise ValueError(f"out: {str(out)!r} is a benchmark results folder (results.json): the robustness "
                          "run would replace its results.csv; use another --out")
-    for path in [p for n in names for p in (out / n, files.beside(out / n))]:
-        if path.exists() and not path.is_file():
-            raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; the "
-                             "robustness run writes a file there: move it away or use another --out")
+    check_targets(out, names, "the robustness run")
 
 
 def main(argv: list[str] | None = None) -> int:

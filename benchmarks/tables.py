@@ -36,6 +36,16 @@ def atomic_write(path: Path, text: str | bytes, backup: Path | None = None) -> N
     files.write_atomic(path, text, tmp=files.beside, backup=backup)
 
 
+def check_targets(out: Path, names: tuple[str, ...], who: str) -> None:
+    """A ValueError naming the path where one of the files ``names`` that ``who`` writes into
+    ``out`` (:func:`atomic_write`), or its ``.tmp``, is a folder or another non-file: checked
+    before a run whose files are written at its end."""
+    for path in [p for n in names for p in (out / n, files.beside(out / n))]:
+        if path.exists() and not path.is_file():
+            raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; {who} "
+                             "writes a file there: move it away or use another --out")
+
+
 #: The longest wall time a run can have taken [s] (a year): a longer one in results.json or in a
 #: run's heartbeat is corrupt, not a measurement.
 MAX_WALL_S = 365 * 86400.0

@@ -394,6 +394,16 @@ def test_a_curves_folder_in_the_way_is_refused_before_any_case_runs(tmp_path, ca
     assert not (out / "leaderboard.md").exists() and not (out / "thesis").exists()
 
 
+@pytest.mark.parametrize("name", ["results.csv", "aggregate.csv", "leaderboard.md", "leaderboard.md.tmp"])
+def test_a_folder_in_the_place_of_a_leaderboard_file_is_refused_before_any_case_runs(tmp_path, capsys, zoo_copy,
+                                                                                     name):
+    """It was an IsADirectoryError, exit 1, after every case ran."""
+    out = tmp_path / "o"
+    (out / name).mkdir(parents=True)
+    err = _leaderboard_error(capsys, zoo_copy.parents[2], out)
+    assert f"out: '{out / name}' is a directory; the leaderboard writes a file there" in err
+
+
 def test_reps_is_checked_before_any_case_runs(tmp_path, capsys, zoo_copy):
     for reps in ("5", "0", "-3", "2000000"):
         assert "reps: expected an integer in [10, " in _leaderboard_error(capsys, zoo_copy.parents[2], tmp_path / "o",
