@@ -315,6 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc))
     todo = [Path(f) for f in args.folders] or folders()
+    todo = [f for i, f in enumerate(todo) if f.resolve() not in {g.resolve() for g in todo[:i]}]    # repeats once
     after = (f"a training that did not finish stays in its folder under {args.out}: remove it before retraining "
              "that agent" if args.action == "retrain" else "")
     return files.exit_status(lambda: _act(args, todo), after)

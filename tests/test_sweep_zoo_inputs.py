@@ -157,6 +157,14 @@ def test_retrain_a_full_disk_or_ctrl_c_is_an_exit_status_saying_what_to_do(run_c
     assert f"a training that did not finish stays in its folder under {tmp_path / 'out'}: remove it" in err
 
 
+def test_retrain_of_a_folder_given_twice_trains_it_once(run_copy, tmp_path, capsys, monkeypatch):
+    """retrain F F trained F, then (hours later) refused the second: its folder held the first's run."""
+    trained = []
+    monkeypatch.setattr(zoo, "retrain", lambda f, out, timesteps=None: trained.append(f) or run_copy)
+    assert zoo.main(["retrain", str(run_copy), str(run_copy.parent / "." / "seed0"), "--out", str(tmp_path / "o")]) == 0
+    assert trained == [run_copy]
+
+
 def test_record_writes_its_file_atomically(run_copy, monkeypatch):
     """thesis_step.json was written in place: a kill while writing left a part of it."""
     import os
