@@ -24,7 +24,7 @@ import gymnasium as gym
 
 from benchmarks.leaderboard import MAX_CASES
 from benchmarks.scenarios import cases
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from .envs import resolve_env_id
 from .evaluation import evaluate_case, validation_bounds, validation_cases
@@ -50,7 +50,7 @@ def evaluate(run: Run, env_id: str | None = None, n_random: int = 0) -> list[dic
     """Rows of :func:`~agents.evaluation.evaluate_case` on the thesis scenarios (+ ``n_random``
     validation seeds, 0 … ``benchmarks.leaderboard.MAX_CASES``: a ValueError naming ``random``)."""
     checks.integer("random", n_random, 0, MAX_CASES)
-    env_id = resolve_env_id(env_id or run.env_id)
+    env_id = resolve_env_id(run.env_id if env_id is None else env_id)
     actuation = check_fits(run, env_id)
     rows = [evaluate_case(run, c) for c in cases("thesis", [env_id], [actuation])]
     if n_random:
@@ -59,8 +59,16 @@ def evaluate(run: Run, env_id: str | None = None, n_random: int = 0) -> list[dic
     return rows
 
 
-def _fmt(x, scale: float = 1.0, fmt: str = ".4g") -> str:
-    return "never" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x * scale, fmt)
+def _fmt(x, scale: float = 1.0, fmt: str = ".4g", missing: str = "—") -> str:
+    """``x × scale`` in ``fmt``, or ``missing`` for None or NaN (no figure; "never" for a time)."""
+    return missing if x is None or (isinstance(x, float) and math.isnan(x)) else format(x * scale, fmt)
+
+
+def _ratio(r: dict) -> str:
+    """The ratio cell: "never" where the case has a bound and the run did not settle, "—" where
+    it has no bound (benchmarks.tables' convention)."""
+    never = r["t_target"] is None or math.isnan(r["t_target"])
+    return "never" if never and (r["t_min_band"] or 0) > 0 else _fmt(r["ratio"], 1, ".3f")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,22 +78,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--which", choices=WHICH, default="auto", help="model: best (if any) / final")
     ap.add_argument("--random", type=int, default=0, help=f"also N validation-seed cases (0 … {MAX_CASES})")
     args = ap.parse_args(argv)
-    try:
+
+    def work() -> None:
         checks.integer("random", args.random, 0, MAX_CASES)      # before the run is loaded
         run = load_run(args.run, args.which)
-        rows = evaluate(run, args.env, args.random)
+        _print(run, evaluate(run, args.env, args.random))
+
+    try:
+        return files.exit_status(work)                            # Ctrl-C: 130
     except (ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _print(run: Run, rows: list[dict]) -> None:
+    """The command line's table of :func:`evaluate`'s ``rows``."""
     print(f"{run.path} ({run.layout}, {run.algo}, {run.model_path.name}) on {run.env_id} {run.env_kwargs}")
     print("| case | t_target [ms] | bound: t_min band [ms] | ratio | overshoot [%] | violations | worst excess [%] "
           "| tripped | admissible |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['case']} | {_fmt(r['t_target'], 1e3)} | {_fmt(r['t_min_band'], 1e3)} | {_fmt(r['ratio'], 1, '.3f')} "
+        print(f"| {r['case']} | {_fmt(r['t_target'], 1e3, missing='never')} | {_fmt(r['t_min_band'], 1e3)} | {_ratio(r)} "
               f"| {_fmt(r['overshoot_pct'], 1, '.2f')} | {r['violations']} | {_fmt(r['worst_excess_pct'], 1, '.3g')} "
               f"| {r['tripped'] or '—'} | {'yes' if r['admissible'] else 'no'} |")
-    return 0
 
 
 if __name__ == "__main__":

@@ -128,7 +128,8 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
 
     Raises:
         ValueError: no env, algorithm or seed; an unknown env or algorithm; a negative or
-            repeated seed; a bad grid; a grid key also in ``hp``; ``threads`` < 1.
+            repeated seed, a repeated env or algorithm (by any of its names); a bad grid; a grid
+            key also in ``hp``; ``threads`` < 1.
     """
     for name, values in (("envs", envs), ("algos", algos), ("seeds", seeds)):
         if not values:
@@ -143,10 +144,14 @@ def trials(envs: list[str], algos: list[str], seeds: list[int], out: str | Path,
     if both:
         raise ValueError(f"grid: {both} also fixed by hp; give each hyperparameter in one of them")
     variants = expand_grid(grid)
-    out = Path(out)
+    out = checks.folder_path("out", out)
+    env_ids, algo_names = [resolve_env_id(e) for e in envs], [get_algo(a).name for a in algos]
+    for name, given, named in (("envs", envs, env_ids), ("algos", algos, algo_names)):
+        if len(set(named)) != len(named):
+            raise ValueError(f"{name}: expected distinct ones, got {checks.show(list(given))} (as {named})")
     found = []
-    for env_id in (resolve_env_id(e) for e in envs):
-        for algo in (get_algo(a).name for a in algos):
+    for env_id in env_ids:
+        for algo in algo_names:
             for values in variants:
                 label = variant_label(algo, values)
                 for seed in seeds:
@@ -175,7 +180,8 @@ def check_trials(trial_list: list[Trial]) -> None:
     training (each variant once), ``eval_cases`` in 1 … ``benchmarks.leaderboard.MAX_CASES``,
     and the seeds: each trial's training seeds (``seed`` … ``seed + n_envs − 1``, at most
     ``benchmarks.leaderboard.MAX_SEED``) and validation seeds clear of the leaderboard's test seeds
-    (``benchmarks.leaderboard.check_seeds``).
+    (``benchmarks.leaderboard.check_seeds``), and its folder's place (``qtoc_envs.checks.folder_place``:
+    not a file, which the trained run could not land in).
 
     Raises:
         ValueError, TypeError: the argument named in the message.
@@ -184,6 +190,7 @@ def check_trials(trial_list: list[Trial]) -> None:
 
     n_envs: dict[str, int] = {}
     for t in trial_list:
+        checks.folder_place("out", t.folder)
         key = json.dumps({**asdict(t), "seed": None, "folder": None, "label": None}, sort_keys=True, default=repr)
         if key not in n_envs:
             n_envs[key] = _check_variant(t)
@@ -341,8 +348,8 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks.ray_backend import TasksFailed
 
     try:
-        found = trials(args.env, args.algo, args.seed, args.out, grid=parse_overrides(args.grid),
-                       hp=parse_overrides(args.hp), env_kwargs=parse_overrides(args.env_kwargs),
+        found = trials(args.env, args.algo, args.seed, args.out, grid=parse_overrides(args.grid, "--grid"),
+                       hp=parse_overrides(args.hp, "--hp"), env_kwargs=parse_overrides(args.env_kwargs, "--env-kwargs"),
                        timesteps=args.timesteps, n_envs=args.n_envs, threads=args.cpus_per_trial, conf=args.conf,
                        eval_freq=args.eval_freq, eval_cases=args.eval_cases, eval_bounds=args.eval_bounds,
                        checkpoint_freq=args.checkpoint_freq)

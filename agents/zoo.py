@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from .run_folder import VALIDATION_KEYS
 
@@ -178,11 +178,12 @@ def thesis_step(folder: str | Path) -> dict[str, Any]:
 
 
 def record(folder: str | Path) -> dict[str, Any]:
-    """Run :func:`thesis_step` and write it to ``folder/thesis_step.json``."""
+    """Run :func:`thesis_step` and write it to ``folder/thesis_step.json`` (atomically,
+    ``qtoc_envs.files.write_atomic``; a ValueError naming it where it cannot be written)."""
     rec = thesis_step(folder)
     path = Path(folder) / RECORD
     try:
-        path.write_text(json.dumps(rec, indent=2) + "\n")
+        files.write_atomic(path, json.dumps(rec, indent=2) + "\n", tmp=files.pid_tmp)
     except OSError as exc:
         raise ValueError(f"{path}: cannot write it: {exc.strerror or exc}") from None
     return rec
@@ -246,24 +247,30 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     hyperparameter entry it was trained with, env kwargs, seed, timesteps, and the validation
     that chose its best model: period, cases, bounds mode) into the run folder ``out``, and
     record its thesis step there (:func:`record`). ``timesteps`` overrides the recorded number
-    (a short check of the recipe; the record then no longer reproduces the zoo).
+    (a short check of the recipe; the record then no longer reproduces the zoo). ``out`` may be
+    ``folder`` itself: the run is then trained beside it (``.<name>.retrain``) and replaces it
+    once recorded; any other ``out`` must hold no run (``agents.run_folder.check_free``).
 
     Raises:
         ValueError, TypeError: ``folder``'s ``config.json`` is missing or broken (:func:`read_config`:
-            also one without a complete ``validation`` entry); what :func:`agents.train.train`
-            raises on its recipe (the message then names the ``config.json``).
+            also one without a complete ``validation`` entry); ``out`` holds another run; what
+            :func:`agents.train.train` raises on its recipe (the message then names the ``config.json``).
     """
     import tempfile
 
     import yaml
 
+    from .run_folder import check_free
     from .train import train
 
     cfg_path = Path(folder) / "config.json"
     cfg = read_config(folder, ("env_id", "env_kwargs", "algo", "hyperparams", "seed", "timesteps", "validation"))
     if timesteps is not None:
         checks.integer("timesteps", timesteps, 1, MAX_TIMESTEPS)
-    out = checks.output_folder("out", out)        # train's errors below are then the recipe's
+    target = checks.output_folder("out", out)
+    in_place = target.resolve() == Path(folder).resolve()
+    out = target.with_name(f".{target.name}.retrain") if in_place else target      # train makes it
+    check_free("out", out)                        # train's errors below are then the recipe's
     val = cfg["validation"]
     entry = dict(cfg["hyperparams"], env_kwargs=cfg["env_kwargs"])
     with tempfile.TemporaryDirectory() as tmp:
@@ -279,6 +286,13 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     for junk in ("checkpoints", "tb"):                  # keep a zoo folder at a few hundred kB
         shutil.rmtree(path / junk, ignore_errors=True)
     record(path)
+    if in_place:                                        # the new run in the place of the old
+        old = target.with_name(f".{target.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        target.rename(old)
+        path.rename(target)
+        shutil.rmtree(old)
+        path = target
     return path
 
 
@@ -286,13 +300,30 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.zoo", description=__doc__.split("\n\n")[0])
     ap.add_argument("action", choices=("record", "check", "table", "retrain"))
     ap.add_argument("folders", nargs="*", help=f"zoo run folders (default: all under {ZOO})")
-    ap.add_argument("--out", default="runs/zoo",
+    ap.add_argument("--out", default=None,
                     help="retrain: the folder that gets <Env>/<algo>/seed<k>/ (default runs/zoo; agents/zoo replaces the zoo)")
     ap.add_argument("--timesteps", type=int, default=None, help="retrain: override the recorded timesteps (a quick check)")
     args = ap.parse_args(argv)
+    for flag, value in (("--out", args.out), ("--timesteps", args.timesteps)):
+        if value is not None and args.action != "retrain":
+            ap.error(f"{flag}: applies to retrain only, not to {args.action}")
     if args.timesteps is not None and not 1 <= args.timesteps <= MAX_TIMESTEPS:
         ap.error(f"--timesteps: expected an integer in [1, {MAX_TIMESTEPS}], got {args.timesteps}")
+    args.out = "runs/zoo" if args.out is None else args.out
+    try:
+        checks.folder_path("--out", args.out)
+    except ValueError as exc:
+        ap.error(str(exc))
     todo = [Path(f) for f in args.folders] or folders()
+    todo = [f for i, f in enumerate(todo) if f.resolve() not in {g.resolve() for g in todo[:i]}]    # repeats once
+    after = (f"a training that did not finish stays in its folder under {args.out}: remove it before retraining "
+             "that agent" if args.action == "retrain" else "")
+    return files.exit_status(lambda: _act(args, todo), after)
+
+
+def _act(args: argparse.Namespace, todo: list[Path]) -> int:
+    """The command line's action on the run folders ``todo``: its exit status (2: an error naming
+    the folder or its file, printed; 1: ``check`` found a difference)."""
     if args.action == "retrain":
         for f in todo:
             try:

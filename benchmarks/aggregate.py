@@ -2,6 +2,9 @@
 
     python -m benchmarks.aggregate results/leaderboard [--reps 5000] [--seed 0]
 
+(a benchmark output folder, or a leaderboard's, whose ``thesis/`` and ``random/`` rows are
+aggregated together as the leaderboard does: :func:`read_rows`).
+
 Input: result rows (``benchmarks.tables.joined``: one per policy × case, with the case's
 bound and ratio). They are grouped per env × actuation × scope × family, where the scope is
 the thesis scenario name (``step``, ``load_step``: one case each) or ``random`` (the random
@@ -54,7 +57,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from qtoc_envs import checks
+from qtoc_envs import checks, files
 
 from . import admissibility
 
@@ -375,13 +378,26 @@ def aggregate(rows: Iterable[Mapping[str, Any]], *, reps: int = DEFAULT_REPS, se
     return out
 
 
+#: The benchmark folders of a leaderboard's ``--out`` (``benchmarks.leaderboard``), whose rows it aggregates together.
+LEADERBOARD_SUITES = ("thesis", "random")
+
+
 def read_rows(folder: str | Path) -> list[dict]:
     """The joined rows of a benchmark output folder (its results.json, ``tables.read_results``:
-    a ValueError naming the folder, or the file and its field, where it holds no results)."""
+    a ValueError naming the folder, or the file and its field, where it holds no results), or of a
+    leaderboard's folder (no results.json, but ``thesis/`` and ``random/`` benchmark folders:
+    the rows of both, as ``benchmarks.leaderboard`` aggregates them)."""
     from .tables import joined, read_results
 
-    data = read_results(folder)
-    return joined(data.get("rows", {}), data.get("bounds", {}))
+    folder = Path(folder)
+    parts = [folder / s for s in LEADERBOARD_SUITES if (folder / s / "results.json").exists()]
+    if (folder / "results.json").exists() or not parts:
+        parts = [folder]
+    rows = []
+    for part in parts:
+        data = read_results(part)
+        rows += joined(data.get("rows", {}), data.get("bounds", {}))
+    return rows
 
 
 def write_csv(path: Path, aggregates: list[dict]) -> None:
@@ -400,12 +416,19 @@ def write_csv(path: Path, aggregates: list[dict]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.aggregate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("folder", help="a benchmark output folder (results.json); aggregate.csv is written there")
+    ap.add_argument("folder", help="a benchmark output folder (results.json), or a leaderboard's (thesis/, random/); "
+                    "aggregate.csv is written there")
     ap.add_argument("--reps", type=int, default=DEFAULT_REPS,
                     help=f"bootstrap replications, at least {MIN_REPS} (default {DEFAULT_REPS})")
     ap.add_argument("--seed", type=int, default=0, help="seed of the bootstrap resampling, 0 … 2**32 − 1")
     args = ap.parse_args(argv)
     target = Path(args.folder) / "aggregate.csv"
+
+    def work() -> None:
+        aggs = aggregate(rows, reps=args.reps, seed=args.seed)
+        write_csv(target, aggs)
+        print(f"{len(aggs)} aggregates → {target}")
+
     try:
         checks.integer("--reps", args.reps, MIN_REPS, 10 ** 7)
         checks.integer("--seed", args.seed, 0, 2 ** 32 - 1)
@@ -414,12 +437,9 @@ def main(argv: list[str] | None = None) -> int:
         rows = read_rows(args.folder)
         if not any(r.get("status") != "n/a" for r in rows):
             raise ValueError(f"{str(Path(args.folder) / 'results.json')!r}: no result rows to aggregate")
-        aggs = aggregate(rows, reps=args.reps, seed=args.seed)
+        return files.exit_status(work, f"{target} is as it was")     # a write that fails: 1; Ctrl-C: 130
     except ValueError as exc:
         ap.error(str(exc))
-    write_csv(target, aggs)
-    print(f"{len(aggs)} aggregates → {target}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -88,6 +88,8 @@ MAX_SEED = 2 ** 32 - 1
 #: the figures' last digit; more only cost time (``benchmarks.aggregate`` takes at least 10).
 MAX_REPS = 1_000_000
 ZOO_LAYOUT = "<Env>/<algo>/seed<k>/"
+#: The files the leaderboard writes into ``--out`` (beside its ``thesis/``, ``random/`` and ``curves/``).
+FILES = ("results.csv", "aggregate.csv", "leaderboard.md")
 
 
 def _validation_seeds(folder: Path) -> frozenset[int]:
@@ -380,8 +382,8 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
             envs and actuations, or a broken one (:func:`zoo_runs`).
     """
     from . import aggregate as ag
-    from .run import check_jobs, run_suite
-    from .tables import joined, write_csv, atomic_write
+    from .run import check_jobs, run_suite, unique
+    from .tables import atomic_write, check_targets, joined, write_csv
     from qtoc_envs import checks
     from qtoc_envs.tasks import TASKS
 
@@ -389,12 +391,17 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
     check_jobs(jobs)
     if reps is not None:
         checks.integer("reps", reps, 10, MAX_REPS)
-    env_ids = list(TASKS) if not envs else [resolve_env(e) for e in envs]
-    acts = list(actuations or ACTUATIONS)
+    env_ids = list(TASKS) if not envs else unique([resolve_env(e) for e in envs])      # repeats run once
+    acts = unique(list(actuations or ACTUATIONS))
     runs = [] if zoo is None else require_runs(zoo_runs(zoo, env_ids, acts), zoo, f" for {env_ids} with "
                                                f"{' or '.join(acts)} actuation (--no-zoo: the thesis controllers alone)")
     check_seeds(runs, n_cases)
+    if curves and runs:
+        from .learning_curves import check_out
+
+        check_out(checks.folder_place("out", out) / "curves")   # drawn after every case: checked before the first
     out = checks.output_folder("out", out)
+    check_targets(out, FILES, "the leaderboard")                 # written after every case
     controllers = _thesis_controllers(env_ids, acts)
     exported = [EXPORT + str(r.path) for r in runs]
     sb3 = [str(r.path) for r in runs]
@@ -434,7 +441,7 @@ def run_leaderboard(zoo: str | Path | None = "agents/zoo", out: str | Path = "re
         meta = {"command": command, "cases": n_cases}
         atomic_write(out / "leaderboard.md", markdown(aggs, runs, [(e, a) for e in env_ids for a in acts], meta,
                                                       bound_sources, rows))
-        files = [out / "results.csv", out / "aggregate.csv", out / "leaderboard.md"]
+        files = [out / name for name in FILES]
         if curves_job is not None:
             files += curves_job.result()
     return {"aggregates": aggs, "runs": runs, "files": files}

@@ -194,17 +194,10 @@ def plot_all(out: str | Path, jobs: int = 1) -> list[Path]:
     items = sorted(groups.items())
     if jobs <= 1 or len(items) <= 1:
         return [p for (env_id, act), files in items for p in _plot_group(out, env_id, act, files)]
-    from .workers import stop_workers, worker_pool
+    from .workers import run_tasks
 
-    pool = worker_pool(jobs)
-    try:
-        futures = [pool.submit(_plot_group, out, env_id, act, files) for (env_id, act), files in items]
-        written = [p for f in futures for p in f.result()]
-    except BaseException:
-        stop_workers(pool)
-        raise
-    pool.shutdown(wait=True)
-    return written
+    return [p for ps in run_tasks(jobs, _plot_group, [(out, env_id, act, files) for (env_id, act), files in items])
+            for p in ps]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -230,11 +223,13 @@ def main(argv: list[str] | None = None) -> int:
                              "there")
     except (ValueError, TypeError) as exc:
         ap.error(str(exc))
-    files = plot_all(args.folder, jobs=jobs)
-    if not files:
-        ap.error(f"{str(traces)!r}: no trace that can be read: nothing to plot")
-    print("\n".join(str(f) for f in files))
-    return 0
+    def work() -> None:
+        files = plot_all(args.folder, jobs=jobs)
+        if not files:
+            ap.error(f"{str(traces)!r}: no trace that can be read: nothing to plot")
+        print("\n".join(str(f) for f in files))
+
+    return qfiles.exit_status(work, "each plot written is whole; run the same command again")
 
 
 if __name__ == "__main__":

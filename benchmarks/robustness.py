@@ -40,15 +40,19 @@ most :data:`MAX_DRAWS`.
 
 The arguments are checked before any run (a usage error, exit status 2, naming the argument):
 ``--env`` a registered env, ``--jobs`` in 1 … ``benchmarks.run.MAX_JOBS``, ``--out`` a folder
-that can be made, ``--factors`` (scaled models only) and ``--draws`` (``--params-range`` only).
+that can be made with no folder in the place of a file it gets (:data:`OUTPUTS`, or their
+``.tmp``), ``--factors`` (scaled models only) and ``--draws`` (``--params-range`` only). The two
+files are written at the end, each atomically (``tables.atomic_write``); one that cannot be
+written (a full disk) is an error naming it (exit 1), and Ctrl-C stops the runs (the workers
+with them, ``benchmarks.workers``) with nothing written (exit 130). Finished runs are not kept.
 """
 from __future__ import annotations
 
 import argparse
 import csv
 import dataclasses
+import io
 import math
-import multiprocessing
 import os
 import statistics
 import sys
@@ -62,9 +66,11 @@ import baselines
 import qtoc_envs  # noqa: F401  (registers the ids)
 from qtoc_envs.physics import params as P
 
+from qtoc_envs import files
+
 from .episode import run_policy
 from .scenarios import cases, resolve_env
-from .tables import _clean, _fmt
+from .tables import _clean, _fmt, atomic_write, check_targets
 
 ENVS = ("qtoc/PMSMSpeed-v0", "qtoc/PMSMPosition-v0", "qtoc/TwoMassTorsion-v0", "qtoc/IMSpeed-v0")
 FACTORS = (0.8, 1.2)
@@ -75,6 +81,8 @@ FACTOR_RANGE = (0.1, 10.0)
 MAX_DRAWS = 10_000
 #: Policies of the benchmark set that are not controllers.
 NOT_CONTROLLERS = ("zero", "random")
+#: The files written into ``--out``: (csv, markdown) of the scaled models and of the drawn plants.
+OUTPUTS = {"scaled": ("results.csv", "robustness.md"), "drawn": ("draws.csv", "draws.md")}
 COLUMNS = ("env", "actuation", "policy", "mismatch", "factor", "status", "settled", "t_target_ms",
            "t_target_ratio", "overshoot_pct", "violations", "worst_excess_pct", "tripped", "error")
 
@@ -264,10 +272,13 @@ def draws_markdown(rows: list[dict], spec: dict) -> str:
 
 
 def parse_range(items: list[str]) -> dict[str, tuple[float, float]]:
-    """``["J_m=0.8,1.2", …]`` → ``{"J_m": (0.8, 1.2), …}`` (the env validates the names and factors)."""
+    """``["J_m=0.8,1.2", …]`` → ``{"J_m": (0.8, 1.2), …}`` (the env validates the names and factors;
+    a name given twice is a ValueError)."""
     spec = {}
     for item in items:
         name, sep, rest = item.partition("=")
+        if name in spec:
+            raise ValueError(f"--params-range: {name!r} given twice ({item!r}); give each name once")
         lo, comma, hi = rest.partition(",")
         try:
             spec[name] = (float(lo), float(hi))
@@ -279,16 +290,29 @@ def parse_range(items: list[str]) -> dict[str, tuple[float, float]]:
 
 
 def _run(fn, todo: list, n_jobs: int) -> list[dict]:
-    if n_jobs > 1:
-        with multiprocessing.get_context("spawn").Pool(n_jobs) as pool:
-            return pool.map(fn, todo, chunksize=1)
-    return [fn(j) for j in todo]
+    """``fn`` of each job, in ``n_jobs`` processes (``benchmarks.workers``: they leave Ctrl-C to
+    this process, which ends them)."""
+    if n_jobs <= 1:
+        return [fn(j) for j in todo]
+    from .workers import run_tasks
+
+    return run_tasks(n_jobs, fn, [(j,) for j in todo])
+
+
+def check_outputs(out: Path, names: tuple[str, ...]) -> None:
+    """A ValueError naming ``out`` and the path where one of the files ``names`` (or its ``.tmp``)
+    that the run writes into ``out`` is a folder or another non-file, or where ``out`` is a
+    ``benchmarks.run`` results folder (its results.json) and ``names`` has its results.csv."""
+    if "results.csv" in names and (out / "results.json").exists():
+        raise ValueError(f"out: {str(out)!r} is a benchmark results folder (results.json): the robustness "
+                         "run would replace its results.csv; use another --out")
+    check_targets(out, names, "the robustness run")
 
 
 def main(argv: list[str] | None = None) -> int:
     from qtoc_envs import checks
 
-    from .run import check_jobs
+    from .run import check_jobs, unique
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.robustness", description=__doc__.split("\n")[0])
     ap.add_argument("--env", nargs="+", default=None, help="env short names or ids (default: the four outer-loop drives)")
@@ -312,38 +336,42 @@ def main(argv: list[str] | None = None) -> int:
         factors = tuple(checks.real("--factors", f, *FACTOR_RANGE) for f in (args.factors or FACTORS))
         draws = checks.integer("--draws", 8 if args.draws is None else args.draws, 1, MAX_DRAWS)
         n_jobs = check_jobs(args.jobs)
-        ids = ENVS if args.env is None else [resolve_env(e) for e in args.env]
+        ids = ENVS if args.env is None else unique([resolve_env(e) for e in args.env])     # repeats run once
         if drawn:
             spec = parse_range(args.params_range)
             for env_id in ids:                          # the env's own validation, before any run
                 gym.make(env_id, params_range=spec).close()
         out = checks.output_folder("out", args.out)
+        check_outputs(out, OUTPUTS["drawn" if drawn else "scaled"])
     except (ValueError, TypeError) as exc:
         ap.error(str(exc))
     wall, cpu = time.perf_counter(), time.process_time()
-    if drawn:
-        rows = _run(run_draw, draw_jobs(ids, spec, draws), n_jobs)
-        _write(out, "draws", DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
-        return 0
-    rows = with_ratios(_run(run_one, jobs(ids, factors), n_jobs))
-    _write(out, ("results", "robustness"), COLUMNS, rows, markdown(rows, factors), wall, cpu)
-    return 0
+
+    def work() -> None:
+        if drawn:
+            rows = _run(run_draw, draw_jobs(ids, spec, draws), n_jobs)
+            _write(out, OUTPUTS["drawn"], DRAW_COLUMNS, rows, draws_markdown(rows, spec), wall, cpu)
+        else:
+            rows = with_ratios(_run(run_one, jobs(ids, factors), n_jobs))
+            _write(out, OUTPUTS["scaled"], COLUMNS, rows, markdown(rows, factors), wall, cpu)
+
+    return files.exit_status(work, "the runs are not kept; run the same command again")
 
 
-def _write(out: str | Path, names: str | tuple[str, str], columns: tuple[str, ...], rows: list[dict], text: str,
+def _write(out: str | Path, names: tuple[str, str], columns: tuple[str, ...], rows: list[dict], text: str,
            wall: float, cpu: float) -> None:
-    """Write ``rows`` to ``out/<csv name>.csv`` (a NaN or inf as an empty cell: not settled, as in
-    ``benchmarks.run``'s results.csv) and ``text`` to ``out/<md name>.md`` (``names``: one name
-    for both or a (csv, md) pair), print the table and the run's wall [s] and CPU [s] seconds."""
-    csv_name, md_name = (names, names) if isinstance(names, str) else names
+    """Write ``rows`` to ``out/<csv name>`` (a NaN or inf as an empty cell: not settled, as in
+    ``benchmarks.run``'s results.csv) and ``text`` to ``out/<md name>`` (``names``: the pair, as
+    :data:`OUTPUTS`), each atomically, print the table and the run's wall [s] and CPU [s] seconds."""
+    csv_name, md_name = names
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / f"{csv_name}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
-        w.writeheader()
-        w.writerows({k: "" if _clean(v) is None else _clean(v) for k, v in r.items()} for r in rows)
-    with open(out / f"{md_name}.md", "w") as fh:
-        fh.write(text + "\n")
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore")
+    w.writeheader()
+    w.writerows({k: "" if _clean(v) is None else _clean(v) for k, v in r.items()} for r in rows)
+    atomic_write(out / csv_name, buf.getvalue())
+    atomic_write(out / md_name, text + "\n")
     print(text)
     print(f"{len(rows)} runs in {time.perf_counter() - wall:.0f} s wall "
           f"(this process {time.process_time() - cpu:.0f} s CPU) → {out}", file=sys.stderr)

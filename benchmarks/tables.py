@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from qtoc_envs import checks, files
+from qtoc_envs.tasks import TASKS
 
 from .bounds import VERSION, check_bound, check_fields, ratio
 from .episode import UNITS
-from .scenarios import SUITES
+from .scenarios import ACTUATIONS, SUITES
 
 SUMMARY_COLUMNS = ("scenario", "actuation", "policy", "cases", "settled", "t_target median [ms]", "t_target worst [ms]",
                    "t_min band [ms]", "bound kind", "t_min model [ms]", "model kind", "ratio median", "ratio exact median", "overshoot max [%]", "ripple median", "f_sw median [kHz]",
@@ -33,6 +34,16 @@ def atomic_write(path: Path, text: str | bytes, backup: Path | None = None) -> N
     ``qtoc_envs.files.write_atomic`` with the temporary names of the runner's folders
     (``qtoc_envs.files.beside``), which ``benchmarks.run`` recognises."""
     files.write_atomic(path, text, tmp=files.beside, backup=backup)
+
+
+def check_targets(out: Path, names: tuple[str, ...], who: str) -> None:
+    """A ValueError naming the path where one of the files ``names`` that ``who`` writes into
+    ``out`` (:func:`atomic_write`), or its ``.tmp``, is a folder or another non-file: checked
+    before a run whose files are written at its end."""
+    for path in [p for n in names for p in (out / n, files.beside(out / n))]:
+        if path.exists() and not path.is_file():
+            raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; {who} "
+                             "writes a file there: move it away or use another --out")
 
 
 #: The longest wall time a run can have taken [s] (a year): a longer one in results.json or in a
@@ -55,7 +66,8 @@ def wall_times(name: str, value: object) -> list[float]:
 
 def check_row(name: str, row: object, key: str) -> dict:
     """``row`` if it is a result row stored under ``key`` (:data:`ROW_FIELDS` texts, its ``key``
-    field ``key``, a status of :data:`STATUSES`, a finished row's ``primary`` channel, the other
+    field ``key``, a registered env id, an actuation of ``benchmarks.scenarios.ACTUATIONS``, a
+    status of :data:`STATUSES`, a finished row's ``primary`` channel, the other
     fields texts (:data:`ROW_TEXT`) or finite numbers, bools or null, every ``*.band`` positive),
     else a ValueError/TypeError naming ``name`` and the field."""
     for field, v in check_fields(name, row, "a result row", ROW_FIELDS).items():
@@ -65,6 +77,8 @@ def check_row(name: str, row: object, key: str) -> dict:
                 raise TypeError(f"{where}: expected a text, got {type(v).__name__} {checks.show(v)}")
         elif v is not None and not isinstance(v, bool):
             checks.real(where, v, positive=field.endswith(".band"))
+    checks.choice(f"{name}.env", row["env"], tuple(TASKS))
+    checks.choice(f"{name}.actuation", row["actuation"], ACTUATIONS)
     checks.choice(f"{name}.status", row["status"], STATUSES)
     if row["key"] != key:
         raise ValueError(f"{name}.key: expected {key!r} (its key in rows), got {row['key']!r}")

@@ -311,6 +311,38 @@ def test_aggregate_command_line_writes_the_aggregates(folders, tmp_path, capsys)
     assert "1 aggregates" in capsys.readouterr().out and (out / "aggregate.csv").is_file()
 
 
+@pytest.mark.parametrize("stop, rc, said", [
+    (OSError(28, "No space left on device"), 1, "error: '{file}': No space left on device; "),
+    (KeyboardInterrupt(), 130, "interrupted: "),
+])
+@pytest.mark.parametrize("which", ["aggregate", "plots"])
+def test_aggregate_and_plots_a_write_that_fails_or_ctrl_c_is_an_exit_status(folders, tmp_path, capsys, monkeypatch,
+                                                                            which, stop, rc, said):
+    """aggregate.csv or a plot that could not be written (a full disk, a read-only folder) was an
+    OSError traceback, Ctrl-C a KeyboardInterrupt traceback. Now exit 1 naming the file, 130, no
+    temporary file left and no file in its place."""
+    out = _copy(folders, "thesis", tmp_path)
+    real = os.replace
+    seen = []
+
+    def replace(src, dst, *args, **kwargs):
+        if str(dst).startswith(str(out)):
+            seen.append(str(dst))
+            raise stop
+        return real(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(os, "replace", replace)
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    if which == "aggregate":
+        got = aggregate.main([str(out), "--reps", "10"])
+    else:
+        got = plots.main([str(out), "--jobs", "1"])
+    err = capsys.readouterr().err
+    assert got == rc and said.format(file=seen[0]) in err and "Traceback" not in err
+    assert sorted(p.relative_to(out) for p in out.rglob("*") if p.name != "plots") == \
+        [p for p in before if p.name != "plots"]
+
+
 def test_tables_command_line(folders, tmp_path, capsys):
     """--help was read as a folder name (FileNotFoundError), extra arguments were ignored, and a
     folder with nothing to show printed an empty table."""
@@ -321,6 +353,24 @@ def test_tables_command_line(folders, tmp_path, capsys):
     assert tables.main([str(folders["thesis"])]) == 0
     printed = capsys.readouterr().out
     assert "| DoubleIntegrator-v0 | finite | `fs_cost` |" in printed and "`zero`" not in printed
+
+
+@pytest.mark.parametrize("field, value, problem", [
+    ("env", "DoubleIntegrator", ".env: expected one of ('qtoc/PMSMTorque-v0'"),
+    ("actuation", "bogus", ".actuation: expected one of ('finite', 'continuous'), got 'bogus'"),
+])
+@pytest.mark.parametrize("entry", [tables.main, aggregate.main])
+def test_a_row_of_an_unknown_env_or_actuation_is_a_usage_error(folders, tmp_path, capsys, entry, field, value,
+                                                                problem):
+    """A row whose env is not a registered id (``DoubleIntegrator``) or whose actuation is none of
+    the two was taken by check_results: the tables printed a ValueError traceback of
+    admissibility.tolerance (exit 1), the aggregate an error naming the group but not the file.
+    Now both are usage errors naming results.json and the field, and nothing is written."""
+    out = _copy(folders, "thesis", tmp_path)
+    _edit_results(out, lambda d: _first(d, "rows").__setitem__(field, value))
+    err = _usage_error(entry, [str(out), *(["--reps", "10"] if entry is aggregate.main else [])], capsys)
+    assert f"results.json: rows[" in err and problem in err and "Traceback" not in err
+    assert not (out / "aggregate.csv").exists()
 
 
 def _help(entry, capsys) -> str:

@@ -123,6 +123,21 @@ def test_leaderboard_rows_tables_and_figures(board, zoo):
     assert (out / "aggregate.csv").is_file() and (out / "curves" / "PMSMTorque.png").is_file()
 
 
+def test_aggregate_of_a_leaderboard_folder_is_the_leaderboards(board, tmp_path, capsys):
+    """``python -m benchmarks.aggregate results/leaderboard`` (its docstring's example) was
+    "'results/leaderboard/results.json': expected the results file of a benchmark run, found
+    nothing": a leaderboard keeps its rows in thesis/ and random/. Now the rows of both are
+    aggregated, as the leaderboard does: the same aggregate.csv for the same --reps."""
+    out, _ = board
+    copy = tmp_path / "board"
+    for suite in ("thesis", "random"):
+        (copy / suite).mkdir(parents=True)
+        shutil.copy(out / suite / "results.json", copy / suite / "results.json")
+    assert ag.main([str(copy), "--reps", "100"]) == 0
+    assert f"→ {copy / 'aggregate.csv'}" in capsys.readouterr().out
+    assert (copy / "aggregate.csv").read_text() == (out / "aggregate.csv").read_text()
+
+
 def test_leaderboard_resumes(board, zoo):
     out, _ = board
     before = json.loads((out / "random" / "results.json").read_text())["rows"]
@@ -137,6 +152,16 @@ def test_no_zoo_runs_the_thesis_controllers(tmp_path):
                              n_cases=2, jobs=1, reps=50, command="test")
     assert res["runs"] == [] and {a["family"] for a in res["aggregates"]} == {"fs_mpc", "fs_mpc_current"}
     assert "thesis controllers only" in (tmp_path / "out" / "leaderboard.md").read_text()
+
+
+def test_an_env_or_actuation_given_twice_is_ranked_once(tmp_path):
+    """--env PMSMTorque PMSMTorque-v0 --actuation finite finite printed the summary row and the
+    env's table four times (benchmarks.run runs repeats once; the leaderboard now lists them once)."""
+    res = lb.run_leaderboard(None, tmp_path / "out", envs=["PMSMTorque", "PMSMTorque-v0"],
+                             actuations=["finite", "finite"], n_cases=2, jobs=1, reps=50, command="test")
+    text = (tmp_path / "out" / "leaderboard.md").read_text()
+    assert text.count("## PMSMTorque-v0 (finite)") == 1 and text.count("| PMSMTorque | finite | ") == 1
+    assert len(res["aggregates"]) == len({(a["family"], a["scope"]) for a in res["aggregates"]})
 
 
 def test_learning_curve_from_evaluations(zoo):
@@ -349,6 +374,36 @@ def test_the_repository_zoo_reads_cleanly():
     assert runs and all(r.training_seeds and r.validation_seeds for r in runs)
 
 
+@pytest.mark.parametrize("where, problem", [
+    ("curves", "out: cannot make the output folder '{out}/curves': it is a file"),
+    ("curves/reference.json", "{out}/curves/reference.json: a folder where the reference cache (a file) goes"),
+])
+def test_a_curves_folder_in_the_way_is_refused_before_any_case_runs(tmp_path, capsys, zoo_copy, monkeypatch, where,
+                                                                   problem):
+    """A file at <out>/curves (or a folder at its reference.json) was an error after every case ran
+    and the leaderboard's files were written: the curves are drawn last."""
+    from benchmarks import run
+
+    out = tmp_path / "o"
+    (out / where).parent.mkdir(parents=True, exist_ok=True)
+    (out / where).mkdir() if where.endswith(".json") else (out / where).write_text("")
+    monkeypatch.setattr(run, "run_suite", lambda *a, **k: pytest.fail("a case ran"))
+    argv = [a for a in FAST if a != "--no-curves"]
+    assert lb.main(["--zoo", str(zoo_copy.parents[2]), "--out", str(out), *argv]) == 2
+    assert problem.format(out=out) in capsys.readouterr().err
+    assert not (out / "leaderboard.md").exists() and not (out / "thesis").exists()
+
+
+@pytest.mark.parametrize("name", ["results.csv", "aggregate.csv", "leaderboard.md", "leaderboard.md.tmp"])
+def test_a_folder_in_the_place_of_a_leaderboard_file_is_refused_before_any_case_runs(tmp_path, capsys, zoo_copy,
+                                                                                     name):
+    """It was an IsADirectoryError, exit 1, after every case ran."""
+    out = tmp_path / "o"
+    (out / name).mkdir(parents=True)
+    err = _leaderboard_error(capsys, zoo_copy.parents[2], out)
+    assert f"out: '{out / name}' is a directory; the leaderboard writes a file there" in err
+
+
 def test_reps_is_checked_before_any_case_runs(tmp_path, capsys, zoo_copy):
     for reps in ("5", "0", "-3", "2000000"):
         assert "reps: expected an integer in [10, " in _leaderboard_error(capsys, zoo_copy.parents[2], tmp_path / "o",
@@ -378,6 +433,60 @@ def test_learning_curves_command_line_errors_and_a_corrupt_reference_cache(tmp_p
     _edit_config(zoo_copy, lambda c: c.update(env_kwargs="continuous"))
     assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 2
     assert f"{zoo_copy / 'config.json'}: env_kwargs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -1.0])
+def test_a_reference_cache_with_a_non_finite_or_negative_time_is_computed_again(tmp_path, zoo_copy, value):
+    """A reference.json entry with t_min_band NaN (JSON's NaN, as Python's json reads and writes it),
+    Infinity or -1 was taken: the reference line was left out of the figure without a word (its
+    median NaN) and the NaN written back into the cache. Now the cache is computed again, with a
+    warning naming it, and holds finite times."""
+    zoo, out = zoo_copy.parents[2], tmp_path / "curves"
+    assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+    path = out / "reference.json"
+    good = json.loads(path.read_text())
+    key = next(iter(good))
+    path.write_text(json.dumps(dict(good, **{key: dict(good[key], t_min_band=value)})))
+    with pytest.warns(UserWarning, match=re.escape(f"{path}: not a reference cache")):
+        assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+    assert json.loads(path.read_text()) == good and "NaN" not in path.read_text()
+
+
+def test_a_reference_that_never_settles_is_cached_as_null_and_an_older_nan_is_read(tmp_path, zoo_copy, monkeypatch):
+    """A reference run that never settles has t_target NaN: it was written into reference.json as
+    NaN (not JSON). Now null; a cache of an earlier version, with NaN, is still read."""
+    from benchmarks import episode
+
+    zoo, out = zoo_copy.parents[2], tmp_path / "curves"
+    real = episode.run_case
+    monkeypatch.setattr(episode, "run_case", lambda case, ctl: dict(real(case, ctl), t_target=math.nan))
+    assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+    path = out / "reference.json"
+    cache = json.loads(path.read_text())
+    assert cache and all(c["t_target"] is None for c in cache.values()) and "NaN" not in path.read_text()
+    path.write_text(json.dumps({k: dict(c, t_target=math.nan) for k, c in cache.items()}))
+    monkeypatch.setattr(episode, "run_case", lambda case, ctl: pytest.fail("the cache was not read"))
+    assert lc.main(["--zoo", str(zoo), "--out", str(out)]) == 0
+
+
+def test_learning_curves_are_written_atomically_and_a_killed_writers_temporary_is_removed(tmp_path, zoo_copy,
+                                                                                         monkeypatch):
+    """The figures were written in place (fig.savefig(path)): a kill while drawing left a part of a
+    PNG under its name. Now through a temporary file (plots.write_png), and the next run removes
+    what a killed one left."""
+    import os
+
+    from qtoc_envs import files
+
+    out = tmp_path / "curves"
+    out.mkdir()
+    stale = out / f".PMSMTorque.png.{2 ** 31 - 1}@{files.host()}.tmp"
+    stale.write_bytes(b"\x89PNG cut")
+    real, replaced = os.replace, []
+    monkeypatch.setattr(os, "replace", lambda src, dst: (replaced.append(Path(dst).name), real(src, dst)))
+    assert lc.main(["--zoo", str(zoo_copy.parents[2]), "--out", str(out)]) == 0
+    assert "PMSMTorque.png" in replaced and not stale.exists()
+    assert sorted(p.name for p in out.iterdir()) == ["PMSMTorque.png", "reference.json"]
 
 
 def test_a_zoo_seed_entry_must_be_the_folder_of_its_seed(tmp_path, zoo_copy):

@@ -25,7 +25,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 yaml = pytest.importorskip("yaml")
 
-from agents.evaluate import main as evaluate_main  # noqa: E402
+from agents.evaluate import evaluate, main as evaluate_main  # noqa: E402
 from agents.run_folder import (CONFIG_KEYS, RunPolicy, check_finished, finish_run, finished,  # noqa: E402
                                is_run_folder, load_run, read_run_config, write_atomic)
 from agents.train import main as train_main, train  # noqa: E402
@@ -300,12 +300,24 @@ def test_writes_are_atomic(tmp_path):
     (["--seed", "4294967296"], "seed: expected an integer in [0, 4294967295], got 4294967296"),
     (["--seed", "1", "1"], "seed: expected different seeds, got [1, 1]"),
     (["--eval-cases", "0"], "eval_cases: expected an integer in [1, 10000], got 0"),
+    # the second value replaced the first without a word; a bad item did not name its option
+    (["--hp", "gamma=0.9", "gamma=0.8"], "--hp: gamma given twice ('gamma=0.8'); give each key once"),
+    (["--env-kwargs", "v_dc=400", "v_dc=500"], "--env-kwargs: v_dc given twice ('v_dc=500')"),
+    (["--env-kwargs", "oops"], "--env-kwargs: expected key=value, got 'oops'"),
 ])
 def test_bad_arguments_are_usage_errors_before_any_folder(tmp_path, capsys, argv, message):
     assert train_main(["PMSMTorque", "--timesteps", "256", "--n-envs", "2", "--no-progress",
                        "--out", str(tmp_path / "run"), *argv]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_file_in_the_place_of_a_later_seeds_folder_is_refused_before_the_first_trains(tmp_path, capsys):
+    """--seed 0 1 with a file at <out>/seed1 trained seed 0 and then failed on seed 1."""
+    (tmp_path / "seed1").write_text("")
+    assert train_main([*TINY, "--seed", "0", "1", "--out", str(tmp_path)]) == 2
+    assert f"out: cannot make the output folder '{tmp_path / 'seed1'}': it is a file" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["seed1"]
 
 
 def test_an_empty_out_and_a_missing_tensorboard_are_usage_errors(tmp_path, monkeypatch, capsys):
@@ -330,6 +342,46 @@ def test_timesteps_beyond_the_request_are_recorded_with_a_note(tmp_path, capsys)
 def test_evaluate_random_is_bounded_before_the_run_is_loaded(tmp_path, capsys):
     assert evaluate_main([str(tmp_path / "none"), "--random", str(10 ** 20)]) == 2
     assert "random: expected an integer in [0, 10000]" in capsys.readouterr().err
+
+
+def test_evaluate_an_empty_env_is_refused_not_read_as_the_runs(good, capsys):
+    """``--env ''`` evaluated on the run's own env, as if --env were not given."""
+    assert evaluate_main([str(good), "--env", ""]) == 2
+    out, err = capsys.readouterr()
+    assert "--env: unknown ''; expected one of" in err and out == ""
+    with pytest.raises(ValueError, match="--env: unknown ''"):
+        evaluate(load_run(good), "")
+
+
+def test_evaluate_ctrl_c_is_exit_130_without_a_traceback(good, capsys, monkeypatch):
+    """Ctrl-C during the episodes (minutes with --random N) was a KeyboardInterrupt traceback."""
+    import agents.evaluate
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(agents.evaluate, "evaluate", interrupted)
+    assert evaluate_main([str(good)]) == 130
+    out, err = capsys.readouterr()
+    assert err == "\ninterrupted\n" and out == ""
+
+
+def test_evaluate_table_says_never_only_of_a_time(good, capsys, monkeypatch):
+    """A validation case without a bound (the position task in closed-form mode) that settled read
+    'bound never, ratio never', and a NaN overshoot 'never': now '—' where there is no figure, and
+    never only for a t_target (and a ratio against a bound) that did not come."""
+    import agents.evaluate
+
+    row = {"case": "seed100000", "t_target": 0.06697, "t_min_band": None, "ratio": math.nan, "overshoot_pct": 3.76,
+           "violations": 0, "worst_excess_pct": 0.0, "tripped": None, "admissible": True}
+    rows = [row, dict(row, case="step", t_target=math.nan, t_min_band=0.07365, overshoot_pct=math.nan),
+            dict(row, case="load_step", t_target=math.nan, t_min_band=0.0)]
+    monkeypatch.setattr(agents.evaluate, "evaluate", lambda *a: rows)
+    assert evaluate_main([str(good)]) == 0
+    out = capsys.readouterr().out
+    assert "| seed100000 | 66.97 | — | — | 3.76 | 0 | 0 | — | yes |" in out
+    assert "| step | never | 73.65 | never | — | 0 | 0 | — | yes |" in out
+    assert "| load_step | never | 0 | — | 3.76 |" in out
 
 
 def test_a_which_that_contradicts_the_model_file_is_refused(good, capsys):

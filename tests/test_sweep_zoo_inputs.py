@@ -114,6 +114,76 @@ def test_retrain_refuses_a_config_without_its_recipe_before_training(run_copy, t
     assert exc.value.code == 2 and "--timesteps" in capsys.readouterr().err
 
 
+def test_retrain_into_the_zoo_itself_replaces_each_agent(run_copy, tmp_path, capsys):
+    """``--out agents/zoo replaces the zoo`` (its help, the Makefile, the README): it was refused
+    before training, each folder 'already holds a run', in an error that named the agent's
+    config.json as if the recipe were broken. Now a retrain into the folder it reads trains
+    beside it and replaces it at the end; into another folder that holds a run it is refused
+    before training, naming --out."""
+    zoo_dir = tmp_path / "Z"
+    assert zoo.main(["retrain", str(run_copy), "--out", str(zoo_dir), "--timesteps", "64"]) == 0
+    cfg = json.loads((run_copy / "config.json").read_text())
+    assert cfg["timesteps"] == 64 and (run_copy / zoo.RECORD).is_file() and not (run_copy / "checkpoints").exists()
+    assert sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]        # no scratch folder left
+    _edit_json(run_copy / "config.json", lambda d: d["hyperparams"].update(n_steps=0))
+    assert zoo.main(["retrain", str(run_copy), "--out", str(zoo_dir), "--timesteps", "64"]) == 2
+    assert sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]        # nor after a bad recipe
+    other = tmp_path / "other" / "PMSMTorque" / "ppo" / "seed0"
+    shutil.copytree(SOURCE, other)
+    capsys.readouterr()
+    assert zoo.main(["retrain", str(run_copy), "--out", str(tmp_path / "other"), "--timesteps", "64"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: out: '{other}' already holds a run")
+    assert json.loads((other / "config.json").read_text()) == json.loads((SOURCE / "config.json").read_text())
+
+
+@pytest.mark.parametrize("stop, rc, said", [
+    (OSError(28, "No space left on device", "/x/model.zip"), 1, "error: '/x/model.zip': No space left on device; "),
+    (KeyboardInterrupt(), 130, "interrupted: "),
+])
+def test_retrain_a_full_disk_or_ctrl_c_is_an_exit_status_saying_what_to_do(run_copy, tmp_path, capsys, monkeypatch,
+                                                                          stop, rc, said):
+    """A retrain (hours) that met a full disk was agents.train's OSError traceback, Ctrl-C a
+    KeyboardInterrupt traceback. Now exit 1 naming the file, 130, and what is left to remove."""
+    import agents.train
+
+    def train(*args, **kwargs):
+        raise stop
+
+    monkeypatch.setattr(agents.train, "train", train)
+    assert zoo.main(["retrain", str(run_copy), "--out", str(tmp_path / "out")]) == rc
+    err = capsys.readouterr().err
+    assert said in err and "Traceback" not in err
+    assert f"a training that did not finish stays in its folder under {tmp_path / 'out'}: remove it" in err
+
+
+def test_retrain_of_a_folder_given_twice_trains_it_once(run_copy, tmp_path, capsys, monkeypatch):
+    """retrain F F trained F, then (hours later) refused the second: its folder held the first's run."""
+    trained = []
+    monkeypatch.setattr(zoo, "retrain", lambda f, out, timesteps=None: trained.append(f) or run_copy)
+    assert zoo.main(["retrain", str(run_copy), str(run_copy.parent / "." / "seed0"), "--out", str(tmp_path / "o")]) == 0
+    assert trained == [run_copy]
+
+
+def test_record_writes_its_file_atomically(run_copy, monkeypatch):
+    """thesis_step.json was written in place: a kill while writing left a part of it."""
+    import os
+
+    real, seen = os.replace, []
+    monkeypatch.setattr(os, "replace", lambda src, dst: (seen.append(Path(dst)), real(src, dst)))
+    rec = zoo.record(run_copy)
+    assert seen == [run_copy / zoo.RECORD] and json.loads((run_copy / zoo.RECORD).read_text()) == rec
+
+
+@pytest.mark.parametrize("action", ["check", "record", "table"])
+@pytest.mark.parametrize("option", [["--out", "elsewhere"], ["--timesteps", "64"]])
+def test_retrain_options_with_another_action_are_a_usage_error(run_copy, capsys, action, option):
+    """check/record/table --out or --timesteps ran without them, as if they were not given."""
+    with pytest.raises(SystemExit) as exc:
+        zoo.main([action, str(run_copy), *option])
+    assert exc.value.code == 2 and f"{option[0]}: applies to retrain only, not to {action}" in capsys.readouterr().err
+
+
 def test_check_without_a_record_names_the_folder_once(run_copy, capsys):
     (run_copy / zoo.RECORD).unlink()
     assert zoo.main(["check", str(run_copy)]) == 2
@@ -154,6 +224,11 @@ BAD_SWEEP = [
     (["--seed", "999999"], "leaderboard test seeds"),          # its n_envs sub-envs reach 1000000
     (["--seed", "4294967295"], "seed: seed 4294967295 with n_envs"),
     (["--cpus-per-trial", "0"], "threads"),
+    (["--grid", "n_steps=[64,128]", "n_steps=[32,64]"], "--grid: n_steps given twice ('n_steps=[32,64]')"),
+    (["--hp", "gamma=0.9", "gamma=0.8"], "--hp: gamma given twice"),
+    # both trained into one folder; the message blamed the grid
+    (["--env", "PMSMTorque", "PMSMTorque-v0"], "envs: expected distinct ones, got ['PMSMTorque', 'PMSMTorque-v0']"),
+    (["--algo", "ppo", "PPO"], "algos: expected distinct ones, got ['ppo', 'PPO'] (as ['ppo', 'ppo'])"),
 ]
 
 
@@ -173,7 +248,7 @@ def no_ray(monkeypatch):
 def test_a_bad_trial_argument_is_a_usage_error_before_ray(no_ray, tmp_path, capsys, args, message):
     out = tmp_path / "sweep"
     base = [a for a in SWEEP]
-    for flag in ("--algo", "--seed"):                # the case's own value replaces the default one
+    for flag in ("--env", "--algo", "--seed"):       # the case's own value replaces the default one
         if flag in args:
             i = base.index(flag)
             del base[i:i + 2]
@@ -181,6 +256,16 @@ def test_a_bad_trial_argument_is_a_usage_error_before_ray(no_ray, tmp_path, caps
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err, err
     assert not out.exists()
+
+
+def test_a_file_in_the_place_of_a_trials_folder_is_a_usage_error_before_ray(no_ray, tmp_path, capsys):
+    """The trained run could not land there (a rename over a file), after its training on Ray."""
+    out = tmp_path / "sweep"
+    (out / "PMSMTorque" / "ppo").mkdir(parents=True)
+    (out / "PMSMTorque" / "ppo" / "seed0").write_text("")
+    assert sw.main(SWEEP + ["--out", str(out)]) == 2
+    assert f"out: cannot make the output folder '{out / 'PMSMTorque' / 'ppo' / 'seed0'}': it is a file" in \
+        capsys.readouterr().err
 
 
 def test_max_retries_is_checked(no_ray, tmp_path, capsys):
