@@ -25,6 +25,12 @@ import numpy as np
 #: arithmetic of the kernel under- or overflows (v_dc = 1e-200 divides by zero in the SVM,
 #: v_dc = 1e200 gives inf − inf = NaN duty cycles).
 V_DC_RANGE = (1.0, 1.0e4)
+#: The magnitude of a plant or model parameter in SI units (a resistance, inductance, flux,
+#: inertia, stiffness, time constant, limit): 1e-12 … 1e12 holds every machine from a micro
+#: motor to a rolling-mill drive with orders of magnitude to spare. Outside it the drives'
+#: derived quantities over- or underflow float64 (ψ_m = 1e160 squares to inf in the top-speed
+#: figure, an OverflowError; L_m = 1e-160 divides to one).
+PARAM_MAGNITUDE_RANGE = (1.0e-12, 1.0e12)
 #: Sampling period h [s]: 1 µs (a 1 MHz control rate, beyond any two-level inverter's switching
 #: frequency) … 1 ms (a slow speed loop; the PMSMTorque episode of 3 ms is then three periods).
 SAMPLING_TIME_RANGE = (1.0e-6, 1.0e-3)

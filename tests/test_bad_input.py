@@ -314,6 +314,64 @@ def test_b2_b3_v_dc_at_its_range_ends_gives_finite_inputs(eid, v_dc, pwm):
             env.reset()
 
 
+#: Parameter fields that ``params`` does not set (the env's arguments and the task's limits).
+_NOT_PARAMS = ("p", "v_dc", "i_max", "u_max", "x0_max", "x1_max")
+
+
+def _param_fields(env_id: str) -> list[str]:
+    """The real-valued fields ``params`` sets in the env's plant parameters (the two-mass drive's
+    mechanics; its ``motor`` is a PMSMParams of its own)."""
+    import dataclasses
+
+    params = gym.make(env_id).unwrapped.core.params
+    return [f.name for f in dataclasses.fields(params)
+            if f.name not in _NOT_PARAMS and not dataclasses.is_dataclass(getattr(params, f.name))]
+
+
+@pytest.mark.parametrize("eid", qtoc_envs.ENV_IDS)
+def test_plant_parameters_beyond_float64s_reach_are_value_errors_naming_them(eid):
+    """``params={"psi_m": 2.26e299}`` (from 1e160 on: ψ_m² is inf in the top-speed figure of the
+    voltage check), ``L_s``/``L_r`` = 1e160 or ``L_m`` = 1e-160 were OverflowErrors at construction;
+    ``params_range`` factors of 1e308 or 1e-300 likewise reached the physics. Every parameter
+    now has a magnitude in ``checks.PARAM_MAGNITUDE_RANGE`` (1e-12 … 1e12, SI) or is refused by
+    name, a model's (``baselines.make(..., model=)``) as the plant's."""
+    import baselines
+
+    lo, hi = qtoc_envs.checks.PARAM_MAGNITUDE_RANGE
+    for name in _param_fields(eid):
+        for value in (hi * 10, lo / 10, 2.26e299, 1e-300):
+            with pytest.raises(ValueError, match=rf"^params\['{name}'\]: expected a magnitude in 1e-12 … 1e\+12"):
+                gym.make(eid, params={name: value})
+    env = gym.make(eid)
+    name = _param_fields(eid)[0]
+    with pytest.raises(ValueError, match=rf"^params_range\['{name}'\]: expected a"):
+        gym.make(eid, params_range={name: (1e-300, 1.0)})
+    controller = next(n for n in baselines.available(env) if n not in ("zero", "random"))
+    with pytest.raises(ValueError, match=rf"^model\['{name}'\]: expected a magnitude"):
+        baselines.make(controller, env, model={name: hi * 10})
+
+
+@pytest.mark.parametrize("eid,name", [("qtoc/PMSMSpeed-v0", "psi_m"), ("qtoc/IMFlux-v0", "L_s"),
+                                      ("qtoc/IMSpeed-v0", "L_m"), ("qtoc/TwoMassTorsion-v0", "c")])
+@pytest.mark.parametrize("end", [0, 1])
+def test_plant_parameters_at_the_magnitude_range_ends_build_or_are_refused_by_name(eid, name, end):
+    """At 1e-12 and 1e12 a parameter builds a plant that steps with finite observations and
+    rewards, or is refused by name (e.g. the random starts beyond a trip limit), never another
+    exception."""
+    value = qtoc_envs.checks.PARAM_MAGNITUDE_RANGE[end]
+    try:
+        env = gym.make(eid, params={name: value})
+    except ValueError as exc:
+        assert str(exc).startswith(("params", "substeps")), exc
+        return
+    obs, _ = env.reset(seed=0)
+    for _ in range(10):
+        obs, r, term, trunc, _ = env.step(env.action_space.sample())
+        assert np.all(np.isfinite(obs)) and math.isfinite(r)
+        if term or trunc:
+            obs, _ = env.reset()
+
+
 @pytest.mark.parametrize("substeps", [10 ** 7, 2 ** 62, 1001])
 def test_b4_substeps_beyond_the_bound_are_rejected(substeps):
     with pytest.raises(ValueError, match=r"^substeps: expected an integer in \[1, 1000\]"):

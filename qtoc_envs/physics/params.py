@@ -56,14 +56,23 @@ def u_max(v_dc: float, actuation: str) -> float:
 
 
 def _check_positive(obj, names: tuple[str, ...]) -> None:
+    """Every field of ``obj`` a finite real number, those in ``names`` positive, and each that is
+    not zero of a magnitude in ``checks.PARAM_MAGNITUDE_RANGE``; a ValueError naming the field."""
     for f in fields(obj):
         value = getattr(obj, f.name)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"{f.name}: expected a real number, got {value!r}")
-        if math.isnan(value) or math.isinf(value):
-            raise ValueError(f"{f.name}: expected a finite number, got {value!r}")
-        if f.name in names and not value > 0:
-            raise ValueError(f"{f.name}: expected a positive value, got {value!r}")
+        _check_magnitude(f.name, value, positive=f.name in names)
+
+
+def _check_magnitude(name: str, value: float, positive: bool) -> None:
+    lo, hi = checks.PARAM_MAGNITUDE_RANGE
+    if math.isnan(value) or math.isinf(value):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    if positive and not value > 0:
+        raise ValueError(f"{name}: expected a positive value, got {value!r}")
+    if value != 0 and not lo <= abs(value) <= hi:
+        raise ValueError(f"{name}: expected a magnitude in {lo:g} … {hi:g} (SI units), got {value!r}")
 
 
 class PMSMKernel(NamedTuple):
@@ -230,8 +239,9 @@ class TwoMassParams:
             raise ValueError(f"motor: expected PMSMParams, got {type(self.motor).__name__}")
         for name in ("J_m", "J_l", "c"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or not value > 0:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"{name}: expected a positive finite value, got {value!r}")
+            _check_magnitude(name, value, positive=True)
 
     @property
     def omega_c(self) -> float:
