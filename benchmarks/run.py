@@ -567,7 +567,14 @@ def check_folder(out: Path, plots: bool) -> None:
     """A ValueError naming ``out`` and the path where the results folder ``out`` holds something
     else than a file where the runner writes one (:data:`RESULTS`, :data:`OTHER_FILES` and their
     ``.tmp`` files: ``results.json`` a directory) or a file where it makes a folder (``traces``,
-    and ``plots`` with ``plots``); nothing where ``out`` does not exist yet."""
+    and ``plots`` with ``plots``), or where ``out`` is a ``benchmarks.robustness`` folder (its
+    table, whose results.csv the run would replace); nothing where ``out`` does not exist yet."""
+    from .robustness import OUTPUTS
+
+    table = out / OUTPUTS["scaled"][1]
+    if table.exists():
+        raise ValueError(f"out: {str(out)!r} is a robustness folder ({table.name}): the benchmark would replace "
+                         "its results.csv; use another --out")
     names = RESULTS + OTHER_FILES
     for path in [out / n for n in names] + [files.beside(out / n) for n in names]:
         if path.exists() and not path.is_file():
@@ -716,7 +723,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cases is not None and args.suite != "random":
         ap.error(f"--cases: only the random suite takes a number of cases (the {args.suite} suite's are its "
                  "scenarios)")
-    out = args.out or f"results/{args.suite}"
+    out = f"results/{args.suite}" if args.out is None else args.out
     try:
         kinds = [policies.kind(s) for s in args.policy or ()]
     except ValueError as exc:

@@ -219,6 +219,23 @@ def test_one_run_per_output_folder(tmp_path):
     Store(tmp_path, meta).close()
 
 
+def test_an_empty_out_or_a_robustness_folder_is_a_usage_error(tmp_path, capsys, monkeypatch):
+    """``--out ''`` ran into results/<suite> (``args.out or …``), and a benchmark into a
+    benchmarks.robustness folder replaced its results.csv (the table robustness.md describes):
+    both are refusals of ``out`` (exit 2) before any case, the folder as it was."""
+    monkeypatch.chdir(tmp_path)
+    assert main([*QUICK, "--policy", "zero", "--out", ""]) == 2
+    assert "out: expected a folder path, got ''" in capsys.readouterr().err and not (tmp_path / "results").exists()
+    out = tmp_path / "robust"
+    out.mkdir()
+    (out / "results.csv").write_text("the robustness rows\n")
+    (out / "robustness.md").write_text("| table |\n")
+    assert main([*QUICK, "--policy", "zero", "--out", str(out)]) == 2
+    assert f"out: {str(out)!r} is a robustness folder (robustness.md)" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "robustness.md"]
+    assert (out / "results.csv").read_text() == "the robustness rows\n"
+
+
 def test_a_busy_folder_or_one_of_another_configuration_is_a_usage_error(tmp_path, capsys):
     """A folder another run writes, or one that holds rows of another configuration, was a
     SystemExit of status 1 (agents.train refuses its folders with 2): both are now refusals of
