@@ -62,6 +62,7 @@ from .algos import get_algo
 from .config import parse_overrides
 from .envs import resolve_env_id
 from .run_folder import finished
+from .train import EVAL_BOUNDS, EVAL_CASES, validation_options
 
 #: The sweep's manifest file in ``--out``.
 MANIFEST = "sweep.json"
@@ -87,8 +88,8 @@ class Trial:
     threads: int = 1
     conf: str | None = None
     eval_freq: int | None = None
-    eval_cases: int = 3
-    eval_bounds: str = "analytic"
+    eval_cases: int = EVAL_CASES
+    eval_bounds: str = EVAL_BOUNDS
     checkpoint_freq: int | None = None
 
 
@@ -348,10 +349,11 @@ def main(argv: list[str] | None = None) -> int:
     from benchmarks.ray_backend import TasksFailed
 
     try:
+        eval_cases, eval_bounds = validation_options(args)
         found = trials(args.env, args.algo, args.seed, args.out, grid=parse_overrides(args.grid, "--grid"),
                        hp=parse_overrides(args.hp, "--hp"), env_kwargs=parse_overrides(args.env_kwargs, "--env-kwargs"),
                        timesteps=args.timesteps, n_envs=args.n_envs, threads=args.cpus_per_trial, conf=args.conf,
-                       eval_freq=args.eval_freq, eval_cases=args.eval_cases, eval_bounds=args.eval_bounds,
+                       eval_freq=args.eval_freq, eval_cases=eval_cases, eval_bounds=eval_bounds,
                        checkpoint_freq=args.checkpoint_freq)
         if args.list:
             for t in found:

@@ -63,6 +63,9 @@ MAX_TIMESTEPS = 10 ** 9
 MAX_N_ENVS = 1024
 #: Most torch threads (``--threads``): beyond any machine's cores (libgomp aborts at 100000).
 MAX_THREADS = 256
+#: Validation cases and bounds of a run by default (``--eval-cases``, ``--eval-bounds``).
+EVAL_CASES = 3
+EVAL_BOUNDS = "analytic"
 #: Most steps of one on-policy rollout, ``n_envs × n_steps`` (the rollout buffer, allocated up
 #: front: about 100 bytes a step for a qtoc env, so 0.4 GB; the zoo's is 32 × 128 = 4096).
 MAX_ROLLOUT_STEPS = 2 ** 22
@@ -147,7 +150,7 @@ class Prepared:
 def prepare(env_id: str, algo: str = "ppo", *, timesteps: int | None = None, n_envs: int | None = None,
             env_kwargs: dict[str, Any] | None = None, hp: dict[str, Any] | None = None,
             conf: str | Path | None = None, eval_freq: int | None = None, checkpoint_freq: int | None = None,
-            eval_bounds: str = "analytic") -> Prepared:
+            eval_bounds: str = EVAL_BOUNDS) -> Prepared:
     """Everything :func:`train` checks of a recipe before it trains, without training (``agents.sweep``
     checks its trials with it before they go to Ray): the algorithm, env and env kwargs, the
     hyperparameter entry and overrides (counts, ranges, no NaN or infinity, keys the algorithm's
@@ -242,8 +245,8 @@ def default_out(env_id: str, algo: str, seed: int) -> Path:
 def train(env_id: str, algo: str = "ppo", *, seed: int = 0, timesteps: int | None = None,
           n_envs: int | None = None, env_kwargs: dict[str, Any] | None = None,
           hp: dict[str, Any] | None = None, out: str | Path | None = None, threads: int = 1,
-          conf: str | Path | None = None, eval_freq: int | None = None, eval_cases: int = 3,
-          eval_bounds: str = "analytic",
+          conf: str | Path | None = None, eval_freq: int | None = None, eval_cases: int = EVAL_CASES,
+          eval_bounds: str = EVAL_BOUNDS,
           checkpoint_freq: int | None = None, progress_bar: bool = True, tensorboard: bool | None = None,
           verbose: int = 0) -> Path:
     """Train one seed; returns the run folder.
@@ -332,10 +335,24 @@ def add_run_options(ap: argparse.ArgumentParser) -> None:
     and checkpoints."""
     ap.add_argument("--conf", default=None, help="hyperparameter YAML (default agents/hyperparams/<algo>.yml)")
     ap.add_argument("--eval-freq", type=int, default=None, help="timesteps between validations (0: none)")
-    ap.add_argument("--eval-cases", type=int, default=3, help="validation cases (fixed seeds)")
-    ap.add_argument("--eval-bounds", default="analytic", choices=("analytic", "lp", "all"),
-                    help="validation bounds: closed forms (default), + band LP, + STPM (agents.evaluation)")
+    ap.add_argument("--eval-cases", type=int, default=None, help=f"validation cases (fixed seeds; default {EVAL_CASES})")
+    ap.add_argument("--eval-bounds", default=None, choices=("analytic", "lp", "all"),
+                    help=f"validation bounds: closed forms ({EVAL_BOUNDS}, the default), + band LP, + STPM "
+                         "(agents.evaluation)")
     ap.add_argument("--checkpoint-freq", type=int, default=None, help="timesteps between checkpoints (0: none)")
+
+
+def validation_options(args: argparse.Namespace) -> tuple[int, str]:
+    """``(eval_cases, eval_bounds)`` of the command line's :func:`add_run_options` (their defaults
+    where not given); with ``--eval-freq 0`` (no validation) either given is a ValueError naming
+    it, as it would change nothing."""
+    if args.eval_freq == 0:
+        for name, value in (("eval_cases", args.eval_cases), ("eval_bounds", args.eval_bounds)):
+            if value is not None:
+                raise ValueError(f"{name}: --eval-freq 0 runs no validation, so --{name.replace('_', '-')} would "
+                                 "change nothing; leave it out, or validate (--eval-freq N)")
+    return (EVAL_CASES if args.eval_cases is None else args.eval_cases,
+            EVAL_BOUNDS if args.eval_bounds is None else args.eval_bounds)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -352,11 +369,13 @@ def main(argv: list[str] | None = None) -> int:
     add_run_options(ap)
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--tensorboard", action=argparse.BooleanOptionalAction, default=None)
-    ap.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: episode statistics)")
+    ap.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2),
+                    help="SB3 verbosity (1: episode statistics, 2: debug)")
     args = ap.parse_args(argv)
     current = None                     # the run folder being trained
     try:
         env_kwargs, hp = parse_overrides(args.env_kwargs, "--env-kwargs"), parse_overrides(args.hp, "--hp")
+        eval_cases, eval_bounds = validation_options(args)
         if len(set(args.seed)) != len(args.seed):
             raise ValueError(f"seed: expected different seeds, got {args.seed} (each trains into its own folder)")
         if args.out is not None:
@@ -373,8 +392,8 @@ def main(argv: list[str] | None = None) -> int:
             current = out
             path = train(args.env_id, args.algo, seed=s, timesteps=args.timesteps, n_envs=args.n_envs,
                          env_kwargs=env_kwargs, hp=hp, out=out, threads=args.threads, conf=args.conf,
-                         eval_freq=args.eval_freq, eval_cases=args.eval_cases,
-                         eval_bounds=args.eval_bounds, checkpoint_freq=args.checkpoint_freq,
+                         eval_freq=args.eval_freq, eval_cases=eval_cases,
+                         eval_bounds=eval_bounds, checkpoint_freq=args.checkpoint_freq,
                          progress_bar=not args.no_progress, tensorboard=args.tensorboard, verbose=args.verbose)
             cfg = json.loads((path / "config.json").read_text())
             print(f"saved {path} ({cfg['cpu_seconds'] / 60:.2f} CPU-min, {cfg['wall_seconds'] / 60:.2f} min wall)")

@@ -304,11 +304,23 @@ def test_writes_are_atomic(tmp_path):
     (["--hp", "gamma=0.9", "gamma=0.8"], "--hp: gamma given twice ('gamma=0.8'); give each key once"),
     (["--env-kwargs", "v_dc=400", "v_dc=500"], "--env-kwargs: v_dc given twice ('v_dc=500')"),
     (["--env-kwargs", "oops"], "--env-kwargs: expected key=value, got 'oops'"),
+    # validation settings without a validation were accepted and changed nothing
+    (["--eval-freq", "0", "--eval-cases", "5"], "eval_cases: --eval-freq 0 runs no validation, so --eval-cases"),
+    (["--eval-freq", "0", "--eval-bounds", "lp"], "eval_bounds: --eval-freq 0 runs no validation"),
 ])
 def test_bad_arguments_are_usage_errors_before_any_folder(tmp_path, capsys, argv, message):
     assert train_main(["PMSMTorque", "--timesteps", "256", "--n-envs", "2", "--no-progress",
                        "--out", str(tmp_path / "run"), *argv]) == 2
     assert message in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("verbose", ["-1", "7"])
+def test_an_sb3_verbosity_sb3_does_not_have_is_a_usage_error(tmp_path, capsys, verbose):
+    """--verbose -1 or 7 trained (SB3 takes any int, printing as 0 or 2)."""
+    with pytest.raises(SystemExit) as e:
+        train_main([*TINY, "--verbose", verbose, "--out", str(tmp_path / "run")])
+    assert e.value.code == 2 and "--verbose: invalid choice" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
 
 

@@ -212,6 +212,7 @@ BAD_SWEEP = [
     (["--eval-freq", "-5"], "eval_freq"),
     (["--checkpoint-freq", "-1"], "checkpoint_freq"),
     (["--eval-cases", "0"], "eval_cases"),
+    (["--eval-freq", "0", "--eval-cases", "4"], "eval_cases: --eval-freq 0 runs no validation"),
     (["--env-kwargs", "bogus=1"], "env_kwargs: the env takes no ['bogus']"),
     (["--env-kwargs", "actuation=bogus"], "actuation"),
     (["--grid", "bogus=[1,2]"], "hyperparameters: ppo takes no ['bogus']"),
