@@ -357,6 +357,8 @@ def main(argv: list[str] | None = None) -> int:
                        checkpoint_freq=args.checkpoint_freq)
         if args.list:
             for t in found:
+                checks.folder_place("out", t.folder)
+            for t in found:
                 print(f"{'finished' if finished(t.folder) else 'to run  '}  {t.folder}  hp={t.hp}")
             return 0
         with sigterm_interrupts():

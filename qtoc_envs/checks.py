@@ -132,8 +132,9 @@ def folder_path(name: str, path: str | Path) -> Path:
 
 def folder_place(name: str, path: str | Path) -> Path:
     """``path`` (:func:`folder_path`) as a Path where a folder is or can be made, or a ValueError
-    naming ``name`` where something else is in the way (a file, a symbolic link to nothing); the
-    folder is not made (``agents.train`` checks every seed's folder so before the first trains)."""
+    naming ``name`` where something else is in the way (a file, a symbolic link to nothing, there
+    or at the nearest existing folder above it); the folder is not made (``agents.train`` checks
+    every seed's folder so before the first trains)."""
     out = folder_path(name, path)
     if out.is_symlink() and not out.exists():
         raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: it is a symbolic link to "
@@ -141,6 +142,10 @@ def folder_place(name: str, path: str | Path) -> Path:
     if out.exists() and not out.is_dir():
         raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: it is "
                          f"{'a file' if out.is_file() else 'not a folder'}")
+    above = next((a for a in out.absolute().parents if a.exists() or a.is_symlink()), None)
+    if not out.exists() and above is not None and not above.is_dir():
+        raise ValueError(f"{name}: cannot make the output folder {str(out)!r}: {str(above)!r} above it is "
+                         f"{'a file' if above.is_file() else 'not a folder'}")
     return out
 
 

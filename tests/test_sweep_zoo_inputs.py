@@ -269,6 +269,17 @@ def test_a_file_in_the_place_of_a_trials_folder_is_a_usage_error_before_ray(no_r
         capsys.readouterr().err
 
 
+def test_a_file_above_the_trials_folders_is_a_usage_error_also_when_listing(no_ray, tmp_path, capsys):
+    """``--list --out /etc/passwd`` listed trial folders below a file ('to run'), and
+    ``checks.folder_place`` passed a folder below a file, which no run could be made in."""
+    (tmp_path / "file").write_text("")
+    for extra in ([], ["--list"]):
+        assert sw.main(SWEEP + ["--out", str(tmp_path / "file"), *extra]) == 2
+        assert f"out: cannot make the output folder '{tmp_path / 'file' / 'PMSMTorque' / 'ppo' / 'seed0'}': " \
+               f"'{tmp_path / 'file'}' above it is a file" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["file"]
+
+
 def test_max_retries_is_checked(no_ray, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         sw.main(SWEEP + ["--out", str(tmp_path / "s"), "--max-retries", "-3"])
