@@ -276,9 +276,8 @@ def plot_env(env_short: str, per_act: dict[str, list[tuple[str, str, Path]]], pa
 
 def _read_cache(path: Path) -> dict:
     """The reference cache at ``path`` ({key: {"t_target", "t_min_band", "status"}}, the times [s]
-    finite and >= 0, or null: never, no bound; a t_target NaN, never, as earlier versions wrote
-    it); {} when there
-    is none, and {} with a warning naming the file when it is not such a cache (it is derived:
+    finite and >= 0, or null: never, no bound; a t_target NaN is read as never, null); {} when
+    there is none, and {} with a warning naming the file when it is not such a cache (it is derived:
     the references are computed again); a ValueError when it is a folder (it cannot be written).
     """
     if path.is_dir():

@@ -30,6 +30,7 @@ env on numba's threads (wall-clock only).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import shutil
@@ -285,7 +286,8 @@ def main(argv: list[str] | None = None) -> None:
     only.add_argument("--params-range-only", action="store_true", help="only the params_range table")
     args = ap.parse_args(argv)
     gem_table = not (args.gem_only or args.cascade_only or args.params_range_only)
-    if gem_table and args.gem_python is not None and shutil.which(args.gem_python) is None:
+    if (gem_table and args.gem_python is not None and importlib.util.find_spec("gym_electric_motor") is None
+            and shutil.which(args.gem_python) is None):          # (GEM here: gem_results does not use it)
         ap.error(f"--gem-python (or QTOC_GEM_PYTHON): expected an interpreter, got {args.gem_python!r}, which is "
                  "no executable file")
     steps = (3000 if args.quick else 20000) if args.steps is None else args.steps

@@ -466,15 +466,17 @@ class DriveCore:
 
     def _check_random_starts(self) -> None:
         """Every random start (``Task.sample``: a reset without a scenario or state) passes the
-        reset's checks (:meth:`reset_rows`: states within the trip limits) on ``params`` and on
-        every corner of ``params_range``, so the default reset works for every seed: the starts
+        reset's checks (:meth:`reset_rows`: states within the trip limits) on ``params``, or with
+        ``params_range`` (whose draws are the only plants simulated) on every corner of its box,
+        so the default reset works for every seed: the starts
         depend on the plant (the abstract two-mass system's steady state x_0 = σ x_3, the induction
         motor magnetised to its flux), and each start's signals are largest at a corner of the box
         of its uniform draws, so those corners are reset on a scratch batch."""
-        sets = [("params", [(self.params, ())])]
-        if self.params_range is not None:
-            sets.append(("params_range", [(params, tuple(values.values())) for params, values in
-                                          (self.params_range.apply(c) for c, _ in self.params_range.corners())]))
+        if self.params_range is None:
+            sets = [("params", [(self.params, ())])]
+        else:
+            sets = [("params_range", [(params, tuple(values.values())) for params, values in
+                                      (self.params_range.apply(c) for c, _ in self.params_range.corners())])]
         counter = _UniformEnds(())
         self.task.sample(counter, self.params)
         ends = list(itertools.product((0.0, 1.0), repeat=counter.calls))

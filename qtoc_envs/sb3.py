@@ -115,14 +115,16 @@ class QtocSB3VecEnv(VecEnv):
 
     # ------------------------------------------------------------------ helpers
     def _indices(self, indices) -> list[int]:
-        """``indices`` (None: every sub-env, an int, or integers) as a list, each in 0 … num_envs − 1."""
+        """``indices`` (None: every sub-env, an int, or integers; negative ones count from the end, as
+        in ``DummyVecEnv``) as a list of indices in 0 … num_envs − 1."""
+        n = self.num_envs
         if indices is None:
-            return list(range(self.num_envs))
+            return list(range(n))
         index = [indices] if isinstance(indices, (int, np.integer)) else list(indices)
         for i in index:
-            if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.num_envs:
-                raise ValueError(f"indices: expected sub-env indices in 0 … {self.num_envs - 1}, got {i!r}")
-        return [int(i) for i in index]
+            if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) or not -n <= i < n:
+                raise ValueError(f"indices: expected sub-env indices in -{n} … {n - 1}, got {i!r}")
+        return [int(i) % n for i in index]
 
     def _all(self, index: list[int]) -> bool:
         return sorted(set(index)) == list(range(self.num_envs))

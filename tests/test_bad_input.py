@@ -328,6 +328,19 @@ def _param_fields(env_id: str) -> list[str]:
             if f.name not in _NOT_PARAMS and not dataclasses.is_dataclass(getattr(params, f.name))]
 
 
+def test_b7_with_params_range_only_its_draws_count_for_the_random_starts():
+    """The nominal ``params`` were checked too, though with ``params_range`` every episode draws
+    its plant from the range (whose factors need not bracket 1): L_m = 0.029 H (its magnetising
+    current beyond 20 A) with factors 1.2 … 1.3 (every draw valid) was refused."""
+    env = gym.make("qtoc/IMSpeed-v0", params={"L_m": 0.029}, params_range={"L_m": (1.2, 1.3)})
+    for seed in range(5):
+        env.reset(seed=seed)
+    with pytest.raises(ValueError, match="^params: some random starts"):
+        gym.make("qtoc/IMSpeed-v0", params={"L_m": 0.029})
+    with pytest.raises(ValueError, match="^params_range: some random starts"):
+        gym.make("qtoc/IMSpeed-v0", params={"L_m": 0.029}, params_range={"L_m": (0.9, 1.3)})
+
+
 @pytest.mark.parametrize("eid", qtoc_envs.ENV_IDS)
 def test_plant_parameters_beyond_float64s_reach_are_value_errors_naming_them(eid):
     """``params={"psi_m": 2.26e299}`` (from 1e160 on: ψ_m² is inf in the top-speed figure of the

@@ -120,6 +120,30 @@ def test_throughput_an_interpreter_that_prints_no_gem_figures_is_reported_not_ra
                                                                                "not start: ")
 
 
+def test_throughput_a_gem_python_it_would_not_use_is_not_refused(monkeypatch, capsys):
+    """Where gym-electric-motor imports in this interpreter, ``gem_results`` uses it and never
+    ``--gem-python`` (or a stale ``QTOC_GEM_PYTHON``): naming no executable then is no error (the
+    run reaches its tables; stopped here at the first, the decision-time table)."""
+    import importlib.util
+
+    from benchmarks import throughput
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: object() if name == "gym_electric_motor" else real(name, *a))
+
+    class Reached(Exception):
+        pass
+
+    def stop(*args):
+        raise Reached
+
+    monkeypatch.setattr(throughput, "bench_controllers", stop)
+    with pytest.raises(Reached):
+        throughput.main(["--quick", "--gem-python", "/nonexistent/python"])
+    capsys.readouterr()
+
+
 def test_inference_ctrl_c_is_exit_130_without_a_traceback(capsys, monkeypatch):
     """Ctrl-C while the models were built or timed was a KeyboardInterrupt traceback."""
     from benchmarks import inference

@@ -253,8 +253,9 @@ def test_sb3_adapter_semantics():
     with pytest.raises(ValueError, match=r"indices: env_method\('reset'\) runs on the native vector env, all"):
         venv.env_method("reset", indices=[0])
     assert len(venv.env_method("decode_observation", obs)) == n
-    for bad in (n, -1, True, 0.5):
-        with pytest.raises(ValueError, match=rf"indices: expected sub-env indices in 0 … {n - 1}, got"):
+    assert venv.get_attr("episode_params", indices=-1) == [venv.venv.episode_params[-1]]     # as DummyVecEnv
+    for bad in (n, -n - 1, True, 0.5):
+        with pytest.raises(ValueError, match=rf"indices: expected sub-env indices in -{n} … {n - 1}, got"):
             venv.get_attr("sampling_time", indices=[bad])
     with pytest.raises(ValueError, match="set_attr: the sub-envs share one configuration"):
         venv.set_attr("sampling_time", 1e-5, indices=[0, 0])
