@@ -301,11 +301,8 @@ def _run(fn, todo: list, n_jobs: int) -> list[dict]:
 
 def check_outputs(out: Path, names: tuple[str, ...]) -> None:
     """A ValueError naming ``out`` and the path where one of the files ``names`` (or its ``.tmp``)
-    that the run writes into ``out`` is a folder or another non-file, or where ``out`` is a
-    ``benchmarks.run`` results folder (its results.json) and ``names`` has its results.csv."""
-    if "results.csv" in names and (out / "results.json").exists():
-        raise ValueError(f"out: {str(out)!r} is a benchmark results folder (results.json): the robustness "
-                         "run would replace its results.csv; use another --out")
+    that the run writes into ``out`` is a folder or another non-file, or where ``out`` is another
+    tool's results folder (``tables.check_targets``)."""
     check_targets(out, names, "the robustness run")
 
 

@@ -78,7 +78,8 @@ from .bounds import VERSION as BOUNDS_VERSION
 from .episode import batchable, case_bands, case_bound, case_steps, make_env, run_case, run_cases
 from .leaderboard import MAX_CASES
 from .scenarios import ACTUATIONS, DEFAULT_CASES, SUITES, Case, cases, resolve_env
-from .tables import atomic_write, check_results, joined, markdown, wall_times, write_csv, write_json
+from .tables import (atomic_write, check_results, check_targets, joined, markdown, wall_times, write_csv,
+                     write_json)
 from .workers import stop_workers, worker_pool
 
 #: The most worker processes ``--jobs`` takes.
@@ -567,19 +568,10 @@ def check_folder(out: Path, plots: bool) -> None:
     """A ValueError naming ``out`` and the path where the results folder ``out`` holds something
     else than a file where the runner writes one (:data:`RESULTS`, :data:`OTHER_FILES` and their
     ``.tmp`` files: ``results.json`` a directory) or a file where it makes a folder (``traces``,
-    and ``plots`` with ``plots``), or where ``out`` is a ``benchmarks.robustness`` folder (its
-    table, whose results.csv the run would replace); nothing where ``out`` does not exist yet."""
-    from .robustness import OUTPUTS
-
-    table = out / OUTPUTS["scaled"][1]
-    if table.exists():
-        raise ValueError(f"out: {str(out)!r} is a robustness folder ({table.name}): the benchmark would replace "
-                         "its results.csv; use another --out")
-    names = RESULTS + OTHER_FILES
-    for path in [out / n for n in names] + [files.beside(out / n) for n in names]:
-        if path.exists() and not path.is_file():
-            raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; the "
-                             "runner writes a file there: move it away or use another --out")
+    and ``plots`` with ``plots``), or where ``out`` is another tool's results folder (a robustness
+    run's or a leaderboard's, whose results.csv the run would replace: ``tables.check_targets``);
+    nothing where ``out`` does not exist yet."""
+    check_targets(out, RESULTS + OTHER_FILES, "the benchmark")
     for name in FOLDERS[:2 if plots else 1]:
         path = out / name
         if path.exists() and not path.is_dir():

@@ -36,10 +36,25 @@ def atomic_write(path: Path, text: str | bytes, backup: Path | None = None) -> N
     files.write_atomic(path, text, tmp=files.beside, backup=backup)
 
 
+#: The tools that write a ``results.csv`` into their ``--out``: (who, what its folder is called,
+#: the file that marks a folder as its own). One tool's folder is not another's.
+RESULTS_FOLDERS = (("the benchmark", "a benchmark results", "results.json"),
+                   ("the robustness run", "a robustness", "robustness.md"),
+                   ("the leaderboard", "a leaderboard", "leaderboard.md"))
+
+
 def check_targets(out: Path, names: tuple[str, ...], who: str) -> None:
-    """A ValueError naming the path where one of the files ``names`` that ``who`` writes into
-    ``out`` (:func:`atomic_write`), or its ``.tmp``, is a folder or another non-file: checked
-    before a run whose files are written at its end."""
+    """A ValueError naming the path where ``out`` is another tool's results folder
+    (:data:`RESULTS_FOLDERS`: its mark file there; ``who`` would replace its results.csv), or
+    where one of the files ``names`` that ``who`` writes into ``out`` (:func:`atomic_write`), or
+    its ``.tmp``, is a folder or another non-file: checked before a run whose files are written
+    at its end."""
+    if who not in [w for w, _, _ in RESULTS_FOLDERS]:
+        raise ValueError(f"who: expected one of {[w for w, _, _ in RESULTS_FOLDERS]}, got {who!r}")
+    for other, kind, mark in RESULTS_FOLDERS:
+        if other != who and (out / mark).exists():
+            raise ValueError(f"out: {str(out)!r} is {kind} folder ({mark}): {who} would replace its results.csv; "
+                             "use another --out")
     for path in [p for n in names for p in (out / n, files.beside(out / n))]:
         if path.exists() and not path.is_file():
             raise ValueError(f"out: {str(path)!r} is {'a directory' if path.is_dir() else 'not a file'}; {who} "

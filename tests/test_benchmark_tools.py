@@ -203,6 +203,37 @@ def test_robustness_refuses_a_benchmark_results_folder_before_any_run(tmp_path, 
     assert (out / "results.csv").read_text() == "the benchmark's rows\n"
 
 
+def test_a_leaderboards_folder_is_no_other_tools_and_the_leaderboard_takes_no_other_tools(tmp_path, capsys,
+                                                                                          monkeypatch):
+    """The runner and robustness refused each other's folders, but a leaderboard's (its
+    results.csv, aggregate.csv and leaderboard.md) was taken by both, which replaced its
+    results.csv; one table of the tools' folders (``tables.RESULTS_FOLDERS``) serves all three."""
+    from benchmarks import tables
+    from benchmarks.leaderboard import main as leaderboard_main
+    from benchmarks.run import main as run_main
+
+    board = tmp_path / "board"
+    board.mkdir()
+    for name in ("results.csv", "aggregate.csv", "leaderboard.md"):
+        (board / name).write_text(f"the leaderboard's {name}\n")
+    monkeypatch.setattr(R, "_run", lambda *a: pytest.fail("a run started"))
+    err = _usage_error(R.main, ["--env", "AbstractTwoMass", "--out", str(board)], capsys)
+    assert f"out: '{board}' is a leaderboard folder (leaderboard.md): the robustness run would replace" in err
+    assert run_main(["--env", "DoubleIntegrator", "--max-time", "2e-3", "--out", str(board)]) == 2
+    assert f"out: '{board}' is a leaderboard folder (leaderboard.md): the benchmark would replace" in \
+        capsys.readouterr().err
+    robust = tmp_path / "robust"
+    robust.mkdir()
+    (robust / "robustness.md").write_text("| table |\n")
+    assert leaderboard_main(["--env", "DoubleIntegrator", "--max-time", "2e-3", "--out", str(robust)]) == 2
+    assert f"out: '{robust}' is a robustness folder (robustness.md): the leaderboard would replace" in \
+        capsys.readouterr().err
+    assert sorted(p.name for p in board.iterdir()) == ["aggregate.csv", "leaderboard.md", "results.csv"]
+    assert sorted(p.name for p in robust.iterdir()) == ["robustness.md"]
+    with pytest.raises(ValueError, match="who: expected one of"):
+        tables.check_targets(board, ("results.csv",), "someone")
+
+
 @pytest.mark.parametrize("stop, rc, said", [
     (OSError(28, "No space left on device"), 1, "error: '{out}/results.csv': No space left on device"),
     (KeyboardInterrupt(), 130, "interrupted: the runs are not kept"),
