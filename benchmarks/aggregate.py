@@ -417,12 +417,15 @@ def write_csv(path: Path, aggregates: list[dict]) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.aggregate", description=__doc__.split("\n\n")[0])
     ap.add_argument("folder", help="a benchmark output folder (results.json), or a leaderboard's (thesis/, random/); "
-                    "aggregate.csv is written there")
+                    "aggregate.csv is written there unless --out names another file")
     ap.add_argument("--reps", type=int, default=DEFAULT_REPS,
                     help=f"bootstrap replications, at least {MIN_REPS} (default {DEFAULT_REPS})")
     ap.add_argument("--seed", type=int, default=0, help="seed of the bootstrap resampling, 0 … 2**32 − 1")
+    ap.add_argument("--out", default=None, help="the CSV to write (default FOLDER/aggregate.csv; a leaderboard's "
+                    "own aggregate.csv, which its leaderboard.md was made from, is not replaced)")
     args = ap.parse_args(argv)
-    target = Path(args.folder) / "aggregate.csv"
+    own = Path(args.folder) / "aggregate.csv"
+    target = own if args.out is None else checks.folder_path("out", args.out)
 
     def work() -> None:
         aggs = aggregate(rows, reps=args.reps, seed=args.seed)
@@ -434,9 +437,14 @@ def main(argv: list[str] | None = None) -> int:
         checks.integer("--seed", args.seed, 0, 2 ** 32 - 1)
         if target.exists() and not target.is_file():
             raise ValueError(f"{str(target)!r}: is a directory; the aggregates are written to a file there")
+        board = Path(args.folder) / "leaderboard.md"
+        if board.exists() and target.resolve() == own.resolve():
+            raise ValueError(f"{str(own)!r} is the leaderboard's, which {board.name} was made from: name another "
+                             "file with --out")
         rows = read_rows(args.folder)
         if not any(r.get("status") != "n/a" for r in rows):
-            raise ValueError(f"{str(Path(args.folder) / 'results.json')!r}: no result rows to aggregate")
+            raise ValueError(f"{args.folder!r}: no result rows to aggregate (its results.json, or a leaderboard's "
+                             "thesis/ and random/)")
         return files.exit_status(work, f"{target} is as it was")     # a write that fails: 1; Ctrl-C: 130
     except ValueError as exc:
         ap.error(str(exc))

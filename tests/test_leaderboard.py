@@ -138,6 +138,21 @@ def test_aggregate_of_a_leaderboard_folder_is_the_leaderboards(board, tmp_path, 
     assert (copy / "aggregate.csv").read_text() == (out / "aggregate.csv").read_text()
 
 
+def test_aggregate_does_not_replace_a_leaderboards_own_aggregate_csv(board, tmp_path, capsys):
+    """``benchmarks.aggregate`` of a whole leaderboard folder wrote its aggregate.csv over the
+    leaderboard's (with other --reps or --seed no longer what its leaderboard.md was made from):
+    refused; ``--out`` names another file, which gets the same aggregates."""
+    out, _ = board
+    before = (out / "aggregate.csv").read_text()
+    with pytest.raises(SystemExit) as e:
+        ag.main([str(out), "--reps", "200"])
+    assert e.value.code == 2 and "is the leaderboard's, which leaderboard.md was made from: name another file " \
+        "with --out" in capsys.readouterr().err
+    assert (out / "aggregate.csv").read_text() == before
+    assert ag.main([str(out), "--reps", "100", "--out", str(tmp_path / "again.csv")]) == 0
+    assert (tmp_path / "again.csv").read_text() == before
+
+
 def test_leaderboard_resumes(board, zoo):
     out, _ = board
     before = json.loads((out / "random" / "results.json").read_text())["rows"]
