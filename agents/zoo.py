@@ -270,6 +270,8 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     target = checks.output_folder("out", out)
     in_place = target.resolve() == Path(folder).resolve()
     out = target.with_name(f".{target.name}.retrain") if in_place else target      # train makes it
+    if in_place:
+        _remove_stopped_retrain(out)
     check_free("out", out)                        # train's errors below are then the recipe's
     val = cfg["validation"]
     entry = dict(cfg["hyperparams"], env_kwargs=cfg["env_kwargs"])
@@ -296,6 +298,43 @@ def retrain(folder: str | Path, out: str | Path, *, timesteps: int | None = None
     return path
 
 
+def _remove_stopped_retrain(scratch: Path) -> None:
+    """Remove ``scratch``, the ``.<name>.retrain`` folder of an in-place retrain that was stopped
+    (killed, Ctrl-C, a full disk): nothing else writes there, and a training that still runs
+    holds its ``.lock`` (``agents.run_folder.claim``), which is then a ValueError naming it."""
+    import fcntl
+
+    from .run_folder import LOCK
+
+    if not scratch.is_dir():
+        return
+    lock = scratch / LOCK
+    if lock.exists():
+        with open(lock, "a+", encoding="utf-8") as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise ValueError(f"out: {str(scratch)!r}: another retrain of this agent is training there; wait "
+                                 "for it") from None
+    shutil.rmtree(scratch)
+
+
+def restore_swaps(root: str | Path) -> list[Path]:
+    """The in-place retrain's swap (:func:`retrain`: the agent renamed to ``.<name>.old``, the new
+    run renamed in, the old removed) finished where a kill cut it, under the zoo-layout folder
+    ``root``: an agent whose folder is gone gets its ``.old`` back (the retrain then replaces it
+    again), a ``.old`` beside its agent is removed. Returns the agent folders restored."""
+    restored = []
+    for old in sorted(Path(root).glob("*/*/.seed*.old")):
+        agent = old.with_name(old.name[1:].removesuffix(".old"))
+        if agent.exists():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.rename(agent)
+            restored.append(agent)
+    return restored
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.zoo", description=__doc__.split("\n\n")[0])
     ap.add_argument("action", choices=("record", "check", "table", "retrain"))
@@ -314,10 +353,14 @@ def main(argv: list[str] | None = None) -> int:
         checks.folder_path("--out", args.out)
     except ValueError as exc:
         ap.error(str(exc))
+    if args.action == "retrain":
+        for agent in restore_swaps(args.out):
+            print(f"note: {agent} restored (a retrain stopped while it replaced it)", file=sys.stderr)
     todo = [Path(f) for f in args.folders] or folders()
     todo = [f for i, f in enumerate(todo) if f.resolve() not in {g.resolve() for g in todo[:i]}]    # repeats once
-    after = (f"a training that did not finish stays in its folder under {args.out}: remove it before retraining "
-             "that agent" if args.action == "retrain" else "")
+    after = (f"a training that did not finish stays in its folder under {args.out} (remove it before retraining "
+             "that agent), or, retraining into the zoo itself, in .seed<k>.retrain beside the agent, which the "
+             "same command removes when it goes on" if args.action == "retrain" else "")
     return files.exit_status(lambda: _act(args, todo), after)
 
 

@@ -137,6 +137,38 @@ def test_retrain_into_the_zoo_itself_replaces_each_agent(run_copy, tmp_path, cap
     assert json.loads((other / "config.json").read_text()) == json.loads((SOURCE / "config.json").read_text())
 
 
+def test_an_in_place_retrain_goes_on_after_a_stop_and_a_cut_swap_is_restored(run_copy, tmp_path, capsys):
+    """A stopped in-place retrain left ``.seed0.retrain`` (which refused every later retrain of
+    the agent as 'already holds a run'), and a kill between the swap's two renames left the agent
+    only as the hidden ``.seed0.old`` (gone from the zoo's and the leaderboard's ``seed*``). The
+    next retrain removes the stopped scratch folder (not one a running retrain holds) and first
+    puts a cut swap's agent back."""
+    import fcntl
+
+    zoo_dir = tmp_path / "Z"
+    scratch = run_copy.with_name(".seed0.retrain")
+    scratch.mkdir()
+    (scratch / "evaluations.csv").write_text("timesteps\n")
+    (scratch / ".lock").write_text("12345")
+    with open(scratch / ".lock", "a+") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        assert zoo.main(["retrain", str(run_copy), "--out", str(zoo_dir), "--timesteps", "64"]) == 2
+        assert "another retrain of this agent is training there" in capsys.readouterr().err
+    assert zoo.main(["retrain", str(run_copy), "--out", str(zoo_dir), "--timesteps", "64"]) == 0
+    assert sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]
+    before = (run_copy / "config.json").read_text()
+    run_copy.rename(run_copy.with_name(".seed0.old"))                # killed between the renames
+    assert zoo.folders(zoo_dir) == []
+    assert zoo.restore_swaps(zoo_dir) == [run_copy] and (run_copy / "config.json").read_text() == before
+    shutil.copytree(run_copy, run_copy.with_name(".seed0.old"))      # killed while the old one was removed
+    assert zoo.restore_swaps(zoo_dir) == [] and sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]
+    run_copy.rename(run_copy.with_name(".seed0.old"))
+    capsys.readouterr()
+    assert zoo.main(["retrain", str(run_copy), "--out", str(zoo_dir), "--timesteps", "64"]) == 0
+    assert f"note: {run_copy} restored" in capsys.readouterr().err
+    assert sorted(p.name for p in run_copy.parent.iterdir()) == ["seed0"]
+
+
 @pytest.mark.parametrize("stop, rc, said", [
     (OSError(28, "No space left on device", "/x/model.zip"), 1, "error: '/x/model.zip': No space left on device; "),
     (KeyboardInterrupt(), 130, "interrupted: "),
@@ -154,7 +186,7 @@ def test_retrain_a_full_disk_or_ctrl_c_is_an_exit_status_saying_what_to_do(run_c
     assert zoo.main(["retrain", str(run_copy), "--out", str(tmp_path / "out")]) == rc
     err = capsys.readouterr().err
     assert said in err and "Traceback" not in err
-    assert f"a training that did not finish stays in its folder under {tmp_path / 'out'}: remove it" in err
+    assert f"a training that did not finish stays in its folder under {tmp_path / 'out'} (remove it" in err
 
 
 def test_retrain_of_a_folder_given_twice_trains_it_once(run_copy, tmp_path, capsys, monkeypatch):
