@@ -189,8 +189,10 @@ def unbatched(observation: Any, shape: tuple[int, ...]) -> tuple[Any, bool]:
     Raises:
         ValueError: a batch of several observations of ``shape`` (a policy acts on one episode).
     """
+    if getattr(observation, "ndim", None) != len(shape) + 1:           # one observation (the fast path)
+        return observation, False
     got = getattr(observation, "shape", None)
-    if not isinstance(got, tuple) or len(got) != len(shape) + 1 or got[1:] != tuple(shape):
+    if not isinstance(got, tuple) or got[1:] != tuple(shape):
         return observation, False
     if got[0] != 1:
         raise ValueError(f"observation: expected one observation of shape {tuple(shape)} (or a batch of one, "
@@ -274,7 +276,8 @@ class Policy:
         obs = check_observation(observation, self.model)
         if check_predict_arguments(state, episode_start, deterministic):
             self.reset()
-        return batched(self.act(obs), batch), None
+        action = self.act(obs)
+        return (batched(action, True) if batch else action), None
 
 
 @dataclass(frozen=True)
