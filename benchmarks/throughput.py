@@ -270,7 +270,19 @@ def _fmt(rate: float) -> str:
     return f"{rate:,.0f}"
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
+    """The command line: 0, or 130 after Ctrl-C (one line; the tables printed so far stand).
+    Not through ``qtoc_envs.files.exit_status``: ``--gem-only`` runs in gym-electric-motor's
+    interpreter, which need not have qtoc's dependencies."""
+    try:
+        _main(argv)
+    except KeyboardInterrupt:
+        print("\ninterrupted: the tables printed so far stand", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _main(argv: list[str] | None) -> None:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.throughput", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer envs, steps and repeats (about a minute)")
     ap.add_argument("--steps", type=int, default=None,
@@ -395,4 +407,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

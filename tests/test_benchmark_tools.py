@@ -144,6 +144,18 @@ def test_throughput_a_gem_python_it_would_not_use_is_not_refused(monkeypatch, ca
     capsys.readouterr()
 
 
+def test_throughput_ctrl_c_is_exit_130_without_a_traceback(capsys, monkeypatch):
+    """Ctrl-C during the tables was a KeyboardInterrupt traceback."""
+    from benchmarks import throughput
+
+    def interrupt(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(throughput, "bench_cascade", interrupt)
+    assert throughput.main(["--quick", "--cascade-only"]) == 130
+    assert "interrupted: the tables printed so far stand" in capsys.readouterr().err
+
+
 def test_inference_ctrl_c_is_exit_130_without_a_traceback(capsys, monkeypatch):
     """Ctrl-C while the models were built or timed was a KeyboardInterrupt traceback."""
     from benchmarks import inference
