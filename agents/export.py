@@ -394,15 +394,16 @@ class ExportedPolicy:
 
     # --- files ------------------------------------------------------------------------------------------------
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, name: str = "path") -> Path:
         """Write the arrays to ``path`` (.npz) atomically (``qtoc_envs.files.write_atomic``, through
         ``.<name>.<pid>@<host>.tmp`` as ``agents.run_folder``'s files); returns the path.
 
         Raises:
-            ValueError: ``path`` does not end in .npz, is a folder, its folder does not exist or
-                cannot be written, or ``meta`` is not JSON.
+            ValueError: naming ``name`` (the caller's word for ``path``, e.g. ``out``): ``path`` does
+                not end in .npz, is a folder, its folder does not exist or cannot be written; or
+                ``meta`` is not JSON.
         """
-        path = _npz_target("path", path)
+        path = _npz_target(name, path)
         arrays: dict[str, np.ndarray] = {}
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
             arrays[f"w{k}"] = np.asarray(w, dtype=np.float32 if np.asarray(w).dtype == np.float32 else np.float64)
@@ -427,7 +428,7 @@ class ExportedPolicy:
         try:
             files.write_atomic(path, lambda f: np.savez(f, **arrays), tmp=files.pid_tmp)
         except OSError as exc:
-            raise ValueError(f"path: cannot write {str(path)!r}: {exc.strerror or exc}") from None
+            raise ValueError(f"{name}: cannot write {str(path)!r}: {exc.strerror or exc}") from None
         return path
 
 
@@ -860,7 +861,7 @@ def export_file(model_path: str | Path, algo: str, vecnormalize_path: str | Path
     except ValueError as exc:
         raise ValueError(f"{model_path}" + (f" with {vecnormalize_path}" if vn is not None else "") + f": {exc}") \
             from None
-    path = pol.save(target)
+    path = pol.save(target, "out")
     print(f"wrote {path}")
     return path
 

@@ -423,6 +423,20 @@ def test_save_to_a_bad_path_leaves_no_temporary(saved, tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.npz"]
 
 
+def test_the_command_lines_write_failure_names_out(saved, tmp_path, monkeypatch, capsys):
+    """``python -m agents.export ... --out X`` that could not be written said ``path: cannot write``
+    (``save``'s own word), not the option the user gave."""
+    d = saved[0]
+
+    def fail(*_):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", fail)
+    assert ex.main([str(d / "model.zip"), "--algo", "ppo", "--no-vecnormalize", "--out", str(tmp_path / "x.npz")]) == 2
+    assert f"out: cannot write '{tmp_path / 'x.npz'}': No space left on device" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 # ----------------------------------------------------------------------------- the observation space's bounds
 def _names(n):
     return [f"observation[{j}]" for j in range(n)]
