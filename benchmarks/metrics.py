@@ -48,6 +48,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from qtoc_envs import checks
+
 _DUTY_EPS = 1e-9
 #: A sample counts as a violation when it exceeds its limit by more than this share (rounding).
 LIMIT_TOLERANCE = 1e-6
@@ -116,6 +118,8 @@ class Trajectory:
 def settling_index(inside: np.ndarray) -> int | None:
     """Index of the first sample after which ``inside`` (bool (N+1,)) holds to the end, or None."""
     inside = np.asarray(inside, dtype=bool)
+    if inside.ndim != 1:
+        raise ValueError(f"inside: expected a 1-D array of booleans, got shape {inside.shape}")
     if inside.size == 0 or not inside[-1]:
         return None
     outside = np.flatnonzero(~inside)
@@ -160,11 +164,19 @@ def compute(tr: Trajectory) -> dict:
     ``limits`` {name: {count, worst_excess, worst_excess_pct}}, ``mtpa_rms``,
     ``copper_w``, ``copper_j``, ``decision_us_median``, ``decision_us_p99``, ``rtf``.
     Times in seconds; NaN where a metric does not apply or never happens.
+
+    Raises:
+        ValueError / TypeError: no sample or channel, a NaN or inf in ``t``, ``h`` not a positive
+            number [s], a channel or limit trace of another length than ``t``, a band or a soft
+            limit that is not a positive number.
     """
     t = np.asarray(tr.t, dtype=float)
     n = t.size
     if n < 1:
         raise ValueError("trajectory: expected at least one sample (t has size 0)")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("t: expected finite sample times [s], got a NaN or inf")
+    checks.real("h", tr.h, positive=True)
     for ch in tr.channels:
         if np.shape(ch.y) != (n,):
             raise ValueError(f"channel {ch.name!r}: expected {n} samples like t, got shape {np.shape(ch.y)}")
@@ -172,6 +184,10 @@ def compute(tr: Trajectory) -> dict:
             raise ValueError(f"channel {ch.name!r}: band must be positive, got {ch.band!r}")
     if not tr.channels:
         raise ValueError("trajectory: expected at least one controlled channel")
+    for lim in tr.limits:
+        checks.real(f"limit {lim.name!r}: soft", lim.soft, positive=True)
+        if np.shape(lim.values) != (n,):
+            raise ValueError(f"limit {lim.name!r}: expected {n} samples like t, got shape {np.shape(lim.values)}")
     errors = [np.asarray(ch.y, dtype=float) - ch.ref for ch in tr.channels]
     inside = np.all([np.abs(e) <= ch.band for e, ch in zip(errors, tr.channels)], axis=0)
     k_settle = None if tr.terminated else settling_index(inside)

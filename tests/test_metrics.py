@@ -184,6 +184,31 @@ def test_bad_input_names_the_argument():
         compute(Trajectory(_t(3), H, (Channel("y", np.ones(4), 1.0, 0.0),)))
 
 
+@pytest.mark.parametrize("soft", [0.0, -1.0, math.nan, math.inf])
+def test_a_limit_that_is_not_a_positive_number_is_refused_naming_it(soft):
+    # soft = 0 divided by zero (a ZeroDivisionError) in the excess share; -1 and NaN were
+    # silently "no violation"
+    tr = Trajectory(_t(3), H, (Channel("y", np.ones(4), 1.0, 0.1),), limits=(LimitTrace("i", np.ones(4), soft),))
+    with pytest.raises(ValueError, match="limit 'i': soft"):
+        compute(tr)
+
+
+def test_a_limit_trace_of_another_length_or_a_bad_period_is_refused():
+    ch = (Channel("y", np.ones(4), 1.0, 0.1),)
+    with pytest.raises(ValueError, match="limit 'i': expected 4 samples"):
+        compute(Trajectory(_t(3), H, ch, limits=(LimitTrace("i", np.ones(2), 1.0),)))
+    for h in (0.0, -H, math.nan, math.inf):
+        with pytest.raises(ValueError, match="h: expected"):
+            compute(Trajectory(_t(3), h, ch, levels=np.ones(3)))
+    with pytest.raises(ValueError, match="t: expected"):
+        compute(Trajectory(np.array([0.0, math.nan, 2 * H, 3 * H]), H, ch))
+
+
+def test_settling_index_of_a_scalar_is_refused():
+    with pytest.raises(ValueError, match="inside: expected a 1-D"):
+        settling_index(True)
+
+
 # ----------------------------------------------------------------------------- time-optimal bounds
 from collections import deque  # noqa: E402
 
