@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from qtoc_envs import checks
 from qtoc_envs.tasks import TASKS
 
 SUITES = ("thesis", "random")
@@ -77,12 +78,23 @@ def _duration(task, scenario_name: str | None, max_time: float | None) -> float:
 
 def cases(suite: str, envs: list[str] | None = None, actuations: list[str] | None = None,
           n_random: int = DEFAULT_CASES, seed: int = 0, max_time: float | None = None) -> list[Case]:
-    """The cases of ``suite`` for the given env ids (all by default) and actuations."""
+    """The cases of ``suite`` for the given env names (a list, all by default; :func:`resolve_env`)
+    and actuations (a list of :data:`ACTUATIONS`, both by default): ``n_random`` random cases
+    from ``seed`` (a non-negative integer), each at most ``max_time`` [s] long.
+
+    Raises:
+        ValueError / TypeError: naming the argument (a single name for a list of them, an
+            unknown name, a seed, count or time out of range).
+    """
     if suite not in SUITES:
         raise ValueError(f"suite: expected one of {SUITES}, got {suite!r}")
+    for arg, value, what in (("envs", envs, "env names"), ("actuations", actuations, "actuations")):
+        if isinstance(value, str):
+            raise TypeError(f"{arg}: expected a list of {what}, got str {value!r}")
     if isinstance(n_random, bool) or not isinstance(n_random, int) or n_random < 1:
         raise ValueError(f"cases: expected a positive integer, got {n_random!r}")
-    if max_time is not None and not (isinstance(max_time, (int, float)) and math.isfinite(max_time)
+    seed = checks.integer("seed", seed, 0, 2 ** 63 - 1)
+    if max_time is not None and not (checks.is_number(max_time) and math.isfinite(max_time)
                                      and max_time > 0):
         raise ValueError(f"max_time: expected a positive number of seconds, got {max_time!r}")
     env_ids = list(TASKS) if not envs else [resolve_env(e) for e in envs]

@@ -631,6 +631,23 @@ def test_cases_max_time_and_seed_out_of_range_are_errors(tmp_path, capsys, argv,
     assert message in capsys.readouterr().err and not out.exists()
 
 
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"envs": "DoubleIntegrator"}, TypeError, "envs: expected a list of env names, got str 'DoubleIntegrator'"),
+    ({"actuations": "finite"}, TypeError, "actuations: expected a list of actuations, got str 'finite'"),
+    ({"seed": -1}, ValueError, "seed: expected an integer in [0, "),
+    ({"seed": 1.5}, TypeError, "seed: expected an integer in [0, "),
+    ({"seed": "1"}, TypeError, "seed: expected an integer in [0, "),
+    ({"max_time": True}, ValueError, "max_time: expected a positive number of seconds, got True"),
+])
+def test_cases_refuses_a_single_name_a_bad_seed_or_a_bool_max_time(kwargs, error, message):
+    """envs="DoubleIntegrator" was read letter by letter ("--env: unknown 'D'"), actuations="finite"
+    likewise ("got 'f'"); a seed of -1 or 1.5 made cases whose reset fails ("seed1.5"), "1" a bare
+    TypeError of str + int; max_time=True was 1 s."""
+    with pytest.raises(error) as e:
+        cases("random", **{"envs": ["DoubleIntegrator"], "n_random": 2, **kwargs})
+    assert message in str(e.value)
+
+
 def test_cases_with_the_thesis_suite_is_a_usage_error(tmp_path, capsys):
     """--cases with the thesis suite was ignored."""
     with pytest.raises(SystemExit) as e:
