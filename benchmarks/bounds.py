@@ -401,7 +401,12 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
             LP (:mod:`benchmarks.band_lp`) needs them.
         stpm: with ``solver``, also the STPM (exact arrival, minutes on some random starts);
             False: the LPs only (no ``t_min`` for the TI and two-mass tasks).
+
+    Raises:
+        ValueError / TypeError: naming the argument: a start signal, reference or load that is not
+            a finite number, a band that is not a positive one, a load step not (time, load).
     """
+    _check_case(start, reference, load, load_step, bands)
     spec = _abstract_start(task_id, params, actuation, start, reference)
     if spec is None:
         return None
@@ -449,6 +454,20 @@ def case_bound(task_id: str, params, actuation: str, start: dict[str, float], re
     src = source + ", band: LP at h" + (" after the load step" if t_offset else "")
     return Bound(t_min, lp.time, src, t_offset, solve_s=wall, solve_cpu_s=cpu,
                  lp_solves=solves, **extra)
+
+
+def _check_case(start: dict, reference: dict, load: float, load_step, bands: dict) -> None:
+    """The numbers of :func:`case_bound`'s case: finite, the bands positive (else ValueError/TypeError)."""
+    for arg, values in (("start", start), ("reference", reference), ("bands", bands)):
+        if not isinstance(values, dict):
+            raise TypeError(f"{arg}: expected a dict of numbers by name, got {type(values).__name__}")
+        for name, v in values.items():
+            checks.real(f"{arg}[{name!r}]", v, positive=arg == "bands")
+    checks.real("load", load)
+    if load_step is not None and not (isinstance(load_step, (tuple, list)) and len(load_step) == 2
+                                      and all(checks.is_number(v) and math.isfinite(v) for v in load_step)):
+        raise ValueError(f"load_step: expected (time [s], load) of finite numbers or None, got "
+                         f"{checks.show(load_step)}")
 
 
 def pmsm_torque_model(m, start: dict, T_ref: float, band: float, h: float, steps: int, actuation: str,

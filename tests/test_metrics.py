@@ -309,6 +309,24 @@ def test_case_bound_per_task_and_ratio():
     assert case_bound("qtoc/Nope-v0", di, "finite", {}, {}, 0.0, None, {}) is None
 
 
+@pytest.mark.parametrize("field, value, message", [
+    ("bands", {"x1": -1.0}, "bands['x1']: expected a positive number"),       # was "math domain error"
+    ("bands", {"x1": 0.0}, "bands['x1']: expected a positive number"),
+    ("bands", {"x1": math.nan}, "bands['x1']: expected a finite number"),     # was t_min_band inf
+    ("reference", {"x1": math.inf}, "reference['x1']: expected a finite number"),   # was t_min inf
+    ("start", {"x0": 0.0, "x1": math.nan}, "start['x1']: expected a finite number"),
+    ("load", math.nan, "load: expected a finite number"),
+    ("load_step", (math.nan, 1.0), "load_step: expected (time [s], load)"),
+])
+def test_case_bound_refuses_a_band_reference_or_start_that_is_not_a_number(field, value, message):
+    args = {"start": {"x0": 0.0, "x1": 0.0}, "reference": {"x1": 100.0}, "load": 0.0, "load_step": None,
+            "bands": {"x1": 1.0}, field: value}
+    with pytest.raises(ValueError) as e:
+        case_bound("qtoc/DoubleIntegrator-v0", DIParams(1.0, 1.0, 1.0, 2.0), "finite", args["start"],
+                   args["reference"], args["load"], args["load_step"], args["bands"], solver=False)
+    assert message in str(e.value)
+
+
 # ----------------------------------------------------------------------------- STPM band bound
 @pytest.mark.parametrize("env_id,x,ref,band,plant", [
     ("qtoc/TripleIntegrator-v0", [0.0, 0.0, -3.0], 3.0, 0.12, "ti"),
