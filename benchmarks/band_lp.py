@@ -36,6 +36,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from baselines.stpm import bisect_least, linear_model, zoh
+from qtoc_envs import checks
 
 #: Relative widening of the band and of the state limits in the LP (see the module docstring).
 RELAX = 1e-6
@@ -78,12 +79,17 @@ def abstract_case(params, x_init, reference: float, band: float, *, h: float, st
     """A :class:`LinearCase` of an abstract system's params (DIParams, TIParams,
     AbstractTwoMassParams), its limits |x_0| ≤ x̂_0 (and |x_1| ≤ x̂_1 for the TI); the
     controlled state is the chain's last one (x_1, x_2, x_3)."""
+    if isinstance(steps, (bool, np.bool_)):
+        raise TypeError(f"steps: expected an integer >= 1, got {steps!r}")
     if not (isinstance(steps, (int, np.integer)) and steps >= 1):
         raise ValueError(f"steps: expected a positive integer, got {steps!r}")
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"h: expected a positive sampling period [s], got {h!r}")
     if not (math.isfinite(band) and band > 0):
         raise ValueError(f"band: expected a positive half-width, got {band!r}")
+    checks.real("reference", reference)
+    checks.real("load", load)
+    checks.load_step("load_step", load_step)
     A, B, E = linear_model(params)
     n = A.shape[0]
     x = np.asarray(x_init, dtype=float).reshape(-1)

@@ -464,10 +464,7 @@ def _check_case(start: dict, reference: dict, load: float, load_step, bands: dic
         for name, v in values.items():
             checks.real(f"{arg}[{name!r}]", v, positive=arg == "bands")
     checks.real("load", load)
-    if load_step is not None and not (isinstance(load_step, (tuple, list)) and len(load_step) == 2
-                                      and all(checks.is_number(v) and math.isfinite(v) for v in load_step)):
-        raise ValueError(f"load_step: expected (time [s], load) of finite numbers or None, got "
-                         f"{checks.show(load_step)}")
+    checks.load_step("load_step", load_step)
 
 
 def pmsm_torque_model(m, start: dict, T_ref: float, band: float, h: float, steps: int, actuation: str,

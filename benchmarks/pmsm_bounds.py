@@ -40,6 +40,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import linprog
 
+from qtoc_envs import checks
 from qtoc_envs.physics.formulas import PY
 
 from .band_lp import RELAX, least_feasible
@@ -68,6 +69,15 @@ class TorqueCase:
     excess_pct: float
 
     def __post_init__(self) -> None:
+        for name in ("omega", "theta0", "T_ref"):
+            checks.real(name, getattr(self, name))
+        checks.real("h", self.h, positive=True)
+        checks.real("band", self.band, positive=True)
+        checks.integer("steps", self.steps, 1, 2 ** 31)
+        i0 = self.i0
+        if not (isinstance(i0, (tuple, list, np.ndarray)) and len(i0) == 2
+                and all(checks.is_number(v) and math.isfinite(v) for v in i0)):
+            raise ValueError(f"i0: expected (i_alpha, i_beta) [A], two finite numbers, got {checks.show(i0)}")
         if not (isinstance(self.excess_pct, (int, float)) and math.isfinite(self.excess_pct)
                 and self.excess_pct >= 0):
             raise ValueError(f"excess_pct: expected a finite number >= 0 [% of i_max], got {self.excess_pct!r}")

@@ -111,6 +111,16 @@ def choice(name: str, value: object, allowed: tuple[str, ...]) -> str:
     return value
 
 
+def load_step(name: str, value: object) -> tuple[float, float] | None:
+    """A scheduled load step: None or (time [s], load after it), two finite numbers."""
+    if value is None:
+        return None
+    if not (isinstance(value, (tuple, list)) and len(value) == 2
+            and all(is_number(v) and math.isfinite(v) for v in value)):
+        raise ValueError(f"{name}: expected (time [s], load) of finite numbers or None, got {show(value)}")
+    return float(value[0]), float(value[1])
+
+
 def seed(name: str, value: object) -> int | None:
     """A reset seed: None or a non-negative integer."""
     if value is None:

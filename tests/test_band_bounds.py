@@ -89,6 +89,22 @@ def test_bad_input_names_the_argument():
         band_lp.abstract_case(di, [0, 0, 0], 1.0, 0.1, h=H, steps=10)
 
 
+@pytest.mark.parametrize("kwargs, message", [
+    ({"reference": math.nan}, "reference: expected a finite number"),      # was a band time of 0.0
+    ({"reference": math.inf}, "reference: expected a finite number"),      # was a LinAlgError
+    ({"load": math.nan}, "load: expected a finite number"),
+    ({"load_step": (math.nan, 1.0)}, "load_step: expected (time [s], load)"),   # was ignored
+    ({"load_step": (0.0, math.nan)}, "load_step: expected (time [s], load)"),
+    ({"steps": True}, "steps: expected an integer"),
+])
+def test_a_reference_or_load_that_is_not_a_number_is_refused_naming_it(kwargs, message):
+    args = {"reference": 1.0, "load": 0.0, "load_step": None, "steps": 10, **kwargs}
+    with pytest.raises((ValueError, TypeError)) as e:
+        band_lp.abstract_case(P.abstract_preset("di", "finite"), [0, 0], args["reference"], 0.1, h=H,
+                              steps=args["steps"], load=args["load"], load_step=args["load_step"])
+    assert message in str(e.value)
+
+
 def _policies(case) -> list[str]:
     from baselines import available
     env = make_env(case)

@@ -43,6 +43,29 @@ def test_the_lower_bound_admits_the_admissible_current_excess():
         _torque_case(case, -1.0)
 
 
+@pytest.mark.parametrize("field, value, message", [
+    ("band", -0.1, "band: expected a positive number"),       # was the bound of band 0.1
+    ("band", 0.0, "band: expected a positive number"),
+    ("band", math.inf, "band: expected a finite number"),     # was 0
+    ("T_ref", math.nan, "T_ref: expected a finite number"),   # was "no bound"
+    ("h", 0.0, "h: expected a positive number"),
+    ("h", math.nan, "h: expected a finite number"),           # was linprog's "A_eq must not contain"
+    ("steps", -3, "steps: expected an integer in [1, "),      # was numpy's "negative dimensions"
+    ("omega", math.nan, "omega: expected a finite number"),
+    ("theta0", math.inf, "theta0: expected a finite number"),  # was "math domain error"
+    ("i0", (0.0,), "i0: expected (i_alpha, i_beta)"),
+    ("i0", (math.nan, 0.0), "i0: expected (i_alpha, i_beta)"),
+])
+def test_a_torque_case_that_is_not_a_case_is_refused_naming_the_field(field, value, message):
+    from qtoc_envs.physics.params import PMSMParams
+
+    args = dict(m=PMSMParams(), omega=0.0, theta0=0.0, i0=(0.0, 0.0), h=30.725e-6, steps=20, T_ref=5.0, band=0.1,
+                excess_pct=10.0)
+    with pytest.raises((ValueError, TypeError)) as e:
+        pb.TorqueCase(**{**args, field: value})
+    assert message in str(e.value)
+
+
 def test_dq_step_matches_the_env_integrator():
     """One period of the exact dq step against the env's RK4 αβ integration (held speed)."""
     import gymnasium as gym
