@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
+from qtoc_envs import checks
 from qtoc_envs.tasks import TASKS
 
 from .metrics import LIMIT_TOLERANCE
@@ -61,7 +62,7 @@ def tolerance(actuation: str, env_id: str) -> float:
     Raises:
         ValueError: ``actuation`` or ``env_id`` unknown.
     """
-    if actuation not in EXCESS_TOLERANCE_PCT:
+    if not isinstance(actuation, str) or actuation not in EXCESS_TOLERANCE_PCT:
         raise ValueError(f"actuation: expected one of {sorted(EXCESS_TOLERANCE_PCT)}, got {actuation!r}")
     task = TASKS.get(env_id) if isinstance(env_id, str) else None
     if task is None:
@@ -69,9 +70,14 @@ def tolerance(actuation: str, env_id: str) -> float:
     return EXACT_TOLERANCE_PCT if task.is_abstract else EXCESS_TOLERANCE_PCT[actuation]
 
 
+def _missing(v: Any) -> bool:
+    """An absent row field: None (JSON), "" (the CSV) or NaN (an empty cell as pandas reads it)."""
+    return v is None or (isinstance(v, str) and v == "") or (isinstance(v, float) and math.isnan(v))
+
+
 def _number(row: Mapping[str, Any], field: str) -> float:
     v = row.get(field)
-    if v is None or v == "":
+    if _missing(v):
         return math.nan
     try:
         return float(v)
@@ -80,7 +86,9 @@ def _number(row: Mapping[str, Any], field: str) -> float:
 
 
 def _flag(v: Any) -> bool:
-    """A boolean from a row (JSON bool, or the CSV's "True"/"False"/"")."""
+    """A boolean from a row (JSON bool, or the CSV's "True"/"False"/"", or NaN for an empty cell)."""
+    if isinstance(v, float) and math.isnan(v):
+        return False
     if isinstance(v, str):
         if v in ("", "False", "false", "0"):
             return False
@@ -99,16 +107,21 @@ def reason(row: Mapping[str, Any], tolerance_pct: float | None = None) -> str | 
     Raises:
         ValueError: ``tolerance_pct`` is negative or not finite, the row's actuation or env
             unknown, or a row field is not a number.
+        TypeError: ``row`` is not a mapping.
+
+    An absent field is None (JSON), "" (the CSV) or NaN (an empty cell as pandas reads the CSV).
     """
+    if not isinstance(row, Mapping):
+        raise TypeError(f"row: expected a mapping of a result row's fields, got {type(row).__name__}")
     if tolerance_pct is None:
         tolerance_pct = tolerance(row.get("actuation"), row.get("env"))
-    if not (isinstance(tolerance_pct, (int, float)) and math.isfinite(tolerance_pct) and tolerance_pct >= 0):
+    if not (checks.is_number(tolerance_pct) and math.isfinite(tolerance_pct) and tolerance_pct >= 0):
         raise ValueError(f"tolerance_pct: expected a finite number >= 0, got {tolerance_pct!r}")
     status = row.get("status")
     if status != "ok":
-        return f"status {status!r}" + (f": {row.get('error')}" if row.get("error") else "")
+        return f"status {status!r}" + ("" if _missing(row.get("error")) else f": {row.get('error')}")
     tripped = row.get("tripped")
-    if tripped not in (None, ""):
+    if not _missing(tripped):
         return f"tripped ({tripped})"
     if _flag(row.get("terminated", False)):
         return "terminated"

@@ -162,6 +162,22 @@ def test_admissibility_bad_input():
         adm.reason(r)
 
 
+def test_admissibility_of_a_row_read_by_pandas_and_of_odd_arguments():
+    """pandas reads results.csv's empty cells as NaN: tripped NaN was "tripped (nan)", every
+    run inadmissible. A row that is not a mapping was an AttributeError, an actuation list an
+    unhashable-type TypeError, tolerance_pct=True 1 %."""
+    nan = float("nan")
+    assert adm.admissible(_row(tripped=nan, terminated=nan, error=nan))
+    assert adm.reason(_row(tripped=nan, status="error", error=nan)) == "status 'error'"
+    assert adm.reason(_row(tripped="i_mag")) == "tripped (i_mag)"
+    with pytest.raises(TypeError, match="row: expected a mapping"):
+        adm.reason([1])
+    with pytest.raises(ValueError, match="actuation: expected one of"):
+        adm.reason(_row(actuation=["finite"]))
+    with pytest.raises(ValueError, match="tolerance_pct"):
+        adm.reason(_row(), tolerance_pct=True)
+
+
 # --- aggregates over seeds × cases ------------------------------------------------------------------------------
 
 def test_group_counts_inadmissible_runs_as_never():
