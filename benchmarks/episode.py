@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 import qtoc_envs  # noqa: F401  (registers the ids)
+from qtoc_envs import checks
 
 from . import bound_cache, bounds, policies
 from .metrics import Channel, LimitTrace, Trajectory, compute
@@ -67,6 +68,12 @@ def case_steps(case: Case, h: float) -> int:
     return max(1, int(math.floor(case.duration / h + 1e-9)))
 
 
+def _check_case(case: object) -> None:
+    if not isinstance(case, Case):
+        raise TypeError(f"case: expected a benchmarks.scenarios.Case (from scenarios.cases), got "
+                        f"{type(case).__name__} {checks.show(case)}")
+
+
 #: The model kind of a case without ``t_min_model`` when its NLP was not asked for.
 NOT_COMPUTED = "not computed (run --bounds model)"
 
@@ -85,6 +92,8 @@ def case_bound(case: Case, mode: str = "all") -> dict:
     mode, the other drives' NLPs only in ``"model"``. A case without the figure says why in
     ``model_kind`` (:func:`model_absence`).
     """
+    _check_case(case)
+    checks.choice("mode", mode, bounds.MODES)
     base = "all" if mode == "model" else mode
     out, inputs = _base_bound(case, base)
     if out.get("t_min_model") is not None:      # PMSMTorque's relaxation (bounds.Bound.t_min_model)
@@ -219,6 +228,7 @@ def run_case(case: Case, spec: str, observation: str = "full", trace_dir: str | 
 
     KeyboardInterrupt propagates (an interrupted run keeps the cases already written).
     """
+    _check_case(case)
     row = {"key": f"{case.key}|{spec}", "env": case.env_id, "actuation": case.actuation, "suite": case.suite,
            "case": case.name, "seed": case.seed, "policy": spec, "duration": case.duration}
     wall = time.perf_counter()
@@ -379,6 +389,10 @@ def run_policy(case: Case, policy, observation: str = "full", env_kwargs: dict |
     """The metrics of one episode of ``policy`` (an object with ``predict``) on ``case``: the
     row :func:`run_case` records, without the trace (``env_kwargs``: interface kwargs of the
     case's env, e.g. a learned agent's ``command``)."""
+    _check_case(case)
+    if not callable(getattr(policy, "predict", None)):
+        raise TypeError(f"policy: expected an object with predict(obs, deterministic=True), got "
+                        f"{type(policy).__name__}")
     env = make_env(case, observation, **(env_kwargs or {}))
     try:
         return _episode(env, case, policy, "policy", None)

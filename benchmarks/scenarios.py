@@ -47,6 +47,9 @@ class Case:
     seed: int
     duration: float
 
+    def __post_init__(self) -> None:
+        checks.real("duration", self.duration, positive=True)
+
     @property
     def key(self) -> str:
         return f"{self.env_id}|{self.actuation}|{self.name}"

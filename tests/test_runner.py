@@ -648,6 +648,29 @@ def test_cases_refuses_a_single_name_a_bad_seed_or_a_bool_max_time(kwargs, error
     assert message in str(e.value)
 
 
+def test_episode_functions_refuse_what_is_not_a_case_a_mode_or_a_policy():
+    """case_bound(case, "bogus") returned the closed forms labelled mode "bogus" (and cached them);
+    a non-Case was an AttributeError, as was run_policy with an object without predict; a Case of
+    a NaN duration failed in int(), a negative one ran one step as "ok"."""
+    import dataclasses
+
+    from benchmarks.episode import case_bound, run_policy
+    from benchmarks.scenarios import Case
+
+    c = cases("thesis", ["DoubleIntegrator"], ["continuous"], max_time=MAX_TIME)[0]
+    with pytest.raises(ValueError, match="mode: expected one of"):
+        case_bound(c, "bogus")
+    with pytest.raises(TypeError, match="case: expected a benchmarks.scenarios.Case"):
+        case_bound("qtoc/DoubleIntegrator-v0|continuous|step")
+    with pytest.raises(TypeError, match="case: expected a benchmarks.scenarios.Case"):
+        run_case("qtoc/DoubleIntegrator-v0|continuous|step", "sqtoc")
+    with pytest.raises(TypeError, match="policy: expected an object with predict"):
+        run_policy(c, object())
+    for duration in (math.nan, -1.0, 0.0):
+        with pytest.raises(ValueError, match="duration"):
+            dataclasses.replace(c, duration=duration)
+
+
 def test_cases_with_the_thesis_suite_is_a_usage_error(tmp_path, capsys):
     """--cases with the thesis suite was ignored."""
     with pytest.raises(SystemExit) as e:
