@@ -167,8 +167,8 @@ def compute(tr: Trajectory) -> dict:
 
     Raises:
         ValueError / TypeError: no sample or channel, a NaN or inf in ``t``, ``h`` not a positive
-            number [s], a channel or limit trace of another length than ``t``, a band or a soft
-            limit that is not a positive number.
+            number [s], a channel, limit trace or copper term of another length than ``t``, a band
+            or a soft limit that is not a positive number, a decision time not finite and >= 0.
     """
     t = np.asarray(tr.t, dtype=float)
     n = t.size
@@ -188,6 +188,14 @@ def compute(tr: Trajectory) -> dict:
         checks.real(f"limit {lim.name!r}: soft", lim.soft, positive=True)
         if np.shape(lim.values) != (n,):
             raise ValueError(f"limit {lim.name!r}: expected {n} samples like t, got shape {np.shape(lim.values)}")
+    for _, i2 in tr.copper:
+        if np.shape(i2) != (n,):
+            raise ValueError(f"copper: expected (r [Ω], |i|² of {n} samples like t) per winding, got shape "
+                             f"{np.shape(i2)}")
+    if tr.decision_s is not None:
+        ds = np.asarray(tr.decision_s, dtype=float)
+        if not (np.all(np.isfinite(ds)) and np.all(ds >= 0)):
+            raise ValueError("decision_s: expected finite times >= 0 [s], got a NaN, inf or negative one")
     errors = [np.asarray(ch.y, dtype=float) - ch.ref for ch in tr.channels]
     inside = np.all([np.abs(e) <= ch.band for e, ch in zip(errors, tr.channels)], axis=0)
     k_settle = None if tr.terminated else settling_index(inside)

@@ -204,6 +204,22 @@ def test_a_limit_trace_of_another_length_or_a_bad_period_is_refused():
         compute(Trajectory(np.array([0.0, math.nan, 2 * H, 3 * H]), H, ch))
 
 
+@pytest.mark.parametrize("decision", [[math.nan] * 3, [-1e-6] * 3, [1e-6, math.inf, 1e-6]])
+def test_a_decision_time_that_is_not_a_time_is_refused(decision):
+    # a NaN median was rtf = inf (the branch of a zero median), a negative one too
+    tr = Trajectory(_t(3), H, (Channel("y", np.ones(4), 1.0, 0.1),), decision_s=np.array(decision))
+    with pytest.raises(ValueError, match="decision_s: expected finite times"):
+        compute(tr)
+
+
+def test_copper_terms_of_another_length_are_refused():
+    # (r, None) was an IndexError of a scalar
+    for i2 in (None, np.ones(2)):
+        tr = Trajectory(_t(3), H, (Channel("y", np.ones(4), 1.0, 0.1),), copper=((0.1, i2),))
+        with pytest.raises(ValueError, match="copper: expected"):
+            compute(tr)
+
+
 def test_settling_index_of_a_scalar_is_refused():
     with pytest.raises(ValueError, match="inside: expected a 1-D"):
         settling_index(True)
