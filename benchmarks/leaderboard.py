@@ -59,12 +59,10 @@ import numpy as np
 
 from . import admissibility
 from .policies import EXPORT_PREFIX as EXPORT
-from .scenarios import ACTUATIONS, resolve_env
+from .scenarios import ACTUATIONS, MAX_CASES, resolve_env
 
 #: The first seed of the leaderboard's random test cases.
 TEST_SEED = 1_000_000
-#: Test cases per env and actuation at most (the seed range TEST_SEED … TEST_SEED + MAX_CASES − 1).
-MAX_CASES = 10_000
 DEFAULT_CASES = 50
 TRIVIAL = ("zero", "random")
 

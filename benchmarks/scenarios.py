@@ -33,6 +33,9 @@ LOAD_STEP_WINDOW = 0.1
 #: Random cases run this many episode times (see the module docstring).
 RANDOM_DURATION_FACTOR = 1.0
 DEFAULT_CASES = 50
+#: Random cases per env and actuation at most (``n_random``; the leaderboard's test-seed range
+#: ``TEST_SEED`` … ``TEST_SEED + MAX_CASES − 1``): a billion would only fill the memory.
+MAX_CASES = 10_000
 
 
 @dataclass(frozen=True)
@@ -82,8 +85,8 @@ def _duration(task, scenario_name: str | None, max_time: float | None) -> float:
 def cases(suite: str, envs: list[str] | None = None, actuations: list[str] | None = None,
           n_random: int = DEFAULT_CASES, seed: int = 0, max_time: float | None = None) -> list[Case]:
     """The cases of ``suite`` for the given env names (a list, all by default; :func:`resolve_env`)
-    and actuations (a list of :data:`ACTUATIONS`, both by default): ``n_random`` random cases
-    from ``seed`` (a non-negative integer), each at most ``max_time`` [s] long.
+    and actuations (a list of :data:`ACTUATIONS`, both by default): ``n_random`` (1 … :data:`MAX_CASES`) random
+    cases from ``seed`` (a non-negative integer), each at most ``max_time`` [s] long.
 
     Raises:
         ValueError / TypeError: naming the argument (a single name for a list of them, an
@@ -94,8 +97,7 @@ def cases(suite: str, envs: list[str] | None = None, actuations: list[str] | Non
     for arg, value, what in (("envs", envs, "env names"), ("actuations", actuations, "actuations")):
         if isinstance(value, str):
             raise TypeError(f"{arg}: expected a list of {what}, got str {value!r}")
-    if isinstance(n_random, bool) or not isinstance(n_random, int) or n_random < 1:
-        raise ValueError(f"cases: expected a positive integer, got {n_random!r}")
+    n_random = checks.integer("n_random", n_random, 1, MAX_CASES)
     seed = checks.integer("seed", seed, 0, 2 ** 63 - 1)
     if max_time is not None and not (checks.is_number(max_time) and math.isfinite(max_time)
                                      and max_time > 0):

@@ -638,11 +638,12 @@ def test_cases_max_time_and_seed_out_of_range_are_errors(tmp_path, capsys, argv,
     ({"seed": 1.5}, TypeError, "seed: expected an integer in [0, "),
     ({"seed": "1"}, TypeError, "seed: expected an integer in [0, "),
     ({"max_time": True}, ValueError, "max_time: expected a positive number of seconds, got True"),
+    ({"n_random": 10 ** 9}, ValueError, "n_random: expected an integer in [1, 10000]"),   # filled the memory
 ])
 def test_cases_refuses_a_single_name_a_bad_seed_or_a_bool_max_time(kwargs, error, message):
     """envs="DoubleIntegrator" was read letter by letter ("--env: unknown 'D'"), actuations="finite"
     likewise ("got 'f'"); a seed of -1 or 1.5 made cases whose reset fails ("seed1.5"), "1" a bare
-    TypeError of str + int; max_time=True was 1 s."""
+    TypeError of str + int; max_time=True was 1 s; n_random=10**9 had no cap."""
     with pytest.raises(error) as e:
         cases("random", **{"envs": ["DoubleIntegrator"], "n_random": 2, **kwargs})
     assert message in str(e.value)
