@@ -195,12 +195,17 @@ def build(spec: str, env):
     """The policy object for ``env`` (made with ``gym.make``), or None if the spec does not fit it.
 
     Raises:
-        ValueError: the spec cannot be resolved (unknown module, attribute, file), or a
+        ValueError: the spec cannot be resolved (a name no controller is registered under, an
+            unknown module, attribute, file), or a
             ``module:attr`` resolves to something without ``predict``.
     """
     k = kind(spec)
     if k == "registry":
         if spec not in baselines.available(env):
+            names = sorted({c[-1] for c in baselines.combinations()})
+            if spec not in names:
+                raise ValueError(f"--policy {spec!r}: not a registered controller (registered: {', '.join(names)}), "
+                                 "a module:attr or a model path")
             return None
         return baselines.make(spec, env)
     if k == "run":

@@ -672,6 +672,14 @@ def test_episode_functions_refuse_what_is_not_a_case_a_mode_or_a_policy():
             dataclasses.replace(c, duration=duration)
 
 
+def test_an_unregistered_controller_name_is_an_error_row_not_n_a():
+    """run_case(case, "sqtoc_") (a typo) was "n/a" on every case, as a controller that does not fit."""
+    c = cases("thesis", ["DoubleIntegrator"], ["continuous"], max_time=MAX_TIME)[0]
+    row = run_case(c, "sqtoc_")
+    assert row["status"] == "error" and "'sqtoc_': not a registered controller" in row["error"]
+    assert run_case(c, "fs_cost")["status"] == "n/a"              # registered, for finite actuation only
+
+
 def test_cases_with_the_thesis_suite_is_a_usage_error(tmp_path, capsys):
     """--cases with the thesis suite was ignored."""
     with pytest.raises(SystemExit) as e:
